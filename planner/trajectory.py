@@ -1,0 +1,229 @@
+"""Trajectory: the one hand-off between every planner and the Monte Carlo evaluator.
+
+A trajectory fixes where each vehicle is at every instant on one shared clock:
+nominal joint states ``X`` (K+1, 6) ``[x1, y1, θ1, x2, y2, θ2]`` and the commanded
+controls ``U`` (K, 4) ``[v1, ω1, v2, ω2]`` held over ``[t_k, t_{k+1})``, such that
+``X[k+1] = pair_step(X[k], U[k], dt)`` exactly (thesis eq. 3.11).  A vehicle that
+arrives first holds still (zero speed and turn rate) until the other arrives.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from estimation.models import pair_step
+from planner.scenario import Scenario
+
+#: Relative slack on speed and turn-rate limits for floating-point round-off.
+LIMIT_RTOL = 1e-6
+#: Largest allowed mismatch between X[k+1] and the Euler step of X[k], U[k] [m or rad].
+KINEMATIC_ATOL = 1e-6
+
+
+class TrajectoryError(ValueError):
+    """A trajectory violates the scenario (bounds, obstacles, separation, limits)."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Nominal joint motion of the vehicle pair.
+
+    Attributes
+    ----------
+    dt : float
+        Step [s].
+    states : ndarray, shape (K+1, 6)
+        Nominal joint states [m, m, rad, m, m, rad].
+    controls : ndarray, shape (K, 4)
+        Commanded controls [m/s, rad/s, m/s, rad/s].
+    arrival_step : tuple of int
+        Step at which each vehicle reaches its end point (≤ K).
+    planner : str
+        Name of the planner that produced it.
+    """
+
+    dt: float
+    states: np.ndarray
+    controls: np.ndarray
+    arrival_step: tuple[int, int]
+    planner: str = ""
+
+    def __post_init__(self) -> None:
+        X = np.asarray(self.states, dtype=float)
+        U = np.asarray(self.controls, dtype=float)
+        if X.ndim != 2 or X.shape[1] != 6 or X.shape[0] < 2:
+            raise TrajectoryError(f"expected states with shape (K+1, 6), K ≥ 1, got {X.shape}")
+        if U.shape != (X.shape[0] - 1, 4):
+            raise TrajectoryError(f"expected controls with shape {(X.shape[0] - 1, 4)}, got {U.shape}")
+        if not (np.isfinite(X).all() and np.isfinite(U).all()):
+            raise TrajectoryError("states and controls must be finite")
+        if not all(0 <= int(a) <= X.shape[0] - 1 for a in self.arrival_step):
+            raise TrajectoryError(f"arrival_step {self.arrival_step} outside [0, {X.shape[0] - 1}]")
+        X.setflags(write=False)
+        U.setflags(write=False)
+        object.__setattr__(self, "states", X)
+        object.__setattr__(self, "controls", U)
+        object.__setattr__(self, "arrival_step", tuple(int(a) for a in self.arrival_step))
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def steps(self) -> int:
+        """Number of steps K."""
+        return self.controls.shape[0]
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time stamps ``k dt``, shape (K+1,) [s]."""
+        return np.arange(self.steps + 1) * self.dt
+
+    @property
+    def arrival_time(self) -> tuple[float, float]:
+        """Arrival time of each vehicle [s]."""
+        return tuple(a * self.dt for a in self.arrival_step)
+
+    def moving(self) -> np.ndarray:
+        """``(K, 2)`` bool: vehicle i is under way during step k (before its arrival)."""
+        k = np.arange(self.steps)[:, None]
+        return k < np.asarray(self.arrival_step)[None, :]
+
+    def deadline_met(self, scenario: Scenario) -> bool:
+        """Both vehicles arrive by the scenario horizon (to within half a step)."""
+        return max(self.arrival_time) <= scenario.horizon + 0.5 * self.dt
+
+    def positions(self, vehicle: int) -> np.ndarray:
+        """Nominal positions of one vehicle, shape (K+1, 2) [m]."""
+        return self.states[:, 3 * vehicle : 3 * vehicle + 2]
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_positions(
+        cls, dt: float, paths: tuple[np.ndarray, np.ndarray], planner: str = ""
+    ) -> Trajectory:
+        """Build a trajectory from each vehicle's positions at successive steps.
+
+        Each step's heading is the chord direction ``atan2(Δy, Δx)`` and its speed
+        ``‖Δp‖ / dt``, so the Euler kinematics pass exactly through the given
+        points; the turn rate is the heading change over the step.  The shorter
+        path is padded with a hold (zero controls) up to the longer.
+
+        Parameters
+        ----------
+        dt : float
+            Step [s].
+        paths : pair of ndarray, shapes (n1+1, 2) and (n2+1, 2)
+            Positions [m] at steps 0..n_i; vehicle i arrives at step n_i.
+        planner : str
+            Name recorded in the trajectory.
+        """
+        arrival = tuple(len(p) - 1 for p in paths)
+        if min(arrival) < 1:
+            raise TrajectoryError("each vehicle path needs at least two points")
+        K = max(arrival)
+        X = np.zeros((K + 1, 6))
+        U = np.zeros((K, 4))
+        for i, p in enumerate(paths):
+            p = np.asarray(p, dtype=float)
+            n = arrival[i]
+            d = np.diff(p, axis=0)
+            chord = np.hypot(d[:, 0], d[:, 1])
+            heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+            # A zero-length chord has no direction: keep the previous heading.
+            for k in np.flatnonzero(chord < 1e-12):
+                heading[k] = heading[k - 1] if k > 0 else 0.0
+            theta = np.concatenate([heading, heading[-1:]])  # θ_0..θ_n
+            X[: n + 1, 3 * i : 3 * i + 2] = p
+            X[: n + 1, 3 * i + 2] = theta
+            X[n + 1 :, 3 * i : 3 * i + 3] = X[n, 3 * i : 3 * i + 3]
+            U[:n, 2 * i] = chord / dt
+            U[:n, 2 * i + 1] = np.diff(theta) / dt
+        # Re-integrate so X[k+1] = f(X[k], U[k]) holds to round-off exactly.
+        Xi = X.copy()
+        for k in range(K):
+            Xi[k + 1] = pair_step(Xi[k], U[k], dt)
+        return cls(dt=dt, states=Xi, controls=U, arrival_step=arrival, planner=planner)
+
+    # ------------------------------------------------------------------ checks
+    def violations(self, scenario: Scenario) -> list[str]:
+        """Every way this trajectory breaks the scenario, as readable lines (empty if none).
+
+        Checks each sample: inside the workspace, outside every obstacle, vehicles at
+        least ``min_separation`` apart, speed ≤ scenario speed, |turn rate| ≤ limit,
+        and ``X[k+1]`` equal to the Euler step of ``X[k]`` under ``U[k]``.
+        """
+        from shapely import contains_xy
+        from shapely.geometry import Polygon
+
+        out: list[str] = []
+        X, U = self.states, self.controls
+        (xmin, xmax), (ymin, ymax) = scenario.workspace
+        for i in range(2):
+            p = self.positions(i)
+            bad = (p[:, 0] < xmin) | (p[:, 0] > xmax) | (p[:, 1] < ymin) | (p[:, 1] > ymax)
+            if bad.any():
+                out.append(f"vehicle {i + 1} leaves the workspace at step {int(np.argmax(bad))}")
+            for j, poly in enumerate(scenario.obstacles):
+                hit = contains_xy(Polygon(poly), p[:, 0], p[:, 1])
+                if hit.any():
+                    out.append(
+                        f"vehicle {i + 1} enters obstacle {j} at step {int(np.argmax(hit))}"
+                    )
+            v = U[:, 2 * i]
+            if (v > scenario.speed * (1 + LIMIT_RTOL)).any() or (v < 0).any():
+                out.append(f"vehicle {i + 1} speed outside [0, {scenario.speed}] m/s")
+            w = np.abs(U[:, 2 * i + 1])
+            if (w > scenario.max_turn_rate * (1 + LIMIT_RTOL)).any():
+                out.append(
+                    f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
+                    f"{scenario.max_turn_rate} rad/s"
+                )
+        sep = np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1])
+        if (sep < scenario.min_separation).any():
+            out.append(
+                f"vehicles closer than {scenario.min_separation} m at step {int(np.argmin(sep))}"
+            )
+        err = np.abs(pair_step(X[:-1], U, self.dt) - X[1:]).max()
+        if err > KINEMATIC_ATOL:
+            out.append(f"states inconsistent with the kinematics (max mismatch {err:.3g})")
+        return out
+
+    def validate(self, scenario: Scenario) -> None:
+        """Raise :class:`TrajectoryError` listing every violation of ``scenario``."""
+        problems = self.violations(scenario)
+        if problems:
+            raise TrajectoryError(f"{self.planner or 'trajectory'}: " + "; ".join(problems))
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        """The ``trajectory.json`` mapping (DESIGN.md output contract)."""
+        return {
+            "planner": self.planner,
+            "dt": self.dt,
+            "t": self.t.tolist(),
+            "states": self.states.tolist(),
+            "controls": self.controls.tolist(),
+            "arrival_step": list(self.arrival_step),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Trajectory:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            dt=float(data["dt"]),
+            states=np.asarray(data["states"], dtype=float),
+            controls=np.asarray(data["controls"], dtype=float),
+            arrival_step=tuple(data["arrival_step"]),
+            planner=str(data.get("planner", "")),
+        )
+
+    def save(self, path: str | Path) -> None:
+        """Write ``trajectory.json``."""
+        Path(path).write_text(json.dumps(self.to_dict()))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a file written by :meth:`save`."""
+        return cls.from_dict(json.loads(Path(path).read_text()))
