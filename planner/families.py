@@ -1,0 +1,248 @@
+"""Hand-designed trajectory families of thesis chapter 4.
+
+* ``straight`` — each vehicle flies the straight line to its goal at the
+  scenario speed (thesis §4.2, §4.5) and arrives when it gets there.
+* ``sine-inphase`` / ``sine-outphase`` / ``sine-diff`` — each vehicle follows a
+  sinusoid about its start→goal line (thesis §4.3, §4.4, §4.6)::
+
+      p(a) = start + a ê + A sin(2π a / λ + φ) n̂,   0 ≤ a ≤ D = ‖goal − start‖
+
+  with ê the unit start→goal direction and n̂ its left normal.  In phase both
+  vehicles share λ and φ = 0; out of phase vehicle 2 has φ = π; ``sine-diff``
+  gives the vehicles different wavelengths (thesis Table 4.1: 615.38 m and
+  666.67 m).  The amplitude A of each vehicle is solved so that its arc length
+
+      L(A) = ∫₀ᴰ √(1 + (A k cos(k a + φ))²) da,   k = 2π/λ,
+
+  equals speed × horizon, so that both vehicles arrive exactly at the deadline
+  (thesis §4.6).  The largest turn rate on a sinusoid is speed × A k² (its peak
+  curvature A k² at the crests); a family that would exceed ``max_turn_rate`` is
+  an error.
+
+Sinusoid families start with the heading of their curve (``atan(A k)`` off the
+start→goal line), not the scenario's start heading, as in the thesis.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+from scipy.optimize import brentq
+
+from planner.registry import PlanningError, PlanResult, register
+from planner.scenario import Scenario
+from planner.trajectory import Trajectory
+
+#: Default wavelengths [m] (thesis Table 4.1, first block).
+DEFAULT_WAVELENGTH = 615.38
+DEFAULT_WAVELENGTH_2 = 666.67
+#: Samples per metre of the along-track table used to invert arc length.
+_TABLE_DENSITY = 20.0
+
+FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
+
+
+def _frame(scenario: Scenario, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    start = np.asarray(scenario.vehicles[i].start[:2], dtype=float)
+    goal = np.asarray(scenario.vehicles[i].goal, dtype=float)
+    d = goal - start
+    D = float(np.hypot(*d))
+    if D == 0.0:
+        raise PlanningError(f"vehicle {i + 1}: start and goal coincide")
+    e = d / D
+    return start, e, np.array([-e[1], e[0]]), D
+
+
+def _sample_by_arc_length(
+    a: np.ndarray, offsets: np.ndarray, start: np.ndarray, e: np.ndarray, n: np.ndarray, step: float
+) -> np.ndarray:
+    """Positions every ``step`` metres of arc along ``start + a ê + offset n̂``; last one at the end."""
+    pts = start + a[:, None] * e + offsets[:, None] * n
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1]
+    steps = max(1, math.ceil(L / step - 1e-9))
+    s_k = np.minimum(np.arange(steps + 1) * step, L)
+    a_k = np.interp(s_k, s, a)
+    o_k = np.interp(s_k, s, offsets)
+    return start + a_k[:, None] * e + o_k[:, None] * n
+
+
+def straight_positions(scenario: Scenario, i: int) -> np.ndarray:
+    """Vehicle ``i`` on the straight line to its goal, one point per step [m], shape (n+1, 2)."""
+    start, e, n, D = _frame(scenario, i)
+    heading = scenario.vehicles[i].start[2]
+    off = math.remainder(heading - math.atan2(e[1], e[0]), 2 * math.pi)
+    if abs(off) > 1e-6:
+        raise PlanningError(
+            f"straight: vehicle {i + 1} starts with heading {heading:.4g} rad, "
+            f"{off:.4g} rad off the line to its goal; straight needs it to point at the goal"
+        )
+    a = np.array([0.0, D])
+    return _sample_by_arc_length(a, np.zeros(2), start, e, n, scenario.speed * scenario.dt)
+
+
+def sine_arc_length(
+    amplitude: float, wavelength: float, length: float, phase: float = 0.0
+) -> float:
+    """Arc length of ``A sin(2π a/λ + φ)`` over ``0 ≤ a ≤ length`` [m] (composite Simpson)."""
+    k = 2 * math.pi / wavelength
+    m = 2 * max(200, int(length * _TABLE_DENSITY / 2))
+    a = np.linspace(0.0, length, m + 1)
+    f = np.sqrt(1.0 + (amplitude * k * np.cos(k * a + phase)) ** 2)
+    return float((length / m) / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum()))
+
+
+def solve_amplitude(wavelength: float, length: float, arc: float, phase: float = 0.0) -> float:
+    """Amplitude A [m] such that the sinusoid's arc length over ``length`` equals ``arc``.
+
+    Raises
+    ------
+    PlanningError
+        When ``arc < length`` (the deadline is shorter than the straight line).
+    """
+    if arc < length * (1 - 1e-12):
+        raise PlanningError(
+            f"the deadline allows {arc:.6g} m of travel but the straight line is {length:.6g} m"
+        )
+    if arc <= length:
+        return 0.0
+    hi = arc  # L(A) ≥ 2A·(number of half waves) grows without bound; bracket generously
+    while sine_arc_length(hi, wavelength, length, phase) < arc:
+        hi *= 2
+    return brentq(
+        lambda A: sine_arc_length(A, wavelength, length, phase) - arc, 0.0, hi, xtol=1e-10
+    )
+
+
+def sine_positions(
+    scenario: Scenario, i: int, wavelength: float, phase: float
+) -> tuple[np.ndarray, float]:
+    """Vehicle ``i`` on its sinusoid, one point per step; returns positions and amplitude [m]."""
+    if not (math.isfinite(wavelength) and wavelength > 0):
+        raise PlanningError(f"wavelength must be a positive finite number [m], got {wavelength!r}")
+    start, e, n, D = _frame(scenario, i)
+    arc = scenario.speed * scenario.horizon
+    A = solve_amplitude(wavelength, D, arc, phase)
+    a = np.linspace(0.0, D, int(D * _TABLE_DENSITY) + 1)
+    off = A * (np.sin(2 * math.pi * a / wavelength + phase) - math.sin(phase))
+    peak_rate = scenario.speed * A * (2 * math.pi / wavelength) ** 2
+    if peak_rate > scenario.max_turn_rate:
+        raise PlanningError(
+            f"vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m needs amplitude "
+            f"{A:.4g} m and a peak turn rate of {peak_rate:.4g} rad/s, above max_turn_rate "
+            f"{scenario.max_turn_rate:g} rad/s; use a longer wavelength"
+        )
+    miss = abs(off[-1])
+    if miss > scenario.goal_tolerance:
+        raise PlanningError(
+            f"vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m ends {miss:.4g} m "
+            f"from its goal (goal_tolerance {scenario.goal_tolerance:g} m); choose a wavelength "
+            f"that fits a whole number of half waves into {D:g} m"
+        )
+    return _sample_by_arc_length(a, off, start, e, n, scenario.speed * scenario.dt), A
+
+
+_PARAM_KEYS = {"wavelengths"}
+
+
+def _wavelengths(
+    scenario: Scenario, name: str, default: tuple[float, float]
+) -> tuple[float, float]:
+    params = scenario.planner_params(name)
+    unknown = set(params) - _PARAM_KEYS
+    if unknown:
+        raise PlanningError(
+            f"{scenario.source}: planners.{name}.{sorted(unknown)[0]}: unknown key "
+            f"(allowed: {', '.join(sorted(_PARAM_KEYS))})"
+        )
+    wl = params.get("wavelengths", list(default))
+    if (
+        not isinstance(wl, list)
+        or len(wl) != 2
+        or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in wl)
+        or not all(math.isfinite(w) and w > 0 for w in wl)
+    ):
+        raise PlanningError(
+            f"{scenario.source}: planners.{name}.wavelengths: expected two positive numbers [m], "
+            f"got {wl!r}"
+        )
+    return float(wl[0]), float(wl[1])
+
+
+def make_family(name: str, scenario: Scenario) -> tuple[Trajectory, dict]:
+    """Build the trajectory of family ``name`` for ``scenario``.
+
+    Returns
+    -------
+    trajectory : Trajectory
+    info : dict
+        ``wavelengths`` and ``amplitudes`` [m] for the sinusoid families.
+
+    Raises
+    ------
+    PlanningError
+        Unknown family, bad parameters, a goal beyond the deadline, or a turn rate
+        above the limit.
+    """
+    if name == "straight":
+        paths = (straight_positions(scenario, 0), straight_positions(scenario, 1))
+        info: dict = {}
+    elif name in ("sine-inphase", "sine-outphase", "sine-diff"):
+        default = (
+            (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
+            if name == "sine-diff"
+            else (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH)
+        )
+        wl = _wavelengths(scenario, name, default)
+        phases = (0.0, math.pi if name == "sine-outphase" else 0.0)
+        (p1, a1), (p2, a2) = (sine_positions(scenario, i, wl[i], phases[i]) for i in range(2))
+        paths = (p1, p2)
+        info = {"wavelengths": list(wl), "amplitudes": [a1, a2]}
+    else:
+        raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
+    traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
+    rate = float(np.abs(traj.controls[:, [1, 3]]).max())
+    if rate > scenario.max_turn_rate * (1 + 1e-6):
+        raise PlanningError(
+            f"{name}: turn rate {rate:.4g} rad/s exceeds max_turn_rate {scenario.max_turn_rate:g}"
+        )
+    return traj, info
+
+
+def _planner(name: str) -> Callable[..., PlanResult]:
+    def plan(
+        scenario: Scenario,
+        *,
+        seed: int = 1,
+        time_limit: float = 0.0,
+        progress: Callable[[float, str], None] | None = None,
+    ) -> PlanResult:
+        t0 = time.perf_counter()
+        traj, info = make_family(name, scenario)
+        problems = traj.violations(scenario)
+        if problems:
+            raise PlanningError(f"{name}: " + "; ".join(problems))
+        return PlanResult(
+            trajectory=traj,
+            solved=traj.deadline_met(scenario),
+            planning_time_s=time.perf_counter() - t0,
+            info=info,
+        )
+
+    plan.__name__ = f"plan_{name.replace('-', '_')}"
+    plan.__doc__ = f"Registered planner for the ``{name}`` family (deterministic; ignores seed)."
+    return plan
+
+
+_DESCRIPTIONS = {
+    "straight": "each vehicle flies straight at its goal (thesis §4.2, §4.5)",
+    "sine-inphase": "sinusoids with equal wavelength, in phase (thesis §4.3)",
+    "sine-outphase": "sinusoids with equal wavelength, out of phase (thesis §4.4)",
+    "sine-diff": "sinusoids with different wavelengths (thesis §4.6)",
+}
+for _name in FAMILIES:
+    register(_name, _DESCRIPTIONS[_name])(_planner(_name))
