@@ -1,0 +1,213 @@
+"""Reference tests of the pair kinematics and the range/bearing models.
+
+Analytic Jacobians are checked against central finite differences of the model
+functions themselves, so a sign or index slip in either shows up.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from estimation import models
+
+DT = 0.1
+FD_STEP = 1e-4  # balances round-off (coordinates up to 3 km) against truncation (ρ ≥ 1 m)
+SEEDS = [0, 1, 2, 3, 4]
+
+
+def random_state(rng: np.random.Generator, min_range: float = 1.0) -> np.ndarray:
+    """A joint state with positions in a few km, any heading, vehicles ≥ min_range apart."""
+    while True:
+        x = np.array(
+            [
+                *rng.uniform(-2000.0, 2000.0, 2),
+                rng.uniform(-np.pi, np.pi),
+                *rng.uniform(-2000.0, 2000.0, 2),
+                rng.uniform(-np.pi, np.pi),
+            ]
+        )
+        if models.range_model(x) >= min_range:
+            return x
+
+
+def random_control(rng: np.random.Generator) -> np.ndarray:
+    v = rng.uniform(0.0, 40.0, 2)
+    w = rng.uniform(-0.3, 0.3, 2)
+    return np.array([v[0], w[0], v[1], w[1]])
+
+
+def central_diff(f, x: np.ndarray, wrap: bool = False) -> np.ndarray:
+    """∂f/∂x by central differences, shape f(x).shape + x.shape; optional angle wrapping."""
+    cols = []
+    for j in range(x.size):
+        e = np.zeros_like(x)
+        e[j] = FD_STEP
+        diff = f(x + e) - f(x - e)
+        if wrap:
+            diff = models.wrap_angle(diff)
+        cols.append(diff / (2 * FD_STEP))
+    return np.stack(cols, axis=-1)
+
+
+def check_jacobians(x: np.ndarray, u: np.ndarray) -> None:
+    F, G = models.pair_jacobians(x, u, DT)
+    np.testing.assert_allclose(
+        F, central_diff(lambda s: models.pair_step(s, u, DT), x), rtol=1e-6, atol=1e-7
+    )
+    np.testing.assert_allclose(
+        G, central_diff(lambda c: models.pair_step(x, c, DT), u), rtol=1e-6, atol=1e-7
+    )
+    H_rho = models.range_jacobian(x)
+    np.testing.assert_allclose(H_rho, central_diff(models.range_model, x), rtol=1e-5, atol=1e-7)
+    H_beta = models.bearing_jacobian(x)
+    fd_beta = central_diff(models.bearing_model, x, wrap=True)
+    np.testing.assert_allclose(H_beta, fd_beta, rtol=1e-5, atol=1e-7)
+    # The stacked Jacobian is exactly the rows above, in measurement order.
+    np.testing.assert_array_equal(models.measurement_jacobian(x, False), H_rho[None, :])
+    np.testing.assert_array_equal(
+        models.measurement_jacobian(x, True), np.vstack([H_rho[None, :], H_beta])
+    )
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_jacobians_match_finite_differences_fixed_seeds(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        check_jacobians(random_state(rng), random_control(rng))
+
+
+coord = st.floats(-3000.0, 3000.0, allow_nan=False, allow_infinity=False)
+angle = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)
+speed = st.floats(0.0, 50.0, allow_nan=False, allow_infinity=False)
+rate = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    x=st.tuples(coord, coord, angle, coord, coord, angle).filter(
+        lambda s: np.hypot(s[3] - s[0], s[4] - s[1]) >= 1.0
+    ),
+    u=st.tuples(speed, rate, speed, rate),
+)
+def test_jacobians_match_finite_differences_hypothesis(x, u):
+    check_jacobians(np.array(x), np.array(u))
+
+
+def test_range_and_bearing_analytic_values():
+    # Vehicle 2 due north of vehicle 1 at 5 m; both headings zero.
+    x = np.array([1.0, 2.0, 0.0, 1.0, 7.0, 0.0])
+    assert models.range_model(x) == pytest.approx(5.0)
+    np.testing.assert_allclose(models.bearing_model(x), [np.pi / 2, -np.pi / 2])
+    np.testing.assert_allclose(models.range_jacobian(x), [0, -1, 0, 0, 1, 0], atol=1e-15)
+    # Turning vehicle 1 towards vehicle 2 zeroes its bearing.
+    x[2] = np.pi / 2
+    assert models.bearing_model(x)[0] == pytest.approx(0.0)
+
+
+# ----------------------------------------------------------------------- wrap_angle
+
+
+@settings(max_examples=300, deadline=None)
+@given(a=st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False))
+def test_wrap_angle_properties(a):
+    w = models.wrap_angle(a)
+    # In [-π, π).
+    assert -np.pi <= w < np.pi
+    # Differs from the input by a whole number of turns.
+    turns = (a - w) / (2 * np.pi)
+    assert abs(turns - round(turns)) < 1e-9
+    # Idempotent and periodic.
+    assert models.wrap_angle(w) == pytest.approx(w, abs=1e-12)
+    assert abs(models.wrap_angle(models.wrap_angle(a + 2 * np.pi) - w)) < 1e-9
+
+
+def test_wrap_angle_fixed_points_and_arrays():
+    np.testing.assert_allclose(models.wrap_angle(np.array([0.0, 1.0, -1.0])), [0.0, 1.0, -1.0])
+    # [-π, π): +π maps to −π, 3π/2 to −π/2.
+    assert models.wrap_angle(np.pi) == pytest.approx(-np.pi)
+    assert models.wrap_angle(1.5 * np.pi) == pytest.approx(-0.5 * np.pi)
+    rng = np.random.default_rng(7)
+    a = rng.uniform(-50, 50, size=(3, 4))
+    w = models.wrap_angle(a)
+    assert w.shape == a.shape
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+    np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
+
+
+# ----------------------------------------------------------------------- pair_step
+
+
+def test_pair_step_analytic_straight_and_hold():
+    x = np.array([10.0, -5.0, np.pi / 3, 0.0, 300.0, -np.pi / 2])
+    u = np.array([30.0, 0.0, 20.0, 0.1])
+    nxt = models.pair_step(x, u, DT)
+    np.testing.assert_allclose(
+        nxt,
+        [10.0 + 3.0 * 0.5, -5.0 + 3.0 * np.sqrt(3) / 2, np.pi / 3, 0.0, 298.0, -np.pi / 2 + 0.01],
+        atol=1e-12,
+    )
+    # Zero controls hold the state.
+    np.testing.assert_array_equal(models.pair_step(x, np.zeros(4), DT), x)
+
+
+def test_pair_step_broadcasts_like_a_loop():
+    rng = np.random.default_rng(11)
+    xs = np.stack([random_state(rng) for _ in range(5)])  # (5, 6)
+    us = np.stack([random_control(rng) for _ in range(5)])  # (5, 4)
+    x_copy, u_copy = xs.copy(), us.copy()
+
+    batched = models.pair_step(xs, us, DT)
+    assert batched.shape == (5, 6)
+    for r in range(5):
+        np.testing.assert_allclose(batched[r], models.pair_step(xs[r], us[r], DT), rtol=1e-15)
+    # One state, many controls; many states, one control.
+    one_x = models.pair_step(xs[0], us, DT)
+    assert one_x.shape == (5, 6)
+    for r in range(5):
+        np.testing.assert_allclose(one_x[r], models.pair_step(xs[0], us[r], DT), rtol=1e-15)
+    one_u = models.pair_step(xs, us[0], DT)
+    assert one_u.shape == (5, 6)
+    for r in range(5):
+        np.testing.assert_allclose(one_u[r], models.pair_step(xs[r], us[0], DT), rtol=1e-15)
+    # Outer product over two leading axes.
+    grid = models.pair_step(xs[:, None, :], us[None, :, :], DT)
+    assert grid.shape == (5, 5, 6)
+    for a in range(5):
+        for b in range(5):
+            np.testing.assert_allclose(grid[a, b], models.pair_step(xs[a], us[b], DT), rtol=1e-15)
+    # Inputs untouched.
+    np.testing.assert_array_equal(xs, x_copy)
+    np.testing.assert_array_equal(us, u_copy)
+
+
+def test_jacobians_broadcast_like_a_loop():
+    rng = np.random.default_rng(12)
+    xs = np.stack([random_state(rng) for _ in range(4)])
+    us = np.stack([random_control(rng) for _ in range(4)])
+    F, G = models.pair_jacobians(xs[:, None, :], us[None, :, :], DT)
+    assert F.shape == (4, 4, 6, 6) and G.shape == (4, 4, 6, 4)
+    H = models.measurement_jacobian(xs, True)
+    assert H.shape == (4, 3, 6)
+    for a in range(4):
+        np.testing.assert_array_equal(H[a], models.measurement_jacobian(xs[a], True))
+        for b in range(4):
+            Fab, Gab = models.pair_jacobians(xs[a], us[b], DT)
+            np.testing.assert_array_equal(F[a, b], Fab)
+            np.testing.assert_array_equal(G[a, b], Gab)
+
+
+def test_measurement_cov():
+    np.testing.assert_array_equal(models.measurement_cov(2.0, 0.1, False), [[4.0]])
+    np.testing.assert_allclose(
+        models.measurement_cov(2.0, 0.1, True), np.diag([4.0, 0.01, 0.01]), rtol=1e-15
+    )
+
+
+def test_linear_1d_model_is_the_double_integrator_pair():
+    A, B, C = models.linear_1d_model()
+    # ẋ = A x + B a: positions integrate velocities, velocities integrate accelerations.
+    x = np.array([1.0, 2.0, 3.0, 4.0])
+    a = np.array([0.5, -0.5])
+    np.testing.assert_array_equal(A @ x + B @ a, [2.0, 0.5, 4.0, -0.5])
+    np.testing.assert_array_equal(C @ x, [1.0 - 3.0, 2.0 - 4.0])
