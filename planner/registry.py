@@ -61,6 +61,8 @@ class PlanFunction(Protocol):
 
 
 _REGISTRY: dict[str, tuple[PlanFunction, str]] = {}
+#: Modules whose import registers planners, in CLI order.
+_PLANNER_MODULES = ("planner.families", "planner.rrt")
 
 
 def register(name: str, description: str) -> Callable[[PlanFunction], PlanFunction]:
@@ -78,13 +80,12 @@ def register(name: str, description: str) -> Callable[[PlanFunction], PlanFuncti
 def _load_all() -> None:
     # Importing the planner modules registers them; kept lazy so that the
     # estimation-only paths never import OMPL.
-    from planner import families  # noqa: F401
+    import importlib
+    import importlib.util
 
-    try:
-        from planner import rrt  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - only when OMPL is missing
-        if "ompl" not in str(exc):
-            raise
+    for module in _PLANNER_MODULES:
+        if importlib.util.find_spec(module) is not None:
+            importlib.import_module(module)
 
 
 def names() -> list[str]:

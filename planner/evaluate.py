@@ -1,0 +1,180 @@
+"""Trajectory + Scenario → Monte Carlo metrics (the evaluator every planner feeds).
+
+Runs :func:`estimation.montecarlo.simulate` in fixed blocks of runs, each block
+with its own child of ``SeedSequence(seed)``, so the results depend only on the
+seed and the number of runs (not on how the work is split) and progress can be
+reported between blocks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation import montecarlo, rollout
+from estimation.models import measurement_cov
+from estimation.montecarlo import MonteCarloResult
+from planner.scenario import Scenario
+from planner.trajectory import Trajectory
+
+#: Runs per block; fixed so that a seed always yields the same draws.
+BLOCK = 250
+
+
+def filter_config(scenario: Scenario) -> rollout.FilterConfig:
+    """The filter's noise and sensor model for ``scenario``."""
+    n, s = scenario.noise, scenario.sensors
+    return rollout.FilterConfig(
+        dt=scenario.dt,
+        control_cov=n.control_cov(),
+        meas_cov=measurement_cov(n.sigma_range, n.sigma_bearing, s.use_bearing),
+        use_bearing=s.use_bearing,
+        max_range=s.max_range,
+    )
+
+
+def predicted_covariance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
+    """EKF covariance along the plan from the covariance-only rollout, shape (K+1, 6, 6)."""
+    return rollout.covariance_rollout(
+        trajectory.states,
+        trajectory.controls,
+        scenario.initial_covariance(),
+        filter_config(scenario),
+        moving=trajectory.moving(),
+        history=True,
+    )
+
+
+def _stats(err: np.ndarray) -> list[dict[str, float]]:
+    """Per-vehicle mean, variance, RMSE, median and 95th percentile of (N, 2) errors [m]."""
+    return [
+        {
+            "mean": float(e.mean()),
+            "var": float(e.var()),
+            "rmse": float(np.sqrt(np.mean(e**2))),
+            "p50": float(np.percentile(e, 50)),
+            "p95": float(np.percentile(e, 95)),
+        }
+        for e in err.T
+    ]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Metrics plus the arrays the figures need."""
+
+    metrics: dict
+    result: MonteCarloResult
+    predicted_cov: np.ndarray
+
+
+def evaluate(
+    trajectory: Trajectory,
+    scenario: Scenario,
+    runs: int = 1000,
+    seed: int = 1,
+    keep: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> Evaluation:
+    """Monte Carlo evaluation of ``trajectory`` on ``scenario``.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan (also the truth of every run).
+    scenario : Scenario
+        Noise, sensors, horizon.
+    runs : int
+        Number of Monte Carlo runs (≥ 2).
+    seed : int
+        Seed of the noise draws.
+    keep : int
+        Runs whose full history is kept for figures.
+    progress : callable, optional
+        Called with the number of runs just completed, after each block.
+
+    Returns
+    -------
+    Evaluation
+        ``metrics`` holds the evaluator's part of ``metrics.json``:
+        ``runs``, ``seed``, ``arrival_time_s``, ``deadline_met``, ``final_error``,
+        ``predicted_final_rmse``, ``dead_reckoning_final_error``, ``anees``,
+        ``gated_updates``.
+    """
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 2:
+        raise ValueError(f"runs must be an integer ≥ 2, got {runs!r}")
+    config = filter_config(scenario)
+    m = 3 if config.use_bearing else 1
+    moving = trajectory.moving()
+    P0 = scenario.initial_covariance()
+    children = np.random.SeedSequence(seed).spawn((runs + BLOCK - 1) // BLOCK)
+    parts: list[MonteCarloResult] = []
+    for b, child in enumerate(children):
+        n = min(BLOCK, runs - b * BLOCK)
+        draws = montecarlo.draw_noise(np.random.default_rng(child), n, trajectory.steps, m)
+        parts.append(
+            montecarlo.simulate(
+                trajectory.states,
+                trajectory.controls,
+                moving,
+                trajectory.arrival_step,
+                config,
+                draws,
+                P0=P0,
+                keep=keep if b == 0 else 0,
+            )
+        )
+        if progress is not None:
+            progress(n)
+    result = _concat(parts)
+    P_pred = predicted_covariance(trajectory, scenario)
+    pred_rmse = [
+        float(np.sqrt(P_pred[a, 3 * i, 3 * i] + P_pred[a, 3 * i + 1, 3 * i + 1]))
+        for i, a in enumerate(trajectory.arrival_step)
+    ]
+    nees_full, nees_vehicle = result.nees()
+    metrics = {
+        "runs": runs,
+        "seed": seed,
+        "arrival_time_s": list(trajectory.arrival_time),
+        "deadline_met": trajectory.deadline_met(scenario),
+        "final_error": _stats(result.final_error()),
+        "predicted_final_rmse": pred_rmse,
+        "dead_reckoning_final_error": _stats(result.dead_reckoning_error()),
+        "anees": {
+            "full": float(nees_full.mean()),
+            "vehicles": [float(v) for v in nees_vehicle.mean(axis=0)],
+            "bounds95": {
+                "full": list(montecarlo.anees_bounds(runs, 6)),
+                "vehicle": list(montecarlo.anees_bounds(runs, 3)),
+            },
+        },
+        "gated_updates": int(result.gated.sum()),
+    }
+    return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
+
+
+def _concat(parts: list[MonteCarloResult]) -> MonteCarloResult:
+    first = parts[0]
+    if len(parts) == 1:
+        return first
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(p, name) for p in parts], axis=0)
+
+    return MonteCarloResult(
+        truth=first.truth,
+        arrival_step=first.arrival_step,
+        est_arrival=cat("est_arrival"),
+        cov_arrival=cat("cov_arrival"),
+        dr_arrival=cat("dr_arrival"),
+        est_final=cat("est_final"),
+        cov_final=cat("cov_final"),
+        sq_error=cat("sq_error"),
+        dr_sq_error=cat("dr_sq_error"),
+        gated=cat("gated"),
+        est_history=first.est_history,
+        cov_history=first.cov_history,
+    )

@@ -1,0 +1,202 @@
+"""Matplotlib figures of the thesis's kinds (chapter 4).
+
+Plot helpers take ``ax=None`` (a new figure is made when omitted), return the
+artists they drew and never call ``show()``.  matplotlib is imported lazily with
+the non-interactive Agg backend, so the package works on machines without a
+display.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+COLORS = ("tab:red", "tab:blue")
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _axes(ax: Any, projection: str | None = None) -> Any:
+    if ax is not None:
+        return ax
+    plt = _plt()
+    fig = plt.figure(figsize=(8, 5))
+    return fig.add_subplot(111, projection=projection)
+
+
+def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
+    """Paths of both vehicles in the plane, true (solid) and estimated (dashed) [m]."""
+    ax = _axes(ax)
+    artists = []
+    for i in range(2):
+        c = COLORS[i]
+        artists += ax.plot(truth[:, 3 * i], truth[:, 3 * i + 1], c, label=f"vehicle {i + 1} true")
+        artists += ax.plot(
+            estimate[:, 3 * i], estimate[:, 3 * i + 1], "--", color=c, alpha=0.7,
+            label=f"vehicle {i + 1} estimate",
+        )  # fmt: skip
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize="small")
+    return artists
+
+
+def plot_paths_3d(truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, ax: Any = None) -> list:
+    """Paths as x–y–t curves, true and estimated."""
+    ax = _axes(ax, projection="3d")
+    artists = []
+    for i in range(2):
+        c = COLORS[i]
+        artists += ax.plot(
+            truth[:, 3 * i], truth[:, 3 * i + 1], t, c, label=f"vehicle {i + 1} true"
+        )
+        artists += ax.plot(
+            estimate[:, 3 * i], estimate[:, 3 * i + 1], t, "--", color=c, alpha=0.7,
+            label=f"vehicle {i + 1} estimate",
+        )  # fmt: skip
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("t [s]")
+    ax.legend(loc="best", fontsize="small")
+    return artists
+
+
+def plot_position_errors(
+    t: np.ndarray,
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    cov: np.ndarray,
+    vehicle: int,
+    axes: Any = None,
+) -> list:
+    """x and y error of one vehicle against time with the filter's ±3σ bounds.
+
+    Parameters
+    ----------
+    t : ndarray, shape (K+1,)
+        Time [s].
+    truth, estimate : ndarray, shape (K+1, 6)
+        One run's truth and estimate.
+    cov : ndarray, shape (K+1, 6, 6)
+        That run's filter covariance.
+    vehicle : int
+        0 or 1.
+    axes : pair of Axes, optional
+        Where to draw x and y errors.
+    """
+    if axes is None:
+        plt = _plt()
+        _, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    artists = []
+    for j, name in enumerate("xy"):
+        idx = 3 * vehicle + j
+        sigma = np.sqrt(np.maximum(cov[:, idx, idx], 0.0))
+        ax = axes[j]
+        artists += ax.plot(t, estimate[:, idx] - truth[:, idx], "r", label="error")
+        artists += ax.plot(t, 3 * sigma, "b", lw=0.8, label="±3σ")
+        artists += ax.plot(t, -3 * sigma, "b", lw=0.8)
+        ax.set_ylabel(f"{name} error [m]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"vehicle {vehicle + 1}")
+    axes[0].legend(loc="upper left", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    return artists
+
+
+def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins: int = 100) -> list:
+    """Histogram of one vehicle's final position error over the runs, mean marked [m]."""
+    ax = _axes(ax)
+    _, _, patches = ax.hist(errors, bins=bins, color=COLORS[vehicle], alpha=0.6)
+    mean = float(np.mean(errors))
+    line = ax.axvline(mean, color="k", ls="--", label=f"mean {mean:.2f} m")
+    ax.set_xlabel(f"vehicle {vehicle + 1} final position error [m]")
+    ax.set_ylabel("runs")
+    ax.legend(loc="best", fontsize="small")
+    return [*patches, line]
+
+
+def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
+    """A planner's search tree and the chosen paths.
+
+    ``edges`` has shape (E, 2, 2, 2): edge, vehicle, endpoint, (x, y) [m].
+    """
+    from matplotlib.collections import LineCollection
+
+    ax = _axes(ax)
+    artists = []
+    for i in range(2):
+        lc = LineCollection(edges[:, i], colors=COLORS[i], linewidths=0.3, alpha=0.35)
+        artists.append(ax.add_collection(lc))
+        artists += ax.plot(truth[:, 3 * i], truth[:, 3 * i + 1], color=COLORS[i], lw=2,
+                           label=f"vehicle {i + 1} plan")  # fmt: skip
+    ax.autoscale()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize="small")
+    return artists
+
+
+def plot_obstacles(obstacles: Any, ax: Any) -> list:
+    """Fill the scenario's obstacle polygons."""
+    artists = []
+    for poly in obstacles:
+        p = np.asarray(poly)
+        artists += ax.fill(p[:, 0], p[:, 1], color="0.6", alpha=0.6)
+    return artists
+
+
+def save_figures(
+    out: Path, evaluation: Any, trajectory: Any, scenario: Any, info: dict
+) -> list[Path]:
+    """Write the standard figure set to ``out`` and return the paths written."""
+    plt = _plt()
+    res = evaluation.result
+    truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
+    written = []
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    plot_obstacles(scenario.obstacles, ax)
+    plot_paths(truth, est, ax)
+    ax.set_title(f"{trajectory.planner}: true and estimated paths (run 1)")
+    written.append(_save(fig, out / "paths.png"))
+
+    fig = plt.figure(figsize=(8, 6))
+    ax = fig.add_subplot(111, projection="3d")
+    plot_paths_3d(truth, est, t, ax)
+    written.append(_save(fig, out / "paths_3d.png"))
+
+    fig, axes = plt.subplots(2, 2, sharex=True, figsize=(11, 6))
+    for i in range(2):
+        plot_position_errors(t, truth, est, cov, i, axes[:, i])
+    written.append(_save(fig, out / "errors.png"))
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    err = res.final_error()
+    for i in range(2):
+        plot_error_histogram(err[:, i], i, axes[i])
+    fig.suptitle(f"final position error over {res.runs} runs")
+    written.append(_save(fig, out / "final_error_hist.png"))
+
+    if "tree" in info and len(info["tree"]):
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        plot_obstacles(scenario.obstacles, ax)
+        plot_tree(np.asarray(info["tree"]), truth, ax)
+        ax.set_title(f"{trajectory.planner}: search tree and chosen paths")
+        written.append(_save(fig, out / "tree.png"))
+    return written
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
