@@ -93,7 +93,9 @@ def update(
     return x_out, P_out, np.asarray(gated & np.asarray(active))
 
 
-def propagate_cov(P: np.ndarray, F: np.ndarray, G: np.ndarray, control_cov: np.ndarray) -> np.ndarray:
+def propagate_cov(
+    P: np.ndarray, F: np.ndarray, G: np.ndarray, control_cov: np.ndarray
+) -> np.ndarray:
     """Covariance prediction ``P⁻ = F P Fᵀ + G Σu Gᵀ`` (eq. 3.17–3.18), batched."""
     # P = F P F' + G Σu G'
     return F @ P @ np.swapaxes(F, -1, -2) + G @ control_cov @ np.swapaxes(G, -1, -2)

@@ -112,6 +112,4 @@ def covariance_rollout(
 
 def position_rmse(P: np.ndarray) -> np.ndarray:
     """Predicted position RMSE of each vehicle ``sqrt(Pxx + Pyy)`` [m], shape (..., 2)."""
-    return np.sqrt(
-        np.stack([P[..., 0, 0] + P[..., 1, 1], P[..., 3, 3] + P[..., 4, 4]], axis=-1)
-    )
+    return np.sqrt(np.stack([P[..., 0, 0] + P[..., 1, 1], P[..., 3, 3] + P[..., 4, 4]], axis=-1))

@@ -78,7 +78,7 @@ def plot_position_errors(
     vehicle: int,
     axes: Any = None,
 ) -> list:
-    """x and y error of one vehicle against time with the filter's ±3σ bounds.
+    """X and y error of one vehicle against time with the filter's ±3σ bounds.
 
     Parameters
     ----------

@@ -58,7 +58,9 @@ class Trajectory:
         if X.ndim != 2 or X.shape[1] != 6 or X.shape[0] < 2:
             raise TrajectoryError(f"expected states with shape (K+1, 6), K ≥ 1, got {X.shape}")
         if U.shape != (X.shape[0] - 1, 4):
-            raise TrajectoryError(f"expected controls with shape {(X.shape[0] - 1, 4)}, got {U.shape}")
+            raise TrajectoryError(
+                f"expected controls with shape {(X.shape[0] - 1, 4)}, got {U.shape}"
+            )
         if not (np.isfinite(X).all() and np.isfinite(U).all()):
             raise TrajectoryError("states and controls must be finite")
         if not all(0 <= int(a) <= X.shape[0] - 1 for a in self.arrival_step):
@@ -168,9 +170,7 @@ class Trajectory:
             for j, poly in enumerate(scenario.obstacles):
                 hit = contains_xy(Polygon(poly), p[:, 0], p[:, 1])
                 if hit.any():
-                    out.append(
-                        f"vehicle {i + 1} enters obstacle {j} at step {int(np.argmax(hit))}"
-                    )
+                    out.append(f"vehicle {i + 1} enters obstacle {j} at step {int(np.argmax(hit))}")
             v = U[:, 2 * i]
             if (v > scenario.speed * (1 + LIMIT_RTOL)).any() or (v < 0).any():
                 out.append(f"vehicle {i + 1} speed outside [0, {scenario.speed}] m/s")
