@@ -1,0 +1,201 @@
+"""Speed of the batched Monte Carlo engine and the thesis Table 4.1 reproduction.
+
+Measures, in one run of this script on this machine:
+
+1. the full thesis Monte Carlo (1000 runs × 1400 steps, range update every step)
+   with the numba engine, against a per-run filterpy ``ExtendedKalmanFilter``
+   loop timed on a subset of runs and scaled to 1000 runs;
+2. how the engine's cost grows with runs and with steps (three sizes each);
+3. the four families on the ``thesis`` preset and ``straight`` on
+   ``thesis-heading``, 1000 runs each: mean ± variance of each vehicle's final
+   error beside thesis Table 4.1.
+
+Usage::
+
+    python examples/benchmark_estimation.py [--runs 1000] [--filterpy-runs 10] [--out DIR]
+
+Writes ``DIR/benchmark_estimation.json`` and ``DIR/table_4_1.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estimation import models, montecarlo
+from planner.evaluate import evaluate, filter_config
+from planner.families import make_family
+from planner.scenario import load_scenario
+
+#: Thesis Table 4.1 "Mean Error" column (mean ± variance) [m, m²], for comparison only.
+THESIS_TABLE_4_1 = {
+    ("thesis", "straight"): (15.38, 137.39),
+    ("thesis", "sine-inphase"): (15.51, 143.61),
+    ("thesis", "sine-outphase"): (14.8, 129.02),
+    ("thesis", "sine-diff"): (2.974, 4.86),
+    ("thesis-heading", "straight"): (14.9, 132.49),
+}
+
+
+def filterpy_loop(traj, config, draws, runs: int) -> np.ndarray:
+    """Reference: one filterpy EKF per run on the same draws; returns final estimates (runs, 6)."""
+    sig_u = np.sqrt(np.diag(config.control_cov))
+    sig_z = np.sqrt(np.diag(config.meas_cov))
+    moving = traj.moving()
+    out = np.empty((runs, 6))
+    for r in range(runs):
+        f = ExtendedKalmanFilter(dim_x=6, dim_z=1)
+        f.x = traj.states[0].copy()
+        f.P = np.zeros((6, 6))
+        f.R = config.meas_cov
+        f.predict_x = lambda _u: None  # the state step is done explicitly below
+        for k in range(traj.steps):
+            scale = np.repeat(moving[k], 2)
+            u = traj.controls[k] + sig_u * scale * draws.odometry[r, k]
+            F, G = models.pair_jacobians(f.x, u, config.dt)
+            f.F = F
+            f.Q = G @ config.step_control_cov(moving[k]) @ G.T
+            f.x = models.pair_step(f.x, u, config.dt)  # filterpy's predict_x is linear: step here
+            f.predict()
+            z = models.range_model(traj.states[k + 1]) + sig_z[0] * draws.measurement[r, k, 0]
+            f.update(
+                np.array([z]),
+                lambda x: models.range_jacobian(x)[None, :],
+                lambda x: np.array([models.range_model(x)]),
+            )
+        out[r] = f.x
+    return out
+
+
+def time_engine(traj, config, draws, repeats: int = 3) -> float:
+    """Best-of-``repeats`` wall time of :func:`montecarlo.simulate` [s]."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        montecarlo.simulate(
+            traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws
+        )
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def truncated(traj, steps: int):
+    """The first ``steps`` steps of a trajectory (both vehicles still moving)."""
+    from planner.trajectory import Trajectory
+
+    return Trajectory(
+        dt=traj.dt,
+        states=traj.states[: steps + 1],
+        controls=traj.controls[:steps],
+        arrival_step=(steps, steps),
+        planner=traj.planner,
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=1000)
+    p.add_argument("--filterpy-runs", type=int, default=10)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", type=Path, default=Path("examples/output"))
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    report: dict = {}
+
+    scenario = load_scenario("thesis")
+    traj, _ = make_family("sine-diff", scenario)
+    config = filter_config(scenario)
+    rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
+    draws = montecarlo.draw_noise(rng, args.runs, traj.steps, 1)
+    t_draw = time.perf_counter() - t0
+    # warm-up: numba compiles (or loads its cache) on first call
+    sub = montecarlo.NoiseDraws(draws.odometry[:2], draws.measurement[:2], draws.initial[:2])
+    montecarlo.simulate(traj.states, traj.controls, traj.moving(), traj.arrival_step, config, sub)
+    t_engine = time_engine(traj, config, draws)
+
+    n_fp = args.filterpy_runs
+    t0 = time.perf_counter()
+    ref = filterpy_loop(traj, config, draws, n_fp)
+    t_fp = (time.perf_counter() - t0) / n_fp * args.runs
+    res = montecarlo.simulate(
+        traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws
+    )
+    agree = float(np.abs(ref - res.est_final[:n_fp]).max())
+    report["full_thesis_mc"] = {
+        "runs": args.runs,
+        "steps": traj.steps,
+        "engine_s": t_engine,
+        "noise_draw_s": t_draw,
+        "filterpy_scaled_s": t_fp,
+        "filterpy_runs_timed": n_fp,
+        "speedup": t_fp / t_engine,
+        "max_abs_difference_vs_filterpy": agree,
+    }
+    print(
+        f"full thesis MC {args.runs} runs x {traj.steps} steps: engine {t_engine:.3f} s "
+        f"(+ {t_draw:.3f} s drawing noise); filterpy loop {t_fp:.1f} s (scaled from {n_fp} runs)"
+        f" -> {t_fp / t_engine:.0f}x; max |difference| {agree:.2e}"
+    )
+
+    scaling = {"runs": [], "steps": []}
+    for n in (args.runs // 4, args.runs // 2, args.runs):
+        d = montecarlo.NoiseDraws(draws.odometry[:n], draws.measurement[:n], draws.initial[:n])
+        scaling["runs"].append({"runs": n, "steps": traj.steps, "s": time_engine(traj, config, d)})
+    for k in (traj.steps // 4, traj.steps // 2, traj.steps):
+        tk = truncated(traj, k)
+        d = montecarlo.NoiseDraws(draws.odometry[:, :k], draws.measurement[:, :k], draws.initial)
+        scaling["steps"].append({"runs": args.runs, "steps": k, "s": time_engine(tk, config, d)})
+    report["scaling"] = scaling
+    for axis in ("runs", "steps"):
+        rows = ", ".join(f"{r[axis]}: {r['s'] * 1e3:.0f} ms" for r in scaling[axis])
+        print(f"cost vs {axis}: {rows}")
+
+    table = []
+    for (preset, family), (t_mean, t_var) in THESIS_TABLE_4_1.items():
+        sc = load_scenario(preset)
+        tr, info = make_family(family, sc)
+        m = evaluate(tr, sc, runs=args.runs, seed=args.seed).metrics
+        fe, dr = m["final_error"], m["dead_reckoning_final_error"]
+        row = {
+            "scenario": preset,
+            "family": family,
+            "amplitudes": info.get("amplitudes"),
+            "arrival_time_s": m["arrival_time_s"],
+            "mean": [fe[0]["mean"], fe[1]["mean"]],
+            "var": [fe[0]["var"], fe[1]["var"]],
+            "dead_reckoning_mean": [dr[0]["mean"], dr[1]["mean"]],
+            "predicted_final_rmse": m["predicted_final_rmse"],
+            "anees_full": m["anees"]["full"],
+            "anees_bounds95": m["anees"]["bounds95"]["full"],
+            "thesis": [t_mean, t_var],
+        }
+        table.append(row)
+    report["table_4_1"] = table
+    lines = [
+        f"| scenario | family | vehicle 1 mean ± var [m] | vehicle 2 mean ± var [m] | "
+        f"dead reckoning v1/v2 [m] | ANEES (95% bounds) | thesis Table 4.1 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in table:
+        lo, hi = r["anees_bounds95"]
+        lines.append(
+            f"| {r['scenario']} | {r['family']} | {r['mean'][0]:.2f} ± {r['var'][0]:.1f} | "
+            f"{r['mean'][1]:.2f} ± {r['var'][1]:.1f} | "
+            f"{r['dead_reckoning_mean'][0]:.1f} / {r['dead_reckoning_mean'][1]:.1f} | "
+            f"{r['anees_full']:.2f} ({lo:.2f}–{hi:.2f}) | {r['thesis'][0]} ± {r['thesis'][1]} |"
+        )
+    md = "\n".join(lines)
+    print(md)
+    (args.out / "table_4_1.md").write_text(md + "\n")
+    (args.out / "benchmark_estimation.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {args.out / 'benchmark_estimation.json'} and {args.out / 'table_4_1.md'}")
+
+
+if __name__ == "__main__":
+    main()
