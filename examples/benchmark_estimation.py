@@ -178,8 +178,8 @@ def main() -> None:
         table.append(row)
     report["table_4_1"] = table
     lines = [
-        f"| scenario | family | vehicle 1 mean ± var [m] | vehicle 2 mean ± var [m] | "
-        f"dead reckoning v1/v2 [m] | ANEES (95% bounds) | thesis Table 4.1 |",
+        "| scenario | family | vehicle 1 mean ± var [m] | vehicle 2 mean ± var [m] | "
+        "dead reckoning v1/v2 [m] | ANEES (95% bounds) | thesis Table 4.1 |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in table:
