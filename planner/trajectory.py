@@ -53,8 +53,9 @@ class Trajectory:
     planner: str = ""
 
     def __post_init__(self) -> None:
-        X = np.asarray(self.states, dtype=float)
-        U = np.asarray(self.controls, dtype=float)
+        # Copies: freezing below must not make the caller's arrays read-only.
+        X = np.array(self.states, dtype=float)
+        U = np.array(self.controls, dtype=float)
         if X.ndim != 2 or X.shape[1] != 6 or X.shape[0] < 2:
             raise TrajectoryError(f"expected states with shape (K+1, 6), K ≥ 1, got {X.shape}")
         if U.shape != (X.shape[0] - 1, 4):
@@ -132,10 +133,15 @@ class Trajectory:
             n = arrival[i]
             d = np.diff(p, axis=0)
             chord = np.hypot(d[:, 0], d[:, 1])
-            heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-            # A zero-length chord has no direction: keep the previous heading.
-            for k in np.flatnonzero(chord < 1e-12):
-                heading[k] = heading[k - 1] if k > 0 else 0.0
+            heading = np.arctan2(d[:, 1], d[:, 0])
+            # A zero-length chord has no direction: keep the previous heading (a
+            # leading pause takes the first direction of travel).  Filled before
+            # unwrapping, so that a pause cannot insert a spurious 2π turn.
+            still = chord < 1e-12
+            first = heading[np.argmax(~still)] if not still.all() else 0.0
+            for k in np.flatnonzero(still):
+                heading[k] = heading[k - 1] if k > 0 else first
+            heading = np.unwrap(heading)
             theta = np.concatenate([heading, heading[-1:]])  # θ_0..θ_n
             X[: n + 1, 3 * i : 3 * i + 2] = p
             X[: n + 1, 3 * i + 2] = theta
