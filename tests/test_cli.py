@@ -125,10 +125,8 @@ def test_bad_arguments(tmp_path, capsys, args, match):
 def test_plan_py_entry_point_exit_code_and_single_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[noise]\nsigma_range = -1.0\n")
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "plan.py"), "--scenario", str(bad), "--out", str(tmp_path / "o")],
-        capture_output=True, text=True, cwd=tmp_path, check=False,
-    )  # fmt: skip
+    cmd = [sys.executable, str(ROOT / "plan.py"), "--scenario", str(bad), "--out", "o"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, check=False)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         f"error: {bad}: noise.sigma_range: expected a positive finite number, got -1.0"

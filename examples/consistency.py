@@ -1,0 +1,64 @@
+"""Filter consistency over time: ANEES of the full state at several instants.
+
+``N · ANEES ~ χ²(6N)`` for a consistent filter; values above the upper bound mean
+the EKF is overconfident.  Uses the full history of ``--runs`` runs (memory grows
+as runs × steps × 36 doubles, so keep runs in the hundreds).
+
+Usage::
+
+    python examples/consistency.py [--runs 200] [--seed 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from estimation import models, montecarlo
+from planner.evaluate import filter_config
+from planner.families import make_family
+from planner.scenario import load_scenario
+
+
+def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> list[float]:
+    """ANEES of the full state at each of ``steps`` over ``runs`` runs."""
+    config = filter_config(scenario)
+    draws = montecarlo.draw_noise(
+        np.random.default_rng(seed), runs, traj.steps, 3 if config.use_bearing else 1
+    )
+    res = montecarlo.simulate(
+        traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws, keep=runs
+    )
+    out = []
+    for k in steps:
+        e = res.est_history[:, k] - traj.states[k]
+        e[:, models.HEADING_IDX] = models.wrap_angle(e[:, models.HEADING_IDX])
+        sol = np.linalg.solve(res.cov_history[:, k], e[..., None])[..., 0]
+        out.append(float(np.einsum("ni,ni->n", e, sol).mean()))
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=200)
+    p.add_argument("--seed", type=int, default=5)
+    args = p.parse_args()
+    lo, hi = montecarlo.anees_bounds(args.runs, 6)
+    print(f"ANEES of the full state, {args.runs} runs; 95% bounds [{lo:.2f}, {hi:.2f}]")
+    base = load_scenario("thesis")
+    for meas in (("range",), ("range", "bearing")):
+        sc = dataclasses.replace(base, sensors=dataclasses.replace(base.sensors, measurements=meas))
+        for family in ("straight", "sine-inphase", "sine-outphase", "sine-diff"):
+            traj, _ = make_family(family, sc)
+            steps = [10, 350, 700, 1050, traj.steps]
+            values = anees_over_time(traj, sc, args.runs, args.seed, steps)
+            cells = "  ".join(
+                f"t={k * sc.dt:5.0f} s: {v:5.2f}" for k, v in zip(steps, values, strict=True)
+            )
+            print(f"{'+'.join(meas):<14}{family:<15}{cells}")
+
+
+if __name__ == "__main__":
+    main()
