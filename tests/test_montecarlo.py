@@ -1,0 +1,255 @@
+"""Reference tests of the numba Monte Carlo engine.
+
+The engine is held, on the same standard-normal draws, to the numpy EKF steps of
+:mod:`estimation.ekf` and to a filterpy per-run loop, and its dead reckoning to
+a plain integration of the same odometry.
+"""
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estimation import ekf, models, montecarlo
+from estimation.rollout import FilterConfig
+from planner.trajectory import Trajectory
+
+DT = 0.1
+CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)
+P0 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4])
+
+
+def weaving_pair(steps: int = 300, hold1: int = 40) -> Trajectory:
+    """Out-of-phase sinusoids (separation 140–460 m); vehicle 1 arrives ``hold1`` steps early."""
+    s = 30.0 * DT * np.arange(steps + 1)
+    p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
+    p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
+    return Trajectory.from_positions(DT, (p1[: steps + 1 - hold1], p2))
+
+
+def config(use_bearing: bool, max_range: float = 1e9) -> FilterConfig:
+    return FilterConfig(
+        dt=DT,
+        control_cov=CONTROL_COV,
+        meas_cov=models.measurement_cov(1.0, 0.01, use_bearing),
+        use_bearing=use_bearing,
+        max_range=max_range,
+    )
+
+
+def run(traj, cfg, draws, P0=P0, keep=None):
+    return montecarlo.simulate(
+        traj.states,
+        traj.controls,
+        traj.moving(),
+        traj.arrival_step,
+        cfg,
+        draws,
+        P0=P0,
+        keep=draws.runs if keep is None else keep,
+    )
+
+
+def scaled_inputs(traj, cfg, draws, P0=P0):
+    """The initial estimates, measured controls and measurements the draws stand for."""
+    mov = np.repeat(traj.moving().astype(float), 2, axis=-1)  # (K, 4)
+    sig_u = np.sqrt(np.diag(cfg.control_cov))
+    u_meas = traj.controls + sig_u * mov * draws.odometry  # (N, K, 4)
+    sig_z = np.sqrt(np.diag(cfg.meas_cov))
+    z = models.measurement_model(traj.states[1:], cfg.use_bearing) + sig_z * draws.measurement
+    L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros((6, 6))
+    x0 = traj.states[0] + draws.initial @ L0.T
+    active = models.range_model(traj.states[1:]) <= cfg.max_range
+    return x0, u_meas, z, active
+
+
+def numpy_ekf(traj, cfg, draws, P0=P0):
+    """Batched estimation.ekf predict/update; histories (K+1, N, 6) and (K+1, N, 6, 6)."""
+    x0, u_meas, z, active = scaled_inputs(traj, cfg, draws, P0)
+    moving = traj.moving()
+    x = x0.copy()
+    P = np.broadcast_to(P0, (draws.runs, 6, 6)).copy()
+    xs, Ps, gated = [x], [P], np.zeros(draws.runs, dtype=int)
+    for k in range(traj.steps):
+        x, P = ekf.predict(x, P, u_meas[:, k], DT, cfg.step_control_cov(moving[k]))
+        x, P, g = ekf.update(x, P, z[:, k], cfg.meas_cov, cfg.use_bearing, active=active[k])
+        gated += g
+        xs.append(x)
+        Ps.append(P)
+    return np.stack(xs), np.stack(Ps), gated
+
+
+class PairEKF(ExtendedKalmanFilter):
+    def __init__(self, dim_z: int) -> None:
+        super().__init__(dim_x=6, dim_z=dim_z)
+
+    def predict_x(self, u=0):
+        self.x = models.pair_step(self.x, u, DT)
+
+
+def bearing_residual(a, b):
+    y = np.subtract(a, b)
+    y[1:] = models.wrap_angle(y[1:])
+    return y
+
+
+def filterpy_run(traj, cfg, x0, u_meas, z, active, P0=P0):
+    """One run with filterpy's EKF; histories (K+1, 6) and (K+1, 6, 6)."""
+    ub = cfg.use_bearing
+    moving = traj.moving()
+    f = PairEKF(dim_z=cfg.meas_cov.shape[0])
+    f.x, f.P = x0.copy(), P0.copy()
+    xs, Ps = [f.x.copy()], [f.P.copy()]
+    for k in range(traj.steps):
+        F, G = models.pair_jacobians(f.x, u_meas[k], DT)
+        f.F, f.Q = F, G @ cfg.step_control_cov(moving[k]) @ G.T
+        f.predict(u=u_meas[k])
+        if active[k]:
+            f.update(
+                z[k],
+                HJacobian=models.measurement_jacobian,
+                Hx=models.measurement_model,
+                R=cfg.meas_cov,
+                args=(ub,),
+                hx_args=(ub,),
+                residual=bearing_residual if ub else np.subtract,
+            )
+        xs.append(f.x.copy())
+        Ps.append(f.P.copy())
+    return np.stack(xs), np.stack(Ps)
+
+
+CASES = {
+    "range": (False, 1e9),
+    "range+bearing": (True, 1e9),
+    "range-max_range": (False, 300.0),  # updates only on part of the path
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_engine_equals_numpy_ekf_and_filterpy(case):
+    use_bearing, max_range = CASES[case]
+    traj = weaving_pair()
+    cfg = config(use_bearing, max_range)
+    m = 3 if use_bearing else 1
+    draws = montecarlo.draw_noise(np.random.default_rng(31), 4, traj.steps, m)
+    res = run(traj, cfg, draws)
+    x0, u_meas, z, active = scaled_inputs(traj, cfg, draws)
+    if max_range < 1e9:
+        assert 0 < active.sum() < traj.steps
+
+    # numpy EKF, batched over runs.
+    xs, Ps, gated = numpy_ekf(traj, cfg, draws)
+    xs, Ps = np.swapaxes(xs, 0, 1), np.swapaxes(Ps, 0, 1)  # (N, K+1, ...)
+    np.testing.assert_allclose(res.est_history, xs, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.cov_history, Ps, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(res.gated, gated)
+    np.testing.assert_allclose(res.est_final, xs[:, -1], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.cov_final, Ps[:, -1], rtol=1e-9, atol=1e-12)
+    for i, a in enumerate(traj.arrival_step):
+        np.testing.assert_allclose(res.est_arrival[:, i], xs[:, a], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(res.cov_arrival[:, i], Ps[:, a], rtol=1e-9, atol=1e-12)
+
+    # filterpy, one run at a time.
+    for r in range(draws.runs):
+        fx, fP = filterpy_run(traj, cfg, x0[r], u_meas[r], z[r], active)
+        np.testing.assert_allclose(res.est_history[r], fx, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(res.cov_history[r], fP, rtol=1e-9, atol=1e-12)
+
+    # Squared errors and final errors follow from the estimates.
+    pos = models.POS_IDX
+    for i in range(2):
+        e2 = ((res.est_history[..., pos[i]] - traj.states[:, pos[i]]) ** 2).sum(-1)
+        np.testing.assert_allclose(res.sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
+        a = traj.arrival_step[i]
+        np.testing.assert_allclose(res.final_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
+
+
+def test_dead_reckoning_is_the_odometry_integration():
+    traj = weaving_pair()
+    cfg = config(False)
+    draws = montecarlo.draw_noise(np.random.default_rng(32), 6, traj.steps, 1)
+    res = run(traj, cfg, draws, keep=0)
+    x0, u_meas, _, _ = scaled_inputs(traj, cfg, draws)
+    x = x0.copy()
+    dr = [x]
+    for k in range(traj.steps):
+        x = models.pair_step(x, u_meas[:, k], DT)
+        dr.append(x)
+    dr = np.stack(dr, axis=1)  # (N, K+1, 6)
+    pos = models.POS_IDX
+    for i, a in enumerate(traj.arrival_step):
+        np.testing.assert_allclose(res.dr_arrival[:, i], dr[:, a], rtol=1e-12, atol=1e-9)
+        e2 = ((dr[..., pos[i]] - traj.states[:, pos[i]]) ** 2).sum(-1)
+        np.testing.assert_allclose(res.dr_sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(res.dead_reckoning_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
+    # Holding vehicle 1 accrues no odometry error after its arrival.
+    a1 = traj.arrival_step[0]
+    np.testing.assert_array_equal(
+        dr[:, a1:, :3], np.broadcast_to(dr[:, a1 : a1 + 1, :3], dr[:, a1:, :3].shape)
+    )
+    # Without any update the EKF estimate is the dead-reckoning estimate.
+    blind = run(traj, config(False, max_range=1.0), draws, keep=0)
+    np.testing.assert_allclose(blind.est_arrival, res.dr_arrival, rtol=1e-12, atol=1e-9)
+    # With updates the range-aided filter beats dead reckoning on average.
+    assert res.final_error().mean() < res.dead_reckoning_error().mean()
+
+
+def test_same_seed_same_results_different_seed_different_draws():
+    traj = weaving_pair(steps=120, hold1=10)
+    cfg = config(True)
+
+    def go(seed):
+        draws = montecarlo.draw_noise(np.random.default_rng(seed), 8, traj.steps, 3)
+        return draws, run(traj, cfg, draws, keep=2)
+
+    d1, r1 = go(5)
+    d2, r2 = go(5)
+    d3, r3 = go(6)
+    for name in ("odometry", "measurement", "initial"):
+        np.testing.assert_array_equal(getattr(d1, name), getattr(d2, name))
+        assert not np.array_equal(getattr(d1, name), getattr(d3, name))
+    for name in ("est_arrival", "cov_arrival", "dr_arrival", "est_final", "sq_error", "gated"):
+        np.testing.assert_array_equal(getattr(r1, name), getattr(r2, name))
+    assert not np.array_equal(r1.est_arrival, r3.est_arrival)
+    assert not np.array_equal(r1.final_error(), r3.final_error())
+
+
+def test_gated_updates_are_counted():
+    # The vehicles cross: at step 50 both are at (150, 0).  With zero noise the
+    # estimate is the truth, so the predicted range there is 0 and the update is skipped.
+    k = np.arange(101)
+    p1 = np.column_stack([3.0 * k, np.zeros(101)])
+    p2 = np.column_stack([300.0 - 3.0 * k, np.zeros(101)])
+    traj = Trajectory.from_positions(DT, (p1, p2))
+    assert models.range_model(traj.states[50]) < ekf.MIN_PREDICTED_RANGE
+    cfg = config(False)
+    zero = montecarlo.NoiseDraws(np.zeros((2, 100, 4)), np.zeros((2, 100, 1)), np.zeros((2, 6)))
+    res = run(traj, cfg, zero, P0=np.zeros((6, 6)))
+    np.testing.assert_array_equal(res.gated, [1, 1])
+    _, _, gated = numpy_ekf(traj, cfg, zero, P0=np.zeros((6, 6)))
+    np.testing.assert_array_equal(gated, [1, 1])
+    np.testing.assert_allclose(res.est_history[0], traj.states, atol=1e-9)
+
+
+def test_nees_and_anees_bounds():
+    traj = weaving_pair(steps=100, hold1=0)
+    cfg = config(False)
+    draws = montecarlo.draw_noise(np.random.default_rng(33), 5, traj.steps, 1)
+    res = run(traj, cfg, draws, keep=0)
+    full, per = res.nees()
+    e = res.est_final - traj.states[-1]
+    np.testing.assert_allclose(
+        full, [ei @ np.linalg.solve(Pi, ei) for ei, Pi in zip(e, res.cov_final, strict=True)]
+    )
+    assert per.shape == (5, 2) and (per > 0).all()
+    lo, hi = montecarlo.anees_bounds(1000, 6)
+    assert lo < 6.0 < hi
+
+
+def test_rejects_mismatched_draws():
+    traj = weaving_pair(steps=50, hold1=0)
+    draws = montecarlo.draw_noise(np.random.default_rng(0), 2, 49, 1)
+    with pytest.raises(ValueError, match=r"noise draws have shapes .* expected \(N, 50, 4\)"):
+        run(traj, config(False), draws)
+    with pytest.raises(ValueError, match=r"m in \(1, 3\)"):
+        montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 2)
