@@ -514,6 +514,28 @@ def pair_symmetry_directions(x: np.ndarray) -> np.ndarray:
     return G
 
 
+def thesis_eq_3_22(x: np.ndarray) -> np.ndarray:
+    """The thesis's observability matrix (eq. 3.22) as printed, for comparison, (..., 6, 6).
+
+    Rows: the range and both bearing rows of ``H`` (eq. 3.20), then the gradients of
+    its "first Lie derivative" ``[ρ, −θ1, −θ2]``, obtained as ``∇h · x`` (the state in
+    place of the vector field).  Its rank is 4, but its rows ``−e_θ1`` and ``−e_θ2``
+    are not in the observability codistribution: they are not orthogonal to the
+    rotation of the formation (:func:`pair_symmetry_directions`), which no relative
+    measurement can detect.
+    """
+    x = _finite_array(x, "x")
+    if x.ndim < 1 or x.shape[-1] != 6:
+        raise ValueError(f"expected x with shape (..., 6), got {x.shape}")
+    _check_separation(x)
+    H = models.measurement_jacobian(x, use_bearing=True)  # (..., 3, 6)
+    rows = np.zeros(x.shape[:-1] + (3, 6))
+    rows[..., 0, :] = H[..., 0, :]
+    rows[..., 1, 2] = -1.0
+    rows[..., 2, 5] = -1.0
+    return np.concatenate([H, rows], axis=-2)
+
+
 # --------------------------------------------------------------------------- §3.3 Gramian
 def position_jacobians(states: np.ndarray, measurement: str = "range") -> np.ndarray:
     """``J_k = ∂h(x_k)/∂[x1o, y1o, x2o, y2o]`` along given states, shape (..., K+1, m, 4).
@@ -521,17 +543,20 @@ def position_jacobians(states: np.ndarray, measurement: str = "range") -> np.nda
     With the headings fixed by the input, ``∂p_i(t_k)/∂p_io = I`` (eq. 3.32–3.35),
     so ``J_k`` is the position columns of ``H(x_k)`` (eq. 3.20): for the range
     ``[−u_k, u_k]`` with ``u_k = (p2 − p1)/ρ``; for each bearing ``[n_k, −n_k]/ρ``
-    with ``n_k = (Δy, −Δx)/ρ``.
+    with ``n_k = (Δy, −Δx)/ρ``.  Rows at samples where the vehicles coincide
+    (ρ < :data:`MIN_RANGE`) are zero: no measurement is taken there, as in the EKF.
     """
     X = _check_states(states)
     use_range, use_bearing = _measurement_flags(measurement)
-    _check_separation(X)
     parts = []
-    if use_range:
-        parts.append(models.range_jacobian(X)[..., None, :])
-    if use_bearing:
-        parts.append(models.bearing_jacobian(X))
-    return np.concatenate(parts, axis=-2)[..., POSITION_COLUMNS]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if use_range:
+            parts.append(models.range_jacobian(X)[..., None, :])
+        if use_bearing:
+            parts.append(models.bearing_jacobian(X))
+    J = np.concatenate(parts, axis=-2)[..., POSITION_COLUMNS]
+    apart = models.range_model(X) >= MIN_RANGE
+    return np.where(apart[..., None, None], J, 0.0)
 
 
 def _simulated_outputs(
@@ -567,8 +592,9 @@ def observability_gramian(
     """Empirical local observability Gramian of the initial positions, shape (..., 4, 4).
 
     ``W = Σ_k J_kᵀ R⁻¹ J_k`` over the samples ``k = 0..K`` whose range is within
-    ``max_range``, with ``J_k = ∂h(x_k)/∂[x1o, y1o, x2o, y2o]`` and the headings
-    given by the input (thesis §3.3).  ``W`` is the Fisher information of the
+    ``max_range`` (and at least :data:`MIN_RANGE`, where the EKF gates too), with
+    ``J_k = ∂h(x_k)/∂[x1o, y1o, x2o, y2o]`` and the headings given by the input
+    (thesis §3.3).  ``W`` is the Fisher information of the
     initial positions from the whole measurement record; its null space is the
     local counterpart of the thesis's space of unobservability.
 
@@ -605,7 +631,8 @@ def observability_gramian(
         J = _fd_position_jacobians(X, controls, dt, eps, measurement)
     else:
         raise ValueError(f"unknown method {method!r}; expected 'analytic' or 'fd'")
-    active = models.range_model(X) <= max_range
+    rho = models.range_model(X)
+    active = (rho <= max_range) & (rho >= MIN_RANGE)
     J = np.where(active[..., None, None], J, 0.0)
     # W = Σ_k J_kᵀ R⁻¹ J_k
     return np.einsum("...kai,ab,...kbj->...ij", J, Rinv, J)
