@@ -345,6 +345,26 @@ def test_gating_and_inactive_runs_keep_their_prior(use_bearing):
     assert not g_off.any()
 
 
+def test_bearing_residual_is_wrapped():
+    # Vehicle 2 right behind vehicle 1: β1 sits at ±π, where a measurement of
+    # −π + ε against a prediction of π − ε is a small residual, not a 2π one.
+    rng = np.random.default_rng(6)
+    x = np.array([[300.0, 0.0, 0.0, 0.0, 0.0, 0.0]] * 3)
+    x[:, 4] = [1e-3, -1e-3, 0.0]  # predicted β1 just below +π, just above −π, at −π
+    P = np.stack([random_spd(rng, 6, -1, 1) for _ in range(3)])
+    R = models.measurement_cov(1.0, 0.01, True)
+    h = models.measurement_model(x, True)
+    z = h + np.array([0.5, 0.004, 0.004])
+    z[:, 1:] = models.wrap_angle(z[:, 1:])
+    x_a, P_a, _ = ekf.update(x, P, z, R, True)
+    # The same measurement written with a different number of turns.
+    x_b, P_b, _ = ekf.update(x, P, z + [0.0, 2 * np.pi, -4 * np.pi], R, True)
+    np.testing.assert_allclose(x_a, x_b, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(P_a, P_b, rtol=1e-12)
+    # A small residual makes a small correction (≪ 2π·K).
+    assert np.abs(x_a - x).max() < 1.0
+
+
 def test_predict_matches_reference_model():
     rng = np.random.default_rng(8)
     x = rng.normal(size=(5, 6)) * [100, 100, 1, 100, 100, 1]

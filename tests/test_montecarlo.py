@@ -18,11 +18,18 @@ CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)
 P0 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4])
 
 
-def weaving_pair(steps: int = 300, hold1: int = 40) -> Trajectory:
-    """Out-of-phase sinusoids (separation 140–460 m); vehicle 1 arrives ``hold1`` steps early."""
+def weaving_pair(steps: int = 300, hold1: int = 40, in_line: bool = False) -> Trajectory:
+    """Out-of-phase sinusoids (separation 140–460 m); vehicle 1 arrives ``hold1`` steps early.
+
+    ``in_line``: vehicle 2 weaves 300 m behind vehicle 1 instead, so that vehicle 1's
+    bearing to it crosses ±π.
+    """
     s = 30.0 * DT * np.arange(steps + 1)
     p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
-    p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
+    if in_line:
+        p2 = np.column_stack([s - 300.0, 2.0 * np.sin(2 * np.pi * s / 300.0)])
+    else:
+        p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
     return Trajectory.from_positions(DT, (p1[: steps + 1 - hold1], p2))
 
 
@@ -119,16 +126,17 @@ def filterpy_run(traj, cfg, x0, u_meas, z, active, P0=P0):
 
 
 CASES = {
-    "range": (False, 1e9),
-    "range+bearing": (True, 1e9),
-    "range-max_range": (False, 300.0),  # updates only on part of the path
+    "range": (False, 1e9, False),
+    "range+bearing": (True, 1e9, False),
+    "range+bearing-in-line": (True, 1e9, True),  # a bearing crosses ±π
+    "range-max_range": (False, 300.0, False),  # updates only on part of the path
 }
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_engine_equals_numpy_ekf_and_filterpy(case):
-    use_bearing, max_range = CASES[case]
-    traj = weaving_pair()
+    use_bearing, max_range, in_line = CASES[case]
+    traj = weaving_pair(in_line=in_line)
     cfg = config(use_bearing, max_range)
     m = 3 if use_bearing else 1
     draws = montecarlo.draw_noise(np.random.default_rng(31), 4, traj.steps, m)
@@ -136,6 +144,8 @@ def test_engine_equals_numpy_ekf_and_filterpy(case):
     x0, u_meas, z, active = scaled_inputs(traj, cfg, draws)
     if max_range < 1e9:
         assert 0 < active.sum() < traj.steps
+    if in_line:  # the measured bearing takes both signs near ±π
+        assert (z[..., 1] > 3.0).any() and (z[..., 1] < -3.0).any()
 
     # numpy EKF, batched over runs.
     xs, Ps, gated = numpy_ekf(traj, cfg, draws)
