@@ -463,10 +463,30 @@ def lie_observability_matrix(
     return stacked.reshape(batch + (-1, 6))
 
 
+def _balanced(obs: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``O D`` with ``D = diag(ρ, ρ, 1, ρ, ρ, 1)``, each row then scaled to unit max.
+
+    Scaling columns and rows by nonzero factors changes neither the rank nor (mapped
+    back through ``D``) the null space, but it puts metres and radians, and Lie
+    derivatives of different orders (which scale with different powers of 1/ρ), on
+    one scale, so the relative tolerance means the same at 3 m and at 30 km.
+    Returns the balanced matrix and the diagonal of ``D`` (..., 6).
+    """
+    rho = models.range_model(x)[..., None]
+    d = np.where(np.isin(np.arange(6), models.HEADING_IDX), 1.0, rho)  # (..., 6)
+    B = obs * d[..., None, :]
+    top = np.abs(B).max(axis=-1, keepdims=True)
+    return np.divide(B, top, out=np.zeros_like(B), where=top > 0), d
+
+
 def lie_observability_rank(
     x: np.ndarray, measurement: str = "range", order: int = 2, rtol: float = RANK_RTOL
 ) -> np.ndarray:
     """Nonlinear observability rank at each state (Hermann–Krener rank condition).
+
+    The rank is that of :func:`lie_observability_matrix` after balancing rows and
+    columns (positions in units of the range ρ, each row scaled to unit maximum),
+    with singular values counted above ``rtol`` times the largest.
 
     Parameters
     ----------
@@ -483,18 +503,32 @@ def lie_observability_rank(
         Rank of the observability matrix at each state (3 at every state with ρ > 0).
     """
     rtol = _check_rtol(rtol)
-    s = np.linalg.svd(lie_observability_matrix(x, measurement, order), compute_uv=False)
+    x = _finite_array(x, "x")
+    B, _ = _balanced(lie_observability_matrix(x, measurement, order), x)
+    s = np.linalg.svd(B, compute_uv=False)
     return (s > rtol * s[..., :1]).sum(axis=-1)
 
 
 def lie_observability(
     x: np.ndarray, measurement: str = "range", order: int = 2, rtol: float = RANK_RTOL
 ) -> RankResult:
-    """Rank, singular values and unobservable directions at one state ``x`` (6,)."""
+    """Rank and unobservable directions at one state ``x`` (6,).
+
+    ``matrix`` is the raw observability matrix; ``singular_values`` are those of its
+    balanced form (see :func:`lie_observability_rank`); ``null_space`` is an
+    orthonormal basis of the unobservable directions in state coordinates.
+    """
     x = _finite_array(x, "x")
     if x.shape != (6,):
         raise ValueError(f"expected one state with shape (6,), got {x.shape}")
-    return _rank_result(lie_observability_matrix(x, measurement, order), _check_rtol(rtol))
+    rtol = _check_rtol(rtol)
+    obs = lie_observability_matrix(x, measurement, order)
+    B, d = _balanced(obs, x)
+    res = _rank_result(B, rtol)
+    null = np.linalg.qr(d[:, None] * res.null_space)[0] if res.null_space.size else res.null_space
+    return RankResult(
+        matrix=obs, rank=res.rank, singular_values=res.singular_values, null_space=null, rtol=rtol
+    )
 
 
 def pair_symmetry_directions(x: np.ndarray) -> np.ndarray:

@@ -197,6 +197,15 @@ def test_mixed_lie_derivatives_restore_rank_on_the_line_of_sight():
     assert ob.lie_observability(x, "bearing", order=2).rank == 3
 
 
+@pytest.mark.parametrize("measurement", MEASUREMENTS)
+def test_lie_rank_does_not_depend_on_the_distance(measurement):
+    # bearings give the range only through terms ∝ 1/ρ²: balancing keeps them visible
+    rho = np.array([1.0, 30.0, 3e3, 3e4, 3e5])
+    X = np.zeros((5, 6))
+    X[:, 3], X[:, 2], X[:, 5] = rho, 0.4, -1.1
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, measurement), 3)
+
+
 def test_lie_batched_equals_looped():
     X = random_states(np.random.default_rng(3), 6).reshape(2, 3, 6)
     batched = ob.lie_observability_matrix(X, "range+bearing")
