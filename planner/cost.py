@@ -1,0 +1,190 @@
+"""The planners' cost: predicted final navigation error, built on :mod:`estimation.rollout`.
+
+Along a nominal (noise-free) path the EKF covariance depends only on where the
+vehicles are, so it can be propagated without simulating noise.  Tree nodes
+keep the covariance at their time stamp; extending a node rolls the filter over
+the new edge only (:meth:`CostModel.edge_rollout`, batched over candidates).
+
+Candidates end at different times, so their covariances are not comparable as
+they stand: a later node has had more time to drift but has less drift ahead.
+The score of a candidate is therefore the **predicted final error**: each
+vehicle's position RMSE ``sqrt(Pxx + Pyy)`` at its own arrival, where a vehicle
+not yet arrived is carried on by :meth:`CostModel.to_go` along the straight
+line to its goal at the scenario speed, on a coarse clock, with range updates.
+That continuation is the cheapest path the vehicle can still take, so the
+score is what the candidate would cost if the rest of the way were flown
+straight; it is exact for vehicles that have arrived.  The scalar score is the
+mean over the two vehicles.
+
+The continuation uses the same rollout on a coarse step ``Δ``: odometry noise
+scaled by ``dt / Δ`` and range noise by ``Δ / dt`` keep the accumulated
+dead-reckoning variance and the range information per second equal to the
+fine clock's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from estimation.rollout import FilterConfig, covariance_rollout
+from planner.evaluate import filter_config
+from planner.scenario import Scenario
+
+COST_MODES = ("rollout",)
+
+
+def position_var(P: np.ndarray) -> np.ndarray:
+    """Position variance ``Pxx + Pyy`` of each vehicle, ``(..., 6, 6)`` → ``(..., 2)`` [m²]."""
+    return np.stack([P[..., 0, 0] + P[..., 1, 1], P[..., 3, 3] + P[..., 4, 4]], axis=-1)
+
+
+def chord_states(positions: np.ndarray, moving: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+    """Nominal states and controls through sampled positions, as :class:`Trajectory` builds them.
+
+    Each step's heading is its chord direction and its speed the chord length
+    over ``dt`` (see :meth:`planner.trajectory.Trajectory.from_positions`), so
+    the covariance rolled out here is the one the evaluator predicts along the
+    final trajectory.  The turn rate does not enter the covariance and is left 0.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (..., m+1, 2, 2)
+        Positions of both vehicles at successive steps [m].
+    moving : ndarray of bool, shape (..., m, 2)
+        Vehicle under way during the step.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    states : ndarray, shape (..., m+1, 6)
+    controls : ndarray, shape (..., m, 4)
+    """
+    d = np.diff(positions, axis=-3)  # (..., m, 2, 2)
+    chord = np.hypot(d[..., 0], d[..., 1])
+    heading = np.arctan2(d[..., 1], d[..., 0])
+    heading = np.where(moving, heading, 0.0)
+    shape = positions.shape[:-2]
+    states = np.zeros(shape + (6,))
+    controls = np.zeros(shape[:-1] + (shape[-1] - 1, 4))
+    for i in range(2):
+        states[..., 3 * i : 3 * i + 2] = positions[..., i, :]
+        states[..., :-1, 3 * i + 2] = heading[..., i]
+        states[..., -1, 3 * i + 2] = heading[..., -1, i]
+        controls[..., 2 * i] = np.where(moving[..., i], chord[..., i] / dt, 0.0)
+    return states, controls
+
+
+@dataclass(frozen=True)
+class CostModel:
+    """Covariance rollouts and predicted final error for one scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Noise, sensors, speed, goals and tolerance.
+    to_go_step : float
+        Coarse step Δ of the straight-line continuation [s].
+    mode : str
+        ``"rollout"`` (the only one so far).
+    """
+
+    scenario: Scenario
+    to_go_step: float = 2.0
+    mode: str = "rollout"
+
+    def __post_init__(self) -> None:
+        if self.mode not in COST_MODES:
+            raise ValueError(f"expected cost mode in {COST_MODES}, got {self.mode!r}")
+        if not self.to_go_step >= self.scenario.dt:
+            raise ValueError(f"expected to_go_step ≥ dt, got {self.to_go_step!r}")
+
+    @property
+    def config(self) -> FilterConfig:
+        """The fine-clock filter configuration."""
+        return filter_config(self.scenario)
+
+    def edge_rollout(self, P0: np.ndarray, positions: np.ndarray, moving: np.ndarray) -> np.ndarray:
+        """Covariance at every sample of candidate edges, batched.
+
+        Parameters
+        ----------
+        P0 : ndarray, shape (c, 6, 6)
+            Covariance at each edge's first sample (the parent node).
+        positions : ndarray, shape (c, m+1, 2, 2)
+            Sampled positions; edges shorter than ``m`` are padded with holds.
+        moving : ndarray of bool, shape (c, m, 2)
+
+        Returns
+        -------
+        ndarray, shape (c, m+1, 6, 6)
+        """
+        states, controls = chord_states(positions, moving, self.scenario.dt)
+        return covariance_rollout(states, controls, P0, self.config, moving, history=True)
+
+    def to_go(self, positions: np.ndarray, P: np.ndarray, arrived: np.ndarray) -> np.ndarray:
+        """Predicted position variance of each vehicle at its arrival, flying straight on.
+
+        Parameters
+        ----------
+        positions : ndarray, shape (c, 2, 2)
+            Current positions [m].
+        P : ndarray, shape (c, 6, 6)
+            Current covariance.
+        arrived : ndarray of bool, shape (c, 2)
+            Vehicles already at their goal (their variance is not wanted; returned NaN).
+
+        Returns
+        -------
+        ndarray, shape (c, 2)
+            ``Pxx + Pyy`` at each vehicle's arrival [m²]; NaN where ``arrived``.
+        """
+        sc = self.scenario
+        goals = sc.goals
+        delta = goals[None] - positions  # (c, 2, 2)
+        dist = np.linalg.norm(delta, axis=-1)
+        remaining = np.where(arrived, 0.0, np.maximum(dist - sc.goal_tolerance, 0.0))
+        direction = delta / np.maximum(dist, 1e-9)[..., None]
+        step = self.to_go_step
+        travel = sc.speed * step
+        n = int(np.ceil(remaining.max() / travel)) if remaining.size else 0
+        if n == 0:
+            return np.where(arrived, np.nan, position_var(P))
+        s = np.minimum(np.arange(n + 1)[None, :, None] * travel, remaining[:, None, :])
+        path = positions[:, None] + s[..., None] * direction[:, None]  # (c, n+1, 2, 2)
+        moving = np.arange(n)[None, :, None] * travel < remaining[:, None, :]
+        coarse = replace(
+            self.config,
+            dt=step,
+            control_cov=self.config.control_cov * (sc.dt / step),
+            meas_cov=self.config.meas_cov * (step / sc.dt),
+        )
+        states, controls = chord_states(path, moving, step)
+        hist = covariance_rollout(states, controls, P, coarse, moving, history=True)
+        k = np.ceil(remaining / travel - 1e-9).astype(int)  # (c, 2): step of arrival
+        var = position_var(hist)  # (c, n+1, 2)
+        out = np.take_along_axis(var, k[:, None, :], axis=1)[:, 0, :]
+        return np.where(arrived, np.nan, out)
+
+    def predicted_final_var(
+        self,
+        positions: np.ndarray,
+        P: np.ndarray,
+        arrived: np.ndarray,
+        arrival_var: np.ndarray,
+    ) -> np.ndarray:
+        """Each vehicle's predicted position variance at its arrival, shape (c, 2) [m²].
+
+        Vehicles that have arrived contribute ``arrival_var``; the others are carried
+        on by :meth:`to_go`.
+        """
+        if arrived.all():
+            return np.asarray(arrival_var, dtype=float)
+        return np.where(arrived, arrival_var, self.to_go(positions, P, arrived))
+
+    @staticmethod
+    def score(final_var: np.ndarray) -> np.ndarray:
+        """Scalar cost: mean over vehicles of the predicted final RMSE [m], ``(c, 2)`` → (c,)."""
+        return np.sqrt(final_var).mean(axis=-1)

@@ -1,0 +1,166 @@
+"""The three RRT variants of thesis §4.8–4.10 and their registry entries.
+
+All three grow the same :class:`~planner.tree.Tree` (time-stamped joint nodes,
+cached covariances, joint Dubins steering); each adds only its selection rule:
+
+- ``rrt`` (Algorithm 1): one target per iteration, no cost; returns its first
+  goal-reaching path.
+- ``rrt-iterative`` (Algorithm 2): the vehicles take turns leading.  The leader
+  gets a random target; ``candidates`` targets for the follower are drawn within
+  ``epsilon`` of the leader's new vertex (the point it steers to), and the
+  joint edge with the least predicted final error is kept.
+- ``rrt-cost`` (Algorithm 3): ``candidates`` random joint targets around the
+  newest vertex x_new, the EKF is rolled out along the edge from x_new to each,
+  and the edge with the least predicted final error is kept; it becomes the
+  next x_new.  A walk that reaches the goal restarts from a random tree node.
+
+The last two are anytime: they search until the termination condition and
+return the goal-reaching path with the least predicted final error.  Importing
+this module also registers OMPL's own planners (:mod:`planner.ompl_planners`).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from planner.registry import PlanResult, register
+from planner.scenario import Scenario
+from planner.space import make_setup
+from planner.tree import Edges, TreePlanner
+
+
+class RRT(TreePlanner):
+    """Thesis Algorithm 1: sample, nearest, steer, add; stop at the first goal."""
+
+    anytime = False
+
+    def propose(self) -> tuple[np.ndarray, None]:
+        """One joint target, extended from its nearest node."""
+        return self.sample_targets(1), None
+
+
+class CostRRT(TreePlanner):
+    """Thesis Algorithm 3: of n random candidates, extend toward the least predicted error."""
+
+    anytime = True
+
+    def propose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``candidates`` joint targets around the newest vertex x_new, extended from it.
+
+        With probability ``goal_bias`` the targets are the goals.  After a goal
+        is reached (or no candidate was valid) the walk restarts from a random
+        node that is not a goal node.
+        """
+        n = self.params.candidates
+        tree = self.tree
+        node = self.newest
+        if node < 0:
+            open_nodes = np.flatnonzero(~tree.arrived[: tree.n].all(axis=-1))
+            node = int(self.rng.choice(open_nodes)) if len(open_nodes) else 0
+        if self.rng.uniform() < self.params.goal_bias:
+            targets = self._informed.goal_targets(self.rng, n)
+        else:
+            targets = self.forward_targets(node, n)
+        return targets, np.full(n, node)
+
+    def choose(self, edges: Edges) -> list[int]:
+        """The candidate with the least predicted final error.
+
+        Goal-reaching candidates are exact solutions, while the others carry a
+        straight-line continuation; letting them compete would fill the tree with
+        goal leaves.  So the best goal-reaching candidate is added only when it
+        beats every solution so far, and the tree grows with the best of the rest.
+        """
+        score = self.cost.score(self.tree.predicted_final_var(edges))
+        goal = edges.goal
+        out = []
+        if goal.any():
+            i = int(np.flatnonzero(goal)[np.argmin(score[goal])])
+            known = self.tree.goal_scores()
+            if not len(known) or score[i] < known.min():
+                out.append(i)
+        if (~goal).any():
+            out.append(int(np.flatnonzero(~goal)[np.argmin(score[~goal])]))
+        return out
+
+
+class IterativeRRT(CostRRT):
+    """Thesis Algorithm 2: the leader alternates; the follower's n candidates surround it."""
+
+    def propose(self) -> tuple[np.ndarray, None]:
+        """Leader target plus ``candidates`` follower targets within ``epsilon`` of it."""
+        leader = self.iterations % 2
+        follower = 1 - leader
+        n = self.params.candidates
+        base = self.sample_targets(1)
+        targets = np.repeat(base, n, axis=0)
+        if self.rng.uniform() >= self.params.goal_bias:
+            r = self.params.epsilon * np.sqrt(self.rng.uniform(size=n))
+            a = self.rng.uniform(0.0, 2.0 * np.pi, size=n)
+            q = base[0, leader, :2] + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
+            targets[:, follower, :2] = q
+            targets[:, follower, 2] = self._informed._headings(
+                np.broadcast_to(q[:, None], (n, 2, 2))
+            )[:, follower]
+        else:
+            targets[:, follower] = self._informed.goal_targets(self.rng, n)[:, follower]
+        return targets, None
+
+
+def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
+    def plan(
+        scenario: Scenario,
+        *,
+        seed: int,
+        time_limit: float,
+        progress: Callable[[float, str], None] | None = None,
+    ) -> PlanResult:
+        problem = make_setup(scenario, seed)
+        planner = cls(problem, name, seed, progress=progress, time_limit=time_limit)
+        problem.setup.setPlanner(planner)
+        t0 = time.perf_counter()
+        problem.setup.solve(time_limit)
+        elapsed = time.perf_counter() - t0
+        exact = problem.setup.haveExactSolutionPath()
+        trajectory = planner.result_trajectory() if exact else None
+        info = planner.result_info()
+        del planner
+        problem.release()
+        gc.collect()
+        return finish(trajectory, scenario, elapsed, info)
+
+    plan.__name__ = f"plan_{name.replace('-', '_')}"
+    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.rrt`)."
+    return plan
+
+
+def finish(trajectory, scenario: Scenario, elapsed: float, info: dict) -> PlanResult:
+    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
+    solved = trajectory is not None
+    if trajectory is not None:
+        problems = trajectory.violations(scenario)
+        if not trajectory.deadline_met(scenario):
+            problems.append(
+                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
+                f"{scenario.horizon:g} s horizon"
+            )
+        if problems:
+            info["violations"] = problems
+            solved = False
+    return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
+
+
+plan_rrt = register("rrt", "thesis Algorithm 1: RRT on the joint two-Dubins space")(
+    _tree_plan(RRT, "rrt")
+)
+plan_rrt_iterative = register(
+    "rrt-iterative",
+    "thesis Algorithm 2: vehicles take turns, least predicted error of n follower candidates",
+)(_tree_plan(IterativeRRT, "rrt-iterative"))
+plan_rrt_cost = register(
+    "rrt-cost", "thesis Algorithm 3: extend toward the least predicted error of n candidates"
+)(_tree_plan(CostRRT, "rrt-cost"))
