@@ -1,0 +1,440 @@
+"""Observability of the thesis trajectory families: ranks, Gramian spectra and their ordering.
+
+Thesis chapter 3 argued by hand; this computes (``estimation.observability``):
+
+* the rank of the 1-D linear observability matrix (§3.1);
+* the Lie-derivative observability rank of the Dubins pair for range only,
+  bearings only, and range with bearings (§3.2.2), at random states and along
+  every family, with its unobservable directions, next to the thesis's eq. 3.22;
+* for the families straight, sine-inphase, sine-outphase and sine-diff on the
+  ``thesis`` preset, the local observability Gramian of the initial positions
+  (§3.3): rank, null-space dimension, smallest eigenvalue beyond the two
+  translations, smallest nonzero eigenvalue, condition number, and the
+  indistinguishability ``d(r)`` of starts at distance r (zero on a curve of
+  indistinguishable starts, the thesis's "space of unobservability");
+* the Monte Carlo final error of the same families (``planner.evaluate``) and the
+  EKF-predicted RMSE, for comparison;
+
+and says whether the ordering matches the thesis's conclusion (straight and in
+phase worst, out of phase better, different wavelengths best).
+
+The Gramian is weighted by the scenario's measurement noise, ``W = Σ Jᵀ R⁻¹ J``
+with σρ = 1 m and σβ = 0.01 rad, so eigenvalues are in 1/m² and ``d(r)`` is in
+standard deviations of the whole measurement record.
+
+Writes a table to stdout, ``gramian_spectra.png`` and ``observability.json`` to
+``--out``.
+
+Usage::
+
+    python examples/observability_report.py [--out examples/output/observability]
+        [--runs 1000] [--seed 1] [--radii 1 10 50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from estimation import observability as ob
+from planner.evaluate import evaluate
+from planner.families import FAMILIES, make_family
+from planner.scenario import Scenario, load_scenario
+
+#: Thesis §3.3 conclusion, worst to best (families in one group are "similar").
+THESIS_GROUPS = (("straight", "sine-inphase"), ("sine-outphase",), ("sine-diff",))
+#: d(r) below this many standard deviations is "zero" (the search's round-off is ~1e-8).
+D_ZERO = 1e-6
+
+
+def meas_cov(scenario: Scenario, measurement: str) -> np.ndarray:
+    """R for a measurement set from the scenario's noise."""
+    use_range, use_bearing = ob.MEASUREMENTS[measurement]
+    n = scenario.noise
+    return np.diag([n.sigma_range**2] * use_range + [n.sigma_bearing**2] * (2 * use_bearing))
+
+
+def null_description(spec: ob.GramianSpectrum) -> str:
+    """The null space in words: translations, plus any relative displacement."""
+    extra = ob.RELATIVE_BASIS.T @ spec.null_space  # relative part of each null vector
+    u, s, _ = np.linalg.svd(extra)
+    words = ["translations"]
+    for k in range(int((s > 1e-6).sum())):
+        d = u[:, k] * np.sign(u[np.argmax(np.abs(u[:, k])), k])
+        words.append(f"relative ({d[0]:+.2f}, {d[1]:+.2f})")
+    return " + ".join(words)
+
+
+def gramian_entry(traj, scenario: Scenario, measurement: str, radii: list[float]) -> dict:
+    R = meas_cov(scenario, measurement)
+    W = ob.observability_gramian(
+        traj.states, measurement, meas_cov=R, max_range=scenario.sensors.max_range
+    )
+    spec = ob.gramian_spectrum(W)
+    d = {
+        f"{r:g}": ob.indistinguishability(traj.states, r, measurement, meas_cov=R)[0] for r in radii
+    }
+    return {
+        "rank": spec.rank,
+        "null_dim": spec.null_dim,
+        "null_space": null_description(spec),
+        "eigenvalues": spec.eigenvalues.tolist(),
+        "relative_eigenvalues": spec.relative_eigenvalues.tolist(),
+        "min_relative_eigenvalue": spec.min_relative_eigenvalue,
+        "smallest_nonzero_eigenvalue": spec.smallest_nonzero,
+        "condition_number": spec.condition_number,
+        "indistinguishability": d,
+        "rtol": spec.rtol,
+    }
+
+
+def monte_carlo(traj, scenario: Scenario, measurements: tuple[str, ...], runs: int, seed: int):
+    """Monte Carlo final errors.
+
+    ``errors`` (per run, mean of both vehicles) is kept for the paired comparison
+    and not written to JSON.
+    """
+    sc = dataclasses.replace(
+        scenario, sensors=dataclasses.replace(scenario.sensors, measurements=measurements)
+    )
+    ev = evaluate(traj, sc, runs=runs, seed=seed)
+    m = ev.metrics
+    errors = ev.result.final_error().mean(axis=1)  # (N,)
+    return {
+        "mean_final_error": float(errors.mean()),
+        "se": float(errors.std(ddof=1) / math.sqrt(runs)),
+        "per_vehicle": m["final_error"],
+        "predicted_final_rmse": m["predicted_final_rmse"],
+        "dead_reckoning_mean": float(np.mean([e["mean"] for e in m["dead_reckoning_final_error"]])),
+        "steps": traj.steps,
+        "errors": errors,
+    }
+
+
+def mc_better(a: dict, b: dict) -> bool:
+    """True when a's mean final error is below b's by more than two standard errors.
+
+    Families with the same number of steps share every noise draw (same seed), so
+    their runs are paired and the difference's standard error comes from the per-run
+    differences; otherwise the two means are treated as independent.
+    """
+    if a["steps"] == b["steps"]:
+        diff = b["errors"] - a["errors"]
+        se = diff.std(ddof=1) / math.sqrt(diff.size)
+    else:
+        se = math.hypot(a["se"], b["se"])
+    return b["mean_final_error"] - a["mean_final_error"] > 2 * se
+
+
+def paired_differences(mc: dict, reference: str = "sine-inphase") -> dict:
+    """Mean final error minus the reference's, over runs sharing every noise draw [m]."""
+    ref = mc[reference]
+    out = {}
+    for f, e in mc.items():
+        if f != reference and e["steps"] == ref["steps"]:
+            d = e["errors"] - ref["errors"]
+            out[f] = {"mean": float(d.mean()), "se": float(d.std(ddof=1) / math.sqrt(d.size))}
+    return out
+
+
+def lie_summary(trajs: dict, rng: np.random.Generator, n_random: int) -> dict:
+    """Lie ranks at random states and along every family, per measurement set."""
+    X = rng.uniform(-5000.0, 5000.0, (n_random, 6))
+    X[:, [2, 5]] = rng.uniform(-np.pi, np.pi, (n_random, 2))
+    X = X[np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1]) > 1.0]
+    along = np.concatenate([t.states[::10] for t in trajs.values()])
+    start = next(iter(trajs.values())).states[0]
+    out = {}
+    for measurement in ob.MEASUREMENTS:
+        res = ob.lie_observability(start, measurement)
+        sym = ob.pair_symmetry_directions(start)
+        basis = np.linalg.qr(sym.T)[0]
+        same = np.allclose(res.null_space @ res.null_space.T, basis @ basis.T, atol=1e-8)
+        entry = {}
+        for label, states in (("random", X), ("along_families", along)):
+            for order in (1, 2):
+                r = ob.lie_observability_rank(states, measurement, order=order)
+                entry[f"{label}_order{order}"] = {
+                    "min": int(r.min()),
+                    "max": int(r.max()),
+                    "states": int(r.size),
+                }
+        entry["rank_at_start"] = res.rank
+        # both vehicles flying along the line joining them (sin ψ = 0): first-order
+        # derivatives lose rank there, mixed second-order ones restore it
+        los = np.array([0.0, 0.0, 0.0, 300.0, 0.0, 0.0])
+        entry["line_of_sight_state"] = {
+            f"order{k}": ob.lie_observability(los, measurement, order=k).rank for k in (1, 2)
+        }
+        entry["null_space_is_rigid_motion"] = bool(same)
+        out[measurement] = entry
+    out["thesis_eq_3_22_rank_at_start"] = int(np.linalg.matrix_rank(ob.thesis_eq_3_22(start)))
+    return out
+
+
+# --------------------------------------------------------------------------- ordering
+def compare(scores: dict, better, label: str) -> dict:
+    """Check the thesis's three claims against one score (``better(a, b)``: a beats b)."""
+    worst, middle, best = THESIS_GROUPS
+    (s, i), (o,), (d,) = worst, middle, best
+
+    def similar(a, b):
+        return not better(scores[a], scores[b]) and not better(scores[b], scores[a])
+
+    claims = {
+        "straight ≈ in phase": similar(s, i),
+        "out of phase better than straight and in phase": all(
+            better(scores[o], scores[w]) for w in worst
+        ),
+        "different wavelengths best": all(better(scores[d], scores[f]) for f in (s, i, o)),
+    }
+    return {"score": label, "claims": claims, "agrees": all(claims.values())}
+
+
+def _gramian_better(a: tuple[int, float], b: tuple[int, float]) -> bool:
+    """(−null_dim, λ beyond translations): a smaller null space wins, then a larger λ (1 %)."""
+    if a[0] != b[0]:
+        return a[0] > b[0]
+    return a[1] > 1.01 * b[1] and a[1] > 0
+
+
+def verdicts(rows: dict, radii: list[float], runs: int) -> list[dict]:
+    out = []
+    rng_ = rows["range"]
+    # local Gramian: fewer null directions first, then the eigenvalue beyond the translations
+    g = {f: (-e["null_dim"], e["min_relative_eigenvalue"]) for f, e in rng_.items()}
+    out.append(compare(g, _gramian_better, "local Gramian (null dim, λ beyond translations)"))
+    for r in radii:
+        k = f"{r:g}"
+        dd = {f: e["indistinguishability"][k] for f, e in rng_.items()}
+        out.append(compare(dd, lambda a, b: a > max(1.01 * b, D_ZERO), f"d({k} m)"))
+    if runs:
+        for meas in ("range", "range+bearing"):
+            out.append(
+                compare(
+                    rows["monte_carlo"][meas],
+                    mc_better,
+                    f"Monte Carlo {meas} mean final error ({runs} runs, > 2 SE)",
+                )
+            )
+    return out
+
+
+# --------------------------------------------------------------------------- output
+def fmt(v: float, spec: str = ".3g") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    return format(v, spec)
+
+
+def print_tables(report: dict, radii: list[float], runs: int) -> None:
+    lin = report["linear_1d"]
+    print(
+        f"1-D linear model (§3.1): observability matrix rank {lin['rank']} of {lin['n']}; "
+        f"unobservable: common position and common velocity"
+    )
+    print()
+    print("Lie-derivative rank of the Dubins pair (§3.2.2), words of input fields up to order 2:")
+    lie = report["lie"]
+    for m in ob.MEASUREMENTS:
+        e = lie[m]
+        print(
+            f"  {m:<14} rank {e['random_order2']['min']}–{e['random_order2']['max']} of 6 at "
+            f"{e['random_order2']['states']} random states, "
+            f"{e['along_families_order2']['min']}–{e['along_families_order2']['max']} along the "
+            f"families; order 1 alone: {e['random_order1']['min']}–{e['random_order1']['max']}, "
+            f"but {e['line_of_sight_state']['order1']} (order 2: "
+            f"{e['line_of_sight_state']['order2']}) flying along the line of sight; "
+            f"null space = rigid motion of the formation: {e['null_space_is_rigid_motion']}"
+        )
+    print(
+        f"  thesis eq. 3.22 as printed: rank {lie['thesis_eq_3_22_rank_at_start']} "
+        "(absolute-heading rows from L_f h = ∇h·x; see estimation/observability.py)"
+    )
+    print()
+    for m in ob.MEASUREMENTS:
+        rows = report["gramian"][m]
+        print(f"Gramian of the initial positions, {m} (W = Σ Jᵀ R⁻¹ J, 1/m²):")
+        head = (
+            f"  {'family':<14}{'rank':>5}{'null':>5}  {'λ beyond transl.':>16}"
+            f"{'smallest ≠ 0':>14}{'cond':>10}"
+            + "".join(f"{'d(' + format(r, 'g') + ' m)':>11}" for r in radii)
+            + "  null space"
+        )
+        print(head)
+        for f, e in rows.items():
+            print(
+                f"  {f:<14}{e['rank']:>5}{e['null_dim']:>5}"
+                f"  {fmt(e['min_relative_eigenvalue']):>16}"
+                f"{fmt(e['smallest_nonzero_eigenvalue']):>14}{fmt(e['condition_number']):>10}"
+                + "".join(f"{fmt(e['indistinguishability'][format(r, 'g')]):>11}" for r in radii)
+                + f"  {e['null_space']}"
+            )
+        print()
+    if runs:
+        print(
+            f"Monte Carlo, {runs} runs (mean of both vehicles' final error ± standard error) [m]:"
+        )
+        print(
+            f"  {'family':<14}{'range':>16}{'pred. RMSE':>12}{'range+bearing':>18}"
+            f"{'pred. RMSE':>12}{'dead reck.':>12}"
+        )
+        mc = report["monte_carlo"]
+        for f in FAMILIES:
+            a, b = mc["range"][f], mc["range+bearing"][f]
+            print(
+                f"  {f:<14}{a['mean_final_error']:>9.2f} ± {a['se']:.2f}"
+                f"{np.mean(a['predicted_final_rmse']):>12.2f}"
+                f"{b['mean_final_error']:>11.2f} ± {b['se']:.2f}"
+                f"{np.mean(b['predicted_final_rmse']):>12.2f}{a['dead_reckoning_mean']:>12.2f}"
+            )
+        for meas, diffs in report["paired_vs_sine_inphase"].items():
+            cells = ", ".join(f"{f} {d['mean']:+.3f} ± {d['se']:.3f}" for f, d in diffs.items())
+            print(f"  {meas}: minus sine-inphase on the same noise draws: {cells}")
+        print()
+    print(
+        "Ordering against thesis §3.3 (straight ≈ in phase worst, out of phase better, "
+        "different wavelengths best); Gramian and d(r) for range only:"
+    )
+    for v in report["verdicts"]:
+        marks = "; ".join(f"{c}: {'yes' if ok else 'NO'}" for c, ok in v["claims"].items())
+        print(f"  {v['score']:<60} {'agrees' if v['agrees'] else 'differs'} — {marks}")
+
+
+def plot(report: dict, trajs: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(trajs), figsize=(4.2 * len(trajs), 7.5), sharey="row")
+    colors = {"range": "C0", "bearing": "C1", "range+bearing": "C2"}
+    all_top = max(
+        max(e["eigenvalues"]) for m in ob.MEASUREMENTS for e in report["gramian"][m].values()
+    )
+    floor = all_top * 1e-12
+    for col, (f, traj) in enumerate(trajs.items()):
+        ax = axes[0, col]
+        for j, m in enumerate(ob.MEASUREMENTS):
+            e = report["gramian"][m][f]
+            lam = np.asarray(e["eigenvalues"])
+            null = lam <= e["rtol"] * lam.max()
+            x = np.arange(4) + (j - 1) * 0.27
+            shown = np.where(null, floor, lam)
+            ax.bar(
+                x,
+                shown,
+                width=0.25,
+                color=colors[m],
+                label=m if col == 0 else None,
+                hatch=None,
+                edgecolor="k",
+                linewidth=0.4,
+            )
+            for xi, is_null in zip(x, null, strict=True):
+                if is_null:
+                    ax.text(xi, floor * 3, "0", ha="center", va="bottom", fontsize=7)
+        ax.set_yscale("log")
+        ax.set_xticks(range(4), [f"λ{i + 1}" for i in range(4)])
+        r = report["gramian"]["range"][f]
+        ax.set_title(
+            f"{f}\nrange: null dim {r['null_dim']}, cond {fmt(r['condition_number'])}", fontsize=9
+        )
+        if col == 0:
+            ax.set_ylabel("eigenvalue of W [1/m²] (null shown as 0)")
+            ax.legend(fontsize=8, loc="upper left")
+        ax2 = axes[1, col]
+        X = traj.states
+        ax2.plot(X[:, 0], X[:, 1], lw=1, label="vehicle 1")
+        ax2.plot(X[:, 3], X[:, 4], lw=1, label="vehicle 2")
+        for k in range(0, len(X), 200):
+            ax2.plot(X[k, [0, 3]], X[k, [1, 4]], color="0.6", lw=0.5)
+        ax2.set_xlabel("x [m]")
+        if col == 0:
+            ax2.set_ylabel("y [m] (grey: line of sight every 20 s)")
+            ax2.legend(fontsize=8)
+    fig.suptitle("Local observability Gramian of the initial positions, thesis families")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {k: _jsonable(v) for k, v in o.items() if k != "errors"}
+    if isinstance(o, list | tuple):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, float | np.floating):
+        return float(o) if math.isfinite(o) else None  # inf/nan → null (strict JSON)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("examples/output/observability"))
+    p.add_argument("--scenario", default="thesis", help="preset or TOML file")
+    p.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs (0: skip)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--radii",
+        type=float,
+        nargs="+",
+        default=[1.0, 10.0, 50.0],
+        help="distances of alternative starts for d(r) [m]",
+    )
+    p.add_argument("--random-states", type=int, default=1000)
+    args = p.parse_args(argv)
+    if args.runs == 1 or args.runs < 0:
+        p.error("--runs must be 0 or ≥ 2")
+    scenario = load_scenario(args.scenario)
+    trajs = {f: make_family(f, scenario)[0] for f in FAMILIES}
+
+    lin = ob.linear_observability()
+    report: dict = {
+        "scenario": scenario.name,
+        "noise": dataclasses.asdict(scenario.noise),
+        "linear_1d": {"rank": lin.rank, "n": lin.n, "null_space": lin.null_space.T.tolist()},
+        "lie": lie_summary(trajs, np.random.default_rng(args.seed), args.random_states),
+        "gramian": {
+            m: {f: gramian_entry(t, scenario, m, args.radii) for f, t in trajs.items()}
+            for m in ob.MEASUREMENTS
+        },
+        "radii_m": args.radii,
+    }
+    if args.runs:
+        report["monte_carlo"] = {
+            "+".join(meas): {
+                f: monte_carlo(t, scenario, meas, args.runs, args.seed) for f, t in trajs.items()
+            }
+            for meas in (("range",), ("range", "bearing"))
+        }
+        report["paired_vs_sine_inphase"] = {
+            meas: paired_differences(mc) for meas, mc in report["monte_carlo"].items()
+        }
+    report["verdicts"] = verdicts(
+        {"range": report["gramian"]["range"], "monte_carlo": report.get("monte_carlo")},
+        args.radii,
+        args.runs,
+    )
+    print_tables(report, args.radii, args.runs)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    plot(report, trajs, args.out / "gramian_spectra.png")
+    (args.out / "observability.json").write_text(json.dumps(_jsonable(report), indent=2))
+    print(f"\nwrote {args.out / 'gramian_spectra.png'} and {args.out / 'observability.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
