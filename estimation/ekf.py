@@ -16,6 +16,11 @@ from estimation import models
 MIN_PREDICTED_RANGE = 1e-6
 
 
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    """``(P + Pᵀ) / 2``: removes round-off asymmetry."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
 def predict(
     x: np.ndarray, P: np.ndarray, u: np.ndarray, dt: float, control_cov: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -97,15 +102,15 @@ def propagate_cov(
     P: np.ndarray, F: np.ndarray, G: np.ndarray, control_cov: np.ndarray
 ) -> np.ndarray:
     """Covariance prediction ``P⁻ = F P Fᵀ + G Σu Gᵀ`` (eq. 3.17–3.18), batched."""
-    # P = F P F' + G Σu G'
-    return F @ P @ np.swapaxes(F, -1, -2) + G @ control_cov @ np.swapaxes(G, -1, -2)
+    # P = F P F' + G Σu G', symmetrized against round-off
+    return symmetrize(F @ P @ np.swapaxes(F, -1, -2) + G @ control_cov @ np.swapaxes(G, -1, -2))
 
 
 def gain_and_joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Kalman gain and Joseph-form covariance update, batched.
 
     ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` (solved, not inverted) and
-    ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ``.  A zero row of ``H`` leaves ``P``
+    ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ``, symmetrized.  A zero row of ``H`` leaves ``P``
     unchanged, which is how gated runs are carried through a batch.
 
     Returns
@@ -120,9 +125,4 @@ def gain_and_joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.nda
     I_KH = np.eye(P.shape[-1]) - K @ H
     # P = (I-KH) P (I-KH)' + K R K'
     P_new = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    return K, P_new
-
-
-def symmetrize(P: np.ndarray) -> np.ndarray:
-    """``(P + Pᵀ) / 2``: removes round-off asymmetry."""
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
+    return K, symmetrize(P_new)

@@ -286,6 +286,16 @@ def _euler(x: np.ndarray, u: np.ndarray, dt: float) -> None:
 
 
 @numba.njit(cache=True, inline="always")
+def _symmetrize(P: np.ndarray) -> None:
+    """In place: ``P ← (P + Pᵀ) / 2`` against round-off asymmetry."""
+    for a in range(6):
+        for b in range(a + 1, 6):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+
+
+@numba.njit(cache=True, inline="always")
 def _measure(x: np.ndarray, z: np.ndarray, m: int) -> float:
     """``z = h(x)`` (eq. 3.12) in place; returns ρ."""
     dx = x[3] - x[0]
@@ -375,6 +385,7 @@ def _kernel(
             _euler(x, um, dt)
             _euler(dr, um, dt)
             if not active[k]:
+                _symmetrize(P)
                 continue
             # ---- update: measurement at the true state k+1
             _measure(X[k + 1], z, m)
@@ -383,6 +394,7 @@ def _kernel(
             rho = _measure(x, h, m)
             if rho < min_range:
                 gated[r] += 1
+                _symmetrize(P)
                 continue
             dx = x[3] - x[0]
             dy = x[4] - x[1]
@@ -448,5 +460,6 @@ def _kernel(
                             kr += Kg[a, q] * R[q, j]
                         acc += kr * Kg[b2, j]
                     P[a, b2] = acc
+            _symmetrize(P)
         est_fin[r, :] = x
         cov_fin[r, :, :] = P
