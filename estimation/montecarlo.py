@@ -123,7 +123,7 @@ class MonteCarloResult:
         return _position_error(self.dr_arrival, self.truth, self.arrival_step)
 
     def nees(self) -> tuple[np.ndarray, np.ndarray]:
-        """NEES of the full state at step K, shape (N,), and of each vehicle's pose at arrival, (N, 2).
+        """NEES of the full state at step K (N,) and of each vehicle's pose at arrival (N, 2).
 
         ``ε = eᵀ P⁻¹ e`` with ``e = x̂ − x`` (headings wrapped), solved not inverted.
         """
@@ -437,7 +437,8 @@ def _kernel(
                     yj = _wrap(yj)
                 for a in range(6):
                     x[a] += Kg[a, j] * yj
-            # Joseph: M = (I − K H) P = P − K Bᵀ ; P⁺ = M (I − K H)ᵀ + K R Kᵀ = M − (M Hᵀ) Kᵀ + K R Kᵀ
+            # Joseph: M = (I − K H) P = P − K Bᵀ ;
+            #         P⁺ = M (I − K H)ᵀ + K R Kᵀ = M − (M Hᵀ) Kᵀ + K R Kᵀ
             for a in range(6):
                 for b2 in range(6):
                     acc = 0.0
