@@ -1,0 +1,1 @@
+"""Paths for the vehicle pair: scenarios, trajectories, families, OMPL planners, evaluation, CLI."""

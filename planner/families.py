@@ -57,7 +57,12 @@ def _frame(scenario: Scenario, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _sample_by_arc_length(
-    a: np.ndarray, offsets: np.ndarray, start: np.ndarray, e: np.ndarray, n: np.ndarray, step: float
+    a: np.ndarray,
+    offsets: np.ndarray,
+    start: np.ndarray,
+    e: np.ndarray,
+    n: np.ndarray,
+    step: float,
 ) -> np.ndarray:
     """Positions every ``step`` metres of arc along ``start + a ê + offset n̂``; last one at the end."""
     pts = start + a[:, None] * e + offsets[:, None] * n
