@@ -1,1 +1,5 @@
-"""Physics and filtering of the two-vehicle problem: models, EKF, rollout, Monte Carlo, observability (numpy/scipy/numba only, no OMPL)."""
+"""Physics and filtering of the two-vehicle problem.
+
+Models, EKF, covariance rollout, Monte Carlo and observability; numpy, scipy and
+numba only, never OMPL.
+"""

@@ -64,7 +64,7 @@ def _sample_by_arc_length(
     n: np.ndarray,
     step: float,
 ) -> np.ndarray:
-    """Positions every ``step`` metres of arc along ``start + a ê + offset n̂``; last one at the end."""
+    """Positions every ``step`` metres of arc along ``start + a ê + offset n̂``, end included."""
     pts = start + a[:, None] * e + offsets[:, None] * n
     seg = np.hypot(*np.diff(pts, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
