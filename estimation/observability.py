@@ -41,15 +41,22 @@ This module owns three analyses and one planning signal built on them.
    (sin ψ = 0) first-order derivatives lose rank and the mixed second-order ones
    restore it; hence the default ``order=2``.
 
-   *Why the thesis reports rank 4 (eq. 3.22).*  Its matrix stacks the range row
-   *and both bearing rows* of eq. 3.20, although the section is about range, and
-   its first Lie derivative is computed as ``∇h · x`` (the state put where the
-   vector field ``f`` belongs), which yields ``−θ1`` and ``−θ2`` and hence the rows
-   ``−e_θ1`` and ``−e_θ2``: absolute headings appear observable.  They are not —
-   rotating the whole formation changes no relative measurement — and the correct
-   derivatives (``L_f ρ = v2 cos ψ2 − v1 cos ψ1``) carry only the relative
-   headings.  The correct rank is 3, with the rotation of the formation as the
-   third unobservable direction besides the two translations.
+   *Why the thesis reports rank 4 (eq. 3.22, :func:`thesis_eq_3_22`).*  Its ``h``
+   is the full measurement of eq. 3.12 (range and both bearings; §3.3 then uses
+   the range alone), and its first Lie derivative is computed as ``∇h · x`` (the
+   state put where the vector field ``f`` belongs), which yields ``[ρ, −θ1, −θ2]``
+   and hence the rows ``−e_θ1`` and ``−e_θ2``: absolute headings appear
+   observable.  They are not — rotating the whole formation changes no relative
+   measurement — and the correct derivatives (``L_f ρ = v2 cos ψ2 − v1 cos ψ1``
+   for ``f = Σ g_j u_j``, a combination of the derivatives along the single
+   fields) carry only the relative headings.  The correct rank is 3 for range
+   only as well as for range with bearings, with the rotation of the formation
+   as the third unobservable direction besides the two translations.  The
+   thesis's conclusion, that the system is not observable, stands.
+
+   The rank is taken after balancing (:func:`lie_observability_rank`): positions
+   in units of ρ and each row scaled to unit maximum, so one relative tolerance
+   serves at 1 m and at 300 km.
 
 3. **Empirical local Gramian of the initial positions (§3.3).**  As in the
    thesis's E-uniform analysis the input, and with it both headings over time,
@@ -64,7 +71,8 @@ This module owns three analyses and one planning signal built on them.
    For range only ``J_k = [−u_k, u_k]`` with ``u_k`` the unit line of sight, so
    ``W = [[1, −1], [−1, 1]] ⊗ M`` with ``M = Σ_k u_k u_kᵀ``: the two translations
    are always in the null space, and the remaining two eigenvalues are ``2 eig(M)``.
-   ``M`` is singular exactly when the line of sight never turns: straight parallel
+   ``M`` is singular exactly when the line of sight never turns (``u_k = ±u_0``
+   for all k): straight parallel
    flight and in-phase sinusoids (Δ constant), and out-of-phase sinusoids that
    start side by side (Δx ≡ 0 because cos is even; the thesis's ``C = ±A``
    ambiguity of eq. 3.63 collapses to a double root at A = 0).  Then the
@@ -83,7 +91,10 @@ This module owns three analyses and one planning signal built on them.
 
 4. **Planning signal.**  :func:`gramian_cost` scores a batch of candidate paths
    by the smallest eigenvalue or the inverse condition number of the relative
-   Gramian (lower cost = more observable).
+   Gramian (lower cost = more observable).  ``W`` is a sum over samples, so a
+   planner can accumulate it along a tree (parent's ``W`` plus the new edge's,
+   without repeating the shared node) and score the sum with
+   :func:`cost_from_gramian`.
 
 All functions validate their inputs and raise :class:`ValueError` saying what was
 expected and what came.
@@ -145,8 +156,12 @@ def _finite_array(a: object, name: str) -> np.ndarray:
 
 
 def _check_states(states: object, min_steps: int = 1) -> np.ndarray:
-    X = np.asarray(states, dtype=float) if not isinstance(states, np.ndarray) else states
-    X = np.asarray(X, dtype=float)
+    try:
+        X = np.asarray(states, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"expected states as an array of numbers, got {type(states).__name__}"
+        ) from None
     if X.ndim < 2 or X.shape[-1] != 6 or X.shape[-2] < min_steps:
         raise ValueError(f"expected states with shape (..., K+1, 6), got {X.shape}")
     return _finite_array(X, "states")
@@ -909,6 +924,15 @@ _GRAMIAN_MEASURES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 }
 
 
+def _gramian_measure(mode: str) -> Callable[[np.ndarray], np.ndarray]:
+    try:
+        return _GRAMIAN_MEASURES[mode]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown mode {mode!r}; expected one of {', '.join(_GRAMIAN_MEASURES)}"
+        ) from None
+
+
 def gramian_cost(
     states: np.ndarray,
     controls: np.ndarray,
@@ -956,12 +980,17 @@ def gramian_cost(
     X = _check_states(states, min_steps=2)
     _check_controls(controls, X.shape)
     dt = _check_dt(dt)
-    try:
-        measure = _GRAMIAN_MEASURES[mode]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"unknown mode {mode!r}; expected one of {', '.join(_GRAMIAN_MEASURES)}"
-        ) from None
+    measure = _gramian_measure(mode)
     W = dt * observability_gramian(X, measurement, meas_cov=meas_cov, max_range=max_range)
-    lam = np.clip(np.linalg.eigvalsh(relative_gramian(W)), 0.0, None)
-    return -measure(lam)
+    return -measure(np.clip(np.linalg.eigvalsh(relative_gramian(W)), 0.0, None))
+
+
+def cost_from_gramian(W: np.ndarray, mode: str = "min_eig") -> np.ndarray:
+    """The cost of :func:`gramian_cost` from Gramians already summed, shape (...,).
+
+    ``W`` (..., 4, 4) is a sum of :func:`observability_gramian` terms, e.g. a tree
+    node's accumulated along its branch; multiply by ``dt`` first to match
+    :func:`gramian_cost` in ``'min_eig'`` mode.
+    """
+    measure = _gramian_measure(mode)
+    return -measure(np.clip(np.linalg.eigvalsh(relative_gramian(W)), 0.0, None))

@@ -512,6 +512,19 @@ def test_gramian_cost_min_eig_is_the_relative_eigenvalue_times_dt():
     assert inv == pytest.approx(-1.0 / spec.condition_number, rel=1e-10)
 
 
+def test_gramian_accumulates_along_a_tree_branch():
+    X, U = weaving_pair(K=300)
+    # root → node over steps 0..120, node → leaf over 120..300 (node counted once)
+    W = ob.observability_gramian(X[:121]) + ob.observability_gramian(X[121:])
+    np.testing.assert_allclose(W, ob.observability_gramian(X), rtol=1e-12)
+    for mode in ("min_eig", "inv_cond"):
+        assert ob.cost_from_gramian(DT * W, mode) == pytest.approx(
+            ob.gramian_cost(X, U, DT, mode=mode), rel=1e-9
+        )
+    with pytest.raises(ValueError, match="unknown mode 'det'"):
+        ob.cost_from_gramian(W, "det")
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
