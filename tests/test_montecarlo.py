@@ -21,14 +21,15 @@ P0 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4])
 def weaving_pair(steps: int = 300, hold1: int = 40, in_line: bool = False) -> Trajectory:
     """Out-of-phase sinusoids (separation 140–460 m); vehicle 1 arrives ``hold1`` steps early.
 
-    ``in_line``: vehicle 2 weaves 300 m behind vehicle 1 instead, so that vehicle 1's
-    bearing to it crosses ±π.
+    ``in_line``: vehicle 1 flies straight and vehicle 2 weaves slightly 300 m behind
+    it, so that vehicle 1's bearing to vehicle 2 stays within noise of ±π.
     """
     s = 30.0 * DT * np.arange(steps + 1)
-    p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
     if in_line:
+        p1 = np.column_stack([s, np.zeros_like(s)])
         p2 = np.column_stack([s - 300.0, 2.0 * np.sin(2 * np.pi * s / 300.0)])
     else:
+        p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
         p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
     return Trajectory.from_positions(DT, (p1[: steps + 1 - hold1], p2))
 
@@ -144,8 +145,6 @@ def test_engine_equals_numpy_ekf_and_filterpy(case):
     x0, u_meas, z, active = scaled_inputs(traj, cfg, draws)
     if max_range < 1e9:
         assert 0 < active.sum() < traj.steps
-    if in_line:  # the measured bearing takes both signs near ±π
-        assert (z[..., 1] > 3.0).any() and (z[..., 1] < -3.0).any()
 
     # numpy EKF, batched over runs.
     xs, Ps, gated = numpy_ekf(traj, cfg, draws)
@@ -153,6 +152,10 @@ def test_engine_equals_numpy_ekf_and_filterpy(case):
     np.testing.assert_allclose(res.est_history, xs, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.cov_history, Ps, rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(res.gated, gated)
+    if in_line:  # measured and predicted β1 straddle ±π: residuals need wrapping
+        x_pred = models.pair_step(xs[:, :-1], u_meas, DT)
+        raw = z[..., 1] - models.bearing_model(x_pred)[..., 0]
+        assert (np.abs(raw) > np.pi).sum() > 10
     np.testing.assert_allclose(res.est_final, xs[:, -1], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.cov_final, Ps[:, -1], rtol=1e-9, atol=1e-12)
     for i, a in enumerate(traj.arrival_step):
@@ -225,13 +228,16 @@ def test_same_seed_same_results_different_seed_different_draws():
 
 
 def test_gated_updates_are_counted():
-    # The vehicles cross: at step 50 both are at (150, 0).  With zero noise the
-    # estimate is the truth, so the predicted range there is 0 and the update is skipped.
+    # The vehicles pass within 5e-7 m of each other at step 50.  With zero noise the
+    # estimate is the truth, so the predicted range there is below the gate and the
+    # update is skipped; everywhere else it is taken.
     k = np.arange(101)
     p1 = np.column_stack([3.0 * k, np.zeros(101)])
-    p2 = np.column_stack([300.0 - 3.0 * k, np.zeros(101)])
+    p2 = np.column_stack([300.0 - 3.0 * k, np.full(101, 5e-7)])
     traj = Trajectory.from_positions(DT, (p1, p2))
-    assert models.range_model(traj.states[50]) < ekf.MIN_PREDICTED_RANGE
+    rho = models.range_model(traj.states)
+    assert 0 < rho[50] < ekf.MIN_PREDICTED_RANGE
+    assert (np.delete(rho, 50) > 1.0).all()
     cfg = config(False)
     zero = montecarlo.NoiseDraws(np.zeros((2, 100, 4)), np.zeros((2, 100, 1)), np.zeros((2, 6)))
     res = run(traj, cfg, zero, P0=np.zeros((6, 6)))
