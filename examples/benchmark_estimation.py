@@ -157,10 +157,16 @@ def main() -> None:
         print(f"cost vs {axis}: {rows}")
 
     table = []
+    errors = {}
     for (preset, family), (t_mean, t_var) in THESIS_TABLE_4_1.items():
         sc = load_scenario(preset)
         tr, info = make_family(family, sc)
-        m = evaluate(tr, sc, runs=args.runs, seed=args.seed).metrics
+        ev = evaluate(tr, sc, runs=args.runs, seed=args.seed)
+        m = ev.metrics
+        errors[f"{family}\n({preset})"] = (
+            ev.result.final_error(),
+            ev.result.dead_reckoning_error(),
+        )
         fe, dr = m["final_error"], m["dead_reckoning_final_error"]
         row = {
             "scenario": preset,
@@ -194,7 +200,35 @@ def main() -> None:
     print(md)
     (args.out / "table_4_1.md").write_text(md + "\n")
     (args.out / "benchmark_estimation.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {args.out / 'benchmark_estimation.json'} and {args.out / 'table_4_1.md'}")
+    boxplot(errors, args.out / "families_boxplot.png")
+    print(f"wrote benchmark_estimation.json, table_4_1.md and families_boxplot.png to {args.out}")
+
+
+def boxplot(errors: dict, path: Path) -> None:
+    """Thesis Fig. 4.16: final error per family (EKF and dead reckoning), both vehicles pooled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    labels = list(errors)
+    pos = np.arange(len(labels))
+    ekf_data = [errors[k][0].ravel() for k in labels]
+    dr_data = [errors[k][1].ravel() for k in labels]
+    b1 = ax.boxplot(ekf_data, positions=pos - 0.18, widths=0.3, showmeans=True, patch_artist=True)
+    b2 = ax.boxplot(dr_data, positions=pos + 0.18, widths=0.3, showmeans=True, patch_artist=True)
+    for patch in b1["boxes"]:
+        patch.set_facecolor("tab:blue")
+    for patch in b2["boxes"]:
+        patch.set_facecolor("0.8")
+    ax.set_xticks(pos, labels)
+    ax.set_ylabel("final position error [m]")
+    ax.legend([b1["boxes"][0], b2["boxes"][0]], ["cooperative EKF", "dead reckoning"])
+    ax.set_title("final position error, both vehicles, mean marked")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
