@@ -164,6 +164,11 @@ def lie_summary(trajs: dict, rng: np.random.Generator, n_random: int) -> dict:
                     "max": int(r.max()),
                     "states": int(r.size),
                 }
+        obs = ob.lie_observability_matrix(X, measurement)
+        G = ob.pair_symmetry_directions(X)
+        entry["max_rigid_motion_residual"] = float(
+            np.abs(obs @ np.swapaxes(G, -1, -2)).max() / (np.abs(obs).max() * np.abs(G).max())
+        )
         entry["rank_at_start"] = res.rank
         # both vehicles flying along the line joining them (sin ψ = 0): first-order
         # derivatives lose rank there, mixed second-order ones restore it
@@ -252,7 +257,8 @@ def print_tables(report: dict, radii: list[float], runs: int) -> None:
             f"families; order 1 alone: {e['random_order1']['min']}–{e['random_order1']['max']}, "
             f"but {e['line_of_sight_state']['order1']} (order 2: "
             f"{e['line_of_sight_state']['order2']}) flying along the line of sight; "
-            f"null space = rigid motion of the formation: {e['null_space_is_rigid_motion']}"
+            f"null space = rigid motion of the formation: {e['null_space_is_rigid_motion']} "
+            f"(|O g| / (|O| |g|) ≤ {e['max_rigid_motion_residual']:.1e} at all random states)"
         )
     print(
         f"  thesis eq. 3.22 as printed: rank {lie['thesis_eq_3_22_rank_at_start']} "
@@ -278,6 +284,15 @@ def print_tables(report: dict, radii: list[float], runs: int) -> None:
                 + f"  {e['null_space']}"
             )
         print()
+    print(
+        "  λ beyond transl.: smallest eigenvalue once the two always-unobservable translations\n"
+        "    are projected out (0: some relative displacement is invisible to first order);\n"
+        "  smallest ≠ 0: smallest eigenvalue above the tolerance (with a 3-D null space, the\n"
+        "    separation direction alone); cond: λmax / λ beyond transl.;\n"
+        "  d(r): least output difference, in σ over the whole record, of any start whose\n"
+        "    relative position is r metres away (0: a curve of indistinguishable starts);\n"
+        "  relative (a, b): displacement of vehicle 2 relative to vehicle 1 in the null space.\n"
+    )
     if runs:
         print(
             f"Monte Carlo, {runs} runs (mean of both vehicles' final error ± standard error) [m]:"

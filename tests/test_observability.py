@@ -558,3 +558,31 @@ def test_thesis_families_null_space_dimensions():
     # Δ constant (straight, in phase) or Δx ≡ 0 (out of phase from side by side): 3;
     # different wavelengths turn the line of sight: only the translations remain.
     assert null == {"straight": 3, "sine-inphase": 3, "sine-outphase": 3, "sine-diff": 2}
+
+
+def test_report_script_writes_table_figure_and_strict_json(tmp_path):
+    pytest.importorskip("matplotlib")
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "examples/observability_report.py", "--out", str(tmp_path)]
+    cmd += ["--runs", "0", "--random-states", "20", "--radii", "10"]
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=True)
+    for family in ("straight", "sine-inphase", "sine-outphase", "sine-diff"):
+        assert family in done.stdout
+    assert (tmp_path / "gramian_spectra.png").stat().st_size > 0
+    text = (tmp_path / "observability.json").read_text()
+    report = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    assert report["linear_1d"]["rank"] == 2
+    assert {v["score"] for v in report["verdicts"]} >= {"d(10 m)"}
+    for m in ("range", "bearing", "range+bearing"):
+        assert report["lie"][m]["random_order2"]["min"] == 3
+        assert set(report["gramian"][m]) == {
+            "straight",
+            "sine-inphase",
+            "sine-outphase",
+            "sine-diff",
+        }
