@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from planner.ompl_planners import checked_result
 from planner.registry import PlanResult, register
 from planner.scenario import Scenario
 from planner.space import make_setup
@@ -52,12 +53,16 @@ class CostRRT(TreePlanner):
         """``candidates`` joint targets around the newest vertex x_new, extended from it.
 
         With probability ``goal_bias`` the targets are the goals.  After a goal
-        is reached (or no candidate was valid) the walk restarts from a random
-        node that is not a goal node.
+        is reached (or no candidate was valid) the walk restarts from the node
+        plain RRT would extend next (the nearest to a random target), which
+        spreads the restarts over the unexplored parts of the tree.
         """
         n = self.params.candidates
         tree = self.tree
         node = self.newest
+        if node < 0:
+            # Restart where plain RRT would extend: the nearest node to a random target.
+            node = int(tree.nearest(self.sample_targets(1))[0])
         if node < 0:
             open_nodes = np.flatnonzero(~tree.arrived[: tree.n].all(axis=-1))
             node = int(self.rng.choice(open_nodes)) if len(open_nodes) else 0
@@ -131,27 +136,11 @@ def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         del planner
         problem.release()
         gc.collect()
-        return finish(trajectory, scenario, elapsed, info)
+        return checked_result(trajectory, scenario, elapsed, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
     plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.rrt`)."
     return plan
-
-
-def finish(trajectory, scenario: Scenario, elapsed: float, info: dict) -> PlanResult:
-    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
-    solved = trajectory is not None
-    if trajectory is not None:
-        problems = trajectory.violations(scenario)
-        if not trajectory.deadline_met(scenario):
-            problems.append(
-                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
-                f"{scenario.horizon:g} s horizon"
-            )
-        if problems:
-            info["violations"] = problems
-            solved = False
-    return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
 
 
 plan_rrt = register("rrt", "thesis Algorithm 1: RRT on the joint two-Dubins space")(

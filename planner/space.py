@@ -20,8 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
+from ompl import util as ou
 
+from planner.registry import PlanningError
 from planner.scenario import Scenario, ScenarioError, check_geometry
+
+# OMPL informs and debugs on every solve; warnings and errors still show.
+ou.setLogLevel(ou.LOG_WARN)
 
 #: The steering radius exceeds the turning radius by this fraction, so that the
 #: chord headings of the sampled trajectory (see :mod:`planner.trajectory`) stay
@@ -205,15 +210,19 @@ class JointProblem:
 def make_setup(scenario: Scenario, seed: int = 1) -> JointProblem:
     """Build space, validity checker, start and goal for ``scenario``.
 
-    OMPL's own planners check motions about every 5 m of joint-space distance;
+    OMPL's own planners check motions about every 20 m of joint-space distance;
     our planners check every sampled step of their edges instead.
 
     Raises
     ------
-    ScenarioError
-        When a start or goal is non-finite, outside the workspace or in an obstacle.
+    PlanningError
+        When a start or goal is non-finite, outside the workspace or in an obstacle
+        (the message is that of :func:`check_problem`).
     """
-    check_problem(scenario)
+    try:
+        check_problem(scenario)
+    except ScenarioError as exc:
+        raise PlanningError(str(exc)) from None
     space = make_space(scenario)
     setup = og.SimpleSetup(space)
     checker = PositionChecker(scenario)
@@ -228,9 +237,9 @@ def make_setup(scenario: Scenario, seed: int = 1) -> JointProblem:
     array_to_state(scenario.start_state, start)
     setup.setStartState(start)
     si = setup.getSpaceInformation()
-    # Motions are checked every ~5 m: finer than any obstacle feature we load.
-    extent = space.getMaximumExtent()
-    si.setStateValidityCheckingResolution(min(0.01, 5.0 / extent))
+    # Motions are checked about every 20 m of joint distance: finer than any
+    # obstacle we load, and coarse enough for a Python checker.
+    si.setStateValidityCheckingResolution(min(0.01, 20.0 / space.getMaximumExtent()))
     goal = JointGoal(si, scenario, seed)
     setup.setGoal(goal)
     return JointProblem(scenario, space, setup, goal, checker)

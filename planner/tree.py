@@ -59,6 +59,9 @@ class TreeParams:
     spread : float
         ``rrt-cost``: half-angle about the line to the goal of the candidates drawn
         around the newest vertex [rad].
+    slack_share : float
+        ``rrt-cost``: how fast candidates may spend the slack before the deadline;
+        one edge of length r may use ``slack_share × r / remaining`` of it.
     nearest_pool : int
         Nodes closest in the plane that the nearest-node search scores by Dubins length.
     to_go_step : float
@@ -74,7 +77,8 @@ class TreeParams:
     candidates: int = 10
     epsilon: float = 300.0
     spread: float = 1.2
-    nearest_pool: int = 32
+    slack_share: float = 2.0
+    nearest_pool: int = 128
     to_go_step: float = 2.0
     max_iterations: int = 0
 
@@ -455,8 +459,9 @@ class TreePlanner(ob.Planner):
         Each vehicle's target lies between half and one full edge length ``r``
         from its position, at an angle ``a`` off the line to its goal with
         ``|a| ≤ spread``, and no wider than its slack allows: the detour
-        ``r (1 − cos a)`` may use at most the metres it can still lose before the
-        deadline, so every target stays reachable in time.
+        ``r (1 − cos a)`` may use at most a share ``slack_share × r / remaining``
+        of the metres it can still lose before the deadline: the slack is spread
+        along the way, and every target stays reachable in time.
         """
         sc = self.problem.scenario
         tree = self.tree
@@ -466,7 +471,9 @@ class TreePlanner(ob.Planner):
         left = np.maximum(np.linalg.norm(d, axis=-1) - sc.goal_tolerance, 0.0)
         slack = sc.speed * (sc.horizon - tree.k[node] * sc.dt) - left  # (2,) [m]
         r = sc.speed * self.params.edge_time * self.rng.uniform(0.5, 1.0, size=(n, 2))
-        widest = np.arccos(np.clip(1.0 - np.maximum(slack, 0.0) / r, -1.0, 1.0))
+        # Spend the slack in proportion to the way still to go, not all at once.
+        share = np.minimum(1.0, self.params.slack_share * r / np.maximum(left, 1.0))
+        widest = np.arccos(np.clip(1.0 - share * np.maximum(slack, 0.0) / r, -1.0, 1.0))
         a = toward + np.minimum(widest, self.params.spread) * self.rng.uniform(-1, 1, size=(n, 2))
         q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
         out = np.empty((n, 2, 3))

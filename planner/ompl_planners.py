@@ -1,0 +1,182 @@
+"""OMPL's own planners as baselines on the same joint two-Dubins problem.
+
+``ompl-rrt`` (``og.RRT``), ``ompl-rrtconnect`` (``og.RRTConnect``) and
+``ompl-rrtstar`` (``og.RRTstar`` with the path-length objective) run unchanged on
+the space of :mod:`planner.space`.  They know nothing of time: a joint path is a
+sequence of joint states, and the plan flies each vehicle along its own Dubins
+curves through its states at the scenario speed (:func:`path_to_trajectory`);
+the vehicle that ends first holds.  The result is checked like any other plan,
+so a path that is too long for the deadline or whose vehicles, once timed,
+come too close is reported as not solved.
+
+Seeding: OMPL's random generators take their seeds from one global generator
+that ``ou.RNG.setSeed`` may set only before any OMPL object exists, and OMPL
+rejects seed 0.  :func:`seed_ompl` sets ``seed + 1`` when it still can;
+otherwise OMPL's stream goes on and the plan is not reproducible within that
+process (``info["seeded"]`` tells which).  Run one plan per process for
+reproducible OMPL baselines.  The goal sampler is seeded from numpy either way.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from planner import dubins
+from planner.registry import PlanningError, PlanResult, register
+from planner.scenario import Scenario
+from planner.space import make_setup, state_to_array, steering_radius
+from planner.trajectory import Trajectory
+
+_SEEDED: list[int] = []
+
+
+def seed_ompl(seed: int) -> bool:
+    """Seed OMPL's global generator with ``seed + 1`` on the first OMPL plan of the process.
+
+    Returns whether this plan's OMPL stream starts from that seed (only the first
+    call can say yes, and only if no OMPL generator has drawn before it).
+    """
+    if _SEEDED:
+        return False
+    ou.RNG.setSeed(int(seed) + 1)
+    _SEEDED.append(int(seed))
+    return ou.RNG.getSeed() == int(seed) + 1
+
+
+def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> Trajectory:
+    """Fly each vehicle along its Dubins curves through joint ``states`` (n, 6) at speed.
+
+    Positions every ``speed × dt`` metres of arc, the last one at the path's end
+    (a final partial step), then :meth:`Trajectory.from_positions`.
+    """
+    radius = steering_radius(scenario)
+    step = scenario.speed * scenario.dt
+    paths = []
+    for i in range(2):
+        pose = states[:, 3 * i : 3 * i + 3]
+        if len(pose) < 2:
+            pose = np.vstack([pose, pose])
+        word, seg = dubins.shortest_paths(pose[:-1], pose[1:], radius)
+        ends = np.cumsum(seg.sum(axis=-1))
+        total = ends[-1]
+        s = np.arange(int(np.floor(total / step)) + 1) * step
+        if total - s[-1] > 1e-9 * max(total, 1.0):
+            s = np.append(s, total)
+        k = np.minimum(np.searchsorted(ends, s, side="right"), len(ends) - 1)
+        begin = np.concatenate([[0.0], ends[:-1]])[k]
+        u = np.minimum(s - begin, seg[k].sum(axis=-1))
+        xy = dubins.sample(pose[:-1][k], word[k], seg[k], radius, u[:, None])[:, 0, :2]
+        paths.append(xy)
+    return Trajectory.from_positions(scenario.dt, tuple(paths), planner)
+
+
+def checked_result(
+    trajectory: Trajectory | None, scenario: Scenario, elapsed: float, info: dict
+) -> PlanResult:
+    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
+    solved = trajectory is not None
+    if trajectory is not None:
+        problems = trajectory.violations(scenario)
+        if not trajectory.deadline_met(scenario):
+            problems.append(
+                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
+                f"{scenario.horizon:g} s horizon"
+            )
+        if problems:
+            info["violations"] = problems
+            solved = False
+    return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
+
+
+def _termination(time_limit: float, params: dict) -> ob.PlannerTerminationCondition:
+    """``time_limit`` [s], or also ``max_iterations`` solver iterations if the scenario sets it.
+
+    OMPL's planners ask the condition once per iteration, so counting the calls
+    gives an iteration limit, which makes an optimizing planner reproducible.
+    """
+    unknown = set(params) - {"max_iterations"}
+    if unknown:
+        raise PlanningError(f"unknown OMPL planner parameters {sorted(unknown)}")
+    timed = ob.timedPlannerTerminationCondition(time_limit)
+    limit = int(params.get("max_iterations", 0))
+    if limit <= 0:
+        return timed
+    calls = [0]
+
+    def done() -> bool:
+        calls[0] += 1
+        return calls[0] > limit
+
+    return ob.plannerOrTerminationCondition(timed, ob.PlannerTerminationCondition(done))
+
+
+def _make_rrt(si: ob.SpaceInformation) -> ob.Planner:
+    return og.RRT(si)
+
+
+def _make_rrtconnect(si: ob.SpaceInformation) -> ob.Planner:
+    return og.RRTConnect(si)
+
+
+def _make_rrtstar(si: ob.SpaceInformation) -> ob.Planner:
+    return og.RRTstar(si)
+
+
+#: name → (factory, optimizing, description)
+BASELINES: dict[str, tuple[Callable[[ob.SpaceInformation], ob.Planner], bool, str]] = {
+    "ompl-rrt": (_make_rrt, False, "OMPL's RRT on the joint space, timed at speed afterwards"),
+    "ompl-rrtconnect": (_make_rrtconnect, False, "OMPL's RRTConnect on the joint space"),
+    "ompl-rrtstar": (_make_rrtstar, True, "OMPL's RRT* minimising joint path length"),
+}
+
+
+def _ompl_plan(name: str) -> Callable[..., PlanResult]:
+    factory, optimizing, _ = BASELINES[name]
+
+    def plan(
+        scenario: Scenario,
+        *,
+        seed: int,
+        time_limit: float,
+        progress: Callable[[float, str], None] | None = None,
+    ) -> PlanResult:
+        seeded = seed_ompl(seed)
+        problem = make_setup(scenario, seed)
+        ss = problem.setup
+        if optimizing:
+            ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(problem.si))
+        ss.setPlanner(factory(problem.si))
+        t0 = time.perf_counter()
+        if progress is not None:
+            progress(0.0, f"{name}: planning")
+        ss.solve(_termination(time_limit, scenario.planner_params(name)))
+        exact = ss.haveExactSolutionPath()
+        if exact:
+            ss.simplifySolution(0.0)  # 0: simplify until no shortcut helps (deterministic)
+        elapsed = time.perf_counter() - t0
+        info: dict = {"seeded": seeded}
+        trajectory = None
+        if exact:
+            path = ss.getSolutionPath()
+            states = np.array([state_to_array(s) for s in path.getStates()])
+            info["path"] = [s.reshape(2, 3)[:, :2] for s in states]
+            info["path_length"] = float(path.length())
+            trajectory = path_to_trajectory(states, scenario, name)
+        problem.release()
+        gc.collect()
+        return checked_result(trajectory, scenario, elapsed, info)
+
+    plan.__name__ = f"plan_{name.replace('-', '_')}"
+    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.ompl_planners`)."
+    return plan
+
+
+for _name, (_f, _opt, _desc) in BASELINES.items():
+    register(_name, _desc)(_ompl_plan(_name))
