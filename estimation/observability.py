@@ -449,7 +449,8 @@ def lie_observability_matrix(
     measurement : {'range', 'bearing', 'range+bearing'}
         Measurement set (eq. 3.12).
     order : int
-        Longest word of Lie derivatives (2 reaches full rank everywhere).
+        Longest word of Lie derivatives; 2 reaches the maximal rank 3 at every state
+        with ρ > 0.  The number of rows grows as 4^order.
 
     Returns
     -------
