@@ -123,6 +123,11 @@ def test_separation():
     assert traj.violations(replace(Scenario(), min_separation=150.0)) == [
         "vehicles closer than 150.0 m at step 100"
     ]
+    # Diverging from a close start (18 m, then 21.1 m): only step 0 violates.
+    diverging = Trajectory.from_positions(
+        DT, (line([0, 0], [3, 0], 50), line([0, 18], [0, 2.9], 50))
+    )
+    assert diverging.violations(Scenario()) == ["vehicles closer than 20.0 m at step 0"]
 
 
 def test_turn_rate():
