@@ -67,7 +67,7 @@ class TreeParams:
     to_go_step : float
         Coarse step of the cost's straight-line continuation [s].
     max_iterations : int
-        Stop after this many iterations (0: only the termination condition).
+        Stop each ``solve`` after this many iterations (0: only the termination condition).
         With it, anytime planners are deterministic whatever the machine speed.
     """
 
@@ -515,9 +515,10 @@ class TreePlanner(ob.Planner):
             self.tree.reset(x0, self.problem.scenario.initial_covariance())
         found = len(self.tree.goal_nodes)
         limit = self.params.max_iterations
+        first = self.iterations
         next_report = t0
         while not ptc():
-            if limit and self.iterations >= limit:
+            if limit and self.iterations - first >= limit:
                 break
             self.iterations += 1
             self._iterate()
