@@ -122,6 +122,18 @@ class MonteCarloResult:
         """Dead-reckoning final position error, shape (N, 2) [m]."""
         return _position_error(self.dr_arrival, self.truth, self.arrival_step)
 
+    def formation_errors(self, dead_reckoning: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Common-mode and relative position errors at arrival [m], each shape (N,).
+
+        With ``e_i`` vehicle i's position error at its arrival, the common mode is
+        ``‖(e1 + e2) / 2‖`` (a translation of the pair, which no inter-vehicle
+        measurement can see) and the relative error ``‖e2 − e1‖``.
+        """
+        est = self.dr_arrival if dead_reckoning else self.est_arrival
+        e = [est[:, i, models.POS_IDX[i]] - self.truth[self.arrival_step[i], models.POS_IDX[i]]
+             for i in range(2)]  # fmt: skip
+        return np.linalg.norm((e[0] + e[1]) / 2, axis=-1), np.linalg.norm(e[1] - e[0], axis=-1)
+
     def nees(self) -> tuple[np.ndarray, np.ndarray]:
         """NEES of the full state at step K (N,) and of each vehicle's pose at arrival (N, 2).
 

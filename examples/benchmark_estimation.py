@@ -177,6 +177,7 @@ def main() -> None:
             "var": [fe[0]["var"], fe[1]["var"]],
             "dead_reckoning_mean": [dr[0]["mean"], dr[1]["mean"]],
             "predicted_final_rmse": m["predicted_final_rmse"],
+            "formation_error": m["formation_error"],
             "anees_full": m["anees"]["full"],
             "anees_bounds95": m["anees"]["bounds95"]["full"],
             "thesis": [t_mean, t_var],
@@ -185,15 +186,19 @@ def main() -> None:
     report["table_4_1"] = table
     lines = [
         "| scenario | family | vehicle 1 mean ± var [m] | vehicle 2 mean ± var [m] | "
-        "dead reckoning v1/v2 [m] | ANEES (95% bounds) | thesis Table 4.1 |",
-        "|---|---|---|---|---|---|---|",
+        "dead reckoning v1/v2 [m] | common-mode RMS EKF/DR [m] | relative RMS EKF/DR [m] | "
+        "ANEES (95% bounds) | thesis Table 4.1 |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table:
         lo, hi = r["anees_bounds95"]
+        fm = r["formation_error"]
         lines.append(
             f"| {r['scenario']} | {r['family']} | {r['mean'][0]:.2f} ± {r['var'][0]:.1f} | "
             f"{r['mean'][1]:.2f} ± {r['var'][1]:.1f} | "
             f"{r['dead_reckoning_mean'][0]:.1f} / {r['dead_reckoning_mean'][1]:.1f} | "
+            f"{fm['common_rmse'][0]:.1f} / {fm['common_rmse'][1]:.1f} | "
+            f"{fm['relative_rmse'][0]:.1f} / {fm['relative_rmse'][1]:.1f} | "
             f"{r['anees_full']:.2f} ({lo:.2f}–{hi:.2f}) | {r['thesis'][0]} ± {r['thesis'][1]} |"
         )
     md = "\n".join(lines)

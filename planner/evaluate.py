@@ -61,6 +61,14 @@ def _stats(err: np.ndarray) -> list[dict[str, float]]:
     ]
 
 
+def _formation(result: MonteCarloResult) -> dict[str, list[float]]:
+    """RMS common-mode and relative final errors, ``[EKF, dead reckoning]`` [m]."""
+    rms = [
+        [float(np.sqrt(np.mean(a**2))) for a in result.formation_errors(dr)] for dr in (False, True)
+    ]
+    return {"common_rmse": [rms[0][0], rms[1][0]], "relative_rmse": [rms[0][1], rms[1][1]]}
+
+
 @dataclass(frozen=True)
 class Evaluation:
     """Metrics plus the arrays the figures need."""
@@ -152,6 +160,7 @@ def evaluate(
             },
         },
         "gated_updates": int(result.gated.sum()),
+        "formation_error": _formation(result),
     }
     return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
 

@@ -269,3 +269,18 @@ def test_rejects_mismatched_draws():
         run(traj, config(False), draws)
     with pytest.raises(ValueError, match=r"m in \(1, 3\)"):
         montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 2)
+
+
+def test_formation_errors_split_the_final_errors():
+    # |e1|² + |e2|² = 2 |(e1 + e2)/2|² + |e2 − e1|² / 2 (parallelogram law), per run
+    traj = weaving_pair(steps=200, hold1=30)
+    draws = montecarlo.draw_noise(np.random.default_rng(11), 16, traj.steps, 1)
+    res = run(traj, config(False), draws, keep=0)
+    for dr, err in ((False, res.final_error()), (True, res.dead_reckoning_error())):
+        common, rel = res.formation_errors(dead_reckoning=dr)
+        np.testing.assert_allclose((err**2).sum(axis=1), 2 * common**2 + rel**2 / 2, rtol=1e-12)
+    # the range observes the relative geometry: the EKF's relative error is far below
+    # dead reckoning's, while the common mode (a translation) cannot be seen
+    _, rel_ekf = res.formation_errors()
+    _, rel_dr = res.formation_errors(dead_reckoning=True)
+    assert np.sqrt(np.mean(rel_ekf**2)) < 0.5 * np.sqrt(np.mean(rel_dr**2))
