@@ -300,3 +300,27 @@ def test_tree_result_info_has_the_figure_edges_and_the_predicted_cost():
     assert info["tree"].shape == (info["nodes"] - 1, 2, 2, 2)
     assert info["predicted_cost"] == pytest.approx(np.mean(info["predicted_final_rmse"]))
     assert seen and all(0.0 <= f <= 1.0 for f, _ in seen)
+
+
+# ---------------------------------------------------------------- OMPL Benchmark
+
+
+def test_ompl_benchmark_runs_our_planners_and_records_the_extra_properties(tmp_path):
+    from planner.benchmark import run_benchmark
+
+    log = tmp_path / "bench.log"
+    sc = load_scenario("thesis")
+    out = run_benchmark(sc, ["rrt", "ompl-rrtconnect"], time_limit=0.5, runs=2, log=log)
+    assert list(out) == ["rrt", "ompl-rrtconnect"]
+    assert all(len(rows) == 2 for rows in out.values())
+    for row in out["rrt"]:
+        assert row["solved BOOLEAN"] == 1 and row["deadline met BOOLEAN"] == 1
+        assert 5.0 < row["predicted final error REAL"] < 30.0
+        assert row["arrival time REAL"] <= sc.horizon
+    text = log.read_text()
+    for key in ("predicted final error REAL", "arrival time REAL", "deadline met BOOLEAN"):
+        assert key in text
+    value = f"{out['rrt'][0]['predicted final error REAL']!r}"
+    assert value in text  # the value set after benchmark() reached the log
+    with pytest.raises(ValueError, match="cannot benchmark"):
+        run_benchmark(sc, ["straight"], runs=1)

@@ -1,0 +1,152 @@
+"""Planners against the hand-designed families: time, predicted error, Monte Carlo error.
+
+For each scenario (default: the ``thesis`` preset and
+``examples/scenarios/obstacles.toml``) and each planner, plans with ``--seeds``
+seeds (the deterministic families once), then evaluates every plan with
+``--runs`` Monte Carlo runs (noise seed = plan seed).  Reports per planner:
+
+- plans solved (valid and arriving by the horizon) out of the seeds;
+- median planning time (the anytime planners use the whole limit) and median
+  time to the first feasible plan;
+- median predicted final error (mean over vehicles of the EKF-rollout RMSE at
+  arrival) and the median over plans of the Monte Carlo final-error mean and
+  variance (averaged over the two vehicles), plus the best plan's;
+- median arrival time of the later vehicle.
+
+Usage::
+
+    python examples/benchmark_planners.py [--seeds 10] [--time-limit 5] [--runs 1000]
+        [--scenarios thesis examples/scenarios/obstacles.toml] [--planners ...] [--out DIR]
+
+Writes ``DIR/benchmark_planners.json`` (every plan) and ``DIR/benchmark_planners.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from estimation.rollout import position_rmse
+from planner import registry
+from planner.evaluate import evaluate, predicted_covariance
+from planner.registry import PlanningError
+from planner.scenario import load_scenario
+
+FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
+
+
+def measure(scenario, planner: str, seed: int, time_limit: float, runs: int) -> dict:
+    """Plan once and evaluate the plan; a row of the JSON output."""
+    row: dict = {"planner": planner, "scenario": scenario.name, "seed": seed}
+    try:
+        result = registry.get(planner)(scenario, seed=seed, time_limit=time_limit)
+    except PlanningError as exc:
+        return {**row, "solved": False, "error": str(exc)}
+    traj = result.trajectory
+    row.update(
+        solved=bool(result.solved),
+        planning_time_s=result.planning_time_s,
+        first_solution_s=result.info.get("time_to_first_solution_s", result.planning_time_s),
+    )
+    if not result.solved:
+        row["violations"] = result.info.get("violations", [])
+        return row
+    P = predicted_covariance(traj, scenario)
+    a = traj.arrival_step
+    row["predicted_final_rmse"] = [float(position_rmse(P[a[i]])[i]) for i in range(2)]
+    row["arrival_time_s"] = list(traj.arrival_time)
+    metrics = evaluate(traj, scenario, runs=runs, seed=seed).metrics
+    row["final_error"] = [{"mean": f["mean"], "var": f["var"]} for f in metrics["final_error"]]
+    return row
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Medians over one planner's plans on one scenario."""
+    solved = [r for r in rows if r["solved"]]
+    out: dict = {"solved": len(solved), "plans": len(rows)}
+    times = [r["planning_time_s"] for r in rows if "planning_time_s" in r]
+    if times:
+        out["planning_time_s"] = float(np.median(times))
+    if not solved:
+        return out
+    first = [r["first_solution_s"] for r in solved if r["first_solution_s"] is not None]
+    pred = [float(np.mean(r["predicted_final_rmse"])) for r in solved]
+    mean = [float(np.mean([f["mean"] for f in r["final_error"]])) for r in solved]
+    var = [float(np.mean([f["var"] for f in r["final_error"]])) for r in solved]
+    best = int(np.argmin(mean))
+    out.update(
+        first_solution_s=float(np.median(first)) if first else None,
+        predicted=float(np.median(pred)),
+        mc_mean=float(np.median(mean)),
+        mc_var=float(np.median(var)),
+        best_mc_mean=mean[best],
+        best_mc_var=var[best],
+        arrival_s=float(np.median([max(r["arrival_time_s"]) for r in solved])),
+    )
+    return out
+
+
+def table(name: str, summary: dict[str, dict]) -> str:
+    head = (
+        f"### {name}\n\n| planner | solved | planning time [s] | first plan [s] | "
+        "predicted [m] | MC mean ± var [m, m²] | best plan MC mean ± var | arrival [s] |\n"
+        "|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for planner, s in summary.items():
+        if not s["solved"]:
+            t = s.get("planning_time_s")
+            lines.append(
+                f"| {planner} | 0/{s['plans']} | {'' if t is None else f'{t:.2f}'} "
+                "| – | – | – | – | – |"
+            )
+            continue
+        first = "–" if s["first_solution_s"] is None else f"{s['first_solution_s']:.2f}"
+        lines.append(
+            f"| {planner} | {s['solved']}/{s['plans']} | {s['planning_time_s']:.2f} | {first} | "
+            f"{s['predicted']:.2f} | {s['mc_mean']:.2f} ± {s['mc_var']:.1f} | "
+            f"{s['best_mc_mean']:.2f} ± {s['best_mc_var']:.1f} | {s['arrival_s']:.1f} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--time-limit", type=float, default=5.0)
+    p.add_argument("--runs", type=int, default=1000)
+    p.add_argument(
+        "--scenarios", nargs="+", default=["thesis", "examples/scenarios/obstacles.toml"]
+    )
+    p.add_argument("--planners", nargs="+", default=None, help="default: every registered one")
+    p.add_argument("--out", type=Path, default=Path("examples/output"))
+    args = p.parse_args(argv)
+    planners = args.planners or registry.names()
+    rows: list[dict] = []
+    report = [
+        f"Planners vs families: {args.seeds} seeds, {args.time_limit:g} s limit, "
+        f"{args.runs} Monte Carlo runs per plan.\n"
+    ]
+    for spec in args.scenarios:
+        scenario = load_scenario(spec)
+        summary = {}
+        for planner in planners:
+            seeds = [1] if planner in FAMILIES else range(1, args.seeds + 1)
+            mine = [measure(scenario, planner, s, args.time_limit, args.runs) for s in seeds]
+            rows += mine
+            summary[planner] = summarise(mine)
+            print(f"{scenario.name} {planner}: {summary[planner]}", file=sys.stderr, flush=True)
+        report.append(table(scenario.name, summary))
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "benchmark_planners.json").write_text(json.dumps(rows, indent=1))
+    (args.out / "benchmark_planners.md").write_text("\n".join(report))
+    print("\n".join(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
