@@ -166,7 +166,7 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         if exact:
             path = ss.getSolutionPath()
             states = np.array([state_to_array(s) for s in path.getStates()])
-            info["path"] = [s.reshape(2, 3)[:, :2] for s in states]
+            info["path"] = [s.reshape(2, 3)[:, :2].tolist() for s in states]
             info["path_length"] = float(path.length())
             trajectory = path_to_trajectory(states, scenario, name)
         problem.release()

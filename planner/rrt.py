@@ -108,7 +108,7 @@ class IterativeRRT(CostRRT):
             a = self.rng.uniform(0.0, 2.0 * np.pi, size=n)
             q = base[0, leader, :2] + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
             targets[:, follower, :2] = q
-            targets[:, follower, 2] = self._informed._headings(
+            targets[:, follower, 2] = self._informed.headings(
                 np.broadcast_to(q[:, None], (n, 2, 2))
             )[:, follower]
         else:

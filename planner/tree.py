@@ -71,13 +71,13 @@ class TreeParams:
         With it, anytime planners are deterministic whatever the machine speed.
     """
 
-    edge_time: float = 10.0
+    edge_time: float = 20.0
     min_edge_time: float = 2.0
     goal_bias: float = 0.2
     candidates: int = 10
     epsilon: float = 300.0
     spread: float = 1.2
-    slack_share: float = 2.0
+    slack_share: float = 8.0
     nearest_pool: int = 128
     to_go_step: float = 2.0
     max_iterations: int = 0
@@ -478,7 +478,7 @@ class TreePlanner(ob.Planner):
         q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
         out = np.empty((n, 2, 3))
         out[..., :2] = q
-        out[..., 2] = self._informed._headings(q)
+        out[..., 2] = self._informed.headings(q)
         return out
 
     def best_goal(self) -> int | None:
@@ -491,9 +491,6 @@ class TreePlanner(ob.Planner):
         return goals[int(np.argmin(self.tree.goal_scores()))]
 
     # ------------------------------------------------------------------ OMPL
-    def setup(self) -> None:  # noqa: D102 - OMPL's contract
-        super().setup()
-
     def clear(self) -> None:
         """Forget the tree (the random stream continues, as in OMPL's planners)."""
         super().clear()
@@ -589,7 +586,7 @@ class TreePlanner(ob.Planner):
             var = self.tree.arrival_var[best]
             info["predicted_final_rmse"] = np.sqrt(var).tolist()
             info["predicted_cost"] = float(CostModel.score(var))
-            info["path"] = [self.tree.samples[i][-1] for i in self.tree.branch(best)]
+            info["path"] = [self.tree.samples[i][-1].tolist() for i in self.tree.branch(best)]
         return info
 
 
@@ -613,7 +610,8 @@ class _InformedSampler:
         self.angle = np.arctan2(d[:, 1], d[:, 0])
         self.centre = 0.5 * (self.goals + self.starts)
 
-    def _headings(self, q: np.ndarray) -> np.ndarray:
+    def headings(self, q: np.ndarray) -> np.ndarray:
+        """Headings for targets at ``q`` (..., 2, 2): at the goal, or along start→goal nearby."""
         d = self.goals - q
         far = np.linalg.norm(d, axis=-1) > self.tol
         return np.where(far, np.arctan2(d[..., 1], d[..., 0]), self.angle)
@@ -635,7 +633,7 @@ class _InformedSampler:
             else:  # the ellipse is almost all obstacle: fall back to the goal
                 got = np.concatenate([got, np.repeat(self.goals[i][None], n, axis=0)])
             out[:, i, :2] = got[:n]
-        out[..., 2] = self._headings(out[..., :2])
+        out[..., 2] = self.headings(out[..., :2])
         return out
 
     def goal_targets(self, rng: np.random.Generator, n: int) -> np.ndarray:
