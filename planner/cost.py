@@ -32,7 +32,7 @@ from estimation.rollout import FilterConfig, covariance_rollout
 from planner.evaluate import filter_config
 from planner.scenario import Scenario
 
-COST_MODES = ("rollout",)
+COST_MODES = ("rollout", "sampled")
 
 
 def position_var(P: np.ndarray) -> np.ndarray:
@@ -43,10 +43,12 @@ def position_var(P: np.ndarray) -> np.ndarray:
 def chord_states(positions: np.ndarray, moving: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
     """Nominal states and controls through sampled positions, as :class:`Trajectory` builds them.
 
-    Each step's heading is its chord direction and its speed the chord length
-    over ``dt`` (see :meth:`planner.trajectory.Trajectory.from_positions`), so
-    the covariance rolled out here is the one the evaluator predicts along the
-    final trajectory.  The turn rate does not enter the covariance and is left 0.
+    Each step's heading is its chord direction, its speed the chord length over
+    ``dt`` and its turn rate the heading change to the next step (see
+    :meth:`planner.trajectory.Trajectory.from_positions`), so the covariance
+    rolled out here is the one the evaluator predicts along the final
+    trajectory, and the states follow the Euler kinematics exactly.  While a
+    vehicle holds it keeps its last heading.
 
     Parameters
     ----------
@@ -65,15 +67,19 @@ def chord_states(positions: np.ndarray, moving: np.ndarray, dt: float) -> tuple[
     d = np.diff(positions, axis=-3)  # (..., m, 2, 2)
     chord = np.hypot(d[..., 0], d[..., 1])
     heading = np.arctan2(d[..., 1], d[..., 0])
-    heading = np.where(moving, heading, 0.0)
+    # Holds keep the last heading under way: forward-fill over non-moving steps.
+    steps = np.arange(moving.shape[-2])[:, None]
+    last = np.maximum.accumulate(np.where(moving, steps, 0), axis=-2)
+    heading = np.unwrap(np.take_along_axis(heading, last, axis=-2), axis=-2)
+    theta = np.concatenate([heading, heading[..., -1:, :]], axis=-2)  # (..., m+1, 2)
     shape = positions.shape[:-2]
     states = np.zeros(shape + (6,))
     controls = np.zeros(shape[:-1] + (shape[-1] - 1, 4))
     for i in range(2):
         states[..., 3 * i : 3 * i + 2] = positions[..., i, :]
-        states[..., :-1, 3 * i + 2] = heading[..., i]
-        states[..., -1, 3 * i + 2] = heading[..., -1, i]
+        states[..., 3 * i + 2] = theta[..., i]
         controls[..., 2 * i] = np.where(moving[..., i], chord[..., i] / dt, 0.0)
+        controls[..., 2 * i + 1] = np.diff(theta[..., i], axis=-1) / dt
     return states, controls
 
 
@@ -88,16 +94,24 @@ class CostModel:
     to_go_step : float
         Coarse step Δ of the straight-line continuation [s].
     mode : str
-        ``"rollout"`` (the only one so far).
+        ``"rollout"``: the covariance rollout scores candidates.  ``"sampled"``:
+        as in the thesis, simulated noisy EKF runs over each candidate edge
+        (:meth:`sampled_var`) replace the predicted variance at the edge's end;
+        the straight-line continuation is still the rollout's.
+    sample_runs : int
+        Monte Carlo runs per candidate in ``"sampled"`` mode.
     """
 
     scenario: Scenario
     to_go_step: float = 2.0
     mode: str = "rollout"
+    sample_runs: int = 20
 
     def __post_init__(self) -> None:
         if self.mode not in COST_MODES:
             raise ValueError(f"expected cost mode in {COST_MODES}, got {self.mode!r}")
+        if self.sample_runs < 2:
+            raise ValueError(f"expected sample_runs ≥ 2, got {self.sample_runs!r}")
         if not self.to_go_step >= self.scenario.dt:
             raise ValueError(f"expected to_go_step ≥ dt, got {self.to_go_step!r}")
 
@@ -123,6 +137,51 @@ class CostModel:
         """
         states, controls = chord_states(positions, moving, self.scenario.dt)
         return covariance_rollout(states, controls, P0, self.config, moving, history=True)
+
+    def sampled_var(
+        self,
+        P0: np.ndarray,
+        positions: np.ndarray,
+        moving: np.ndarray,
+        at: np.ndarray,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """Mean squared position error of simulated EKF runs over candidate edges.
+
+        Each run starts from an estimate drawn from ``N(x, P0)`` at the edge's
+        first sample and runs :func:`estimation.montecarlo.simulate` (truth,
+        noisy odometry and ranges, the EKF) along the edge.
+
+        Parameters
+        ----------
+        P0 : ndarray, shape (c, 6, 6)
+        positions : ndarray, shape (c, M+1, 2, 2)
+        moving : ndarray of bool, shape (c, M, 2)
+        at : ndarray of int, shape (c, 2)
+            Sample at which each vehicle's error is wanted (its arrival or the end).
+        rng : numpy Generator
+
+        Returns
+        -------
+        ndarray, shape (c, 2)
+            Mean over ``sample_runs`` runs of ``‖p̂i − pi‖²`` at ``at`` [m²].
+        """
+        from estimation import montecarlo
+
+        config = self.config
+        m = 3 if config.use_bearing else 1
+        out = np.empty(at.shape)
+        for i in range(len(P0)):
+            steps = int(at[i].max())
+            states, controls = chord_states(positions[i, : steps + 1], moving[i, :steps], config.dt)
+            draws = montecarlo.draw_noise(rng, self.sample_runs, steps, m)
+            # P0 may be singular early on (4 noise inputs, 6 states): jitter for chol.
+            jitter = 1e-9 * np.eye(6)
+            res = montecarlo.simulate(
+                states, controls, moving[i, :steps], (steps, steps), config, draws, P0[i] + jitter
+            )
+            out[i] = res.sq_error[:, at[i], [0, 1]].mean(axis=0)
+        return out
 
     def to_go(self, positions: np.ndarray, P: np.ndarray, arrived: np.ndarray) -> np.ndarray:
         """Predicted position variance of each vehicle at its arrival, flying straight on.

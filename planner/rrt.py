@@ -9,10 +9,12 @@ cached covariances, joint Dubins steering); each adds only its selection rule:
   gets a random target; ``candidates`` targets for the follower are drawn within
   ``epsilon`` of the leader's new vertex (the point it steers to), and the
   joint edge with the least predicted final error is kept.
-- ``rrt-cost`` (Algorithm 3): ``candidates`` random joint targets around the
-  newest vertex x_new, the EKF is rolled out along the edge from x_new to each,
+- ``rrt-cost`` (Algorithm 3): ``candidates`` random joint targets one edge
+  ahead of the newest vertex x_new (within the angle its slack before the
+  deadline allows), the EKF is rolled out along the edge from x_new to each,
   and the edge with the least predicted final error is kept; it becomes the
-  next x_new.  A walk that reaches the goal restarts from a random tree node.
+  next x_new.  A walk that reaches the goal (or is blocked) restarts from the
+  node plain RRT would extend next.
 
 The last two are anytime: they search until the termination condition and
 return the goal-reaching path with the least predicted final error.  Importing
@@ -80,7 +82,7 @@ class CostRRT(TreePlanner):
         goal leaves.  So the best goal-reaching candidate is added only when it
         beats every solution so far, and the tree grows with the best of the rest.
         """
-        score = self.cost.score(self.tree.predicted_final_var(edges))
+        score = self.cost.score(self.tree.predicted_final_var(edges, self.rng))
         goal = edges.goal
         out = []
         if goal.any():

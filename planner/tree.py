@@ -66,6 +66,10 @@ class TreeParams:
         Nodes closest in the plane that the nearest-node search scores by Dubins length.
     to_go_step : float
         Coarse step of the cost's straight-line continuation [s].
+    cost_mode : str
+        ``"rollout"`` or ``"sampled"`` (see :class:`~planner.cost.CostModel`).
+    sample_runs : int
+        Simulated runs per candidate in ``"sampled"`` mode.
     max_iterations : int
         Stop each ``solve`` after this many iterations (0: only the termination condition).
         With it, anytime planners are deterministic whatever the machine speed.
@@ -80,6 +84,8 @@ class TreeParams:
     slack_share: float = 8.0
     nearest_pool: int = 128
     to_go_step: float = 2.0
+    cost_mode: str = "rollout"
+    sample_runs: int = 20
     max_iterations: int = 0
 
     def __post_init__(self) -> None:
@@ -106,7 +112,12 @@ class TreeParams:
             where = f"{scenario.source}: planners.{planner}.{key}"
             if key not in known:
                 raise ScenarioError(f"{where}: unknown key (allowed: {', '.join(known)})")
-            want = int if known[key] == "int" else float
+            want = {"int": int, "float": float, "str": str}[known[key]]
+            if want is str:
+                if not isinstance(value, str):
+                    raise ScenarioError(f"{where}: expected a string, got {value!r}")
+                kw[key] = value
+                continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ScenarioError(f"{where}: expected a number, got {value!r}")
             if want is int and value != int(value):
@@ -139,6 +150,8 @@ class Edges:
         Sample index of an arrival within this edge (−1 if none).
     cov : ndarray, shape (c, 6, 6)
         Covariance at the edge's end.
+    moving : ndarray of bool, shape (c, M, 2)
+        Vehicle under way during each step.
     """
 
     parent: np.ndarray
@@ -149,6 +162,7 @@ class Edges:
     arrival_var: np.ndarray
     arrival_local: np.ndarray
     cov: np.ndarray
+    moving: np.ndarray
 
     def __len__(self) -> int:
         return len(self.parent)
@@ -343,13 +357,30 @@ class Tree:
             arrival_var=arrival_var,
             arrival_local=np.where(has, first, -1),
             cov=hist[rows, end],
+            moving=moving,
         )
 
-    def predicted_final_var(self, edges: Edges) -> np.ndarray:
-        """Predicted position variance of each vehicle at its arrival, shape (c, 2) [m²]."""
-        return self.cost.predicted_final_var(
+    def predicted_final_var(
+        self, edges: Edges, rng: np.random.Generator | None = None
+    ) -> np.ndarray:
+        """Predicted position variance of each vehicle at its arrival, shape (c, 2) [m²].
+
+        In ``"sampled"`` cost mode (needs ``rng``) the simulated error at the
+        edge's end (or arrival) replaces the rollout's variance there.
+        """
+        final = self.cost.predicted_final_var(
             edges.end_positions(), edges.cov, edges.arrived, edges.arrival_var
         )
+        if self.cost.mode != "sampled":
+            return final
+        here = edges.arrival_local >= 0
+        at = np.where(here, edges.arrival_local, edges.steps[:, None])
+        predicted = np.where(here, edges.arrival_var, position_var(edges.cov))
+        sampled = self.cost.sampled_var(
+            self.cov[edges.parent], edges.positions, edges.moving, at, rng
+        )
+        before = self.arrived[edges.parent]
+        return np.where(before, final, final - predicted + sampled)
 
     # ------------------------------------------------------------------ results
     def branch(self, node: int) -> list[int]:
@@ -424,7 +455,15 @@ class TreePlanner(ob.Planner):
         super().__init__(problem.si, name)
         self.problem = problem
         self.params = params or TreeParams.from_scenario(problem.scenario, name)
-        self.cost = CostModel(problem.scenario, to_go_step=self.params.to_go_step)
+        try:
+            self.cost = CostModel(
+                problem.scenario,
+                to_go_step=self.params.to_go_step,
+                mode=self.params.cost_mode,
+                sample_runs=self.params.sample_runs,
+            )
+        except ValueError as exc:
+            raise ScenarioError(f"{problem.scenario.source}: planners.{name}: {exc}") from None
         self.tree = Tree(problem, self.cost, self.params)
         self.rng = np.random.default_rng(seed)
         self.progress = progress

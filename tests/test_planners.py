@@ -324,3 +324,33 @@ def test_ompl_benchmark_runs_our_planners_and_records_the_extra_properties(tmp_p
     assert value in text  # the value set after benchmark() reached the log
     with pytest.raises(ValueError, match="cannot benchmark"):
         run_benchmark(sc, ["straight"], runs=1)
+
+
+def test_sampled_cost_mode_agrees_with_the_rollout_on_average():
+    sc = load_scenario("thesis")
+    problem = make_setup(sc)
+    params = TreeParams(max_iterations=20, cost_mode="sampled")
+    planner = CostRRT(problem, "rrt-cost", seed=2, params=params)
+    problem.setup.setPlanner(planner)
+    problem.setup.solve(30.0)
+    tree = planner.tree
+    # A node well into the flight, so that its covariance is not small.
+    open_nodes = ~tree.arrived[: tree.n].any(axis=-1) & (tree.k[: tree.n] > 300)
+    for node in np.flatnonzero(open_nodes):
+        edges = tree.steer(np.full(3, node), planner.forward_targets(int(node), 3))
+        if edges is not None:
+            break
+    at = np.broadcast_to(edges.steps[:, None], (len(edges), 2))
+    rng = np.random.default_rng(0)
+    many = replace(planner.cost, sample_runs=2000)
+    sampled = many.sampled_var(tree.cov[edges.parent], edges.positions, edges.moving, at, rng)
+    predicted = np.stack(
+        [edges.cov[:, 0, 0] + edges.cov[:, 1, 1], edges.cov[:, 3, 3] + edges.cov[:, 4, 4]], -1
+    )
+    # 2000 runs: the mean of a squared error has a few percent relative spread.
+    np.testing.assert_allclose(sampled, predicted, rtol=0.12)
+    final = tree.predicted_final_var(edges, np.random.default_rng(1))
+    assert np.all(np.isfinite(final)) and np.all(final > 0)
+    problem.release()
+    with pytest.raises(ScenarioError, match=r"planners\.rrt-cost: expected cost mode"):
+        CostRRT(make_setup(sc), "rrt-cost", seed=1, params=TreeParams(cost_mode="gramian"))
