@@ -100,10 +100,8 @@ def table(name: str, summary: dict[str, dict]) -> str:
     for planner, s in summary.items():
         if not s["solved"]:
             t = s.get("planning_time_s")
-            lines.append(
-                f"| {planner} | 0/{s['plans']} | {'' if t is None else f'{t:.2f}'} "
-                "| – | – | – | – | – |"
-            )
+            took = "cannot plan" if t is None else f"{t:.2f}"
+            lines.append(f"| {planner} | 0/{s['plans']} | {took} | – | – | – | – | – |")
             continue
         first = "–" if s["first_solution_s"] is None else f"{s['first_solution_s']:.2f}"
         lines.append(

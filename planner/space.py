@@ -28,9 +28,11 @@ from planner.scenario import Scenario, ScenarioError, check_geometry
 # OMPL informs and debugs on every solve; warnings and errors still show.
 ou.setLogLevel(ou.LOG_WARN)
 
-#: The steering radius exceeds the turning radius by this fraction, so that the
-#: chord headings of the sampled trajectory (see :mod:`planner.trajectory`) stay
-#: strictly under the turn-rate limit, round-off and segment joints included.
+#: The steering radius exceeds the turning radius by this fraction.  The chord
+#: headings of the sampled trajectory (see :mod:`planner.trajectory`) turn by
+#: exactly ``speed dt / r`` per step on an arc, so without a margin the turn
+#: rate sits on the limit (measured: 1e-11 above it, inside the trajectory's
+#: 1e-6 tolerance); with it every plan stays 0.1 % below.
 TURN_MARGIN = 1e-3
 
 

@@ -73,6 +73,8 @@ def test_plan_is_valid_sample_by_sample_and_meets_the_deadline(planner, scenario
         traj = result.trajectory
         assert traj.violations(sc) == []
         assert traj.deadline_met(sc)
+        if planner not in FAMILIES:  # Dubins steering keeps strictly under the turn limit
+            assert np.abs(traj.controls[:, [1, 3]]).max() < sc.max_turn_rate
         assert traj.planner == planner
         end = traj.states[list(traj.arrival_step), :].reshape(2, 6)
         for i in range(2):
