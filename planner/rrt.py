@@ -30,10 +30,10 @@ from collections.abc import Callable
 import numpy as np
 
 from planner.ompl_planners import checked_result
-from planner.registry import PlanResult, register
-from planner.scenario import Scenario
+from planner.registry import PlanningError, PlanResult, register
+from planner.scenario import Scenario, ScenarioError
 from planner.space import make_setup
-from planner.tree import Edges, TreePlanner
+from planner.tree import Edges, TreeParams, TreePlanner
 
 
 class RRT(TreePlanner):
@@ -126,8 +126,12 @@ def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
+        try:
+            params = TreeParams.from_scenario(scenario, name)
+        except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
+            raise PlanningError(str(exc)) from None
         problem = make_setup(scenario, seed)
-        planner = cls(problem, name, seed, progress=progress, time_limit=time_limit)
+        planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
         problem.setup.setPlanner(planner)
         t0 = time.perf_counter()
         problem.setup.solve(time_limit)

@@ -225,12 +225,19 @@ def test_cli_start_inside_an_obstacle_exits_2_before_planning(tmp_path, capsys):
     assert "vehicles[0].start: (1400, 0) is inside obstacles[0]" in capsys.readouterr().err
 
 
+def test_cli_bad_planner_parameters_exit_2(tmp_path, capsys):
+    path = _toml(tmp_path, lambda s: s + '\n[planners.rrt-cost]\nspread = "wide"\n')
+    code = cli.main(["--scenario", path, "--planner", "rrt-cost", "--quiet", "--no-plots"])
+    assert code == 2
+    assert "planners.rrt-cost.spread: expected a number" in capsys.readouterr().err
+
+
 def test_bad_planner_parameters_name_the_table_and_key():
     sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"candidats": 5}})
-    with pytest.raises(ScenarioError, match=r"planners\.rrt-cost\.candidats: unknown key"):
+    with pytest.raises(PlanningError, match=r"planners\.rrt-cost\.candidats: unknown key"):
         registry.get("rrt-cost")(sc, seed=1, time_limit=0.1)
     sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"goal_bias": 2}})
-    with pytest.raises(ScenarioError, match=r"planners\.rrt-cost: expected goal_bias in \[0, 1\]"):
+    with pytest.raises(PlanningError, match=r"planners\.rrt-cost: expected goal_bias in \[0, 1\]"):
         registry.get("rrt-cost")(sc, seed=1, time_limit=0.1)
 
 
