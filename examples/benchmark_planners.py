@@ -19,6 +19,10 @@ Usage::
         [--scenarios thesis examples/scenarios/obstacles.toml] [--planners ...] [--out DIR]
 
 Writes ``DIR/benchmark_planners.json`` (every plan) and ``DIR/benchmark_planners.md``.
+With ``--ompl-benchmark`` it also runs the OMPL-planner objects through
+``ompl.tools.Benchmark`` (:func:`planner.benchmark.run_benchmark`, ``--seeds``
+runs each) and writes OMPL's log ``DIR/ompl_<scenario>.log`` with the predicted
+final error, arrival time and deadline of every run.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 
 from estimation.rollout import position_rmse
 from planner import registry
+from planner.benchmark import BENCHMARKABLE, run_benchmark
 from planner.evaluate import evaluate, predicted_covariance
 from planner.registry import PlanningError
 from planner.scenario import load_scenario
@@ -112,6 +117,28 @@ def table(name: str, summary: dict[str, dict]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def ompl_table(scenario, args, planners: list[str]) -> str:
+    """Run ``ompl.tools.Benchmark`` and summarise its runs (medians over runs)."""
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = args.out / f"ompl_{scenario.name}.log"
+    runs = run_benchmark(scenario, planners, time_limit=args.time_limit, runs=args.seeds, log=log)
+    lines = [
+        f"#### ompl.tools.Benchmark on {scenario.name} ({args.seeds} runs, log `{log.name}`)\n",
+        "| planner | solved | deadline met | time [s] | predicted [m] | arrival [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, rows in runs.items():
+        ok = [r for r in rows if r["deadline met BOOLEAN"]]
+        pred = np.median([r["predicted final error REAL"] for r in ok]) if ok else np.nan
+        arr = np.median([r["arrival time REAL"] for r in ok]) if ok else np.nan
+        lines.append(
+            f"| {name} | {sum(r['solved BOOLEAN'] for r in rows)}/{len(rows)} | "
+            f"{len(ok)}/{len(rows)} | {np.median([r['time REAL'] for r in rows]):.2f} | "
+            f"{pred:.2f} | {arr:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=10)
@@ -122,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--planners", nargs="+", default=None, help="default: every registered one")
     p.add_argument("--out", type=Path, default=Path("examples/output"))
+    p.add_argument("--ompl-benchmark", action="store_true", help="also run ompl.tools.Benchmark")
     args = p.parse_args(argv)
     planners = args.planners or registry.names()
     rows: list[dict] = []
@@ -139,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
             summary[planner] = summarise(mine)
             print(f"{scenario.name} {planner}: {summary[planner]}", file=sys.stderr, flush=True)
         report.append(table(scenario.name, summary))
+        if args.ompl_benchmark:
+            report.append(ompl_table(scenario, args, [p for p in planners if p in BENCHMARKABLE]))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "benchmark_planners.json").write_text(json.dumps(rows, indent=1))
     (args.out / "benchmark_planners.md").write_text("\n".join(report))

@@ -119,7 +119,8 @@ def run_benchmark(
     names = iter(name for name in planners for _ in range(runs))
     bench.setPostRunEvent(lambda planner, _run: collected.append(
         _run_metrics(planner, scenario, next(names))))  # fmt: skip
-    request = tools.Request(time_limit, 4096.0, runs, 0.05, False, False, False)
+    # simplify=True: OMPL shortcuts its planners' paths as the registry baselines do.
+    request = tools.Request(time_limit, 4096.0, runs, 0.05, False, False, True)
     bench.benchmark(request)
     data = bench.getRecordedExperimentData()
     out: dict[str, list[dict[str, float]]] = {}
