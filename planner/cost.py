@@ -20,6 +20,16 @@ The continuation uses the same rollout on a coarse step ``Δ``: odometry noise
 scaled by ``dt / Δ`` and range noise by ``Δ / dt`` keep the accumulated
 dead-reckoning variance and the range information per second equal to the
 fine clock's.
+
+In ``"gramian"`` mode (thesis chapter 3 as a planning signal) candidates are
+scored instead by the observability of the initial positions along the whole
+path: nodes accumulate the continuous-time Gramian ``W = Δt Σ_k J_kᵀ R⁻¹ J_k``
+of :func:`estimation.observability.observability_gramian` along their branch,
+a candidate adds its edge's samples and the same straight-line continuation to
+the goals, and the score is :func:`estimation.observability.cost_from_gramian`
+(``−λ_min`` or ``−λ_min/λ_max`` of the Gramian beyond the two translations;
+lower is more observable).  The covariance is still rolled out, so the plan's
+predicted error is reported in every mode.
 """
 
 from __future__ import annotations
@@ -32,7 +42,8 @@ from estimation.rollout import FilterConfig, covariance_rollout
 from planner.evaluate import filter_config
 from planner.scenario import Scenario
 
-COST_MODES = ("rollout", "sampled")
+COST_MODES = ("rollout", "sampled", "gramian")
+GRAMIAN_MEASURES = ("min_eig", "inv_cond")
 
 
 def position_var(P: np.ndarray) -> np.ndarray:
@@ -97,19 +108,27 @@ class CostModel:
         ``"rollout"``: the covariance rollout scores candidates.  ``"sampled"``:
         as in the thesis, simulated noisy EKF runs over each candidate edge
         (:meth:`sampled_var`) replace the predicted variance at the edge's end;
-        the straight-line continuation is still the rollout's.
+        the straight-line continuation is still the rollout's.  ``"gramian"``:
+        the observability Gramian along the path scores them (:meth:`gramian_score`).
     sample_runs : int
         Monte Carlo runs per candidate in ``"sampled"`` mode.
+    gramian_measure : str
+        ``"min_eig"`` or ``"inv_cond"`` in ``"gramian"`` mode.
     """
 
     scenario: Scenario
     to_go_step: float = 2.0
     mode: str = "rollout"
     sample_runs: int = 20
+    gramian_measure: str = "min_eig"
 
     def __post_init__(self) -> None:
         if self.mode not in COST_MODES:
             raise ValueError(f"expected cost mode in {COST_MODES}, got {self.mode!r}")
+        if self.gramian_measure not in GRAMIAN_MEASURES:
+            raise ValueError(
+                f"expected gramian_measure in {GRAMIAN_MEASURES}, got {self.gramian_measure!r}"
+            )
         if self.sample_runs < 2:
             raise ValueError(f"expected sample_runs ≥ 2, got {self.sample_runs!r}")
         if not self.to_go_step >= self.scenario.dt:
@@ -183,6 +202,29 @@ class CostModel:
             out[i] = res.sq_error[:, at[i], [0, 1]].mean(axis=0)
         return out
 
+    def _straight_on(
+        self, positions: np.ndarray, arrived: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Coarse straight-line continuation of every vehicle to its goal disk.
+
+        Returns ``path`` (c, n+1, 2, 2) [m], ``moving`` (c, n, 2) and the coarse
+        step of each vehicle's arrival (c, 2), or ``None`` when all have arrived.
+        """
+        sc = self.scenario
+        delta = sc.goals[None] - positions  # (c, 2, 2)
+        dist = np.linalg.norm(delta, axis=-1)
+        remaining = np.where(arrived, 0.0, np.maximum(dist - sc.goal_tolerance, 0.0))
+        direction = delta / np.maximum(dist, 1e-9)[..., None]
+        travel = sc.speed * self.to_go_step
+        n = int(np.ceil(remaining.max() / travel)) if remaining.size else 0
+        if n == 0:
+            return None
+        s = np.minimum(np.arange(n + 1)[None, :, None] * travel, remaining[:, None, :])
+        path = positions[:, None] + s[..., None] * direction[:, None]  # (c, n+1, 2, 2)
+        moving = np.arange(n)[None, :, None] * travel < remaining[:, None, :]
+        k = np.ceil(remaining / travel - 1e-9).astype(int)  # (c, 2): step of arrival
+        return path, moving, k
+
     def to_go(self, positions: np.ndarray, P: np.ndarray, arrived: np.ndarray) -> np.ndarray:
         """Predicted position variance of each vehicle at its arrival, flying straight on.
 
@@ -201,19 +243,11 @@ class CostModel:
             ``Pxx + Pyy`` at each vehicle's arrival [m²]; NaN where ``arrived``.
         """
         sc = self.scenario
-        goals = sc.goals
-        delta = goals[None] - positions  # (c, 2, 2)
-        dist = np.linalg.norm(delta, axis=-1)
-        remaining = np.where(arrived, 0.0, np.maximum(dist - sc.goal_tolerance, 0.0))
-        direction = delta / np.maximum(dist, 1e-9)[..., None]
-        step = self.to_go_step
-        travel = sc.speed * step
-        n = int(np.ceil(remaining.max() / travel)) if remaining.size else 0
-        if n == 0:
+        straight = self._straight_on(positions, arrived)
+        if straight is None:
             return np.where(arrived, np.nan, position_var(P))
-        s = np.minimum(np.arange(n + 1)[None, :, None] * travel, remaining[:, None, :])
-        path = positions[:, None] + s[..., None] * direction[:, None]  # (c, n+1, 2, 2)
-        moving = np.arange(n)[None, :, None] * travel < remaining[:, None, :]
+        path, moving, k = straight
+        step = self.to_go_step
         coarse = replace(
             self.config,
             dt=step,
@@ -222,10 +256,51 @@ class CostModel:
         )
         states, controls = chord_states(path, moving, step)
         hist = covariance_rollout(states, controls, P, coarse, moving, history=True)
-        k = np.ceil(remaining / travel - 1e-9).astype(int)  # (c, 2): step of arrival
         var = position_var(hist)  # (c, n+1, 2)
         out = np.take_along_axis(var, k[:, None, :], axis=1)[:, 0, :]
         return np.where(arrived, np.nan, out)
+
+    # ------------------------------------------------------------------ gramian mode
+    def sample_gramians(self, positions: np.ndarray, dt: float) -> np.ndarray:
+        """Information ``dt · J_kᵀ R⁻¹ J_k`` of each sample, ``(..., 2, 2)`` → ``(..., 4, 4)``.
+
+        ``J_k`` is the measurement's derivative with respect to the initial
+        positions (:func:`estimation.observability.observability_gramian` of one
+        sample); samples beyond ``max_range`` or with coincident vehicles add nothing.
+        """
+        from estimation.observability import observability_gramian
+
+        X = np.zeros(positions.shape[:-2] + (1, 6))
+        X[..., 0, [0, 1]] = positions[..., 0, :]
+        X[..., 0, [3, 4]] = positions[..., 1, :]
+        cfg = self.config
+        return dt * observability_gramian(
+            X,
+            "range+bearing" if cfg.use_bearing else "range",
+            meas_cov=cfg.meas_cov,
+            max_range=cfg.max_range,
+        )
+
+    def edge_gramian(self, positions: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Gramian added by candidate edges: samples ``1..steps`` of each, ``(c, 4, 4)``."""
+        W = self.sample_gramians(positions[:, 1:], self.scenario.dt)  # (c, M, 4, 4)
+        use = np.arange(1, positions.shape[1])[None, :] <= steps[:, None]
+        return np.einsum("cm,cmij->cij", use.astype(float), W)
+
+    def gramian_score(
+        self, W: np.ndarray, positions: np.ndarray, arrived: np.ndarray
+    ) -> np.ndarray:
+        """Gramian cost of candidates with accumulated ``W`` (c, 4, 4), flying straight on.
+
+        The continuation's samples (coarse step, each vehicle holding once in its
+        goal disk) are added before :func:`~estimation.observability.cost_from_gramian`.
+        """
+        from estimation.observability import cost_from_gramian
+
+        straight = self._straight_on(positions, arrived)
+        if straight is not None:
+            W = W + self.sample_gramians(straight[0][:, 1:], self.to_go_step).sum(axis=1)
+        return cost_from_gramian(W, self.gramian_measure)
 
     def predicted_final_var(
         self,

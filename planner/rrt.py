@@ -82,7 +82,7 @@ class CostRRT(TreePlanner):
         goal leaves.  So the best goal-reaching candidate is added only when it
         beats every solution so far, and the tree grows with the best of the rest.
         """
-        score = self.cost.score(self.tree.predicted_final_var(edges, self.rng))
+        score = self.tree.scores(edges, self.rng)
         goal = edges.goal
         out = []
         if goal.any():

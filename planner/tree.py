@@ -67,7 +67,9 @@ class TreeParams:
     to_go_step : float
         Coarse step of the cost's straight-line continuation [s].
     cost_mode : str
-        ``"rollout"`` or ``"sampled"`` (see :class:`~planner.cost.CostModel`).
+        ``"rollout"``, ``"sampled"`` or ``"gramian"`` (see :class:`~planner.cost.CostModel`).
+    gramian_measure : str
+        ``"min_eig"`` or ``"inv_cond"``: the Gramian measure in ``"gramian"`` mode.
     sample_runs : int
         Simulated runs per candidate in ``"sampled"`` mode.
     max_iterations : int
@@ -85,6 +87,7 @@ class TreeParams:
     nearest_pool: int = 128
     to_go_step: float = 2.0
     cost_mode: str = "rollout"
+    gramian_measure: str = "min_eig"
     sample_runs: int = 20
     max_iterations: int = 0
 
@@ -152,6 +155,8 @@ class Edges:
         Covariance at the edge's end.
     moving : ndarray of bool, shape (c, M, 2)
         Vehicle under way during each step.
+    gram : ndarray, shape (c, 4, 4), or None
+        Observability Gramian from the root to the edge's end (``"gramian"`` mode only).
     """
 
     parent: np.ndarray
@@ -163,6 +168,7 @@ class Edges:
     arrival_local: np.ndarray
     cov: np.ndarray
     moving: np.ndarray
+    gram: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.parent)
@@ -214,6 +220,7 @@ class Tree:
         self.arrived = np.zeros((cap, 2), dtype=bool)
         self.arrival_var = np.full((cap, 2), np.nan)
         self.arrival_k = np.full((cap, 2), -1, dtype=int)
+        self.gram = np.zeros((cap, 4, 4))
         self.samples: list[np.ndarray] = []
         self.goal_nodes: list[int] = []
         self.pose[0] = np.asarray(start, dtype=float).reshape(2, 3)
@@ -223,10 +230,12 @@ class Tree:
         self.arrival_var[0] = np.where(self.arrived[0], position_var(P0), np.nan)
         self.arrival_k[0] = np.where(self.arrived[0], 0, -1)
         self.samples.append(self.pose[0][None, :, :2].copy())
+        if self.cost.mode == "gramian":
+            self.gram[0] = self.cost.sample_gramians(self.pose[0, :, :2], self.scenario.dt)
         self.n = 1
 
     def _grow(self) -> None:
-        for name in ("pose", "k", "parent", "cov", "arrived", "arrival_var", "arrival_k"):
+        for name in ("pose", "k", "parent", "cov", "arrived", "arrival_var", "arrival_k", "gram"):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.empty_like(a)]))
 
@@ -241,6 +250,8 @@ class Tree:
         self.cov[j] = edges.cov[i]
         self.arrived[j] = edges.arrived[i]
         self.arrival_var[j] = edges.arrival_var[i]
+        if edges.gram is not None:
+            self.gram[j] = edges.gram[i]
         local = edges.arrival_local[i]
         self.arrival_k[j] = np.where(local >= 0, self.k[p] + local, self.arrival_k[p])
         self.samples.append(edges.positions[i, : m + 1].copy())
@@ -358,6 +369,11 @@ class Tree:
             arrival_local=np.where(has, first, -1),
             cov=hist[rows, end],
             moving=moving,
+            gram=(
+                self.gram[parents] + self.cost.edge_gramian(pos, end)
+                if self.cost.mode == "gramian"
+                else None
+            ),
         )
 
     def predicted_final_var(
@@ -382,6 +398,16 @@ class Tree:
         before = self.arrived[edges.parent]
         return np.where(before, final, final - predicted + sampled)
 
+    def scores(self, edges: Edges, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Scalar cost of each candidate edge (lower is better), shape (c,).
+
+        The predicted final RMSE [m] (rollout and sampled modes) or the Gramian
+        cost of the whole path (``"gramian"`` mode).
+        """
+        if self.cost.mode == "gramian":
+            return self.cost.gramian_score(edges.gram, edges.end_positions(), edges.arrived)
+        return CostModel.score(self.predicted_final_var(edges, rng))
+
     # ------------------------------------------------------------------ results
     def branch(self, node: int) -> list[int]:
         """Node indices from the root to ``node``."""
@@ -405,9 +431,13 @@ class Tree:
         return Trajectory.from_positions(self.scenario.dt, paths, planner)
 
     def goal_scores(self) -> np.ndarray:
-        """Predicted final error [m] of every goal node (in :attr:`goal_nodes` order)."""
+        """Cost of every goal node (in :attr:`goal_nodes` order), as :meth:`scores` rates it."""
         if not self.goal_nodes:
             return np.zeros(0)
+        if self.cost.mode == "gramian":
+            from estimation.observability import cost_from_gramian
+
+            return cost_from_gramian(self.gram[self.goal_nodes], self.cost.gramian_measure)
         return CostModel.score(self.arrival_var[self.goal_nodes])
 
     def edge_segments(self) -> np.ndarray:
@@ -461,6 +491,7 @@ class TreePlanner(ob.Planner):
                 to_go_step=self.params.to_go_step,
                 mode=self.params.cost_mode,
                 sample_runs=self.params.sample_runs,
+                gramian_measure=self.params.gramian_measure,
             )
         except ValueError as exc:
             raise ScenarioError(f"{problem.scenario.source}: planners.{name}: {exc}") from None
@@ -588,7 +619,8 @@ class TreePlanner(ob.Planner):
     def _report(self, t0: float) -> None:
         frac = (time.perf_counter() - t0) / self.time_limit if self.time_limit > 0 else 0.0
         scores = self.tree.goal_scores()
-        best = f", best {scores.min():.2f} m" if len(scores) else ""
+        unit = " (Gramian cost)" if self.cost.mode == "gramian" else " m"
+        best = f", best {scores.min():.4g}{unit}" if len(scores) else ""
         self.progress(
             min(frac, 1.0),
             f"{self.getName()}: {self.iterations} iterations, {self.tree.n} nodes, "
@@ -625,6 +657,10 @@ class TreePlanner(ob.Planner):
             var = self.tree.arrival_var[best]
             info["predicted_final_rmse"] = np.sqrt(var).tolist()
             info["predicted_cost"] = float(CostModel.score(var))
+            if self.cost.mode == "gramian":
+                info["gramian_cost"] = float(
+                    self.tree.goal_scores()[self.tree.goal_nodes.index(best)]
+                )
             info["path"] = [self.tree.samples[i][-1].tolist() for i in self.tree.branch(best)]
         return info
 

@@ -362,4 +362,59 @@ def test_sampled_cost_mode_agrees_with_the_rollout_on_average():
     assert np.all(np.isfinite(final)) and np.all(final > 0)
     problem.release()
     with pytest.raises(ScenarioError, match=r"planners\.rrt-cost: expected cost mode"):
-        CostRRT(make_setup(sc), "rrt-cost", seed=1, params=TreeParams(cost_mode="gramian"))
+        CostRRT(make_setup(sc), "rrt-cost", seed=1, params=TreeParams(cost_mode="bogus"))
+
+
+def test_gramian_mode_caches_the_observability_gramian_along_the_branch():
+    from estimation.observability import cost_from_gramian, gramian_cost, observability_gramian
+
+    sc = load_scenario("thesis")
+    R = filter_config(sc).meas_cov
+    problem = make_setup(sc)
+    params = TreeParams(max_iterations=300, cost_mode="gramian", gramian_measure="inv_cond")
+    planner = CostRRT(problem, "rrt-cost", seed=3, params=params)
+    problem.setup.setPlanner(planner)
+    problem.setup.solve(20.0)
+    best = planner.best_goal()
+    assert best is not None
+    traj = planner.result_trajectory()
+    tree = planner.tree
+    nodes = tree.branch(best)
+    assert len(nodes) > 3 and tree.k[best] == traj.steps
+    for node in nodes:
+        k = tree.k[node]
+        W = sc.dt * observability_gramian(traj.states[: k + 1], "range", meas_cov=R)
+        np.testing.assert_allclose(tree.gram[node], W, rtol=1e-7, atol=1e-9)
+    # the returned plan is the goal node with the least Gramian cost, and its cost is
+    # the observability module's cost of the whole trajectory
+    expected = gramian_cost(traj.states, traj.controls, sc.dt, meas_cov=R, mode="inv_cond")
+    info = planner.result_info()
+    assert info["gramian_cost"] == pytest.approx(float(expected), rel=1e-7)
+    assert info["gramian_cost"] == pytest.approx(tree.goal_scores().min())
+    # a candidate's score is the Gramian cost of its path, flown straight on to the goals
+    targets, parents = planner.propose()
+    edges = tree.steer(parents, targets)
+    if edges is not None:
+        score = tree.scores(edges)
+        assert np.all(score <= 0) and np.all(score >= -1)
+        done = edges.arrived.all(axis=-1)
+        if done.any():
+            np.testing.assert_allclose(
+                score[done], cost_from_gramian(edges.gram[done], "inv_cond"), rtol=1e-12
+            )
+    problem.release()
+
+
+def test_gramian_cost_mode_plans_through_the_cli(tmp_path):
+    sc = tmp_path / "gramian.toml"
+    sc.write_text('[planners.rrt-cost]\ncost_mode = "gramian"\nmax_iterations = 150\n')
+    out = tmp_path / "o"
+    code = cli.main(
+        ["--scenario", str(sc), "--planner", "rrt-cost", "--runs", "5", "--out", str(out),
+         "--no-plots", "--quiet", "--time-limit", "30"]
+    )  # fmt: skip
+    assert code == 0
+    import json
+
+    info = json.loads((out / "metrics.json").read_text())["plan_info"]
+    assert info["gramian_cost"] < 0 and info["predicted_cost"] > 0
