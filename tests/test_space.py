@@ -121,8 +121,11 @@ def test_ompl_sanity_checks_pass_but_for_the_asymmetry_dubins_has_by_design():
     # asymmetric, so the symmetry, interpolation and distance-bound checks fail.
     symmetric, interpolation, bounded = 1 << 2, 1 << 3, 1 << 5
     masked = 0x1FE & ~(symmetric | interpolation | bounded)
+    # OMPL draws random states here; Dubins lengths of km-long paths agree to ~1e-4 m
+    # through a midpoint (measured: 2.5% of checks fail at 1e-4 m, none of 400 at
+    # 1e-3 m), so the triangle-inequality tolerance is 1 cm, 1e-6 of the workspace.
     for space in (problem.space, problem.space.getSubspace(0)):
-        space.sanityChecks(1e-6, 1e-4, masked)
+        space.sanityChecks(1e-6, 1e-2, masked)
         with pytest.raises(Exception, match="symmetric"):
             space.sanityChecks(1e-6, 1e-4, symmetric)
     problem.release()
