@@ -95,6 +95,21 @@ def checked_result(
     return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
 
 
+#: Time kept back from the search for path extraction and checks [s] (at most 20% of the limit).
+EXTRACTION_RESERVE = 0.1
+
+
+def search_budget(time_limit: float, started: float) -> float:
+    """Seconds the search may take so that the whole ``plan`` call fits in ``time_limit``.
+
+    The setup already spent since ``started`` (a ``time.perf_counter()`` value) and
+    a reserve of ``min(EXTRACTION_RESERVE, 0.2 × time_limit)`` for extracting and
+    checking the path are taken off; at least 1 ms is left for the search.
+    """
+    used = time.perf_counter() - started
+    return max(time_limit - used - min(EXTRACTION_RESERVE, 0.2 * time_limit), 1e-3)
+
+
 def _termination(time_limit: float, params: dict) -> ob.PlannerTerminationCondition:
     """``time_limit`` [s], or also ``max_iterations`` solver iterations if the scenario sets it.
 
@@ -147,20 +162,19 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
+        t0 = time.perf_counter()
         seeded = seed_ompl(seed)
         problem = make_setup(scenario, seed)
         ss = problem.setup
         if optimizing:
             ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(problem.si))
         ss.setPlanner(factory(problem.si))
-        t0 = time.perf_counter()
         if progress is not None:
             progress(0.0, f"{name}: planning")
-        ss.solve(_termination(time_limit, scenario.planner_params(name)))
+        ss.solve(_termination(search_budget(time_limit, t0), scenario.planner_params(name)))
         exact = ss.haveExactSolutionPath()
         if exact:
             ss.simplifySolution(0.0)  # 0: simplify until no shortcut helps (deterministic)
-        elapsed = time.perf_counter() - t0
         info: dict = {"seeded": seeded}
         trajectory = None
         if exact:
@@ -169,6 +183,7 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
             info["path"] = [s.reshape(2, 3)[:, :2].tolist() for s in states]
             info["path_length"] = float(path.length())
             trajectory = path_to_trajectory(states, scenario, name)
+        elapsed = time.perf_counter() - t0
         problem.release()
         gc.collect()
         return checked_result(trajectory, scenario, elapsed, info)

@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner.ompl_planners import checked_result
+from planner.ompl_planners import checked_result, search_budget
 from planner.registry import PlanningError, PlanResult, register
 from planner.scenario import Scenario, ScenarioError
 from planner.space import make_setup
@@ -126,6 +126,7 @@ def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
+        t0 = time.perf_counter()
         try:
             params = TreeParams.from_scenario(scenario, name)
         except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
@@ -133,12 +134,11 @@ def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         problem = make_setup(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
         problem.setup.setPlanner(planner)
-        t0 = time.perf_counter()
-        problem.setup.solve(time_limit)
-        elapsed = time.perf_counter() - t0
+        problem.setup.solve(search_budget(time_limit, t0))
         exact = problem.setup.haveExactSolutionPath()
         trajectory = planner.result_trajectory() if exact else None
         info = planner.result_info()
+        elapsed = time.perf_counter() - t0
         del planner
         problem.release()
         gc.collect()
