@@ -44,7 +44,7 @@ class NoiseDraws:
     measurement : ndarray, shape (N, K, m)
         Scaled by ``sqrt(diag(R))`` in use.
     initial : ndarray, shape (N, 6)
-        Initial estimate error, scaled by ``chol(P0)``.
+        Initial estimate error, scaled by the square root of P0.
     """
 
     odometry: np.ndarray
@@ -202,7 +202,7 @@ def simulate(
         m = 3 (range and bearings) columns to match ``config.use_bearing``.
     P0 : ndarray, shape (6, 6), optional
         Initial covariance (zeros: the start is known exactly).  The initial
-        estimate is ``X[0] + chol(P0) n`` with ``n = draws.initial``.
+        estimate is ``X[0] + P0^½ n`` with ``n = draws.initial``.
     keep : int
         Number of runs whose full history is returned (for figures and tests).
     """
@@ -222,8 +222,11 @@ def simulate(
             f"expected (N, {K}, 4) and (N, {K}, {m})"
         )
     P0 = np.zeros((6, 6)) if P0 is None else np.asarray(P0, dtype=float)
-    L0 = np.linalg.cholesky(P0 + 1e-300 * np.eye(6)) if P0.any() else np.zeros((6, 6))
-    x0 = X[0] + draws.initial @ L0.T
+    # Symmetric square root S S = P0: unlike a Cholesky factor it exists for any
+    # positive semi-definite P0 (e.g. some states known exactly, variance 0).
+    w, V = np.linalg.eigh(P0)
+    S = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+    x0 = X[0] + draws.initial @ S.T
     rho = models.range_model(X[1:])
     active = rho <= config.max_range
     sig_u = np.sqrt(np.diag(config.control_cov))

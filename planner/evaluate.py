@@ -9,7 +9,7 @@ reported between blocks.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -165,25 +165,12 @@ def evaluate(
     return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
 
 
+#: MonteCarloResult fields that hold one row per run (the rest are shared or run 1's).
+_PER_RUN = ("est_arrival", "cov_arrival", "dr_arrival", "est_final", "cov_final",
+            "sq_error", "dr_sq_error", "gated")  # fmt: skip
+
+
 def _concat(parts: list[MonteCarloResult]) -> MonteCarloResult:
-    first = parts[0]
-    if len(parts) == 1:
-        return first
-
-    def cat(name: str) -> np.ndarray:
-        return np.concatenate([getattr(p, name) for p in parts], axis=0)
-
-    return MonteCarloResult(
-        truth=first.truth,
-        arrival_step=first.arrival_step,
-        est_arrival=cat("est_arrival"),
-        cov_arrival=cat("cov_arrival"),
-        dr_arrival=cat("dr_arrival"),
-        est_final=cat("est_final"),
-        cov_final=cat("cov_final"),
-        sq_error=cat("sq_error"),
-        dr_sq_error=cat("dr_sq_error"),
-        gated=cat("gated"),
-        est_history=first.est_history,
-        cov_history=first.cov_history,
-    )
+    """Join the blocks' results along the run axis."""
+    per_run = {k: np.concatenate([getattr(p, k) for p in parts], axis=0) for k in _PER_RUN}
+    return replace(parts[0], **per_run)

@@ -284,3 +284,21 @@ def test_formation_errors_split_the_final_errors():
     _, rel_ekf = res.formation_errors()
     _, rel_dr = res.formation_errors(dead_reckoning=True)
     assert np.sqrt(np.mean(rel_ekf**2)) < 0.5 * np.sqrt(np.mean(rel_dr**2))
+
+
+def test_initial_estimates_follow_a_singular_initial_covariance():
+    # rank-2 P0 with correlations: the initial errors must have exactly that covariance
+    traj = weaving_pair(steps=20, hold1=5)
+    a = np.array([1.0, -2.0, 0.0, 0.5, 0.0, 0.01])
+    b = np.array([0.0, 1.0, 0.02, 0.0, 3.0, 0.0])
+    P0_singular = np.outer(a, a) + np.outer(b, b)
+    draws = montecarlo.draw_noise(np.random.default_rng(4), 20000, traj.steps, 1)
+    res = montecarlo.simulate(
+        traj.states, traj.controls, traj.moving(), traj.arrival_step, config(False), draws,
+        P0=P0_singular, keep=20000,
+    )  # fmt: skip
+    e0 = res.est_history[:, 0] - traj.states[0]
+    np.testing.assert_allclose(np.cov(e0.T), P0_singular, atol=0.15)
+    # errors never leave the span of P0
+    null = np.linalg.svd(P0_singular)[2][2:]
+    np.testing.assert_allclose(e0 @ null.T, 0.0, atol=1e-6)  # sqrt of eigh round-off
