@@ -2,7 +2,7 @@
 
 import sys
 
-from planner.cli import main
+from planner.app.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -28,9 +28,10 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estimation import models, montecarlo
-from planner.evaluate import evaluate, filter_config
+from planner.evaluation.montecarlo import evaluate
 from planner.families import make_family
-from planner.scenario import load_scenario
+from planner.problem.filtering import filter_config
+from planner.problem.scenario import load_scenario
 
 #: Thesis Table 4.1 "Mean Error" column (mean ± variance) [m, m²], for comparison only.
 THESIS_TABLE_4_1 = {
@@ -86,7 +87,7 @@ def time_engine(traj, config, draws, repeats: int = 3) -> float:
 
 def truncated(traj, steps: int):
     """The first ``steps`` steps of a trajectory (both vehicles still moving)."""
-    from planner.trajectory import Trajectory
+    from planner.problem.trajectory import Trajectory
 
     return Trajectory(
         dt=traj.dt,

@@ -20,7 +20,7 @@ Usage::
 
 Writes ``DIR/benchmark_planners.json`` (every plan) and ``DIR/benchmark_planners.md``.
 With ``--ompl-benchmark`` it also runs the OMPL-planner objects through
-``ompl.tools.Benchmark`` (:func:`planner.benchmark.run_benchmark`, ``--seeds``
+``ompl.tools.Benchmark`` (:func:`planner.app.benchmark.run_benchmark`, ``--seeds``
 runs each) and writes OMPL's log ``DIR/ompl_<scenario>.log`` with the predicted
 final error, arrival time and deadline of every run.
 """
@@ -36,10 +36,11 @@ import numpy as np
 
 from estimation.rollout import position_rmse
 from planner import registry
-from planner.benchmark import BENCHMARKABLE, run_benchmark
-from planner.evaluate import evaluate, predicted_covariance
+from planner.app.benchmark import BENCHMARKABLE, run_benchmark
+from planner.evaluation.montecarlo import evaluate
+from planner.problem.filtering import predicted_covariance
+from planner.problem.scenario import load_scenario
 from planner.registry import PlanningError
-from planner.scenario import load_scenario
 
 FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from benchmark_planners import measure, summarise, table
 
-from planner.scenario import load_scenario
+from planner.problem.scenario import load_scenario
 
 VARIANTS = {
     "rollout": {"cost_mode": "rollout"},

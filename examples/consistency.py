@@ -17,9 +17,9 @@ import dataclasses
 import numpy as np
 
 from estimation import models, montecarlo
-from planner.evaluate import filter_config
 from planner.families import make_family
-from planner.scenario import load_scenario
+from planner.problem.filtering import filter_config
+from planner.problem.scenario import load_scenario
 
 
 def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> list[float]:

@@ -12,7 +12,7 @@ Thesis chapter 3 argued by hand; this computes (``estimation.observability``):
   translations, smallest nonzero eigenvalue, condition number, and the
   indistinguishability ``d(r)`` of starts at distance r (zero on a curve of
   indistinguishable starts, the thesis's "space of unobservability");
-* the Monte Carlo final error of the same families (``planner.evaluate``) and the
+* the Monte Carlo final error of the same families (``planner.evaluation.montecarlo``) and the
   EKF-predicted RMSE, for comparison;
 
 and says whether the ordering matches the thesis's conclusion (straight and in
@@ -42,9 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from estimation import observability as ob
-from planner.evaluate import evaluate
+from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
-from planner.scenario import Scenario, load_scenario
+from planner.problem.scenario import Scenario, load_scenario
 
 #: Thesis §3.3 conclusion, worst to best (families in one group are "similar").
 THESIS_GROUPS = (("straight", "sine-inphase"), ("sine-outphase",), ("sine-diff",))

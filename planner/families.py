@@ -32,9 +32,9 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import brentq
 
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
 from planner.registry import PlanningError, PlanResult, register
-from planner.scenario import Scenario
-from planner.trajectory import Trajectory
 
 #: Default wavelengths [m] (thesis Table 4.1, first block).
 DEFAULT_WAVELENGTH = 615.38

@@ -10,12 +10,13 @@ and returns a :class:`PlanResult` whose ``trajectory`` feeds the evaluator.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from planner.scenario import Scenario
-from planner.trajectory import Trajectory
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
 
 
 class PlanningError(RuntimeError):
@@ -60,18 +61,83 @@ class PlanFunction(Protocol):
         ...
 
 
-_REGISTRY: dict[str, tuple[PlanFunction, str]] = {}
+def checked_result(
+    trajectory: Trajectory | None, scenario: Scenario, elapsed: float, info: dict
+) -> PlanResult:
+    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
+    solved = trajectory is not None
+    if trajectory is not None:
+        problems = trajectory.violations(scenario)
+        if not trajectory.deadline_met(scenario):
+            problems.append(
+                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
+                f"{scenario.horizon:g} s horizon"
+            )
+        if problems:
+            info["violations"] = problems
+            solved = False
+    return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
+
+
+#: Time kept back from the search for path extraction and checks [s] (at most 20% of the limit).
+EXTRACTION_RESERVE = 0.1
+
+
+def search_budget(time_limit: float, started: float) -> float:
+    """Seconds the search may take so that the whole ``plan`` call fits in ``time_limit``.
+
+    The setup already spent since ``started`` (a ``time.perf_counter()`` value) and
+    a reserve of ``min(EXTRACTION_RESERVE, 0.2 × time_limit)`` for extracting and
+    checking the path are taken off; at least 1 ms is left for the search.
+    """
+    used = time.perf_counter() - started
+    return max(time_limit - used - min(EXTRACTION_RESERVE, 0.2 * time_limit), 1e-3)
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered planner.
+
+    Attributes
+    ----------
+    name : str
+        CLI name, also the scenario's ``[planners.<name>]`` table.
+    description : str
+        One line for ``--help``.
+    plan : PlanFunction
+        ``plan(scenario, *, seed, time_limit, progress) -> PlanResult``.
+    params : dataclass type or None
+        The parameters its ``[planners.<name>]`` table may set (``None``: none).
+    factory : callable or None
+        ``factory(problem, seed, params) -> ob.Planner`` for planners that are OMPL
+        planners (tree planners and OMPL baselines); ``None`` for the families.
+    """
+
+    name: str
+    description: str
+    plan: PlanFunction
+    params: type | None = None
+    factory: Callable[..., Any] | None = None
+
+
+_REGISTRY: dict[str, Entry] = {}
 #: Modules whose import registers planners, in CLI order.
-_PLANNER_MODULES = ("planner.families", "planner.rrt")
+_PLANNER_MODULES = ("planner.families", "planner.tree.variants", "planner.ompl_baselines")
 
 
-def register(name: str, description: str) -> Callable[[PlanFunction], PlanFunction]:
-    """Decorator adding a planning function under ``name``."""
+def register(
+    name: str,
+    description: str,
+    *,
+    params: type | None = None,
+    factory: Callable[..., Any] | None = None,
+) -> Callable[[PlanFunction], PlanFunction]:
+    """Decorator adding a planning function under ``name`` (see :class:`Entry`)."""
 
     def deco(fn: PlanFunction) -> PlanFunction:
         if name in _REGISTRY:
             raise ValueError(f"planner {name!r} registered twice")
-        _REGISTRY[name] = (fn, description)
+        _REGISTRY[name] = Entry(name, description, fn, params, factory)
         return fn
 
     return deco
@@ -97,7 +163,7 @@ def names() -> list[str]:
 def describe() -> dict[str, str]:
     """Planner name → one-line description."""
     _load_all()
-    return {k: v[1] for k, v in _REGISTRY.items()}
+    return {k: v.description for k, v in _REGISTRY.items()}
 
 
 def get(name: str) -> PlanFunction:
@@ -108,10 +174,21 @@ def get(name: str) -> PlanFunction:
     KeyError
         With the list of known planners.
     """
+    return entry(name).plan
+
+
+def entry(name: str) -> Entry:
+    """The :class:`Entry` registered under ``name``.
+
+    Raises
+    ------
+    KeyError
+        With the list of known planners.
+    """
     _load_all()
     if name not in _REGISTRY:
         raise KeyError(f"unknown planner {name!r} (known: {', '.join(_REGISTRY)})")
-    return _REGISTRY[name][0]
+    return _REGISTRY[name]
 
 
 def default_planner() -> str:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from planner.cli import main
+from planner.app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS_KEYS = {

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation import ekf, models
-from planner.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory
 
 DT = 0.1
 SIGMA_V, SIGMA_W, SIGMA_RHO, SIGMA_BETA = 0.5, 0.003, 1.0, 0.01

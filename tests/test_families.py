@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from planner.families import FAMILIES, make_family, sine_arc_length, solve_amplitude
+from planner.problem.scenario import Vehicle, load_scenario
 from planner.registry import PlanningError
-from planner.scenario import Vehicle, load_scenario
 
 
 @pytest.fixture(scope="module")

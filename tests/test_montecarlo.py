@@ -11,7 +11,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from estimation import ekf, models, montecarlo
 from estimation.rollout import FilterConfig
-from planner.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory
 
 DT = 0.1
 CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)

@@ -548,7 +548,7 @@ def test_gramian_cost_bad_input(kwargs, match):
 # --------------------------------------------------------------------------- thesis families
 def test_thesis_families_null_space_dimensions():
     families = pytest.importorskip("planner.families")
-    from planner.scenario import load_scenario
+    from planner.problem.scenario import load_scenario
 
     scenario = load_scenario("thesis")
     null = {}

@@ -17,15 +17,16 @@ import numpy as np
 import pytest
 
 from estimation.rollout import covariance_rollout, position_rmse
-from planner import cli, registry
-from planner.cost import CostModel
-from planner.evaluate import filter_config, predicted_covariance
-from planner.ompl_planners import BASELINES
+from planner import registry
+from planner.app import cli
+from planner.costs.model import CostModel
+from planner.ompl_baselines import BASELINES
+from planner.problem.filtering import filter_config, predicted_covariance
+from planner.problem.scenario import ScenarioError, load_scenario
 from planner.registry import PlanningError
-from planner.rrt import RRT, CostRRT, IterativeRRT
-from planner.scenario import ScenarioError, load_scenario
-from planner.space import make_setup
-from planner.tree import TreeParams
+from planner.space.joint import make_setup
+from planner.tree.params import TreeParams
+from planner.tree.variants import RRT, CostRRT, IterativeRRT
 
 OBSTACLES = "examples/scenarios/obstacles.toml"
 PLANNERS = registry.names()
@@ -101,7 +102,7 @@ _CHILD = """
 import hashlib, sys
 from dataclasses import replace
 from planner import registry
-from planner.scenario import load_scenario
+from planner.problem.scenario import load_scenario
 sc = load_scenario("thesis")
 sc = replace(sc, planners={"ompl-rrtstar": {"max_iterations": 300}})
 r = registry.get(sys.argv[1])(sc, seed=int(sys.argv[2]), time_limit=20.0)
@@ -315,7 +316,7 @@ def test_tree_result_info_has_the_figure_edges_and_the_predicted_cost():
 
 
 def test_ompl_benchmark_runs_our_planners_and_records_the_extra_properties(tmp_path):
-    from planner.benchmark import run_benchmark
+    from planner.app.benchmark import run_benchmark
 
     log = tmp_path / "bench.log"
     sc = load_scenario("thesis")

@@ -5,7 +5,7 @@ import pytest
 
 from estimation import ekf, models
 from estimation.rollout import FilterConfig, covariance_rollout, position_rmse
-from planner.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory
 
 DT = 0.1
 CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)

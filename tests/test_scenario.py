@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from planner.scenario import (
+from planner.problem.scenario import (
     PRESETS,
     Scenario,
     ScenarioError,

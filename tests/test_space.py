@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from ompl import base as ob
 
-from planner import dubins
+from planner.problem.scenario import Vehicle, load_scenario
 from planner.registry import PlanningError
-from planner.scenario import Vehicle, load_scenario
-from planner.space import (
+from planner.space import dubins
+from planner.space.joint import (
     PositionChecker,
     array_to_state,
     goal_distance,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from estimation import models
-from planner.scenario import Scenario
-from planner.trajectory import Trajectory, TrajectoryError
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory, TrajectoryError
 
 DT = 0.1
 

@@ -13,38 +13,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimation import montecarlo, rollout
-from estimation.models import measurement_cov
+from estimation import montecarlo
 from estimation.montecarlo import MonteCarloResult
-from planner.scenario import Scenario
-from planner.trajectory import Trajectory
+from planner.problem.filtering import filter_config, predicted_covariance
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
 
 #: Runs per block; fixed so that a seed always yields the same draws.
 BLOCK = 250
-
-
-def filter_config(scenario: Scenario) -> rollout.FilterConfig:
-    """The filter's noise and sensor model for ``scenario``."""
-    n, s = scenario.noise, scenario.sensors
-    return rollout.FilterConfig(
-        dt=scenario.dt,
-        control_cov=n.control_cov(),
-        meas_cov=measurement_cov(n.sigma_range, n.sigma_bearing, s.use_bearing),
-        use_bearing=s.use_bearing,
-        max_range=s.max_range,
-    )
-
-
-def predicted_covariance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
-    """EKF covariance along the plan from the covariance-only rollout, shape (K+1, 6, 6)."""
-    return rollout.covariance_rollout(
-        trajectory.states,
-        trajectory.controls,
-        scenario.initial_covariance(),
-        filter_config(scenario),
-        moving=trajectory.moving(),
-        history=True,
-    )
 
 
 def _stats(err: np.ndarray) -> list[dict[str, float]]:

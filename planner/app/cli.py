@@ -16,9 +16,9 @@ import tempfile
 from pathlib import Path
 
 from planner import registry
+from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
+from planner.problem.trajectory import TrajectoryError
 from planner.registry import PlanningError
-from planner.scenario import PRESETS, ScenarioError, load_scenario
-from planner.trajectory import TrajectoryError
 
 EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_NO_PLAN
     traj = result.trajectory
 
-    from planner.evaluate import evaluate
+    from planner.evaluation.montecarlo import evaluate
 
     with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet, file=err) as bar:
         evaluation = evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     _atomic_write(args.out / "metrics.json", json.dumps(metrics, indent=2))
     written = [args.out / "trajectory.json", args.out / "metrics.json"]
     if not args.no_plots:
-        from planner.figures import save_figures
+        from planner.app.figures import save_figures
 
         written += save_figures(args.out, evaluation, traj, scenario, result.info)
     print(_summary(metrics))

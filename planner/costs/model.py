@@ -39,8 +39,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from estimation.rollout import FilterConfig, covariance_rollout
-from planner.evaluate import filter_config
-from planner.scenario import Scenario
+from planner.problem.filtering import filter_config
+from planner.problem.scenario import Scenario
 
 COST_MODES = ("rollout", "sampled", "gramian")
 GRAMIAN_MEASURES = ("min_eig", "inv_cond")
@@ -56,7 +56,7 @@ def chord_states(positions: np.ndarray, moving: np.ndarray, dt: float) -> tuple[
 
     Each step's heading is its chord direction, its speed the chord length over
     ``dt`` and its turn rate the heading change to the next step (see
-    :meth:`planner.trajectory.Trajectory.from_positions`), so the covariance
+    :meth:`planner.problem.trajectory.Trajectory.from_positions`), so the covariance
     rolled out here is the one the evaluator predicts along the final
     trajectory, and the states follow the Euler kinematics exactly.  While a
     vehicle holds it keeps its last heading.

@@ -22,14 +22,14 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from planner.problem.scenario import Scenario, ScenarioError, check_geometry
 from planner.registry import PlanningError
-from planner.scenario import Scenario, ScenarioError, check_geometry
 
 # OMPL informs and debugs on every solve; warnings and errors still show.
 ou.setLogLevel(ou.LOG_WARN)
 
 #: The steering radius exceeds the turning radius by this fraction.  The chord
-#: headings of the sampled trajectory (see :mod:`planner.trajectory`) turn by
+#: headings of the sampled trajectory (see :mod:`planner.problem.trajectory`) turn by
 #: exactly ``speed dt / r`` per step on an arc, so without a margin the turn
 #: rate sits on the limit (measured: 1e-11 above it, inside the trajectory's
 #: 1e-6 tolerance); with it every plan stays 0.1 % below.
@@ -89,7 +89,7 @@ def check_problem(scenario: Scenario) -> None:
     Raises
     ------
     ScenarioError
-        Naming the offending vehicle key (see :func:`planner.scenario.check_geometry`).
+        Naming the offending vehicle key (see :func:`planner.problem.scenario.check_geometry`).
     """
     for i, v in enumerate(scenario.vehicles):
         for what, values in (("start", v.start), ("goal", v.goal)):

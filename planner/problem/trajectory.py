@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation.models import pair_step
-from planner.scenario import Scenario
+from planner.problem.scenario import Scenario
 
 #: Relative slack on speed and turn-rate limits for floating-point round-off.
 LIMIT_RTOL = 1e-6

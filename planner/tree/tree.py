@@ -19,7 +19,7 @@ one that can reach the target and then the goals by the deadline.
 
 All of it is numpy over arrays of nodes and candidates; OMPL sees only the
 final path.  :class:`TreePlanner` is the ``ob.Planner`` around it; the
-variants in :mod:`planner.rrt` add only how they propose targets and which
+variants in :mod:`planner.tree.variants` add only how they propose targets and which
 candidate edge they keep.
 """
 
@@ -27,109 +27,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from planner import dubins
-from planner.cost import CostModel, position_var
-from planner.scenario import Scenario, ScenarioError
-from planner.space import JointProblem, array_to_state, state_to_array, steering_radius
-from planner.trajectory import Trajectory
-
-
-@dataclass(frozen=True)
-class TreeParams:
-    """Tuning of the tree planners; a scenario's ``[planners.<name>]`` table overrides it.
-
-    Attributes
-    ----------
-    edge_time : float
-        Longest edge [s].
-    min_edge_time : float
-        Shortest edge, except one that reaches the goal or is cut by an obstacle [s].
-    goal_bias : float
-        Probability that a proposal targets the goals.
-    candidates : int
-        Candidates per iteration for ``rrt-cost`` and ``rrt-iterative`` (thesis: 10).
-    epsilon : float
-        ``rrt-iterative``: radius around the leader's new vertex for the follower [m].
-    spread : float
-        ``rrt-cost``: half-angle about the line to the goal of the candidates drawn
-        around the newest vertex [rad].
-    slack_share : float
-        ``rrt-cost``: how fast candidates may spend the slack before the deadline;
-        one edge of length r may use ``slack_share × r / remaining`` of it.
-    nearest_pool : int
-        Nodes closest in the plane that the nearest-node search scores by Dubins length.
-    to_go_step : float
-        Coarse step of the cost's straight-line continuation [s].
-    cost_mode : str
-        ``"rollout"``, ``"sampled"`` or ``"gramian"`` (see :class:`~planner.cost.CostModel`).
-    gramian_measure : str
-        ``"min_eig"`` or ``"inv_cond"``: the Gramian measure in ``"gramian"`` mode.
-    sample_runs : int
-        Simulated runs per candidate in ``"sampled"`` mode.
-    max_iterations : int
-        Stop each ``solve`` after this many iterations (0: only the termination condition).
-        With it, anytime planners are deterministic whatever the machine speed.
-    """
-
-    edge_time: float = 20.0
-    min_edge_time: float = 2.0
-    goal_bias: float = 0.2
-    candidates: int = 10
-    epsilon: float = 300.0
-    spread: float = 1.2
-    slack_share: float = 8.0
-    nearest_pool: int = 128
-    to_go_step: float = 2.0
-    cost_mode: str = "rollout"
-    gramian_measure: str = "min_eig"
-    sample_runs: int = 20
-    max_iterations: int = 0
-
-    def __post_init__(self) -> None:
-        if not 0 < self.min_edge_time <= self.edge_time:
-            raise ValueError(
-                f"expected 0 < min_edge_time ≤ edge_time, got {self.min_edge_time}, "
-                f"{self.edge_time}"
-            )
-        if not 0.0 <= self.goal_bias <= 1.0:
-            raise ValueError(f"expected goal_bias in [0, 1], got {self.goal_bias}")
-        for name in ("candidates", "nearest_pool"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"expected {name} ≥ 1, got {getattr(self, name)}")
-        if self.max_iterations < 0 or self.epsilon <= 0:
-            raise ValueError("expected max_iterations ≥ 0 and epsilon > 0")
-
-    @classmethod
-    def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:
-        """Defaults overridden by ``[planners.<planner>]``; bad keys name the table."""
-        table = scenario.planner_params(planner)
-        known = {f.name: f.type for f in fields(cls)}
-        kw = {}
-        for key, value in table.items():
-            where = f"{scenario.source}: planners.{planner}.{key}"
-            if key not in known:
-                raise ScenarioError(f"{where}: unknown key (allowed: {', '.join(known)})")
-            want = {"int": int, "float": float, "str": str}[known[key]]
-            if want is str:
-                if not isinstance(value, str):
-                    raise ScenarioError(f"{where}: expected a string, got {value!r}")
-                kw[key] = value
-                continue
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ScenarioError(f"{where}: expected a number, got {value!r}")
-            if want is int and value != int(value):
-                raise ScenarioError(f"{where}: expected an integer, got {value!r}")
-            kw[key] = want(value)
-        try:
-            return cls(**kw)
-        except ValueError as exc:
-            raise ScenarioError(f"{scenario.source}: planners.{planner}: {exc}") from None
+from planner.costs.model import CostModel, position_var
+from planner.problem.scenario import Scenario, ScenarioError
+from planner.problem.trajectory import Trajectory
+from planner.space import dubins
+from planner.space.joint import JointProblem, array_to_state, state_to_array, steering_radius
+from planner.tree.params import TreeParams
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """The three RRT variants of thesis §4.8–4.10 and their registry entries.
 
-All three grow the same :class:`~planner.tree.Tree` (time-stamped joint nodes,
+All three grow the same :class:`~planner.tree.tree.Tree` (time-stamped joint nodes,
 cached covariances, joint Dubins steering); each adds only its selection rule:
 
 - ``rrt`` (Algorithm 1): one target per iteration, no cost; returns its first
@@ -17,8 +17,7 @@ cached covariances, joint Dubins steering); each adds only its selection rule:
   node plain RRT would extend next.
 
 The last two are anytime: they search until the termination condition and
-return the goal-reaching path with the least predicted final error.  Importing
-this module also registers OMPL's own planners (:mod:`planner.ompl_planners`).
+return the goal-reaching path with the least predicted final error.
 """
 
 from __future__ import annotations
@@ -29,11 +28,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner.ompl_planners import checked_result, search_budget
-from planner.registry import PlanningError, PlanResult, register
-from planner.scenario import Scenario, ScenarioError
-from planner.space import make_setup
-from planner.tree import Edges, TreeParams, TreePlanner
+from planner.problem.scenario import Scenario, ScenarioError
+from planner.registry import PlanningError, PlanResult, checked_result, register, search_budget
+from planner.space.joint import make_setup
+from planner.tree.params import TreeParams
+from planner.tree.tree import Edges, TreePlanner
 
 
 class RRT(TreePlanner):
@@ -145,7 +144,7 @@ def _tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         return checked_result(trajectory, scenario, elapsed, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
-    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.rrt`)."
+    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.tree.variants`)."
     return plan
 
 

@@ -2,7 +2,7 @@
 
 ``ompl-rrt`` (``og.RRT``), ``ompl-rrtconnect`` (``og.RRTConnect``) and
 ``ompl-rrtstar`` (``og.RRTstar`` with the path-length objective) run unchanged on
-the space of :mod:`planner.space`.  They know nothing of time: a joint path is a
+the space of :mod:`planner.space.joint`.  They know nothing of time: a joint path is a
 sequence of joint states, and the plan flies each vehicle along its own Dubins
 curves through its states at the scenario speed (:func:`path_to_trajectory`);
 the vehicle that ends first holds.  The result is checked like any other plan,
@@ -28,11 +28,11 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from planner import dubins
-from planner.registry import PlanningError, PlanResult, register
-from planner.scenario import Scenario
-from planner.space import make_setup, state_to_array, steering_radius
-from planner.trajectory import Trajectory
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+from planner.registry import PlanningError, PlanResult, checked_result, register, search_budget
+from planner.space import dubins
+from planner.space.joint import make_setup, state_to_array, steering_radius
 
 _SEEDED: list[int] = []
 
@@ -75,39 +75,6 @@ def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> 
         xy = dubins.sample(pose[:-1][k], word[k], seg[k], radius, u[:, None])[:, 0, :2]
         paths.append(xy)
     return Trajectory.from_positions(scenario.dt, tuple(paths), planner)
-
-
-def checked_result(
-    trajectory: Trajectory | None, scenario: Scenario, elapsed: float, info: dict
-) -> PlanResult:
-    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
-    solved = trajectory is not None
-    if trajectory is not None:
-        problems = trajectory.violations(scenario)
-        if not trajectory.deadline_met(scenario):
-            problems.append(
-                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
-                f"{scenario.horizon:g} s horizon"
-            )
-        if problems:
-            info["violations"] = problems
-            solved = False
-    return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
-
-
-#: Time kept back from the search for path extraction and checks [s] (at most 20% of the limit).
-EXTRACTION_RESERVE = 0.1
-
-
-def search_budget(time_limit: float, started: float) -> float:
-    """Seconds the search may take so that the whole ``plan`` call fits in ``time_limit``.
-
-    The setup already spent since ``started`` (a ``time.perf_counter()`` value) and
-    a reserve of ``min(EXTRACTION_RESERVE, 0.2 × time_limit)`` for extracting and
-    checking the path are taken off; at least 1 ms is left for the search.
-    """
-    used = time.perf_counter() - started
-    return max(time_limit - used - min(EXTRACTION_RESERVE, 0.2 * time_limit), 1e-3)
 
 
 def _termination(time_limit: float, params: dict) -> ob.PlannerTerminationCondition:
@@ -189,7 +156,7 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         return checked_result(trajectory, scenario, elapsed, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
-    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.ompl_planners`)."
+    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.ompl_baselines`)."
     return plan
 
 

@@ -1,7 +1,7 @@
 """OMPL Benchmark wiring: our tree planners and OMPL's own, on one joint problem.
 
 ``ompl.tools.Benchmark`` runs each planner ``runs`` times on the same
-:class:`~planner.space.JointProblem` and writes OMPL's benchmark log (readable by
+:class:`~planner.space.joint.JointProblem` and writes OMPL's benchmark log (readable by
 ``ompl_benchmark_statistics.py`` and Planner Arena).  Each run also gets the
 quantities this project cares about, computed after the run from its plan:
 
@@ -25,13 +25,13 @@ from ompl import base as ob
 from ompl import tools
 
 from estimation.rollout import position_rmse
-from planner.evaluate import predicted_covariance
-from planner.ompl_planners import BASELINES, path_to_trajectory
-from planner.rrt import RRT, CostRRT, IterativeRRT
-from planner.scenario import Scenario
-from planner.space import make_setup, state_to_array
-from planner.trajectory import Trajectory
-from planner.tree import TreePlanner
+from planner.ompl_baselines import BASELINES, path_to_trajectory
+from planner.problem.filtering import predicted_covariance
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+from planner.space.joint import make_setup, state_to_array
+from planner.tree.tree import TreePlanner
+from planner.tree.variants import RRT, CostRRT, IterativeRRT
 
 #: Planners the Benchmark can run (OMPL objects; the families are not planners).
 TREE_PLANNERS: dict[str, type[TreePlanner]] = {
@@ -89,7 +89,7 @@ def run_benchmark(
         Runs per planner.
     seed : int
         Seeds the tree planners' numpy generators and the goal sampler.  OMPL's
-        planners draw from OMPL's global stream (see :mod:`planner.ompl_planners`).
+        planners draw from OMPL's global stream (see :mod:`planner.ompl_baselines`).
     log : path, optional
         Where to write OMPL's benchmark log.
 

@@ -1,0 +1,1 @@
+"""Planning costs built on :mod:`estimation` (predicted final error, sampled, Gramian)."""

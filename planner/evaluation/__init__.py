@@ -1,0 +1,1 @@
+"""Monte Carlo evaluation of a trajectory and the metrics built from it."""
