@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimation import ekf, models
+from estimation import ekf, layout, models
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,5 @@ def covariance_rollout(
     return out if history else P
 
 
-def position_rmse(P: np.ndarray) -> np.ndarray:
-    """Predicted position RMSE of each vehicle ``sqrt(Pxx + Pyy)`` [m], shape (..., 2)."""
-    return np.sqrt(np.stack([P[..., 0, 0] + P[..., 1, 1], P[..., 3, 3] + P[..., 4, 4]], axis=-1))
+#: Kept for callers not yet on :func:`estimation.layout.position_rmse`.
+position_rmse = layout.position_rmse
