@@ -319,7 +319,7 @@ BAD = {
     "starts-too-close": (
         "min_separation = 400.0",
         "vehicles",
-        "starts are 300 m apart, closer than min_separation 400 m",
+        "starts of vehicles 1 and 2 are 300 m apart, closer than min_separation 400 m",
     ),
 }
 
@@ -377,5 +377,6 @@ def test_check_geometry_on_a_constructed_scenario():
         vehicles=(Vehicle((0.0, 0.0, 0.0), (10.0, 0.0)), Vehicle((5.0, 0.0, 0.0), (10.0, 50.0))),
         source="built",
     )
-    with pytest.raises(ScenarioError, match=r"^built: vehicles: starts are 5 m apart"):
+    match = r"^built: vehicles: starts of vehicles 1 and 2 are 5 m apart"
+    with pytest.raises(ScenarioError, match=match):
         check_geometry(sc)

@@ -121,13 +121,15 @@ def test_separation():
     traj = Trajectory.from_positions(DT, (line([0, 0], [3, 0], 100), line([0, 300], [2, -2], 100)))
     assert traj.violations(replace(Scenario(), min_separation=140.0)) == []
     assert traj.violations(replace(Scenario(), min_separation=150.0)) == [
-        "vehicles closer than 150.0 m at step 100"
+        "vehicles 1 and 2 come 141.4 m apart at step 100, closer than min_separation 150 m"
     ]
     # Diverging from a close start (18 m, then 21.1 m): only step 0 violates.
     diverging = Trajectory.from_positions(
         DT, (line([0, 0], [3, 0], 50), line([0, 18], [0, 2.9], 50))
     )
-    assert diverging.violations(Scenario()) == ["vehicles closer than 20.0 m at step 0"]
+    assert diverging.violations(Scenario()) == [
+        "vehicles 1 and 2 come 18 m apart at step 0, closer than min_separation 20 m"
+    ]
 
 
 def test_turn_rate():
@@ -174,7 +176,7 @@ def test_kinematics_mismatch():
 
 def test_validate_lists_every_violation():
     sc = replace(Scenario(), workspace=((-500.0, 200.0), (-1000.0, 1300.0)), min_separation=400.0)
-    expected = r"^p: vehicle 1 leaves .*; vehicle 2 leaves .*; vehicles closer than 400\.0 m"
+    expected = r"^p: vehicle 1 leaves .*; vehicle 2 leaves .*; vehicles 1 and 2 come 300 m apart"
     with pytest.raises(TrajectoryError, match=expected):
         replace(parallel(), planner="p").validate(sc)
 

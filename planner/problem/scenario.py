@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from planner.problem.geometry import FreeSpace
+
 MEASUREMENT_KINDS = ("range", "bearing")
 
 
@@ -355,32 +357,35 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
 
 
 def check_geometry(scenario: Scenario) -> None:
-    """Starts and goals must lie in the workspace, outside every obstacle, far enough apart.
+    """Starts and goals must be free (:class:`~planner.problem.geometry.FreeSpace`), starts apart.
+
+    A point on an obstacle's boundary is inside it; a point on the workspace
+    bounds is inside the workspace; starts exactly ``min_separation`` apart are fine.
 
     Raises
     ------
     ScenarioError
         Naming the first offending vehicle key.
     """
-    from shapely.geometry import Point, Polygon
-
     r = _Reader(scenario.source)
-    (xmin, xmax), (ymin, ymax) = scenario.workspace
-    polys = [Polygon(p) for p in scenario.obstacles]
+    free = FreeSpace(scenario)
     for i, v in enumerate(scenario.vehicles):
-        for what, (x, y) in (("start", v.start[:2]), ("goal", v.goal)):
+        for what, xy in (("start", v.start[:2]), ("goal", v.goal)):
             key = f"vehicles[{i}].{what}"
-            if not (xmin <= x <= xmax and ymin <= y <= ymax):
-                raise r.fail(key, f"({x:g}, {y:g}) is outside the workspace")
-            for j, poly in enumerate(polys):
-                if poly.intersects(Point(x, y)):
-                    raise r.fail(key, f"({x:g}, {y:g}) is inside obstacles[{j}]")
-    gap = math.dist(scenario.vehicles[0].start[:2], scenario.vehicles[1].start[:2])
-    if gap < scenario.min_separation:
-        raise r.fail(
-            "vehicles",
-            f"starts are {gap:g} m apart, closer than min_separation {scenario.min_separation:g} m",
-        )
+            where = f"({xy[0]:g}, {xy[1]:g})"
+            if not free.in_workspace(np.asarray(xy)):
+                raise r.fail(key, f"{where} is outside the workspace")
+            hits = np.flatnonzero(free.obstacle_contacts(np.asarray(xy)))
+            if len(hits):
+                raise r.fail(key, f"{where} is inside obstacles[{hits[0]}]")
+    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
+    for (i, j), gap in zip(free.pairs(len(starts)), free.separations(starts), strict=True):
+        if gap < free.min_separation:
+            raise r.fail(
+                "vehicles",
+                f"starts of vehicles {i + 1} and {j + 1} are {gap:g} m apart, closer than "
+                f"min_separation {free.min_separation:g} m",
+            )
 
 
 def _check_polygon(r: _Reader, key: str, verts: tuple[tuple[float, float], ...]) -> None:

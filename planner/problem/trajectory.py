@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation.models import pair_step
+from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
 
 #: Relative slack on speed and turn-rate limits for floating-point round-off.
@@ -97,6 +98,10 @@ class Trajectory:
         """Both vehicles arrive by the scenario horizon (to within half a step)."""
         return max(self.arrival_time) <= scenario.horizon + 0.5 * self.dt
 
+    def joint_positions(self) -> np.ndarray:
+        """Nominal positions of every vehicle, shape (K+1, N, 2) [m]."""
+        return self.states.reshape(self.states.shape[0], -1, 3)[..., :2]
+
     def positions(self, vehicle: int) -> np.ndarray:
         """Nominal positions of one vehicle, shape (K+1, 2) [m]."""
         return self.states[:, 3 * vehicle : 3 * vehicle + 2]
@@ -158,25 +163,14 @@ class Trajectory:
     def violations(self, scenario: Scenario) -> list[str]:
         """Every way this trajectory breaks the scenario, as readable lines (empty if none).
 
-        Checks each sample: inside the workspace, outside every obstacle, vehicles at
-        least ``min_separation`` apart, speed ≤ scenario speed, |turn rate| ≤ limit,
-        and ``X[k+1]`` equal to the Euler step of ``X[k]`` under ``U[k]``.
+        Checks each sample against :class:`~planner.problem.geometry.FreeSpace`
+        (workspace, obstacles with their boundary, ``min_separation``), then speed ≤
+        scenario speed, |turn rate| ≤ limit, and ``X[k+1]`` equal to the Euler step
+        of ``X[k]`` under ``U[k]``.
         """
-        from shapely import contains_xy
-        from shapely.geometry import Polygon
-
-        out: list[str] = []
+        out = [str(v) for v in FreeSpace(scenario).violations(self.joint_positions())]
         X, U = self.states, self.controls
-        (xmin, xmax), (ymin, ymax) = scenario.workspace
         for i in range(2):
-            p = self.positions(i)
-            bad = (p[:, 0] < xmin) | (p[:, 0] > xmax) | (p[:, 1] < ymin) | (p[:, 1] > ymax)
-            if bad.any():
-                out.append(f"vehicle {i + 1} leaves the workspace at step {int(np.argmax(bad))}")
-            for j, poly in enumerate(scenario.obstacles):
-                hit = contains_xy(Polygon(poly), p[:, 0], p[:, 1])
-                if hit.any():
-                    out.append(f"vehicle {i + 1} enters obstacle {j} at step {int(np.argmax(hit))}")
             v = U[:, 2 * i]
             if (v > scenario.speed * (1 + LIMIT_RTOL)).any() or (v < 0).any():
                 out.append(f"vehicle {i + 1} speed outside [0, {scenario.speed}] m/s")
@@ -186,11 +180,6 @@ class Trajectory:
                     f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
                     f"{scenario.max_turn_rate} rad/s"
                 )
-        sep = np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1])
-        if (sep < scenario.min_separation).any():
-            out.append(
-                f"vehicles closer than {scenario.min_separation} m at step {int(np.argmin(sep))}"
-            )
         err = np.abs(pair_step(X[:-1], U, self.dt) - X[1:]).max()
         if err > KINEMATIC_ATOL:
             out.append(f"states inconsistent with the kinematics (max mismatch {err:.3g})")

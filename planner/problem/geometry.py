@@ -1,0 +1,169 @@
+"""Free space: the one rule for where a vehicle may be and how close two vehicles may come.
+
+Every check of a position uses :class:`FreeSpace`: the scenario's check of starts
+and goals, the trajectory's check of every sample, and the planners' validity
+checker.  The rule is:
+
+- **workspace**: closed, ``xmin ≤ x ≤ xmax`` and ``ymin ≤ y ≤ ymax``; a point on
+  the bounds is free;
+- **obstacles**: closed, a point that touches an obstacle (inside it *or on its
+  boundary*) is in collision (``shapely.intersects_xy``);
+- **separation**: every pair of vehicles ``i < j`` keeps
+  ``‖p_j − p_i‖ ≥ min_separation``; exactly ``min_separation`` apart is allowed.
+
+Batched over any leading axes: a position array ``(..., 2)`` gives a bool array
+``(...)``, a joint array ``(..., N, 2)`` of N vehicles gives ``(...)``.  The
+queries behind the verdicts (which obstacle, which pair, at which step) are
+public, so that reports name what was broken.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+if TYPE_CHECKING:
+    from planner.problem.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Violation:
+    """The first step at which a path breaks one rule of :class:`FreeSpace`.
+
+    Attributes
+    ----------
+    kind : str
+        ``"workspace"``, ``"obstacle"`` or ``"separation"``.
+    vehicles : tuple of int
+        0-based vehicle index (one for workspace and obstacle, the pair for separation).
+    step : int
+        First offending step (separation: the step of the closest approach).
+    obstacle : int or None
+        0-based index into ``scenario.obstacles`` for ``"obstacle"``.
+    distance : float or None
+        Closest approach [m] for ``"separation"``.
+    limit : float or None
+        The ``min_separation`` it falls short of [m], for ``"separation"``.
+    """
+
+    kind: str
+    vehicles: tuple[int, ...]
+    step: int
+    obstacle: int | None = None
+    distance: float | None = None
+    limit: float | None = None
+
+    def __str__(self) -> str:
+        v = self.vehicles
+        if self.kind == "workspace":
+            return f"vehicle {v[0] + 1} leaves the workspace at step {self.step}"
+        if self.kind == "obstacle":
+            return f"vehicle {v[0] + 1} enters obstacle {self.obstacle} at step {self.step}"
+        return (
+            f"vehicles {v[0] + 1} and {v[1] + 1} come {self.distance:.4g} m apart at step "
+            f"{self.step}, closer than min_separation {self.limit:g} m"
+        )
+
+
+class FreeSpace:
+    """Workspace, obstacles and minimum separation of one scenario, checked in batches.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``workspace`` ``((xmin, xmax), (ymin, ymax))`` [m], ``obstacles``
+        (polygons of ``(x, y)`` vertices [m]) and ``min_separation`` [m].
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        (self.xmin, self.xmax), (self.ymin, self.ymax) = scenario.workspace
+        self.min_separation = float(scenario.min_separation)
+        self._polygons = np.array([Polygon(p) for p in scenario.obstacles], dtype=object)
+        shapely.prepare(self._polygons)
+
+    @property
+    def n_obstacles(self) -> int:
+        """Number of obstacles M."""
+        return len(self._polygons)
+
+    # ------------------------------------------------------------------ one vehicle
+    def in_workspace(self, xy: np.ndarray) -> np.ndarray:
+        """Points inside the closed workspace rectangle; ``xy`` (..., 2) → bool (...)."""
+        xy = np.asarray(xy, dtype=float)
+        x, y = xy[..., 0], xy[..., 1]
+        return (x >= self.xmin) & (x <= self.xmax) & (y >= self.ymin) & (y <= self.ymax)
+
+    def obstacle_contacts(self, xy: np.ndarray) -> np.ndarray:
+        """Which obstacles each point touches (boundary included); ``xy`` (..., 2) → (..., M)."""
+        xy = np.asarray(xy, dtype=float)
+        out = np.zeros((*xy.shape[:-1], self.n_obstacles), dtype=bool)
+        for j, poly in enumerate(self._polygons):
+            out[..., j] = shapely.intersects_xy(poly, xy[..., 0], xy[..., 1])
+        return out
+
+    def in_free_space(self, xy: np.ndarray) -> np.ndarray:
+        """Points in the workspace touching no obstacle; ``xy`` (..., 2) → bool (...)."""
+        xy = np.asarray(xy, dtype=float)
+        ok = self.in_workspace(xy)
+        for poly in self._polygons:
+            ok &= ~shapely.intersects_xy(poly, xy[..., 0], xy[..., 1])
+        return ok
+
+    # ------------------------------------------------------------------ vehicle pairs
+    @staticmethod
+    def pairs(n_vehicles: int) -> tuple[tuple[int, int], ...]:
+        """Vehicle pairs ``(i, j)``, ``i < j``, in the order :meth:`separations` uses."""
+        return tuple((i, j) for i in range(n_vehicles) for j in range(i + 1, n_vehicles))
+
+    def separations(self, positions: np.ndarray) -> np.ndarray:
+        """Distances ``‖p_j − p_i‖`` of every pair; ``positions`` (..., N, 2) → (..., P) [m]."""
+        p = np.asarray(positions, dtype=float)
+        n = p.shape[-2]
+        if n < 2:
+            return np.zeros((*p.shape[:-2], 0))
+        # Block i holds p_j − p_i for j > i; the blocks in order are the order of pairs().
+        blocks = [p[..., i + 1 :, :] - p[..., i : i + 1, :] for i in range(n - 1)]
+        d = blocks[0] if n == 2 else np.concatenate(blocks, axis=-2)
+        return np.hypot(d[..., 0], d[..., 1])
+
+    def valid(self, positions: np.ndarray) -> np.ndarray:
+        """Every vehicle in free space and every pair far enough apart; (..., N, 2) → (...)."""
+        p = np.asarray(positions, dtype=float)
+        ok = self.in_free_space(p).all(axis=-1)
+        return ok & (self.separations(p) >= self.min_separation).all(axis=-1)
+
+    # ------------------------------------------------------------------ reports
+    def violations(self, path: np.ndarray) -> list[Violation]:
+        """Every rule a path of joint positions breaks, first step of each.
+
+        Parameters
+        ----------
+        path : ndarray, shape (K+1, N, 2)
+            Positions of N vehicles at K+1 steps [m].
+
+        Returns
+        -------
+        list of Violation
+            Per vehicle: leaving the workspace, then each obstacle touched; then each
+            pair that comes closer than ``min_separation`` (at its closest approach).
+        """
+        p = np.asarray(path, dtype=float)
+        out: list[Violation] = []
+        for v in range(p.shape[1]):
+            outside = ~self.in_workspace(p[:, v])
+            if outside.any():
+                out.append(Violation("workspace", (v,), int(np.argmax(outside))))
+            hits = self.obstacle_contacts(p[:, v])
+            for j in np.flatnonzero(hits.any(axis=0)):
+                out.append(Violation("obstacle", (v,), int(np.argmax(hits[:, j])), int(j)))
+        sep = self.separations(p)
+        for k, pair in enumerate(self.pairs(p.shape[1])):
+            if (sep[:, k] < self.min_separation).any():
+                step = int(np.argmin(sep[:, k]))
+                d, limit = float(sep[step, k]), self.min_separation
+                out.append(Violation("separation", pair, step, distance=d, limit=limit))
+        return out
