@@ -28,10 +28,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import brentq
 
+from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanningError, PlanResult, register
@@ -41,8 +43,6 @@ DEFAULT_WAVELENGTH = 615.38
 DEFAULT_WAVELENGTH_2 = 666.67
 #: Samples per metre of the along-track table used to invert arc length.
 _TABLE_DENSITY = 20.0
-
-FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 
 
 def _frame(scenario: Scenario, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -151,35 +151,53 @@ def sine_positions(
     return _sample_by_arc_length(a, off, start, e, n, scenario.speed * scenario.dt), A
 
 
-_PARAM_KEYS = {"wavelengths"}
+@dataclass(frozen=True)
+class FamilyParams:
+    """Parameters of the sinusoid families, from ``[planners.<family>]``.
+
+    Attributes
+    ----------
+    wavelengths : tuple of float
+        Wavelength λ of vehicle 1 and vehicle 2 [m]; ``sine-inphase`` and
+        ``sine-outphase`` default to 615.38 m for both (thesis Table 4.1).
+    """
+
+    wavelengths: tuple[float, float] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH)
+
+    def __post_init__(self) -> None:
+        if not all(w > 0 for w in self.wavelengths):
+            raise ValueError(f"expected positive wavelengths [m], got {list(self.wavelengths)}")
 
 
-def _wavelengths(
-    scenario: Scenario, name: str, default: tuple[float, float]
-) -> tuple[float, float]:
-    params = scenario.planner_params(name)
-    unknown = set(params) - _PARAM_KEYS
-    if unknown:
-        raise PlanningError(
-            f"{scenario.source}: planners.{name}.{sorted(unknown)[0]}: unknown key "
-            f"(allowed: {', '.join(sorted(_PARAM_KEYS))})"
-        )
-    wl = params.get("wavelengths", list(default))
-    if (
-        not isinstance(wl, list)
-        or len(wl) != 2
-        or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in wl)
-        or not all(math.isfinite(w) and w > 0 for w in wl)
-    ):
-        raise PlanningError(
-            f"{scenario.source}: planners.{name}.wavelengths: expected two positive numbers [m], "
-            f"got {wl!r}"
-        )
-    return float(wl[0]), float(wl[1])
+@dataclass(frozen=True)
+class SineDiffParams(FamilyParams):
+    """:class:`FamilyParams` of ``sine-diff``: different default wavelengths (615.38, 666.67 m)."""
+
+    wavelengths: tuple[float, float] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
 
 
-def make_family(name: str, scenario: Scenario) -> tuple[Trajectory, dict]:
+#: Family → its parameters (``None``: the family has none).
+PARAMS: dict[str, type[FamilyParams] | None] = {
+    "straight": None,
+    "sine-inphase": FamilyParams,
+    "sine-outphase": FamilyParams,
+    "sine-diff": SineDiffParams,
+}
+FAMILIES = tuple(PARAMS)
+
+
+def make_family(
+    name: str, scenario: Scenario, params: FamilyParams | None = None
+) -> tuple[Trajectory, dict]:
     """Build the trajectory of family ``name`` for ``scenario``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`FAMILIES`.
+    scenario : Scenario
+    params : FamilyParams, optional
+        Default: read from the scenario's ``[planners.<name>]`` table.
 
     Returns
     -------
@@ -189,26 +207,24 @@ def make_family(name: str, scenario: Scenario) -> tuple[Trajectory, dict]:
 
     Raises
     ------
+    ScenarioError
+        A bad ``[planners.<name>]`` table.
     PlanningError
-        Unknown family, bad parameters, a goal beyond the deadline, or a turn rate
-        above the limit.
+        Unknown family, a goal beyond the deadline, or a turn rate above the limit.
     """
+    if name not in PARAMS:
+        raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
+    if params is None:
+        params = scenario_params(PARAMS[name], scenario, name)
     if name == "straight":
         paths = (straight_positions(scenario, 0), straight_positions(scenario, 1))
         info: dict = {}
-    elif name in ("sine-inphase", "sine-outphase", "sine-diff"):
-        default = (
-            (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
-            if name == "sine-diff"
-            else (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH)
-        )
-        wl = _wavelengths(scenario, name, default)
+    else:
+        wl = params.wavelengths
         phases = (0.0, math.pi if name == "sine-outphase" else 0.0)
         (p1, a1), (p2, a2) = (sine_positions(scenario, i, wl[i], phases[i]) for i in range(2))
         paths = (p1, p2)
         info = {"wavelengths": list(wl), "amplitudes": [a1, a2]}
-    else:
-        raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
     traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
     rate = float(np.abs(traj.controls[:, [1, 3]]).max())
     if rate > scenario.max_turn_rate * (1 + 1e-6):
@@ -250,4 +266,4 @@ _DESCRIPTIONS = {
     "sine-diff": "sinusoids with different wavelengths (thesis §4.6)",
 }
 for _name in FAMILIES:
-    register(_name, _DESCRIPTIONS[_name])(_planner(_name))
+    register(_name, _DESCRIPTIONS[_name], params=PARAMS[_name])(_planner(_name))

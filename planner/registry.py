@@ -15,7 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from planner.problem.scenario import Scenario
+from planner.problem.params import scenario_params
+from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 
 
@@ -119,6 +120,16 @@ class Entry:
     params: type | None = None
     factory: Callable[..., Any] | None = None
 
+    def read_params(self, scenario: Scenario) -> Any:
+        """The planner's parameters from ``[planners.<name>]`` (``None`` if it has none).
+
+        Raises
+        ------
+        ScenarioError
+            A key it does not have, or a bad value.
+        """
+        return scenario_params(self.params, scenario, self.name)
+
 
 _REGISTRY: dict[str, Entry] = {}
 #: Modules whose import registers planners, in CLI order.
@@ -160,12 +171,6 @@ def names() -> list[str]:
     return list(_REGISTRY)
 
 
-def describe() -> dict[str, str]:
-    """Planner name → one-line description."""
-    _load_all()
-    return {k: v.description for k, v in _REGISTRY.items()}
-
-
 def get(name: str) -> PlanFunction:
     """The planning function registered under ``name``.
 
@@ -189,6 +194,27 @@ def entry(name: str) -> Entry:
     if name not in _REGISTRY:
         raise KeyError(f"unknown planner {name!r} (known: {', '.join(_REGISTRY)})")
     return _REGISTRY[name]
+
+
+def check_tables(scenario: Scenario) -> None:
+    """Every ``[planners.<name>]`` table names a registered planner and reads with its params.
+
+    A table of a planner without parameters (``Entry.params`` is ``None``) must be
+    empty.  Call it right after loading a scenario, before planning, so that a
+    misspelt table or key is reported before any work is done.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file and the table (with the known planners) or the key.
+    """
+    known = names()
+    for name in scenario.planners:
+        if name not in _REGISTRY:
+            raise ScenarioError(
+                f"{scenario.source}: planners.{name}: unknown planner (known: {', '.join(known)})"
+            )
+        _REGISTRY[name].read_params(scenario)
 
 
 def default_planner() -> str:

@@ -6,8 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from planner.families import FAMILIES, make_family, sine_arc_length, solve_amplitude
-from planner.problem.scenario import Vehicle, load_scenario
+from planner import registry
+from planner.families import (
+    FAMILIES,
+    FamilyParams,
+    SineDiffParams,
+    make_family,
+    sine_arc_length,
+    solve_amplitude,
+)
+from planner.problem.scenario import ScenarioError, Vehicle, load_scenario
 from planner.registry import PlanningError
 
 
@@ -86,18 +94,42 @@ def test_wavelength_that_misses_the_goal_is_an_error(thesis):
     ("params", "match"),
     [
         ({"wavelength": [600.0, 600.0]}, r"planners\.sine-diff\.wavelength: unknown key"),
-        ({"wavelengths": [600.0]}, r"planners\.sine-diff\.wavelengths: expected two positive"),
         (
-            {"wavelengths": [600.0, -1.0]},
-            r"planners\.sine-diff\.wavelengths: expected two positive",
+            {"wavelengths": [600.0]},
+            r"planners\.sine-diff\.wavelengths: expected a list of 2 numbers",
         ),
-        ({"wavelengths": ["a", 600.0]}, r"planners\.sine-diff\.wavelengths: expected two positive"),
+        ({"wavelengths": [600.0, -1.0]}, r"planners\.sine-diff: expected positive wavelengths"),
+        (
+            {"wavelengths": ["a", 600.0]},
+            r"planners\.sine-diff\.wavelengths\[0\]: expected a number",
+        ),
     ],
 )
 def test_bad_family_parameters_name_the_key(thesis, params, match):
     sc = dataclasses.replace(thesis, planners={"sine-diff": params})
-    with pytest.raises(PlanningError, match=match):
+    with pytest.raises(ScenarioError, match=match):
         make_family("sine-diff", sc)
+
+
+def test_straight_takes_no_parameters(thesis):
+    sc = dataclasses.replace(thesis, planners={"straight": {"bogus": 1}})
+    with pytest.raises(
+        ScenarioError, match=r"planners\.straight\.bogus: unknown key \(allowed: none\)"
+    ):
+        make_family("straight", sc)
+
+
+def test_family_parameters_are_registered(thesis):
+    assert registry.entry("straight").params is None
+    assert registry.entry("sine-diff").params is SineDiffParams
+    assert registry.entry("sine-inphase").params is FamilyParams
+    assert SineDiffParams().wavelengths == (615.38, 666.67)
+    assert FamilyParams().wavelengths == (615.38, 615.38)
+    sc = dataclasses.replace(thesis, planners={"sine-inphase": {"wavelengths": [600, 700]}})
+    assert registry.entry("sine-inphase").read_params(sc) == FamilyParams((600.0, 700.0))
+    given, _ = make_family("sine-inphase", thesis, FamilyParams((600.0, 700.0)))
+    read, _ = make_family("sine-inphase", sc)
+    np.testing.assert_array_equal(given.states, read.states)
 
 
 def test_straight_needs_heading_at_goal(thesis):

@@ -241,12 +241,12 @@ BAD = {
     "one-vehicle": (
         "[[vehicles]]\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0]",
         "vehicles",
-        "expected exactly two",
+        "expected exactly 2 ",
     ),
     "three-vehicles": (
         VEHICLES + "[[vehicles]]\nstart = [0.0, 600.0, 0.0]\ngoal = [4000.0, 600.0]",
         "vehicles",
-        "expected exactly two",
+        "expected exactly 2 ",
     ),
     "missing-goal": (
         VEHICLES.replace("goal = [4000.0, 300.0]", ""),

@@ -4,79 +4,60 @@ Every planner (family, tree planner, OMPL baseline) declares its parameters as a
 frozen dataclass whose fields carry defaults and type annotations; its
 ``__post_init__`` checks ranges and raises ``ValueError``.  :func:`read_params`
 turns a table into that dataclass, checking each key against the fields and
-each value against the field's type, and every failure becomes one
-:class:`~planner.problem.scenario.ScenarioError` line naming the table and key,
+each value against the field's type (through :class:`~planner.problem.tables.Table`,
+the reader of every scenario table), and every failure becomes one
+:class:`~planner.problem.tables.ScenarioError` line naming the table and key,
 for example ``run.toml: planners.ompl-rrt.max_iterations: expected an integer,
-got 'abc'``.
+got str 'abc'``.
 
 Supported field types: ``int``, ``float``, ``str``, ``bool`` and tuples of
 floats (``tuple[float, ...]`` for any length, ``tuple[float, float]`` for a fixed
-one).  A field whose metadata has ``choices`` accepts only those strings.
+one).  A ``str`` field whose metadata has ``choices`` accepts only those strings.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import typing
-from collections.abc import Mapping
 from typing import Any, TypeVar
 
-from planner.problem.scenario import Scenario, ScenarioError
+from planner.problem.scenario import Scenario
+from planner.problem.tables import Table
 
 T = TypeVar("T")
 
 
-def _kind(annotation: Any) -> tuple[str, int | None]:
-    """``("int" | "float" | "str" | "bool" | "floats", fixed length or None)``."""
-    if isinstance(annotation, str):  # postponed annotations (from __future__ import annotations)
-        text = annotation.replace(" ", "")
-        if text in ("int", "float", "str", "bool"):
-            return text, None
-        if text.startswith("tuple[float"):
-            if text.endswith(",...]"):
-                return "floats", None
-            return "floats", text.count("float")
-        raise TypeError(f"unsupported parameter type {annotation!r}")
-    if annotation in (int, float, str, bool):
-        return annotation.__name__, None
-    if typing.get_origin(annotation) is tuple:
-        args = typing.get_args(annotation)
-        if args and all(a is float for a in args if a is not Ellipsis):
-            return "floats", None if Ellipsis in args else len(args)
-    raise TypeError(f"unsupported parameter type {annotation!r}")
+def _float_tuple_length(annotation: Any) -> tuple[bool, int | None]:
+    """``(is a tuple of floats, its fixed length or None for tuple[float, ...])``."""
+    if typing.get_origin(annotation) is not tuple:
+        return False, None
+    args = typing.get_args(annotation)
+    if not args or not all(a is float for a in args if a is not Ellipsis):
+        return False, None
+    return True, None if Ellipsis in args else len(args)
 
 
-def _convert(value: Any, kind: str, length: int | None, choices: tuple | None) -> Any:
-    """``value`` as ``kind``; raises ``ValueError`` with what was expected and what came."""
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ValueError(f"expected true or false, got {value!r}")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ValueError(f"expected a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise ValueError(f"expected one of {', '.join(map(repr, choices))}, got {value!r}")
-        return value
-    if kind == "floats":
-        want = f"a list of {length} numbers" if length else "a list of numbers"
-        if not isinstance(value, list | tuple) or (length is not None and len(value) != length):
-            raise ValueError(f"expected {want}, got {value!r}")
-        return tuple(_number(v, "float", want) for v in value)
-    return _number(value, kind, "an integer" if kind == "int" else "a number")
+def field_types(cls: type) -> dict[str, Any]:
+    """Field name → resolved type of a parameters dataclass; unsupported types are errors.
 
-
-def _number(value: Any, kind: str, want: str) -> int | float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"expected {want}, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"expected a finite number, got {value!r}")
-    if kind == "int":
-        if value != int(value):
-            raise ValueError(f"expected an integer, got {value!r}")
-        return int(value)
-    return float(value)
+    Raises
+    ------
+    TypeError
+        ``cls`` is not a dataclass, a field has no default, or its type is not one
+        :func:`read_params` reads.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"expected a dataclass of planner parameters, got {cls!r}")
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if kind not in (int, float, str, bool) and not _float_tuple_length(kind)[0]:
+            raise TypeError(f"{cls.__name__}.{f.name}: unsupported parameter type {kind!r}")
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: a planner parameter needs a default")
+        out[f.name] = kind
+    return out
 
 
 def parameter_names(cls: type) -> list[str]:
@@ -84,42 +65,67 @@ def parameter_names(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls)]
 
 
-def read_params(cls: type[T], table: Mapping[str, Any], where: str) -> T:
-    """Build parameters ``cls`` from a parsed table; errors name ``where`` and the key.
+def _read(table: Table, f: dataclasses.Field, kind: Any) -> Any:
+    """Value of field ``f`` from ``table``, which holds the key."""
+    default = f.default
+    if f.default_factory is not dataclasses.MISSING:
+        default = f.default_factory()
+    if kind is bool:
+        return table.boolean(f.name, default)
+    if kind is str:
+        return table.string(f.name, default, f.metadata.get("choices"))
+    if kind is int:
+        return table.integer(f.name, default)
+    if kind is float:
+        return table.number(f.name, default)
+    return table.vector(f.name, default, _float_tuple_length(kind)[1])
+
+
+def read_params(cls: type[T], table: Table) -> T:
+    """Build parameters ``cls`` from a ``[planners.<name>]`` table; errors name file and key.
 
     Parameters
     ----------
     cls : dataclass type
         The planner's parameters (defaults for every field).
-    table : mapping
-        The ``[planners.<name>]`` table (possibly empty).
-    where : str
-        Prefix of error messages, e.g. ``"run.toml: planners.rrt-cost"``.
+    table : Table
+        The table (possibly empty), with its source and dotted path, e.g.
+        ``Table(data, "run.toml", "planners.rrt-cost")``.
 
     Raises
     ------
     ScenarioError
         Unknown key, wrong type, or a value the dataclass rejects.
     """
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kw: dict[str, Any] = {}
-    for key, value in table.items():
-        if key not in fields:
-            allowed = ", ".join(fields) if fields else "none"
-            raise ScenarioError(f"{where}.{key}: unknown key (allowed: {allowed})")
-        f = fields[key]
-        kind, length = _kind(f.type)
-        try:
-            kw[key] = _convert(value, kind, length, f.metadata.get("choices"))
-        except ValueError as exc:
-            raise ScenarioError(f"{where}.{key}: {exc}") from None
+    types = field_types(cls)
+    table = Table.of(table.data, table.source, table.path, types)
+    kw = {
+        f.name: _read(table, f, types[f.name]) for f in dataclasses.fields(cls) if f.name in table
+    }
     try:
         return cls(**kw)
     except ValueError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+        raise table.fail("", str(exc)) from None
 
 
-def scenario_params(cls: type[T], scenario: Scenario, planner: str) -> T:
-    """:func:`read_params` of the scenario's ``[planners.<planner>]`` table."""
-    where = f"{scenario.source}: planners.{planner}"
-    return read_params(cls, scenario.planner_params(planner), where)
+def planner_table(scenario: Scenario, planner: str) -> Table:
+    """The scenario's ``[planners.<planner>]`` table (empty if absent)."""
+    return Table(scenario.planner_params(planner), scenario.source, f"planners.{planner}")
+
+
+def scenario_params(cls: type[T] | None, scenario: Scenario, planner: str) -> T | None:
+    """:func:`read_params` of the scenario's ``[planners.<planner>]`` table.
+
+    ``cls`` is ``None`` for a planner without parameters: then any key in its
+    table is an error, and the result is ``None``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the table and the key.
+    """
+    table = planner_table(scenario, planner)
+    if cls is None:
+        Table.of(table.data, table.source, table.path, ())
+        return None
+    return read_params(cls, table)

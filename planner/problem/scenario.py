@@ -14,19 +14,35 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from estimation.layout import STATE_PER_VEHICLE, join_state, state_dim
 from planner.problem.geometry import FreeSpace
+from planner.problem.tables import ScenarioError, Table
+
+__all__ = [
+    "MEASUREMENT_KINDS",
+    "PRESETS",
+    "TEAM_SIZE",
+    "Noise",
+    "Scenario",
+    "ScenarioError",
+    "Sensors",
+    "Vehicle",
+    "check_geometry",
+    "load_scenario",
+    "scenario_from_dict",
+]
 
 MEASUREMENT_KINDS = ("range", "bearing")
-
-
-class ScenarioError(ValueError):
-    """A scenario file or preset is malformed; the message names the file and the key."""
+#: Vehicles in a scenario.  Declared here, and read from array shapes everywhere
+#: else (:mod:`estimation.layout`); the OMPL space is the other place a team size
+#: other than two has to be supported.
+TEAM_SIZE = 2
 
 
 @dataclass(frozen=True)
@@ -109,13 +125,14 @@ class Scenario:
     sensors : Sensors
         Measurement set and maximum range.
     vehicles : tuple of Vehicle
-        Exactly two vehicles.
+        Exactly :data:`TEAM_SIZE` vehicles.
     workspace : tuple of tuple
         ``((xmin, xmax), (ymin, ymax))`` [m].
     obstacles : tuple
         Polygons, each a tuple of ``(x, y)`` vertices [m].
     initial_cov : tuple or None
-        Diagonal of the initial estimate covariance (6 values, [m², m², rad², ...]);
+        Diagonal of the initial estimate covariance (3 values per vehicle,
+        [m², m², rad², ...]);
         ``None`` means the initial state is known exactly.
     planners : dict
         Per-planner parameter tables, keyed by planner name.
@@ -132,7 +149,7 @@ class Scenario:
     min_separation: float = 20.0
     noise: Noise = field(default_factory=Noise)
     sensors: Sensors = field(default_factory=Sensors)
-    vehicles: tuple[Vehicle, Vehicle] = (
+    vehicles: tuple[Vehicle, ...] = (
         Vehicle((0.0, 0.0, 0.0), (4000.0, 0.0)),
         Vehicle((0.0, 300.0, 0.0), (4000.0, 300.0)),
     )
@@ -156,91 +173,158 @@ class Scenario:
         return int(round(self.horizon / self.dt))
 
     @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N."""
+        return len(self.vehicles)
+
+    @property
     def start_state(self) -> np.ndarray:
-        """Joint start state ``[x1, y1, θ1, x2, y2, θ2]``, shape (6,)."""
-        return np.array([*self.vehicles[0].start, *self.vehicles[1].start], dtype=float)
+        """Joint start state ``[x1, y1, θ1, …, xN, yN, θN]``, shape (3N,)."""
+        return join_state(np.array([v.start for v in self.vehicles], dtype=float))
 
     @property
     def goals(self) -> np.ndarray:
-        """Goal positions, shape (2, 2) [m]."""
+        """Goal positions, shape (N, 2) [m]."""
         return np.array([v.goal for v in self.vehicles], dtype=float)
 
     def initial_covariance(self) -> np.ndarray:
-        """Initial estimate covariance P0, shape (6, 6); zeros when the start is known."""
+        """Initial estimate covariance P0, shape (3N, 3N); zeros when the start is known."""
         if self.initial_cov is None:
-            return np.zeros((6, 6))
+            n = state_dim(self.n_vehicles)
+            return np.zeros((n, n))
         return np.diag(np.asarray(self.initial_cov, dtype=float))
 
     def planner_params(self, planner: str) -> dict[str, Any]:
         """The ``[planners.<name>]`` table for ``planner`` (empty if absent)."""
         return dict(self.planners.get(planner, {}))
 
-    def with_noise(self, **kwargs: float) -> Scenario:
-        """A copy with some noise values replaced (for studies)."""
-        return replace(self, noise=replace(self.noise, **kwargs))
+
+# --------------------------------------------------------------------------- reading
+# One reader per table of the file; each returns the value of one Scenario field
+# (or, for the top level, the scalar fields).  Allowed keys come from the
+# dataclasses, so a field and its key are declared once.
+
+_SCALARS = ("dt", "horizon", "speed", "max_turn_rate", "goal_tolerance", "min_separation")
+_TABLES = ("noise", "sensors", "vehicles", "workspace", "obstacles", "initial_cov", "planners")
+_TOP_KEYS = ("name", *_SCALARS, *_TABLES)
 
 
-# --------------------------------------------------------------------------- parsing
-
-_TOP_KEYS = {
-    "name",
-    "dt",
-    "horizon",
-    "speed",
-    "max_turn_rate",
-    "goal_tolerance",
-    "min_separation",
-    "noise",
-    "sensors",
-    "vehicles",
-    "workspace",
-    "obstacles",
-    "initial_cov",
-    "planners",
-}
-_NOISE_KEYS = {"sigma_speed", "sigma_turn_rate", "sigma_range", "sigma_bearing"}
-_SENSOR_KEYS = {"measurements", "max_range"}
-_VEHICLE_KEYS = {"start", "goal"}
-_WORKSPACE_KEYS = {"x", "y"}
-_OBSTACLE_KEYS = {"polygon"}
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
 
 
-class _Reader:
-    """Typed access to a parsed TOML table with errors naming source and key."""
+def read_top(top: Table) -> dict[str, Any]:
+    """``name`` and the scalars (clock, speed, limits) of the top-level table."""
+    default = Scenario()
+    source = top.source
+    name = top.data.get("name", "custom" if source.startswith("preset:") else Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise top.fail("name", f"expected a non-empty string, got {name!r}")
+    out: dict[str, Any] = {"name": name}
+    for key in _SCALARS:
+        nonneg = key == "min_separation"
+        out[key] = top.number(key, getattr(default, key), positive=not nonneg, nonnegative=nonneg)
+    if out["dt"] >= out["horizon"]:
+        raise top.fail("dt", f"expected dt < horizon ({out['horizon']}), got {out['dt']}")
+    steps = out["horizon"] / out["dt"]
+    if abs(steps - round(steps)) > 1e-6 * steps:
+        raise top.fail("horizon", f"expected a whole number of dt steps, got {steps:.6g}")
+    return out
 
-    def __init__(self, source: str) -> None:
-        self.source = source
 
-    def fail(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {key}: {message}")
+def read_noise(table: Table) -> Noise:
+    """``[noise]``: every standard deviation a positive finite number."""
+    default = Noise()
+    return Noise(
+        **{k: table.number(k, getattr(default, k), positive=True) for k in _field_names(Noise)}
+    )
 
-    def check_keys(self, table: Any, allowed: set[str], prefix: str) -> dict[str, Any]:
-        if not isinstance(table, dict):
-            raise self.fail(prefix or "<top>", f"expected a table, got {type(table).__name__}")
-        for key in table:
-            if key not in allowed:
-                name = f"{prefix}.{key}" if prefix else key
-                raise self.fail(name, f"unknown key (allowed: {', '.join(sorted(allowed))})")
-        return table
 
-    def number(
-        self, value: Any, key: str, *, positive: bool = False, nonnegative: bool = False
-    ) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"expected a number, got {type(value).__name__} {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"expected a finite number, got {value!r}")
-        if positive and value <= 0:
-            raise self.fail(key, f"expected a positive finite number, got {value!r}")
-        if nonnegative and value < 0:
-            raise self.fail(key, f"expected a non-negative finite number, got {value!r}")
-        return value
+def read_sensors(table: Table) -> Sensors:
+    """``[sensors]``: ``measurements`` is ``["range"]`` or ``["range", "bearing"]``."""
+    default = Sensors()
+    meas = table.data.get("measurements", list(default.measurements))
+    if (
+        not isinstance(meas, list)
+        or not all(isinstance(m, str) for m in meas)
+        or "range" not in meas
+        or any(m not in MEASUREMENT_KINDS for m in meas)
+        or len(set(meas)) != len(meas)
+    ):
+        raise table.fail(
+            "measurements", f'expected ["range"] or ["range", "bearing"], got {meas!r}'
+        )
+    return Sensors(
+        measurements=tuple(m for m in MEASUREMENT_KINDS if m in meas),
+        max_range=table.number("max_range", default.max_range, positive=True),
+    )
 
-    def vector(self, value: Any, key: str, length: int) -> tuple[float, ...]:
-        if not isinstance(value, list) or len(value) != length:
-            raise self.fail(key, f"expected a list of {length} numbers, got {value!r}")
-        return tuple(self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
+
+def read_vehicles(top: Table) -> tuple[Vehicle, ...]:
+    """``[[vehicles]]``: exactly :data:`TEAM_SIZE` tables with a start pose and a goal."""
+    if "vehicles" not in top:
+        return Scenario().vehicles
+    value = top.data["vehicles"]
+    if not isinstance(value, list) or len(value) != TEAM_SIZE:
+        raise top.fail(
+            "vehicles", f"expected exactly {TEAM_SIZE} [[vehicles]] tables, got {value!r}"
+        )
+    out = []
+    for v in top.tables("vehicles", _field_names(Vehicle)):
+        out.append(
+            Vehicle(
+                start=v.vector_value(v.require("start"), "start", STATE_PER_VEHICLE),
+                goal=v.vector_value(v.require("goal"), "goal", 2),
+            )
+        )
+    return tuple(out)
+
+
+def read_workspace(table: Table) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``[workspace]``: ``x = [min, max]`` and ``y = [min, max]`` [m], min < max."""
+    bounds = []
+    for axis, default in zip(("x", "y"), Scenario().workspace, strict=True):
+        lo, hi = table.vector(axis, default, 2)
+        if lo >= hi:
+            raise table.fail(axis, f"expected [min, max] with min < max, got {[lo, hi]}")
+        bounds.append((lo, hi))
+    return bounds[0], bounds[1]
+
+
+def read_obstacles(top: Table) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """``[[obstacles]]``: each a simple polygon of at least 3 ``[x, y]`` vertices [m]."""
+    from shapely.geometry import Polygon
+
+    polygons = []
+    for ob in top.tables("obstacles", ("polygon",)):
+        poly = ob.data.get("polygon")
+        if not isinstance(poly, list) or len(poly) < 3:
+            raise ob.fail("polygon", f"expected at least 3 [x, y] vertices, got {poly!r}")
+        verts = tuple(ob.vector_value(p, f"polygon[{j}]", 2) for j, p in enumerate(poly))
+        shape = Polygon(verts)
+        if not shape.is_valid or shape.area <= 0:
+            raise ob.fail("polygon", "expected a simple polygon with positive area")
+        polygons.append(verts)
+    return tuple(polygons)
+
+
+def read_initial_cov(top: Table, n_vehicles: int) -> tuple[float, ...] | None:
+    """``initial_cov``: the diagonal of P0, 3 non-negative variances per vehicle."""
+    if "initial_cov" not in top:
+        return None
+    n = state_dim(n_vehicles)
+    cov = top.vector("initial_cov", (), n)
+    if any(c < 0 for c in cov):
+        raise top.fail("initial_cov", f"expected {n} non-negative variances, got {list(cov)}")
+    return cov
+
+
+def read_planners(top: Table) -> dict[str, dict[str, Any]]:
+    """``[planners.<name>]`` tables, kept raw: the registry reads each with its planner's params."""
+    planners = top.data.get("planners", {})
+    if not isinstance(planners, dict) or not all(isinstance(v, dict) for v in planners.values()):
+        raise top.fail("planners", "expected [planners.<name>] tables")
+    return {k: dict(v) for k, v in planners.items()}
 
 
 def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
@@ -249,109 +333,19 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     Missing keys take the defaults of :class:`Scenario`; unknown keys, wrong types,
     non-finite or out-of-range values raise :class:`ScenarioError`.
     """
-    r = _Reader(source)
-    data = r.check_keys(data, _TOP_KEYS, "")
-    default = Scenario()
-    kw: dict[str, Any] = {"source": source}
-
-    name = data.get("name", Path(source).stem if not source.startswith("preset:") else "custom")
-    if not isinstance(name, str) or not name:
-        raise r.fail("name", f"expected a non-empty string, got {name!r}")
-    kw["name"] = name
-    for key in ("dt", "horizon", "speed", "max_turn_rate", "goal_tolerance"):
-        kw[key] = r.number(data.get(key, getattr(default, key)), key, positive=True)
-    kw["min_separation"] = r.number(
-        data.get("min_separation", default.min_separation), "min_separation", nonnegative=True
+    top = Table.of(data, source, "", _TOP_KEYS)
+    vehicles = read_vehicles(top)
+    scenario = Scenario(
+        **read_top(top),
+        noise=read_noise(top.table("noise", _field_names(Noise))),
+        sensors=read_sensors(top.table("sensors", _field_names(Sensors))),
+        vehicles=vehicles,
+        workspace=read_workspace(top.table("workspace", ("x", "y"))),
+        obstacles=read_obstacles(top),
+        initial_cov=read_initial_cov(top, len(vehicles)),
+        planners=read_planners(top),
+        source=source,
     )
-    if kw["dt"] >= kw["horizon"]:
-        raise r.fail("dt", f"expected dt < horizon ({kw['horizon']}), got {kw['dt']}")
-    steps = kw["horizon"] / kw["dt"]
-    if abs(steps - round(steps)) > 1e-6 * steps:
-        raise r.fail("horizon", f"expected a whole number of dt steps, got {steps:.6g}")
-
-    noise = r.check_keys(data.get("noise", {}), _NOISE_KEYS, "noise")
-    kw["noise"] = Noise(
-        **{
-            k: r.number(noise.get(k, getattr(default.noise, k)), f"noise.{k}", positive=True)
-            for k in _NOISE_KEYS
-        }
-    )
-
-    sensors = r.check_keys(data.get("sensors", {}), _SENSOR_KEYS, "sensors")
-    meas = sensors.get("measurements", list(default.sensors.measurements))
-    if (
-        not isinstance(meas, list)
-        or not all(isinstance(m, str) for m in meas)
-        or "range" not in meas
-        or any(m not in MEASUREMENT_KINDS for m in meas)
-        or len(set(meas)) != len(meas)
-    ):
-        raise r.fail(
-            "sensors.measurements", f'expected ["range"] or ["range", "bearing"], got {meas!r}'
-        )
-    kw["sensors"] = Sensors(
-        measurements=tuple(m for m in MEASUREMENT_KINDS if m in meas),
-        max_range=r.number(
-            sensors.get("max_range", default.sensors.max_range), "sensors.max_range", positive=True
-        ),
-    )
-
-    vehicles = data.get("vehicles")
-    if vehicles is None:
-        kw["vehicles"] = default.vehicles
-    else:
-        if not isinstance(vehicles, list) or len(vehicles) != 2:
-            raise r.fail("vehicles", f"expected exactly two [[vehicles]] tables, got {vehicles!r}")
-        parsed = []
-        for i, v in enumerate(vehicles):
-            v = r.check_keys(v, _VEHICLE_KEYS, f"vehicles[{i}]")
-            for k in _VEHICLE_KEYS:
-                if k not in v:
-                    raise r.fail(f"vehicles[{i}].{k}", "missing")
-            parsed.append(
-                Vehicle(
-                    start=r.vector(v["start"], f"vehicles[{i}].start", 3),
-                    goal=r.vector(v["goal"], f"vehicles[{i}].goal", 2),
-                )
-            )
-        kw["vehicles"] = tuple(parsed)
-
-    ws = r.check_keys(data.get("workspace", {}), _WORKSPACE_KEYS, "workspace")
-    bounds = []
-    for axis, dflt in zip(("x", "y"), default.workspace, strict=True):
-        lo, hi = r.vector(ws.get(axis, list(dflt)), f"workspace.{axis}", 2)
-        if lo >= hi:
-            raise r.fail(f"workspace.{axis}", f"expected [min, max] with min < max, got {[lo, hi]}")
-        bounds.append((lo, hi))
-    kw["workspace"] = tuple(bounds)
-
-    obstacles = data.get("obstacles", [])
-    if not isinstance(obstacles, list):
-        raise r.fail("obstacles", "expected an array of [[obstacles]] tables")
-    polys = []
-    for i, ob in enumerate(obstacles):
-        ob = r.check_keys(ob, _OBSTACLE_KEYS, f"obstacles[{i}]")
-        poly = ob.get("polygon")
-        key = f"obstacles[{i}].polygon"
-        if not isinstance(poly, list) or len(poly) < 3:
-            raise r.fail(key, f"expected at least 3 [x, y] vertices, got {poly!r}")
-        verts = tuple(r.vector(p, f"{key}[{j}]", 2) for j, p in enumerate(poly))
-        _check_polygon(r, key, verts)
-        polys.append(verts)
-    kw["obstacles"] = tuple(polys)
-
-    if "initial_cov" in data:
-        cov = r.vector(data["initial_cov"], "initial_cov", 6)
-        if any(c < 0 for c in cov):
-            raise r.fail("initial_cov", f"expected 6 non-negative variances, got {list(cov)}")
-        kw["initial_cov"] = cov
-
-    planners = data.get("planners", {})
-    if not isinstance(planners, dict) or not all(isinstance(v, dict) for v in planners.values()):
-        raise r.fail("planners", "expected [planners.<name>] tables")
-    kw["planners"] = {k: dict(v) for k, v in planners.items()}
-
-    scenario = Scenario(**kw)
     check_geometry(scenario)
     return scenario
 
@@ -367,7 +361,7 @@ def check_geometry(scenario: Scenario) -> None:
     ScenarioError
         Naming the first offending vehicle key.
     """
-    r = _Reader(scenario.source)
+    r = Table({}, scenario.source)
     free = FreeSpace(scenario)
     for i, v in enumerate(scenario.vehicles):
         for what, xy in (("start", v.start[:2]), ("goal", v.goal)):
@@ -386,14 +380,6 @@ def check_geometry(scenario: Scenario) -> None:
                 f"starts of vehicles {i + 1} and {j + 1} are {gap:g} m apart, closer than "
                 f"min_separation {free.min_separation:g} m",
             )
-
-
-def _check_polygon(r: _Reader, key: str, verts: tuple[tuple[float, float], ...]) -> None:
-    from shapely.geometry import Polygon
-
-    poly = Polygon(verts)
-    if not poly.is_valid or poly.area <= 0:
-        raise r.fail(key, "expected a simple polygon with positive area")
 
 
 def load_scenario(spec: str | Path) -> Scenario:
