@@ -36,7 +36,7 @@ from scipy.optimize import brentq
 from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.registry import PlanningError, PlanResult, register
+from planner.registry import PlanningError, PlanResult, checked_result, register
 
 #: Default wavelengths [m] (thesis Table 4.1, first block).
 DEFAULT_WAVELENGTH = 615.38
@@ -245,14 +245,9 @@ def _planner(name: str) -> Callable[..., PlanResult]:
         t0 = time.perf_counter()
         traj, info = make_family(name, scenario)
         problems = traj.violations(scenario)
-        if problems:
+        if problems:  # a family has one shape: one that breaks the scenario cannot plan it
             raise PlanningError(f"{name}: " + "; ".join(problems))
-        return PlanResult(
-            trajectory=traj,
-            solved=traj.deadline_met(scenario),
-            planning_time_s=time.perf_counter() - t0,
-            info=info,
-        )
+        return checked_result(traj, scenario, time.perf_counter() - t0, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
     plan.__doc__ = f"Registered planner for the ``{name}`` family (deterministic; ignores seed)."

@@ -65,13 +65,19 @@ class PlanFunction(Protocol):
 def checked_result(
     trajectory: Trajectory | None, scenario: Scenario, elapsed: float, info: dict
 ) -> PlanResult:
-    """PlanResult for a trajectory: solved only if it is valid and meets the deadline."""
+    """PlanResult for a trajectory: solved only if it is valid and meets the deadline.
+
+    A rejected trajectory is kept, and ``info["violations"]`` lists every reason
+    (:meth:`~planner.problem.trajectory.Trajectory.violations`, then the deadline
+    miss in seconds), so that callers can say what was wrong.
+    """
     solved = trajectory is not None
     if trajectory is not None:
         problems = trajectory.violations(scenario)
         if not trajectory.deadline_met(scenario):
+            late = max(trajectory.arrival_time)
             problems.append(
-                f"arrives at {max(trajectory.arrival_time):.1f} s, after the "
+                f"arrives at {late:.1f} s, {late - scenario.horizon:.1f} s after the "
                 f"{scenario.horizon:g} s horizon"
             )
         if problems:

@@ -1,13 +1,20 @@
 """plan.py end to end: output contract, determinism, and one-line errors with exit codes."""
 
 import json
+import os
+import re
+import stat
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from planner import registry
 from planner.app.cli import main
+from planner.families import straight_positions
+from planner.problem.trajectory import Trajectory
+from planner.registry import Entry, PlanResult, checked_result
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS_KEYS = {
@@ -62,6 +69,19 @@ def test_figures_are_written(tmp_path):
         assert (out / name).stat().st_size > 1000
 
 
+def test_every_output_file_is_0644_under_umask_022(tmp_path):
+    out = tmp_path / "modes"
+    old = os.umask(0o022)
+    try:
+        code = main(["--planner", "straight", "--runs", "5", "--out", str(out), "--quiet"])
+    finally:
+        os.umask(old)
+    assert code == 0
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()}
+    assert {"metrics.json", "trajectory.json", "paths.png"} <= set(modes)
+    assert modes == dict.fromkeys(modes, 0o644)
+
+
 BAD_TOML = {
     "unknown key": ("speeed = 3.0\n", r"bad\.toml: speeed: unknown key"),
     "nan": ("dt = nan\n", r"bad\.toml: dt: expected a finite number"),
@@ -89,6 +109,89 @@ def test_bad_scenario_is_one_line_exit_2_nothing_written(tmp_path, capsys, case)
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert __import__("re").search(match, err), err
     assert not out.exists()
+
+
+BAD_TABLES = {
+    # A value the planner's parameters reject: a traceback and exit 1 before.
+    "ompl value": (
+        "ompl-rrt",
+        '[planners.ompl-rrt]\nmax_iterations = "abc"\n',
+        r"planners\.ompl-rrt\.max_iterations: expected an integer, got str 'abc'$",
+    ),
+    # A key of a planner that has no parameters: accepted silently before.
+    "family key": (
+        "straight",
+        "[planners.straight]\nbogus = 1\n",
+        r"planners\.straight\.bogus: unknown key \(allowed: none\)$",
+    ),
+    # A misspelt planner name: accepted silently before.
+    "misspelt table": (
+        "straight",
+        "[planners.rrt-cots]\nmax_iterations = 5\n",
+        r"planners\.rrt-cots: unknown planner \(known: .*\brrt-cost\b.*\)$",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TABLES))
+def test_bad_planner_table_is_one_line_exit_2_nothing_written(tmp_path, capsys, case):
+    planner, text, match = BAD_TABLES[case]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    code, out = run(tmp_path, "--scenario", str(bad), "--planner", planner)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert re.search(rf"^error: {re.escape(str(bad))}: {match}", err.strip()), err
+    assert not out.exists()
+
+
+def _rejected_plan(scenario, *, seed, time_limit, progress=None):
+    """A fake planner: both vehicles fly straight through obstacles.toml, too slowly."""
+    paths = tuple(straight_positions(scenario, i) for i in range(2))
+    traj = Trajectory.from_positions(scenario.dt, paths, planner="fake")
+    return checked_result(traj, scenario, 0.01, {})
+
+
+def _not_found(scenario, *, seed, time_limit, progress=None):
+    return PlanResult(trajectory=None, solved=False, planning_time_s=0.01, info={"iterations": 7})
+
+
+@pytest.fixture()
+def fake_planners(monkeypatch):
+    for name, fn in (("fake-rejected", _rejected_plan), ("fake-none", _not_found)):
+        monkeypatch.setitem(registry._REGISTRY, name, Entry(name, "test double", fn))
+
+
+def test_a_rejected_plan_says_what_was_wrong(tmp_path, capsys, fake_planners):
+    sc = tmp_path / "late.toml"
+    text = (ROOT / "examples" / "scenarios" / "obstacles.toml").read_text()
+    sc.write_text(text.replace("horizon = 150.0", "horizon = 120.0"))
+    code, out = run(tmp_path, "--scenario", str(sc), "--planner", "fake-rejected")
+    err = capsys.readouterr().err.strip()
+    # straight lines at 30 m/s: 4000 m take 133.4 s, 13.4 s after the 120 s horizon
+    late = 13.4
+    assert code == 1 and not out.exists()
+    assert err.splitlines() == [
+        "error: fake-rejected found a path but rejected it: "
+        f"vehicle 1 enters obstacle 0 at step {_first_step_inside(1200.0)}; "
+        f"vehicle 2 enters obstacle 1 at step {_first_step_inside(2600.0)}; "
+        f"arrives at 133.4 s, {late} s after the 120 s horizon"
+    ]
+
+
+def _first_step_inside(x_edge):
+    """First step k at which x = k × speed × dt reaches an obstacle's left edge (boundary in)."""
+    step = 30.0 * 0.1
+    k = int(x_edge // step)
+    return k if k * step >= x_edge else k + 1
+
+
+def test_no_path_found_says_so_with_the_budget(tmp_path, capsys, fake_planners):
+    code, out = run(tmp_path, "--planner", "fake-none", "--time-limit", "0.5")
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and not out.exists()
+    assert err == "error: fake-none found no path to the goals within 0.5 s (7 iterations)"
 
 
 def test_planner_error_is_exit_2(tmp_path, capsys):

@@ -18,7 +18,7 @@ from pathlib import Path
 from planner import registry
 from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
 from planner.problem.trajectory import TrajectoryError
-from planner.registry import PlanningError
+from planner.registry import PlanningError, PlanResult
 
 EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -78,10 +78,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, with the mode ``open`` would give.
+
+    ``mkstemp`` creates the file 0600; it gets ``0666 & ~umask`` (0644 under the usual
+    umask 022), like the figures and any file ``open(path, "w")`` creates.
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     os.replace(tmp, path)
+
+
+def no_plan_message(planner: str, result: PlanResult, time_limit: float) -> str:
+    """Why ``result`` is not a plan, in one line.
+
+    A planner that found a path and rejected it says which constraints the path
+    breaks (``info["violations"]``: obstacle, workspace, separation, limits, or
+    by how much it misses the deadline); otherwise no path was found in time.
+    """
+    problems = result.info.get("violations", [])
+    if result.trajectory is not None and problems:
+        return f"{planner} found a path but rejected it: " + "; ".join(problems)
+    iterations = result.info.get("iterations")
+    budget = f"{time_limit:g} s" + (f" ({iterations} iterations)" if iterations else "")
+    return f"{planner} found no path to the goals within {budget}"
 
 
 def _summary(metrics: dict) -> str:
@@ -92,14 +115,13 @@ def _summary(metrics: dict) -> str:
         f"planner {metrics['planner']} on {metrics['scenario']}: "
         f"{metrics['runs']} runs, seed {metrics['seed']}, "
         f"planned in {metrics['planning_time_s']:.2f} s",
-        f"arrival {metrics['arrival_time_s'][0]:.1f} s / {metrics['arrival_time_s'][1]:.1f} s "
+        f"arrival {' / '.join(f'{t:.1f} s' for t in metrics['arrival_time_s'])} "
         f"(deadline {'met' if metrics['deadline_met'] else 'MISSED'})",
         "",
         f"{'final error [m]':<18}{'mean':>9}{'var':>10}{'rmse':>9}{'p95':>9}"
         f"{'pred. rmse':>12}{'dead-reck.':>12}",
     ]
-    for i in range(2):
-        e = fe[i]
+    for i, e in enumerate(fe):
         lines.append(
             f"{'vehicle ' + str(i + 1):<18}{e['mean']:>9.2f}{e['var']:>10.2f}{e['rmse']:>9.2f}"
             f"{e['p95']:>9.2f}{metrics['predicted_final_rmse'][i]:>12.2f}{dr[i]['mean']:>12.2f}"
@@ -110,22 +132,9 @@ def _summary(metrics: dict) -> str:
     lines.append("")
     lines.append(
         f"ANEES full state {an['full']:.2f} (95% bounds [{lo:.2f}, {hi:.2f}]: {verdict}); "
-        f"vehicles {an['vehicles'][0]:.2f}, {an['vehicles'][1]:.2f}"
+        f"vehicles {', '.join(f'{v:.2f}' for v in an['vehicles'])}"
     )
     return "\n".join(lines)
-
-
-def _jsonable(info: dict) -> dict:
-    out = {}
-    for k, v in info.items():
-        if k == "tree":
-            continue
-        try:
-            json.dumps(v)
-        except TypeError:
-            continue
-        out[k] = v
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -134,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     err = sys.stderr
     try:
         scenario = load_scenario(args.scenario)
+        registry.check_tables(scenario)
     except ScenarioError as exc:
         print(f"error: {exc}", file=err)
         return EXIT_BAD_INPUT
@@ -156,38 +166,23 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             result = plan(scenario, seed=args.seed, time_limit=args.time_limit, progress=progress)
-        except (PlanningError, TrajectoryError) as exc:
+        except (PlanningError, TrajectoryError, ScenarioError) as exc:
             bar.close()
             print(f"error: {exc}", file=err)
             return EXIT_BAD_INPUT
         progress(1.0, "done")
     if not result.solved or result.trajectory is None:
-        print(f"error: no plan found within {args.time_limit:g} s", file=err)
+        print(f"error: {no_plan_message(args.planner, result, args.time_limit)}", file=err)
         return EXIT_NO_PLAN
     traj = result.trajectory
 
+    from planner.evaluation.metrics import plan_metrics
     from planner.evaluation.montecarlo import evaluate
 
     with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet, file=err) as bar:
         evaluation = evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
 
-    metrics = {
-        "planner": args.planner,
-        "scenario": scenario.name,
-        "seed": args.seed,
-        "runs": args.runs,
-        "solved": bool(result.solved),
-        "planning_time_s": result.planning_time_s,
-        **{k: v for k, v in evaluation.metrics.items() if k not in ("runs", "seed")},
-        "noise": {
-            "sigma_speed": scenario.noise.sigma_speed,
-            "sigma_turn_rate": scenario.noise.sigma_turn_rate,
-            "sigma_range": scenario.noise.sigma_range,
-            "sigma_bearing": scenario.noise.sigma_bearing,
-        },
-        "measurements": list(scenario.sensors.measurements),
-        "plan_info": _jsonable(result.info),
-    }
+    metrics = plan_metrics(args.planner, scenario, args.seed, result, evaluation)
     args.out.mkdir(parents=True, exist_ok=True)
     _atomic_write(args.out / "trajectory.json", json.dumps(traj.to_dict()))
     _atomic_write(args.out / "metrics.json", json.dumps(metrics, indent=2))

@@ -15,34 +15,13 @@ import numpy as np
 
 from estimation import montecarlo
 from estimation.montecarlo import MonteCarloResult
+from planner.evaluation.metrics import evaluation_metrics
 from planner.problem.filtering import filter_config, predicted_covariance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
 #: Runs per block; fixed so that a seed always yields the same draws.
 BLOCK = 250
-
-
-def _stats(err: np.ndarray) -> list[dict[str, float]]:
-    """Per-vehicle mean, variance, RMSE, median and 95th percentile of (N, 2) errors [m]."""
-    return [
-        {
-            "mean": float(e.mean()),
-            "var": float(e.var()),
-            "rmse": float(np.sqrt(np.mean(e**2))),
-            "p50": float(np.percentile(e, 50)),
-            "p95": float(np.percentile(e, 95)),
-        }
-        for e in err.T
-    ]
-
-
-def _formation(result: MonteCarloResult) -> dict[str, list[float]]:
-    """RMS common-mode and relative final errors, ``[EKF, dead reckoning]`` [m]."""
-    rms = [
-        [float(np.sqrt(np.mean(a**2))) for a in result.formation_errors(dr)] for dr in (False, True)
-    ]
-    return {"common_rmse": [rms[0][0], rms[1][0]], "relative_rmse": [rms[0][1], rms[1][1]]}
 
 
 @dataclass(frozen=True)
@@ -85,7 +64,8 @@ def evaluate(
         ``metrics`` holds the evaluator's part of ``metrics.json``:
         ``runs``, ``seed``, ``arrival_time_s``, ``deadline_met``, ``final_error``,
         ``predicted_final_rmse``, ``dead_reckoning_final_error``, ``anees``,
-        ``gated_updates``.
+        ``gated_updates``, ``formation_error``
+        (:func:`~planner.evaluation.metrics.evaluation_metrics`).
     """
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 2:
         raise ValueError(f"runs must be an integer ≥ 2, got {runs!r}")
@@ -114,30 +94,7 @@ def evaluate(
             progress(n)
     result = _concat(parts)
     P_pred = predicted_covariance(trajectory, scenario)
-    pred_rmse = [
-        float(np.sqrt(P_pred[a, 3 * i, 3 * i] + P_pred[a, 3 * i + 1, 3 * i + 1]))
-        for i, a in enumerate(trajectory.arrival_step)
-    ]
-    nees_full, nees_vehicle = result.nees()
-    metrics = {
-        "runs": runs,
-        "seed": seed,
-        "arrival_time_s": list(trajectory.arrival_time),
-        "deadline_met": trajectory.deadline_met(scenario),
-        "final_error": _stats(result.final_error()),
-        "predicted_final_rmse": pred_rmse,
-        "dead_reckoning_final_error": _stats(result.dead_reckoning_error()),
-        "anees": {
-            "full": float(nees_full.mean()),
-            "vehicles": [float(v) for v in nees_vehicle.mean(axis=0)],
-            "bounds95": {
-                "full": list(montecarlo.anees_bounds(runs, 6)),
-                "vehicle": list(montecarlo.anees_bounds(runs, 3)),
-            },
-        },
-        "gated_updates": int(result.gated.sum()),
-        "formation_error": _formation(result),
-    }
+    metrics = evaluation_metrics(result, trajectory, scenario, P_pred, runs=runs, seed=seed)
     return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
 
 

@@ -1,0 +1,180 @@
+"""metrics.json: the one place that assembles it, for the CLI, the benchmark and the examples.
+
+The keys are public (DESIGN.md output contract: add keys, never rename):
+
+- the run: ``planner``, ``scenario``, ``seed``, ``runs``, ``solved``, ``planning_time_s``;
+- the plan: ``arrival_time_s`` [per vehicle], ``deadline_met``,
+  ``predicted_final_rmse`` [per vehicle];
+- the Monte Carlo: ``final_error`` and ``dead_reckoning_final_error`` [per vehicle:
+  ``mean``, ``var``, ``rmse``, ``p50``, ``p95``, m], ``anees``, ``gated_updates``,
+  ``formation_error``;
+- the setting: ``noise``, ``measurements``, ``plan_info`` (the planner's JSON-able extras).
+
+A plan that was not accepted still gets the run and plan keys, plus
+``violations`` (why it was rejected), so that benchmarks can tabulate failures.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from estimation import layout
+from estimation.montecarlo import MonteCarloResult, anees_bounds
+from planner.problem.filtering import predicted_covariance
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+from planner.registry import PlanResult
+
+if TYPE_CHECKING:
+    from planner.evaluation.montecarlo import Evaluation
+
+
+def predicted_final_rmse(
+    trajectory: Trajectory, scenario: Scenario, covariance: np.ndarray | None = None
+) -> list[float]:
+    """Predicted position RMSE of each vehicle at its own arrival [m].
+
+    ``√(Pxx + Pyy)`` of vehicle i at step ``arrival_step[i]`` of the noise-free
+    covariance rollout along the plan (:func:`estimation.layout.position_rmse`).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+    scenario : Scenario
+    covariance : ndarray, shape (K+1, 3N, 3N), optional
+        The rollout, if already computed (:func:`~planner.problem.filtering.predicted_covariance`).
+    """
+    P = predicted_covariance(trajectory, scenario) if covariance is None else covariance
+    rmse = layout.position_rmse(P[np.asarray(trajectory.arrival_step)])  # (N, N)
+    return [float(rmse[i, i]) for i in range(len(trajectory.arrival_step))]
+
+
+def error_stats(err: np.ndarray) -> list[dict[str, float]]:
+    """Per-vehicle ``mean``, ``var``, ``rmse``, ``p50``, ``p95`` of errors (runs, N) [m]."""
+    return [
+        {
+            "mean": float(e.mean()),
+            "var": float(e.var()),
+            "rmse": float(np.sqrt(np.mean(e**2))),
+            "p50": float(np.percentile(e, 50)),
+            "p95": float(np.percentile(e, 95)),
+        }
+        for e in err.T
+    ]
+
+
+def _formation(result: MonteCarloResult) -> dict[str, list[float]]:
+    """RMS common-mode and relative final errors, ``[EKF, dead reckoning]`` [m]."""
+    rms = [
+        [float(np.sqrt(np.mean(a**2))) for a in result.formation_errors(dr)] for dr in (False, True)
+    ]
+    return {"common_rmse": [rms[0][0], rms[1][0]], "relative_rmse": [rms[0][1], rms[1][1]]}
+
+
+def evaluation_metrics(
+    result: MonteCarloResult,
+    trajectory: Trajectory,
+    scenario: Scenario,
+    covariance: np.ndarray,
+    *,
+    runs: int,
+    seed: int,
+) -> dict[str, Any]:
+    """The evaluator's part of metrics.json: plan timing, predicted and Monte Carlo errors.
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+        All runs.
+    trajectory : Trajectory
+        The evaluated plan.
+    scenario : Scenario
+    covariance : ndarray, shape (K+1, 3N, 3N)
+        Predicted covariance along the plan.
+    runs, seed : int
+        As passed to the evaluation.
+    """
+    nees_full, nees_vehicle = result.nees()
+    dof = layout.state_dim(len(trajectory.arrival_step))
+    return {
+        "runs": runs,
+        "seed": seed,
+        "arrival_time_s": list(trajectory.arrival_time),
+        "deadline_met": trajectory.deadline_met(scenario),
+        "final_error": error_stats(result.final_error()),
+        "predicted_final_rmse": predicted_final_rmse(trajectory, scenario, covariance),
+        "dead_reckoning_final_error": error_stats(result.dead_reckoning_error()),
+        "anees": {
+            "full": float(nees_full.mean()),
+            "vehicles": [float(v) for v in nees_vehicle.mean(axis=0)],
+            "bounds95": {
+                "full": list(anees_bounds(runs, dof)),
+                "vehicle": list(anees_bounds(runs, layout.STATE_PER_VEHICLE)),
+            },
+        },
+        "gated_updates": int(result.gated.sum()),
+        "formation_error": _formation(result),
+    }
+
+
+def jsonable_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The planner extras that JSON can hold (the tree, kept for the figure, is dropped)."""
+    out = {}
+    for key, value in info.items():
+        if key == "tree":
+            continue
+        try:
+            json.dumps(value)
+        except TypeError:
+            continue
+        out[key] = value
+    return out
+
+
+def plan_metrics(
+    planner: str,
+    scenario: Scenario,
+    seed: int,
+    plan: PlanResult,
+    evaluation: Evaluation | None = None,
+) -> dict[str, Any]:
+    """The metrics.json mapping of one plan (and its Monte Carlo evaluation, if any).
+
+    Parameters
+    ----------
+    planner : str
+        Registered planner name.
+    scenario : Scenario
+    seed : int
+        Seed of planner and noise.
+    plan : PlanResult
+        What the planner returned.
+    evaluation : Evaluation, optional
+        :func:`~planner.evaluation.montecarlo.evaluate` of ``plan.trajectory``;
+        without it only the run and plan keys are filled.
+    """
+    out: dict[str, Any] = {
+        "planner": planner,
+        "scenario": scenario.name,
+        "seed": seed,
+        "runs": 0,
+        "solved": bool(plan.solved),
+        "planning_time_s": plan.planning_time_s,
+    }
+    if evaluation is not None:
+        out.update({k: v for k, v in evaluation.metrics.items() if k not in ("runs", "seed")})
+        out["runs"] = evaluation.metrics["runs"]
+    elif plan.trajectory is not None:
+        out["arrival_time_s"] = list(plan.trajectory.arrival_time)
+        out["deadline_met"] = plan.trajectory.deadline_met(scenario)
+        out["predicted_final_rmse"] = predicted_final_rmse(plan.trajectory, scenario)
+    if not plan.solved:
+        out["violations"] = list(plan.info.get("violations", []))
+    out["noise"] = asdict(scenario.noise)
+    out["measurements"] = list(scenario.sensors.measurements)
+    out["plan_info"] = jsonable_info(plan.info)
+    return out
