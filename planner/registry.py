@@ -139,7 +139,7 @@ class Entry:
 
 _REGISTRY: dict[str, Entry] = {}
 #: Modules whose import registers planners, in CLI order.
-_PLANNER_MODULES = ("planner.families", "planner.tree.variants", "planner.ompl_baselines")
+_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.ompl_baselines")
 
 
 def register(
@@ -162,13 +162,12 @@ def register(
 
 def _load_all() -> None:
     # Importing the planner modules registers them; kept lazy so that the
-    # estimation-only paths never import OMPL.
+    # estimation-only paths never import OMPL.  A module that fails to import is
+    # an error, not a planner silently missing from the CLI.
     import importlib
-    import importlib.util
 
     for module in _PLANNER_MODULES:
-        if importlib.util.find_spec(module) is not None:
-            importlib.import_module(module)
+        importlib.import_module(module)
 
 
 def names() -> list[str]:

@@ -81,6 +81,14 @@ def test_bad_values_are_one_line_naming_file_table_and_key(case):
     assert len(str(info.value).splitlines()) == 1
 
 
+def test_keyword_parameters_are_reported_under_where():
+    assert read_params(Demo, {"count": 4}, "make_planner(demo)") == Demo(count=4)
+    with pytest.raises(ScenarioError, match=r"^make_planner\(demo\): count: expected an integer"):
+        read_params(Demo, {"count": "x"}, "make_planner(demo)")
+    with pytest.raises(ScenarioError, match=r"^make_planner\(demo\): expected rate ≤ 1, got 3\.0$"):
+        read_params(Demo, {"rate": 3.0}, "make_planner(demo)")
+
+
 def test_table_that_is_not_a_table():
     with pytest.raises(ScenarioError, match=r"^run\.toml: planners\.demo: expected a table"):
         read_params(Demo, Table(3, "run.toml", "planners.demo"))  # type: ignore[arg-type]

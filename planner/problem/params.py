@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from collections.abc import Mapping
 from typing import Any, TypeVar
 
 from planner.problem.scenario import Scenario
@@ -81,16 +82,20 @@ def _read(table: Table, f: dataclasses.Field, kind: Any) -> Any:
     return table.vector(f.name, default, _float_tuple_length(kind)[1])
 
 
-def read_params(cls: type[T], table: Table) -> T:
+def read_params(cls: type[T], table: Table | Mapping[str, Any], where: str = "") -> T:
     """Build parameters ``cls`` from a ``[planners.<name>]`` table; errors name file and key.
 
     Parameters
     ----------
     cls : dataclass type
         The planner's parameters (defaults for every field).
-    table : Table
-        The table (possibly empty), with its source and dotted path, e.g.
-        ``Table(data, "run.toml", "planners.rrt-cost")``.
+    table : Table or mapping
+        The table (possibly empty): a :class:`~planner.problem.tables.Table` knows
+        its file and dotted path (``Table(data, "run.toml", "planners.rrt-cost")``);
+        a plain mapping of keyword parameters is reported under ``where``.
+    where : str
+        For a plain mapping: the start of its error messages, e.g.
+        ``"make_planner(rrt-cost)"`` gives ``make_planner(rrt-cost): candidates: ...``.
 
     Raises
     ------
@@ -98,6 +103,8 @@ def read_params(cls: type[T], table: Table) -> T:
         Unknown key, wrong type, or a value the dataclass rejects.
     """
     types = field_types(cls)
+    if not isinstance(table, Table):
+        table = Table(table, where)
     table = Table.of(table.data, table.source, table.path, types)
     kw = {
         f.name: _read(table, f, types[f.name]) for f in dataclasses.fields(cls) if f.name in table

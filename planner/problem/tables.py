@@ -67,8 +67,10 @@ class Table:
 
     def fail(self, name: str, message: str) -> ScenarioError:
         """The error for key ``name`` of this table (``""``: the table itself)."""
-        where = self.key(name) if name else self.path or "<top>"
-        return ScenarioError(f"{self.source}: {where}: {message}")
+        where = self.key(name) if name else self.path
+        return ScenarioError(
+            f"{self.source}: {where}: {message}" if where else f"{self.source}: {message}"
+        )
 
     def __contains__(self, name: str) -> bool:
         return name in self.data
