@@ -18,7 +18,8 @@ Usage::
     python examples/benchmark_planners.py [--seeds 10] [--time-limit 5] [--runs 1000]
         [--scenarios thesis examples/scenarios/obstacles.toml] [--planners ...] [--out DIR]
 
-Writes ``DIR/benchmark_planners.json`` (every plan) and ``DIR/benchmark_planners.md``.
+Writes ``DIR/benchmark_planners.json`` (every plan's metrics.json mapping,
+:func:`planner.evaluation.metrics.plan_metrics`) and ``DIR/benchmark_planners.md``.
 With ``--ompl-benchmark`` it also runs the OMPL-planner objects through
 ``ompl.tools.Benchmark`` (:func:`planner.app.benchmark.run_benchmark`, ``--seeds``
 runs each) and writes OMPL's log ``DIR/ompl_<scenario>.log`` with the predicted
@@ -34,39 +35,26 @@ from pathlib import Path
 
 import numpy as np
 
-from estimation.rollout import position_rmse
 from planner import registry
-from planner.app.benchmark import BENCHMARKABLE, run_benchmark
+from planner.app.benchmark import benchmarkable, run_benchmark
+from planner.evaluation.metrics import plan_metrics
 from planner.evaluation.montecarlo import evaluate
-from planner.problem.filtering import predicted_covariance
 from planner.problem.scenario import load_scenario
 from planner.registry import PlanningError
 
-FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
-
 
 def measure(scenario, planner: str, seed: int, time_limit: float, runs: int) -> dict:
-    """Plan once and evaluate the plan; a row of the JSON output."""
-    row: dict = {"planner": planner, "scenario": scenario.name, "seed": seed}
+    """Plan once and evaluate the plan: its metrics.json mapping, plus the first-plan time."""
     try:
         result = registry.get(planner)(scenario, seed=seed, time_limit=time_limit)
     except PlanningError as exc:
-        return {**row, "solved": False, "error": str(exc)}
-    traj = result.trajectory
-    row.update(
-        solved=bool(result.solved),
-        planning_time_s=result.planning_time_s,
-        first_solution_s=result.info.get("time_to_first_solution_s", result.planning_time_s),
+        return {"planner": planner, "scenario": scenario.name, "seed": seed, "solved": False,
+                "error": str(exc)}  # fmt: skip
+    evaluation = (
+        evaluate(result.trajectory, scenario, runs=runs, seed=seed) if result.solved else None
     )
-    if not result.solved:
-        row["violations"] = result.info.get("violations", [])
-        return row
-    P = predicted_covariance(traj, scenario)
-    a = traj.arrival_step
-    row["predicted_final_rmse"] = [float(position_rmse(P[a[i]])[i]) for i in range(2)]
-    row["arrival_time_s"] = list(traj.arrival_time)
-    metrics = evaluate(traj, scenario, runs=runs, seed=seed).metrics
-    row["final_error"] = [{"mean": f["mean"], "var": f["var"]} for f in metrics["final_error"]]
+    row = plan_metrics(planner, scenario, seed, result, evaluation)
+    row["first_solution_s"] = result.info.get("time_to_first_solution_s", result.planning_time_s)
     return row
 
 
@@ -160,16 +148,19 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for spec in args.scenarios:
         scenario = load_scenario(spec)
+        registry.check_tables(scenario)
         summary = {}
         for planner in planners:
-            seeds = [1] if planner in FAMILIES else range(1, args.seeds + 1)
+            # The families (no OMPL factory) are deterministic: one plan.
+            seeds = [1] if registry.entry(planner).factory is None else range(1, args.seeds + 1)
             mine = [measure(scenario, planner, s, args.time_limit, args.runs) for s in seeds]
             rows += mine
             summary[planner] = summarise(mine)
             print(f"{scenario.name} {planner}: {summary[planner]}", file=sys.stderr, flush=True)
         report.append(table(scenario.name, summary))
         if args.ompl_benchmark:
-            report.append(ompl_table(scenario, args, [p for p in planners if p in BENCHMARKABLE]))
+            ompl = [p for p in planners if p in benchmarkable()]
+            report.append(ompl_table(scenario, args, ompl))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "benchmark_planners.json").write_text(json.dumps(rows, indent=1))
     (args.out / "benchmark_planners.md").write_text("\n".join(report))

@@ -1,12 +1,14 @@
 """OMPL Benchmark wiring: our tree planners and OMPL's own, on one joint problem.
 
 ``ompl.tools.Benchmark`` runs each planner ``runs`` times on the same
-:class:`~planner.space.joint.JointProblem` and writes OMPL's benchmark log (readable by
+:class:`~planner.space.setup.JointProblem` (every planner built by its registry
+entry, :func:`planner.make_planner`) and writes OMPL's benchmark log (readable by
 ``ompl_benchmark_statistics.py`` and Planner Arena).  Each run also gets the
 quantities this project cares about, computed after the run from its plan:
 
 - ``predicted final error REAL``: mean over vehicles of the predicted final
-  position RMSE [m] along the plan (EKF covariance rollout);
+  position RMSE [m] along the plan
+  (:func:`~planner.evaluation.metrics.predicted_final_rmse`);
 - ``arrival time REAL``: the later vehicle's arrival [s];
 - ``deadline met BOOLEAN``: a valid plan that arrives by the horizon.
 
@@ -24,47 +26,36 @@ import numpy as np
 from ompl import base as ob
 from ompl import tools
 
-from estimation.rollout import position_rmse
-from planner.ompl_baselines import BASELINES, path_to_trajectory
-from planner.problem.filtering import predicted_covariance
+from planner import make_planner, make_problem, registry, solution_trajectory
+from planner.evaluation.metrics import predicted_final_rmse
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory
-from planner.space.joint import make_setup, state_to_array
-from planner.tree.tree import TreePlanner
-from planner.tree.variants import RRT, CostRRT, IterativeRRT
+from planner.space.setup import JointProblem
 
-#: Planners the Benchmark can run (OMPL objects; the families are not planners).
-TREE_PLANNERS: dict[str, type[TreePlanner]] = {
-    "rrt": RRT,
-    "rrt-iterative": IterativeRRT,
-    "rrt-cost": CostRRT,
-}
-BENCHMARKABLE = (*TREE_PLANNERS, *BASELINES)
+#: Per-run properties this module adds to OMPL's log (names end in their SQL type).
+PROPERTIES = ("predicted final error REAL", "arrival time REAL", "deadline met BOOLEAN")
 
 
-def _run_metrics(planner: ob.Planner, scenario: Scenario, name: str) -> dict[str, float]:
+def benchmarkable() -> list[str]:
+    """Registered planners the Benchmark can run: those with an OMPL ``factory``.
+
+    The trajectory families design a path directly; they are not OMPL planners.
+    """
+    return [name for name in registry.names() if registry.entry(name).factory is not None]
+
+
+def _run_metrics(problem: JointProblem) -> dict[str, float]:
     """Predicted final error, arrival and deadline of the plan the run produced."""
-    trajectory: Trajectory | None = None
-    if isinstance(planner, TreePlanner):
-        trajectory = planner.result_trajectory()
-    else:
-        pdef = planner.getProblemDefinition()
-        if pdef.hasExactSolution():
-            path = pdef.getSolutionPath()
-            states = np.array([state_to_array(s) for s in path.getStates()])
-            trajectory = path_to_trajectory(states, scenario, name)
+    scenario = problem.scenario
+    trajectory = solution_trajectory(problem)
     if trajectory is None:
-        return {"predicted final error REAL": float("nan"), "arrival time REAL": float("nan"),
-                "deadline met BOOLEAN": 0}  # fmt: skip
-    P = predicted_covariance(trajectory, scenario)
-    a = trajectory.arrival_step
-    rmse = [position_rmse(P[a[i]])[i] for i in range(2)]
+        return dict(zip(PROPERTIES, (float("nan"), float("nan"), 0), strict=True))
     ok = trajectory.deadline_met(scenario) and not trajectory.violations(scenario)
-    return {
-        "predicted final error REAL": float(np.mean(rmse)),
-        "arrival time REAL": float(max(trajectory.arrival_time)),
-        "deadline met BOOLEAN": int(ok),
-    }
+    values = (
+        float(np.mean(predicted_final_rmse(trajectory, scenario))),
+        float(max(trajectory.arrival_time)),
+        int(ok),
+    )
+    return dict(zip(PROPERTIES, values, strict=True))
 
 
 def run_benchmark(
@@ -81,8 +72,10 @@ def run_benchmark(
     Parameters
     ----------
     scenario : Scenario
+        Its ``[planners.<name>]`` tables configure the planners, as for the CLI.
     planners : list of str
-        Names from :data:`BENCHMARKABLE`.
+        Names from :func:`benchmarkable`; each is built by its registry entry
+        (:func:`planner.make_planner`).
     time_limit : float
         Per run [s].
     runs : int
@@ -97,28 +90,24 @@ def run_benchmark(
     -------
     dict
         Planner name → one dict per run: OMPL's ``time REAL`` and ``solved
-        BOOLEAN`` plus the three properties of this module.
+        BOOLEAN`` plus the :data:`PROPERTIES` of this module.
     """
-    unknown = [p for p in planners if p not in BENCHMARKABLE]
+    known = benchmarkable()
+    unknown = [p for p in planners if p not in known]
     if unknown:
-        raise ValueError(f"cannot benchmark {unknown} (known: {', '.join(BENCHMARKABLE)})")
-    problem = make_setup(scenario, seed)
-    if any(BASELINES[p][1] for p in planners if p in BASELINES):
-        problem.setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(problem.si))
+        raise ValueError(f"cannot benchmark {unknown} (known: {', '.join(known)})")
+    registry.check_tables(scenario)
+    problem = make_problem(scenario, seed)
     bench = tools.Benchmark(problem.setup, f"coopnav-{scenario.name}")
-    objects = []
+    objects: list[ob.Planner] = []
     for name in planners:
-        if name in TREE_PLANNERS:
-            p = TREE_PLANNERS[name](problem, name, seed, time_limit=time_limit)
-        else:
-            p = BASELINES[name][0](problem.si)
-            p.setName(name)
-        objects.append(p)
-        bench.addPlanner(p)
+        objects.append(make_planner(name, problem, seed))
+        bench.addPlanner(objects[-1])
+    # The Benchmark solves with each planner directly; making it the setup's planner
+    # lets solution_trajectory read the run's plan as it would after setup.solve().
+    bench.setPreRunEvent(problem.setup.setPlanner)
     collected: list[dict[str, float]] = []
-    names = iter(name for name in planners for _ in range(runs))
-    bench.setPostRunEvent(lambda planner, _run: collected.append(
-        _run_metrics(planner, scenario, next(names))))  # fmt: skip
+    bench.setPostRunEvent(lambda _planner, _run: collected.append(_run_metrics(problem)))
     # simplify=True: OMPL shortcuts its planners' paths as the registry baselines do.
     request = tools.Request(time_limit, 4096.0, runs, 0.05, False, False, True)
     bench.benchmark(request)
