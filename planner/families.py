@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from estimation import layout
 from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
@@ -217,7 +218,7 @@ def make_family(
     if params is None:
         params = scenario_params(PARAMS[name], scenario, name)
     if name == "straight":
-        paths = (straight_positions(scenario, 0), straight_positions(scenario, 1))
+        paths = tuple(straight_positions(scenario, i) for i in range(scenario.n_vehicles))
         info: dict = {}
     else:
         wl = params.wavelengths
@@ -226,7 +227,7 @@ def make_family(
         paths = (p1, p2)
         info = {"wavelengths": list(wl), "amplitudes": [a1, a2]}
     traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
-    rate = float(np.abs(traj.controls[:, [1, 3]]).max())
+    rate = float(np.abs(traj.controls[:, layout.turn_rate_idx(traj.n_vehicles)]).max())
     if rate > scenario.max_turn_rate * (1 + 1e-6):
         raise PlanningError(
             f"{name}: turn rate {rate:.4g} rad/s exceeds max_turn_rate {scenario.max_turn_rate:g}"

@@ -62,6 +62,19 @@ def test_same_seed_same_metrics_different_seed_different_draws(tmp_path):
     assert a["final_error"] != c["final_error"]
 
 
+def test_tree_planner_bounded_by_iterations_is_reproducible(tmp_path):
+    # max_iterations, not the clock, ends the search; 60 s is only a backstop.
+    sc = tmp_path / "iterations.toml"
+    sc.write_text("[planners.rrt-cost]\nmax_iterations = 40\n")
+    args = ("--scenario", str(sc), "--planner", "rrt-cost", "--time-limit", "60")
+    assert run(tmp_path, *args, name="a")[0] == 0
+    assert run(tmp_path, *args, name="b")[0] == 0
+    a, b = (tmp_path / n / "trajectory.json" for n in "ab")
+    assert a.read_text() == b.read_text()
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert m["solved"] is True and m["plan_info"]["iterations"] == 40
+
+
 def test_figures_are_written(tmp_path):
     out = tmp_path / "fig"
     assert main(["--planner", "straight", "--runs", "5", "--out", str(out), "--quiet"]) == 0

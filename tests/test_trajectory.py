@@ -184,11 +184,12 @@ def test_validate_lists_every_violation():
 @pytest.mark.parametrize(
     ("states", "controls", "arrival", "message"),
     [
-        (np.zeros((5, 5)), np.zeros((4, 4)), (4, 4), r"expected states with shape \(K\+1, 6\)"),
+        (np.zeros((5, 5)), np.zeros((4, 4)), (4, 4), r"expected states with shape \(K\+1, 3N\)"),
         (np.zeros((1, 6)), np.zeros((0, 4)), (0, 0), r"expected states with shape"),
         (np.zeros((5, 6)), np.zeros((5, 4)), (4, 4), r"expected controls with shape \(4, 4\)"),
         (np.full((5, 6), np.nan), np.zeros((4, 4)), (4, 4), "must be finite"),
         (np.zeros((5, 6)), np.zeros((4, 4)), (4, 5), r"arrival_step \(4, 5\) outside \[0, 4\]"),
+        (np.zeros((5, 6)), np.zeros((4, 4)), (4,), r"expected 2 arrival steps, got \(4,\)"),
     ],
 )
 def test_constructor_rejects_bad_shapes(states, controls, arrival, message):
@@ -252,3 +253,17 @@ def test_hold_after_arrival():
     # Deadline: both must arrive by the horizon (half a step of slack).
     assert traj.deadline_met(replace(Scenario(), horizon=10.0))
     assert not traj.deadline_met(replace(Scenario(), horizon=9.9))
+
+
+def test_three_vehicles_use_the_same_code():
+    paths = (line([0, 0], [3, 0], 40), line([0, 300], [3, 0], 30), line([0, 600], [2, 1], 50))
+    traj = Trajectory.from_positions(DT, paths, planner="team")
+    assert traj.n_vehicles == 3 and traj.states.shape == (51, 9) and traj.controls.shape == (50, 6)
+    assert traj.arrival_step == (40, 30, 50)
+    for i, p in enumerate(paths):
+        np.testing.assert_allclose(traj.positions(i)[: len(p)], p, atol=1e-9)
+    np.testing.assert_array_equal(traj.joint_positions()[:, 2], traj.positions(2))
+    assert traj.moving().shape == (50, 3)
+    assert traj.violations(Scenario()) == []
+    close = replace(Scenario(), min_separation=400.0)
+    assert traj.violations(close)[0].startswith("vehicles 1 and 2 come 300 m apart at step 0")

@@ -13,7 +13,15 @@ from typing import Any
 
 import numpy as np
 
+from estimation import layout
+
+#: Colours of vehicles 1 and 2; further vehicles take matplotlib's cycle from C2 on.
 COLORS = ("tab:red", "tab:blue")
+
+
+def color(vehicle: int) -> str:
+    """Colour of ``vehicle`` (0-based) in every figure."""
+    return COLORS[vehicle] if vehicle < len(COLORS) else f"C{vehicle}"
 
 
 def _plt() -> Any:
@@ -34,16 +42,16 @@ def _axes(ax: Any, projection: str | None = None) -> Any:
 
 
 def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
-    """Paths of both vehicles in the plane, true (solid) and estimated (dashed) [m]."""
+    """Paths of every vehicle in the plane, true (solid) and estimated (dashed) [m]."""
     ax = _axes(ax)
     artists = []
-    for i in range(2):
-        c = COLORS[i]
-        artists += ax.plot(truth[:, 3 * i], truth[:, 3 * i + 1], c, label=f"vehicle {i + 1} true")
+    true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
+    for i in range(true_xy.shape[1]):
+        c = color(i)
+        artists += ax.plot(*true_xy[:, i].T, c, label=f"vehicle {i + 1} true")
         artists += ax.plot(
-            estimate[:, 3 * i], estimate[:, 3 * i + 1], "--", color=c, alpha=0.7,
-            label=f"vehicle {i + 1} estimate",
-        )  # fmt: skip
+            *est_xy[:, i].T, "--", color=c, alpha=0.7, label=f"vehicle {i + 1} estimate"
+        )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(loc="best", fontsize="small")
@@ -54,15 +62,13 @@ def plot_paths_3d(truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, ax: An
     """Paths as x–y–t curves, true and estimated."""
     ax = _axes(ax, projection="3d")
     artists = []
-    for i in range(2):
-        c = COLORS[i]
+    true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
+    for i in range(true_xy.shape[1]):
+        c = color(i)
+        artists += ax.plot(*true_xy[:, i].T, t, c, label=f"vehicle {i + 1} true")
         artists += ax.plot(
-            truth[:, 3 * i], truth[:, 3 * i + 1], t, c, label=f"vehicle {i + 1} true"
+            *est_xy[:, i].T, t, "--", color=c, alpha=0.7, label=f"vehicle {i + 1} estimate"
         )
-        artists += ax.plot(
-            estimate[:, 3 * i], estimate[:, 3 * i + 1], t, "--", color=c, alpha=0.7,
-            label=f"vehicle {i + 1} estimate",
-        )  # fmt: skip
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("t [s]")
@@ -84,12 +90,12 @@ def plot_position_errors(
     ----------
     t : ndarray, shape (K+1,)
         Time [s].
-    truth, estimate : ndarray, shape (K+1, 6)
+    truth, estimate : ndarray, shape (K+1, 3N)
         One run's truth and estimate.
-    cov : ndarray, shape (K+1, 6, 6)
+    cov : ndarray, shape (K+1, 3N, 3N)
         That run's filter covariance.
     vehicle : int
-        0 or 1.
+        0-based vehicle index.
     axes : pair of Axes, optional
         Where to draw x and y errors.
     """
@@ -97,8 +103,9 @@ def plot_position_errors(
         plt = _plt()
         _, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
     artists = []
+    position = layout.position_idx(layout.vehicles_of(truth))[vehicle]
     for j, name in enumerate("xy"):
-        idx = 3 * vehicle + j
+        idx = position[j]
         sigma = np.sqrt(np.maximum(cov[:, idx, idx], 0.0))
         ax = axes[j]
         artists += ax.plot(t, estimate[:, idx] - truth[:, idx], "r", label="error")
@@ -115,7 +122,7 @@ def plot_position_errors(
 def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins: int = 100) -> list:
     """Histogram of one vehicle's final position error over the runs, mean marked [m]."""
     ax = _axes(ax)
-    _, _, patches = ax.hist(errors, bins=bins, color=COLORS[vehicle], alpha=0.6)
+    _, _, patches = ax.hist(errors, bins=bins, color=color(vehicle), alpha=0.6)
     mean = float(np.mean(errors))
     line = ax.axvline(mean, color="k", ls="--", label=f"mean {mean:.2f} m")
     ax.set_xlabel(f"vehicle {vehicle + 1} final position error [m]")
@@ -127,17 +134,17 @@ def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins:
 def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
     """A planner's search tree and the chosen paths.
 
-    ``edges`` has shape (E, 2, 2, 2): edge, vehicle, endpoint, (x, y) [m].
+    ``edges`` has shape (E, N, 2, 2): edge, vehicle, endpoint, (x, y) [m].
     """
     from matplotlib.collections import LineCollection
 
     ax = _axes(ax)
     artists = []
-    for i in range(2):
-        lc = LineCollection(edges[:, i], colors=COLORS[i], linewidths=0.3, alpha=0.35)
+    true_xy = layout.positions(truth)
+    for i in range(true_xy.shape[1]):
+        lc = LineCollection(edges[:, i], colors=color(i), linewidths=0.3, alpha=0.35)
         artists.append(ax.add_collection(lc))
-        artists += ax.plot(truth[:, 3 * i], truth[:, 3 * i + 1], color=COLORS[i], lw=2,
-                           label=f"vehicle {i + 1} plan")  # fmt: skip
+        artists += ax.plot(*true_xy[:, i].T, color=color(i), lw=2, label=f"vehicle {i + 1} plan")
     ax.autoscale()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -174,15 +181,16 @@ def save_figures(
     plot_paths_3d(truth, est, t, ax)
     written.append(_save(fig, out / "paths_3d.png"))
 
-    fig, axes = plt.subplots(2, 2, sharex=True, figsize=(11, 6))
-    for i in range(2):
+    n = trajectory.n_vehicles
+    fig, axes = plt.subplots(2, n, sharex=True, figsize=(5.5 * n, 6), squeeze=False)
+    for i in range(n):
         plot_position_errors(t, truth, est, cov, i, axes[:, i])
     written.append(_save(fig, out / "errors.png"))
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
     err = res.final_error()
-    for i in range(2):
-        plot_error_histogram(err[:, i], i, axes[i])
+    for i in range(n):
+        plot_error_histogram(err[:, i], i, axes[0, i])
     fig.suptitle(f"final position error over {res.runs} runs")
     written.append(_save(fig, out / "final_error_hist.png"))
 

@@ -1,10 +1,11 @@
 """Trajectory: the one hand-off between every planner and the Monte Carlo evaluator.
 
-A trajectory fixes where each vehicle is at every instant on one shared clock:
-nominal joint states ``X`` (K+1, 6) ``[x1, y1, θ1, x2, y2, θ2]`` and the commanded
-controls ``U`` (K, 4) ``[v1, ω1, v2, ω2]`` held over ``[t_k, t_{k+1})``, such that
-``X[k+1] = pair_step(X[k], U[k], dt)`` exactly (thesis eq. 3.11).  A vehicle that
-arrives first holds still (zero speed and turn rate) until the other arrives.
+A trajectory fixes where each of N vehicles is at every instant on one shared
+clock: nominal joint states ``X`` (K+1, 3N) ``[x1, y1, θ1, …, xN, yN, θN]`` and the
+commanded controls ``U`` (K, 2N) ``[v1, ω1, …, vN, ωN]`` held over ``[t_k, t_{k+1})``
+(the layout of :mod:`estimation.layout`), such that
+``X[k+1] = team_step(X[k], U[k], dt)`` exactly (thesis eq. 3.11).  A vehicle that
+arrives first holds still (zero speed and turn rate) until the last arrives.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from estimation.models import pair_step
+from estimation import layout
+from estimation.models import team_step
 from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
 
@@ -31,18 +33,18 @@ class TrajectoryError(ValueError):
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Nominal joint motion of the vehicle pair.
+    """Nominal joint motion of the vehicles.
 
     Attributes
     ----------
     dt : float
         Step [s].
-    states : ndarray, shape (K+1, 6)
-        Nominal joint states [m, m, rad, m, m, rad].
-    controls : ndarray, shape (K, 4)
-        Commanded controls [m/s, rad/s, m/s, rad/s].
+    states : ndarray, shape (K+1, 3N)
+        Nominal joint states [m, m, rad, …].
+    controls : ndarray, shape (K, 2N)
+        Commanded controls [m/s, rad/s, …].
     arrival_step : tuple of int
-        Step at which each vehicle reaches its end point (≤ K).
+        Step at which each vehicle reaches its end point (≤ K), N values.
     planner : str
         Name of the planner that produced it.
     """
@@ -50,19 +52,24 @@ class Trajectory:
     dt: float
     states: np.ndarray
     controls: np.ndarray
-    arrival_step: tuple[int, int]
+    arrival_step: tuple[int, ...]
     planner: str = ""
 
     def __post_init__(self) -> None:
         # Copies: freezing below must not make the caller's arrays read-only.
         X = np.array(self.states, dtype=float)
         U = np.array(self.controls, dtype=float)
-        if X.ndim != 2 or X.shape[1] != 6 or X.shape[0] < 2:
-            raise TrajectoryError(f"expected states with shape (K+1, 6), K ≥ 1, got {X.shape}")
-        if U.shape != (X.shape[0] - 1, 4):
+        per = layout.STATE_PER_VEHICLE
+        if X.ndim != 2 or X.shape[1] < per or X.shape[1] % per or X.shape[0] < 2:
+            raise TrajectoryError(f"expected states with shape (K+1, 3N), K ≥ 1, got {X.shape}")
+        n = layout.vehicles_of(X)
+        if U.shape != (X.shape[0] - 1, layout.control_dim(n)):
             raise TrajectoryError(
-                f"expected controls with shape {(X.shape[0] - 1, 4)}, got {U.shape}"
+                f"expected controls with shape {(X.shape[0] - 1, layout.control_dim(n))}, "
+                f"got {U.shape}"
             )
+        if len(self.arrival_step) != n:
+            raise TrajectoryError(f"expected {n} arrival steps, got {self.arrival_step}")
         if not (np.isfinite(X).all() and np.isfinite(U).all()):
             raise TrajectoryError("states and controls must be finite")
         if not all(0 <= int(a) <= X.shape[0] - 1 for a in self.arrival_step):
@@ -80,49 +87,54 @@ class Trajectory:
         return self.controls.shape[0]
 
     @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N."""
+        return len(self.arrival_step)
+
+    @property
     def t(self) -> np.ndarray:
         """Time stamps ``k dt``, shape (K+1,) [s]."""
         return np.arange(self.steps + 1) * self.dt
 
     @property
-    def arrival_time(self) -> tuple[float, float]:
+    def arrival_time(self) -> tuple[float, ...]:
         """Arrival time of each vehicle [s]."""
         return tuple(a * self.dt for a in self.arrival_step)
 
     def moving(self) -> np.ndarray:
-        """``(K, 2)`` bool: vehicle i is under way during step k (before its arrival)."""
+        """``(K, N)`` bool: vehicle i is under way during step k (before its arrival)."""
         k = np.arange(self.steps)[:, None]
         return k < np.asarray(self.arrival_step)[None, :]
 
     def deadline_met(self, scenario: Scenario) -> bool:
-        """Both vehicles arrive by the scenario horizon (to within half a step)."""
+        """Every vehicle arrives by the scenario horizon (to within half a step)."""
         return max(self.arrival_time) <= scenario.horizon + 0.5 * self.dt
 
     def joint_positions(self) -> np.ndarray:
         """Nominal positions of every vehicle, shape (K+1, N, 2) [m]."""
-        return self.states.reshape(self.states.shape[0], -1, 3)[..., :2]
+        return layout.positions(self.states)
 
     def positions(self, vehicle: int) -> np.ndarray:
         """Nominal positions of one vehicle, shape (K+1, 2) [m]."""
-        return self.states[:, 3 * vehicle : 3 * vehicle + 2]
+        return self.states[:, layout.position_idx(self.n_vehicles)[vehicle]]
 
     # ------------------------------------------------------------------ build
     @classmethod
     def from_positions(
-        cls, dt: float, paths: tuple[np.ndarray, np.ndarray], planner: str = ""
+        cls, dt: float, paths: tuple[np.ndarray, ...], planner: str = ""
     ) -> Trajectory:
         """Build a trajectory from each vehicle's positions at successive steps.
 
         Each step's heading is the chord direction ``atan2(Δy, Δx)`` and its speed
         ``‖Δp‖ / dt``, so the Euler kinematics pass exactly through the given
         points; the turn rate is the heading change over the step.  The shorter
-        path is padded with a hold (zero controls) up to the longer.
+        paths are padded with a hold (zero controls) up to the longest.
 
         Parameters
         ----------
         dt : float
             Step [s].
-        paths : pair of ndarray, shapes (n1+1, 2) and (n2+1, 2)
+        paths : tuple of N ndarray, shapes (n_i+1, 2)
             Positions [m] at steps 0..n_i; vehicle i arrives at step n_i.
         planner : str
             Name recorded in the trajectory.
@@ -131,8 +143,9 @@ class Trajectory:
         if min(arrival) < 1:
             raise TrajectoryError("each vehicle path needs at least two points")
         K = max(arrival)
-        X = np.zeros((K + 1, 6))
-        U = np.zeros((K, 4))
+        X = np.zeros((K + 1, layout.state_dim(len(paths))))
+        U = np.zeros((K, layout.control_dim(len(paths))))
+        speed, turn = layout.speed_idx(len(paths)), layout.turn_rate_idx(len(paths))
         for i, p in enumerate(paths):
             p = np.asarray(p, dtype=float)
             n = arrival[i]
@@ -148,15 +161,15 @@ class Trajectory:
                 heading[k] = heading[k - 1] if k > 0 else first
             heading = np.unwrap(heading)
             theta = np.concatenate([heading, heading[-1:]])  # θ_0..θ_n
-            X[: n + 1, 3 * i : 3 * i + 2] = p
-            X[: n + 1, 3 * i + 2] = theta
-            X[n + 1 :, 3 * i : 3 * i + 3] = X[n, 3 * i : 3 * i + 3]
-            U[:n, 2 * i] = chord / dt
-            U[:n, 2 * i + 1] = np.diff(theta) / dt
+            pose = layout.pose_slice(i)
+            X[: n + 1, pose] = np.column_stack([p, theta])
+            X[n + 1 :, pose] = X[n, pose]
+            U[:n, speed[i]] = chord / dt
+            U[:n, turn[i]] = np.diff(theta) / dt
         # Re-integrate so X[k+1] = f(X[k], U[k]) holds to round-off exactly.
         Xi = X.copy()
         for k in range(K):
-            Xi[k + 1] = pair_step(Xi[k], U[k], dt)
+            Xi[k + 1] = team_step(Xi[k], U[k], dt)
         return cls(dt=dt, states=Xi, controls=U, arrival_step=arrival, planner=planner)
 
     # ------------------------------------------------------------------ checks
@@ -170,17 +183,18 @@ class Trajectory:
         """
         out = [str(v) for v in FreeSpace(scenario).violations(self.joint_positions())]
         X, U = self.states, self.controls
-        for i in range(2):
-            v = U[:, 2 * i]
+        speed, turn = layout.speed_idx(self.n_vehicles), layout.turn_rate_idx(self.n_vehicles)
+        for i in range(self.n_vehicles):
+            v = U[:, speed[i]]
             if (v > scenario.speed * (1 + LIMIT_RTOL)).any() or (v < 0).any():
                 out.append(f"vehicle {i + 1} speed outside [0, {scenario.speed}] m/s")
-            w = np.abs(U[:, 2 * i + 1])
+            w = np.abs(U[:, turn[i]])
             if (w > scenario.max_turn_rate * (1 + LIMIT_RTOL)).any():
                 out.append(
                     f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
                     f"{scenario.max_turn_rate} rad/s"
                 )
-        err = np.abs(pair_step(X[:-1], U, self.dt) - X[1:]).max()
+        err = np.abs(team_step(X[:-1], U, self.dt) - X[1:]).max()
         if err > KINEMATIC_ATOL:
             out.append(f"states inconsistent with the kinematics (max mismatch {err:.3g})")
         return out
