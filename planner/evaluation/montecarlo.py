@@ -70,14 +70,19 @@ def evaluate(
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 2:
         raise ValueError(f"runs must be an integer ≥ 2, got {runs!r}")
     config = filter_config(scenario)
-    m = 3 if config.use_bearing else 1
     moving = trajectory.moving()
     P0 = scenario.initial_covariance()
     children = np.random.SeedSequence(seed).spawn((runs + BLOCK - 1) // BLOCK)
     parts: list[MonteCarloResult] = []
     for b, child in enumerate(children):
         n = min(BLOCK, runs - b * BLOCK)
-        draws = montecarlo.draw_noise(np.random.default_rng(child), n, trajectory.steps, m)
+        draws = montecarlo.draw_noise(
+            np.random.default_rng(child),
+            n,
+            trajectory.steps,
+            config.measurement_dim,
+            vehicles=trajectory.n_vehicles,
+        )
         parts.append(
             montecarlo.simulate(
                 trajectory.states,

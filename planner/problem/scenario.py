@@ -66,9 +66,9 @@ class Noise:
     sigma_range: float = 1.0
     sigma_bearing: float = 0.01
 
-    def control_cov(self) -> np.ndarray:
-        """Odometry covariance Σu = diag(σv², σω², σv², σω²), shape (4, 4)."""
-        return np.diag([self.sigma_speed**2, self.sigma_turn_rate**2] * 2)
+    def control_cov(self, n_vehicles: int = TEAM_SIZE) -> np.ndarray:
+        """Odometry covariance Σu = diag(σv², σω², …, σv², σω²), shape (2N, 2N)."""
+        return np.diag([self.sigma_speed**2, self.sigma_turn_rate**2] * n_vehicles)
 
 
 @dataclass(frozen=True)
