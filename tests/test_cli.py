@@ -1,6 +1,7 @@
 """plan.py end to end: output contract, determinism, and one-line errors with exit codes."""
 
 import json
+import math
 import os
 import re
 import stat
@@ -182,14 +183,14 @@ def test_a_rejected_plan_says_what_was_wrong(tmp_path, capsys, fake_planners):
     sc.write_text(text.replace("horizon = 150.0", "horizon = 120.0"))
     code, out = run(tmp_path, "--scenario", str(sc), "--planner", "fake-rejected")
     err = capsys.readouterr().err.strip()
-    # straight lines at 30 m/s: 4000 m take 133.4 s, 13.4 s after the 120 s horizon
-    late = 13.4
+    # straight lines at 3 m a step: 4000 m take ceil(4000 / 3) steps of 0.1 s
+    arrival = math.ceil(4000.0 / 3.0) * 0.1
     assert code == 1 and not out.exists()
     assert err.splitlines() == [
         "error: fake-rejected found a path but rejected it: "
         f"vehicle 1 enters obstacle 0 at step {_first_step_inside(1200.0)}; "
         f"vehicle 2 enters obstacle 1 at step {_first_step_inside(2600.0)}; "
-        f"arrives at 133.4 s, {late} s after the 120 s horizon"
+        f"arrives at {arrival:.1f} s, {arrival - 120.0:.1f} s after the 120 s horizon"
     ]
 
 

@@ -31,17 +31,23 @@ def test_family_reaches_goals_by_deadline_within_limits(thesis, name):
     assert traj.deadline_met(thesis)
     goals = thesis.goals
     for i, a in enumerate(traj.arrival_step):
-        end = traj.states[a, 3 * i : 3 * i + 2]
+        end = traj.positions(i)[a]
         assert np.linalg.norm(end - goals[i]) <= thesis.goal_tolerance
     assert np.abs(traj.controls[:, [1, 3]]).max() <= thesis.max_turn_rate * (1 + 1e-9)
-    if name == "straight":
-        # flies the 4000 m line at 30 m/s: arrives after ceil(4000 / 3) steps, exactly at the goal
-        assert traj.arrival_step == (math.ceil(4000 / 3.0),) * 2
-        np.testing.assert_allclose(traj.states[-1, [0, 1, 3, 4]], goals.ravel(), atol=1e-9)
-    else:
-        # the amplitude is solved so that both arrive at the deadline, within one step
-        for a in traj.arrival_step:
-            assert abs(a - thesis.horizon_steps) <= 1
+
+
+def test_straight_arrives_exactly_at_the_goals_when_the_line_is_flown(thesis):
+    traj, _ = make_family("straight", thesis)
+    # flies the 4000 m line at 30 m/s: arrives after ceil(4000 / 3) steps, exactly at the goal
+    assert traj.arrival_step == (math.ceil(4000 / 3.0),) * 2
+    np.testing.assert_allclose(traj.states[-1, [0, 1, 3, 4]], thesis.goals.ravel(), atol=1e-9)
+
+
+@pytest.mark.parametrize("name", FAMILIES[1:])
+def test_sinusoids_arrive_at_the_deadline(thesis, name):
+    traj, _ = make_family(name, thesis)
+    # the amplitude is solved so that both arrive at the deadline, within one step
+    assert all(abs(a - thesis.horizon_steps) <= 1 for a in traj.arrival_step)
 
 
 @pytest.mark.parametrize("name", FAMILIES[1:])
