@@ -1,8 +1,11 @@
 """Command line: plan, evaluate by Monte Carlo, write metrics, trajectory and figures.
 
-``main(argv) -> int`` returns the exit code: 0 success, 1 no plan found within
-the time limit, 2 bad input (scenario, parameters).  Bad input ends with one line
-on stderr naming what is wrong, no traceback, and nothing written.
+``main(argv) -> int`` returns the exit code: 0 success; 1 no plan, either none
+found within the time limit or one found and rejected (the line says which
+constraint it breaks, or by how much it misses the deadline); 2 bad input
+(scenario, ``[planners.*]`` tables, arguments).  Both failures end with one line
+on stderr, no traceback, and nothing written.  Output files get the mode ``open``
+would give them (0644 under the usual umask 022), figures and JSON alike.
 """
 
 from __future__ import annotations
