@@ -1,9 +1,10 @@
-"""Extended Kalman filter steps for the vehicle pair, batched over a leading axis.
+"""Extended Kalman filter steps for a team of vehicles, batched over a leading axis.
 
 The same pure functions serve one filter, a thousand Monte Carlo runs or a batch
-of planner candidates: ``x`` has shape ``(..., 6)`` and ``P`` ``(..., 6, 6)``.
-Everything is float64; gains are computed by solving with the innovation
-covariance, never by inverting it; the covariance update is the Joseph form.
+of planner candidates: ``x`` has shape ``(..., 3N)`` and ``P`` ``(..., 3N, 3N)``.
+The measurement is a :class:`~estimation.sensors.SensorSuite`.  Everything is
+float64; gains are computed by solving with the innovation covariance, never by
+inverting it; the covariance update is the Joseph form.
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import models
+from estimation.sensors import MIN_PREDICTED_RANGE, SensorSuite
 
-#: Updates whose predicted range is below this are skipped (ρ = 0 makes H undefined) [m].
-MIN_PREDICTED_RANGE = 1e-6
+__all__ = ["MIN_PREDICTED_RANGE", "gain_and_joseph", "predict", "propagate_cov", "update"]
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
@@ -31,71 +32,70 @@ def predict(
 
     Parameters
     ----------
-    x : ndarray, shape (..., 6)
+    x : ndarray, shape (..., 3N)
         Prior estimate.
-    P : ndarray, shape (..., 6, 6)
+    P : ndarray, shape (..., 3N, 3N)
         Prior covariance.
-    u : ndarray, shape (..., 4)
-        Measured controls [m/s, rad/s, m/s, rad/s].
+    u : ndarray, shape (..., 2N)
+        Measured controls [m/s, rad/s, …].
     dt : float
         Step [s].
-    control_cov : ndarray, shape (..., 4, 4)
+    control_cov : ndarray, shape (..., 2N, 2N)
         Odometry noise covariance Σu for this step.
     """
-    F, G = models.pair_jacobians(x, u, dt)
-    return models.pair_step(x, u, dt), propagate_cov(P, F, G, control_cov)
+    F, G = models.team_jacobians(x, u, dt)
+    return models.team_step(x, u, dt), propagate_cov(P, F, G, control_cov)
 
 
 def update(
     x: np.ndarray,
     P: np.ndarray,
     z: np.ndarray,
-    R: np.ndarray,
-    use_bearing: bool,
+    sensors: SensorSuite,
     active: np.ndarray | bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """EKF measurement update with range (and optionally bearings), Joseph form.
+    """EKF measurement update with a sensor suite, Joseph form.
 
-    ``y = z − h(x⁻)`` (bearing residuals wrapped), ``S = H P Hᵀ + R``,
+    ``y = z − h(x⁻)`` (angle rows wrapped), ``S = H P Hᵀ + R``,
     ``K = P Hᵀ S⁻¹`` (by a solve), ``x⁺ = x⁻ + K y`` and
     ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ``.
 
-    Runs where ``active`` is false, or whose predicted range is below
-    :data:`MIN_PREDICTED_RANGE`, keep their prior.
+    Rows that are not ``active``, or whose pair's predicted distance is below
+    :data:`MIN_PREDICTED_RANGE` (gated), are left out (their ``H`` row and
+    residual are zero, which leaves ``K``'s column zero); runs with no row left
+    keep their prior exactly.
 
     Parameters
     ----------
-    x, P : ndarray, shapes (..., 6) and (..., 6, 6)
+    x, P : ndarray, shapes (..., 3N) and (..., 3N, 3N)
         Predicted estimate and covariance.
     z : ndarray, shape (..., m)
-        Measurement ``[ρ]`` or ``[ρ, β1, β2]`` [m, rad, rad].
-    R : ndarray, shape (m, m)
-        Measurement noise covariance.
-    use_bearing : bool
-        Whether ``z`` includes the two bearings.
-    active : bool or ndarray of bool, shape (...)
-        Which runs take this measurement (e.g. within ``max_range``).
+        Measurement in the suite's row order (e.g. ``[ρ, β12, β21]`` [m, rad, rad]).
+    sensors : SensorSuite
+        Model, noise ``R`` and wrapping of the rows.
+    active : bool or ndarray of bool, broadcastable to (..., m)
+        Which rows are measured (e.g. :meth:`SensorSuite.in_range` at the truth);
+        a per-run mask of shape (...) must be given as ``mask[..., None]``.
 
     Returns
     -------
     x, P : updated estimate and covariance
     gated : ndarray of bool, shape (...)
-        Runs skipped because the predicted range was below the threshold.
+        Runs where an active row was skipped because its pair's predicted
+        distance was below the threshold.
     """
-    h = models.measurement_model(x, use_bearing)
-    gated = models.range_model(x) < MIN_PREDICTED_RANGE
-    ok = np.asarray(active) & ~gated
-    with np.errstate(divide="ignore", invalid="ignore"):
-        H = models.measurement_jacobian(x, use_bearing)
-    H = np.where(ok[..., None, None], H, 0.0)
-    y = z - h
-    if use_bearing:
-        y[..., 1:] = models.wrap_angle(y[..., 1:])
-    K, P_new = gain_and_joseph(P, H, R)
+    h = sensors.h(x)
+    on = np.broadcast_to(np.asarray(active, dtype=bool), h.shape)
+    close = sensors.gated(x)
+    use = on & ~close
+    H = np.where(use[..., None], sensors.jacobian(x), 0.0)
+    y = np.where(use, sensors.residual(z, h), 0.0)
+    K, P_new = gain_and_joseph(P, H, sensors.covariance())
     x_new = x + (K @ y[..., None])[..., 0]
+    ok = use.any(axis=-1)
     x_out = np.where(ok[..., None], x_new, x)
     P_out = np.where(ok[..., None, None], P_new, P)
-    return x_out, P_out, np.asarray(gated & np.asarray(active))
+    return x_out, P_out, (on & close).any(axis=-1)
 
 
 def propagate_cov(
@@ -115,8 +115,8 @@ def gain_and_joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.nda
 
     Returns
     -------
-    K : ndarray, shape (..., 6, m)
-    P : ndarray, shape (..., 6, 6)
+    K : ndarray, shape (..., 3N, m)
+    P : ndarray, shape (..., 3N, 3N)
     """
     PHt = P @ np.swapaxes(H, -1, -2)
     S = H @ PHt + R

@@ -9,43 +9,95 @@ It reuses :mod:`estimation.ekf`'s covariance steps; there is no second filter.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from estimation import ekf, layout, models
+from estimation.sensors import SensorSuite
 
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """What the filter knows about noise and sensors.
+    """What the filter knows about the clock, the odometry noise and the sensors.
 
     Attributes
     ----------
     dt : float
         Step [s].
-    control_cov : ndarray, shape (4, 4)
-        Odometry noise Σu = diag(σv², σω², σv², σω²).
-    meas_cov : ndarray, shape (m, m)
-        Measurement noise R.
-    use_bearing : bool
-        Bearings measured besides the range.
-    max_range : float
-        Measurements only while the (true or nominal) distance ≤ this [m].
+    control_cov : ndarray, shape (2N, 2N)
+        Odometry noise Σu, e.g. diag(σv², σω², σv², σω²) for two vehicles.
+    sensors : SensorSuite
+        Measurement rows, their noise and ``max_range``.
     """
 
     dt: float
     control_cov: np.ndarray
-    meas_cov: np.ndarray
-    use_bearing: bool = False
-    max_range: float = np.inf
+    sensors: SensorSuite
+
+    def __post_init__(self) -> None:
+        if isinstance(self.dt, bool) or not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"expected dt as a positive finite number [s], got {self.dt!r}")
+        Q = np.asarray(self.control_cov, dtype=float)
+        if Q.ndim != 2 or Q.shape[0] != Q.shape[1]:
+            raise ValueError(f"expected control_cov with shape (2N, 2N), got {Q.shape}")
+        n = layout.vehicles_in_control(Q.shape[0])
+        if not isinstance(self.sensors, SensorSuite):
+            raise ValueError(
+                f"expected sensors as a SensorSuite, got {type(self.sensors).__name__}"
+            )
+        if self.sensors.vehicles_needed > n:
+            raise ValueError(
+                f"the sensors measure vehicle {self.sensors.vehicles_needed - 1}, "
+                f"but control_cov is for {n} vehicles"
+            )
+        object.__setattr__(self, "control_cov", Q)
+
+    @property
+    def vehicles(self) -> int:
+        """Team size N."""
+        return layout.vehicles_in_control(self.control_cov.shape[0])
+
+    @property
+    def meas_cov(self) -> np.ndarray:
+        """Measurement noise R of the suite, shape (m, m)."""
+        return self.sensors.covariance()
+
+    @property
+    def measurement_dim(self) -> int:
+        """Rows m of one measurement."""
+        return self.sensors.dim
+
+    @property
+    def use_bearing(self) -> bool:
+        """Bearings measured (a :class:`~estimation.sensors.Bearing` in the suite)."""
+        return self.sensors.use_bearing
+
+    @property
+    def max_range(self) -> float:
+        """Rows are measured only while their pair's distance is ≤ this [m]."""
+        return self.sensors.max_range
+
+    def on_clock(self, step: float) -> FilterConfig:
+        """The same filter on a coarser clock ``step`` [s] with the same information per second.
+
+        Odometry noise is scaled by ``dt / step`` (the accumulated dead-reckoning
+        variance per second is kept) and measurement noise by ``step / dt`` (the
+        information per second of one update per step is kept).
+        """
+        return replace(
+            self,
+            dt=step,
+            control_cov=self.control_cov * (self.dt / step),
+            sensors=self.sensors.scaled(step / self.dt),
+        )
 
     def step_control_cov(self, moving: np.ndarray) -> np.ndarray:
         """Σu for one step with odometry noise only on moving vehicles.
 
-        ``moving`` has shape (..., 2) (bool); the result (..., 4, 4).
+        ``moving`` has shape (..., N) (bool); the result (..., 2N, 2N).
         """
-        scale = np.repeat(np.asarray(moving, dtype=float), 2, axis=-1)  # (..., 4)
+        scale = np.repeat(np.asarray(moving, dtype=float), layout.CONTROL_PER_VEHICLE, axis=-1)
         return self.control_cov * (scale[..., :, None] * scale[..., None, :])
 
 
@@ -61,50 +113,45 @@ def covariance_rollout(
 
     For k = 0..K−1: ``P ← F P Fᵀ + G Σu Gᵀ`` with ``F, G`` at ``(X[k], U[k])``
     (eq. 3.16–3.18), then a Joseph update with ``H`` at ``X[k+1]`` (eq. 3.20)
-    when the nominal distance is within ``max_range`` and above the gating
-    threshold.
+    on the rows whose nominal pair distance is within ``max_range`` and above
+    the gating threshold (:meth:`~estimation.sensors.SensorSuite.usable`).
 
     Parameters
     ----------
-    states : ndarray, shape (..., K+1, 6)
+    states : ndarray, shape (..., K+1, 3N)
         Nominal joint states.
-    controls : ndarray, shape (..., K, 4)
+    controls : ndarray, shape (..., K, 2N)
         Nominal controls.
-    P0 : ndarray, shape (..., 6, 6)
+    P0 : ndarray, shape (..., 3N, 3N)
         Covariance at ``states[..., 0, :]``.
     config : FilterConfig
         Noise and sensors.
-    moving : ndarray of bool, shape (..., K, 2), optional
+    moving : ndarray of bool, shape (..., K, N), optional
         Which vehicle is under way at each step (no odometry noise while holding);
         all moving when omitted.
     history : bool
-        Return every covariance ``(..., K+1, 6, 6)`` instead of the last ``(..., 6, 6)``.
+        Return every covariance ``(..., K+1, 3N, 3N)`` instead of the last ``(..., 3N, 3N)``.
     """
     X = np.asarray(states, dtype=float)
     U = np.asarray(controls, dtype=float)
     K = U.shape[-2]
     if X.shape[-2] != K + 1:
         raise ValueError(f"expected states with {K + 1} rows for {K} controls, got {X.shape[-2]}")
-    F, G = models.pair_jacobians(X[..., :-1, :], U, config.dt)
+    n = X.shape[-1]
+    F, G = models.team_jacobians(X[..., :-1, :], U, config.dt)
     nxt = X[..., 1:, :]
-    rho = models.range_model(nxt)
-    active = (rho <= config.max_range) & (rho >= ekf.MIN_PREDICTED_RANGE)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        H = models.measurement_jacobian(nxt, config.use_bearing)
-    H = np.where(active[..., None, None], H, 0.0)
-    if moving is None:
-        Q = config.control_cov
-        Qk = None
-    else:
-        Qk = config.step_control_cov(moving)
-    P = np.broadcast_to(np.asarray(P0, dtype=float), X.shape[:-2] + (6, 6)).copy()
-    out = np.empty(X.shape[:-2] + (K + 1, 6, 6)) if history else None
+    sensors = config.sensors
+    H = np.where(sensors.usable(nxt)[..., None], sensors.jacobian(nxt), 0.0)
+    R = sensors.covariance()
+    Qk = None if moving is None else config.step_control_cov(moving)
+    P = np.broadcast_to(np.asarray(P0, dtype=float), X.shape[:-2] + (n, n)).copy()
+    out = np.empty(X.shape[:-2] + (K + 1, n, n)) if history else None
     if history:
         out[..., 0, :, :] = P
     for k in range(K):
-        q = Q if Qk is None else Qk[..., k, :, :]
+        q = config.control_cov if Qk is None else Qk[..., k, :, :]
         P = ekf.propagate_cov(P, F[..., k, :, :], G[..., k, :, :], q)
-        _, P = ekf.gain_and_joseph(P, H[..., k, :, :], config.meas_cov)
+        _, P = ekf.gain_and_joseph(P, H[..., k, :, :], R)
         if history:
             out[..., k + 1, :, :] = P
     return out if history else P

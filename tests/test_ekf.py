@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation import ekf, models
+from estimation.sensors import Bearing, Range, SensorSuite
 from planner.problem.trajectory import Trajectory
 
 DT = 0.1
@@ -86,6 +87,11 @@ class PairEKF(ExtendedKalmanFilter):
         self.x = ref_f(self.x, u, self.dt)
 
 
+def suite_of(use_bearing: bool, sigma_range: float = SIGMA_RHO, sigma_bearing: float = SIGMA_BETA):
+    names = ("range", "bearing") if use_bearing else ("range",)
+    return SensorSuite.from_names(names, sigma_range, sigma_bearing)
+
+
 def bearing_residual(a, b):
     y = np.subtract(a, b)
     y[1:] = models.wrap_angle(y[1:])
@@ -100,7 +106,7 @@ def draw_problem(traj: Trajectory, runs: int, use_bearing: bool, seed: int):
     P0 = np.diag([4.0, 4.0, 1e-4, 4.0, 4.0, 1e-4])
     x0 = X[0] + rng.normal(size=(runs, 6)) * np.sqrt(np.diag(P0))
     u_meas = U + rng.normal(size=(runs, K, 4)) * np.array([SIGMA_V, SIGMA_W] * 2)
-    truth_z = models.measurement_model(X[1:], use_bearing)  # (K, m)
+    truth_z = np.array([ref_h(x, use_bearing) for x in X[1:]])  # (K, m)
     m = truth_z.shape[-1]
     sig = np.array([SIGMA_RHO, SIGMA_BETA, SIGMA_BETA][:m])
     z = truth_z + rng.normal(size=(runs, K, m)) * sig
@@ -116,6 +122,8 @@ def test_batched_ekf_equals_filterpy_loop(use_bearing):
     runs = 4
     x0, P0, u_meas, z, R = draw_problem(traj, runs, use_bearing, seed=2024 + use_bearing)
     K = traj.steps
+    suite = suite_of(use_bearing)
+    np.testing.assert_allclose(suite.covariance(), R, rtol=1e-15)
 
     # Batched over runs.
     x = x0.copy()
@@ -123,7 +131,7 @@ def test_batched_ekf_equals_filterpy_loop(use_bearing):
     xs, Ps = np.empty((K, runs, 6)), np.empty((K, runs, 6, 6))
     for k in range(K):
         x, P = ekf.predict(x, P, u_meas[:, k], DT, CONTROL_COV)
-        x, P, gated = ekf.update(x, P, z[:, k], R, use_bearing)
+        x, P, gated = ekf.update(x, P, z[:, k], suite)
         assert not gated.any()
         xs[k], Ps[k] = x, P
 
@@ -277,7 +285,8 @@ def test_covariance_stays_spd_and_update_never_increases_trace(
     )
     P = np.stack([random_spd(rng, 6, -log_spread / 2, log_spread / 2) for _ in range(batch)])
     Sigma = np.diag(np.tile(10.0 ** rng.uniform(-4, 0, 2), 2))
-    R = models.measurement_cov(sigma_range, 10.0 ** rng.uniform(-3, -1), use_bearing)
+    suite = suite_of(use_bearing, sigma_range, 10.0 ** rng.uniform(-3, -1))
+    R = suite.covariance()
     for _ in range(10):
         u = np.column_stack(
             [
@@ -290,9 +299,9 @@ def test_covariance_stays_spd_and_update_never_increases_trace(
         x, P_pred = ekf.predict(x, P, u, DT, Sigma)
         for b in range(batch):
             assert_spd(P_pred[b])
-        h = models.measurement_model(x, use_bearing)
+        h = suite.h(x)
         z = h + rng.normal(size=h.shape) * np.sqrt(np.diag(R))
-        x, P, gated = ekf.update(x, P_pred, z, R, use_bearing)
+        x, P, gated = ekf.update(x, P_pred, z, suite)
         assert not gated.any()
         tr_pred = np.trace(P_pred, axis1=-2, axis2=-1)
         tr_post = np.trace(P, axis1=-2, axis2=-1)
@@ -319,11 +328,11 @@ def test_gating_and_inactive_runs_keep_their_prior(use_bearing):
         ]
     )
     P = np.stack([random_spd(rng, 6, -1, 1) for _ in range(len(x))])
-    R = models.measurement_cov(1.0, 0.01, use_bearing)
-    z = models.measurement_model(x, use_bearing) + rng.normal(size=(len(x), R.shape[0]))
+    suite = suite_of(use_bearing, 1.0, 0.01)
+    z = suite.h(x) + rng.normal(size=(len(x), suite.dim))
     active = np.array([True, True, True, True, False, False])
 
-    x_new, P_new, gated = ekf.update(x, P, z, R, use_bearing, active=active)
+    x_new, P_new, gated = ekf.update(x, P, z, suite, active=active[:, None])
 
     np.testing.assert_array_equal(gated, [True, True, False, False, False, False])
     assert np.isfinite(x_new).all() and np.isfinite(P_new).all()
@@ -334,12 +343,12 @@ def test_gating_and_inactive_runs_keep_their_prior(use_bearing):
         assert np.trace(P_new[r]) < np.trace(P[r])
         assert not np.array_equal(x_new[r], x[r])
     # The updated runs equal updating them alone.
-    x_alone, P_alone, g_alone = ekf.update(x[2:4], P[2:4], z[2:4], R, use_bearing)
+    x_alone, P_alone, g_alone = ekf.update(x[2:4], P[2:4], z[2:4], suite)
     np.testing.assert_array_equal(g_alone, [False, False])
     np.testing.assert_allclose(x_new[2:4], x_alone, rtol=1e-14)
     np.testing.assert_allclose(P_new[2:4], P_alone, rtol=1e-14)
     # Scalar `active=False` keeps every prior and counts nothing.
-    x_off, P_off, g_off = ekf.update(x, P, z, R, use_bearing, active=False)
+    x_off, P_off, g_off = ekf.update(x, P, z, suite, active=False)
     np.testing.assert_array_equal(x_off, x)
     np.testing.assert_array_equal(P_off, P)
     assert not g_off.any()
@@ -352,13 +361,13 @@ def test_bearing_residual_is_wrapped():
     x = np.array([[300.0, 0.0, 0.0, 0.0, 0.0, 0.0]] * 3)
     x[:, 4] = [1e-3, -1e-3, 0.0]  # predicted β1 just below +π, just above −π, at −π
     P = np.stack([random_spd(rng, 6, -1, 1) for _ in range(3)])
-    R = models.measurement_cov(1.0, 0.01, True)
-    h = models.measurement_model(x, True)
+    suite = suite_of(True, 1.0, 0.01)
+    h = suite.h(x)
     z = h + np.array([0.5, 0.004, 0.004])
     z[:, 1:] = models.wrap_angle(z[:, 1:])
-    x_a, P_a, _ = ekf.update(x, P, z, R, True)
+    x_a, P_a, _ = ekf.update(x, P, z, suite)
     # The same measurement written with a different number of turns.
-    x_b, P_b, _ = ekf.update(x, P, z + [0.0, 2 * np.pi, -4 * np.pi], R, True)
+    x_b, P_b, _ = ekf.update(x, P, z + [0.0, 2 * np.pi, -4 * np.pi], suite)
     np.testing.assert_allclose(x_a, x_b, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(P_a, P_b, rtol=1e-12)
     # A small residual makes a small correction (≪ 2π·K).
@@ -377,3 +386,27 @@ def test_predict_matches_reference_model():
         np.testing.assert_allclose(
             P_new[r], F @ P[r] @ F.T + G @ CONTROL_COV @ G.T, rtol=1e-12, atol=1e-14
         )
+
+
+def test_gated_rows_are_left_out_and_the_other_pairs_update():
+    # Three vehicles, ranges on (0, 1), (1, 2), (0, 2) and bearings on (1, 2); vehicles 0
+    # and 1 within 1e-6 m: their range row is skipped (and counted), the rest update
+    # exactly as a suite without that row.
+    rng = np.random.default_rng(12)
+    x = np.array([[100.0, 50.0, 0.3, 100.0 + 5e-7, 50.0, -0.2, 400.0, -100.0, 1.0]] * 2)
+    x[1, 3] += 10.0  # run 1: all apart
+    P = np.stack([random_spd(rng, 9, -1, 1) for _ in range(2)])
+    ranges = Range(1.0, ((0, 1), (1, 2), (0, 2)))
+    suite = SensorSuite((ranges, Bearing(0.01, ((1, 2),))))
+    z = suite.h(x) + rng.normal(size=(2, suite.dim)) * np.sqrt(suite.variances())
+    x_new, P_new, gated = ekf.update(x, P, z, suite)
+    np.testing.assert_array_equal(gated, [True, False])
+    rest = SensorSuite((Range(1.0, ((1, 2), (0, 2))), Bearing(0.01, ((1, 2),))))
+    x_rest, P_rest, g_rest = ekf.update(x[:1], P[:1], z[:1, 1:], rest)
+    assert not g_rest.any()
+    np.testing.assert_allclose(x_new[:1], x_rest, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P_new[:1], P_rest, rtol=1e-12, atol=1e-12)
+    x_all, P_all, _ = ekf.update(x[1:], P[1:], z[1:], suite)
+    np.testing.assert_array_equal(x_new[1:], x_all)
+    np.testing.assert_array_equal(P_new[1:], P_all)
+    assert np.trace(P_new[0]) < np.trace(P[0])

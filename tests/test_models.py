@@ -1,8 +1,10 @@
-"""Reference tests of the pair kinematics and the range/bearing models.
+"""Reference tests of the team kinematics (the measurement models: tests/test_sensors.py).
 
 Analytic Jacobians are checked against central finite differences of the model
 functions themselves, so a sign or index slip in either shows up.
 """
+
+import itertools
 
 import numpy as np
 import pytest
@@ -10,31 +12,28 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation import models
+from estimation.sensors import SensorSuite
 
 DT = 0.1
 FD_STEP = 1e-4  # balances round-off (coordinates up to 3 km) against truncation (ρ ≥ 1 m)
 SEEDS = [0, 1, 2, 3, 4]
 
 
-def random_state(rng: np.random.Generator, min_range: float = 1.0) -> np.ndarray:
-    """A joint state with positions in a few km, any heading, vehicles ≥ min_range apart."""
+def random_state(rng: np.random.Generator, n: int = 2, min_range: float = 1.0) -> np.ndarray:
+    """A joint state of n vehicles: positions in a few km, any heading, all ≥ min_range apart."""
+    pairs = list(itertools.combinations(range(n), 2)) or [(0, 1)]
+    suite = SensorSuite.from_names(("range",), pairs=pairs)
     while True:
-        x = np.array(
-            [
-                *rng.uniform(-2000.0, 2000.0, 2),
-                rng.uniform(-np.pi, np.pi),
-                *rng.uniform(-2000.0, 2000.0, 2),
-                rng.uniform(-np.pi, np.pi),
-            ]
+        poses = np.column_stack(
+            [rng.uniform(-2000.0, 2000.0, (n, 2)), rng.uniform(-np.pi, np.pi, n)]
         )
-        if models.range_model(x) >= min_range:
+        x = poses.reshape(-1)
+        if n == 1 or suite.row_distance(x).min() >= min_range:
             return x
 
 
-def random_control(rng: np.random.Generator) -> np.ndarray:
-    v = rng.uniform(0.0, 40.0, 2)
-    w = rng.uniform(-0.3, 0.3, 2)
-    return np.array([v[0], w[0], v[1], w[1]])
+def random_control(rng: np.random.Generator, n: int = 2) -> np.ndarray:
+    return np.column_stack([rng.uniform(0.0, 40.0, n), rng.uniform(-0.3, 0.3, n)]).reshape(-1)
 
 
 def central_diff(f, x: np.ndarray, wrap: bool = False) -> np.ndarray:
@@ -51,30 +50,36 @@ def central_diff(f, x: np.ndarray, wrap: bool = False) -> np.ndarray:
 
 
 def check_jacobians(x: np.ndarray, u: np.ndarray) -> None:
-    F, G = models.pair_jacobians(x, u, DT)
+    F, G = models.team_jacobians(x, u, DT)
     np.testing.assert_allclose(
-        F, central_diff(lambda s: models.pair_step(s, u, DT), x), rtol=1e-6, atol=1e-7
+        F, central_diff(lambda s: models.team_step(s, u, DT), x), rtol=1e-6, atol=1e-7
     )
     np.testing.assert_allclose(
-        G, central_diff(lambda c: models.pair_step(x, c, DT), u), rtol=1e-6, atol=1e-7
-    )
-    H_rho = models.range_jacobian(x)
-    np.testing.assert_allclose(H_rho, central_diff(models.range_model, x), rtol=1e-5, atol=1e-7)
-    H_beta = models.bearing_jacobian(x)
-    fd_beta = central_diff(models.bearing_model, x, wrap=True)
-    np.testing.assert_allclose(H_beta, fd_beta, rtol=1e-5, atol=1e-7)
-    # The stacked Jacobian is exactly the rows above, in measurement order.
-    np.testing.assert_array_equal(models.measurement_jacobian(x, False), H_rho[None, :])
-    np.testing.assert_array_equal(
-        models.measurement_jacobian(x, True), np.vstack([H_rho[None, :], H_beta])
+        G, central_diff(lambda c: models.team_step(x, c, DT), u), rtol=1e-6, atol=1e-7
     )
 
 
+@pytest.mark.parametrize("n", [1, 2, 3])
 @pytest.mark.parametrize("seed", SEEDS)
-def test_jacobians_match_finite_differences_fixed_seeds(seed):
+def test_jacobians_match_finite_differences_fixed_seeds(seed, n):
     rng = np.random.default_rng(seed)
     for _ in range(20):
-        check_jacobians(random_state(rng), random_control(rng))
+        check_jacobians(random_state(rng, n), random_control(rng, n))
+
+
+def test_vehicles_move_independently():
+    # Each vehicle's step depends on its own pose and control only: F and G are block diagonal.
+    rng = np.random.default_rng(9)
+    x, u = random_state(rng, 3), random_control(rng, 3)
+    F, G = models.team_jacobians(x, u, DT)
+    for i, j in itertools.permutations(range(3), 2):
+        np.testing.assert_array_equal(F[3 * i : 3 * i + 3, 3 * j : 3 * j + 3], 0.0)
+        np.testing.assert_array_equal(G[3 * i : 3 * i + 3, 2 * j : 2 * j + 2], 0.0)
+    # Stepping the team is stepping each vehicle alone.
+    team = models.team_step(x, u, DT)
+    for i in range(3):
+        alone = models.team_step(x[3 * i : 3 * i + 3], u[2 * i : 2 * i + 2], DT)
+        np.testing.assert_array_equal(team[3 * i : 3 * i + 3], alone)
 
 
 coord = st.floats(-3000.0, 3000.0, allow_nan=False, allow_infinity=False)
@@ -94,15 +99,17 @@ def test_jacobians_match_finite_differences_hypothesis(x, u):
     check_jacobians(np.array(x), np.array(u))
 
 
-def test_range_and_bearing_analytic_values():
-    # Vehicle 2 due north of vehicle 1 at 5 m; both headings zero.
-    x = np.array([1.0, 2.0, 0.0, 1.0, 7.0, 0.0])
-    assert models.range_model(x) == pytest.approx(5.0)
-    np.testing.assert_allclose(models.bearing_model(x), [np.pi / 2, -np.pi / 2])
-    np.testing.assert_allclose(models.range_jacobian(x), [0, -1, 0, 0, 1, 0], atol=1e-15)
-    # Turning vehicle 1 towards vehicle 2 zeroes its bearing.
-    x[2] = np.pi / 2
-    assert models.bearing_model(x)[0] == pytest.approx(0.0)
+def test_team_step_and_jacobians_refuse_mismatched_controls():
+    with pytest.raises(
+        ValueError, match=r"expected controls \(\.\.\., 4\) for states of 2 vehicles"
+    ):
+        models.team_step(np.zeros(6), np.zeros(6), DT)
+    with pytest.raises(
+        ValueError, match=r"expected controls \(\.\.\., 6\) for states of 3 vehicles"
+    ):
+        models.team_jacobians(np.zeros(9), np.zeros(4), DT)
+    with pytest.raises(ValueError, match="positive multiple of 3, got 5"):
+        models.team_step(np.zeros(5), np.zeros(4), DT)
 
 
 # ----------------------------------------------------------------------- wrap_angle
@@ -187,21 +194,11 @@ def test_jacobians_broadcast_like_a_loop():
     us = np.stack([random_control(rng) for _ in range(4)])
     F, G = models.pair_jacobians(xs[:, None, :], us[None, :, :], DT)
     assert F.shape == (4, 4, 6, 6) and G.shape == (4, 4, 6, 4)
-    H = models.measurement_jacobian(xs, True)
-    assert H.shape == (4, 3, 6)
     for a in range(4):
-        np.testing.assert_array_equal(H[a], models.measurement_jacobian(xs[a], True))
         for b in range(4):
             Fab, Gab = models.pair_jacobians(xs[a], us[b], DT)
             np.testing.assert_array_equal(F[a, b], Fab)
             np.testing.assert_array_equal(G[a, b], Gab)
-
-
-def test_measurement_cov():
-    np.testing.assert_array_equal(models.measurement_cov(2.0, 0.1, False), [[4.0]])
-    np.testing.assert_allclose(
-        models.measurement_cov(2.0, 0.1, True), np.diag([4.0, 0.01, 0.01]), rtol=1e-15
-    )
 
 
 def test_linear_1d_model_is_the_double_integrator_pair():

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimation import ekf, models, montecarlo
+from estimation import ekf, layout, models, montecarlo
+from estimation.montecarlo import kernel
 from estimation.rollout import FilterConfig
+from estimation.sensors import Bearing, Range, SensorSuite
 from planner.problem.trajectory import Trajectory
 
 DT = 0.1
@@ -35,12 +37,11 @@ def weaving_pair(steps: int = 300, hold1: int = 40, in_line: bool = False) -> Tr
 
 
 def config(use_bearing: bool, max_range: float = 1e9) -> FilterConfig:
+    names = ("range", "bearing") if use_bearing else ("range",)
     return FilterConfig(
         dt=DT,
         control_cov=CONTROL_COV,
-        meas_cov=models.measurement_cov(1.0, 0.01, use_bearing),
-        use_bearing=use_bearing,
-        max_range=max_range,
+        sensors=SensorSuite.from_names(names, 1.0, 0.01, max_range=max_range),
     )
 
 
@@ -57,73 +58,71 @@ def run(traj, cfg, draws, P0=P0, keep=None):
     )
 
 
-def scaled_inputs(traj, cfg, draws, P0=P0):
+def scaled_inputs(states, controls, moving, cfg, draws, P0=P0):
     """The initial estimates, measured controls and measurements the draws stand for."""
-    mov = np.repeat(traj.moving().astype(float), 2, axis=-1)  # (K, 4)
+    mov = np.repeat(moving.astype(float), 2, axis=-1)  # (K, 2N)
     sig_u = np.sqrt(np.diag(cfg.control_cov))
-    u_meas = traj.controls + sig_u * mov * draws.odometry  # (N, K, 4)
-    sig_z = np.sqrt(np.diag(cfg.meas_cov))
-    z = models.measurement_model(traj.states[1:], cfg.use_bearing) + sig_z * draws.measurement
-    L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros((6, 6))
-    x0 = traj.states[0] + draws.initial @ L0.T
-    active = models.range_model(traj.states[1:]) <= cfg.max_range
+    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, 2N)
+    sig_z = np.sqrt(cfg.sensors.variances())
+    z = cfg.sensors.h(states[1:]) + sig_z * draws.measurement
+    L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros_like(P0)
+    x0 = states[0] + draws.initial @ L0.T
+    active = cfg.sensors.in_range(states[1:])  # (K, m)
     return x0, u_meas, z, active
 
 
-def numpy_ekf(traj, cfg, draws, P0=P0):
-    """Batched estimation.ekf predict/update; histories (K+1, N, 6) and (K+1, N, 6, 6)."""
-    x0, u_meas, z, active = scaled_inputs(traj, cfg, draws, P0)
-    moving = traj.moving()
+def numpy_ekf(states, controls, moving, cfg, draws, P0=P0):
+    """Batched estimation.ekf predict/update; histories (K+1, R, 3N) and (K+1, R, 3N, 3N)."""
+    x0, u_meas, z, active = scaled_inputs(states, controls, moving, cfg, draws, P0)
     x = x0.copy()
-    P = np.broadcast_to(P0, (draws.runs, 6, 6)).copy()
+    P = np.broadcast_to(P0, (draws.runs,) + P0.shape).copy()
     xs, Ps, gated = [x], [P], np.zeros(draws.runs, dtype=int)
-    for k in range(traj.steps):
+    for k in range(len(controls)):
         x, P = ekf.predict(x, P, u_meas[:, k], DT, cfg.step_control_cov(moving[k]))
-        x, P, g = ekf.update(x, P, z[:, k], cfg.meas_cov, cfg.use_bearing, active=active[k])
+        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k])
         gated += g
         xs.append(x)
         Ps.append(P)
     return np.stack(xs), np.stack(Ps), gated
 
 
-class PairEKF(ExtendedKalmanFilter):
-    def __init__(self, dim_z: int) -> None:
-        super().__init__(dim_x=6, dim_z=dim_z)
+class TeamEKF(ExtendedKalmanFilter):
+    def __init__(self, dim_x: int, dim_z: int) -> None:
+        super().__init__(dim_x=dim_x, dim_z=dim_z)
 
     def predict_x(self, u=0):
-        self.x = models.pair_step(self.x, u, DT)
+        self.x = models.team_step(self.x, u, DT)
 
 
-def bearing_residual(a, b):
-    y = np.subtract(a, b)
-    y[1:] = models.wrap_angle(y[1:])
-    return y
-
-
-def filterpy_run(traj, cfg, x0, u_meas, z, active, P0=P0):
-    """One run with filterpy's EKF; histories (K+1, 6) and (K+1, 6, 6)."""
-    ub = cfg.use_bearing
-    moving = traj.moving()
-    f = PairEKF(dim_z=cfg.meas_cov.shape[0])
+def filterpy_run(controls, moving, cfg, x0, u_meas, z, active, P0=P0):
+    """One run with filterpy's EKF on the active rows; histories (K+1, 3N), (K+1, 3N, 3N)."""
+    suite, R = cfg.sensors, cfg.meas_cov
+    f = TeamEKF(dim_x=x0.size, dim_z=suite.dim)
     f.x, f.P = x0.copy(), P0.copy()
     xs, Ps = [f.x.copy()], [f.P.copy()]
-    for k in range(traj.steps):
-        F, G = models.pair_jacobians(f.x, u_meas[k], DT)
+    for k in range(len(controls)):
+        F, G = models.team_jacobians(f.x, u_meas[k], DT)
         f.F, f.Q = F, G @ cfg.step_control_cov(moving[k]) @ G.T
         f.predict(u=u_meas[k])
-        if active[k]:
+        rows = np.flatnonzero(active[k])
+        if rows.size:
             f.update(
-                z[k],
-                HJacobian=models.measurement_jacobian,
-                Hx=models.measurement_model,
-                R=cfg.meas_cov,
-                args=(ub,),
-                hx_args=(ub,),
-                residual=bearing_residual if ub else np.subtract,
+                z[k, rows],
+                HJacobian=lambda x, rows=rows: suite.jacobian(x)[rows],
+                Hx=lambda x, rows=rows: suite.h(x)[rows],
+                R=R[np.ix_(rows, rows)],
+                residual=lambda a, b, rows=rows: wrapped_difference(suite, rows, a, b),
             )
         xs.append(f.x.copy())
         Ps.append(f.P.copy())
     return np.stack(xs), np.stack(Ps)
+
+
+def wrapped_difference(suite, rows, a, b):
+    y = np.subtract(a, b)
+    w = suite.wrapped()[rows]
+    y[w] = models.wrap_angle(y[w])
+    return y
 
 
 CASES = {
@@ -134,47 +133,125 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_engine_equals_numpy_ekf_and_filterpy(case):
-    use_bearing, max_range, in_line = CASES[case]
-    traj = weaving_pair(in_line=in_line)
-    cfg = config(use_bearing, max_range)
-    m = 3 if use_bearing else 1
-    draws = montecarlo.draw_noise(np.random.default_rng(31), 4, traj.steps, m)
-    res = run(traj, cfg, draws)
-    x0, u_meas, z, active = scaled_inputs(traj, cfg, draws)
-    if max_range < 1e9:
-        assert 0 < active.sum() < traj.steps
+def check_engine(states, controls, moving, arrival, cfg, draws, P0):
+    """The kernel equals the batched numpy EKF and a filterpy loop on the same draws."""
+    res = montecarlo.simulate(states, controls, moving, arrival, cfg, draws, P0=P0, keep=draws.runs)
+    x0, u_meas, z, active = scaled_inputs(states, controls, moving, cfg, draws, P0)
 
     # numpy EKF, batched over runs.
-    xs, Ps, gated = numpy_ekf(traj, cfg, draws)
-    xs, Ps = np.swapaxes(xs, 0, 1), np.swapaxes(Ps, 0, 1)  # (N, K+1, ...)
+    xs, Ps, gated = numpy_ekf(states, controls, moving, cfg, draws, P0)
+    xs, Ps = np.swapaxes(xs, 0, 1), np.swapaxes(Ps, 0, 1)  # (R, K+1, ...)
     np.testing.assert_allclose(res.est_history, xs, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.cov_history, Ps, rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(res.gated, gated)
-    if in_line:  # measured and predicted β1 straddle ±π: residuals need wrapping
-        x_pred = models.pair_step(xs[:, :-1], u_meas, DT)
-        raw = z[..., 1] - models.bearing_model(x_pred)[..., 0]
-        assert (np.abs(raw) > np.pi).sum() > 10
     np.testing.assert_allclose(res.est_final, xs[:, -1], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.cov_final, Ps[:, -1], rtol=1e-9, atol=1e-12)
-    for i, a in enumerate(traj.arrival_step):
+    for i, a in enumerate(arrival):
         np.testing.assert_allclose(res.est_arrival[:, i], xs[:, a], rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(res.cov_arrival[:, i], Ps[:, a], rtol=1e-9, atol=1e-12)
 
     # filterpy, one run at a time.
     for r in range(draws.runs):
-        fx, fP = filterpy_run(traj, cfg, x0[r], u_meas[r], z[r], active)
+        fx, fP = filterpy_run(controls, moving, cfg, x0[r], u_meas[r], z[r], active, P0)
         np.testing.assert_allclose(res.est_history[r], fx, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(res.cov_history[r], fP, rtol=1e-9, atol=1e-12)
 
     # Squared errors and final errors follow from the estimates.
-    pos = models.POS_IDX
-    for i in range(2):
-        e2 = ((res.est_history[..., pos[i]] - traj.states[:, pos[i]]) ** 2).sum(-1)
+    pos = layout.position_idx(len(arrival))
+    for i, a in enumerate(arrival):
+        e2 = ((res.est_history[..., pos[i]] - states[:, pos[i]]) ** 2).sum(-1)
         np.testing.assert_allclose(res.sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
-        a = traj.arrival_step[i]
         np.testing.assert_allclose(res.final_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
+    return res, z, u_meas, xs, active
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_engine_equals_numpy_ekf_and_filterpy(case):
+    use_bearing, max_range, in_line = CASES[case]
+    traj = weaving_pair(in_line=in_line)
+    cfg = config(use_bearing, max_range)
+    draws = montecarlo.draw_noise(np.random.default_rng(31), 4, traj.steps, cfg.measurement_dim)
+    states, controls, moving = traj.states, traj.controls, traj.moving()
+    res, z, u_meas, xs, active = check_engine(
+        states, controls, moving, traj.arrival_step, cfg, draws, P0
+    )
+    # The cases are not vacuous: the updates inform, max_range cuts part of the path,
+    # and in line the measured and predicted β12 straddle ±π (residuals need wrapping).
+    assert res.final_error().mean() < res.dead_reckoning_error().mean()
+    taken = active.all(axis=1).sum()
+    assert (0 < taken < traj.steps) == (max_range < 1e9)
+    x_pred = models.team_step(xs[:, :-1], u_meas, DT)
+    raw = z[..., 1:] - cfg.sensors.h(x_pred)[..., 1:] if use_bearing else np.zeros(1)
+    assert ((np.abs(raw) > np.pi).sum() > 10) == in_line
+
+
+def three_vehicles(steps: int = 250):
+    """Vehicle 0 weaves between 1 (300 m left) and 2 (250 m right, arrives 30 steps early)."""
+    t = np.arange(steps) * DT
+    U = np.zeros((steps, 6))
+    U[:, [0, 2, 4]] = 30.0
+    U[:, 1] = 0.12 * np.cos(2 * np.pi * 0.05 * t)
+    U[:, 3] = -0.08 * np.sin(2 * np.pi * 0.03 * t)
+    moving = np.ones((steps, 3), dtype=bool)
+    moving[steps - 30 :, 2] = False
+    U[~np.repeat(moving, 2, axis=1)] = 0.0
+    X = [np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0, 40.0, -250.0, 0.0])]
+    for u in U:
+        X.append(models.team_step(X[-1], u, DT))
+    return np.array(X), U, moving, (steps, steps, steps - 30)
+
+
+@pytest.mark.parametrize("bearing", [False, True], ids=["ranges", "ranges+bearing"])
+def test_three_vehicles_engine_equals_numpy_ekf_and_filterpy(bearing):
+    # The layout is general: N = 3 from the arrays, ranges on two pairs, and a
+    # max_range that drops the (0, 2) rows while keeping (0, 1), so updates take
+    # only some of the rows.
+    X, U, moving, arrival = three_vehicles()
+    comps = (Range(1.0, ((0, 1), (0, 2))),) + ((Bearing(0.01, ((0, 1),)),) if bearing else ())
+    cfg = FilterConfig(
+        dt=DT,
+        control_cov=np.diag([0.25, 9e-6] * 3),
+        sensors=SensorSuite(comps, max_range=290.0),
+    )
+    P0_3 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4, 1.0, 1.0, 1e-4])
+    draws = montecarlo.draw_noise(
+        np.random.default_rng(7), 3, len(U), cfg.measurement_dim, vehicles=3
+    )
+    assert draws.odometry.shape == (3, len(U), 6) and draws.initial.shape == (3, 9)
+    res, _, _, _, active = check_engine(X, U, moving, arrival, cfg, draws, P0_3)
+    assert res.sq_error.shape == (3, len(U) + 1, 3) and res.est_arrival.shape == (3, 3, 9)
+    partly = active.any(axis=1) & ~active.all(axis=1)
+    assert partly.sum() > 10 and active.all(axis=1).sum() > 10
+    # every vehicle is better off than dead reckoning on average, vehicle 2 too
+    assert (res.final_error().mean(axis=0) < res.dead_reckoning_error().mean(axis=0)).all()
+
+
+def test_kernel_compiles_once():
+    # One specialisation serves range, range+bearing, three vehicles, read-only and
+    # strided inputs, float32 draws and an integer dt: nothing here compiles again
+    # (a read-only Trajectory array made numba compile a second kernel before).
+    traj = weaving_pair(steps=40, hold1=5)
+    for cfg in (config(False), config(True)):
+        draws = montecarlo.draw_noise(np.random.default_rng(1), 2, 40, cfg.measurement_dim)
+        run(traj, cfg, draws)
+    assert not traj.states.flags.writeable  # the Trajectory's arrays are frozen
+    wide = np.zeros((41, 12))
+    wide[:, ::2] = traj.states  # a strided view
+    odd = montecarlo.NoiseDraws(
+        draws.odometry.astype(np.float32), draws.measurement[:, :, :1].copy(), draws.initial
+    )
+    montecarlo.simulate(
+        wide[:, ::2], traj.controls, traj.moving(), traj.arrival_step,
+        FilterConfig(dt=1, control_cov=CONTROL_COV, sensors=config(False).sensors), odd,
+    )  # fmt: skip
+    X, U, moving, arrival = three_vehicles(40)
+    cfg3 = FilterConfig(
+        dt=DT, control_cov=np.eye(6) * 1e-2, sensors=SensorSuite((Range(1.0, ((0, 1), (1, 2))),))
+    )
+    montecarlo.simulate(
+        X, U, moving, arrival, cfg3, montecarlo.draw_noise(np.random.default_rng(2), 2, 40, 2, 3)
+    )
+    assert len(kernel.run.signatures) == 1
 
 
 def test_dead_reckoning_is_the_odometry_integration():
@@ -182,14 +259,14 @@ def test_dead_reckoning_is_the_odometry_integration():
     cfg = config(False)
     draws = montecarlo.draw_noise(np.random.default_rng(32), 6, traj.steps, 1)
     res = run(traj, cfg, draws, keep=0)
-    x0, u_meas, _, _ = scaled_inputs(traj, cfg, draws)
+    x0, u_meas, _, _ = scaled_inputs(traj.states, traj.controls, traj.moving(), cfg, draws)
     x = x0.copy()
     dr = [x]
     for k in range(traj.steps):
-        x = models.pair_step(x, u_meas[:, k], DT)
+        x = models.team_step(x, u_meas[:, k], DT)
         dr.append(x)
-    dr = np.stack(dr, axis=1)  # (N, K+1, 6)
-    pos = models.POS_IDX
+    dr = np.stack(dr, axis=1)  # (R, K+1, 6)
+    pos = layout.position_idx(2)
     for i, a in enumerate(traj.arrival_step):
         np.testing.assert_allclose(res.dr_arrival[:, i], dr[:, a], rtol=1e-12, atol=1e-9)
         e2 = ((dr[..., pos[i]] - traj.states[:, pos[i]]) ** 2).sum(-1)
@@ -235,14 +312,14 @@ def test_gated_updates_are_counted():
     p1 = np.column_stack([3.0 * k, np.zeros(101)])
     p2 = np.column_stack([300.0 - 3.0 * k, np.full(101, 5e-7)])
     traj = Trajectory.from_positions(DT, (p1, p2))
-    rho = models.range_model(traj.states)
+    rho = Range().h(traj.states)[:, 0]
     assert 0 < rho[50] < ekf.MIN_PREDICTED_RANGE
     assert (np.delete(rho, 50) > 1.0).all()
     cfg = config(False)
     zero = montecarlo.NoiseDraws(np.zeros((2, 100, 4)), np.zeros((2, 100, 1)), np.zeros((2, 6)))
     res = run(traj, cfg, zero, P0=np.zeros((6, 6)))
     np.testing.assert_array_equal(res.gated, [1, 1])
-    _, _, gated = numpy_ekf(traj, cfg, zero, P0=np.zeros((6, 6)))
+    _, _, gated = numpy_ekf(traj.states, traj.controls, traj.moving(), cfg, zero, np.zeros((6, 6)))
     np.testing.assert_array_equal(gated, [1, 1])
     np.testing.assert_allclose(res.est_history[0], traj.states, atol=1e-9)
 
@@ -265,10 +342,26 @@ def test_nees_and_anees_bounds():
 def test_rejects_mismatched_draws():
     traj = weaving_pair(steps=50, hold1=0)
     draws = montecarlo.draw_noise(np.random.default_rng(0), 2, 49, 1)
-    with pytest.raises(ValueError, match=r"noise draws have shapes .* expected \(N, 50, 4\)"):
+    with pytest.raises(ValueError, match=r"noise draws have shapes .* expected \(R, 50, 4\)"):
         run(traj, config(False), draws)
-    with pytest.raises(ValueError, match=r"m in \(1, 3\)"):
-        montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 2)
+    with pytest.raises(ValueError, match=r"m ≥ 1.*got 2, 10, 0, 2"):
+        montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 0)
+    with pytest.raises(ValueError, match=r"integers runs ≥ 1.*got 2, 10, 1.0, 2"):
+        montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 1.0)
+    # any measurement count works (e.g. ranges on two pairs)
+    assert montecarlo.draw_noise(np.random.default_rng(0), 2, 10, 2).measurement.shape == (2, 10, 2)
+    good = montecarlo.draw_noise(np.random.default_rng(0), 2, 50, 1)
+    with pytest.raises(ValueError, match=r"2 arrival steps in \[0, 50\], got \(10, 51\)"):
+        montecarlo.simulate(
+            traj.states, traj.controls, traj.moving(), (10, 51), config(False), good
+        )
+    with pytest.raises(ValueError, match=r"moving \(K, 2\) for K = 50"):
+        montecarlo.simulate(
+            traj.states, traj.controls, traj.moving()[:, :1], (50, 50), config(False), good
+        )
+    cfg3 = FilterConfig(dt=DT, control_cov=np.eye(6), sensors=config(False).sensors)
+    with pytest.raises(ValueError, match="configured for 3 vehicles, states have 2"):
+        montecarlo.simulate(traj.states, traj.controls, traj.moving(), (50, 50), cfg3, good)
 
 
 def test_formation_errors_split_the_final_errors():

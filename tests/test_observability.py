@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from estimation import models
 from estimation import observability as ob
+from estimation.sensors import Bearing, Range, SensorSuite
 
 DT = 0.1
 SPEED = 30.0
@@ -34,7 +35,7 @@ def random_states(rng: np.random.Generator, n: int, min_range: float = 1.0) -> n
     while len(out) < n:
         x = rng.uniform(-10.0, 10.0, 6)
         x[[2, 5]] = rng.uniform(-np.pi, np.pi, 2)
-        if models.range_model(x) >= min_range:
+        if np.hypot(x[3] - x[0], x[4] - x[1]) >= min_range:
             out.append(x)
     return np.array(out)
 
@@ -42,7 +43,7 @@ def random_states(rng: np.random.Generator, n: int, min_range: float = 1.0) -> n
 def simulate(x0: np.ndarray, controls: np.ndarray, dt: float = DT) -> np.ndarray:
     X = [np.asarray(x0, dtype=float)]
     for u in controls:
-        X.append(models.pair_step(X[-1], u, dt))
+        X.append(models.team_step(X[-1], u, dt))
     return np.array(X)
 
 
@@ -82,11 +83,15 @@ FIELDS = {
 
 
 def h_of(measurement: str):
+    """Eq. 3.12 written out here: range and the two bearings of the pair (wrapped)."""
     use_range, use_bearing = ob.MEASUREMENTS[measurement]
 
     def h(x):
-        parts = [models.range_model(x)[None]] if use_range else []
-        return np.concatenate(parts + ([models.bearing_model(x)] if use_bearing else []))
+        dx, dy = x[3] - x[0], x[4] - x[1]
+        parts = [[np.hypot(dx, dy)]] if use_range else []
+        if use_bearing:
+            parts.append(models.wrap_angle(np.arctan2([dy, -dy], [dx, -dx]) - x[[2, 5]]))
+        return np.concatenate(parts)
 
     return h, use_bearing
 
@@ -228,7 +233,7 @@ def test_thesis_eq_3_22_has_rank_4_but_contradicts_the_rotation_symmetry():
 @pytest.mark.parametrize(
     ("x", "kwargs", "match"),
     [
-        (np.zeros(5), {}, r"x with shape \(\.\.\., 6\), got \(5,\)"),
+        (np.zeros(5), {}, r"x with shape \(\.\.\., 3N\), got \(5,\)"),
         (np.array([0, 0, 0, 1, np.nan, 0.0]), {}, "x must be finite"),
         (np.array([1.0, 2, 0, 1, 2, 0]), {}, "vehicles coincide"),
         (np.array([0, 0, 0, 1, 0, 0.0]), {"measurement": "sonar"}, "unknown measurement 'sonar'"),
@@ -245,7 +250,7 @@ def test_lie_bad_rtol_and_single_state():
     x = np.array([0, 0, 0, 1, 0, 0.0])
     with pytest.raises(ValueError, match=r"rtol in \(0, 1\), got 0"):
         ob.lie_observability_rank(x, rtol=0)
-    with pytest.raises(ValueError, match=r"one state with shape \(6,\), got \(2, 6\)"):
+    with pytest.raises(ValueError, match=r"one state with shape \(3N,\), got \(2, 6\)"):
         ob.lie_observability(np.stack([x, x]))
 
 
@@ -264,7 +269,7 @@ def test_analytic_gramian_matches_resimulated_finite_differences(measurement):
 def test_range_gramian_has_the_kronecker_structure():
     X, _ = weaving_pair()
     W = ob.observability_gramian(X)
-    u = (X[:, 3:5] - X[:, 0:2]) / models.range_model(X)[:, None]
+    u = (X[:, 3:5] - X[:, 0:2]) / np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1])[:, None]
     M = u.T @ u  # Σ u uᵀ
     np.testing.assert_allclose(W, np.kron([[1, -1], [-1, 1]], M), rtol=1e-12)
     spec = ob.gramian_spectrum(W)
@@ -367,7 +372,7 @@ def test_noise_weighting_and_max_range():
     X, _ = weaving_pair(K=200)
     W = ob.observability_gramian(X)
     np.testing.assert_allclose(ob.observability_gramian(X, meas_cov=[[4.0]]), W / 4.0)
-    rho = models.range_model(X)
+    rho = np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1])
     cut = np.median(rho)
     W_cut = ob.observability_gramian(X, max_range=cut)
     keep = rho <= cut
@@ -415,8 +420,8 @@ def test_indistinguishability_finds_the_equal_separation_circle():
 @pytest.mark.parametrize(
     ("states", "kwargs", "match"),
     [
-        (np.zeros((10, 5)), {}, r"states with shape \(\.\.\., K\+1, 6\), got \(10, 5\)"),
-        (np.zeros(6), {}, r"states with shape \(\.\.\., K\+1, 6\), got \(6,\)"),
+        (np.zeros((10, 5)), {}, r"states with shape \(\.\.\., K\+1, 3N\), got \(10, 5\)"),
+        (np.zeros(6), {}, r"states with shape \(\.\.\., K\+1, 3N\), got \(6,\)"),
         ("nan", {}, "states must be finite"),
         ("ok", {"measurement": "lidar"}, "unknown measurement 'lidar'"),
         ("ok", {"meas_cov": np.eye(2)}, r"meas_cov with shape \(1, 1\), got \(2, 2\)"),
@@ -460,7 +465,7 @@ def test_samples_where_the_vehicles_coincide_carry_no_information():
 
 
 def test_spectrum_and_indistinguishability_bad_input():
-    with pytest.raises(ValueError, match=r"one Gramian with shape \(4, 4\), got \(3, 3\)"):
+    with pytest.raises(ValueError, match=r"one Gramian with shape \(2N, 2N\).*got \(3, 3\)"):
         ob.gramian_spectrum(np.eye(3))
     with pytest.raises(ValueError, match="W must be symmetric"):
         ob.gramian_spectrum(np.triu(np.ones((4, 4))))
@@ -468,7 +473,7 @@ def test_spectrum_and_indistinguishability_bad_input():
         ob.gramian_spectrum(np.full((4, 4), np.nan))
     with pytest.raises(ValueError, match=r"rtol in \(0, 1\)"):
         ob.gramian_spectrum(np.eye(4), rtol=2.0)
-    with pytest.raises(ValueError, match=r"W with shape \(\.\.\., 4, 4\), got \(2, 2\)"):
+    with pytest.raises(ValueError, match=r"W with shape \(\.\.\., 2N, 2N\).*got \(2, 2\)"):
         ob.relative_gramian(np.eye(2))
     X, _ = straight_pair(0.0, 300.0, 0.0, 10)
     with pytest.raises(ValueError, match="positive finite radius"):
@@ -477,6 +482,65 @@ def test_spectrum_and_indistinguishability_bad_input():
         ob.indistinguishability(np.stack([X, X]), 1.0)
     with pytest.raises(ValueError, match="n_angles as an integer"):
         ob.indistinguishability(X, 1.0, n_angles=3)
+
+
+# --------------------------------------------------------------------------- teams
+def three_vehicle_states(rng: np.random.Generator, n: int) -> np.ndarray:
+    X = rng.uniform(-10.0, 10.0, (n, 9))
+    X[:, [2, 5, 8]] = rng.uniform(-np.pi, np.pi, (n, 3))
+    return X
+
+
+def test_three_vehicle_lie_rank_is_six_with_ranges_on_two_pairs():
+    # 9 states minus the 3 rigid motions of the team; one range pair leaves vehicle 2 unseen.
+    X = three_vehicle_states(np.random.default_rng(5), 8)
+    two = SensorSuite((Range(1.0, ((0, 1), (1, 2))),))
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, two), 6)
+    obs = ob.lie_observability_matrix(X, two)
+    G = ob.symmetry_directions(X)
+    assert G.shape == (8, 3, 9)
+    assert np.abs(obs @ np.swapaxes(G, -1, -2)).max() <= 1e-12 * np.abs(obs).max()
+    one = SensorSuite((Range(1.0, ((0, 1),)),))
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, one), 3)
+    bearings = SensorSuite((Bearing(1.0, ((0, 1), (0, 2))),))
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, bearings), 6)
+    # the two-vehicle name and the general one are the same function
+    assert ob.pair_symmetry_directions is ob.symmetry_directions
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_relative_and_translation_bases_split_the_positions(n):
+    Q, T = ob.relative_basis(n), ob.translation_basis(n)
+    assert Q.shape == (2 * n, 2 * n - 2) and T.shape == (2 * n, 2)
+    B = np.hstack([Q, T])
+    np.testing.assert_allclose(B.T @ B, np.eye(2 * n), atol=1e-15)
+    np.testing.assert_array_equal(ob.relative_basis(2), ob.RELATIVE_BASIS)
+    with pytest.raises(ValueError, match="at least 2 vehicles, got 1"):
+        ob.relative_basis(1)
+
+
+def test_three_vehicle_gramian_matches_finite_differences_and_keeps_translations_null():
+    rng = np.random.default_rng(6)
+    K = 300
+    t = np.arange(K) * DT
+    U = np.zeros((K, 6))
+    U[:, [0, 2, 4]] = SPEED
+    U[:, 1], U[:, 3], U[:, 5] = 0.1 * np.cos(0.3 * t), 0.08 * np.sin(0.2 * t), 0.05
+    X = simulate(np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0, 200.0, -200.0, rng.uniform()]), U)
+    suite = SensorSuite((Range(1.0, ((0, 1), (1, 2))), Bearing(0.01, ((0, 2),))))
+    R = suite.covariance()
+    W = ob.observability_gramian(X, suite, meas_cov=R)
+    assert W.shape == (6, 6)
+    W_fd = ob.observability_gramian(X, suite, meas_cov=R, method="fd", controls=U, dt=DT)
+    np.testing.assert_allclose(W_fd, W, rtol=1e-6, atol=1e-7 * np.abs(W).max())
+    np.testing.assert_allclose(W @ ob.translation_basis(3), 0.0, atol=1e-9 * np.abs(W).max())
+    spec = ob.gramian_spectrum(W)
+    assert (spec.rank, spec.null_dim) == (4, 2) and spec.relative_eigenvalues.shape == (4,)
+    cost = ob.cost_from_gramian(DT * W)
+    assert cost == pytest.approx(ob.gramian_cost(X, U, DT, suite, meas_cov=R), rel=1e-12)
+    assert cost < 0
+    with pytest.raises(ValueError, match=r"one trajectory with shape \(K\+1, 6\)"):
+        ob.indistinguishability(X, 1.0, suite)
 
 
 # --------------------------------------------------------------------------- planning cost
@@ -534,7 +598,7 @@ def test_gramian_accumulates_along_a_tree_branch():
         ({"dt": "fast"}, "dt as a positive finite number"),
         ({"mode": "trace"}, "unknown mode 'trace'"),
         ({"measurement": "gps"}, "unknown measurement 'gps'"),
-        ({"states": np.zeros((1, 6)), "controls": np.zeros((0, 4))}, "K\\+1, 6"),
+        ({"states": np.zeros((1, 6)), "controls": np.zeros((0, 4))}, r"K\+1, 3N\), got \(1, 6\)"),
         ({"controls": np.full((300, 4), np.nan)}, "controls must be finite"),
     ],
 )

@@ -1,10 +1,13 @@
 """Reference tests of the covariance rollout, the planners' cost engine."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from estimation import ekf, models
-from estimation.rollout import FilterConfig, covariance_rollout, position_rmse
+from estimation import ekf, layout, models
+from estimation.rollout import FilterConfig, covariance_rollout
+from estimation.sensors import Bearing, Range, SensorSuite
 from planner.problem.trajectory import Trajectory
 
 DT = 0.1
@@ -12,12 +15,11 @@ CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)
 
 
 def config(use_bearing: bool = False, max_range: float = np.inf) -> FilterConfig:
+    names = ("range", "bearing") if use_bearing else ("range",)
     return FilterConfig(
         dt=DT,
         control_cov=CONTROL_COV,
-        meas_cov=models.measurement_cov(1.0, 0.01, use_bearing),
-        use_bearing=use_bearing,
-        max_range=max_range,
+        sensors=SensorSuite.from_names(names, 1.0, 0.01, max_range=max_range),
     )
 
 
@@ -89,8 +91,8 @@ def test_equals_zero_noise_ekf_along_nominal(use_bearing):
     x, P = traj.states[0].copy(), P0.copy()
     for k in range(traj.steps):
         x, P = ekf.predict(x, P, traj.controls[k], DT, cfg.step_control_cov(moving[k]))
-        z = models.measurement_model(traj.states[k + 1], use_bearing)
-        x, P, gated = ekf.update(x, P, z, cfg.meas_cov, use_bearing)
+        z = cfg.sensors.h(traj.states[k + 1])
+        x, P, gated = ekf.update(x, P, z, cfg.sensors)
         assert not gated
         np.testing.assert_allclose(x, traj.states[k + 1], rtol=0, atol=1e-9)
         np.testing.assert_allclose(P, hist[k + 1], rtol=1e-10, atol=1e-14)
@@ -136,7 +138,7 @@ def test_moving_mask_zeroes_odometry_noise_while_holding():
 def test_max_range_disables_updates():
     # Out of phase: the separation swings between 300 − 2·80 and 300 + 2·80 m.
     traj = weaving_pair(200, 80.0, np.pi)
-    rho = models.range_model(traj.states[1:])
+    rho = Range().h(traj.states[1:])[:, 0]
     assert rho.min() < 250.0 < rho.max()
     P0 = np.diag([1.0, 1.0, 1e-4, 1.0, 1.0, 1e-4])
 
@@ -146,7 +148,7 @@ def test_max_range_disables_updates():
             F, G = models.pair_jacobians(traj.states[k], traj.controls[k], DT)
             P = F @ P @ F.T + G @ CONTROL_COV @ G.T
             if rho[k] <= max_range:
-                H = models.range_jacobian(traj.states[k + 1])[None, :]
+                H = Range().jacobian(traj.states[k + 1])
                 S = H @ P @ H.T + 1.0
                 Kg = P @ H.T / S
                 P = (np.eye(6) - Kg @ H) @ P @ (np.eye(6) - Kg @ H).T + Kg @ Kg.T * 1.0
@@ -166,4 +168,69 @@ def test_rejects_mismatched_lengths_and_rmse():
     with pytest.raises(ValueError, match=r"expected states with 20 rows for 19 controls, got 21"):
         covariance_rollout(traj.states, traj.controls[:-1], np.eye(6), config())
     P = np.diag([1.0, 3.0, 9.0, 4.0, 5.0, 9.0])
-    np.testing.assert_allclose(position_rmse(P), [2.0, 3.0])
+    np.testing.assert_allclose(layout.position_rmse(P), [2.0, 3.0])
+
+
+def test_three_vehicles_equal_the_zero_noise_ekf():
+    # The rollout reads the team size from the arrays: three vehicles, ranges on two pairs.
+    t = np.arange(150) * DT
+    U = np.zeros((150, 6))
+    U[:, [0, 2, 4]] = 30.0
+    U[:, 1], U[:, 5] = 0.1 * np.cos(0.3 * t), -0.08 * np.sin(0.2 * t)
+    X = [np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0, -200.0, 150.0, 0.2])]
+    for u in U:
+        X.append(models.team_step(X[-1], u, DT))
+    X = np.array(X)
+    cfg = FilterConfig(
+        dt=DT,
+        control_cov=np.diag([0.25, 9e-6] * 3),
+        sensors=SensorSuite((Range(1.0, ((0, 1), (1, 2))), Bearing(0.01, ((0, 2),)))),
+    )
+    P0 = np.diag([1.0, 1.0, 1e-4] * 3)
+    hist = covariance_rollout(X, U, P0, cfg, history=True)
+    assert hist.shape == (151, 9, 9)
+    x, P = X[0].copy(), P0.copy()
+    for k in range(150):
+        x, P = ekf.predict(x, P, U[k], DT, cfg.control_cov)
+        x, P, gated = ekf.update(x, P, cfg.sensors.h(X[k + 1]), cfg.sensors)
+        assert not gated
+        np.testing.assert_allclose(P, hist[k + 1], rtol=1e-10, atol=1e-14)
+    # the ranges tie the team together: the relative errors shrink below dead reckoning
+    blind = covariance_rollout(X, U, P0, replace_range(cfg, 1.0))
+    assert (layout.position_var(hist[-1]) < layout.position_var(blind)).all()
+
+
+def replace_range(cfg: FilterConfig, max_range: float) -> FilterConfig:
+    return dataclasses.replace(cfg, sensors=dataclasses.replace(cfg.sensors, max_range=max_range))
+
+
+def test_on_clock_keeps_the_information_per_second():
+    cfg = config(use_bearing=True, max_range=500.0)
+    coarse = cfg.on_clock(2.0)
+    assert coarse.dt == 2.0 and coarse.max_range == 500.0 and coarse.use_bearing
+    np.testing.assert_array_equal(coarse.control_cov, CONTROL_COV * (DT / 2.0))
+    np.testing.assert_array_equal(coarse.meas_cov, cfg.meas_cov * (2.0 / DT))
+    # what planner/costs did by hand before, bit for bit
+    np.testing.assert_array_equal(coarse.meas_cov, np.diag([1.0, 1e-4, 1e-4]) * (2.0 / DT))
+
+
+def test_filter_config_derives_the_sensor_view_and_refuses_bad_input():
+    cfg = config(use_bearing=True, max_range=250.0)
+    assert (cfg.vehicles, cfg.measurement_dim, cfg.use_bearing, cfg.max_range) == (
+        2,
+        3,
+        True,
+        250.0,
+    )
+    np.testing.assert_allclose(cfg.meas_cov, np.diag([1.0, 1e-4, 1e-4]), rtol=1e-15)
+    suite = SensorSuite.from_names(("range",))
+    with pytest.raises(ValueError, match="positive finite number"):
+        FilterConfig(dt=0.0, control_cov=CONTROL_COV, sensors=suite)
+    with pytest.raises(ValueError, match=r"control_cov with shape \(2N, 2N\), got \(4,\)"):
+        FilterConfig(dt=DT, control_cov=np.ones(4), sensors=suite)
+    with pytest.raises(ValueError, match="positive multiple of 2, got 3"):
+        FilterConfig(dt=DT, control_cov=np.eye(3), sensors=suite)
+    with pytest.raises(ValueError, match="expected sensors as a SensorSuite"):
+        FilterConfig(dt=DT, control_cov=CONTROL_COV, sensors=Range())
+    with pytest.raises(ValueError, match="measure vehicle 2, but control_cov is for 2 vehicles"):
+        FilterConfig(dt=DT, control_cov=CONTROL_COV, sensors=SensorSuite((Range(1.0, ((0, 2),)),)))

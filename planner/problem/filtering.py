@@ -9,25 +9,30 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import rollout
-from estimation.models import measurement_cov
+from estimation.sensors import SensorSuite
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
 
 def filter_config(scenario: Scenario) -> rollout.FilterConfig:
-    """The filter's noise and sensor model for ``scenario``."""
+    """The filter's noise and sensor suite for ``scenario``.
+
+    The suite measures ``scenario.sensors.measurements`` (range, and bearings when
+    listed) between the two vehicles with ``noise.sigma_range`` / ``sigma_bearing``
+    up to ``sensors.max_range``.
+    """
     n, s = scenario.noise, scenario.sensors
     return rollout.FilterConfig(
         dt=scenario.dt,
         control_cov=n.control_cov(),
-        meas_cov=measurement_cov(n.sigma_range, n.sigma_bearing, s.use_bearing),
-        use_bearing=s.use_bearing,
-        max_range=s.max_range,
+        sensors=SensorSuite.from_names(
+            s.measurements, n.sigma_range, n.sigma_bearing, max_range=s.max_range
+        ),
     )
 
 
 def predicted_covariance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
-    """EKF covariance along the plan from the covariance-only rollout, shape (K+1, 6, 6)."""
+    """EKF covariance along the plan from the covariance-only rollout, shape (K+1, 3N, 3N)."""
     return rollout.covariance_rollout(
         trajectory.states,
         trajectory.controls,

@@ -1,0 +1,162 @@
+"""Monte Carlo simulation of one trajectory: checks the inputs, packs them, runs the kernel.
+
+The simulation model is DESIGN.md's, exactly:
+
+* truth — Euler steps of eq. 3.11 with the commanded controls, so every run's
+  truth is the nominal trajectory ``X``;
+* odometry — ``ũ = u + w``, ``w ~ N(0, Σu)`` drawn fresh every step and run, and
+  zero for a vehicle that has arrived (it holds still);
+* filter — predict with ``ũ`` (eq. 3.11, 3.16–3.19, Jacobians at the prior
+  estimate), then one update per step with the suite's rows whose pair's true
+  distance is ≤ ``max_range``; rows whose pair's predicted distance is below
+  1e-6 m are skipped and the update is counted as gated; Joseph form; float64;
+* dead reckoning — the same odometry integrated without any update.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import layout, sensors
+from estimation.montecarlo import kernel
+from estimation.montecarlo.noise import NoiseDraws, draw_noise
+from estimation.montecarlo.result import MonteCarloResult
+from estimation.rollout import FilterConfig
+
+
+def _c(a: object, dtype: type) -> np.ndarray:
+    """``a`` as a C-contiguous, aligned, writable array of ``dtype`` (copied only if needed).
+
+    The kernel is compiled for exactly this specialisation; a read-only input
+    (e.g. a frozen :class:`~planner.problem.trajectory.Trajectory` array) would
+    otherwise make numba compile a second one.
+    """
+    return np.require(a, dtype=dtype, requirements=("C", "A", "W"))
+
+
+def simulate(
+    states: np.ndarray,
+    controls: np.ndarray,
+    moving: np.ndarray,
+    arrival_step: tuple[int, ...],
+    config: FilterConfig,
+    draws: NoiseDraws,
+    P0: np.ndarray | None = None,
+    keep: int = 1,
+) -> MonteCarloResult:
+    """Run the EKF and dead reckoning for every run in ``draws`` along one trajectory.
+
+    Parameters
+    ----------
+    states : ndarray, shape (K+1, 3N)
+        Nominal = true joint states.
+    controls : ndarray, shape (K, 2N)
+        Commanded controls.
+    moving : ndarray of bool, shape (K, N)
+        Vehicle under way at each step (odometry noise only then).
+    arrival_step : sequence of N int
+        Where each vehicle's final error is taken.
+    config : FilterConfig
+        Noise and sensors (used both to simulate and in the filter).
+    draws : NoiseDraws
+        Standard-normal draws; ``draws.measurement`` has ``config.measurement_dim`` columns.
+    P0 : ndarray, shape (3N, 3N), optional
+        Initial covariance (zeros: the start is known exactly).  The initial
+        estimate is ``X[0] + P0^½ n`` with ``n = draws.initial``.
+    keep : int
+        Number of runs whose full history is returned (for figures and tests).
+    """
+    X = _c(states, np.float64)
+    U = _c(controls, np.float64)
+    if X.ndim != 2 or U.ndim != 2:
+        raise ValueError(
+            f"expected states (K+1, 3N) and controls (K, 2N), got {X.shape}, {U.shape}"
+        )
+    K = U.shape[0]
+    n = layout.vehicles_in_state(X.shape[1])
+    suite = config.sensors
+    m = suite.dim
+    if X.shape[0] != K + 1 or U.shape[1] != layout.control_dim(n) or np.shape(moving) != (K, n):
+        raise ValueError(
+            f"expected states (K+1, {3 * n}), controls (K, {2 * n}) and moving (K, {n}) "
+            f"for K = {K}; got {X.shape}, {U.shape} and {np.shape(moving)}"
+        )
+    if config.vehicles != n:
+        raise ValueError(
+            f"the filter is configured for {config.vehicles} vehicles, states have {n}"
+        )
+    arrival = _c(arrival_step, np.int64)
+    if arrival.shape != (n,) or arrival.min() < 0 or arrival.max() > K:
+        raise ValueError(f"expected {n} arrival steps in [0, {K}], got {arrival_step!r}")
+    want = ((K, layout.control_dim(n)), (K, m), (layout.state_dim(n),))
+    got = (draws.odometry.shape[1:], draws.measurement.shape[1:], draws.initial.shape[1:])
+    if got != want or not draws.runs == len(draws.measurement) == len(draws.initial):
+        raise ValueError(
+            f"noise draws have shapes {draws.odometry.shape}, {draws.measurement.shape}, "
+            f"{draws.initial.shape}; expected (R, {K}, {2 * n}), (R, {K}, {m}) and (R, {3 * n})"
+        )
+    if not set(suite.row_table()[:, 0]) <= set(kernel.KINDS):
+        raise ValueError(f"the kernel evaluates row kinds {kernel.KINDS}, the suite has others")
+    P0 = np.zeros((3 * n, 3 * n)) if P0 is None else _c(P0, np.float64)
+    # Symmetric square root S S = P0: unlike a Cholesky factor it exists for any
+    # positive semi-definite P0 (e.g. some states known exactly, variance 0).
+    w, V = np.linalg.eigh(P0)
+    S = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+    R = _c(suite.covariance(), np.float64)
+    truth = kernel.Truth(
+        X=X,
+        U=U,
+        moving=_c(moving, np.float64),
+        z=_c(suite.h(X[1:]), np.float64),
+        measured=_c(suite.in_range(X[1:]), np.bool_),
+        arrival=arrival,
+    )
+    noise = kernel.Noise(
+        sig_u=_c(np.sqrt(np.diag(config.control_cov)), np.float64),
+        sig_z=_c(np.sqrt(np.diag(R)), np.float64),
+        odometry=_c(draws.odometry, np.float64),
+        measurement=_c(draws.measurement, np.float64),
+        x0=_c(X[0] + _c(draws.initial, np.float64) @ S.T, np.float64),
+        P0=P0,
+    )
+    table = _c(suite.row_table(), np.int64)
+    obs, tgt = 3 * table[:, 1:2], 3 * table[:, 2:3]
+    rows = kernel.Rows(
+        table=table,
+        cols=_c(np.hstack([obs, obs + 1, obs + 2, tgt, tgt + 1]), np.int64),
+        wrap=_c(suite.wrapped(), np.bool_),
+        R=R,
+        dt=float(config.dt),
+        min_range=float(sensors.MIN_PREDICTED_RANGE),
+    )
+    out = kernel.allocate(draws.runs, K, int(min(max(keep, 0), draws.runs)), n)
+    kernel.run(truth, noise, rows, out)
+    return MonteCarloResult(
+        truth=X,
+        arrival_step=tuple(int(a) for a in arrival),
+        est_arrival=out.est_arrival,
+        cov_arrival=out.cov_arrival,
+        dr_arrival=out.dr_arrival,
+        est_final=out.est_final,
+        cov_final=out.cov_final,
+        sq_error=out.sq_error,
+        dr_sq_error=out.dr_sq_error,
+        gated=out.gated,
+        est_history=out.est_history,
+        cov_history=out.cov_history,
+    )
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel once, on a two-step problem.
+
+    Every later :func:`simulate` reuses that one specialisation, whatever the
+    team size, the sensors or the flags of the input arrays.
+    """
+    suite = sensors.SensorSuite.from_names(("range", "bearing"))
+    config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=suite)
+    X = np.array([[0.0, 0.0, 0.0, 0.0, 300.0, 0.0]] * 3)
+    X[:, [0, 3]] = [[0.0], [3.0], [6.0]]
+    U = np.tile([30.0, 0.0, 30.0, 0.0], (2, 1))
+    draws = draw_noise(np.random.default_rng(0), 1, 2, suite.dim)
+    simulate(X, U, np.ones((2, 2), dtype=bool), (2, 2), config, draws)

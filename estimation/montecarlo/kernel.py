@@ -1,0 +1,411 @@
+"""The numba kernel: truth, odometry, measurements, EKF and dead reckoning for R runs at once.
+
+One call runs every run in parallel (``prange``); each run is the textbook loop
+of small inline helpers — record, odometry, predict the covariance, predict the
+state, measure, select the rows, gain, correct, Joseph update.  The helpers
+loop over the N vehicles (from the array shapes) and over the m rows of the
+sensor suite's row table ``(kind, observer, target)``; the row formulas are the
+functions of :mod:`estimation.sensors`, compiled as they stand.
+
+Structure exploited: per vehicle ``F = I + E`` has two off-diagonal entries,
+so ``F P Fᵀ`` is two row and two column axpys per vehicle; each row of ``H`` has
+five nonzero entries; and ``m`` is small, so the Joseph form
+``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` is evaluated as rank-m corrections.  The
+update uses only the rows taken at that step.  It computes the same quantities
+as :func:`estimation.ekf.predict` / :func:`estimation.ekf.update`; the tests hold
+it to those and to a filterpy loop at 1e-9.
+
+The kernel is compiled for exactly one array specialisation: every argument is
+grouped in a named tuple of C-contiguous, writable float64 / int64 / bool
+arrays (:func:`estimation.montecarlo.engine.simulate` makes them so).  numba's
+on-disk cache sees changes to this file only; after editing a row formula in
+:mod:`estimation.sensors`, delete ``estimation/montecarlo/__pycache__/*.nb*``
+(the kernel-equals-numpy tests catch a stale cache).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from estimation import models, sensors
+
+_wrap = numba.njit(cache=True, inline="always")(models.wrap_angle)
+_range_value = numba.njit(cache=True, inline="always")(sensors.range_value)
+_range_gradient = numba.njit(cache=True, inline="always")(sensors.range_gradient)
+_bearing_value = numba.njit(cache=True, inline="always")(sensors.bearing_value)
+_bearing_gradient = numba.njit(cache=True, inline="always")(sensors.bearing_gradient)
+#: Row kinds the kernel can evaluate (a new sensor kind adds a branch below).
+KINDS = (sensors.RANGE, sensors.BEARING)
+
+
+class Truth(NamedTuple):
+    """The trajectory every run flies.
+
+    ``X`` (K+1, 3N), ``U`` (K, 2N), ``moving`` (K, N) as 0/1, the noise-free
+    measurements ``z`` (K, m) at steps 1..K, ``measured`` (K, m) rows in range at
+    the truth, ``arrival`` (N,) int64.
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    moving: np.ndarray
+    z: np.ndarray
+    measured: np.ndarray
+    arrival: np.ndarray
+
+
+class Noise(NamedTuple):
+    """Noise scales, standard-normal draws and the initial estimates.
+
+    ``sig_u`` (2N,), ``sig_z`` (m,), ``odometry`` (R, K, 2N), ``measurement``
+    (R, K, m), initial estimates ``x0`` (R, 3N) and covariance ``P0`` (3N, 3N).
+    """
+
+    sig_u: np.ndarray
+    sig_z: np.ndarray
+    odometry: np.ndarray
+    measurement: np.ndarray
+    x0: np.ndarray
+    P0: np.ndarray
+
+
+class Rows(NamedTuple):
+    """The sensor suite as numbers, and the clock.
+
+    ``table`` (m, 3) int64 ``(kind, observer, target)``, ``cols`` (m, 5) int64 the
+    state indices ``(x_i, y_i, θ_i, x_j, y_j)`` of each row's nonzero ``H`` entries,
+    ``wrap`` (m,) bool, ``R`` (m, m); the step ``dt`` [s] and the gating distance
+    ``min_range`` [m].
+    """
+
+    table: np.ndarray
+    cols: np.ndarray
+    wrap: np.ndarray
+    R: np.ndarray
+    dt: float
+    min_range: float
+
+
+class Out(NamedTuple):
+    """Output arrays, filled in place; shapes as in :class:`MonteCarloResult`."""
+
+    est_arrival: np.ndarray
+    cov_arrival: np.ndarray
+    dr_arrival: np.ndarray
+    est_final: np.ndarray
+    cov_final: np.ndarray
+    sq_error: np.ndarray
+    dr_sq_error: np.ndarray
+    gated: np.ndarray
+    est_history: np.ndarray
+    cov_history: np.ndarray
+
+
+def allocate(runs: int, steps: int, keep: int, vehicles: int) -> Out:
+    """Output arrays for ``runs`` runs of ``steps`` steps, ``keep`` full histories."""
+    n = 3 * vehicles
+    return Out(
+        np.empty((runs, vehicles, n)),
+        np.empty((runs, vehicles, n, n)),
+        np.empty((runs, vehicles, n)),
+        np.empty((runs, n)),
+        np.empty((runs, n, n)),
+        np.empty((runs, steps + 1, vehicles)),
+        np.empty((runs, steps + 1, vehicles)),
+        np.zeros(runs, dtype=np.int64),
+        np.empty((keep, steps + 1, n)),
+        np.empty((keep, steps + 1, n, n)),
+    )
+
+
+# --------------------------------------------------------------------------- helpers
+# The helpers take plain arrays and indices, never the named tuples or slices: numba
+# reference-counts every array it takes out of a tuple or slices, and doing that in
+# the inner loops made the kernel two to three times slower.
+@numba.njit(cache=True, inline="always")
+def _squared_errors(sq, r: int, k: int, x, X) -> None:
+    """``sq[r, k, i] = ‖p̂i − pi‖²`` for every vehicle at step k [m²]."""
+    for i in range(sq.shape[2]):
+        ex = x[3 * i] - X[k, 3 * i]
+        ey = x[3 * i + 1] - X[k, 3 * i + 1]
+        sq[r, k, i] = ex * ex + ey * ey
+
+
+@numba.njit(cache=True, inline="always")
+def _odometry(um, U, moving, sig_u, odometry, r: int, k: int) -> None:
+    """``ũ = u + σ n`` per control at step k of run r, zero noise for a vehicle that holds."""
+    for j in range(um.shape[0]):
+        um[j] = U[k, j] + sig_u[j] * moving[k, j // 2] * odometry[r, k, j]
+
+
+@numba.njit(cache=True, inline="always")
+def _predict_cov(P, x, um, moving, k: int, sig_u, dt: float) -> None:
+    """In place: ``P ← F P Fᵀ + G Σu Gᵀ`` with ``F = I + E`` at the prior (eq. 3.16–3.18).
+
+    Per vehicle ``F`` adds ``fx = −v sinθ Δt`` and ``fy = v cosθ Δt`` times row (then
+    column) ``θ`` to rows (columns) ``x`` and ``y``; the ``θ`` rows and columns are
+    never changed by that, so both passes can work in place.
+    """
+    n = P.shape[0]
+    for i in range(n // 3):  # rows: P ← F P
+        b = 3 * i
+        th = x[b + 2]
+        fx = -um[2 * i] * np.sin(th) * dt  # F[b, b+2]
+        fy = um[2 * i] * np.cos(th) * dt  # F[b+1, b+2]
+        for j in range(n):
+            P[b, j] += fx * P[b + 2, j]
+            P[b + 1, j] += fy * P[b + 2, j]
+    for i in range(n // 3):  # columns: P ← P Fᵀ, then + G Σu Gᵀ
+        b = 3 * i
+        th = x[b + 2]
+        c = np.cos(th)
+        s = np.sin(th)
+        fx = -um[2 * i] * s * dt
+        fy = um[2 * i] * c * dt
+        for j in range(n):
+            P[j, b] += fx * P[j, b + 2]
+            P[j, b + 1] += fy * P[j, b + 2]
+        qv = moving[k, i] * (sig_u[2 * i] * dt) ** 2
+        qw = moving[k, i] * (sig_u[2 * i + 1] * dt) ** 2
+        P[b, b] += c * c * qv
+        P[b, b + 1] += c * s * qv
+        P[b + 1, b] += c * s * qv
+        P[b + 1, b + 1] += s * s * qv
+        P[b + 2, b + 2] += qw
+
+
+@numba.njit(cache=True, inline="always")
+def _euler(x, um, dt: float) -> None:
+    """In place: eq. 3.11 for every vehicle (positions use the prior heading)."""
+    for i in range(x.shape[0] // 3):
+        b = 3 * i
+        th = x[b + 2]
+        x[b] += um[2 * i] * np.cos(th) * dt
+        x[b + 1] += um[2 * i] * np.sin(th) * dt
+        x[b + 2] += um[2 * i + 1] * dt
+
+
+@numba.njit(cache=True, inline="always")
+def _row(x, table, j: int) -> tuple[float, float, float]:
+    """Line of sight ``(Δx, Δy)`` of row j's pair and the observer's heading."""
+    a = 3 * table[j, 1]
+    b = 3 * table[j, 2]
+    return x[b] - x[a], x[b + 1] - x[a + 1], x[a + 2]
+
+
+@numba.njit(cache=True, inline="always")
+def _value(x, table, j: int, wrap: bool) -> float:
+    """Row j of ``h(x)`` (eq. 3.12), angle rows wrapped."""
+    dx, dy, th = _row(x, table, j)
+    if table[j, 0] == sensors.RANGE:
+        v = _range_value(dx, dy, th)
+    else:
+        v = _bearing_value(dx, dy, th)
+    return _wrap(v) if wrap else v
+
+
+@numba.njit(cache=True, inline="always")
+def _jacobian_row(hval, t: int, x, table, j: int) -> None:
+    """Row ``t`` of ``H`` (eq. 3.20) at its five columns ``(x_i, y_i, θ_i, x_j, y_j)``.
+
+    The line of sight is ``p_j − p_i``, so the observer's position enters with a minus sign.
+    """
+    dx, dy, _ = _row(x, table, j)
+    if table[j, 0] == sensors.RANGE:
+        gx, gy, gt = _range_gradient(dx, dy)
+    else:
+        gx, gy, gt = _bearing_gradient(dx, dy)
+    hval[t, 0] = -gx
+    hval[t, 1] = -gy
+    hval[t, 2] = gt
+    hval[t, 3] = gx
+    hval[t, 4] = gy
+
+
+@numba.njit(cache=True, inline="always")
+def _select(sel, x, measured, k: int, table, min_range: float) -> tuple[int, bool]:
+    """Rows taken at the estimate ``x``: measured and not gated, their indices into ``sel``.
+
+    Returns the number of rows taken and whether a measured row was gated (its
+    pair's predicted distance below ``min_range``, where ``H`` is undefined).
+    """
+    taken = 0
+    gated = False
+    for j in range(measured.shape[1]):
+        if measured[k, j]:
+            dx, dy, th = _row(x, table, j)
+            if _range_value(dx, dy, th) < min_range:
+                gated = True
+            else:
+                sel[taken] = j
+                taken += 1
+    return taken, gated
+
+
+@numba.njit(cache=True, inline="always")
+def _gain(P, t: int, sel, cols, hval, R, B, S, Kg) -> None:
+    """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
+
+    ``H`` is sparse (five columns ``cols`` per row); ``S`` is solved by its
+    Cholesky factor (it is symmetric positive definite), never inverted.
+    """
+    n = P.shape[0]
+    for a in range(n):
+        for u in range(t):
+            j = sel[u]
+            acc = 0.0
+            for q in range(5):
+                acc += P[a, cols[j, q]] * hval[u, q]
+            B[a, u] = acc
+    for u in range(t):
+        j = sel[u]
+        for v in range(t):
+            acc = R[j, sel[v]]
+            for q in range(5):
+                acc += hval[u, q] * B[cols[j, q], v]
+            S[u, v] = acc
+    if t == 1:
+        for a in range(n):
+            Kg[a, 0] = B[a, 0] / S[0, 0]
+        return
+    # S = L Lᵀ in place (lower triangle), then L Lᵀ kᵀ = bᵀ for each row b of B
+    for u in range(t):
+        for v in range(u + 1):
+            acc = S[u, v]
+            for q in range(v):
+                acc -= S[u, q] * S[v, q]
+            S[u, v] = np.sqrt(acc) if u == v else acc / S[v, v]
+    for a in range(n):
+        for u in range(t):
+            acc = B[a, u]
+            for q in range(u):
+                acc -= S[u, q] * Kg[a, q]
+            Kg[a, u] = acc / S[u, u]
+        for u in range(t - 1, -1, -1):
+            acc = Kg[a, u]
+            for q in range(u + 1, t):
+                acc -= S[q, u] * Kg[a, q]
+            Kg[a, u] = acc / S[u, u]
+
+
+@numba.njit(cache=True, inline="always")
+def _correct(x, t: int, sel, Kg, z, h, wrap) -> None:
+    """``x⁺ = x⁻ + K y`` with ``y = z − h(x⁻)`` on the rows taken (angle rows wrapped)."""
+    for u in range(t):
+        j = sel[u]
+        y = z[j] - h[j]
+        if wrap[j]:
+            y = _wrap(y)
+        for a in range(x.shape[0]):
+            x[a] += Kg[a, u] * y
+
+
+@numba.njit(cache=True, inline="always")
+def _joseph(P, t: int, sel, cols, hval, R, Kg, B, D) -> None:
+    """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
+
+    Evaluated as ``M = (I − K H) P = P − K Bᵀ`` and then
+    ``P⁺ = M (I − K H)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ``.
+    """
+    n = P.shape[0]
+    for a in range(n):  # P ← M = P − K Bᵀ
+        for b in range(n):
+            acc = P[a, b]
+            for u in range(t):
+                acc -= Kg[a, u] * B[b, u]
+            P[a, b] = acc
+    for a in range(n):  # D = K R − M Hᵀ
+        for u in range(t):
+            j = sel[u]
+            acc = 0.0
+            for v in range(t):
+                acc += Kg[a, v] * R[sel[v], j]
+            for q in range(5):
+                acc -= P[a, cols[j, q]] * hval[u, q]
+            D[a, u] = acc
+    for a in range(n):  # P ← M + D Kᵀ
+        for b in range(n):
+            acc = P[a, b]
+            for u in range(t):
+                acc += D[a, u] * Kg[b, u]
+            P[a, b] = acc
+
+
+@numba.njit(cache=True, inline="always")
+def _symmetrize(P) -> None:
+    """In place: ``P ← (P + Pᵀ) / 2`` against round-off asymmetry."""
+    n = P.shape[0]
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+
+
+# --------------------------------------------------------------------------- kernel
+@numba.njit(cache=True, parallel=True)
+def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no cover - numba
+    """Fill ``out`` for every run of ``noise`` along ``truth``, runs in parallel.
+
+    Per run: record, odometry, predict, select the rows, measure, gain, correct, Joseph.
+    """
+    # Unpacked before the parallel loop: numba 0.68 loses writes to arrays reached
+    # through a tuple inside a prange body, and re-counts references on each access.
+    X, U, moving, z_true, measured, arrival = truth
+    sig_u, sig_z, odometry, measurement, x0, P0 = noise
+    table, cols, wrap, R, dt, min_range = rows
+    est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
+    K, n, m = U.shape[0], X.shape[1], table.shape[0]
+    for r in numba.prange(x0.shape[0]):
+        x = x0[r].copy()
+        dr = x0[r].copy()
+        P = P0.copy()
+        um = np.empty(U.shape[1])
+        z = np.empty(m)
+        h = np.empty(m)
+        sel = np.empty(m, dtype=np.int64)  # rows taken this step
+        hval = np.empty((m, 5))  # their nonzero H entries
+        B = np.empty((n, m))  # P Hᵀ
+        Kg = np.empty((n, m))
+        D = np.empty((n, m))
+        S = np.empty((m, m))
+        for k in range(K + 1):
+            # ---- record step k
+            _squared_errors(sq, r, k, x, X)
+            _squared_errors(dr_sq, r, k, dr, X)
+            for i in range(arrival.shape[0]):
+                if k == arrival[i]:
+                    est_arr[r, i, :] = x
+                    cov_arr[r, i, :, :] = P
+                    dr_arr[r, i, :] = dr
+            if r < hx.shape[0]:
+                hx[r, k, :] = x
+                hP[r, k, :, :] = P
+            if k == K:
+                break
+            # ---- odometry, then predict covariance (at the prior) and state
+            _odometry(um, U, moving, sig_u, odometry, r, k)
+            _predict_cov(P, x, um, moving, k, sig_u, dt)
+            _euler(x, um, dt)
+            _euler(dr, um, dt)
+            # ---- update with the rows measured at the true state k+1, not gated
+            t, skipped = _select(sel, x, measured, k, table, min_range)
+            if skipped:
+                gated[r] += 1
+            if t == 0:
+                _symmetrize(P)
+                continue
+            for u in range(t):
+                j = sel[u]
+                z[j] = z_true[k, j] + sig_z[j] * measurement[r, k, j]
+                h[j] = _value(x, table, j, wrap[j])
+                _jacobian_row(hval, u, x, table, j)
+            _gain(P, t, sel, cols, hval, R, B, S, Kg)
+            _correct(x, t, sel, Kg, z, h, wrap)
+            _joseph(P, t, sel, cols, hval, R, Kg, B, D)
+            _symmetrize(P)
+        est_fin[r, :] = x
+        cov_fin[r, :, :] = P
