@@ -44,31 +44,32 @@ THESIS_TABLE_4_1 = {
 
 
 def filterpy_loop(traj, config, draws, runs: int) -> np.ndarray:
-    """Reference: one filterpy EKF per run on the same draws; returns final estimates (runs, 6)."""
+    """Reference: one filterpy EKF per run on the same draws; returns final estimates (runs, 3N).
+
+    The scenario measures every step (no ``max_range`` cut, no gating), as the thesis run does.
+    """
+    suite = config.sensors
     sig_u = np.sqrt(np.diag(config.control_cov))
-    sig_z = np.sqrt(np.diag(config.meas_cov))
+    sig_z = np.sqrt(suite.variances())
     moving = traj.moving()
-    out = np.empty((runs, 6))
+    n = traj.states.shape[1]
+    out = np.empty((runs, n))
     for r in range(runs):
-        f = ExtendedKalmanFilter(dim_x=6, dim_z=1)
+        f = ExtendedKalmanFilter(dim_x=n, dim_z=suite.dim)
         f.x = traj.states[0].copy()
-        f.P = np.zeros((6, 6))
+        f.P = np.zeros((n, n))
         f.R = config.meas_cov
         f.predict_x = lambda _u: None  # the state step is done explicitly below
         for k in range(traj.steps):
             scale = np.repeat(moving[k], 2)
             u = traj.controls[k] + sig_u * scale * draws.odometry[r, k]
-            F, G = models.pair_jacobians(f.x, u, config.dt)
+            F, G = models.team_jacobians(f.x, u, config.dt)
             f.F = F
             f.Q = G @ config.step_control_cov(moving[k]) @ G.T
-            f.x = models.pair_step(f.x, u, config.dt)  # filterpy's predict_x is linear: step here
+            f.x = models.team_step(f.x, u, config.dt)  # filterpy's predict_x is linear: step here
             f.predict()
-            z = models.range_model(traj.states[k + 1]) + sig_z[0] * draws.measurement[r, k, 0]
-            f.update(
-                np.array([z]),
-                lambda x: models.range_jacobian(x)[None, :],
-                lambda x: np.array([models.range_model(x)]),
-            )
+            z = suite.h(traj.states[k + 1]) + sig_z * draws.measurement[r, k]
+            f.update(z, suite.jacobian, suite.h, residual=suite.residual)
         out[r] = f.x
     return out
 
@@ -86,14 +87,14 @@ def time_engine(traj, config, draws, repeats: int = 3) -> float:
 
 
 def truncated(traj, steps: int):
-    """The first ``steps`` steps of a trajectory (both vehicles still moving)."""
+    """The first ``steps`` steps of a trajectory (every vehicle still moving)."""
     from planner.problem.trajectory import Trajectory
 
     return Trajectory(
         dt=traj.dt,
         states=traj.states[: steps + 1],
         controls=traj.controls[:steps],
-        arrival_step=(steps, steps),
+        arrival_step=(steps,) * traj.n_vehicles,
         planner=traj.planner,
     )
 
@@ -113,11 +114,11 @@ def main() -> None:
     config = filter_config(scenario)
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
-    draws = montecarlo.draw_noise(rng, args.runs, traj.steps, 1)
+    draws = montecarlo.draw_noise(
+        rng, args.runs, traj.steps, config.measurement_dim, traj.n_vehicles
+    )
     t_draw = time.perf_counter() - t0
-    # warm-up: numba compiles (or loads its cache) on first call
-    sub = montecarlo.NoiseDraws(draws.odometry[:2], draws.measurement[:2], draws.initial[:2])
-    montecarlo.simulate(traj.states, traj.controls, traj.moving(), traj.arrival_step, config, sub)
+    montecarlo.warm_up()  # numba compiles (or loads its cache) once
     t_engine = time_engine(traj, config, draws)
 
     n_fp = args.filterpy_runs

@@ -1,8 +1,9 @@
 """Filter consistency over time: ANEES of the full state at several instants.
 
-``N · ANEES ~ χ²(6N)`` for a consistent filter; values above the upper bound mean
-the EKF is overconfident.  Uses the full history of ``--runs`` runs (memory grows
-as runs × steps × 36 doubles, so keep runs in the hundreds).
+``R · ANEES ~ χ²(3N · R)`` over R runs of N vehicles for a consistent filter;
+values above the upper bound mean the EKF is overconfident.  Uses the full
+history of ``--runs`` runs (memory grows as runs × steps × (3N)² doubles, so keep
+runs in the hundreds).
 
 Usage::
 
@@ -16,7 +17,7 @@ import dataclasses
 
 import numpy as np
 
-from estimation import models, montecarlo
+from estimation import layout, models, montecarlo
 from planner.families import make_family
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import load_scenario
@@ -26,7 +27,7 @@ def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> l
     """ANEES of the full state at each of ``steps`` over ``runs`` runs."""
     config = filter_config(scenario)
     draws = montecarlo.draw_noise(
-        np.random.default_rng(seed), runs, traj.steps, 3 if config.use_bearing else 1
+        np.random.default_rng(seed), runs, traj.steps, config.measurement_dim, traj.n_vehicles
     )
     res = montecarlo.simulate(
         traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws, keep=runs
@@ -34,7 +35,8 @@ def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> l
     out = []
     for k in steps:
         e = res.est_history[:, k] - traj.states[k]
-        e[:, models.HEADING_IDX] = models.wrap_angle(e[:, models.HEADING_IDX])
+        heading = layout.heading_idx(traj.n_vehicles)
+        e[:, heading] = models.wrap_angle(e[:, heading])
         sol = np.linalg.solve(res.cov_history[:, k], e[..., None])[..., 0]
         out.append(float(np.einsum("ni,ni->n", e, sol).mean()))
     return out
@@ -45,9 +47,9 @@ def main() -> None:
     p.add_argument("--runs", type=int, default=200)
     p.add_argument("--seed", type=int, default=5)
     args = p.parse_args()
-    lo, hi = montecarlo.anees_bounds(args.runs, 6)
-    print(f"ANEES of the full state, {args.runs} runs; 95% bounds [{lo:.2f}, {hi:.2f}]")
     base = load_scenario("thesis")
+    lo, hi = montecarlo.anees_bounds(args.runs, layout.state_dim(len(base.vehicles)))
+    print(f"ANEES of the full state, {args.runs} runs; 95% bounds [{lo:.2f}, {hi:.2f}]")
     for meas in (("range",), ("range", "bearing")):
         sc = dataclasses.replace(base, sensors=dataclasses.replace(base.sensors, measurements=meas))
         for family in ("straight", "sine-inphase", "sine-outphase", "sine-diff"):

@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation import observability as ob
+from estimation.sensors import SensorSuite
 from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
 from planner.problem.scenario import Scenario, load_scenario
@@ -54,9 +55,8 @@ D_ZERO = 1e-6
 
 def meas_cov(scenario: Scenario, measurement: str) -> np.ndarray:
     """R for a measurement set from the scenario's noise."""
-    use_range, use_bearing = ob.MEASUREMENTS[measurement]
     n = scenario.noise
-    return np.diag([n.sigma_range**2] * use_range + [n.sigma_bearing**2] * (2 * use_bearing))
+    return SensorSuite.from_names(measurement, n.sigma_range, n.sigma_bearing).covariance()
 
 
 def null_description(spec: ob.GramianSpectrum) -> str:
@@ -146,13 +146,13 @@ def lie_summary(trajs: dict, rng: np.random.Generator, n_random: int) -> dict:
     """Lie ranks at random states and along every family, per measurement set."""
     X = rng.uniform(-5000.0, 5000.0, (n_random, 6))
     X[:, [2, 5]] = rng.uniform(-np.pi, np.pi, (n_random, 2))
-    X = X[np.hypot(X[:, 3] - X[:, 0], X[:, 4] - X[:, 1]) > 1.0]
+    X = X[ob.sensor_suite("range").row_distance(X)[:, 0] > 1.0]
     along = np.concatenate([t.states[::10] for t in trajs.values()])
     start = next(iter(trajs.values())).states[0]
     out = {}
     for measurement in ob.MEASUREMENTS:
         res = ob.lie_observability(start, measurement)
-        sym = ob.pair_symmetry_directions(start)
+        sym = ob.symmetry_directions(start)
         basis = np.linalg.qr(sym.T)[0]
         same = np.allclose(res.null_space @ res.null_space.T, basis @ basis.T, atol=1e-8)
         entry = {}
@@ -165,7 +165,7 @@ def lie_summary(trajs: dict, rng: np.random.Generator, n_random: int) -> dict:
                     "states": int(r.size),
                 }
         obs = ob.lie_observability_matrix(X, measurement)
-        G = ob.pair_symmetry_directions(X)
+        G = ob.symmetry_directions(X)
         entry["max_rigid_motion_residual"] = float(
             np.abs(obs @ np.swapaxes(G, -1, -2)).max() / (np.abs(obs).max() * np.abs(G).max())
         )
@@ -262,7 +262,7 @@ def print_tables(report: dict, radii: list[float], runs: int) -> None:
         )
     print(
         f"  thesis eq. 3.22 as printed: rank {lie['thesis_eq_3_22_rank_at_start']} "
-        "(absolute-heading rows from L_f h = ∇h·x; see estimation/observability.py)"
+        "(absolute-heading rows from L_f h = ∇h·x; see estimation/observability/lie.py)"
     )
     print()
     for m in ob.MEASUREMENTS:

@@ -324,6 +324,41 @@ def test_gated_updates_are_counted():
     np.testing.assert_allclose(res.est_history[0], traj.states, atol=1e-9)
 
 
+def test_gated_rows_of_one_pair_leave_the_other_pairs_updating():
+    # Vehicles 0 and 1 pass within 5e-7 m at step 50 while vehicle 2 flies 200 m away:
+    # at that step only the (0, 1) range row is skipped (and the update counted as
+    # gated); the (0, 2) row still updates, in the kernel as in the numpy EKF.
+    k = np.arange(101)
+    X = np.zeros((101, 9))
+    X[:, 0], X[:, 3], X[:, 4] = 3.0 * k, 300.0 - 3.0 * k, 5e-7
+    X[:, 5] = np.pi
+    X[:, 6], X[:, 7] = 3.0 * k, 200.0
+    U = np.tile([30.0, 0.0, 30.0, 0.0, 30.0, 0.0], (100, 1))
+    moving = np.ones((100, 3), dtype=bool)
+    np.testing.assert_allclose(models.team_step(X[:-1], U, DT), X[1:], atol=1e-9)
+    cfg = FilterConfig(
+        dt=DT,
+        control_cov=np.diag([0.25, 9e-6] * 3),
+        sensors=SensorSuite((Range(1.0, ((0, 1), (0, 2))),)),
+    )
+    P0_3 = np.diag([1.0, 1.0, 1e-4] * 3)
+    zero = montecarlo.NoiseDraws(np.zeros((2, 100, 6)), np.zeros((2, 100, 2)), np.zeros((2, 9)))
+    res = montecarlo.simulate(X, U, moving, (100, 100, 100), cfg, zero, P0=P0_3, keep=2)
+    np.testing.assert_array_equal(res.gated, [1, 1])
+    xs, Ps, gated = numpy_ekf(X, U, moving, cfg, zero, P0_3)
+    np.testing.assert_array_equal(gated, [1, 1])
+    np.testing.assert_allclose(res.cov_history, np.swapaxes(Ps, 0, 1), rtol=1e-9, atol=1e-12)
+
+    # the gated update (into step 50) still took the (0, 2) row: P shrank below the
+    # prediction, though less than with both rows (the step before)
+    def shrink(k):
+        F, G = models.team_jacobians(X[k], U[k], DT)
+        P_pred = F @ res.cov_history[0, k] @ F.T + G @ cfg.control_cov @ G.T
+        return np.trace(P_pred) - np.trace(res.cov_history[0, k + 1])
+
+    assert 0 < shrink(49) < shrink(48)
+
+
 def test_nees_and_anees_bounds():
     traj = weaving_pair(steps=100, hold1=0)
     cfg = config(False)
