@@ -158,7 +158,7 @@ class PairSensor:
         out = []
         for i, j in self.row_pairs():
             a, b = layout.STATE_PER_VEHICLE * i, layout.STATE_PER_VEHICLE * j
-            out.append(type(self)._value(z[b + x] - z[a + x], z[b + y] - z[a + y], z[a + t]))
+            out.append(self._value(z[b + x] - z[a + x], z[b + y] - z[a + y], z[a + t]))
         return out
 
     def h(self, x: np.ndarray) -> np.ndarray:
@@ -176,7 +176,7 @@ class PairSensor:
         with np.errstate(divide="ignore", invalid="ignore"):
             for r, (i, j) in enumerate(self.row_pairs()):
                 a, b = s * i, s * j
-                gx, gy, gt = type(self)._gradient(
+                gx, gy, gt = self._gradient(
                     x[..., b + X] - x[..., a + X], x[..., b + Y] - x[..., a + Y]
                 )
                 # Δ = p_j − p_i: the observer's position enters with a minus sign.
