@@ -270,6 +270,18 @@ class SensorSuite:
         v = self.variance_scale
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"expected a positive finite variance_scale, got {v!r}")
+        # The row description, computed once (read-only; filters call for it every step).
+        table = np.concatenate([c.row_table() for c in comps])
+        wrapped = np.concatenate([np.full(c.rows, c.wrapped) for c in comps])
+        var = np.concatenate([c.variances() for c in comps]) * v
+        for name, arr in (
+            ("table", table),
+            ("wrapped", wrapped),
+            ("var", var),
+            ("R", np.diag(var)),
+        ):
+            arr.flags.writeable = False
+            object.__setattr__(self, f"_{name}", arr)
 
     @classmethod
     def from_names(
@@ -318,7 +330,7 @@ class SensorSuite:
 
     def row_table(self) -> np.ndarray:
         """``(kind, observer, target)`` of every row, shape (m, 3), int64 (for the numba kernel)."""
-        return np.concatenate([c.row_table() for c in self.components])
+        return self._table
 
     def row_pairs(self) -> np.ndarray:
         """``(observer, target)`` of every row, shape (m, 2), int64."""
@@ -326,15 +338,15 @@ class SensorSuite:
 
     def wrapped(self) -> np.ndarray:
         """Which rows are angles whose residuals are wrapped, shape (m,), bool."""
-        return np.concatenate([np.full(c.rows, c.wrapped) for c in self.components])
+        return self._wrapped
 
     def variances(self) -> np.ndarray:
         """Noise variance of every row, shape (m,)."""
-        return np.concatenate([c.variances() for c in self.components]) * self.variance_scale
+        return self._var
 
     def covariance(self) -> np.ndarray:
-        """Measurement noise covariance ``R = diag(variances)``, shape (m, m)."""
-        return np.diag(self.variances())
+        """Measurement noise covariance ``R = diag(variances)``, shape (m, m), read-only."""
+        return self._R
 
     def scaled(self, factor: float) -> SensorSuite:
         """The same suite with every noise variance multiplied by ``factor``."""
@@ -347,17 +359,22 @@ class SensorSuite:
 
     def h(self, x: np.ndarray) -> np.ndarray:
         """Stacked model ``h(x)``, shape (..., m), angle rows wrapped."""
+        if len(self.components) == 1:
+            return self.components[0].h(x)
         return np.concatenate([c.h(x) for c in self.components], axis=-1)
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """Stacked Jacobian ``H = ∂h/∂x``, shape (..., m, 3N); undefined where a pair coincides."""
+        if len(self.components) == 1:
+            return self.components[0].jacobian(x)
         return np.concatenate([c.jacobian(x) for c in self.components], axis=-2)
 
     def wrap(self, y: np.ndarray) -> np.ndarray:
         """Differences of measurements ``y`` (..., m) with the angle rows wrapped (a copy)."""
         y = np.array(y, dtype=float)
-        w = self.wrapped()
-        y[..., w] = wrap_angle(y[..., w])
+        w = self._wrapped
+        if w.any():
+            y[..., w] = wrap_angle(y[..., w])
         return y
 
     def residual(self, z: np.ndarray, h: np.ndarray) -> np.ndarray:

@@ -53,6 +53,7 @@ def filterpy_loop(traj, config, draws, runs: int) -> np.ndarray:
     sig_z = np.sqrt(suite.variances())
     moving = traj.moving()
     n = traj.states.shape[1]
+    z_true = suite.h(traj.states[1:])  # (K, m), the same for every run
     out = np.empty((runs, n))
     for r in range(runs):
         f = ExtendedKalmanFilter(dim_x=n, dim_z=suite.dim)
@@ -68,7 +69,7 @@ def filterpy_loop(traj, config, draws, runs: int) -> np.ndarray:
             f.Q = G @ config.step_control_cov(moving[k]) @ G.T
             f.x = models.team_step(f.x, u, config.dt)  # filterpy's predict_x is linear: step here
             f.predict()
-            z = suite.h(traj.states[k + 1]) + sig_z * draws.measurement[r, k]
+            z = z_true[k] + sig_z * draws.measurement[r, k]
             f.update(z, suite.jacobian, suite.h, residual=suite.residual)
         out[r] = f.x
     return out
