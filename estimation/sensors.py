@@ -164,7 +164,9 @@ class PairSensor:
     def h(self, x: np.ndarray) -> np.ndarray:
         """Model ``h(x)``, shape (..., rows), angle rows wrapped to [-π, π)."""
         x = _state(x, self.vehicles_needed)
-        out = np.stack(self.evaluate(np.moveaxis(x, -1, 0)), axis=-1)
+        out = np.empty(x.shape[:-1] + (self.rows,))
+        for r, v in enumerate(self.evaluate(_Entries(x))):
+            out[..., r] = v
         return wrap_angle(out) if self.wrapped else out
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
@@ -225,6 +227,21 @@ class Bearing(PairSensor):
 
 #: Components by name, in the order a suite built from names stacks them.
 COMPONENTS: dict[str, type[PairSensor]] = {"range": Range, "bearing": Bearing}
+
+
+class _Entries:
+    """An array's state entries as a sequence, ``z[k] = x[..., k]`` (no axes moved)."""
+
+    __slots__ = ("x",)
+
+    def __init__(self, x: np.ndarray) -> None:
+        self.x = x
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        return self.x[..., k]
+
+    def __len__(self) -> int:
+        return self.x.shape[-1]
 
 
 def _state(x: object, needed: int) -> np.ndarray:
