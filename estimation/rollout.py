@@ -155,7 +155,3 @@ def covariance_rollout(
         if history:
             out[..., k + 1, :, :] = P
     return out if history else P
-
-
-#: Kept for callers not yet on :func:`estimation.layout.position_rmse`.
-position_rmse = layout.position_rmse

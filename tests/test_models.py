@@ -142,47 +142,47 @@ def test_wrap_angle_fixed_points_and_arrays():
     np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
 
 
-# ----------------------------------------------------------------------- pair_step
+# ----------------------------------------------------------------------- team_step
 
 
-def test_pair_step_analytic_straight_and_hold():
+def test_team_step_analytic_straight_and_hold():
     x = np.array([10.0, -5.0, np.pi / 3, 0.0, 300.0, -np.pi / 2])
     u = np.array([30.0, 0.0, 20.0, 0.1])
-    nxt = models.pair_step(x, u, DT)
+    nxt = models.team_step(x, u, DT)
     np.testing.assert_allclose(
         nxt,
         [10.0 + 3.0 * 0.5, -5.0 + 3.0 * np.sqrt(3) / 2, np.pi / 3, 0.0, 298.0, -np.pi / 2 + 0.01],
         atol=1e-12,
     )
     # Zero controls hold the state.
-    np.testing.assert_array_equal(models.pair_step(x, np.zeros(4), DT), x)
+    np.testing.assert_array_equal(models.team_step(x, np.zeros(4), DT), x)
 
 
-def test_pair_step_broadcasts_like_a_loop():
+def test_team_step_broadcasts_like_a_loop():
     rng = np.random.default_rng(11)
     xs = np.stack([random_state(rng) for _ in range(5)])  # (5, 6)
     us = np.stack([random_control(rng) for _ in range(5)])  # (5, 4)
     x_copy, u_copy = xs.copy(), us.copy()
 
-    batched = models.pair_step(xs, us, DT)
+    batched = models.team_step(xs, us, DT)
     assert batched.shape == (5, 6)
     for r in range(5):
-        np.testing.assert_allclose(batched[r], models.pair_step(xs[r], us[r], DT), rtol=1e-15)
+        np.testing.assert_allclose(batched[r], models.team_step(xs[r], us[r], DT), rtol=1e-15)
     # One state, many controls; many states, one control.
-    one_x = models.pair_step(xs[0], us, DT)
+    one_x = models.team_step(xs[0], us, DT)
     assert one_x.shape == (5, 6)
     for r in range(5):
-        np.testing.assert_allclose(one_x[r], models.pair_step(xs[0], us[r], DT), rtol=1e-15)
-    one_u = models.pair_step(xs, us[0], DT)
+        np.testing.assert_allclose(one_x[r], models.team_step(xs[0], us[r], DT), rtol=1e-15)
+    one_u = models.team_step(xs, us[0], DT)
     assert one_u.shape == (5, 6)
     for r in range(5):
-        np.testing.assert_allclose(one_u[r], models.pair_step(xs[r], us[0], DT), rtol=1e-15)
+        np.testing.assert_allclose(one_u[r], models.team_step(xs[r], us[0], DT), rtol=1e-15)
     # Outer product over two leading axes.
-    grid = models.pair_step(xs[:, None, :], us[None, :, :], DT)
+    grid = models.team_step(xs[:, None, :], us[None, :, :], DT)
     assert grid.shape == (5, 5, 6)
     for a in range(5):
         for b in range(5):
-            np.testing.assert_allclose(grid[a, b], models.pair_step(xs[a], us[b], DT), rtol=1e-15)
+            np.testing.assert_allclose(grid[a, b], models.team_step(xs[a], us[b], DT), rtol=1e-15)
     # Inputs untouched.
     np.testing.assert_array_equal(xs, x_copy)
     np.testing.assert_array_equal(us, u_copy)
@@ -192,11 +192,11 @@ def test_jacobians_broadcast_like_a_loop():
     rng = np.random.default_rng(12)
     xs = np.stack([random_state(rng) for _ in range(4)])
     us = np.stack([random_control(rng) for _ in range(4)])
-    F, G = models.pair_jacobians(xs[:, None, :], us[None, :, :], DT)
+    F, G = models.team_jacobians(xs[:, None, :], us[None, :, :], DT)
     assert F.shape == (4, 4, 6, 6) and G.shape == (4, 4, 6, 4)
     for a in range(4):
         for b in range(4):
-            Fab, Gab = models.pair_jacobians(xs[a], us[b], DT)
+            Fab, Gab = models.team_jacobians(xs[a], us[b], DT)
             np.testing.assert_array_equal(F[a, b], Fab)
             np.testing.assert_array_equal(G[a, b], Gab)
 

@@ -183,7 +183,7 @@ def test_lie_matrix_matches_nested_finite_differences(measurement, seed):
 def test_lie_null_space_is_the_rigid_motion_of_the_formation(measurement):
     X = random_states(np.random.default_rng(7), 50)
     obs = ob.lie_observability_matrix(X, measurement, order=3)
-    G = ob.pair_symmetry_directions(X)  # (50, 3, 6)
+    G = ob.symmetry_directions(X)  # (50, 3, 6)
     scale = np.abs(obs).max(axis=(-2, -1), keepdims=True)
     assert np.abs(obs @ np.swapaxes(G, -1, -2)).max() <= 1e-10 * scale.max()
     np.testing.assert_array_equal(ob.lie_observability_rank(X, measurement, order=3), 3)
@@ -224,7 +224,7 @@ def test_thesis_eq_3_22_has_rank_4_but_contradicts_the_rotation_symmetry():
     x = np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0])  # the thesis's start
     T = ob.thesis_eq_3_22(x)
     assert np.linalg.matrix_rank(T) == 4
-    rotation = ob.pair_symmetry_directions(x)[2]
+    rotation = ob.symmetry_directions(x)[2]
     assert np.abs(T @ rotation).max() == pytest.approx(1.0)  # the −e_θ rows see it
     obs = ob.lie_observability_matrix(x, "range+bearing")
     assert np.abs(obs @ rotation).max() < 1e-12  # the correct rows do not
@@ -504,8 +504,6 @@ def test_three_vehicle_lie_rank_is_six_with_ranges_on_two_pairs():
     np.testing.assert_array_equal(ob.lie_observability_rank(X, one), 3)
     bearings = SensorSuite((Bearing(1.0, ((0, 1), (0, 2))),))
     np.testing.assert_array_equal(ob.lie_observability_rank(X, bearings), 6)
-    # the two-vehicle name and the general one are the same function
-    assert ob.pair_symmetry_directions is ob.symmetry_directions
 
 
 @pytest.mark.parametrize("n", [2, 3, 5])

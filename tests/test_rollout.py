@@ -145,7 +145,7 @@ def test_max_range_disables_updates():
     def reference(max_range: float) -> np.ndarray:
         P = P0.copy()
         for k in range(traj.steps):
-            F, G = models.pair_jacobians(traj.states[k], traj.controls[k], DT)
+            F, G = models.team_jacobians(traj.states[k], traj.controls[k], DT)
             P = F @ P @ F.T + G @ CONTROL_COV @ G.T
             if rho[k] <= max_range:
                 H = Range().jacobian(traj.states[k + 1])

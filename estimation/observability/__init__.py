@@ -125,7 +125,6 @@ from estimation.observability.lie import (
     lie_observability_matrix,
     lie_observability_rank,
     lie_words,
-    pair_symmetry_directions,
     symmetry_directions,
     thesis_eq_3_22,
 )
@@ -164,7 +163,6 @@ __all__ = [
     "linear_observability",
     "linear_observability_matrix",
     "observability_gramian",
-    "pair_symmetry_directions",
     "position_jacobians",
     "relative_basis",
     "relative_gramian",

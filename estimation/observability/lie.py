@@ -224,10 +224,6 @@ def symmetry_directions(x: np.ndarray) -> np.ndarray:
     return G
 
 
-#: The two-vehicle name, kept for callers written before the layout was general.
-pair_symmetry_directions = symmetry_directions
-
-
 def thesis_eq_3_22(x: np.ndarray) -> np.ndarray:
     """The thesis's observability matrix (eq. 3.22) as printed, for comparison, (..., 6, 6).
 
