@@ -1,13 +1,17 @@
-"""OMPL's own planners as baselines on the same joint two-Dubins problem.
+"""OMPL's own planners as baselines on the same joint Dubins problem.
 
 ``ompl-rrt`` (``og.RRT``), ``ompl-rrtconnect`` (``og.RRTConnect``) and
 ``ompl-rrtstar`` (``og.RRTstar`` with the path-length objective) run unchanged on
-the space of :mod:`planner.space.joint`.  They know nothing of time: a joint path is a
-sequence of joint states, and the plan flies each vehicle along its own Dubins
-curves through its states at the scenario speed (:func:`path_to_trajectory`);
-the vehicle that ends first holds.  The result is checked like any other plan,
-so a path that is too long for the deadline or whose vehicles, once timed,
-come too close is reported as not solved.
+the problem of :func:`planner.space.setup.make_problem`.  They know nothing of
+time: a joint path is a sequence of joint states, and the plan flies each
+vehicle along its own Dubins curves through its states at the scenario speed
+(:func:`path_to_trajectory`); the vehicle that ends first holds.  The result is
+checked like any other plan, so a path that is too long for the deadline or
+whose vehicles, once timed, come too close is reported as not solved.
+
+Their one parameter, ``max_iterations`` (:class:`OmplParams`), bounds the
+termination condition, not the planner (:func:`termination`): OMPL's planners
+ask the condition once per iteration.
 
 Seeding: OMPL's random generators take their seeds from one global generator
 that ``ou.RNG.setSeed`` may set only before any OMPL object exists, and OMPL
@@ -22,17 +26,21 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from planner.problem.scenario import Scenario
+from estimation import layout
+from planner.problem.params import scenario_params
+from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanningError, PlanResult, checked_result, register, search_budget
 from planner.space import dubins
-from planner.space.joint import make_setup, state_to_array, steering_radius
+from planner.space.setup import JointProblem, make_problem
+from planner.space.state_space import steering_radius
 
 _SEEDED: list[int] = []
 
@@ -50,8 +58,26 @@ def seed_ompl(seed: int) -> bool:
     return ou.RNG.getSeed() == int(seed) + 1
 
 
+@dataclass(frozen=True)
+class OmplParams:
+    """Parameters of an OMPL baseline, read from its ``[planners.<name>]`` table.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Stop the search after this many termination checks (≈ iterations; 0: only the
+        time limit).  With it, an optimizing planner is reproducible.
+    """
+
+    max_iterations: int = 0
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 0:
+            raise ValueError(f"expected max_iterations ≥ 0, got {self.max_iterations}")
+
+
 def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> Trajectory:
-    """Fly each vehicle along its Dubins curves through joint ``states`` (n, 6) at speed.
+    """Fly each vehicle along its Dubins curves through joint ``states`` (n, 3N) at speed.
 
     Positions every ``speed × dt`` metres of arc, the last one at the path's end
     (a final partial step), then :meth:`Trajectory.from_positions`.
@@ -59,8 +85,7 @@ def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> 
     radius = steering_radius(scenario)
     step = scenario.speed * scenario.dt
     paths = []
-    for i in range(2):
-        pose = states[:, 3 * i : 3 * i + 3]
+    for pose in np.swapaxes(layout.split_state(states), 0, 1):  # (n, 3) per vehicle
         if len(pose) < 2:
             pose = np.vstack([pose, pose])
         word, seg = dubins.shortest_paths(pose[:-1], pose[1:], radius)
@@ -77,24 +102,20 @@ def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> 
     return Trajectory.from_positions(scenario.dt, tuple(paths), planner)
 
 
-def _termination(time_limit: float, params: dict) -> ob.PlannerTerminationCondition:
-    """``time_limit`` [s], or also ``max_iterations`` solver iterations if the scenario sets it.
+def termination(time_limit: float, max_iterations: int = 0) -> ob.PlannerTerminationCondition:
+    """``time_limit`` [s], or also ``max_iterations`` checks of the condition if > 0.
 
     OMPL's planners ask the condition once per iteration, so counting the calls
     gives an iteration limit, which makes an optimizing planner reproducible.
     """
-    unknown = set(params) - {"max_iterations"}
-    if unknown:
-        raise PlanningError(f"unknown OMPL planner parameters {sorted(unknown)}")
     timed = ob.timedPlannerTerminationCondition(time_limit)
-    limit = int(params.get("max_iterations", 0))
-    if limit <= 0:
+    if max_iterations <= 0:
         return timed
     calls = [0]
 
     def done() -> bool:
         calls[0] += 1
-        return calls[0] > limit
+        return calls[0] > max_iterations
 
     return ob.plannerOrTerminationCondition(timed, ob.PlannerTerminationCondition(done))
 
@@ -119,8 +140,27 @@ BASELINES: dict[str, tuple[Callable[[ob.SpaceInformation], ob.Planner], bool, st
 }
 
 
+def baseline_factory(name: str) -> Callable[[JointProblem, int, OmplParams], ob.Planner]:
+    """``factory(problem, seed, params)`` for the registry: OMPL's planner, named ``name``.
+
+    ``seed`` cannot reach OMPL's global generator once the problem exists (see
+    :func:`seed_ompl`), and ``params.max_iterations`` belongs to the termination
+    condition (:func:`termination`); neither changes the planner.
+    """
+    make = BASELINES[name][0]
+
+    def factory(problem: JointProblem, seed: int, params: OmplParams) -> ob.Planner:
+        planner = make(problem.si)
+        planner.setName(name)
+        return planner
+
+    factory.__name__ = f"make_{name.replace('-', '_')}"
+    return factory
+
+
 def _ompl_plan(name: str) -> Callable[..., PlanResult]:
-    factory, optimizing, _ = BASELINES[name]
+    optimizing = BASELINES[name][1]
+    factory = baseline_factory(name)
 
     def plan(
         scenario: Scenario,
@@ -130,15 +170,19 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
         t0 = time.perf_counter()
+        try:
+            params = scenario_params(OmplParams, scenario, name)
+        except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
+            raise PlanningError(str(exc)) from None
         seeded = seed_ompl(seed)
-        problem = make_setup(scenario, seed)
+        problem = make_problem(scenario, seed)
         ss = problem.setup
-        if optimizing:
+        if optimizing:  # RRT* needs no informed sampler: OMPL's own path-length objective
             ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(problem.si))
-        ss.setPlanner(factory(problem.si))
+        ss.setPlanner(factory(problem, seed, params))
         if progress is not None:
             progress(0.0, f"{name}: planning")
-        ss.solve(_termination(search_budget(time_limit, t0), scenario.planner_params(name)))
+        ss.solve(termination(search_budget(time_limit, t0), params.max_iterations))
         exact = ss.haveExactSolutionPath()
         if exact:
             ss.simplifySolution(0.0)  # 0: simplify until no shortcut helps (deterministic)
@@ -146,8 +190,8 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         trajectory = None
         if exact:
             path = ss.getSolutionPath()
-            states = np.array([state_to_array(s) for s in path.getStates()])
-            info["path"] = [s.reshape(2, 3)[:, :2].tolist() for s in states]
+            states = problem.path_array(path)
+            info["path"] = layout.positions(states).tolist()
             info["path_length"] = float(path.length())
             trajectory = path_to_trajectory(states, scenario, name)
         elapsed = time.perf_counter() - t0
@@ -161,4 +205,4 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
 
 
 for _name, (_f, _opt, _desc) in BASELINES.items():
-    register(_name, _desc)(_ompl_plan(_name))
+    register(_name, _desc, params=OmplParams, factory=baseline_factory(_name))(_ompl_plan(_name))

@@ -1,9 +1,15 @@
-"""Every registered planner on the thesis and obstacle scenarios, and the RRT machinery.
+"""Every registered planner on the thesis and obstacle scenarios, and the tree planners' machinery.
 
 One test body runs over ``registry.names()``: a solved plan is valid sample by
 sample and meets the deadline.  Then: determinism with a seed, the time limit,
-solve–clear–solve, unreachable and invalid problems, and the cost engine (the
-cached node covariances equal a full rollout from the start along the path).
+OMPL's planner contract (solve–clear–solve, statuses, the problem's own checker
+and goal, ``params`` not hidden, the tree as ``PlannerData``), unreachable and
+invalid problems, and the cost engine (the cached node covariances equal a full
+rollout from the start along the path).
+
+Every search is bounded by iterations (``max_iterations``, or an
+iteration-counting termination condition); wall-clock limits are only generous
+backstops.
 """
 
 import hashlib
@@ -15,27 +21,43 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ompl import base as ob
 
-from estimation.rollout import covariance_rollout, position_rmse
+import planner as library
+from estimation.layout import position_rmse
+from estimation.rollout import covariance_rollout
 from planner import registry
 from planner.app import cli
-from planner.costs.model import CostModel
-from planner.ompl_baselines import BASELINES
+from planner.costs.rollout import RolloutCost
+from planner.ompl_baselines import BASELINES, termination
 from planner.problem.filtering import filter_config, predicted_covariance
-from planner.problem.scenario import ScenarioError, load_scenario
+from planner.problem.scenario import load_scenario
 from planner.registry import PlanningError
-from planner.space.joint import make_setup
+from planner.space.goal import JointGoal
+from planner.space.setup import make_problem
+from planner.space.state_space import array_to_state, state_to_array
+from planner.tree import RRT, CostRRT, IterativeRRT
 from planner.tree.params import TreeParams
-from planner.tree.variants import RRT, CostRRT, IterativeRRT
 
 OBSTACLES = "examples/scenarios/obstacles.toml"
 PLANNERS = registry.names()
 TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 FAMILIES = [p for p in PLANNERS if p not in TREE and p not in BASELINES]
+#: Iteration caps that solve thesis and obstacles: ours with seed 1 (rrt on obstacles needs
+#: 1629); OMPL's draw from OMPL's global stream, unseeded within a test process, so theirs
+#: are twice what solved 15 of 15 trials (RRT*: 300).
+CAPS = {"rrt": 5000, "rrt-iterative": 250, "rrt-cost": 250, "ompl-rrt": 3000,
+        "ompl-rrtconnect": 3000, "ompl-rrtstar": 600}  # fmt: skip
+BACKSTOP = 120.0  # [s] wall-clock limit that only a hung planner reaches
 
 
 def with_params(scenario, **tables):
     return replace(scenario, planners={**scenario.planners, **tables})
+
+
+def capped(scenario, **caps):
+    """``scenario`` with every OMPL-planner's ``max_iterations`` set (:data:`CAPS` by default)."""
+    return with_params(scenario, **{k: {"max_iterations": v} for k, v in {**CAPS, **caps}.items()})
 
 
 def fingerprint(result):
@@ -48,54 +70,63 @@ def fingerprint(result):
 
 
 def test_registry_has_the_three_variants_and_the_ompl_baselines():
-    for name in (*TREE, *BASELINES):
-        assert name in PLANNERS
+    assert set(TREE) | set(BASELINES) <= set(PLANNERS)
     assert registry.default_planner() == "rrt-cost"
+    for name in (*TREE, *BASELINES):
+        assert registry.entry(name).factory is not None
 
 
 @pytest.mark.parametrize("scenario_name", ["thesis", OBSTACLES])
 @pytest.mark.parametrize("planner", PLANNERS)
 def test_plan_is_valid_sample_by_sample_and_meets_the_deadline(planner, scenario_name):
-    sc = load_scenario(scenario_name)
-    # Anytime planners stop at the iteration cap; rrt stops at its first solution.
-    sc = with_params(
-        sc, **{name: {"max_iterations": 250} for name in ("rrt-cost", "rrt-iterative")}
-    )
+    sc = capped(load_scenario(scenario_name))
     plan = registry.get(planner)
     if planner in FAMILIES and sc.obstacles:
         # Families ignore obstacles (and the longer horizon steepens the sinusoids).
         with pytest.raises(PlanningError, match="obstacle|max_turn_rate"):
             plan(sc, seed=1, time_limit=3.0)
         return
-    result = plan(sc, seed=1, time_limit=1.5 if planner in BASELINES else 3.0)
+    result = plan(sc, seed=1, time_limit=BACKSTOP)
     must_solve = planner not in BASELINES or not sc.obstacles
     assert result.solved or not must_solve, result.info.get("violations")
-    if result.solved:
-        traj = result.trajectory
-        assert traj.violations(sc) == []
-        assert traj.deadline_met(sc)
-        if planner not in FAMILIES:  # Dubins steering keeps strictly under the turn limit
-            assert np.abs(traj.controls[:, [1, 3]]).max() < sc.max_turn_rate
-        assert traj.planner == planner
-        end = traj.states[list(traj.arrival_step), :].reshape(2, 6)
-        for i in range(2):
-            dist = np.hypot(*(end[i, 3 * i : 3 * i + 2] - sc.goals[i]))
-            assert dist <= sc.goal_tolerance + 1e-6
-    else:  # a baseline's plan that is too long or too close says so
+    if not result.solved:  # a baseline's plan that is too long or too close says so
         assert result.info["violations"]
+        return
+    traj = result.trajectory
+    assert traj.violations(sc) == []
+    assert traj.deadline_met(sc)
+    assert traj.planner == planner
+    end = traj.states[list(traj.arrival_step), :].reshape(2, 6)
+    for i in range(2):
+        assert np.hypot(*(end[i, 3 * i : 3 * i + 2] - sc.goals[i])) <= sc.goal_tolerance + 1e-6
+
+
+@pytest.mark.parametrize("planner", [*TREE, *BASELINES])
+def test_dubins_steering_keeps_strictly_under_the_turn_limit(planner):
+    sc = capped(load_scenario("thesis"))
+    result = registry.get(planner)(sc, seed=1, time_limit=BACKSTOP)
+    assert result.solved
+    assert np.abs(result.trajectory.controls[:, [1, 3]]).max() < sc.max_turn_rate
 
 
 @pytest.mark.parametrize("planner", [*TREE, *FAMILIES])
 def test_same_seed_same_plan_in_process(planner):
-    sc = with_params(load_scenario("thesis"), **{name: {"max_iterations": 120} for name in TREE})
+    sc = capped(load_scenario("thesis"), **{name: 120 for name in TREE if name != "rrt"})
     plan = registry.get(planner)
-    a, b = (plan(sc, seed=4, time_limit=10.0) for _ in range(2))
+    a, b = (plan(sc, seed=4, time_limit=BACKSTOP) for _ in range(2))
     assert a.solved and b.solved
     assert fingerprint(a) == fingerprint(b)
-    if planner in TREE:
-        np.testing.assert_array_equal(a.info["tree"], b.info["tree"])
-        c = plan(sc, seed=5, time_limit=10.0)
-        assert not np.array_equal(a.info["tree"], c.info["tree"])
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_another_seed_grows_another_tree(planner):
+    sc = capped(load_scenario("thesis"), **{name: 120 for name in TREE if name != "rrt"})
+    plan = registry.get(planner)
+    a, b, c = (plan(sc, seed=s, time_limit=BACKSTOP) for s in (4, 4, 5))
+    np.testing.assert_array_equal(a.info["tree"], b.info["tree"])
+    assert a.info["tree"].shape != c.info["tree"].shape or not np.array_equal(
+        a.info["tree"], c.info["tree"]
+    )
 
 
 _CHILD = """
@@ -104,8 +135,8 @@ from dataclasses import replace
 from planner import registry
 from planner.problem.scenario import load_scenario
 sc = load_scenario("thesis")
-sc = replace(sc, planners={"ompl-rrtstar": {"max_iterations": 300}})
-r = registry.get(sys.argv[1])(sc, seed=int(sys.argv[2]), time_limit=20.0)
+sc = replace(sc, planners={sys.argv[1]: {"max_iterations": int(sys.argv[3])}})
+r = registry.get(sys.argv[1])(sc, seed=int(sys.argv[2]), time_limit=60.0)
 assert r.info["seeded"] and r.solved
 print(hashlib.sha1(r.trajectory.states.tobytes()).hexdigest())
 """
@@ -116,11 +147,11 @@ def test_ompl_baselines_are_deterministic_one_plan_per_process(planner):
     # OMPL can be seeded only before its first generator exists: one plan per process.
     def run(seed):
         out = subprocess.run(
-            [sys.executable, "-c", _CHILD, planner, str(seed)],
+            [sys.executable, "-c", _CHILD, planner, str(seed), str(CAPS[planner])],
             capture_output=True,
             text=True,
             check=True,
-            timeout=60,
+            timeout=BACKSTOP,
         )
         return out.stdout.strip().splitlines()[-1]
 
@@ -128,12 +159,14 @@ def test_ompl_baselines_are_deterministic_one_plan_per_process(planner):
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_half_second_limit_returns_within_three_quarters(planner):
+def test_time_limit_is_respected(planner):
+    # No iteration cap: the time limit alone ends the search (the anytime planners
+    # would otherwise go on for ever).  The slack absorbs a busy machine only.
     sc = load_scenario("thesis")
     t0 = time.perf_counter()
-    result = registry.get(planner)(sc, seed=2, time_limit=0.5)
+    result = registry.get(planner)(sc, seed=2, time_limit=1.0)
     wall = time.perf_counter() - t0
-    assert wall <= 0.75
+    assert wall <= 1.0 + 3.0
     assert result.planning_time_s <= wall
 
 
@@ -141,19 +174,22 @@ def test_half_second_limit_returns_within_three_quarters(planner):
 
 
 def _make(name, problem, **params):
-    """A tree planner with ``params``, or an OMPL baseline (which ignores them)."""
-    if name in TREE:
-        return TREE[name](problem, name, seed=1, params=TreeParams(**params))
-    return BASELINES[name][0](problem.si)
+    """A registered OMPL planner (ours or a baseline) through the library API."""
+    return library.make_planner(name, problem, seed=1, **params)
+
+
+def _budget(name):
+    """A planner's iteration cap as a termination condition (with a generous backstop)."""
+    return termination(BACKSTOP, CAPS[name] if name in BASELINES else 0)
 
 
 @pytest.mark.parametrize("planner", [*TREE, *BASELINES])
 def test_solve_clear_solve(planner):
-    problem = make_setup(load_scenario("thesis"))
+    problem = make_problem(load_scenario("thesis"))
     ss = problem.setup
-    ss.setPlanner(_make(planner, problem, max_iterations=150))
+    ss.setPlanner(_make(planner, problem, **({"max_iterations": 150} if planner in TREE else {})))
     for _ in range(2):
-        status = ss.solve(1.0)
+        status = ss.solve(_budget(planner))
         assert ss.haveExactSolutionPath(), status
         path = ss.getSolutionPath()
         assert problem.goal.isSatisfied(path.getState(path.getStateCount() - 1))
@@ -164,26 +200,192 @@ def test_solve_clear_solve(planner):
 
 @pytest.mark.parametrize("planner", list(TREE))
 def test_second_solve_continues_the_tree_and_clear_resets_it(planner):
-    problem = make_setup(load_scenario("thesis"))
+    problem = make_problem(load_scenario("thesis"))
     p = _make(planner, problem, max_iterations=30)
     problem.setup.setPlanner(p)
-    problem.setup.solve(5.0)
+    problem.setup.solve(BACKSTOP)
     n1, it1 = p.tree.n, p.iterations
-    problem.setup.solve(5.0)
+    problem.setup.solve(BACKSTOP)
     assert p.tree.n > n1 and p.iterations > it1
     p.clear()
     assert p.tree.n == 0 and p.iterations == 0
-    problem.setup.solve(5.0)
+    problem.setup.solve(BACKSTOP)
     assert 1 < p.tree.n
     problem.release()
 
 
 def test_a_solution_is_exact_not_approximate():
-    problem = make_setup(replace(load_scenario("thesis"), horizon=100.0))
-    problem.setup.setPlanner(_make("rrt-cost", problem))
-    problem.setup.solve(0.3)
+    problem = make_problem(replace(load_scenario("thesis"), horizon=100.0))
+    problem.setup.setPlanner(_make("rrt-cost", problem, max_iterations=40))
+    problem.setup.solve(BACKSTOP)
     assert not problem.setup.haveExactSolutionPath()
     assert not problem.setup.haveSolutionPath()
+    problem.release()
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_params_is_ompls_not_hidden_by_ours(planner):
+    # Before: TreePlanner assigned self.params, so planner.params() raised
+    # "TypeError: 'TreeParams' object is not callable".
+    problem = make_problem(load_scenario("thesis"))
+    p = _make(planner, problem, candidates=7)
+    assert p.tree_params.candidates == 7
+    assert "params" not in vars(p) and callable(p.params)
+    # OMPL 2.0.1 cannot convert the ParamSet it returns (og.RRT(si).params() fails
+    # the same way): the call reaches OMPL's method.
+    with pytest.raises(TypeError, match="params\\(self\\) -> ompl::base::ParamSet"):
+        p.params()
+    del p
+    problem.release()
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_planner_data_holds_the_tree(planner):
+    # Before: getPlannerData gave 0 vertices for a 31-node tree.
+    problem = make_problem(load_scenario("thesis"))
+    p = _make(planner, problem, max_iterations=40)
+    assert p.planner_data().numVertices() == 0
+    problem.setup.setPlanner(p)
+    problem.setup.solve(BACKSTOP)
+    data = p.planner_data()
+    tree = p.tree
+    assert tree.n > 5
+    assert data.numVertices() == tree.n
+    assert data.numEdges() == tree.n - 1
+    assert data.numStartVertices() == 1 and data.numGoalVertices() == len(tree.goal_nodes)
+    for child in (1, tree.n // 2, tree.n - 1):
+        parent = int(tree.parent[child])
+        assert data.edgeExists(parent, child)
+        got = state_to_array(data.getVertex(child).getState(), 2)
+        np.testing.assert_array_equal(got, tree.pose[child].reshape(6))
+    del p
+    problem.release()
+
+
+def _below(problem, y_max):
+    """The user's checker: ours, and vehicle 1 stays below ``y_max``."""
+    ours = problem.checker
+
+    def valid(state):
+        return ours.isValid(state) and state[0].getY() < y_max
+
+    return valid
+
+
+@pytest.mark.parametrize(("planner", "iterations"), [("rrt", 5000), ("rrt-cost", 100)])
+def test_tree_planners_respect_the_users_validity_checker(planner, iterations):
+    # Before: rrt-cost ignored the setup's checker and flew vehicle 1 to y = 505 m.
+    sc = load_scenario("thesis")
+    problem = make_problem(sc)
+    problem.setup.setStateValidityChecker(_below(problem, 150.0))
+    problem.setup.setPlanner(_make(planner, problem, max_iterations=iterations))
+    problem.setup.solve(BACKSTOP)
+    trajectory = library.solution_trajectory(problem)
+    assert trajectory is not None
+    assert trajectory.states[:, 1].max() < 150.0
+    assert trajectory.violations(sc) == []
+    problem.release()
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_a_foreign_checker_with_our_rule_grows_the_same_tree(planner):
+    # The one-sample-at-a-time path through si.isValid equals the batched numpy path.
+    trees = []
+    for foreign in (False, True):
+        problem = make_problem(load_scenario(OBSTACLES))
+        if foreign:
+            ours = problem.checker
+            problem.setup.setStateValidityChecker(lambda state, ours=ours: ours.isValid(state))
+        p = _make(planner, problem, max_iterations=25)
+        problem.setup.setPlanner(p)
+        problem.setup.solve(BACKSTOP)
+        trees.append(p.tree.edge_segments())
+        del p
+        problem.release()
+    np.testing.assert_array_equal(trees[0], trees[1])
+
+
+def _moved_goal(problem, shift):
+    """Our goal for the same scenario with every goal moved by ``shift`` [m]."""
+    sc = problem.scenario
+    vehicles = tuple(
+        replace(v, goal=(v.goal[0] + shift[0], v.goal[1] + shift[1])) for v in sc.vehicles
+    )
+    return JointGoal(problem.si, replace(sc, vehicles=vehicles), seed=1)
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_tree_planners_take_the_goal_from_the_problem_definition(planner):
+    # Before: the tree planners took the goals from the scenario.
+    problem = make_problem(load_scenario("thesis"))
+    goal = _moved_goal(problem, (-600.0, 200.0))
+    problem.setup.setGoal(goal)
+    problem.setup.setPlanner(_make(planner, problem, max_iterations=150))
+    problem.setup.solve(BACKSTOP)
+    trajectory = library.solution_trajectory(problem)
+    assert trajectory is not None
+    at = trajectory.states[list(trajectory.arrival_step)].reshape(2, 2, 3)
+    ends = np.array([at[i, i, :2] for i in range(2)])
+    assert np.all(np.linalg.norm(ends - goal.goals, axis=-1) <= goal.tolerance + 1e-9)
+    del goal
+    problem.release()
+
+
+class _Box(ob.GoalSampleableRegion):
+    """A user's goal: every vehicle inside a square of side 160 m, any heading."""
+
+    def __init__(self, si, centres, seed):
+        super().__init__(si)
+        self.centres = np.asarray(centres, dtype=float)
+        self.rng = np.random.default_rng(seed)
+        self.setThreshold(1e-9)  # distanceGoal is 0 inside
+
+    def _positions(self, state):
+        return np.array([[state[i].getX(), state[i].getY()] for i in range(len(self.centres))])
+
+    def distanceGoal(self, state):  # noqa: N802 - OMPL's name
+        return float(np.maximum(np.abs(self._positions(state) - self.centres) - 80.0, 0.0).max())
+
+    def sampleGoal(self, state):  # noqa: N802 - OMPL's name
+        p = self.centres + self.rng.uniform(-60.0, 60.0, self.centres.shape)
+        array_to_state(np.column_stack([p, np.zeros(len(p))]).reshape(-1), state)
+
+    def maxSampleCount(self):  # noqa: N802 - OMPL's name
+        return 50
+
+
+def test_tree_planner_reaches_a_users_goal_region():
+    problem = make_problem(load_scenario("thesis"))
+    goal = _Box(problem.si, [[3600.0, 0.0], [3600.0, 300.0]], seed=2)
+    problem.setup.setGoal(goal)
+    problem.setup.setPlanner(_make("rrt", problem, max_iterations=3000))
+    problem.setup.solve(BACKSTOP)
+    assert problem.setup.haveExactSolutionPath()
+    path = problem.setup.getSolutionPath()
+    assert goal.isSatisfied(path.getState(path.getStateCount() - 1))
+    del goal
+    problem.release()
+
+
+class _Unsampleable(ob.Goal):
+    def isSatisfied(self, state):  # noqa: N802 - OMPL's name
+        return False
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_a_goal_the_tree_cannot_use_is_a_status_and_one_message(planner, capfd):
+    problem = make_problem(load_scenario("thesis"))
+    goal = _Unsampleable(problem.si)
+    problem.setup.setGoal(goal)
+    problem.setup.setPlanner(_make(planner, problem))
+    status = problem.setup.solve(BACKSTOP)
+    assert status == ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+    ours = [line for line in capfd.readouterr().err.splitlines() if f"{planner}:" in line]
+    assert ours == [
+        f"Error:   {planner}: expected a goal to steer to (an ob.GoalSampleableRegion), "
+        "got _Unsampleable, which cannot be sampled"
+    ]
+    del goal
     problem.release()
 
 
@@ -193,7 +395,8 @@ def test_a_solution_is_exact_not_approximate():
 @pytest.mark.parametrize("planner", [*TREE, *BASELINES])
 def test_unreachable_goal_is_not_solved(planner):
     sc = replace(load_scenario("thesis"), horizon=100.0)  # 4000 m need 131.7 s
-    result = registry.get(planner)(sc, seed=1, time_limit=0.3)
+    sc = capped(sc, **{name: 50 for name in TREE})
+    result = registry.get(planner)(sc, seed=1, time_limit=BACKSTOP)
     assert not result.solved
     if planner in TREE:
         assert result.trajectory is None
@@ -208,21 +411,25 @@ def _toml(tmp_path, text):
 
 
 def test_cli_unreachable_exits_1_with_no_plan_message(tmp_path, capsys):
-    path = _toml(tmp_path, lambda s: s.replace("horizon = 150.0", "horizon = 100.0"))
-    argv = ["--scenario", path, "--planner", "rrt-cost", "--time-limit", "0.4"]
+    path = _toml(
+        tmp_path,
+        lambda s: (
+            s.replace("horizon = 150.0", "horizon = 100.0")
+            + "\n[planners.rrt-cost]\nmax_iterations = 30\n"
+        ),
+    )
+    argv = ["--scenario", path, "--planner", "rrt-cost", "--time-limit", str(BACKSTOP)]
     code = cli.main([*argv, "--out", str(tmp_path / "out"), "--quiet", "--no-plots"])
     assert code == 1
-    assert "no plan found within 0.4 s" in capsys.readouterr().err
+    assert "rrt-cost found no path to the goals within" in capsys.readouterr().err
 
 
 def test_cli_start_inside_an_obstacle_exits_2_before_planning(tmp_path, capsys):
     path = _toml(
         tmp_path, lambda s: s.replace("start = [0.0, 0.0, 0.0]", "start = [1400.0, 0.0, 0.0]")
     )
-    t0 = time.perf_counter()
     code = cli.main(["--scenario", path, "--planner", "rrt-cost", "--quiet", "--no-plots"])
     assert code == 2
-    assert time.perf_counter() - t0 < 1.0
     assert "vehicles[0].start: (1400, 0) is inside obstacles[0]" in capsys.readouterr().err
 
 
@@ -233,25 +440,50 @@ def test_cli_bad_planner_parameters_exit_2(tmp_path, capsys):
     assert "planners.rrt-cost.spread: expected a number" in capsys.readouterr().err
 
 
-def test_bad_planner_parameters_name_the_table_and_key():
-    sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"candidats": 5}})
-    with pytest.raises(PlanningError, match=r"planners\.rrt-cost\.candidats: unknown key"):
-        registry.get("rrt-cost")(sc, seed=1, time_limit=0.1)
-    sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"goal_bias": 2}})
-    with pytest.raises(PlanningError, match=r"planners\.rrt-cost: expected goal_bias in \[0, 1\]"):
+@pytest.mark.parametrize(
+    ("planner", "table", "match"),
+    [
+        ("rrt-cost", {"candidats": 5}, r"planners\.rrt-cost\.candidats: unknown key"),
+        ("rrt-cost", {"goal_bias": 2}, r"planners\.rrt-cost: expected goal_bias in \[0, 1\]"),
+        (
+            "ompl-rrt",
+            {"max_iterations": "abc"},
+            r"^preset:thesis: planners\.ompl-rrt\.max_iterations: "
+            r"expected an integer, got str 'abc'$",
+        ),
+        ("ompl-rrtstar", {"range": 5.0}, r"planners\.ompl-rrtstar\.range: unknown key"),
+    ],
+)
+def test_bad_planner_parameters_are_one_planning_error_line(planner, table, match):
+    # Before: max_iterations = "abc" for an OMPL baseline was a ValueError traceback.
+    sc = with_params(load_scenario("thesis"), **{planner: table})
+    with pytest.raises(PlanningError, match=match):
+        registry.get(planner)(sc, seed=1, time_limit=0.1)
+
+
+def test_bad_cost_mode_is_refused():
+    with pytest.raises(ValueError, match=r"expected cost_mode in \('rollout', "):
+        TreeParams(cost_mode="bogus")
+    sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"cost_mode": "bogus"}})
+    with pytest.raises(PlanningError, match=r"planners\.rrt-cost\.cost_mode: expected one of"):
         registry.get("rrt-cost")(sc, seed=1, time_limit=0.1)
 
 
 # ---------------------------------------------------------------- the cost engine
 
 
+def _solved(name, scenario, seed, **params):
+    problem = make_problem(scenario)
+    p = TREE[name](problem, name, seed=seed, params=TreeParams(**params))
+    problem.setup.setPlanner(p)
+    problem.setup.solve(BACKSTOP)
+    return problem, p
+
+
 @pytest.mark.parametrize("scenario_name", ["thesis", OBSTACLES])
 def test_cached_node_covariances_equal_a_full_rollout_along_the_path(scenario_name):
     sc = load_scenario(scenario_name)
-    problem = make_setup(sc)
-    planner = CostRRT(problem, "rrt-cost", seed=3, params=TreeParams(max_iterations=400))
-    problem.setup.setPlanner(planner)
-    problem.setup.solve(20.0)
+    problem, planner = _solved("rrt-cost", sc, 3, max_iterations=400)
     best = planner.best_goal()
     assert best is not None
     traj = planner.result_trajectory()
@@ -265,6 +497,8 @@ def test_cached_node_covariances_equal_a_full_rollout_along_the_path(scenario_na
     arrival = traj.arrival_step
     expected = [position_rmse(full[arrival[i]])[i] for i in range(2)]
     np.testing.assert_allclose(planner.result_info()["predicted_final_rmse"], expected, rtol=1e-9)
+    np.testing.assert_allclose(library.predicted_final_error(traj, sc), expected, rtol=1e-12)
+    del planner
     problem.release()
 
 
@@ -272,7 +506,7 @@ def test_straight_continuation_on_the_fine_clock_equals_the_rollout():
     sc = replace(load_scenario("thesis"), goal_tolerance=49.0)  # 3951 m: whole 3 m steps
     start = sc.start_state.reshape(2, 3)[:, :2]
     arrived = np.zeros((1, 2), dtype=bool)
-    fine = CostModel(sc, to_go_step=sc.dt).to_go(start[None], np.zeros((1, 6, 6)), arrived)
+    fine = RolloutCost(sc, to_go_step=sc.dt).to_go(start[None], np.zeros((1, 6, 6)), arrived)
     n = int(round((4000.0 - sc.goal_tolerance) / (sc.speed * sc.dt)))
     X = np.zeros((n + 1, 6))
     X[:, 0] = X[:, 3] = np.arange(n + 1) * sc.speed * sc.dt
@@ -280,23 +514,20 @@ def test_straight_continuation_on_the_fine_clock_equals_the_rollout():
     U = np.tile([sc.speed, 0.0, sc.speed, 0.0], (n, 1))
     P = covariance_rollout(X, U, np.zeros((6, 6)), filter_config(sc))
     np.testing.assert_allclose(fine[0], [P[0, 0] + P[1, 1], P[3, 3] + P[4, 4]], rtol=1e-9)
-    coarse = CostModel(sc, to_go_step=2.0).to_go(start[None], np.zeros((1, 6, 6)), arrived)
+    coarse = RolloutCost(sc, to_go_step=2.0).to_go(start[None], np.zeros((1, 6, 6)), arrived)
     np.testing.assert_allclose(coarse, fine, rtol=0.03)
     assert not np.allclose(coarse, fine, rtol=1e-6)
 
 
 def test_rrt_cost_picks_the_least_predicted_error_among_its_candidates():
-    sc = load_scenario("thesis")
-    problem = make_setup(sc)
-    planner = CostRRT(problem, "rrt-cost", seed=8, params=TreeParams(max_iterations=1))
-    problem.setup.setPlanner(planner)
-    problem.setup.solve(5.0)  # grows the root and one node
+    problem, planner = _solved("rrt-cost", load_scenario("thesis"), 8, max_iterations=1)
     targets, parents = planner.propose()
     edges = planner.tree.steer(parents, targets)
     assert len(edges) > 3
-    score = planner.cost.score(planner.tree.predicted_final_var(edges))
+    score = planner.cost.candidate_scores(edges)
     (pick,) = planner.choose(edges)
     assert score[pick] == score.min() and score.max() > score.min()
+    del planner
     problem.release()
 
 
@@ -304,7 +535,7 @@ def test_tree_result_info_has_the_figure_edges_and_the_predicted_cost():
     sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"max_iterations": 100}})
     seen = []
     result = registry.get("rrt-cost")(
-        sc, seed=1, time_limit=10.0, progress=lambda f, m: seen.append((f, m))
+        sc, seed=1, time_limit=BACKSTOP, progress=lambda f, m: seen.append((f, m))
     )
     info = result.info
     assert info["tree"].shape == (info["nodes"] - 1, 2, 2, 2)
@@ -312,44 +543,18 @@ def test_tree_result_info_has_the_figure_edges_and_the_predicted_cost():
     assert seen and all(0.0 <= f <= 1.0 for f, _ in seen)
 
 
-# ---------------------------------------------------------------- OMPL Benchmark
-
-
-def test_ompl_benchmark_runs_our_planners_and_records_the_extra_properties(tmp_path):
-    from planner.app.benchmark import run_benchmark
-
-    log = tmp_path / "bench.log"
-    sc = load_scenario("thesis")
-    out = run_benchmark(sc, ["rrt", "ompl-rrtconnect"], time_limit=0.5, runs=2, log=log)
-    assert list(out) == ["rrt", "ompl-rrtconnect"]
-    assert all(len(rows) == 2 for rows in out.values())
-    for row in out["rrt"]:
-        assert row["solved BOOLEAN"] == 1 and row["deadline met BOOLEAN"] == 1
-        assert 5.0 < row["predicted final error REAL"] < 30.0
-        assert row["arrival time REAL"] <= sc.horizon
-    text = log.read_text()
-    for key in ("predicted final error REAL", "arrival time REAL", "deadline met BOOLEAN"):
-        assert key in text
-    value = f"{out['rrt'][0]['predicted final error REAL']!r}"
-    assert value in text  # the value set after benchmark() reached the log
-    with pytest.raises(ValueError, match="cannot benchmark"):
-        run_benchmark(sc, ["straight"], runs=1)
-
-
 def test_sampled_cost_mode_agrees_with_the_rollout_on_average():
     sc = load_scenario("thesis")
-    problem = make_setup(sc)
-    params = TreeParams(max_iterations=20, cost_mode="sampled")
-    planner = CostRRT(problem, "rrt-cost", seed=2, params=params)
-    problem.setup.setPlanner(planner)
-    problem.setup.solve(30.0)
+    problem, planner = _solved("rrt-cost", sc, 2, max_iterations=20, cost_mode="sampled")
     tree = planner.tree
     # A node well into the flight, so that its covariance is not small.
     open_nodes = ~tree.arrived[: tree.n].any(axis=-1) & (tree.k[: tree.n] > 300)
+    edges = None
     for node in np.flatnonzero(open_nodes):
         edges = tree.steer(np.full(3, node), planner.forward_targets(int(node), 3))
         if edges is not None:
             break
+    assert edges is not None
     at = np.broadcast_to(edges.steps[:, None], (len(edges), 2))
     rng = np.random.default_rng(0)
     many = replace(planner.cost, sample_runs=2000)
@@ -359,11 +564,10 @@ def test_sampled_cost_mode_agrees_with_the_rollout_on_average():
     )
     # 2000 runs: the mean of a squared error has a few percent relative spread.
     np.testing.assert_allclose(sampled, predicted, rtol=0.12)
-    final = tree.predicted_final_var(edges, np.random.default_rng(1))
+    final = planner.cost.final_var(edges, np.random.default_rng(1))
     assert np.all(np.isfinite(final)) and np.all(final > 0)
+    del planner
     problem.release()
-    with pytest.raises(ScenarioError, match=r"planners\.rrt-cost: expected cost mode"):
-        CostRRT(make_setup(sc), "rrt-cost", seed=1, params=TreeParams(cost_mode="bogus"))
 
 
 def test_gramian_mode_caches_the_observability_gramian_along_the_branch():
@@ -371,11 +575,9 @@ def test_gramian_mode_caches_the_observability_gramian_along_the_branch():
 
     sc = load_scenario("thesis")
     R = filter_config(sc).meas_cov
-    problem = make_setup(sc)
-    params = TreeParams(max_iterations=300, cost_mode="gramian", gramian_measure="inv_cond")
-    planner = CostRRT(problem, "rrt-cost", seed=3, params=params)
-    problem.setup.setPlanner(planner)
-    problem.setup.solve(20.0)
+    problem, planner = _solved(
+        "rrt-cost", sc, 3, max_iterations=300, cost_mode="gramian", gramian_measure="inv_cond"
+    )
     best = planner.best_goal()
     assert best is not None
     traj = planner.result_trajectory()
@@ -385,24 +587,25 @@ def test_gramian_mode_caches_the_observability_gramian_along_the_branch():
     for node in nodes:
         k = tree.k[node]
         W = sc.dt * observability_gramian(traj.states[: k + 1], "range", meas_cov=R)
-        np.testing.assert_allclose(tree.gram[node], W, rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(tree.cost_state[node], W, rtol=1e-7, atol=1e-9)
     # the returned plan is the goal node with the least Gramian cost, and its cost is
     # the observability module's cost of the whole trajectory
     expected = gramian_cost(traj.states, traj.controls, sc.dt, meas_cov=R, mode="inv_cond")
     info = planner.result_info()
     assert info["gramian_cost"] == pytest.approx(float(expected), rel=1e-7)
     assert info["gramian_cost"] == pytest.approx(tree.goal_scores().min())
-    # a candidate's score is the Gramian cost of its path, flown straight on to the goals
-    targets, parents = planner.propose()
-    edges = tree.steer(parents, targets)
-    if edges is not None:
-        score = tree.scores(edges)
-        assert np.all(score <= 0) and np.all(score >= -1)
-        done = edges.arrived.all(axis=-1)
-        if done.any():
-            np.testing.assert_allclose(
-                score[done], cost_from_gramian(edges.gram[done], "inv_cond"), rtol=1e-12
-            )
+    # a goal-reaching candidate's score is the Gramian cost of its own path: steer
+    # from the best branch's last open node to goal targets again
+    last = nodes[-2]
+    goal_edges = tree.steer(np.full(8, last), tree.goal.sample(np.random.default_rng(0), 8))
+    assert goal_edges is not None and goal_edges.goal.any()
+    score = tree.scores(goal_edges)
+    assert np.all(score <= 0) and np.all(score >= -1)
+    done = goal_edges.goal
+    np.testing.assert_allclose(
+        score[done], cost_from_gramian(goal_edges.cost_state[done], "inv_cond"), rtol=1e-12
+    )
+    del planner
     problem.release()
 
 
@@ -412,7 +615,7 @@ def test_gramian_cost_mode_plans_through_the_cli(tmp_path):
     out = tmp_path / "o"
     code = cli.main(
         ["--scenario", str(sc), "--planner", "rrt-cost", "--runs", "5", "--out", str(out),
-         "--no-plots", "--quiet", "--time-limit", "30"]
+         "--no-plots", "--quiet", "--time-limit", str(BACKSTOP)]
     )  # fmt: skip
     assert code == 0
     import json

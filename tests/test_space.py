@@ -1,4 +1,4 @@
-"""Joint two-Dubins space: numpy Dubins vs OMPL, conversions, validity, goal, bad problems."""
+"""Joint Dubins space: numpy Dubins vs OMPL, conversions, validity, goal, bad problems."""
 
 from dataclasses import replace
 
@@ -9,14 +9,10 @@ from ompl import base as ob
 from planner.problem.scenario import Vehicle, load_scenario
 from planner.registry import PlanningError
 from planner.space import dubins
-from planner.space.joint import (
-    PositionChecker,
-    array_to_state,
-    goal_distance,
-    make_setup,
-    state_to_array,
-    steering_radius,
-)
+from planner.space.goal import GOAL_SAMPLE_SHARE, goal_distance, sample_goal_poses
+from planner.space.setup import make_problem
+from planner.space.state_space import array_to_state, state_to_array, steering_radius
+from planner.space.validity import FreeSpaceChecker, sample_checker
 
 OBSTACLES = "examples/scenarios/obstacles.toml"
 RADIUS = 200.0
@@ -104,19 +100,28 @@ def test_dubins_samples_are_unit_speed_and_curvature_bounded():
 
 
 def test_state_array_round_trip_and_space_shape():
-    problem = make_setup(load_scenario("thesis"))
-    assert problem.space.getDimension() == 6
+    problem = make_problem(load_scenario("thesis"))
+    assert problem.space.getDimension() == 6 and problem.n_vehicles == 2
     row = np.array([10.0, -20.0, 0.5, 300.0, 400.0, -1.0])
     state = problem.space.allocState()
-    np.testing.assert_array_equal(state_to_array(array_to_state(row, state)), row)
+    np.testing.assert_array_equal(state_to_array(array_to_state(row, state), 2), row)
+    np.testing.assert_array_equal(problem.to_array(state), row)
+    radius = steering_radius(problem.scenario)
+    assert radius > problem.scenario.turning_radius
     for i in range(2):
-        assert problem.space.getSubspace(i).getName()  # both are Dubins subspaces
-    assert steering_radius(problem.scenario) > problem.scenario.turning_radius
+        sub = problem.space.getSubspace(i)
+        assert isinstance(sub, ob.DubinsStateSpace)
+        a, b = sub.allocState(), sub.allocState()
+        a.setXY(0.0, 0.0)
+        a.setYaw(0.0)
+        b.setXY(0.0, 0.0)
+        b.setYaw(np.pi)  # turning by π takes at least π r of arc at the steering radius r
+        assert sub.distance(a, b) >= np.pi * radius - 1e-9
     problem.release()
 
 
 def test_ompl_sanity_checks_pass_but_for_the_asymmetry_dubins_has_by_design():
-    problem = make_setup(load_scenario("thesis"))
+    problem = make_problem(load_scenario("thesis"))
     # StateSpace::SanityChecks bits; Dubins distance and interpolation are
     # asymmetric, so the symmetry, interpolation and distance-bound checks fail.
     symmetric, interpolation, bounded = 1 << 2, 1 << 3, 1 << 5
@@ -131,9 +136,11 @@ def test_ompl_sanity_checks_pass_but_for_the_asymmetry_dubins_has_by_design():
     problem.release()
 
 
-def test_position_checker_workspace_obstacles_and_separation():
+def test_problem_checker_is_free_space_one_state_at_a_time():
     sc = load_scenario(OBSTACLES)
-    check = PositionChecker(sc)
+    problem = make_problem(sc)
+    assert isinstance(problem.si.getStateValidityChecker(), FreeSpaceChecker)
+    state = problem.si.allocState()
     ok = [[0.0, 0.0], [0.0, 300.0]]
     cases = {
         "valid": (ok, True),
@@ -144,15 +151,15 @@ def test_position_checker_workspace_obstacles_and_separation():
         "too close": ([[0.0, 0.0], [0.0, 19.0]], False),
         "just far enough": ([[0.0, 0.0], [0.0, 20.0]], True),
     }
-    got = check.valid(np.array([c[0] for c in cases.values()]))
-    assert dict(zip(cases, got.tolist(), strict=True)) == {k: v[1] for k, v in cases.items()}
+    got = {}
+    for name, (positions, _) in cases.items():
+        row = np.column_stack([positions, np.zeros(2)]).reshape(-1)
+        got[name] = problem.si.isValid(array_to_state(row, state))
+    assert got == {k: v[1] for k, v in cases.items()}
+    problem.release()
 
 
-def test_ompl_validity_checker_returns_bool_and_agrees_with_the_batched_checker():
-    sc = load_scenario(OBSTACLES)
-    problem = make_setup(sc)
-    si = problem.si
-    rng = np.random.default_rng(5)
+def _random_rows(rng):
     rows = np.column_stack(
         [
             rng.uniform(-600, 4600, 300),
@@ -164,18 +171,51 @@ def test_ompl_validity_checker_returns_bool_and_agrees_with_the_batched_checker(
         ]
     )
     rows[:100, 3:5] = rows[:100, 0:2] + rng.uniform(-30, 30, (100, 2))  # separation cases
+    return rows
+
+
+def test_ompl_validity_checker_returns_bool_and_agrees_with_the_batched_checker():
+    sc = load_scenario(OBSTACLES)
+    problem = make_problem(sc)
+    si = problem.si
+    rows = _random_rows(np.random.default_rng(5))
     state = si.allocState()
     ompl = [si.isValid(array_to_state(r, state)) for r in rows]
-    batched = problem.checker.valid(rows.reshape(-1, 2, 3)[..., :2])
+    poses = rows.reshape(1, -1, 2, 3)
+    batched = ~sample_checker(si)(poses, np.ones(poses.shape[:2], dtype=bool))[0]
     assert all(type(v) is bool for v in ompl)
     assert ompl == batched.tolist()
     assert 0 < sum(ompl) < len(ompl)
     problem.release()
 
 
+def test_a_foreign_checker_is_asked_sample_by_sample_up_to_the_first_invalid():
+    sc = load_scenario(OBSTACLES)
+    problem = make_problem(sc)
+    rows = _random_rows(np.random.default_rng(6)).reshape(30, 10, 2, 3)  # 30 edges of 10
+    mask = np.ones(rows.shape[:2], dtype=bool)
+    mask[:, 0] = False  # an edge's first sample is its parent: not checked
+    ours = sample_checker(problem.si)(rows, mask)
+    asked = []
+    checker = problem.checker
+
+    def foreign(state):
+        asked.append(problem.to_array(state))
+        return checker.isValid(state)
+
+    problem.setup.setStateValidityChecker(foreign)
+    theirs = sample_checker(problem.si)(rows, mask)
+    first = [np.flatnonzero(r)[:1].tolist() for r in ours]
+    assert [np.flatnonzero(r).tolist() for r in theirs] == first
+    expected = [rows[c, 1 : (f[0] if f else 9) + 1] for c, f in enumerate(first)]
+    np.testing.assert_array_equal(asked, np.concatenate(expected).reshape(-1, 6))
+    assert 0 < sum(map(len, first)) < len(first)
+    problem.release()
+
+
 def test_goal_holds_within_tolerance_at_any_heading_and_samples_satisfy_it():
     sc = load_scenario("thesis")
-    problem = make_setup(sc)
+    problem = make_problem(sc)
     goal = problem.goal
     state = problem.si.allocState()
     inside = np.array([4049.0, 0.0, 2.0, 4000.0, 251.0, -3.0])
@@ -187,22 +227,36 @@ def test_goal_holds_within_tolerance_at_any_heading_and_samples_satisfy_it():
     for _ in range(50):
         goal.sampleGoal(state)
         assert goal.isSatisfied(state)
-    assert goal.maxSampleCount() > 1000
+    # finite: BIT* draws goal samples while there are more (2**31 - 1 made it run for ever)
+    assert 0 < goal.maxSampleCount() <= 1000
     d = goal_distance(np.array([[[4000.0, 100.0], [4000.0, 300.0]]]), sc.goals, 50.0)
     assert d.tolist() == [50.0]
     problem.release()
 
 
-def test_goal_sampling_is_seeded():
+def test_goal_sampling_is_seeded_and_is_the_one_goal_sampler():
     sc = load_scenario("thesis")
     draws = []
     for _ in range(2):
-        problem = make_setup(sc, seed=9)
+        problem = make_problem(sc, seed=9)
         state = problem.si.allocState()
-        problem.goal.sampleGoal(state)
-        draws.append(state_to_array(state))
+        rows = []
+        for _ in range(20):
+            problem.goal.sampleGoal(state)
+            rows.append(problem.to_array(state))
+        draws.append(np.array(rows))
+        headings = problem.goal.headings
         problem.release()
     np.testing.assert_array_equal(draws[0], draws[1])
+    # OMPL's sampleGoal and the tree's goal targets are one function's draws
+    rng = np.random.default_rng(9)
+    expected = np.concatenate([sample_goal_poses(rng, 1, sc.goals, headings, 50.0) for _ in rows])
+    np.testing.assert_array_equal(draws[0], expected.reshape(20, 6))
+    d = np.linalg.norm(draws[0].reshape(20, 2, 3)[..., :2] - sc.goals, axis=-1)
+    assert d.max() <= GOAL_SAMPLE_SHARE * sc.goal_tolerance
+    np.testing.assert_allclose(
+        draws[0].reshape(20, 2, 3)[..., 2], np.broadcast_to(headings, (20, 2))
+    )
 
 
 @pytest.mark.parametrize(
@@ -235,4 +289,4 @@ def test_goal_sampling_is_seeded():
 def test_invalid_problems_are_refused_before_ompl_sees_them(vehicles, message):
     sc = replace(load_scenario(OBSTACLES), vehicles=vehicles)
     with pytest.raises(PlanningError, match=message):
-        make_setup(sc)
+        make_problem(sc)

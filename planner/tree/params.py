@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from planner.costs.model import COST_MODES, GRAMIAN_MEASURES
+from planner.costs import cost_names
+from planner.costs.gramian import GRAMIAN_MEASURES
 from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
 
@@ -36,7 +37,8 @@ class TreeParams:
     to_go_step : float
         Coarse step of the cost's straight-line continuation [s].
     cost_mode : str
-        ``"rollout"``, ``"sampled"`` or ``"gramian"`` (see :class:`~planner.costs.model.CostModel`).
+        A registered cost (:func:`planner.costs.cost_names`): ``"rollout"``,
+        ``"sampled"`` or ``"gramian"`` (see :mod:`planner.costs`).
     gramian_measure : str
         ``"min_eig"`` or ``"inv_cond"``: the Gramian measure in ``"gramian"`` mode.
     sample_runs : int
@@ -55,7 +57,7 @@ class TreeParams:
     slack_share: float = 8.0
     nearest_pool: int = 128
     to_go_step: float = 2.0
-    cost_mode: str = field(default="rollout", metadata={"choices": COST_MODES})
+    cost_mode: str = field(default="rollout", metadata={"choices": cost_names()})
     gramian_measure: str = field(default="min_eig", metadata={"choices": GRAMIAN_MEASURES})
     sample_runs: int = 20
     max_iterations: int = 0
@@ -73,6 +75,12 @@ class TreeParams:
                 raise ValueError(f"expected {name} ≥ 1, got {getattr(self, name)}")
         if self.max_iterations < 0 or self.epsilon <= 0:
             raise ValueError("expected max_iterations ≥ 0 and epsilon > 0")
+        if self.cost_mode not in cost_names():
+            raise ValueError(f"expected cost_mode in {cost_names()}, got {self.cost_mode!r}")
+        if self.gramian_measure not in GRAMIAN_MEASURES:
+            raise ValueError(
+                f"expected gramian_measure in {GRAMIAN_MEASURES}, got {self.gramian_measure!r}"
+            )
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:

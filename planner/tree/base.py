@@ -1,0 +1,341 @@
+"""The tree planners' ``ob.Planner``: OMPL's contract around a :class:`~planner.tree.tree.Tree`.
+
+:class:`TreePlanner` takes everything about the problem from OMPL: the start
+from the ``ProblemDefinition``'s input states, the goal from its goal
+(:func:`planner.tree.goals.tree_goal`) and validity from the
+``SpaceInformation``'s checker (:func:`planner.space.validity.sample_checker`).
+``solve(ptc)`` returns when ``ptc`` says so, after ``max_iterations``, or (for
+``rrt``) at the first solution; ``clear()`` forgets the tree; a second ``solve``
+continues it; problems it cannot use are statuses, not exceptions.  The tree is
+exported by :meth:`TreePlanner.planner_data` (a Python method: OMPL 2.0.1 aborts
+when C++ calls a Python ``getPlannerData``).
+
+The variants (:mod:`planner.tree.rrt`, :mod:`planner.tree.iterative`,
+:mod:`planner.tree.cost_rrt`) say only how they propose targets and which
+candidate edges they keep.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from estimation import layout
+from planner.costs import make_cost
+from planner.costs.base import mean_rmse
+from planner.problem.scenario import Scenario, ScenarioError
+from planner.problem.trajectory import Trajectory
+from planner.registry import PlanningError, PlanResult, checked_result, search_budget
+from planner.space.setup import JointProblem, make_problem
+from planner.space.state_space import array_to_state, state_to_array
+from planner.space.validity import sample_checker
+from planner.tree.goals import GoalError, tree_goal
+from planner.tree.params import TreeParams
+from planner.tree.sampling import InformedSampler
+from planner.tree.steer import Edges
+from planner.tree.tree import Tree
+
+
+class TreePlanner(ob.Planner):
+    """An ``ob.Planner`` growing a :class:`Tree`; subclasses say how to propose and pick.
+
+    Subclasses set :attr:`anytime` and implement :meth:`propose` (joint targets)
+    and, when they score candidates, :meth:`choose`.
+
+    Parameters
+    ----------
+    problem : JointProblem
+        The problem whose ``si`` the planner runs on (and whose scenario gives the
+        clock, speed, horizon and noise).
+    name : str
+        Planner name (also the ``[planners.<name>]`` table).
+    seed : int
+        Seeds the numpy generator behind every random draw (OMPL's RNG is unused).
+    params : TreeParams, optional
+        Defaults to the scenario's table for ``name``.
+    progress : callable, optional
+        ``progress(fraction, message)``, called about every 0.25 s with the
+        fraction of ``time_limit`` used.
+    time_limit : float
+        Only for the progress fraction [s].
+
+    Attributes
+    ----------
+    tree_params : TreeParams
+        The tuning (``ob.Planner.params``, OMPL's parameter set, is left alone).
+    tree : Tree
+    """
+
+    anytime = False
+
+    def __init__(
+        self,
+        problem: JointProblem,
+        name: str,
+        seed: int,
+        params: TreeParams | None = None,
+        progress: Callable[[float, str], None] | None = None,
+        time_limit: float = 0.0,
+    ) -> None:
+        super().__init__(problem.si, name)
+        self.problem = problem
+        self.tree_params = params or TreeParams.from_scenario(problem.scenario, name)
+        try:
+            cost = make_cost(self.tree_params.cost_mode, problem.scenario, self.tree_params)
+        except ValueError as exc:
+            raise ScenarioError(f"{problem.scenario.source}: planners.{name}: {exc}") from None
+        self.tree = Tree(problem.scenario, cost, self.tree_params)
+        self.rng = np.random.default_rng(seed)
+        self.progress = progress
+        self.time_limit = time_limit
+        self.iterations = 0
+        self.first_solution_s: float | None = None
+        self._first_goal_index = 0
+        self.newest = -1  # x_new: the last non-goal node added (−1: none this iteration)
+        self._informed: InformedSampler | None = None
+
+    @property
+    def cost(self):
+        """The tree's cost (:class:`~planner.costs.base.Cost`)."""
+        return self.tree.cost
+
+    # ------------------------------------------------------------------ hooks
+    def propose(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Joint targets ``(c, N, 3)`` and their parents (``None``: the nearest nodes)."""
+        raise NotImplementedError
+
+    def choose(self, edges: Edges) -> list[int]:
+        """Indices of the candidate edges to add (default: the first)."""
+        return [0]
+
+    # ------------------------------------------------------------------ helpers
+    def sample_targets(self, n: int) -> np.ndarray:
+        """``n`` joint targets: the goals with probability ``goal_bias``, else informed samples."""
+        t = self._informed.sample(self.rng, n)
+        to_goal = self.rng.uniform(size=n) < self.tree_params.goal_bias
+        if to_goal.any():
+            t[to_goal] = self.tree.goal.sample(self.rng, int(to_goal.sum()))
+        return t
+
+    def forward_targets(self, node: int, n: int) -> np.ndarray:
+        """``n`` joint targets one edge ahead of ``node``, time-aware.
+
+        Each vehicle's target lies between half and one full edge length ``r``
+        from its position, at an angle ``a`` off the line to its goal with
+        ``|a| ≤ spread``, and no wider than its slack allows: the detour
+        ``r (1 − cos a)`` may use at most a share ``slack_share × r / remaining``
+        of the metres it can still lose before the deadline: the slack is spread
+        along the way, and every target stays reachable in time.
+        """
+        sc = self.problem.scenario
+        tree, p = self.tree, self.tree_params
+        pos = tree.pose[node, :, :2]
+        d = tree.goal.goals - pos
+        toward = np.arctan2(d[:, 1], d[:, 0])
+        left = np.maximum(np.linalg.norm(d, axis=-1) - tree.goal.tolerance, 0.0)
+        slack = sc.speed * (sc.horizon - tree.k[node] * sc.dt) - left  # (N,) [m]
+        r = sc.speed * p.edge_time * self.rng.uniform(0.5, 1.0, size=(n, tree.n_vehicles))
+        # Spend the slack in proportion to the way still to go, not all at once.
+        share = np.minimum(1.0, p.slack_share * r / np.maximum(left, 1.0))
+        widest = np.arccos(np.clip(1.0 - share * np.maximum(slack, 0.0) / r, -1.0, 1.0))
+        a = toward + np.minimum(widest, p.spread) * self.rng.uniform(-1, 1, size=r.shape)
+        q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
+        out = np.empty(r.shape + (3,))
+        out[..., :2] = q
+        out[..., 2] = self._informed.headings(q)
+        return out
+
+    def best_goal(self) -> int | None:
+        """The goal node to return: the first for ``rrt``, the least cost otherwise."""
+        goals = self.tree.goal_nodes if self.tree.n else []
+        if not goals:
+            return None
+        if not self.anytime:
+            return goals[self._first_goal_index]
+        return goals[int(np.argmin(self.tree.goal_scores()))]
+
+    # ------------------------------------------------------------------ OMPL
+    def clear(self) -> None:
+        """Forget the tree (the random stream continues, as in OMPL's planners)."""
+        super().clear()
+        self.tree.n = 0
+        self.iterations = 0
+        self.first_solution_s = None
+        self.newest = -1
+
+    def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
+        """Grow the tree until ``ptc`` (or ``max_iterations``, or for ``rrt`` a new goal node)."""
+        t0 = time.perf_counter()
+        if self.tree.n == 0:
+            status = self._start()
+            if status is not None:
+                return ob.PlannerStatus(status)
+        found = len(self.tree.goal_nodes)
+        limit = self.tree_params.max_iterations
+        first = self.iterations
+        next_report = t0
+        while not ptc():
+            if limit and self.iterations - first >= limit:
+                break
+            self.iterations += 1
+            self._iterate()
+            if len(self.tree.goal_nodes) > found:
+                if self.first_solution_s is None:
+                    self.first_solution_s = time.perf_counter() - t0
+                if not self.anytime:
+                    self._first_goal_index = found
+                    break
+            if self.progress is not None and time.perf_counter() >= next_report:
+                next_report += 0.25
+                self._report(t0)
+        best = self.best_goal()
+        if best is None:
+            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+        self._add_solution(best)
+        return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
+
+    def _start(self) -> int | None:
+        """Root the tree at the start, with the problem's goal and checker; a status if not."""
+        si = self.getSpaceInformation()
+        n = self.tree.n_vehicles
+        start = self.getPlannerInputStates().nextStart()
+        if start is None:
+            return ob.PlannerStatus.INVALID_START
+        x0 = state_to_array(start, n)
+        if not (np.isfinite(x0).all() and si.isValid(start)):
+            return ob.PlannerStatus.INVALID_START
+        try:
+            goal = tree_goal(self.getProblemDefinition(), si, n)
+        except GoalError as exc:
+            ou.OMPL_ERROR(f"{self.getName()}: {exc}")
+            return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+        sc = self.problem.scenario
+        self.tree.reset(x0, sc.initial_covariance(), goal, sample_checker(si))
+        self._informed = InformedSampler(
+            layout.positions(x0),
+            goal.goals,
+            goal.tolerance,
+            sc.speed * sc.horizon,
+            self.problem.checker.free_space,
+        )
+        return None
+
+    def _iterate(self) -> None:
+        # sample (propose), nearest, steer, add
+        targets, parents = self.propose()
+        if parents is None:
+            parents = self.tree.nearest(targets)
+        edges = self.tree.steer(parents, targets)
+        self.newest = -1
+        if edges is not None:
+            for i in self.choose(edges):
+                j = self.tree.add(edges, i)
+                if not edges.goal[i]:
+                    self.newest = j
+
+    def _report(self, t0: float) -> None:
+        frac = (time.perf_counter() - t0) / self.time_limit if self.time_limit > 0 else 0.0
+        scores = self.tree.goal_scores()
+        best = f", best {scores.min():.4g}{self.cost.unit}" if len(scores) else ""
+        self.progress(
+            min(frac, 1.0),
+            f"{self.getName()}: {self.iterations} iterations, {self.tree.n} nodes, "
+            f"{len(scores)} solutions{best}",
+        )
+
+    def _add_solution(self, node: int) -> None:
+        si = self.getSpaceInformation()
+        path = og.PathGeometric(si)
+        state = si.allocState()
+        for i in self.tree.branch(node):
+            array_to_state(layout.join_state(self.tree.pose[i]), state)
+            path.append(state)
+        self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
+
+    # ------------------------------------------------------------------ results
+    def planner_data(self) -> ob.PlannerData:
+        """The tree as ``ob.PlannerData`` (:meth:`Tree.planner_data`); empty before a solve.
+
+        A Python method on purpose: do not call ``getPlannerData`` for it.
+        """
+        if self.tree.n == 0:
+            return ob.PlannerData(self.getSpaceInformation())
+        return self.tree.planner_data(self.getSpaceInformation())
+
+    def result_trajectory(self) -> Trajectory | None:
+        """Trajectory of :meth:`best_goal`: the time-synchronised branch (``None`` before one)."""
+        best = self.best_goal()
+        return None if best is None else self.tree.trajectory(best, self.getName())
+
+    def result_info(self) -> dict:
+        """Extras for :class:`~planner.registry.PlanResult`: tree, cost, counts."""
+        info: dict = {
+            "iterations": self.iterations,
+            "nodes": self.tree.n,
+            "solutions": len(self.tree.goal_nodes) if self.tree.n else 0,
+            "time_to_first_solution_s": self.first_solution_s,
+        }
+        if self.tree.n:
+            info["tree"] = self.tree.edge_segments()
+        best = self.best_goal()
+        if best is not None:
+            var = self.tree.arrival_var[best]
+            info["predicted_final_rmse"] = np.sqrt(var).tolist()
+            info["predicted_cost"] = float(mean_rmse(var))
+            if self.cost.result_key is not None:
+                score = self.tree.goal_scores()[self.tree.goal_nodes.index(best)]
+                info[self.cost.result_key] = float(score)
+            info["path"] = [self.tree.samples[i][-1].tolist() for i in self.tree.branch(best)]
+        return info
+
+
+# ---------------------------------------------------------------------- registry glue
+def tree_factory(
+    cls: type[TreePlanner], name: str
+) -> Callable[[JointProblem, int, TreeParams], TreePlanner]:
+    """``factory(problem, seed, params)`` for the registry: a ``cls`` named ``name``."""
+
+    def factory(problem: JointProblem, seed: int, params: TreeParams) -> TreePlanner:
+        return cls(problem, name, seed, params)
+
+    factory.__name__ = f"make_{name.replace('-', '_')}"
+    return factory
+
+
+def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
+    """The registry's ``plan(scenario, *, seed, time_limit, progress)`` for ``cls``."""
+
+    def plan(
+        scenario: Scenario,
+        *,
+        seed: int,
+        time_limit: float,
+        progress: Callable[[float, str], None] | None = None,
+    ) -> PlanResult:
+        t0 = time.perf_counter()
+        try:
+            params = TreeParams.from_scenario(scenario, name)
+        except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
+            raise PlanningError(str(exc)) from None
+        problem = make_problem(scenario, seed)
+        planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
+        problem.setup.setPlanner(planner)
+        problem.setup.solve(search_budget(time_limit, t0))
+        exact = problem.setup.haveExactSolutionPath()
+        trajectory = planner.result_trajectory() if exact else None
+        info = planner.result_info()
+        elapsed = time.perf_counter() - t0
+        del planner
+        problem.release()
+        gc.collect()
+        return checked_result(trajectory, scenario, elapsed, info)
+
+    plan.__name__ = f"plan_{name.replace('-', '_')}"
+    plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.tree`)."
+    return plan

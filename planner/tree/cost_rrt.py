@@ -1,0 +1,65 @@
+"""``rrt-cost``, thesis Algorithm 3: extend toward the least predicted error of n candidates.
+
+``candidates`` random joint targets one edge ahead of the newest vertex x_new
+(within the angle its slack before the deadline allows); the EKF is rolled out
+along the edge from x_new to each, and the edge with the least cost is kept; it
+becomes the next x_new.  A walk that reaches the goal (or is blocked) restarts
+from the node plain RRT would extend next.  Anytime: it searches until the
+termination condition and returns the goal-reaching path of least cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.tree.base import TreePlanner
+from planner.tree.steer import Edges
+
+
+class CostRRT(TreePlanner):
+    """Thesis Algorithm 3: of n random candidates, extend toward the least predicted error."""
+
+    anytime = True
+
+    def propose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``candidates`` joint targets around the newest vertex x_new, extended from it.
+
+        With probability ``goal_bias`` the targets are the goals.  After a goal
+        is reached (or no candidate was valid) the walk restarts from the node
+        plain RRT would extend next (the nearest to a random target), which
+        spreads the restarts over the unexplored parts of the tree.
+        """
+        n = self.tree_params.candidates
+        tree = self.tree
+        node = self.newest
+        if node < 0:
+            # Restart where plain RRT would extend: the nearest node to a random target.
+            node = int(tree.nearest(self.sample_targets(1))[0])
+        if node < 0:
+            open_nodes = np.flatnonzero(~tree.arrived[: tree.n].all(axis=-1))
+            node = int(self.rng.choice(open_nodes)) if len(open_nodes) else 0
+        if self.rng.uniform() < self.tree_params.goal_bias:
+            targets = tree.goal.sample(self.rng, n)
+        else:
+            targets = self.forward_targets(node, n)
+        return targets, np.full(n, node)
+
+    def choose(self, edges: Edges) -> list[int]:
+        """The candidate with the least cost.
+
+        Goal-reaching candidates are exact solutions, while the others carry a
+        straight-line continuation; letting them compete would fill the tree with
+        goal leaves.  So the best goal-reaching candidate is added only when it
+        beats every solution so far, and the tree grows with the best of the rest.
+        """
+        score = self.tree.scores(edges, self.rng)
+        goal = edges.goal
+        out = []
+        if goal.any():
+            i = int(np.flatnonzero(goal)[np.argmin(score[goal])])
+            known = self.tree.goal_scores()
+            if not len(known) or score[i] < known.min():
+                out.append(i)
+        if (~goal).any():
+            out.append(int(np.flatnonzero(~goal)[np.argmin(score[~goal])]))
+        return out

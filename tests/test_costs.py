@@ -1,0 +1,174 @@
+"""The planners' costs: one protocol, a registry by name, and references for each cost."""
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pytest
+
+from estimation import montecarlo
+from estimation.layout import position_var
+from estimation.observability import observability_gramian
+from planner.costs import base, cost_names, make_cost, register_cost
+from planner.costs.base import Candidates, mean_rmse
+from planner.costs.chord import chord_states
+from planner.costs.gramian import GramianCost
+from planner.costs.rollout import RolloutCost
+from planner.costs.sampled import SampledCost
+from planner.problem.filtering import filter_config
+from planner.problem.scenario import load_scenario
+from planner.problem.trajectory import Trajectory
+from planner.tree.params import TreeParams
+
+SC = load_scenario("thesis")
+
+
+def _path(rng, n, start):
+    """A smooth path of ``n`` steps at about 3 m a step from ``start``."""
+    heading = np.cumsum(rng.uniform(-0.01, 0.01, n))
+    d = 3.0 * np.column_stack([np.cos(heading), np.sin(heading)])
+    return np.vstack([start, start + np.cumsum(d, axis=0)])
+
+
+# ---------------------------------------------------------------- the registry
+
+
+def test_the_three_costs_are_registered_and_are_the_cost_mode_choices():
+    assert set(cost_names()) == {"rollout", "sampled", "gramian"}
+    choices = {f.name: f.metadata.get("choices") for f in fields(TreeParams)}["cost_mode"]
+    assert tuple(choices) == cost_names()
+    for name in cost_names():
+        cost = make_cost(name, SC, TreeParams(cost_mode=name))
+        assert cost.name == name
+    assert isinstance(make_cost("sampled", SC, TreeParams(sample_runs=7)), SampledCost)
+    assert make_cost("sampled", SC, TreeParams(sample_runs=7)).sample_runs == 7
+    measure = make_cost("gramian", SC, TreeParams(gramian_measure="inv_cond")).gramian_measure
+    assert measure == "inv_cond"
+
+
+def test_unknown_or_twice_registered_costs_are_refused():
+    with pytest.raises(ValueError, match=r"expected cost mode in \(.*'rollout'.*\), got 'bogus'"):
+        make_cost("bogus", SC, TreeParams())
+    with pytest.raises(ValueError, match="cost 'rollout' registered twice"):
+        register_cost("rollout")(RolloutCost)
+
+
+def test_a_new_cost_is_one_registered_class(monkeypatch):
+    monkeypatch.setattr(base, "_COSTS", dict(base._COSTS))
+
+    @register_cost("slowest")
+    @dataclass(frozen=True, eq=False)
+    class Slowest(RolloutCost):
+        """Toy cost: prefers the candidate that has flown the fewest steps."""
+
+        def candidate_scores(self, candidates, rng=None):
+            return -candidates.steps.astype(float)
+
+    cost = make_cost("slowest", SC, TreeParams())
+    assert isinstance(cost, Slowest) and cost.name == "slowest"
+    assert "slowest" in cost_names()
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "match"),
+    [
+        (RolloutCost, {"to_go_step": 0.05}, r"expected to_go_step ≥ dt, got 0\.05"),
+        (SampledCost, {"sample_runs": 1}, r"expected sample_runs ≥ 2, got 1"),
+        (GramianCost, {"gramian_measure": "max_eig"}, r"expected gramian_measure in"),
+    ],
+)
+def test_bad_cost_parameters_are_refused(cls, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        cls(SC, **kwargs)
+
+
+# ---------------------------------------------------------------- references
+
+
+def test_chord_states_are_the_trajectorys_states_and_controls():
+    rng = np.random.default_rng(3)
+    a = _path(rng, 60, np.array([0.0, 0.0]))
+    b = _path(rng, 45, np.array([0.0, 300.0]))  # arrives first, then holds
+    traj = Trajectory.from_positions(SC.dt, (a, b))
+    positions = np.stack([a, np.vstack([b, np.repeat(b[-1:], 15, axis=0)])], axis=1)
+    moving = np.ones((60, 2), dtype=bool)
+    moving[45:, 1] = False
+    states, controls = chord_states(positions, moving, SC.dt)
+    np.testing.assert_allclose(states, traj.states, atol=1e-9)
+    np.testing.assert_allclose(controls, traj.controls, atol=1e-9)
+    # batched over candidates: the same for each
+    batched, _ = chord_states(np.stack([positions] * 3), np.stack([moving] * 3), SC.dt)
+    np.testing.assert_array_equal(batched, np.stack([states] * 3))
+
+
+def _candidates(positions, moving, cost, arrived):
+    """Candidates ending at the last sample, from the origin's zero covariance."""
+    c = len(positions)
+    P0 = np.zeros((c, 6, 6))
+    hist = cost.edge_rollout(P0, positions, moving)
+    var = position_var(hist[:, -1])
+    return Candidates(
+        positions=positions,
+        moving=moving,
+        steps=np.full(c, positions.shape[1] - 1),
+        cov=hist[:, -1],
+        arrived=arrived,
+        arrival_var=np.where(arrived, var, np.nan),
+        arrival_local=np.where(arrived, positions.shape[1] - 1, -1),
+        parent_cov=P0,
+        parent_arrived=np.zeros_like(arrived),
+        cost_state=None,
+    )
+
+
+def test_an_arrived_candidates_rollout_score_is_its_predicted_final_rmse():
+    rng = np.random.default_rng(4)
+    positions = np.stack(
+        [np.stack([_path(rng, 30, [0.0, 0.0]), _path(rng, 30, [0.0, 300.0])], 1) for _ in range(4)]
+    )
+    moving = np.ones((4, 30, 2), dtype=bool)
+    cost = RolloutCost(SC)
+    done = _candidates(positions, moving, cost, np.ones((4, 2), dtype=bool))
+    np.testing.assert_array_equal(cost.candidate_scores(done), mean_rmse(done.arrival_var))
+    # not arrived: the straight-line continuation adds drift
+    open_ = _candidates(positions, moving, cost, np.zeros((4, 2), dtype=bool))
+    assert np.all(cost.candidate_scores(open_) > mean_rmse(position_var(open_.cov)))
+
+
+def test_with_goals_aims_the_continuation():
+    goals = np.array([[2000.0, 500.0], [2000.0, 800.0]])
+    cost = RolloutCost(SC).with_goals(goals, 10.0)
+    start = np.array([[[0.0, 0.0], [0.0, 300.0]]])
+    path, moving, k = cost.straight_on(start, np.zeros((1, 2), dtype=bool))
+    end = path[0, k[0], [0, 1]]
+    np.testing.assert_allclose(np.linalg.norm(end - goals, axis=-1), 10.0, atol=1e-9)
+    assert RolloutCost(SC).tolerance == SC.goal_tolerance
+
+
+def test_the_gramian_cost_accumulates_the_observability_gramian_of_the_samples():
+    rng = np.random.default_rng(5)
+    positions = np.stack([_path(rng, 40, [0.0, 0.0]), _path(rng, 40, [0.0, 300.0])], 1)[None]
+    cost = GramianCost(SC)
+    root = cost.root_state(positions[0, 0])
+    W = cost.edge_state(root[None], positions, np.array([25]))
+    X = np.zeros((26, 6))
+    X[:, [0, 1]] = positions[0, :26, 0]
+    X[:, [3, 4]] = positions[0, :26, 1]
+    R = filter_config(SC).meas_cov
+    np.testing.assert_allclose(W[0], SC.dt * observability_gramian(X, "range", meas_cov=R))
+
+
+def test_the_sampled_cost_takes_a_singular_initial_covariance_and_equals_the_simulation():
+    rng = np.random.default_rng(6)
+    positions = np.stack([_path(rng, 20, [0.0, 0.0]), _path(rng, 20, [0.0, 300.0])], 1)[None]
+    moving = np.ones((1, 20, 2), dtype=bool)
+    u = np.array([1.0, 0.5, 0.0, 1.0, 0.5, 0.0])
+    P0 = 4.0 * np.outer(u, u)[None]  # rank 1: the vehicles' errors fully correlated
+    at = np.array([[20, 20]])
+    cost = SampledCost(SC, sample_runs=50)
+    got = cost.sampled_var(P0, positions, moving, at, np.random.default_rng(7))
+    config = filter_config(SC)
+    states, controls = chord_states(positions[0], moving[0], SC.dt)
+    draws = montecarlo.draw_noise(np.random.default_rng(7), 50, 20, config.measurement_dim)
+    res = montecarlo.simulate(states, controls, moving[0], (20, 20), config, draws, P0[0])
+    np.testing.assert_array_equal(got[0], res.sq_error[:, 20, [0, 1]].mean(axis=0))
+    assert np.all(np.isfinite(got)) and np.all(got > 0)
