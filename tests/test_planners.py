@@ -45,9 +45,9 @@ TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 FAMILIES = [p for p in PLANNERS if p not in TREE and p not in BASELINES]
 #: Iteration caps that solve thesis and obstacles: ours with seed 1 (rrt on obstacles needs
 #: 1629); OMPL's draw from OMPL's global stream, unseeded within a test process, so theirs
-#: are twice what solved 15 of 15 trials (RRT*: 300).
+#: are beyond what solved 15 of 15 unseeded trials (RRT*: 300).
 CAPS = {"rrt": 5000, "rrt-iterative": 250, "rrt-cost": 250, "ompl-rrt": 3000,
-        "ompl-rrtconnect": 3000, "ompl-rrtstar": 600}  # fmt: skip
+        "ompl-rrtconnect": 3000, "ompl-rrtstar": 400}  # fmt: skip
 BACKSTOP = 120.0  # [s] wall-clock limit that only a hung planner reaches
 
 
@@ -76,22 +76,15 @@ def test_registry_has_the_three_variants_and_the_ompl_baselines():
         assert registry.entry(name).factory is not None
 
 
-@pytest.mark.parametrize("scenario_name", ["thesis", OBSTACLES])
-@pytest.mark.parametrize("planner", PLANNERS)
+#: (planner, scenario) pairs every planner must solve: all on thesis, ours also on obstacles.
+MUST_SOLVE = [(p, "thesis") for p in PLANNERS] + [(p, OBSTACLES) for p in TREE]
+
+
+@pytest.mark.parametrize(("planner", "scenario_name"), MUST_SOLVE)
 def test_plan_is_valid_sample_by_sample_and_meets_the_deadline(planner, scenario_name):
     sc = capped(load_scenario(scenario_name))
-    plan = registry.get(planner)
-    if planner in FAMILIES and sc.obstacles:
-        # Families ignore obstacles (and the longer horizon steepens the sinusoids).
-        with pytest.raises(PlanningError, match="obstacle|max_turn_rate"):
-            plan(sc, seed=1, time_limit=3.0)
-        return
-    result = plan(sc, seed=1, time_limit=BACKSTOP)
-    must_solve = planner not in BASELINES or not sc.obstacles
-    assert result.solved or not must_solve, result.info.get("violations")
-    if not result.solved:  # a baseline's plan that is too long or too close says so
-        assert result.info["violations"]
-        return
+    result = registry.get(planner)(sc, seed=1, time_limit=BACKSTOP)
+    assert result.solved, result.info.get("violations")
     traj = result.trajectory
     assert traj.violations(sc) == []
     assert traj.deadline_met(sc)
@@ -99,30 +92,43 @@ def test_plan_is_valid_sample_by_sample_and_meets_the_deadline(planner, scenario
     end = traj.states[list(traj.arrival_step), :].reshape(2, 6)
     for i in range(2):
         assert np.hypot(*(end[i, 3 * i : 3 * i + 2] - sc.goals[i])) <= sc.goal_tolerance + 1e-6
+    # Dubins steering keeps strictly under the turn limit (the families may touch it)
+    turn = np.abs(traj.controls[:, [1, 3]]).max()
+    assert planner in FAMILIES or turn < sc.max_turn_rate
 
 
-@pytest.mark.parametrize("planner", [*TREE, *BASELINES])
-def test_dubins_steering_keeps_strictly_under_the_turn_limit(planner):
-    sc = capped(load_scenario("thesis"))
+@pytest.mark.parametrize("planner", FAMILIES)
+def test_families_refuse_obstacles(planner):
+    # Families ignore obstacles (and the longer horizon steepens the sinusoids).
+    with pytest.raises(PlanningError, match="obstacle|max_turn_rate"):
+        registry.get(planner)(load_scenario(OBSTACLES), seed=1, time_limit=3.0)
+
+
+@pytest.mark.parametrize("planner", list(BASELINES))
+def test_a_baseline_on_obstacles_is_valid_or_says_what_is_wrong(planner):
+    # OMPL's planners know nothing of time: a path too long for the deadline (or whose
+    # vehicles, once timed, come too close) is found and rejected with the reason.
+    sc = capped(load_scenario(OBSTACLES))
     result = registry.get(planner)(sc, seed=1, time_limit=BACKSTOP)
-    assert result.solved
-    assert np.abs(result.trajectory.controls[:, [1, 3]]).max() < sc.max_turn_rate
+    assert result.solved or result.trajectory is None or result.info["violations"]
+    assert not result.solved or result.trajectory.violations(sc) == []
 
 
-@pytest.mark.parametrize("planner", [*TREE, *FAMILIES])
+@pytest.mark.parametrize("planner", FAMILIES)
 def test_same_seed_same_plan_in_process(planner):
-    sc = capped(load_scenario("thesis"), **{name: 120 for name in TREE if name != "rrt"})
     plan = registry.get(planner)
-    a, b = (plan(sc, seed=4, time_limit=BACKSTOP) for _ in range(2))
+    a, b = (plan(load_scenario("thesis"), seed=4, time_limit=BACKSTOP) for _ in range(2))
     assert a.solved and b.solved
     assert fingerprint(a) == fingerprint(b)
 
 
 @pytest.mark.parametrize("planner", list(TREE))
-def test_another_seed_grows_another_tree(planner):
+def test_same_seed_same_tree_another_seed_another_tree(planner):
     sc = capped(load_scenario("thesis"), **{name: 120 for name in TREE if name != "rrt"})
     plan = registry.get(planner)
     a, b, c = (plan(sc, seed=s, time_limit=BACKSTOP) for s in (4, 4, 5))
+    assert a.solved and b.solved
+    assert fingerprint(a) == fingerprint(b)
     np.testing.assert_array_equal(a.info["tree"], b.info["tree"])
     assert a.info["tree"].shape != c.info["tree"].shape or not np.array_equal(
         a.info["tree"], c.info["tree"]
@@ -147,7 +153,7 @@ def test_ompl_baselines_are_deterministic_one_plan_per_process(planner):
     # OMPL can be seeded only before its first generator exists: one plan per process.
     def run(seed):
         out = subprocess.run(
-            [sys.executable, "-c", _CHILD, planner, str(seed), str(CAPS[planner])],
+            [sys.executable, "-c", _CHILD, planner, str(seed), str(min(CAPS[planner], 300))],
             capture_output=True,
             text=True,
             check=True,
@@ -262,8 +268,8 @@ def test_planner_data_holds_the_tree(planner):
     problem.release()
 
 
-def _below(problem, y_max):
-    """The user's checker: ours, and vehicle 1 stays below ``y_max``."""
+def _below(problem, y_max=150.0):
+    """The issue's user checker: ours, and vehicle 1 stays below ``y_max``."""
     ours = problem.checker
 
     def valid(state):
@@ -272,18 +278,56 @@ def _below(problem, y_max):
     return valid
 
 
-@pytest.mark.parametrize(("planner", "iterations"), [("rrt", 5000), ("rrt-cost", 100)])
-def test_tree_planners_respect_the_users_validity_checker(planner, iterations):
-    # Before: rrt-cost ignored the setup's checker and flew vehicle 1 to y = 505 m.
+def _strip(problem):
+    """A user checker that binds every planner: vehicle 1 may not fly the strip
+    1500 ≤ x ≤ 2500, |y| < 100 (its straight line to the goal crosses it)."""
+    ours = problem.checker
+
+    def valid(state):
+        x, y = state[0].getX(), state[0].getY()
+        return ours.isValid(state) and not (1500.0 <= x <= 2500.0 and -100.0 < y < 100.0)
+
+    return valid
+
+
+def _stays_below(trajectory):
+    return trajectory.states[:, 1].max() < 150.0
+
+
+def _avoids_strip(trajectory):
+    x, y = trajectory.states[:, 0], trajectory.states[:, 1]
+    return not ((x >= 1500.0) & (x <= 2500.0) & (np.abs(y) < 100.0)).any()
+
+
+@pytest.mark.parametrize(
+    ("planner", "constraint", "holds", "iterations"),
+    [
+        ("rrt-cost", _below, _stays_below, 100),
+        ("rrt", _strip, _avoids_strip, 5000),
+        ("rrt-iterative", _strip, _avoids_strip, 100),
+        ("rrt-cost", _strip, _avoids_strip, 100),
+    ],
+)
+def test_tree_planners_respect_the_users_validity_checker(planner, constraint, holds, iterations):
+    # Before: the tree planners used their own checker; rrt-cost flew vehicle 1 to y = 505 m
+    # under "below 150 m" (462 m with seed 1), rrt flew straight through the strip.
     sc = load_scenario("thesis")
     problem = make_problem(sc)
-    problem.setup.setStateValidityChecker(_below(problem, 150.0))
-    problem.setup.setPlanner(_make(planner, problem, max_iterations=iterations))
+    valid = constraint(problem)
+    problem.setup.setStateValidityChecker(valid)
+    p = _make(planner, problem, max_iterations=iterations)
+    problem.setup.setPlanner(p)
     problem.setup.solve(BACKSTOP)
     trajectory = library.solution_trajectory(problem)
     assert trajectory is not None
-    assert trajectory.states[:, 1].max() < 150.0
     assert trajectory.violations(sc) == []
+    # every sample of the whole tree, not only of the plan, passed the user's checker
+    state = problem.si.allocState()
+    samples = np.concatenate([s for s in p.tree.samples[: p.tree.n]])  # (S, 2, 2)
+    rows = np.concatenate([samples, np.zeros(samples.shape[:2] + (1,))], axis=-1)
+    assert all(valid(array_to_state(r.reshape(-1), state)) for r in rows)
+    assert holds(trajectory)
+    del p
     problem.release()
 
 
@@ -392,15 +436,22 @@ def test_a_goal_the_tree_cannot_use_is_a_status_and_one_message(planner, capfd):
 # ---------------------------------------------------------------- unreachable, invalid
 
 
-@pytest.mark.parametrize("planner", [*TREE, *BASELINES])
-def test_unreachable_goal_is_not_solved(planner):
+def _unreachable():
     sc = replace(load_scenario("thesis"), horizon=100.0)  # 4000 m need 131.7 s
-    sc = capped(sc, **{name: 50 for name in TREE})
-    result = registry.get(planner)(sc, seed=1, time_limit=BACKSTOP)
+    return capped(sc, **{name: 50 for name in TREE}, **{"ompl-rrtstar": 100})
+
+
+@pytest.mark.parametrize("planner", list(BASELINES))
+def test_unreachable_goal_is_not_solved(planner):
+    result = registry.get(planner)(_unreachable(), seed=1, time_limit=BACKSTOP)
     assert not result.solved
-    if planner in TREE:
-        assert result.trajectory is None
-        assert result.info["solutions"] == 0
+
+
+@pytest.mark.parametrize("planner", list(TREE))
+def test_tree_planners_add_no_node_that_cannot_make_the_deadline(planner):
+    result = registry.get(planner)(_unreachable(), seed=1, time_limit=BACKSTOP)
+    assert not result.solved and result.trajectory is None
+    assert result.info["solutions"] == 0
 
 
 def _toml(tmp_path, text):

@@ -58,8 +58,7 @@ def test_dubins_length_equals_ompl_and_path_ends_at_goal(near):
     end = dubins.end_pose(a, word, seg, RADIUS)
     np.testing.assert_allclose(end[:, :2], b[:, :2], atol=1e-7)
     np.testing.assert_allclose(np.cos(end[:, 2] - b[:, 2]), 1.0, atol=1e-12)
-    if near:
-        assert {4, 5} & set(word.tolist()), "no CCC word exercised"
+    assert not near or {4, 5} & set(word.tolist()), "no CCC word exercised"
 
 
 def test_dubins_sample_matches_ompl_interpolate_and_goes_straight_past_the_end():

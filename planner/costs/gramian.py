@@ -57,20 +57,16 @@ class GramianCost(RolloutCost):
     def sample_gramians(self, positions: np.ndarray, dt: float) -> np.ndarray:
         """Information ``dt · J_kᵀ R⁻¹ J_k`` of each sample, ``(..., N, 2)`` → ``(..., 2N, 2N)``.
 
-        ``J_k`` is the measurement's derivative with respect to the initial
-        positions (:func:`estimation.observability.observability_gramian` of one
-        sample); samples beyond ``max_range`` or with coincident vehicles add nothing.
+        ``J_k`` is the derivative of the scenario's measurements (its sensor suite)
+        with respect to the initial positions
+        (:func:`estimation.observability.observability_gramian` of one sample); rows
+        beyond ``max_range`` or of coincident vehicles add nothing.
         """
         from estimation.observability import observability_gramian
 
         X = layout.states_from_poses(positions)[..., None, :]  # one sample, headings 0
         cfg = self.config
-        return dt * observability_gramian(
-            X,
-            "range+bearing" if cfg.use_bearing else "range",
-            meas_cov=cfg.meas_cov,
-            max_range=cfg.max_range,
-        )
+        return dt * observability_gramian(X, cfg.sensors, meas_cov=cfg.meas_cov)
 
     # ------------------------------------------------------------------ the tree's protocol
     def root_state(self, positions: np.ndarray) -> np.ndarray:
