@@ -28,7 +28,7 @@ from ompl import util as ou
 
 from estimation import layout
 from planner.costs import make_cost
-from planner.costs.base import mean_rmse
+from planner.costs.base import Cost, mean_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanningError, PlanResult, checked_result, search_budget
@@ -101,8 +101,8 @@ class TreePlanner(ob.Planner):
         self._informed: InformedSampler | None = None
 
     @property
-    def cost(self):
-        """The tree's cost (:class:`~planner.costs.base.Cost`)."""
+    def cost(self) -> Cost:
+        """The tree's cost (aimed at the problem's goal once a solve has started)."""
         return self.tree.cost
 
     # ------------------------------------------------------------------ hooks

@@ -91,7 +91,9 @@ class RegionGoal:
 
     tolerance = 0.0
 
-    def __init__(self, goal: ob.GoalSampleableRegion, si: ob.SpaceInformation, n_vehicles: int):
+    def __init__(
+        self, goal: ob.GoalSampleableRegion, si: ob.SpaceInformation, n_vehicles: int
+    ) -> None:
         self.goal = goal
         self.n_vehicles = n_vehicles
         self._state = si.allocState()
