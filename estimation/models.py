@@ -99,11 +99,6 @@ def team_jacobians(x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray,
     return F, G
 
 
-#: The two-vehicle names, kept for callers written before the layout was general.
-pair_step = team_step
-pair_jacobians = team_jacobians
-
-
 def linear_1d_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The 1-D two-vehicle model of thesis eq. 3.1–3.2.
 

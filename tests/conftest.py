@@ -1,4 +1,9 @@
-"""Test configuration: derandomized hypothesis, and the Monte Carlo kernel warmed once.
+"""Test configuration: derandomized hypothesis, OMPL seeded once, the kernel warmed once.
+
+OMPL's global generator can be seeded only before any OMPL object draws from it,
+so it is seeded here, at import, before any test runs: the OMPL planners in the
+tests then draw a fixed stream for a given selection of tests instead of a
+fresh one each session, and an iteration cap that solves once solves every time.
 
 The numba kernel compiles (or loads from its on-disk cache) in the session
 fixture, before any test starts its clock, so no time-limited test pays for it.
@@ -8,11 +13,13 @@ It has one specialisation, so nothing later compiles again
 
 import pytest
 from hypothesis import settings
+from ompl import util as ou
 
 from estimation import montecarlo
 
 settings.register_profile("coopnav", derandomize=True, deadline=None)
 settings.load_profile("coopnav")
+ou.RNG.setSeed(20261212)
 
 
 @pytest.fixture(scope="session", autouse=True)

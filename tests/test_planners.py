@@ -44,8 +44,9 @@ PLANNERS = registry.names()
 TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 FAMILIES = [p for p in PLANNERS if p not in TREE and p not in BASELINES]
 #: Iteration caps that solve thesis and obstacles: ours with seed 1 (rrt on obstacles needs
-#: 1629); OMPL's draw from OMPL's global stream, unseeded within a test process, so theirs
-#: are beyond what solved 15 of 15 unseeded trials (RRT*: 300).
+#: 1629); OMPL's draw from OMPL's global stream (seeded once in conftest.py, so the stream a
+#: test sees depends on which tests ran before it), so theirs are beyond what solved 15 of 15
+#: unseeded trials (RRT*: 300).
 CAPS = {"rrt": 5000, "rrt-iterative": 250, "rrt-cost": 250, "ompl-rrt": 3000,
         "ompl-rrtconnect": 3000, "ompl-rrtstar": 400}  # fmt: skip
 BACKSTOP = 120.0  # [s] wall-clock limit that only a hung planner reaches

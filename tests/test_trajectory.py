@@ -43,7 +43,7 @@ def test_from_positions_reproduces_points_and_euler_kinematics(seed):
     np.testing.assert_allclose(traj.positions(0), paths[0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(traj.positions(1)[:181], paths[1], rtol=0, atol=1e-9)
     X, U = traj.states, traj.controls
-    np.testing.assert_allclose(models.pair_step(X[:-1], U, DT), X[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(models.team_step(X[:-1], U, DT), X[1:], rtol=0, atol=1e-9)
     # Speed is the chord over dt.
     chord = np.linalg.norm(np.diff(paths[0], axis=0), axis=1)
     np.testing.assert_allclose(U[:, 0], chord / DT, rtol=1e-12)
@@ -154,7 +154,7 @@ def test_speed_too_high_and_negative():
     X = np.empty((51, 6))
     X[0] = [1000.0, 0.0, 0.0, 0.0, 300.0, 0.0]
     for k in range(50):
-        X[k + 1] = models.pair_step(X[k], U[k], DT)
+        X[k + 1] = models.team_step(X[k], U[k], DT)
     back = Trajectory(DT, X, U, (50, 50))
     assert back.violations(Scenario()) == ["vehicle 1 speed outside [0, 30.0] m/s"]
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from estimation.layout import STATE_PER_VEHICLE, join_state, state_dim
+from estimation.sensors import COMPONENTS
 from planner.problem.geometry import FreeSpace
 from planner.problem.tables import ScenarioError, Table
 
@@ -38,7 +39,8 @@ __all__ = [
     "scenario_from_dict",
 ]
 
-MEASUREMENT_KINDS = ("range", "bearing")
+#: Measurement names a scenario may list: the sensor components of :mod:`estimation.sensors`.
+MEASUREMENT_KINDS = tuple(COMPONENTS)
 #: Vehicles in a scenario.  Declared here, and read from array shapes everywhere
 #: else (:mod:`estimation.layout`); the OMPL space is the other place a team size
 #: other than two has to be supported.

@@ -1,0 +1,74 @@
+"""The architecture of the README, enforced: every import points down the layers.
+
+Each package sits on one layer; a module may import from its own package and
+from lower layers only (imports inside functions count too).  A new module that
+reaches around a layer fails here, naming the import.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Package → layer (README "Architecture"); lower layers never import higher ones.
+LAYERS = {
+    "estimation": 0,
+    "planner.problem": 1,
+    "planner.registry": 2,
+    "planner.costs": 3,
+    "planner.space": 3,
+    "planner.evaluation": 3,
+    "planner.tree": 4,
+    "planner.ompl_baselines": 4,
+    "planner.families": 4,
+    "planner": 5,  # the public API in planner/__init__.py
+    "planner.app": 6,
+}
+
+
+def _package(module: str) -> str:
+    parts = module.split(".")
+    if parts[0] == "estimation":
+        return "estimation"
+    return "planner" if len(parts) == 1 else f"planner.{parts[1]}"
+
+
+def _modules() -> list[tuple[str, Path]]:
+    out = []
+    for top in ("estimation", "planner"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            name = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+            out.append((name.removesuffix(".__init__"), path))
+    return out
+
+
+def _imports(path: Path) -> list[str]:
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            # ``from planner import registry`` imports the module planner.registry
+            for alias in node.names:
+                full = f"{node.module}.{alias.name}"
+                sub = ROOT.joinpath(*full.split("."))
+                found.append(
+                    full if sub.is_dir() or sub.with_suffix(".py").exists() else node.module
+                )
+        elif isinstance(node, ast.Import):
+            found.extend(a.name for a in node.names)
+    return [m for m in found if m.split(".")[0] in ("estimation", "planner")]
+
+
+def test_every_package_has_a_layer():
+    packages = {_package(name) for name, _ in _modules()}
+    assert packages == set(LAYERS)
+
+
+@pytest.mark.parametrize("module,path", _modules(), ids=[m for m, _ in _modules()])
+def test_imports_point_down_the_layers(module, path):
+    here = _package(module)
+    wrong = [
+        m for m in _imports(path) if _package(m) != here and LAYERS[_package(m)] >= LAYERS[here]
+    ]
+    assert wrong == [], f"{module} (layer {LAYERS[here]}) imports upward or sideways: {wrong}"
