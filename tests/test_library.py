@@ -101,10 +101,19 @@ from ompl import geometric as og
 import planner
 from planner.problem.scenario import load_scenario
 problem = planner.make_problem(load_scenario("thesis"))
+from ompl import base as ob
 p = getattr(og, sys.argv[1])(problem.si)
 problem.setup.setPlanner(p)
+limit = float(sys.argv[2])
+if sys.argv[3] == "until-solved":  # stop at the first exact solution, the limit as backstop
+    ptc = ob.plannerOrTerminationCondition(
+        ob.timedPlannerTerminationCondition(limit),
+        ob.exactSolnPlannerTerminationCondition(problem.pdef),
+    )
+else:
+    ptc = ob.timedPlannerTerminationCondition(limit)
 t0 = time.perf_counter()
-status = problem.setup.solve(float(sys.argv[2]))
+status = problem.setup.solve(ptc)
 print(time.perf_counter() - t0, problem.setup.haveExactSolutionPath())
 del p
 problem.release()
@@ -117,15 +126,22 @@ def test_ompl_planners_run_on_our_problem_within_their_time_limit(name):
     # (10 min on a 1 s limit, 14 GB); with OMPL's path-length objective it (and
     # AORRTC) could not sample our compound space at all.  A subprocess, so that a
     # hang is a timeout, not a stuck suite.
-    out = subprocess.run(
-        [sys.executable, "-c", _OMPL_CHILD, name, "1.0"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=BACKSTOP,
-    )
-    elapsed, solved = out.stdout.split()
-    assert float(elapsed) < 1.0 + 3.0  # the limit, with slack for a busy machine
+    def child(limit: float, mode: str) -> tuple[float, str]:
+        out = subprocess.run(
+            [sys.executable, "-c", _OMPL_CHILD, name, str(limit), mode],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=BACKSTOP,
+        )
+        elapsed, solved = out.stdout.split()
+        return float(elapsed), solved
+
+    # It stops at its limit (whether it has solved by then depends on the machine) ...
+    elapsed, _ = child(1.0, "timed")
+    assert elapsed < 1.0 + 3.0  # the limit, with slack for a busy machine
+    # ... and it can sample our space and goal: it solves, given time (a backstop only).
+    _, solved = child(BACKSTOP / 2, "until-solved")
     assert solved == "True"
 
 
