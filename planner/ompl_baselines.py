@@ -34,10 +34,15 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from estimation import layout
-from planner.problem.params import scenario_params
-from planner.problem.scenario import Scenario, ScenarioError
+from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.registry import PlanningError, PlanResult, checked_result, register, search_budget
+from planner.registry import (
+    PlanResult,
+    checked_result,
+    plan_params,
+    register,
+    search_budget,
+)
 from planner.space import dubins
 from planner.space.setup import JointProblem, make_problem
 from planner.space.state_space import steering_radius
@@ -170,10 +175,7 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
         t0 = time.perf_counter()
-        try:
-            params = scenario_params(OmplParams, scenario, name)
-        except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
-            raise PlanningError(str(exc)) from None
+        params = plan_params(OmplParams, scenario, name)
         seeded = seed_ompl(seed)
         problem = make_problem(scenario, seed)
         ss = problem.setup

@@ -86,6 +86,20 @@ def checked_result(
     return PlanResult(trajectory=trajectory, solved=solved, planning_time_s=elapsed, info=info)
 
 
+def plan_params(cls: type, scenario: Scenario, name: str) -> Any:
+    """``[planners.<name>]`` of ``scenario`` read as ``cls``, inside a plan function.
+
+    Raises
+    ------
+    PlanningError
+        With the reader's one-line message (the CLI reports it with exit code 2).
+    """
+    try:
+        return scenario_params(cls, scenario, name)
+    except ScenarioError as exc:
+        raise PlanningError(str(exc)) from None
+
+
 #: Time kept back from the search for path extraction and checks [s] (at most 20% of the limit).
 EXTRACTION_RESERVE = 0.1
 

@@ -101,19 +101,17 @@ from ompl import geometric as og
 import planner
 from planner.problem.scenario import load_scenario
 problem = planner.make_problem(load_scenario("thesis"))
-from ompl import base as ob
 p = getattr(og, sys.argv[1])(problem.si)
 problem.setup.setPlanner(p)
 limit = float(sys.argv[2])
-if sys.argv[3] == "until-solved":  # stop at the first exact solution, the limit as backstop
-    ptc = ob.plannerOrTerminationCondition(
-        ob.timedPlannerTerminationCondition(limit),
-        ob.exactSolnPlannerTerminationCondition(problem.pdef),
-    )
-else:
-    ptc = ob.timedPlannerTerminationCondition(limit)
 t0 = time.perf_counter()
-status = problem.setup.solve(ptc)
+problem.setup.solve(limit)
+if sys.argv[3] == "until-solved":
+    # Optimizing planners report their path only when solve returns, so an
+    # exact-solution condition cannot stop them: solve again (each call continues
+    # the search) until a solution, with the whole run bounded by a backstop.
+    while not problem.setup.haveExactSolutionPath() and time.perf_counter() - t0 < 60.0:
+        problem.setup.solve(limit)
 print(time.perf_counter() - t0, problem.setup.haveExactSolutionPath())
 del p
 problem.release()
@@ -141,7 +139,7 @@ def test_ompl_planners_run_on_our_problem_within_their_time_limit(name):
     elapsed, _ = child(1.0, "timed")
     assert elapsed < 1.0 + 3.0  # the limit, with slack for a busy machine
     # ... and it can sample our space and goal: it solves, given time (a backstop only).
-    _, solved = child(BACKSTOP / 2, "until-solved")
+    _, solved = child(1.0, "until-solved")
     assert solved == "True"
 
 

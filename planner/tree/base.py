@@ -31,7 +31,7 @@ from planner.costs import make_cost
 from planner.costs.base import Cost, mean_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
-from planner.registry import PlanningError, PlanResult, checked_result, search_budget
+from planner.registry import PlanResult, checked_result, plan_params, search_budget
 from planner.space.setup import JointProblem, make_problem
 from planner.space.state_space import array_to_state, state_to_array
 from planner.space.validity import sample_checker
@@ -319,10 +319,7 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
         t0 = time.perf_counter()
-        try:
-            params = TreeParams.from_scenario(scenario, name)
-        except ScenarioError as exc:  # the CLI reports planning errors with exit code 2
-            raise PlanningError(str(exc)) from None
+        params = plan_params(TreeParams, scenario, name)
         problem = make_problem(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
         problem.setup.setPlanner(planner)
