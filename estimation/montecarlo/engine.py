@@ -76,9 +76,10 @@ def simulate(
     n = layout.vehicles_in_state(X.shape[1])
     suite = config.sensors
     m = suite.dim
-    if X.shape[0] != K + 1 or U.shape[1] != layout.control_dim(n) or np.shape(moving) != (K, n):
+    nx, nu = layout.state_dim(n), layout.control_dim(n)
+    if X.shape[0] != K + 1 or U.shape[1] != nu or np.shape(moving) != (K, n):
         raise ValueError(
-            f"expected states (K+1, {3 * n}), controls (K, {2 * n}) and moving (K, {n}) "
+            f"expected states (K+1, {nx}), controls (K, {nu}) and moving (K, {n}) "
             f"for K = {K}; got {X.shape}, {U.shape} and {np.shape(moving)}"
         )
     if config.vehicles != n:
@@ -88,16 +89,16 @@ def simulate(
     arrival = _c(arrival_step, np.int64)
     if arrival.shape != (n,) or arrival.min() < 0 or arrival.max() > K:
         raise ValueError(f"expected {n} arrival steps in [0, {K}], got {arrival_step!r}")
-    want = ((K, layout.control_dim(n)), (K, m), (layout.state_dim(n),))
+    want = ((K, nu), (K, m), (nx,))
     got = (draws.odometry.shape[1:], draws.measurement.shape[1:], draws.initial.shape[1:])
     if got != want or not draws.runs == len(draws.measurement) == len(draws.initial):
         raise ValueError(
             f"noise draws have shapes {draws.odometry.shape}, {draws.measurement.shape}, "
-            f"{draws.initial.shape}; expected (R, {K}, {2 * n}), (R, {K}, {m}) and (R, {3 * n})"
+            f"{draws.initial.shape}; expected (R, {K}, {nu}), (R, {K}, {m}) and (R, {nx})"
         )
     if not set(suite.row_table()[:, 0]) <= set(kernel.KINDS):
         raise ValueError(f"the kernel evaluates row kinds {kernel.KINDS}, the suite has others")
-    P0 = np.zeros((3 * n, 3 * n)) if P0 is None else _c(P0, np.float64)
+    P0 = np.zeros((nx, nx)) if P0 is None else _c(P0, np.float64)
     # Symmetric square root S S = P0: unlike a Cholesky factor it exists for any
     # positive semi-definite P0 (e.g. some states known exactly, variance 0).
     w, V = np.linalg.eigh(P0)
@@ -120,7 +121,8 @@ def simulate(
         P0=P0,
     )
     table = _c(suite.row_table(), np.int64)
-    obs, tgt = 3 * table[:, 1:2], 3 * table[:, 2:3]
+    per = layout.STATE_PER_VEHICLE
+    obs, tgt = per * table[:, 1:2], per * table[:, 2:3]
     rows = kernel.Rows(
         table=table,
         cols=_c(np.hstack([obs, obs + 1, obs + 2, tgt, tgt + 1]), np.int64),
@@ -131,20 +133,8 @@ def simulate(
     )
     out = kernel.allocate(draws.runs, K, int(min(max(keep, 0), draws.runs)), n)
     kernel.run(truth, noise, rows, out)
-    return MonteCarloResult(
-        truth=X,
-        arrival_step=tuple(int(a) for a in arrival),
-        est_arrival=out.est_arrival,
-        cov_arrival=out.cov_arrival,
-        dr_arrival=out.dr_arrival,
-        est_final=out.est_final,
-        cov_final=out.cov_final,
-        sq_error=out.sq_error,
-        dr_sq_error=out.dr_sq_error,
-        gated=out.gated,
-        est_history=out.est_history,
-        cov_history=out.cov_history,
-    )
+    # Out's fields are MonteCarloResult's per-run fields, in the same names.
+    return MonteCarloResult(truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict())
 
 
 def warm_up() -> None:

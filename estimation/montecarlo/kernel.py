@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from estimation import models, sensors
+from estimation import layout, models, sensors
 
 _wrap = numba.njit(cache=True, inline="always")(models.wrap_angle)
 _range_value = numba.njit(cache=True, inline="always")(sensors.range_value)
@@ -106,7 +106,7 @@ class Out(NamedTuple):
 
 def allocate(runs: int, steps: int, keep: int, vehicles: int) -> Out:
     """Output arrays for ``runs`` runs of ``steps`` steps, ``keep`` full histories."""
-    n = 3 * vehicles
+    n = layout.state_dim(vehicles)
     return Out(
         np.empty((runs, vehicles, n)),
         np.empty((runs, vehicles, n, n)),
