@@ -1,26 +1,30 @@
-"""Sensors as components: inter-vehicle range and relative bearing, stacked into a suite.
+"""Sensors as components: inter-vehicle range and bearing, beacon range, stacked into a suite.
 
-A measurement *row* relates an observer vehicle ``i`` and a target vehicle ``j``
-through the line of sight ``Δ = p_j − p_i``.  Its formula is written once, as a
-function of ``(Δx, Δy, θ_i)`` built from ``np.sqrt`` / ``np.arctan2`` only, so
-the same source serves three callers:
+A measurement *row* looks from an observer vehicle ``i`` along a line of sight
+``Δ = target − p_i``: the target is another vehicle ``j`` (:class:`Range`,
+:class:`Bearing`) or a beacon at a known point ``b`` (:class:`BeaconRange`).
+Its formula is written once, as a function of ``(Δx, Δy, θ_i)`` built from
+``np.sqrt`` / ``np.arctan2`` only, so the same source serves three callers:
 
 * numpy arrays, batched over leading axes (the EKF, the rollout, the Gramian);
 * the dual numbers of :mod:`estimation.observability.dual` (exact Lie
   derivatives), which implement those ufuncs;
 * the numba Monte Carlo kernel, which compiles the very same functions and
-  dispatches on the integer row table of :attr:`SensorSuite.row_table`.
+  dispatches on the integer row table of :attr:`SensorSuite.row_table`
+  (a beacon row is the range formula with a fixed target, :meth:`SensorSuite.anchors`).
 
-A component (:class:`Range`, :class:`Bearing`) measures a list of vehicle pairs
-and says how many rows it adds, its model ``h(x)``, its Jacobian, its noise
-variances and whether its residual rows are angles (wrapped).  A
-:class:`SensorSuite` stacks components in order, owns the measurement count,
-the stacked ``h``, ``H`` and ``R``, the residual with wrapping, the
-``max_range`` activity rule and the gating rule:
+A component measures a list of vehicle pairs (or of vehicles, for a beacon) and
+says how many rows it adds, its model ``h(x)``, its Jacobian, its noise
+variances, its per-row ``max_range`` and whether its residual rows are angles
+(wrapped).  A :class:`SensorSuite` stacks components in order, owns the
+measurement count, the stacked ``h``, ``H`` and ``R``, the residual with
+wrapping, the activity rule and the gating rule, per row:
 
-* a row is **measured** while its pair's true distance is ≤ ``max_range``;
-* a row is **gated** (skipped and counted) while its pair's *predicted*
-  distance is below :data:`MIN_PREDICTED_RANGE`, where ``H`` is undefined.
+* a row is **measured** while its line of sight's true length (pair distance,
+  or vehicle–beacon distance) is ≤ its :meth:`SensorSuite.row_max_range` (the
+  component's per-pair or per-beacon ``max_range``, capped by the suite's);
+* a row is **gated** (skipped and counted) while that length at the *predicted*
+  state is below :data:`MIN_PREDICTED_RANGE`, where ``H`` is undefined.
   With one pair, as in the two-vehicle scenarios, this skips the whole update.
 """
 
@@ -39,7 +43,7 @@ from estimation.models import wrap_angle
 #: Updates of a pair whose predicted distance is below this are skipped (H undefined) [m].
 MIN_PREDICTED_RANGE = 1e-6
 #: Row kinds of :attr:`SensorSuite.row_table` (what the numba kernel dispatches on).
-RANGE, BEARING = 0, 1
+RANGE, BEARING, BEACON_RANGE = 0, 1, 2
 
 Pair = tuple[int, int]
 
@@ -86,6 +90,18 @@ def _is_index(a: object) -> bool:
     return isinstance(a, int | np.integer) and not isinstance(a, bool) and a >= 0
 
 
+def _check_sigma(name: str, s: object) -> None:
+    if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (np.isfinite(s) and s > 0):
+        raise ValueError(f"{name}: expected sigma as a positive finite number, got {s!r}")
+
+
+def _positive_range(name: str, r: object) -> float:
+    """One max range: a positive number (inf allowed: no limit) [m]."""
+    if isinstance(r, bool) or not isinstance(r, numbers.Real) or not (r > 0):
+        raise ValueError(f"{name}: expected max_range as a positive number [m], got {r!r}")
+    return float(r)
+
+
 def _check_pairs(pairs: object) -> tuple[Pair, ...]:
     bad = ValueError(
         f"expected pairs as a non-empty sequence of (i, j) vehicle indices, got {pairs!r}"
@@ -103,36 +119,32 @@ def _check_pairs(pairs: object) -> tuple[Pair, ...]:
     return out
 
 
-@dataclass(frozen=True)
-class PairSensor:
-    """A sensor measuring every pair in ``pairs``; subclasses fix the row formula.
+class Sensor:
+    """What every component provides; a subclass says where each row looks.
 
-    Attributes
-    ----------
-    sigma : float
-        Noise standard deviation of each row (units of the measurement).
-    pairs : tuple of (int, int)
-        Vehicle pairs ``(i, j)`` measured; default the first two vehicles.
+    A row ``r`` looks from the observer vehicle ``i`` along ``Δ = target − p_i``,
+    where the target is a vehicle ``j`` or a fixed point; :meth:`_sight` returns
+    ``(Δx, Δy, θ_i)`` and the state blocks ``(i, j or None)``.  Everything else —
+    ``h``, ``H``, the row distances, the row table — follows from that once.
     """
-
-    sigma: float
-    pairs: tuple[Pair, ...] = ((0, 1),)
 
     kind: ClassVar[int]
     name: ClassVar[str]
     wrapped: ClassVar[bool]
+    sigma: float
     _value: ClassVar[Callable]
     _gradient: ClassVar[Callable]
 
-    def __post_init__(self) -> None:
-        s = self.sigma
-        if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (np.isfinite(s) and s > 0):
-            raise ValueError(f"{self.name}: expected sigma as a positive finite number, got {s!r}")
-        object.__setattr__(self, "pairs", _check_pairs(self.pairs))
-
     def row_pairs(self) -> tuple[Pair, ...]:
-        """``(observer, target)`` of each row, in row order."""
-        return self.pairs
+        """``(observer, target)`` vehicle of each row, in order (fixed point: the observer)."""
+        raise NotImplementedError
+
+    def row_max_range(self) -> np.ndarray:
+        """Largest distance at which each row is measured, shape (rows,) [m]."""
+        raise NotImplementedError
+
+    def _sight(self, z: Sequence, r: int) -> tuple[object, object, object, int, int | None]:
+        raise NotImplementedError
 
     @property
     def rows(self) -> int:
@@ -142,11 +154,15 @@ class PairSensor:
     @property
     def vehicles_needed(self) -> int:
         """Smallest team this sensor can be used on."""
-        return 1 + max(max(p) for p in self.pairs)
+        return 1 + max(max(p) for p in self.row_pairs())
 
     def row_table(self) -> np.ndarray:
         """Rows ``(kind, observer, target)`` for the numba kernel, shape (rows, 3), int64."""
         return np.array([(self.kind, i, j) for i, j in self.row_pairs()], dtype=np.int64)
+
+    def anchors(self) -> np.ndarray:
+        """Fixed target point of each row, shape (rows, 2) [m]; zeros for vehicle targets."""
+        return np.zeros((self.rows, 2))
 
     def variances(self) -> np.ndarray:
         """Noise variance of each row, shape (rows,)."""
@@ -154,12 +170,7 @@ class PairSensor:
 
     def evaluate(self, z: Sequence) -> list:
         """Unwrapped model rows at coordinates ``z`` (``z[k]``: state entry k, any number type)."""
-        x, y, t = layout.X, layout.Y, layout.THETA
-        out = []
-        for i, j in self.row_pairs():
-            a, b = layout.STATE_PER_VEHICLE * i, layout.STATE_PER_VEHICLE * j
-            out.append(self._value(z[b + x] - z[a + x], z[b + y] - z[a + y], z[a + t]))
-        return out
+        return [self._value(*self._sight(z, r)[:3]) for r in range(self.rows)]
 
     def h(self, x: np.ndarray) -> np.ndarray:
         """Model ``h(x)``, shape (..., rows), angle rows wrapped to [-π, π)."""
@@ -169,25 +180,91 @@ class PairSensor:
             out[..., r] = v
         return wrap_angle(out) if self.wrapped else out
 
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """``∂h/∂x``, shape (..., rows, 3N); inf/NaN rows where a pair coincides (see gating)."""
+    def row_distance(self, x: np.ndarray) -> np.ndarray:
+        """Distance ``‖Δ‖`` of each row's line of sight at states ``x``, shape (..., rows) [m]."""
         x = _state(x, self.vehicles_needed)
-        n = x.shape[-1]
-        H = np.zeros(x.shape[:-1] + (self.rows, n))
+        z = _Entries(x)
+        out = np.empty(x.shape[:-1] + (self.rows,))
+        for r in range(self.rows):
+            dx, dy, th, _, _ = self._sight(z, r)
+            out[..., r] = range_value(dx, dy, th)
+        return out
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``∂h/∂x``, shape (..., rows, 3N); inf/NaN rows where ``Δ = 0`` (see gating)."""
+        x = _state(x, self.vehicles_needed)
+        z = _Entries(x)
+        H = np.zeros(x.shape[:-1] + (self.rows, x.shape[-1]))
         s, X, Y, T = layout.STATE_PER_VEHICLE, layout.X, layout.Y, layout.THETA
         with np.errstate(divide="ignore", invalid="ignore"):
-            for r, (i, j) in enumerate(self.row_pairs()):
-                a, b = s * i, s * j
-                gx, gy, gt = self._gradient(
-                    x[..., b + X] - x[..., a + X], x[..., b + Y] - x[..., a + Y]
-                )
-                # Δ = p_j − p_i: the observer's position enters with a minus sign.
+            for r in range(self.rows):
+                dx, dy, _, i, j = self._sight(z, r)
+                gx, gy, gt = self._gradient(dx, dy)
+                a = s * i
+                # Δ = target − p_i: the observer's position enters with a minus sign.
                 H[..., r, a + X] = -gx
                 H[..., r, a + Y] = -gy
                 H[..., r, a + T] = gt
-                H[..., r, b + X] = gx
-                H[..., r, b + Y] = gy
+                if j is not None:
+                    b = s * j
+                    H[..., r, b + X] = gx
+                    H[..., r, b + Y] = gy
         return H
+
+
+@dataclass(frozen=True)
+class PairSensor(Sensor):
+    """A sensor measuring every pair in ``pairs``; subclasses fix the row formula.
+
+    Attributes
+    ----------
+    sigma : float
+        Noise standard deviation of each row (units of the measurement).
+    pairs : tuple of (int, int)
+        Vehicle pairs ``(i, j)`` measured; default the first two vehicles.
+    max_range : float or sequence of float
+        A pair's rows are measured only while its distance is ≤ this [m]: one
+        value for every pair, or one per pair (in ``pairs`` order); default no
+        limit.  Stored as one float per pair.
+    """
+
+    sigma: float
+    pairs: tuple[Pair, ...] = ((0, 1),)
+    max_range: float | tuple[float, ...] = np.inf
+
+    def __post_init__(self) -> None:
+        _check_sigma(self.name, self.sigma)
+        pairs = _check_pairs(self.pairs)
+        object.__setattr__(self, "pairs", pairs)
+        r = self.max_range
+        if isinstance(r, Sequence) and not isinstance(r, str):
+            if len(r) != len(pairs):
+                raise ValueError(
+                    f"{self.name}: expected max_range as one number or one per pair "
+                    f"({len(pairs)}), got {len(r)} values"
+                )
+            ranges = tuple(_positive_range(self.name, v) for v in r)
+        else:
+            ranges = (_positive_range(self.name, r),) * len(pairs)
+        object.__setattr__(self, "max_range", ranges)
+
+    def row_pairs(self) -> tuple[Pair, ...]:
+        """``(observer, target)`` of each row, in row order."""
+        return self.pairs
+
+    def _pair_of_row(self) -> tuple[int, ...]:
+        """Index into ``pairs`` of each row."""
+        return tuple(range(len(self.pairs)))
+
+    def row_max_range(self) -> np.ndarray:
+        """Largest distance at which each row is measured: its pair's, shape (rows,) [m]."""
+        return np.array([self.max_range[p] for p in self._pair_of_row()])
+
+    def _sight(self, z: Sequence, r: int) -> tuple[object, object, object, int, int]:
+        i, j = self.row_pairs()[r]
+        s, X, Y, T = layout.STATE_PER_VEHICLE, layout.X, layout.Y, layout.THETA
+        a, b = s * i, s * j
+        return z[b + X] - z[a + X], z[b + Y] - z[a + Y], z[a + T], i, j
 
 
 @dataclass(frozen=True)
@@ -224,8 +301,90 @@ class Bearing(PairSensor):
         """``(i, j)`` then ``(j, i)`` for each pair: each vehicle sees the other."""
         return tuple(r for i, j in self.pairs for r in ((i, j), (j, i)))
 
+    def _pair_of_row(self) -> tuple[int, ...]:
+        return tuple(p for p in range(len(self.pairs)) for _ in (0, 1))
 
-#: Components by name, in the order a suite built from names stacks them.
+
+@dataclass(frozen=True)
+class BeaconRange(Sensor):
+    """Range from each of ``vehicles`` to a beacon at a known point, one row per vehicle.
+
+    ``ρ_ib = ‖b − p_i‖``: the range row formula (:func:`range_value`) with the
+    target a fixed point, so ``∂ρ_ib/∂p_i = −(b − p_i)/ρ_ib`` and nothing else.
+    The row's target in :meth:`row_table` is the observer itself (the kernel
+    reads the point from :meth:`anchors`).  Unlike the inter-vehicle range it is
+    not invariant under translations of the team: it is the absolute reference.
+
+    Attributes
+    ----------
+    sigma : float
+        Range noise standard deviation [m].
+    position : (float, float)
+        Beacon position ``b = (x, y)`` [m].
+    vehicles : tuple of int
+        Vehicles that range to the beacon (0-based), each once.
+    max_range : float
+        A vehicle hears the beacon only while within this distance [m]; default no limit.
+    """
+
+    sigma: float
+    position: tuple[float, float]
+    vehicles: tuple[int, ...] = (0, 1)
+    max_range: float = np.inf
+
+    kind: ClassVar[int] = BEACON_RANGE
+    name: ClassVar[str] = "beacon range"
+    wrapped: ClassVar[bool] = False
+    _value: ClassVar[Callable] = staticmethod(range_value)
+    _gradient: ClassVar[Callable] = staticmethod(range_gradient)
+
+    def __post_init__(self) -> None:
+        _check_sigma(self.name, self.sigma)
+        p = self.position
+        if (
+            not isinstance(p, Sequence)
+            or len(p) != 2
+            or not all(isinstance(c, numbers.Real) and not isinstance(c, bool) for c in p)
+            or not np.isfinite(p).all()
+        ):
+            raise ValueError(
+                f"{self.name}: expected position as two finite numbers (x, y) [m], got {p!r}"
+            )
+        object.__setattr__(self, "position", (float(p[0]), float(p[1])))
+        v = self.vehicles
+        if not isinstance(v, Sequence) or not v or not all(map(_is_index, v)):
+            raise ValueError(
+                f"{self.name}: expected vehicles as a non-empty sequence of vehicle indices, "
+                f"got {v!r}"
+            )
+        if len(set(v)) != len(v):
+            raise ValueError(f"{self.name}: expected each vehicle once, got {tuple(v)}")
+        object.__setattr__(self, "vehicles", tuple(int(i) for i in v))
+        object.__setattr__(self, "max_range", _positive_range(self.name, self.max_range))
+
+    def row_pairs(self) -> tuple[Pair, ...]:
+        """``(i, i)`` for each vehicle ``i``: the target is the beacon, not a vehicle."""
+        return tuple((i, i) for i in self.vehicles)
+
+    def row_max_range(self) -> np.ndarray:
+        """The beacon's ``max_range`` on every row, shape (rows,) [m]."""
+        return np.full(self.rows, self.max_range)
+
+    def anchors(self) -> np.ndarray:
+        """The beacon position on every row, shape (rows, 2) [m]."""
+        return np.tile(self.position, (self.rows, 1))
+
+    def _sight(self, z: Sequence, r: int) -> tuple[object, object, object, int, None]:
+        i = self.vehicles[r]
+        a = layout.STATE_PER_VEHICLE * i
+        bx, by = self.position
+        return bx - z[a + layout.X], by - z[a + layout.Y], z[a + layout.THETA], i, None
+
+
+#: Components by name, in the order a suite built from names stacks them: the
+#: pair sensors a scenario's ``[sensors] measurements`` list may name.
+#: :class:`BeaconRange` is not here: it needs a position, so a scenario declares it
+#: in its own ``[[beacons]]`` tables (``planner.problem.filtering.filter_config``).
 COMPONENTS: dict[str, type[PairSensor]] = {"range": Range, "bearing": Bearing}
 
 
@@ -261,24 +420,26 @@ class SensorSuite:
 
     Attributes
     ----------
-    components : tuple of Range or Bearing
+    components : tuple of Range, Bearing or BeaconRange
         The sensors; their rows are stacked in this order.
     max_range : float
-        A row is measured only while its pair's (true or nominal) distance is ≤ this [m].
+        A row is measured only while its line of sight's (true or nominal) length is
+        ≤ this [m] *and* ≤ its component's own ``max_range`` (per pair or per beacon,
+        :meth:`row_max_range`); default no limit.
     variance_scale : float
         Every noise variance is multiplied by this (a coarser clock, see
         :meth:`estimation.rollout.FilterConfig.on_clock`).
     """
 
-    components: tuple[PairSensor, ...]
+    components: tuple[Sensor, ...]
     max_range: float = np.inf
     variance_scale: float = 1.0
 
     def __post_init__(self) -> None:
         comps = tuple(self.components) if isinstance(self.components, Sequence) else None
-        if not comps or not all(isinstance(c, PairSensor) for c in comps):
+        if not comps or not all(isinstance(c, Sensor) for c in comps):
             raise ValueError(
-                "expected components as a non-empty sequence of Range/Bearing, "
+                "expected components as a non-empty sequence of Range/Bearing/BeaconRange, "
                 f"got {self.components!r}"
             )
         object.__setattr__(self, "components", comps)
@@ -291,8 +452,11 @@ class SensorSuite:
         table = np.concatenate([c.row_table() for c in comps])
         wrapped = np.concatenate([np.full(c.rows, c.wrapped) for c in comps])
         var = np.concatenate([c.variances() for c in comps]) * v
+        reach = np.minimum(np.concatenate([c.row_max_range() for c in comps]), self.max_range)
         for name, arr in (
             ("table", table),
+            ("anchors", np.concatenate([c.anchors() for c in comps])),
+            ("reach", reach),
             ("wrapped", wrapped),
             ("var", var),
             ("R", np.diag(var)),
@@ -350,8 +514,21 @@ class SensorSuite:
         return self._table
 
     def row_pairs(self) -> np.ndarray:
-        """``(observer, target)`` of every row, shape (m, 2), int64."""
+        """``(observer, target)`` of every row, shape (m, 2), int64 (a beacon row: ``(i, i)``)."""
         return self.row_table()[:, 1:]
+
+    def anchors(self) -> np.ndarray:
+        """Fixed target point of every row (beacon rows), zeros elsewhere, shape (m, 2) [m]."""
+        return self._anchors
+
+    def row_max_range(self) -> np.ndarray:
+        """Largest distance each row is measured at: min(component's, suite's), (m,) [m]."""
+        return self._reach
+
+    @property
+    def beacons(self) -> tuple[BeaconRange, ...]:
+        """The :class:`BeaconRange` components, in order."""
+        return tuple(c for c in self.components if isinstance(c, BeaconRange))
 
     def wrapped(self) -> np.ndarray:
         """Which rows are angles whose residuals are wrapped, shape (m,), bool."""
@@ -400,22 +577,31 @@ class SensorSuite:
 
     # ---- which rows are taken
     def row_distance(self, x: np.ndarray) -> np.ndarray:
-        """Distance ``‖p_j − p_i‖`` of each row's pair at states ``x``, shape (..., m) [m]."""
+        """Length of each row's line of sight at states ``x``, shape (..., m) [m].
+
+        ``‖p_j − p_i‖`` for a pair row, ``‖b − p_i‖`` for a beacon row.
+        """
         x = _state(x, self.vehicles_needed)
-        p = layout.positions(x)
-        obs, tgt = self.row_pairs().T
-        d = p[..., tgt, :] - p[..., obs, :]
-        return range_value(d[..., 0], d[..., 1], 0.0)
+        if all(isinstance(c, PairSensor) for c in self.components):
+            p = layout.positions(x)
+            obs, tgt = self.row_pairs().T
+            d = p[..., tgt, :] - p[..., obs, :]
+            return range_value(d[..., 0], d[..., 1], 0.0)
+        return np.concatenate([c.row_distance(x) for c in self.components], axis=-1)
 
     def in_range(self, x: np.ndarray) -> np.ndarray:
-        """Rows measured at true (or nominal) states ``x``: distance ≤ ``max_range``, (..., m)."""
-        return self.row_distance(x) <= self.max_range
+        """Rows measured at true (or nominal) states ``x``: distance ≤ :meth:`row_max_range`."""
+        return self.row_distance(x) <= self._reach
 
     def gated(self, x: np.ndarray) -> np.ndarray:
-        """Rows gated at predicted states ``x``: pair closer than :data:`MIN_PREDICTED_RANGE`."""
+        """Rows gated at predicted states ``x``: line of sight below :data:`MIN_PREDICTED_RANGE`.
+
+        A pair row: the two vehicles nearly coincide; a beacon row: the vehicle is
+        nearly on the beacon.  ``H`` is undefined there.
+        """
         return self.row_distance(x) < MIN_PREDICTED_RANGE
 
     def usable(self, x: np.ndarray) -> np.ndarray:
         """Rows taken at nominal states ``x`` (in range and not gated), shape (..., m)."""
         d = self.row_distance(x)
-        return (d <= self.max_range) & (d >= MIN_PREDICTED_RANGE)
+        return (d <= self._reach) & (d >= MIN_PREDICTED_RANGE)
