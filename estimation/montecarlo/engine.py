@@ -120,17 +120,7 @@ def simulate(
         x0=_c(X[0] + _c(draws.initial, np.float64) @ S.T, np.float64),
         P0=P0,
     )
-    table = _c(suite.row_table(), np.int64)
-    per = layout.STATE_PER_VEHICLE
-    obs, tgt = per * table[:, 1:2], per * table[:, 2:3]
-    rows = kernel.Rows(
-        table=table,
-        cols=_c(np.hstack([obs, obs + 1, obs + 2, tgt, tgt + 1]), np.int64),
-        wrap=_c(suite.wrapped(), np.bool_),
-        R=R,
-        dt=float(config.dt),
-        min_range=float(sensors.MIN_PREDICTED_RANGE),
-    )
+    rows = kernel.pack_rows(suite, config.dt)
     out = kernel.allocate(draws.runs, K, int(min(max(keep, 0), draws.runs)), n)
     kernel.run(truth, noise, rows, out)
     # Out's fields are MonteCarloResult's per-run fields, in the same names.

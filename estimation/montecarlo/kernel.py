@@ -38,7 +38,7 @@ _range_gradient = numba.njit(cache=True, inline="always")(sensors.range_gradient
 _bearing_value = numba.njit(cache=True, inline="always")(sensors.bearing_value)
 _bearing_gradient = numba.njit(cache=True, inline="always")(sensors.bearing_gradient)
 #: Row kinds the kernel can evaluate (a new sensor kind adds a branch below).
-KINDS = (sensors.RANGE, sensors.BEARING)
+KINDS = (sensors.RANGE, sensors.BEARING, sensors.BEACON_RANGE)
 
 
 class Truth(NamedTuple):
@@ -76,17 +76,50 @@ class Rows(NamedTuple):
     """The sensor suite as numbers, and the clock.
 
     ``table`` (m, 3) int64 ``(kind, observer, target)``, ``cols`` (m, 5) int64 the
-    state indices ``(x_i, y_i, θ_i, x_j, y_j)`` of each row's nonzero ``H`` entries,
+    state indices ``(x_i, y_i, θ_i, x_j, y_j)`` of each row's nonzero ``H`` entries
+    (a beacon row has only ``x_i, y_i``: its last two entries are zero), ``anchor``
+    (m, 2) float64 the beacon position of each beacon row (zeros elsewhere),
     ``wrap`` (m,) bool, ``R`` (m, m); the step ``dt`` [s] and the gating distance
-    ``min_range`` [m].
+    ``min_range`` [m].  Built by :func:`pack_rows`.
     """
 
     table: np.ndarray
     cols: np.ndarray
+    anchor: np.ndarray
     wrap: np.ndarray
     R: np.ndarray
     dt: float
     min_range: float
+
+
+def contiguous(a: object, dtype: type) -> np.ndarray:
+    """``a`` as a C-contiguous, aligned, writable array of ``dtype`` (copied only if needed).
+
+    The kernel is compiled for exactly this specialisation; a read-only input
+    (e.g. a frozen array of the suite) would otherwise make numba compile a second one.
+    """
+    return np.require(a, dtype=dtype, requirements=("C", "A", "W"))
+
+
+def pack_rows(suite: sensors.SensorSuite, dt: float) -> Rows:
+    """The sensor suite's rows as the kernel's arrays, and the clock ``dt`` [s].
+
+    Every row kind of the suite must be one of :data:`KINDS`.
+    """
+    table = contiguous(suite.row_table(), np.int64)
+    if not set(table[:, 0].tolist()) <= set(KINDS):
+        raise ValueError(f"the kernel evaluates row kinds {KINDS}, the suite has others")
+    per = layout.STATE_PER_VEHICLE
+    obs, tgt = per * table[:, 1:2], per * table[:, 2:3]
+    return Rows(
+        table=table,
+        cols=contiguous(np.hstack([obs, obs + 1, obs + 2, tgt, tgt + 1]), np.int64),
+        anchor=contiguous(suite.anchors(), np.float64),
+        wrap=contiguous(suite.wrapped(), np.bool_),
+        R=contiguous(suite.covariance(), np.float64),
+        dt=float(dt),
+        min_range=float(sensors.MIN_PREDICTED_RANGE),
+    )
 
 
 class Out(NamedTuple):
@@ -189,18 +222,23 @@ def _euler(x, um, dt: float) -> None:
 
 
 @numba.njit(cache=True, inline="always")
-def _row(x, table, j: int) -> tuple[float, float, float]:
-    """Line of sight ``(Δx, Δy)`` of row j's pair and the observer's heading."""
+def _row(x, table, anchor, j: int) -> tuple[float, float, float]:
+    """Line of sight ``(Δx, Δy)`` of row j and the observer's heading.
+
+    ``Δ = p_j − p_i`` for a pair row, ``Δ = b − p_i`` for a beacon row.
+    """
     a = 3 * table[j, 1]
+    if table[j, 0] == sensors.BEACON_RANGE:
+        return anchor[j, 0] - x[a], anchor[j, 1] - x[a + 1], x[a + 2]
     b = 3 * table[j, 2]
     return x[b] - x[a], x[b + 1] - x[a + 1], x[a + 2]
 
 
 @numba.njit(cache=True, inline="always")
-def _value(x, table, j: int, wrap: bool) -> float:
-    """Row j of ``h(x)`` (eq. 3.12), angle rows wrapped."""
-    dx, dy, th = _row(x, table, j)
-    if table[j, 0] == sensors.RANGE:
+def _value(x, table, anchor, j: int, wrap: bool) -> float:
+    """Row j of ``h(x)`` (eq. 3.12; a beacon row is the range to a fixed point), wrapped."""
+    dx, dy, th = _row(x, table, anchor, j)
+    if table[j, 0] != sensors.BEARING:
         v = _range_value(dx, dy, th)
     else:
         v = _bearing_value(dx, dy, th)
@@ -208,35 +246,40 @@ def _value(x, table, j: int, wrap: bool) -> float:
 
 
 @numba.njit(cache=True, inline="always")
-def _jacobian_row(hval, t: int, x, table, j: int) -> None:
+def _jacobian_row(hval, t: int, x, table, anchor, j: int) -> None:
     """Row ``t`` of ``H`` (eq. 3.20) at its five columns ``(x_i, y_i, θ_i, x_j, y_j)``.
 
-    The line of sight is ``p_j − p_i``, so the observer's position enters with a minus sign.
+    The line of sight is ``target − p_i``, so the observer's position enters with a
+    minus sign; a beacon is no state, so a beacon row's last two entries are zero.
     """
-    dx, dy, _ = _row(x, table, j)
-    if table[j, 0] == sensors.RANGE:
-        gx, gy, gt = _range_gradient(dx, dy)
-    else:
+    dx, dy, _ = _row(x, table, anchor, j)
+    if table[j, 0] == sensors.BEARING:
         gx, gy, gt = _bearing_gradient(dx, dy)
+    else:
+        gx, gy, gt = _range_gradient(dx, dy)
     hval[t, 0] = -gx
     hval[t, 1] = -gy
     hval[t, 2] = gt
-    hval[t, 3] = gx
-    hval[t, 4] = gy
+    if table[j, 0] == sensors.BEACON_RANGE:
+        hval[t, 3] = 0.0
+        hval[t, 4] = 0.0
+    else:
+        hval[t, 3] = gx
+        hval[t, 4] = gy
 
 
 @numba.njit(cache=True, inline="always")
-def _select(sel, x, measured, k: int, table, min_range: float) -> tuple[int, bool]:
+def _select(sel, x, measured, k: int, table, anchor, min_range: float) -> tuple[int, bool]:
     """Rows taken at the estimate ``x``: measured and not gated, their indices into ``sel``.
 
     Returns the number of rows taken and whether a measured row was gated (its
-    pair's predicted distance below ``min_range``, where ``H`` is undefined).
+    line of sight at the prediction shorter than ``min_range``, where ``H`` is undefined).
     """
     taken = 0
     gated = False
     for j in range(measured.shape[1]):
         if measured[k, j]:
-            dx, dy, th = _row(x, table, j)
+            dx, dy, th = _row(x, table, anchor, j)
             if _range_value(dx, dy, th) < min_range:
                 gated = True
             else:
@@ -356,7 +399,7 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
     # through a tuple inside a prange body, and re-counts references on each access.
     X, U, moving, z_true, measured, arrival = truth
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
-    table, cols, wrap, R, dt, min_range = rows
+    table, cols, anchor, wrap, R, dt, min_range = rows
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], table.shape[0]
     for r in numba.prange(x0.shape[0]):
@@ -392,7 +435,7 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
             _euler(x, um, dt)
             _euler(dr, um, dt)
             # ---- update with the rows measured at the true state k+1, not gated
-            t, skipped = _select(sel, x, measured, k, table, min_range)
+            t, skipped = _select(sel, x, measured, k, table, anchor, min_range)
             if skipped:
                 gated[r] += 1
             if t == 0:
@@ -401,8 +444,8 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
             for u in range(t):
                 j = sel[u]
                 z[j] = z_true[k, j] + sig_z[j] * measurement[r, k, j]
-                h[j] = _value(x, table, j, wrap[j])
-                _jacobian_row(hval, u, x, table, j)
+                h[j] = _value(x, table, anchor, j, wrap[j])
+                _jacobian_row(hval, u, x, table, anchor, j)
             _gain(P, t, sel, cols, hval, R, B, S, Kg)
             _correct(x, t, sel, Kg, z, h, wrap)
             _joseph(P, t, sel, cols, hval, R, Kg, B, D)
