@@ -88,7 +88,7 @@ def test_overrides_defaults_and_normalisation(tmp_path):
     text = (
         """
 dt = 0.5
-horizon = 100
+horizon = 200
 speed = 25
 initial_cov = [1.0, 2.0, 0.0, 3.0, 4.0, 0.0]
 [noise]
@@ -107,7 +107,7 @@ wavelengths = [600.0, 650.0]
     sc = load_scenario(path)
     assert sc.name == "my-case"  # file stem when no name is given
     assert sc.source == str(path)
-    assert (sc.dt, sc.horizon, sc.speed, sc.horizon_steps) == (0.5, 100.0, 25.0, 200)
+    assert (sc.dt, sc.horizon, sc.speed, sc.horizon_steps) == (0.5, 200.0, 25.0, 400)
     assert isinstance(sc.horizon, float)
     assert sc.noise.sigma_range == 2.5
     assert sc.noise.sigma_speed == Scenario().noise.sigma_speed  # default kept
@@ -241,13 +241,17 @@ BAD = {
     "one-vehicle": (
         "[[vehicles]]\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0]",
         "vehicles",
-        "expected exactly 2 ",
+        r"expected 2 to 8 \[\[vehicles\]\] tables, got 1$",
     ),
-    "three-vehicles": (
-        VEHICLES + "[[vehicles]]\nstart = [0.0, 600.0, 0.0]\ngoal = [4000.0, 600.0]",
+    "nine-vehicles": (
+        "".join(
+            f"[[vehicles]]\nstart = [0.0, {100.0 * i}, 0.0]\ngoal = [4000.0, {100.0 * i}]\n"
+            for i in range(9)
+        ),
         "vehicles",
-        "expected exactly 2 ",
+        r"expected 2 to 8 \[\[vehicles\]\] tables, got 9$",
     ),
+    "vehicles-not-array": ("vehicles = 3", "vehicles", r"expected 2 to 8 .* got 3$"),
     "missing-goal": (
         VEHICLES.replace("goal = [4000.0, 300.0]", ""),
         "vehicles[1].goal",
@@ -320,6 +324,32 @@ BAD = {
         "min_separation = 400.0",
         "vehicles",
         "starts of vehicles 1 and 2 are 300 m apart, closer than min_separation 400 m",
+    ),
+    # issue 11, item 3: 1.4e9 steps used to be allocated (9.9 GiB)
+    "dt-tiny": (
+        "dt = 1e-7",
+        "dt",
+        r"expected at most 100000 steps in the horizon, got .*1\.4e\+09",
+    ),
+    # issue 11, item 3: one step beyond the goal disk left P singular (traceback, exit 1)
+    "speed-huge": (
+        "speed = 1e6",
+        "speed",
+        r"expected speed × dt ≤ goal_tolerance \(50 m\), got 1e\+06 m/s × 0\.1 s = 1e\+05 m",
+    ),
+    # issue 11, item 7: straight ran for 154 s, then said "no plan found within 2 s"
+    "speed-too-slow-for-deadline": (
+        "speed = 0.01",
+        "horizon",
+        r"vehicle 1 needs at least \(4000 m − goal_tolerance 50 m\) / speed 0\.01 m/s = "
+        r"3\.95e\+05 s to reach its goal disk, more than the horizon 140 s$",
+    ),
+    # issue 11, item 10: exit 1 after the full time limit
+    "goals-too-close-for-separation": (
+        "goal_tolerance = 5.0\n"
+        + VEHICLES.replace("goal = [4000.0, 300.0]", "goal = [4000.0, 10.0]"),
+        "vehicles[1].goal",
+        r"the goals of vehicles 1 and 2 are 10 m apart: with goal_tolerance 5 m no two points",
     ),
 }
 

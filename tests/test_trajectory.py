@@ -188,13 +188,28 @@ def test_validate_lists_every_violation():
         (np.zeros((1, 6)), np.zeros((0, 4)), (0, 0), r"expected states with shape"),
         (np.zeros((5, 6)), np.zeros((5, 4)), (4, 4), r"expected controls with shape \(4, 4\)"),
         (np.full((5, 6), np.nan), np.zeros((4, 4)), (4, 4), "must be finite"),
-        (np.zeros((5, 6)), np.zeros((4, 4)), (4, 5), r"arrival_step \(4, 5\) outside \[0, 4\]"),
-        (np.zeros((5, 6)), np.zeros((4, 4)), (4,), r"expected 2 arrival steps, got \(4,\)"),
+        (np.zeros((5, 6)), np.zeros((4, 4)), (4, 5), r"arrival steps in \[0, 4\], got \(4, 5\)"),
+        # issue 11, item 12: 1 or 3 arrival entries for two vehicles
+        (np.zeros((5, 6)), np.zeros((4, 4)), (4,), r"expected 2 arrival steps, .* got 1: \(4,\)"),
+        (np.zeros((5, 6)), np.zeros((4, 4)), (4, 4, 4), r"expected 2 arrival steps, .* got 3: "),
+        (np.zeros((5, 9)), np.zeros((4, 6)), (4, 4), r"expected 3 arrival steps, .* got 2: "),
+        (np.zeros((5, 6)), np.zeros((4, 4)), 4, r"expected arrival_step as 2 step numbers"),
+        (np.zeros((5, 6)), np.zeros((4, 4)), (4, 2.5), r"expected arrival steps as integers"),
     ],
 )
 def test_constructor_rejects_bad_shapes(states, controls, arrival, message):
     with pytest.raises(TrajectoryError, match=message):
         Trajectory(DT, states, controls, arrival)
+
+
+@pytest.mark.parametrize("dt", [float("nan"), -0.1, 0.0, float("inf"), "0.1", True])
+def test_constructor_rejects_a_bad_dt(dt):
+    # issue 11, item 12: NaN and negative dt were accepted (and t, arrival_time were garbage)
+    good = parallel()
+    with pytest.raises(
+        TrajectoryError, match=r"expected dt as a positive finite number \[s\], got"
+    ):
+        Trajectory(dt, good.states, good.controls, good.arrival_step)
 
 
 # ------------------------------------------------------------------ JSON

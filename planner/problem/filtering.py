@@ -9,25 +9,52 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import rollout
-from estimation.sensors import SensorSuite
+from estimation.sensors import COMPONENTS, BeaconRange, SensorSuite
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
 
-def filter_config(scenario: Scenario) -> rollout.FilterConfig:
-    """The filter's noise and sensor suite for ``scenario``.
+def sensor_suite(scenario: Scenario) -> SensorSuite:
+    """The measurements of ``scenario`` as a :class:`~estimation.sensors.SensorSuite`.
 
-    The suite measures ``scenario.sensors.measurements`` (range, and bearings when
-    listed) between the two vehicles with ``noise.sigma_range`` / ``sigma_bearing``
-    up to ``sensors.max_range``.
+    Rows, in order:
+
+    * ``range`` over the links (:meth:`Scenario.range_links`), σ = ``noise.sigma_range``,
+      each pair up to its link's ``max_range``;
+    * ``bearing`` over the same links when ``sensors.measurements`` lists it,
+      σ = ``noise.sigma_bearing``;
+    * one :class:`~estimation.sensors.BeaconRange` per beacon, measured by every
+      vehicle up to the beacon's ``max_range`` with its ``sigma_range``.
+
+    When every link measures up to ``sensors.max_range`` and there is no beacon
+    (every file without ``[[links]]`` / ``[[beacons]]``, e.g. the presets), the
+    limit is the suite's ``max_range`` instead of the components' -- the suite
+    two-vehicle scenarios have always had, so their numbers do not move.
     """
     n, s = scenario.noise, scenario.sensors
+    links = scenario.range_links()
+    pairs = tuple(link.pair for link in links)
+    reach = tuple(float(link.max_range) for link in links)  # type: ignore[arg-type]
+    if not scenario.beacons and all(r == s.max_range for r in reach):
+        return SensorSuite.from_names(
+            s.measurements, n.sigma_range, n.sigma_bearing, pairs=pairs, max_range=s.max_range
+        )
+    sigma = {"range": n.sigma_range, "bearing": n.sigma_bearing}
+    pair_rows = [COMPONENTS[m](sigma[m], pairs, max_range=reach) for m in s.measurements]
+    everyone = tuple(range(scenario.n_vehicles))
+    beacon_rows = [
+        BeaconRange(b.sigma_range, b.position, everyone, max_range=b.max_range)
+        for b in scenario.beacons
+    ]
+    return SensorSuite((*pair_rows, *beacon_rows))
+
+
+def filter_config(scenario: Scenario) -> rollout.FilterConfig:
+    """The filter's clock, odometry noise Σu (2N × 2N) and :func:`sensor_suite` for ``scenario``."""
     return rollout.FilterConfig(
         dt=scenario.dt,
-        control_cov=n.control_cov(),
-        sensors=SensorSuite.from_names(
-            s.measurements, n.sigma_range, n.sigma_bearing, max_range=s.max_range
-        ),
+        control_cov=scenario.noise.control_cov(scenario.n_vehicles),
+        sensors=sensor_suite(scenario),
     )
 
 

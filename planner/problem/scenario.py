@@ -1,9 +1,28 @@
-"""Scenario: the problem two vehicles must solve, its TOML file format and built-in presets.
+"""Scenario: the problem a team of vehicles must solve, its TOML file format and built-in presets.
 
 A scenario fixes the clock (``dt``, ``horizon``), the vehicles' shared speed and
-turn-rate limit, the sensor noise, the measurement set, the starts and goals, the
-workspace and the obstacles.  Everything is validated once, here; the rest of the
-package trusts a :class:`Scenario`.
+turn-rate limit, the sensor noise, the measurement set, the starts and goals of
+2 to 8 vehicles, which pairs measure range (``[[links]]``), the beacons at known
+positions (``[[beacons]]``), the workspace and the obstacles.  Everything is
+validated once, here; the rest of the package trusts a :class:`Scenario`.
+
+Teams as dataclasses.  ``Scenario.links == ()`` (the default, and what a file
+without ``[[links]]`` gives) means *every pair, each up to* ``sensors.max_range``;
+:meth:`Scenario.range_links` resolves it, and a :class:`Link` whose ``max_range``
+is ``None`` takes ``sensors.max_range`` the same way.  So a team can be built in
+code from a preset without restating the links::
+
+    three = dataclasses.replace(
+        load_scenario("thesis"),
+        vehicles=(*thesis.vehicles, Vehicle((0.0, 600.0, 0.0), (4000.0, 600.0))),
+        beacons=(Beacon((2000.0, 900.0), max_range=400.0, sigma_range=1.0),),
+    )
+
+The structural rules (2 to 8 vehicles, links between existing, different
+vehicles and each pair once, positive ranges and sigmas) are checked in
+:meth:`Scenario.__post_init__`, so they hold for a scenario built in code too;
+the rules about space and time (:func:`check_geometry`, :func:`check_deadline`)
+run when a file or mapping is read, and may be called on a scenario built in code.
 
 Every bad value raises :class:`ScenarioError` whose message names the source (file
 or preset) and the dotted key, e.g.
@@ -26,14 +45,19 @@ from planner.problem.geometry import FreeSpace
 from planner.problem.tables import ScenarioError, Table
 
 __all__ = [
+    "MAX_HORIZON_STEPS",
+    "MAX_VEHICLES",
     "MEASUREMENT_KINDS",
+    "MIN_VEHICLES",
     "PRESETS",
-    "TEAM_SIZE",
+    "Beacon",
+    "Link",
     "Noise",
     "Scenario",
     "ScenarioError",
     "Sensors",
     "Vehicle",
+    "check_deadline",
     "check_geometry",
     "load_scenario",
     "scenario_from_dict",
@@ -41,10 +65,12 @@ __all__ = [
 
 #: Measurement names a scenario may list: the sensor components of :mod:`estimation.sensors`.
 MEASUREMENT_KINDS = tuple(COMPONENTS)
-#: Vehicles in a scenario.  Declared here, and read from array shapes everywhere
-#: else (:mod:`estimation.layout`); the OMPL space is the other place a team size
-#: other than two has to be supported.
-TEAM_SIZE = 2
+#: Team sizes a scenario may have.  The team size is declared here and read from
+#: array shapes everywhere else (:mod:`estimation.layout`).
+MIN_VEHICLES, MAX_VEHICLES = 2, 8
+#: Most steps ``horizon / dt`` a scenario may have: every trajectory, rollout and
+#: Monte Carlo run holds arrays of this length (the thesis has 1400).
+MAX_HORIZON_STEPS = 100_000
 
 
 @dataclass(frozen=True)
@@ -68,7 +94,7 @@ class Noise:
     sigma_range: float = 1.0
     sigma_bearing: float = 0.01
 
-    def control_cov(self, n_vehicles: int = TEAM_SIZE) -> np.ndarray:
+    def control_cov(self, n_vehicles: int) -> np.ndarray:
         """Odometry covariance Σu = diag(σv², σω², …, σv², σω²), shape (2N, 2N)."""
         return np.diag([self.sigma_speed**2, self.sigma_turn_rate**2] * n_vehicles)
 
@@ -103,8 +129,53 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
+class Link:
+    """A pair of vehicles that measures range (and bearing, when listed) between them.
+
+    Attributes
+    ----------
+    pair : (int, int)
+        0-based vehicle indices, stored in increasing order (``(1, 0)`` becomes ``(0, 1)``);
+        the file's ``pair = [i, j]`` is 1-based.
+    max_range : float or None
+        The pair measures while its distance is ≤ this [m]; ``None``: ``[sensors] max_range``.
+    """
+
+    pair: tuple[int, int]
+    max_range: float | None = None
+
+    def __post_init__(self) -> None:
+        p = self.pair
+        if isinstance(p, tuple | list) and len(p) == 2 and all(_is_int(i) for i in p):
+            object.__setattr__(self, "pair", (int(min(p)), int(max(p))))
+
+
+@dataclass(frozen=True)
+class Beacon:
+    """A beacon at a known position whose range every vehicle measures while near it.
+
+    Attributes
+    ----------
+    position : (float, float)
+        ``(x [m], y [m])``.
+    max_range : float
+        A vehicle hears the beacon while within this distance [m].
+    sigma_range : float
+        Range noise standard deviation [m].
+    """
+
+    position: tuple[float, float]
+    max_range: float
+    sigma_range: float
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A complete, validated two-vehicle planning and estimation problem.
+    """A complete, validated planning and estimation problem for 2 to 8 vehicles.
 
     Attributes
     ----------
@@ -127,7 +198,12 @@ class Scenario:
     sensors : Sensors
         Measurement set and maximum range.
     vehicles : tuple of Vehicle
-        Exactly :data:`TEAM_SIZE` vehicles.
+        :data:`MIN_VEHICLES` to :data:`MAX_VEHICLES` vehicles.
+    links : tuple of Link
+        Pairs that measure range; ``()`` means every pair up to ``sensors.max_range``
+        (see :meth:`range_links`).
+    beacons : tuple of Beacon
+        Beacons at known positions (default none).
     workspace : tuple of tuple
         ``((xmin, xmax), (ymin, ymax))`` [m].
     obstacles : tuple
@@ -163,6 +239,60 @@ class Scenario:
     initial_cov: tuple[float, ...] | None = None
     planners: dict[str, dict[str, Any]] = field(default_factory=dict)
     source: str = "preset:thesis"
+    links: tuple[Link, ...] = ()
+    beacons: tuple[Beacon, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        object.__setattr__(self, "links", tuple(self.links))
+        object.__setattr__(self, "beacons", tuple(self.beacons))
+        where = Table({}, self.source)
+        n = len(self.vehicles)
+        if not MIN_VEHICLES <= n <= MAX_VEHICLES:
+            raise where.fail(
+                "vehicles",
+                f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {n}",
+            )
+        seen: dict[tuple[int, int], int] = {}
+        for k, link in enumerate(self.links):
+            t = Table({"max_range": link.max_range}, self.source, f"links[{k}]")
+            p = link.pair
+            if not (isinstance(p, tuple) and len(p) == 2 and all(_is_int(i) for i in p)):
+                raise t.fail("pair", f"expected two vehicle numbers, got {p!r}")
+            missing = [i + 1 for i in p if not 0 <= i < n]
+            if missing:
+                raise t.fail(
+                    "pair", f"vehicle {missing[0]} does not exist (the scenario has {n} vehicles)"
+                )
+            if p[0] == p[1]:
+                raise t.fail("pair", f"expected two different vehicles, got {p[0] + 1} twice")
+            if p in seen:
+                raise t.fail(
+                    "pair",
+                    f"vehicles {p[0] + 1} and {p[1] + 1} are already linked by links[{seen[p]}]",
+                )
+            seen[p] = k
+            if link.max_range is not None:
+                t.number("max_range", 0.0, positive=True)
+        for k, beacon in enumerate(self.beacons):
+            t = Table(
+                {"max_range": beacon.max_range, "sigma_range": beacon.sigma_range},
+                self.source,
+                f"beacons[{k}]",
+            )
+            t.vector_value(list(beacon.position), "position", 2)
+            t.number("max_range", 0.0, positive=True)
+            t.number("sigma_range", 0.0, positive=True)
+
+    def range_links(self) -> tuple[Link, ...]:
+        """The links with every default resolved: ``()`` gives every pair ``(i, j)``, ``i < j``.
+
+        Each returned link has a number for ``max_range`` (``sensors.max_range``
+        where the link gave none).
+        """
+        links = self.links or tuple(Link(p) for p in FreeSpace.pairs(self.n_vehicles))
+        reach = self.sensors.max_range
+        return tuple(Link(k.pair, reach if k.max_range is None else k.max_range) for k in links)
 
     @property
     def turning_radius(self) -> float:
@@ -207,7 +337,17 @@ class Scenario:
 # dataclasses, so a field and its key are declared once.
 
 _SCALARS = ("dt", "horizon", "speed", "max_turn_rate", "goal_tolerance", "min_separation")
-_TABLES = ("noise", "sensors", "vehicles", "workspace", "obstacles", "initial_cov", "planners")
+_TABLES = (
+    "noise",
+    "sensors",
+    "vehicles",
+    "links",
+    "beacons",
+    "workspace",
+    "obstacles",
+    "initial_cov",
+    "planners",
+)
 _TOP_KEYS = ("name", *_SCALARS, *_TABLES)
 
 
@@ -226,11 +366,29 @@ def read_top(top: Table) -> dict[str, Any]:
     for key in _SCALARS:
         nonneg = key == "min_separation"
         out[key] = top.number(key, getattr(default, key), positive=not nonneg, nonnegative=nonneg)
-    if out["dt"] >= out["horizon"]:
-        raise top.fail("dt", f"expected dt < horizon ({out['horizon']}), got {out['dt']}")
-    steps = out["horizon"] / out["dt"]
+    dt, horizon = out["dt"], out["horizon"]
+    if dt >= horizon:
+        raise top.fail("dt", f"expected dt < horizon ({horizon}), got {dt}")
+    steps = horizon / dt
+    # Every trajectory and Monte Carlo run holds arrays of this many steps.
+    if steps > MAX_HORIZON_STEPS:
+        raise top.fail(
+            "dt",
+            f"expected at most {MAX_HORIZON_STEPS} steps in the horizon, got horizon / dt = "
+            f"{horizon:g} s / {dt:g} s = {steps:.4g} steps; use a larger dt",
+        )
     if abs(steps - round(steps)) > 1e-6 * steps:
         raise top.fail("horizon", f"expected a whole number of dt steps, got {steps:.6g}")
+    # One step must not jump across a goal disk: goals are checked at the samples, and
+    # a path of a step or two leaves the filter's covariance singular (no NEES).
+    step = out["speed"] * dt
+    if step > out["goal_tolerance"]:
+        raise top.fail(
+            "speed",
+            f"expected speed × dt ≤ goal_tolerance ({out['goal_tolerance']:g} m), got "
+            f"{out['speed']:g} m/s × {dt:g} s = {step:.4g} m per step; a vehicle would step "
+            f"over its goal disk (speed ≤ {out['goal_tolerance'] / dt:.4g} m/s at this dt)",
+        )
     return out
 
 
@@ -263,13 +421,15 @@ def read_sensors(table: Table) -> Sensors:
 
 
 def read_vehicles(top: Table) -> tuple[Vehicle, ...]:
-    """``[[vehicles]]``: exactly :data:`TEAM_SIZE` tables with a start pose and a goal."""
+    """``[[vehicles]]``: 2 to 8 tables, each with a start pose and a goal."""
     if "vehicles" not in top:
         return Scenario().vehicles
     value = top.data["vehicles"]
-    if not isinstance(value, list) or len(value) != TEAM_SIZE:
+    if not isinstance(value, list) or not MIN_VEHICLES <= len(value) <= MAX_VEHICLES:
+        got = f"{len(value)}" if isinstance(value, list) else repr(value)
         raise top.fail(
-            "vehicles", f"expected exactly {TEAM_SIZE} [[vehicles]] tables, got {value!r}"
+            "vehicles",
+            f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {got}",
         )
     out = []
     for v in top.tables("vehicles", _field_names(Vehicle)):
@@ -277,6 +437,40 @@ def read_vehicles(top: Table) -> tuple[Vehicle, ...]:
             Vehicle(
                 start=v.vector_value(v.require("start"), "start", STATE_PER_VEHICLE),
                 goal=v.vector_value(v.require("goal"), "goal", 2),
+            )
+        )
+    return tuple(out)
+
+
+def read_links(top: Table) -> tuple[Link, ...]:
+    """``[[links]]``: ``pair = [i, j]`` (1-based vehicle numbers), optional ``max_range`` [m].
+
+    Absent: ``()``, every pair.  The vehicles, duplicates and ranges are checked by
+    :class:`Scenario`.
+    """
+    if "links" in top and top.data["links"] == []:
+        raise top.fail("links", "expected at least one [[links]] table (omit it for every pair)")
+    out = []
+    for t in top.tables("links", _field_names(Link)):
+        pair = t.vector_value(t.require("pair"), "pair", 2)
+        if not all(float(p).is_integer() for p in pair):
+            raise t.fail("pair", f"expected two vehicle numbers (1-based), got {list(pair)}")
+        reach = t.number("max_range", math.nan) if "max_range" in t else None
+        out.append(Link((int(pair[0]) - 1, int(pair[1]) - 1), reach))
+    return tuple(out)
+
+
+def read_beacons(top: Table) -> tuple[Beacon, ...]:
+    """``[[beacons]]``: ``position = [x, y]``, ``max_range``, ``sigma_range`` [m], all required."""
+    out = []
+    for t in top.tables("beacons", _field_names(Beacon)):
+        for key in _field_names(Beacon):
+            t.require(key)
+        out.append(
+            Beacon(
+                position=t.vector("position", (), 2),
+                max_range=t.number("max_range", math.nan),
+                sigma_range=t.number("sigma_range", math.nan),
             )
         )
     return tuple(out)
@@ -342,6 +536,8 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         noise=read_noise(top.table("noise", _field_names(Noise))),
         sensors=read_sensors(top.table("sensors", _field_names(Sensors))),
         vehicles=vehicles,
+        links=read_links(top),
+        beacons=read_beacons(top),
         workspace=read_workspace(top.table("workspace", ("x", "y"))),
         obstacles=read_obstacles(top),
         initial_cov=read_initial_cov(top, len(vehicles)),
@@ -349,19 +545,26 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         source=source,
     )
     check_geometry(scenario)
+    check_deadline(scenario)
     return scenario
 
 
 def check_geometry(scenario: Scenario) -> None:
-    """Starts and goals must be free (:class:`~planner.problem.geometry.FreeSpace`), starts apart.
+    """Starts, goals and beacons in free space; starts apart; goal disks that allow separation.
 
-    A point on an obstacle's boundary is inside it; a point on the workspace
-    bounds is inside the workspace; starts exactly ``min_separation`` apart are fine.
+    The rule is :class:`~planner.problem.geometry.FreeSpace`'s: a point on an
+    obstacle's boundary is inside it; a point on the workspace bounds is inside the
+    workspace; starts exactly ``min_separation`` apart are fine.  A beacon may lie
+    outside the workspace (on a shore) but not inside an obstacle.  Two vehicles
+    can end inside their goal disks (radius ``goal_tolerance``) at once only if the
+    farthest points of the disks are more than ``min_separation`` apart,
+    ``‖g_j − g_i‖ + 2 goal_tolerance > min_separation`` (at equality the only
+    solution is the two far boundary points, which no planner can aim for).
 
     Raises
     ------
     ScenarioError
-        Naming the first offending vehicle key.
+        Naming the first offending key.
     """
     r = Table({}, scenario.source)
     free = FreeSpace(scenario)
@@ -381,6 +584,46 @@ def check_geometry(scenario: Scenario) -> None:
                 "vehicles",
                 f"starts of vehicles {i + 1} and {j + 1} are {gap:g} m apart, closer than "
                 f"min_separation {free.min_separation:g} m",
+            )
+    reach = 2 * scenario.goal_tolerance
+    for (i, j), gap in zip(free.pairs(len(starts)), free.separations(scenario.goals), strict=True):
+        if gap + reach <= free.min_separation:
+            raise r.fail(
+                f"vehicles[{j}].goal",
+                f"the goals of vehicles {i + 1} and {j + 1} are {gap:g} m apart: with "
+                f"goal_tolerance {scenario.goal_tolerance:g} m no two points of their goal disks "
+                f"are more than min_separation {free.min_separation:g} m apart, so they cannot "
+                "both arrive",
+            )
+    for k, beacon in enumerate(scenario.beacons):
+        hits = np.flatnonzero(free.obstacle_contacts(np.asarray(beacon.position)))
+        if len(hits):
+            x, y = beacon.position
+            raise r.fail(f"beacons[{k}].position", f"({x:g}, {y:g}) is inside obstacles[{hits[0]}]")
+
+
+def check_deadline(scenario: Scenario) -> None:
+    """Every vehicle can reach its goal disk by the horizon, flying straight at full speed.
+
+    No path is shorter than the straight line, so a vehicle needs at least
+    ``(‖goal − start‖ − goal_tolerance) / speed`` seconds; more than ``horizon``
+    means no planner can meet the deadline.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``horizon`` and the first vehicle that cannot make it.
+    """
+    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
+    gaps = np.hypot(*(scenario.goals - starts).T)
+    for i, gap in enumerate(gaps):
+        need = max(gap - scenario.goal_tolerance, 0.0) / scenario.speed
+        if need > scenario.horizon:
+            raise Table({}, scenario.source).fail(
+                "horizon",
+                f"vehicle {i + 1} needs at least ({gap:g} m − goal_tolerance "
+                f"{scenario.goal_tolerance:g} m) / speed {scenario.speed:g} m/s = {need:.4g} s "
+                f"to reach its goal disk, more than the horizon {scenario.horizon:g} s",
             )
 
 

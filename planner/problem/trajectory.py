@@ -56,6 +56,11 @@ class Trajectory:
     planner: str = ""
 
     def __post_init__(self) -> None:
+        dt = self.dt
+        if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
+            raise TrajectoryError(f"expected dt as a positive finite number [s], got {dt!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise TrajectoryError(f"expected dt as a positive finite number [s], got {dt!r}")
         # Copies: freezing below must not make the caller's arrays read-only.
         X = np.array(self.states, dtype=float)
         U = np.array(self.controls, dtype=float)
@@ -68,17 +73,31 @@ class Trajectory:
                 f"expected controls with shape {(X.shape[0] - 1, layout.control_dim(n))}, "
                 f"got {U.shape}"
             )
-        if len(self.arrival_step) != n:
-            raise TrajectoryError(f"expected {n} arrival steps, got {self.arrival_step}")
+        arrival = self.arrival_step
+        if isinstance(arrival, str | bytes) or not hasattr(arrival, "__len__"):
+            raise TrajectoryError(
+                f"expected arrival_step as {n} step numbers, one per vehicle, got {arrival!r}"
+            )
+        if len(arrival) != n:
+            raise TrajectoryError(
+                f"expected {n} arrival steps, one per vehicle of the states, "
+                f"got {len(arrival)}: {tuple(arrival)}"
+            )
+        whole = [isinstance(a, int | np.integer) and not isinstance(a, bool) for a in arrival]
+        if not all(whole):
+            raise TrajectoryError(f"expected arrival steps as integers, got {tuple(arrival)}")
         if not (np.isfinite(X).all() and np.isfinite(U).all()):
             raise TrajectoryError("states and controls must be finite")
-        if not all(0 <= int(a) <= X.shape[0] - 1 for a in self.arrival_step):
-            raise TrajectoryError(f"arrival_step {self.arrival_step} outside [0, {X.shape[0] - 1}]")
+        if not all(0 <= int(a) <= X.shape[0] - 1 for a in arrival):
+            raise TrajectoryError(
+                f"expected arrival steps in [0, {X.shape[0] - 1}], got {tuple(arrival)}"
+            )
         X.setflags(write=False)
         U.setflags(write=False)
         object.__setattr__(self, "states", X)
         object.__setattr__(self, "controls", U)
-        object.__setattr__(self, "arrival_step", tuple(int(a) for a in self.arrival_step))
+        object.__setattr__(self, "dt", float(dt))
+        object.__setattr__(self, "arrival_step", tuple(int(a) for a in arrival))
 
     # ------------------------------------------------------------------ derived
     @property
