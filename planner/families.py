@@ -7,10 +7,13 @@
 
       p(a) = start + a ê + A sin(2π a / λ + φ) n̂,   0 ≤ a ≤ D = ‖goal − start‖
 
-  with ê the unit start→goal direction and n̂ its left normal.  In phase both
-  vehicles share λ and φ = 0; out of phase vehicle 2 has φ = π; ``sine-diff``
-  gives the vehicles different wavelengths (thesis Table 4.1: 615.38 m and
-  666.67 m).  The amplitude A of each vehicle is solved so that its arc length
+  with ê the unit start→goal direction and n̂ its left normal.  In phase all
+  vehicles share λ and φ = 0; out of phase every second vehicle (2, 4, …) has
+  φ = π; ``sine-diff`` gives neighbouring vehicles different wavelengths (thesis
+  Table 4.1: 615.38 m and 666.67 m, alternating for a team).  ``wavelengths``
+  in ``[planners.<family>]`` is a list of one λ per vehicle [m]; for two vehicles
+  ``[λ1, λ2]`` means what it always has.  The amplitude A of each vehicle is
+  solved so that its arc length
 
       L(A) = ∫₀ᴰ √(1 + (A k cos(k a + φ))²) da,   k = 2π/λ,
 
@@ -29,30 +32,53 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import brentq
 
 from estimation import layout
-from planner.problem.params import scenario_params
-from planner.problem.scenario import Scenario
+from planner.problem.geometry import FreeSpace
+from planner.problem.params import planner_table, scenario_params
+from planner.problem.scenario import (
+    MAX_HORIZON_STEPS,
+    MAX_VEHICLES,
+    MIN_VEHICLES,
+    Scenario,
+    check_deadline,
+)
+from planner.problem.tables import Table
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanningError, PlanResult, checked_result, register
 
 #: Default wavelengths [m] (thesis Table 4.1, first block).
 DEFAULT_WAVELENGTH = 615.38
 DEFAULT_WAVELENGTH_2 = 666.67
+#: Team sizes a wavelength list may be written for (the scenario's bounds).
+_TEAM = (MIN_VEHICLES, MAX_VEHICLES)
 #: Samples per metre of the along-track table used to invert arc length.
 _TABLE_DENSITY = 20.0
 
 
-def _frame(scenario: Scenario, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _fail(scenario: Scenario, key: str, message: str) -> PlanningError:
+    """A family's error, ``<file>: <key>: <message>`` as every scenario error reads."""
+    return PlanningError(str(Table({}, scenario.source).fail(key, message)))
+
+
+def _frame(
+    scenario: Scenario, i: int, family: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     start = np.asarray(scenario.vehicles[i].start[:2], dtype=float)
     goal = np.asarray(scenario.vehicles[i].goal, dtype=float)
     d = goal - start
     D = float(np.hypot(*d))
     if D == 0.0:
-        raise PlanningError(f"vehicle {i + 1}: start and goal coincide")
+        raise _fail(
+            scenario,
+            f"vehicles[{i}].goal",
+            f"{family}: vehicle {i + 1}: start and goal coincide; the family flies along the "
+            "line from start to goal",
+        )
     e = d / D
     return start, e, np.array([-e[1], e[0]]), D
 
@@ -78,14 +104,32 @@ def _sample_by_arc_length(
 
 
 def straight_positions(scenario: Scenario, i: int) -> np.ndarray:
-    """Vehicle ``i`` on the straight line to its goal, one point per step [m], shape (n+1, 2)."""
-    start, e, n, D = _frame(scenario, i)
+    """Vehicle ``i`` on the straight line to its goal, one point per step [m], shape (n+1, 2).
+
+    Raises
+    ------
+    PlanningError
+        The start heading does not point at the goal, or the line takes more than
+        :data:`~planner.problem.scenario.MAX_HORIZON_STEPS` steps (found before
+        sampling it: a slow vehicle's line can be millions of steps).
+    """
+    start, e, n, D = _frame(scenario, i, "straight")
     heading = scenario.vehicles[i].start[2]
     off = math.remainder(heading - math.atan2(e[1], e[0]), 2 * math.pi)
     if abs(off) > 1e-6:
-        raise PlanningError(
+        raise _fail(
+            scenario,
+            f"vehicles[{i}].start",
             f"straight: vehicle {i + 1} starts with heading {heading:.4g} rad, "
-            f"{off:.4g} rad off the line to its goal; straight needs it to point at the goal"
+            f"{off:.4g} rad off the line to its goal; straight needs it to point at the goal",
+        )
+    steps = math.ceil(D / (scenario.speed * scenario.dt) - 1e-9)
+    if steps > MAX_HORIZON_STEPS:
+        raise _fail(
+            scenario,
+            "speed",
+            f"straight: vehicle {i + 1} needs {steps} steps to fly its {D:g} m at "
+            f"{scenario.speed:g} m/s, more than {MAX_HORIZON_STEPS}",
         )
     a = np.array([0.0, D])
     return _sample_by_arc_length(a, np.zeros(2), start, e, n, scenario.speed * scenario.dt)
@@ -125,29 +169,41 @@ def solve_amplitude(wavelength: float, length: float, arc: float, phase: float =
 
 
 def sine_positions(
-    scenario: Scenario, i: int, wavelength: float, phase: float
+    scenario: Scenario, i: int, wavelength: float, phase: float, family: str = "sine"
 ) -> tuple[np.ndarray, float]:
-    """Vehicle ``i`` on its sinusoid, one point per step; returns positions and amplitude [m]."""
+    """Vehicle ``i`` on its sinusoid, one point per step; returns positions and amplitude [m].
+
+    Errors name the scenario's file and ``planners.<family>.wavelengths[i]`` (the key
+    that changes the sinusoid), or ``horizon`` when the deadline is shorter than the line.
+    """
+    key = f"planners.{family}.wavelengths[{i}]"
     if not (math.isfinite(wavelength) and wavelength > 0):
-        raise PlanningError(f"wavelength must be a positive finite number [m], got {wavelength!r}")
-    start, e, n, D = _frame(scenario, i)
+        raise _fail(scenario, key, f"expected a positive finite wavelength [m], got {wavelength!r}")
+    start, e, n, D = _frame(scenario, i, family)
     arc = scenario.speed * scenario.horizon
-    A = solve_amplitude(wavelength, D, arc, phase)
+    try:
+        A = solve_amplitude(wavelength, D, arc, phase)
+    except PlanningError as exc:
+        raise _fail(scenario, "horizon", f"{family}: vehicle {i + 1}: {exc}") from None
     a = np.linspace(0.0, D, int(D * _TABLE_DENSITY) + 1)
     off = A * (np.sin(2 * math.pi * a / wavelength + phase) - math.sin(phase))
     peak_rate = scenario.speed * A * (2 * math.pi / wavelength) ** 2
     if peak_rate > scenario.max_turn_rate:
-        raise PlanningError(
-            f"vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m needs amplitude "
-            f"{A:.4g} m and a peak turn rate of {peak_rate:.4g} rad/s, above max_turn_rate "
-            f"{scenario.max_turn_rate:g} rad/s; use a longer wavelength"
+        raise _fail(
+            scenario,
+            key,
+            f"{family}: vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m needs "
+            f"amplitude {A:.4g} m and a peak turn rate of {peak_rate:.4g} rad/s, above "
+            f"max_turn_rate {scenario.max_turn_rate:g} rad/s; use a longer wavelength",
         )
     miss = abs(off[-1])
     if miss > scenario.goal_tolerance:
-        raise PlanningError(
-            f"vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m ends {miss:.4g} m "
-            f"from its goal (goal_tolerance {scenario.goal_tolerance:g} m); choose a wavelength "
-            f"that fits a whole number of half waves into {D:g} m"
+        raise _fail(
+            scenario,
+            key,
+            f"{family}: vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m ends "
+            f"{miss:.4g} m from its goal (goal_tolerance {scenario.goal_tolerance:g} m); choose "
+            f"a wavelength that fits a whole number of half waves into {D:g} m",
         )
     return _sample_by_arc_length(a, off, start, e, n, scenario.speed * scenario.dt), A
 
@@ -159,22 +215,42 @@ class FamilyParams:
     Attributes
     ----------
     wavelengths : tuple of float
-        Wavelength λ of vehicle 1 and vehicle 2 [m]; ``sine-inphase`` and
-        ``sine-outphase`` default to 615.38 m for both (thesis Table 4.1).
+        Wavelength λ of each vehicle, in vehicle order [m]: as many as the scenario
+        has vehicles (checked by :func:`make_family`, which knows the team).  Empty
+        (the default): :meth:`for_team`'s defaults, 615.38 m for every vehicle for
+        ``sine-inphase`` and ``sine-outphase`` (thesis Table 4.1).
     """
 
-    wavelengths: tuple[float, float] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH)
+    wavelengths: tuple[float, ...] = ()
+    #: Default wavelengths, repeated in turn over the team.
+    defaults: ClassVar[tuple[float, ...]] = (DEFAULT_WAVELENGTH,)
 
     def __post_init__(self) -> None:
-        if not all(w > 0 for w in self.wavelengths):
-            raise ValueError(f"expected positive wavelengths [m], got {list(self.wavelengths)}")
+        w = tuple(self.wavelengths)
+        if w and not _TEAM[0] <= len(w) <= _TEAM[1]:
+            raise ValueError(
+                f"expected {_TEAM[0]} to {_TEAM[1]} wavelengths [m], one per vehicle, got {list(w)}"
+            )
+        if not all(x > 0 for x in w):
+            raise ValueError(f"expected positive wavelengths [m], got {list(w)}")
+        object.__setattr__(self, "wavelengths", w)
+
+    def for_team(self, n_vehicles: int) -> tuple[float, ...]:
+        """One wavelength per vehicle [m]: the given list, or the defaults in turn."""
+        if self.wavelengths:
+            return self.wavelengths
+        return tuple(self.defaults[i % len(self.defaults)] for i in range(n_vehicles))
 
 
 @dataclass(frozen=True)
 class SineDiffParams(FamilyParams):
-    """:class:`FamilyParams` of ``sine-diff``: different default wavelengths (615.38, 666.67 m)."""
+    """:class:`FamilyParams` of ``sine-diff``: defaults alternate 615.38 and 666.67 m.
 
-    wavelengths: tuple[float, float] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
+    For two vehicles the default is the thesis's pair (615.38, 666.67) m; vehicles
+    3, 4, … take them in turn, so neighbours always differ.
+    """
+
+    defaults: ClassVar[tuple[float, ...]] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
 
 
 #: Family → its parameters (``None``: the family has none).
@@ -209,23 +285,32 @@ def make_family(
     Raises
     ------
     ScenarioError
-        A bad ``[planners.<name>]`` table.
+        A bad ``[planners.<name>]`` table, or a goal no path reaches by the horizon
+        (:func:`~planner.problem.scenario.check_deadline`, checked before any sampling).
     PlanningError
-        Unknown family, a goal beyond the deadline, or a turn rate above the limit.
+        Unknown family, a shape beyond the deadline, or a turn rate above the limit.
     """
     if name not in PARAMS:
         raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
+    check_deadline(scenario)
     if params is None:
         params = scenario_params(PARAMS[name], scenario, name)
+    n = scenario.n_vehicles
     if name == "straight":
-        paths = tuple(straight_positions(scenario, i) for i in range(scenario.n_vehicles))
+        paths = tuple(straight_positions(scenario, i) for i in range(n))
         info: dict = {}
     else:
-        wl = params.wavelengths
-        phases = (0.0, math.pi if name == "sine-outphase" else 0.0)
-        (p1, a1), (p2, a2) = (sine_positions(scenario, i, wl[i], phases[i]) for i in range(2))
-        paths = (p1, p2)
-        info = {"wavelengths": list(wl), "amplitudes": [a1, a2]}
+        wl = params.for_team(n)
+        if len(wl) != n:
+            raise planner_table(scenario, name).fail(
+                "wavelengths",
+                f"expected {n} wavelengths [m], one per vehicle, got {len(wl)}: {list(wl)}",
+            )
+        # Out of phase: every second vehicle is shifted by half a wave.
+        shift = math.pi if name == "sine-outphase" else 0.0
+        sines = [sine_positions(scenario, i, wl[i], shift * (i % 2), name) for i in range(n)]
+        paths = tuple(p for p, _ in sines)
+        info = {"wavelengths": list(wl), "amplitudes": [a for _, a in sines]}
     traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
     rate = float(np.abs(traj.controls[:, layout.turn_rate_idx(traj.n_vehicles)]).max())
     if rate > scenario.max_turn_rate * (1 + 1e-6):
@@ -247,7 +332,9 @@ def _planner(name: str) -> Callable[..., PlanResult]:
         traj, info = make_family(name, scenario)
         problems = traj.violations(scenario)
         if problems:  # a family has one shape: one that breaks the scenario cannot plan it
-            raise PlanningError(f"{name}: " + "; ".join(problems))
+            broken = FreeSpace(scenario).violations(traj.joint_positions())
+            key = broken[0].key if broken else "vehicles"
+            raise _fail(scenario, key, f"{name}: " + "; ".join(problems))
         return checked_result(traj, scenario, time.perf_counter() - t0, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"

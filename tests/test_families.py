@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -77,14 +78,62 @@ def test_solve_amplitude_inverts_arc_length():
 
 
 def test_turn_rate_limit_is_an_error(thesis):
+    # issue 11, item 9: the message named neither the file nor the key to change
     tight = dataclasses.replace(thesis, max_turn_rate=0.1)
-    with pytest.raises(PlanningError, match=r"peak turn rate .* above max_turn_rate 0\.1"):
+    match = (
+        r"^preset:thesis: planners\.sine-diff\.wavelengths\[0\]: sine-diff: vehicle 1: a sinusoid "
+        r"of wavelength 615\.38 m needs amplitude .* peak turn rate .* above max_turn_rate 0\.1"
+    )
+    with pytest.raises(PlanningError, match=match):
         make_family("sine-diff", tight)
 
 
+@pytest.mark.parametrize("name", FAMILIES)
+def test_start_on_the_goal_names_file_and_key(thesis, name):
+    # issue 11, item 9: "vehicle 1: start and goal coincide" named no file or key
+    sc = dataclasses.replace(
+        thesis, vehicles=(Vehicle((4000.0, 0.0, 0.0), (4000.0, 0.0)), thesis.vehicles[1])
+    )
+    match = rf"^preset:thesis: vehicles\[0\]\.goal: {name}: vehicle 1: start and goal coincide"
+    with pytest.raises(PlanningError, match=match):
+        make_family(name, sc)
+
+
+def test_a_family_through_an_obstacle_names_file_and_key():
+    # issue 11, item 9: "straight: vehicle 1 enters obstacle 0 at step 667" named no file or key
+    path = "examples/scenarios/obstacles.toml"
+    sc = load_scenario(path)
+    step = math.ceil(1200.0 / 3.0 - 1e-9)  # 3 m a step; the obstacle's left edge at x = 1200 m
+    match = (
+        rf"^{re.escape(path)}: obstacles\[0\]: straight: vehicle 1 enters obstacle 0 at step "
+        rf"{step}; vehicle 2 enters obstacle 1 at step "
+    )
+    with pytest.raises(PlanningError, match=match):
+        registry.get("straight")(sc, seed=1, time_limit=1.0)
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_deadline_no_path_can_meet_is_an_error_before_sampling(thesis, name):
+    # issue 11, item 7: straight at speed 0.01 sampled 4e6 steps for 154 s, then said
+    # "no plan found"; the straight line minus the goal disk already tells.
+    slow = dataclasses.replace(thesis, speed=0.01)
+    need = (4000.0 - thesis.goal_tolerance) / 0.01
+    match = (
+        rf"^preset:thesis: horizon: vehicle 1 needs at least .* = {re.escape(f'{need:.4g}')} s "
+        r"to reach its goal "
+        r"disk, more than the horizon 140 s$"
+    )
+    with pytest.raises(ScenarioError, match=match):
+        make_family(name, slow)
+
+
 def test_deadline_shorter_than_the_line_is_an_error(thesis):
-    short = dataclasses.replace(thesis, horizon=120.0)
-    with pytest.raises(PlanningError, match="deadline allows 3600 m"):
+    # Within reach of the goal disk (3950 m in 132 s) but shorter than the sinusoid's line.
+    short = dataclasses.replace(thesis, horizon=132.0)
+    with pytest.raises(
+        PlanningError,
+        match=r"^preset:thesis: horizon: sine-inphase: vehicle 1: the deadline allows 3960 m",
+    ):
         make_family("sine-inphase", short)
 
 
@@ -102,7 +151,13 @@ def test_wavelength_that_misses_the_goal_is_an_error(thesis):
         ({"wavelength": [600.0, 600.0]}, r"planners\.sine-diff\.wavelength: unknown key"),
         (
             {"wavelengths": [600.0]},
-            r"planners\.sine-diff\.wavelengths: expected a list of 2 numbers",
+            r"^preset:thesis: planners\.sine-diff: expected 2 to 8 wavelengths \[m\], one per "
+            r"vehicle, got \[600\.0\]$",
+        ),
+        (
+            {"wavelengths": [600.0, 600.0, 600.0]},
+            r"^preset:thesis: planners\.sine-diff\.wavelengths: expected 2 wavelengths \[m\], "
+            r"one per vehicle, got 3: \[600\.0, 600\.0, 600\.0\]$",
         ),
         ({"wavelengths": [600.0, -1.0]}, r"planners\.sine-diff: expected positive wavelengths"),
         (
@@ -129,8 +184,9 @@ def test_family_parameters_are_registered(thesis):
     assert registry.entry("straight").params is None
     assert registry.entry("sine-diff").params is SineDiffParams
     assert registry.entry("sine-inphase").params is FamilyParams
-    assert SineDiffParams().wavelengths == (615.38, 666.67)
-    assert FamilyParams().wavelengths == (615.38, 615.38)
+    # Two vehicles: the thesis's defaults, as before the lists took one value per vehicle.
+    assert SineDiffParams().for_team(2) == (615.38, 666.67)
+    assert FamilyParams().for_team(2) == (615.38, 615.38)
     sc = dataclasses.replace(thesis, planners={"sine-inphase": {"wavelengths": [600, 700]}})
     assert registry.entry("sine-inphase").read_params(sc) == FamilyParams((600.0, 700.0))
     given, _ = make_family("sine-inphase", thesis, FamilyParams((600.0, 700.0)))
@@ -141,7 +197,10 @@ def test_family_parameters_are_registered(thesis):
 def test_straight_needs_heading_at_goal(thesis):
     v1 = Vehicle((0.0, 0.0, 0.3), (4000.0, 0.0))
     sc = dataclasses.replace(thesis, vehicles=(v1, thesis.vehicles[1]))
-    with pytest.raises(PlanningError, match="vehicle 1 starts with heading 0.3 rad"):
+    match = (
+        r"^preset:thesis: vehicles\[0\]\.start: straight: vehicle 1 starts with heading 0\.3 rad"
+    )
+    with pytest.raises(PlanningError, match=match):
         make_family("straight", sc)
 
 

@@ -57,6 +57,13 @@ class Violation:
     distance: float | None = None
     limit: float | None = None
 
+    @property
+    def key(self) -> str:
+        """Scenario key of the broken rule: ``workspace``, ``obstacles[j]``, ``min_separation``."""
+        if self.kind == "obstacle":
+            return f"obstacles[{self.obstacle}]"
+        return "workspace" if self.kind == "workspace" else "min_separation"
+
     def __str__(self) -> str:
         v = self.vehicles
         if self.kind == "workspace":
