@@ -151,7 +151,7 @@ def figure(summary: dict, sizes: list[int], path: Path) -> None:
         med = [summary[n][v]["median"] for n in xs]
         lo = [summary[n][v]["median"] - summary[n][v]["min"] for n in xs]
         hi = [summary[n][v]["max"] - summary[n][v]["median"] for n in xs]
-        ax.errorbar(xs, med, yerr=[lo, hi], marker="o", capsize=3, label=v,
+        ax.errorbar(xs, med, yerr=[lo, hi], marker="s" if beacon else "o", capsize=3, label=v,
                     color=styles[planner], linestyle="--" if beacon else "-")  # fmt: skip
     ax.set_xlabel("team size N")
     ax.set_ylabel("team mean final error [m]")
