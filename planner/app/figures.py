@@ -15,13 +15,24 @@ import numpy as np
 
 from estimation import layout
 
-#: Colours of vehicles 1 and 2; further vehicles take matplotlib's cycle from C2 on.
-COLORS = ("tab:red", "tab:blue")
+#: Colours of vehicles 1 to 8 (red and blue for the pair, as always), distinct for a full team.
+COLORS = (
+    "tab:red",
+    "tab:blue",
+    "tab:green",
+    "tab:orange",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+)
+#: Colour of beacons and their ranges.
+BEACON_COLOR = "black"
 
 
 def color(vehicle: int) -> str:
-    """Colour of ``vehicle`` (0-based) in every figure."""
-    return COLORS[vehicle] if vehicle < len(COLORS) else f"C{vehicle}"
+    """Colour of ``vehicle`` (0-based) in every figure (cycling beyond :data:`COLORS`)."""
+    return COLORS[vehicle % len(COLORS)]
 
 
 def _plt() -> Any:
@@ -161,6 +172,27 @@ def plot_obstacles(obstacles: Any, ax: Any) -> list:
     return artists
 
 
+def plot_beacons(beacons: Any, ax: Any) -> list:
+    """Each beacon as a star at its position, with its ``max_range`` circle dashed [m]."""
+    from matplotlib.patches import Circle
+
+    artists = []
+    for k, b in enumerate(beacons):
+        x, y = b.position
+        label = "beacon (range)" if k == 0 else None
+        artists += ax.plot(x, y, "*", color=BEACON_COLOR, ms=12, label=label)
+        circle = Circle((x, y), b.max_range, fill=False, ls="--", lw=0.8, color=BEACON_COLOR)
+        artists.append(ax.add_patch(circle))
+    if artists:  # a range is a circle only on equal axes
+        ax.set_aspect("equal", adjustable="datalim")
+    return artists
+
+
+def plot_scene(scenario: Any, ax: Any) -> list:
+    """What every plan figure shows under the paths: obstacles and beacons."""
+    return [*plot_obstacles(scenario.obstacles, ax), *plot_beacons(scenario.beacons, ax)]
+
+
 def save_figures(
     out: Path, evaluation: Any, trajectory: Any, scenario: Any, info: dict
 ) -> list[Path]:
@@ -171,7 +203,7 @@ def save_figures(
     written = []
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    plot_obstacles(scenario.obstacles, ax)
+    plot_scene(scenario, ax)
     plot_paths(truth, est, ax)
     ax.set_title(f"{trajectory.planner}: true and estimated paths (run 1)")
     written.append(_save(fig, out / "paths.png"))
@@ -196,7 +228,7 @@ def save_figures(
 
     if "tree" in info and len(info["tree"]):
         fig, ax = plt.subplots(figsize=(9, 4.5))
-        plot_obstacles(scenario.obstacles, ax)
+        plot_scene(scenario, ax)
         plot_tree(np.asarray(info["tree"]), truth, ax)
         ax.set_title(f"{trajectory.planner}: search tree and chosen paths")
         written.append(_save(fig, out / "tree.png"))
