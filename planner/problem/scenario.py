@@ -12,8 +12,9 @@ without ``[[links]]`` gives) means *every pair, each up to* ``sensors.max_range`
 is ``None`` takes ``sensors.max_range`` the same way.  So a team can be built in
 code from a preset without restating the links::
 
+    thesis = load_scenario("thesis")
     three = dataclasses.replace(
-        load_scenario("thesis"),
+        thesis,
         vehicles=(*thesis.vehicles, Vehicle((0.0, 600.0, 0.0), (4000.0, 600.0))),
         beacons=(Beacon((2000.0, 900.0), max_range=400.0, sigma_range=1.0),),
     )
@@ -379,8 +380,9 @@ def read_top(top: Table) -> dict[str, Any]:
         )
     if abs(steps - round(steps)) > 1e-6 * steps:
         raise top.fail("horizon", f"expected a whole number of dt steps, got {steps:.6g}")
-    # One step must not jump across a goal disk: goals are checked at the samples, and
-    # a path of a step or two leaves the filter's covariance singular (no NEES).
+    # One step must not jump across a goal disk: goals are checked at the samples.
+    # (speed = 1e6 flew the 4000 m leg in one step, and the covariance of a single
+    # step of odometry is singular: the NEES failed with "Singular matrix".)
     step = out["speed"] * dt
     if step > out["goal_tolerance"]:
         raise top.fail(
