@@ -11,10 +11,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import models
+from estimation import layout, models, psd
 from estimation.sensors import MIN_PREDICTED_RANGE, SensorSuite
 
 __all__ = ["MIN_PREDICTED_RANGE", "gain_and_joseph", "predict", "propagate_cov", "update"]
+
+
+def _checked(x: object, P: object) -> tuple[np.ndarray, np.ndarray, int]:
+    """``x`` (..., 3N) and ``P`` (..., 3N, 3N) as float arrays, and N; else a ValueError."""
+    x = np.asarray(x, dtype=float)
+    P = np.asarray(P, dtype=float)
+    n = layout.vehicles_of(x)
+    d = layout.state_dim(n)
+    if P.ndim < 2 or P.shape[-2:] != (d, d):
+        raise ValueError(f"expected a covariance (..., {d}, {d}) for x (..., {d}), got {P.shape}")
+    return x, P, n
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
@@ -42,7 +53,17 @@ def predict(
         Step [s].
     control_cov : ndarray, shape (..., 2N, 2N)
         Odometry noise covariance Σu for this step.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not fit one team of N vehicles ("expected …, got …").
     """
+    x, P, n = _checked(x, P)
+    Q = np.asarray(control_cov, dtype=float)
+    c = layout.control_dim(n)
+    if Q.ndim < 2 or Q.shape[-2:] != (c, c):
+        raise ValueError(f"expected control_cov (..., {c}, {c}) for {n} vehicles, got {Q.shape}")
     F, G = models.team_jacobians(x, u, dt)
     return models.team_step(x, u, dt), propagate_cov(P, F, G, control_cov)
 
@@ -83,14 +104,36 @@ def update(
     gated : ndarray of bool, shape (...)
         Runs where an active row was skipped because its pair's predicted
         distance was below the threshold.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not fit the state, the covariance and the suite's m rows.
     """
+    x, P, n = _checked(x, P)
+    if sensors.vehicles_needed > n:
+        raise ValueError(
+            f"expected a state of at least {sensors.vehicles_needed} vehicles for the sensors, "
+            f"got {n}"
+        )
+    z = np.asarray(z, dtype=float)
+    m = sensors.dim
+    if z.ndim < 1 or z.shape[-1] != m:
+        raise ValueError(f"expected a measurement (..., {m}) for the suite's rows, got {z.shape}")
     h = sensors.h(x)
-    on = np.broadcast_to(np.asarray(active, dtype=bool), h.shape)
+    mask = np.asarray(active, dtype=bool)
+    try:
+        on = np.broadcast_to(mask, h.shape)
+    except ValueError:
+        raise ValueError(
+            f"expected active rows broadcastable to {h.shape}, got {mask.shape}"
+        ) from None
     close = sensors.gated(x)
     use = on & ~close
     H = np.where(use[..., None], sensors.jacobian(x), 0.0)
     y = np.where(use, sensors.residual(z, h), 0.0)
     K, P_new = gain_and_joseph(P, H, sensors.covariance())
+    P_new = psd.keep_psd(P_new, P, H)  # floor when a row exhausted float64 (estimation.psd)
     x_new = x + (K @ y[..., None])[..., 0]
     ok = use.any(axis=-1)
     x_out = np.where(ok[..., None], x_new, x)

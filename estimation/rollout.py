@@ -131,13 +131,28 @@ def covariance_rollout(
         all moving when omitted.
     history : bool
         Return every covariance ``(..., K+1, 3N, 3N)`` instead of the last ``(..., 3N, 3N)``.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not fit one another or the configuration's N vehicles.
     """
     X = np.asarray(states, dtype=float)
     U = np.asarray(controls, dtype=float)
+    N = config.vehicles
+    n, c = layout.state_dim(N), layout.control_dim(N)
+    if X.ndim < 2 or U.ndim < 2 or X.shape[-1] != n or U.shape[-1] != c:
+        raise ValueError(
+            f"expected states (..., K+1, {n}) and controls (..., K, {c}) for the "
+            f"configuration's {N} vehicles, got {X.shape} and {U.shape}"
+        )
     K = U.shape[-2]
     if X.shape[-2] != K + 1:
         raise ValueError(f"expected states with {K + 1} rows for {K} controls, got {X.shape[-2]}")
-    n = X.shape[-1]
+    if np.ndim(P0) < 2 or np.shape(P0)[-2:] != (n, n):
+        raise ValueError(f"expected P0 (..., {n}, {n}), got {np.shape(P0)}")
+    if moving is not None and np.shape(moving)[-2:] != (K, N):
+        raise ValueError(f"expected moving (..., {K}, {N}), got {np.shape(moving)}")
     F, G = models.team_jacobians(X[..., :-1, :], U, config.dt)
     nxt = X[..., 1:, :]
     sensors = config.sensors

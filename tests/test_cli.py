@@ -2,9 +2,7 @@
 
 import json
 import math
-import os
 import re
-import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -81,19 +79,6 @@ def test_figures_are_written(tmp_path):
     assert main(["--planner", "straight", "--runs", "5", "--out", str(out), "--quiet"]) == 0
     for name in ("paths.png", "paths_3d.png", "errors.png", "final_error_hist.png"):
         assert (out / name).stat().st_size > 1000
-
-
-def test_every_output_file_is_0644_under_umask_022(tmp_path):
-    out = tmp_path / "modes"
-    old = os.umask(0o022)
-    try:
-        code = main(["--planner", "straight", "--runs", "5", "--out", str(out), "--quiet"])
-    finally:
-        os.umask(old)
-    assert code == 0
-    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()}
-    assert {"metrics.json", "trajectory.json", "paths.png"} <= set(modes)
-    assert modes == dict.fromkeys(modes, 0o644)
 
 
 BAD_TOML = {

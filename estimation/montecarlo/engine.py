@@ -34,6 +34,34 @@ def _c(a: object, dtype: type) -> np.ndarray:
     return np.require(a, dtype=dtype, requirements=("C", "A", "W"))
 
 
+#: Relative tolerance of the symmetry and positive semi-definiteness checks of P0.
+P0_TOLERANCE = 1e-9
+
+
+def _square_root(P0: np.ndarray, nx: int) -> np.ndarray:
+    """Symmetric square root ``S S = P0`` of a checked initial covariance.
+
+    Unlike a Cholesky factor it exists for any positive semi-definite P0 (e.g.
+    some states known exactly, variance 0).  Eigenvalues down to
+    ``−P0_TOLERANCE · max|λ|`` count as round-off and are clipped to 0.
+
+    Raises
+    ------
+    ValueError
+        P0 not (nx, nx), not finite, not symmetric or not positive semi-definite.
+    """
+    if P0.shape != (nx, nx) or not np.isfinite(P0).all():
+        raise ValueError(f"expected a finite P0 of shape ({nx}, {nx}), got {P0.shape}")
+    scale = max(float(np.abs(P0).max()), np.finfo(float).tiny)
+    asym = float(np.abs(P0 - P0.T).max())
+    if asym > P0_TOLERANCE * scale:
+        raise ValueError(f"expected a symmetric P0, got max |P0 − P0ᵀ| = {asym:.3g}")
+    w, V = np.linalg.eigh(P0)
+    if w.min() < -P0_TOLERANCE * scale:
+        raise ValueError(f"expected a positive semi-definite P0, got the eigenvalue {w.min():.3g}")
+    return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
 def simulate(
     states: np.ndarray,
     controls: np.ndarray,
@@ -65,6 +93,12 @@ def simulate(
         estimate is ``X[0] + P0^½ n`` with ``n = draws.initial``.
     keep : int
         Number of runs whose full history is returned (for figures and tests).
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not fit together ("expected …, got …"), or a P0 that is not a
+        finite symmetric positive semi-definite (3N, 3N) matrix.
     """
     X = _c(states, np.float64)
     U = _c(controls, np.float64)
@@ -99,10 +133,7 @@ def simulate(
     if not set(suite.row_table()[:, 0]) <= set(kernel.KINDS):
         raise ValueError(f"the kernel evaluates row kinds {kernel.KINDS}, the suite has others")
     P0 = np.zeros((nx, nx)) if P0 is None else _c(P0, np.float64)
-    # Symmetric square root S S = P0: unlike a Cholesky factor it exists for any
-    # positive semi-definite P0 (e.g. some states known exactly, variance 0).
-    w, V = np.linalg.eigh(P0)
-    S = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+    S = _square_root(P0, nx)
     R = _c(suite.covariance(), np.float64)
     truth = kernel.Truth(
         X=X,

@@ -1,4 +1,11 @@
-"""What a Monte Carlo batch returns, and the statistics computed from it."""
+"""What a Monte Carlo batch returns, the statistics computed from it, and their streaming summary.
+
+:class:`MonteCarloResult` holds one block of runs in full (per-run, per-step
+arrays); :meth:`MonteCarloResult.summary` reduces it to a
+:class:`MonteCarloSummary`, whose memory is a few floats per run, and
+:meth:`MonteCarloSummary.merge` joins the blocks' summaries.  The evaluator
+keeps only the summaries, so its memory does not grow with runs × steps.
+"""
 
 from __future__ import annotations
 
@@ -113,13 +120,152 @@ class MonteCarloResult:
             per[:, i] = np.einsum("ni,ni->n", ei, np.linalg.solve(Pi, ei[..., None])[..., 0])
         return full, per
 
+    def summary(self) -> MonteCarloSummary:
+        """The block reduced to what the statistics need (O(R · N) floats, no per-step arrays)."""
+        full, per = self.nees()
+        formation = np.array(
+            [[np.sum(a**2) for a in self.formation_errors(dr)] for dr in (False, True)]
+        )
+        return MonteCarloSummary(
+            truth=self.truth,
+            arrival_step=self.arrival_step,
+            final_errors=self.final_error(),
+            dead_reckoning_errors=self.dead_reckoning_error(),
+            nees_sum=float(np.sum(full)),
+            nees_vehicle_sum=per.sum(axis=0),
+            formation_sq_sum=formation,
+            gated=int(self.gated.sum()),
+            est_history=self.est_history,
+            cov_history=self.cov_history,
+        )
+
+
+@dataclass(frozen=True)
+class MonteCarloSummary:
+    """The statistics of R runs, streamed block by block (R runs, N vehicles, K steps).
+
+    Keeps the per-run final errors (the percentiles and the histogram need every
+    one: 16 N bytes a run), sums for the means (NEES, formation errors, gated
+    updates), and the full histories of the few runs kept for figures.
+
+    Attributes
+    ----------
+    truth : ndarray, shape (K+1, 3N)
+        True states (the nominal trajectory).
+    arrival_step : tuple of int
+        Each vehicle's arrival step.
+    final_errors, dead_reckoning_errors : ndarray, shape (R, N)
+        ‖p̂i − pi‖ at each vehicle's arrival, EKF and dead reckoning [m].
+    nees_sum : float
+        Σ over runs of the full-state NEES at step K.
+    nees_vehicle_sum : ndarray, shape (N,)
+        Σ over runs of each vehicle's pose NEES at its arrival.
+    formation_sq_sum : ndarray, shape (2, 2)
+        Σ over runs of the squared ``[common, relative]`` formation errors
+        (:meth:`MonteCarloResult.formation_errors`), rows ``[EKF, dead reckoning]`` [m²].
+    gated : int
+        Updates, over all runs, in which a row was gated.
+    est_history, cov_history : ndarray, shapes (keep, K+1, 3N), (keep, K+1, 3N, 3N)
+        Full estimate and covariance history of the first ``keep`` runs.
+    """
+
+    truth: np.ndarray
+    arrival_step: tuple[int, ...]
+    final_errors: np.ndarray
+    dead_reckoning_errors: np.ndarray
+    nees_sum: float
+    nees_vehicle_sum: np.ndarray
+    formation_sq_sum: np.ndarray
+    gated: int
+    est_history: np.ndarray
+    cov_history: np.ndarray
+
+    def __post_init__(self) -> None:
+        """Check that the per-run arrays and the sums describe the same N vehicles."""
+        n = len(self.arrival_step)
+        shapes = (self.final_errors.shape, self.dead_reckoning_errors.shape,
+                  np.shape(self.nees_vehicle_sum), np.shape(self.formation_sq_sum))  # fmt: skip
+        runs = self.final_errors.shape[0] if self.final_errors.ndim == 2 else -1
+        if shapes != ((runs, n), (runs, n), (n,), (2, 2)) or runs < 1:
+            raise ValueError(
+                f"expected final errors (R, {n}) with R ≥ 1, vehicle NEES sums ({n},) and "
+                f"formation sums (2, 2); got {shapes}"
+            )
+
+    @classmethod
+    def merge(cls, parts: list[MonteCarloSummary]) -> MonteCarloSummary:
+        """The summary of all runs of ``parts`` (in order; histories from the first).
+
+        Raises
+        ------
+        ValueError
+            No parts, or parts of different trajectories.
+        """
+        if not parts:
+            raise ValueError("expected at least one block summary, got none")
+        first = parts[0]
+        same = (p.arrival_step == first.arrival_step and np.array_equal(p.truth, first.truth)
+                for p in parts)  # fmt: skip
+        if not all(same):
+            raise ValueError("expected block summaries of one trajectory, got several")
+        return cls(
+            truth=first.truth,
+            arrival_step=first.arrival_step,
+            final_errors=np.concatenate([p.final_errors for p in parts]),
+            dead_reckoning_errors=np.concatenate([p.dead_reckoning_errors for p in parts]),
+            nees_sum=float(sum(p.nees_sum for p in parts)),
+            nees_vehicle_sum=np.sum([p.nees_vehicle_sum for p in parts], axis=0),
+            formation_sq_sum=np.sum([p.formation_sq_sum for p in parts], axis=0),
+            gated=sum(p.gated for p in parts),
+            est_history=first.est_history,
+            cov_history=first.cov_history,
+        )
+
+    @property
+    def runs(self) -> int:
+        """Number of runs R."""
+        return self.final_errors.shape[0]
+
+    @property
+    def vehicles(self) -> int:
+        """Team size N."""
+        return self.final_errors.shape[1]
+
+    def final_error(self) -> np.ndarray:
+        """‖p̂i − pi‖ at each vehicle's arrival, shape (R, N) [m]."""
+        return self.final_errors
+
+    def dead_reckoning_error(self) -> np.ndarray:
+        """Dead-reckoning final position error, shape (R, N) [m]."""
+        return self.dead_reckoning_errors
+
+    def anees(self) -> tuple[float, np.ndarray]:
+        """Average NEES: ``Σ_r ε_r / R`` of the full state and of each vehicle's pose (N,)."""
+        return self.nees_sum / self.runs, self.nees_vehicle_sum / self.runs
+
+    def formation_rmse(self) -> np.ndarray:
+        """RMS ``[common, relative]`` formation errors, rows ``[EKF, dead reckoning]`` [m]."""
+        return np.sqrt(self.formation_sq_sum / self.runs)
+
 
 def anees_bounds(runs: int, dof: int, level: float = 0.95) -> tuple[float, float]:
     """Two-sided chi-square bounds on the ANEES of ``runs`` runs of a ``dof``-state filter.
 
     ``R · ANEES ~ χ²(R · dof)`` for a consistent filter, so the bounds are
     ``χ²⁻¹((1 ∓ level)/2, R dof) / R``.
+
+    Raises
+    ------
+    ValueError
+        ``runs`` or ``dof`` not an integer ≥ 1, or ``level`` not in (0, 1).
     """
+    counts = (runs, dof)
+    if not all(isinstance(c, int | np.integer) and not isinstance(c, bool) for c in counts) or (
+        min(counts) < 1
+    ):
+        raise ValueError(f"expected integers runs ≥ 1 and dof ≥ 1, got {runs!r}, {dof!r}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"expected a level in (0, 1), got {level!r}")
     a = (1.0 - level) / 2.0
     return (
         float(stats.chi2.ppf(a, runs * dof) / runs),

@@ -1,11 +1,28 @@
 """Command line: plan, evaluate by Monte Carlo, write metrics, trajectory and figures.
 
-``main(argv) -> int`` returns the exit code: 0 success; 1 no plan, either none
-found within the time limit or one found and rejected (the line says which
-constraint it breaks, or by how much it misses the deadline); 2 bad input
-(scenario, ``[planners.*]`` tables, arguments).  Both failures end with one line
-on stderr, no traceback, and nothing written.  Output files get the mode ``open``
-would give them (0644 under the usual umask 022), figures and JSON alike.
+``main(argv) -> int`` returns the exit code:
+
+- 0: success; the output set is in ``--out``.
+- 1: no plan: none found within the time limit, or one found and rejected (the
+  line says which constraint it breaks, or by how much it misses the deadline).
+- 2: bad input: the scenario, its ``[planners.*]`` tables, the arguments, an
+  ``--out`` that cannot take the outputs (checked before any work), another run
+  writing the same ``--out``, or Monte Carlo statistics that are not finite.
+- 130: interrupted (Ctrl-C, SIGINT).
+
+Each of these ends with one line on stderr (``error: …`` or ``interrupted``), no
+traceback, and ``--out`` as it was.  Only the errors above, which the code raises
+on purpose (:class:`ScenarioError`, :class:`PlanningError`,
+:class:`TrajectoryError`, :class:`EvaluationError`, :class:`OutputError`), become
+one line: any other exception is a bug and keeps its traceback (exit 1, Python's),
+so that it can be seen and reported; ``--out`` is then left as it was too.
+
+The outputs (``trajectory.json``, ``metrics.json``, the figures) are one set,
+written aside and swapped in whole (:mod:`planner.app.output` states the exact
+guarantees): at every instant ``--out`` holds either the previous complete set or
+the new one, and the new set holds only what this run produced.  Output files get
+the mode ``open`` gives them (``0666 & ~umask``: 0644 under the usual umask 022),
+figures and JSON alike.
 """
 
 from __future__ import annotations
@@ -13,17 +30,25 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from planner import registry
+from planner.app.output import OutputError, OutputSet
+from planner.evaluation.errors import EvaluationError
 from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
 from planner.problem.trajectory import TrajectoryError
 from planner.registry import PlanningError, PlanResult
 
-EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT = 0, 1, 2
+if TYPE_CHECKING:
+    from planner.evaluation.montecarlo import Evaluation
+    from planner.problem.scenario import Scenario
+    from planner.problem.trajectory import Trajectory
+
+EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Largest --seed: seeds are unsigned 64-bit integers (numpy, OMPL).
+MAX_SEED = 2**64 - 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,6 +63,13 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected an integer in [1, 2**64 - 1], got {text!r}")
     return value
 
 
@@ -71,28 +103,17 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help=f"one of: {', '.join(names)}; default: {registry.default_planner()}",
     )
-    p.add_argument("--runs", type=_positive_int, default=1000, help="Monte Carlo runs (≥ 2)")
-    p.add_argument("--seed", type=_positive_int, default=1, help="seed (≥ 1) of planner and noise")
+    p.add_argument(
+        "--runs", type=_positive_int, default=1000, help="Monte Carlo runs (2 to 10 000 000)"
+    )
+    p.add_argument(
+        "--seed", type=_seed, default=1, help="seed (1 to 2**64 - 1) of planner and noise"
+    )
     p.add_argument("--time-limit", type=_positive_float, default=5.0, help="planning time [s]")
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file, with the mode ``open`` would give.
-
-    ``mkstemp`` creates the file 0600; it gets ``0666 & ~umask`` (0644 under the usual
-    umask 022), like the figures and any file ``open(path, "w")`` creates.
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 def no_plan_message(planner: str, result: PlanResult, time_limit: float) -> str:
@@ -141,59 +162,77 @@ def _summary(metrics: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``plan.py``; returns the exit code."""
+    """Run ``plan.py``; returns the exit code (module docstring)."""
     args = build_parser().parse_args(argv)
-    err = sys.stderr
     try:
-        scenario = load_scenario(args.scenario)
-        registry.check_tables(scenario)
-    except ScenarioError as exc:
-        print(f"error: {exc}", file=err)
+        return _run(args)
+    except (ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.runs < 2:
-        print("error: --runs must be at least 2", file=err)
-        return EXIT_BAD_INPUT
-    if args.out.exists() and not args.out.is_dir():
-        print(f"error: --out {args.out} exists and is not a directory", file=err)
-        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
+
+def _run(args: argparse.Namespace) -> int:
+    """Load, check ``--out``, plan, evaluate, write the set; the known errors propagate."""
+    scenario = load_scenario(args.scenario)
+    registry.check_tables(scenario)
+
+    from planner.evaluation.metrics import plan_metrics
+    from planner.evaluation.montecarlo import check_runs
+
+    check_runs(args.runs, "--runs")
+    with OutputSet.open(args.out) as out:  # before any work: --out checked and locked
+        result = _plan(args, scenario)
+        if not result.solved or result.trajectory is None:
+            message = no_plan_message(args.planner, result, args.time_limit)
+            print(f"error: {message}", file=sys.stderr)
+            return EXIT_NO_PLAN
+        traj = result.trajectory
+        evaluation = _monte_carlo(args, traj, scenario)
+        metrics = plan_metrics(args.planner, scenario, args.seed, result, evaluation)
+        _write(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
+        _write(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
+        if not args.no_plots:
+            from planner.app.figures import save_figures
+
+            save_figures(out.staging, evaluation, traj, scenario, result.info)
+        written = out.commit()
+    print(_summary(metrics))
+    print("\nwrote " + ", ".join(str(args.out / p.name) for p in written))
+    return EXIT_OK
+
+
+def _plan(args: argparse.Namespace, scenario: Scenario) -> PlanResult:
+    """The planner's result, with a progress bar on stderr."""
     from tqdm import tqdm
 
     plan = registry.get(args.planner)
-    with tqdm(total=1.0, desc=f"planning ({args.planner})", disable=args.quiet, file=err,
+    with tqdm(total=1.0, desc=f"planning ({args.planner})", disable=args.quiet, file=sys.stderr,
               bar_format="{desc}: {percentage:3.0f}% {postfix}") as bar:  # fmt: skip
 
         def progress(fraction: float, message: str) -> None:
             bar.n = min(max(fraction, 0.0), 1.0)
             bar.set_postfix_str(message, refresh=True)
 
-        try:
-            result = plan(scenario, seed=args.seed, time_limit=args.time_limit, progress=progress)
-        except (PlanningError, TrajectoryError, ScenarioError) as exc:
-            bar.close()
-            print(f"error: {exc}", file=err)
-            return EXIT_BAD_INPUT
+        result = plan(scenario, seed=args.seed, time_limit=args.time_limit, progress=progress)
         progress(1.0, "done")
-    if not result.solved or result.trajectory is None:
-        print(f"error: {no_plan_message(args.planner, result, args.time_limit)}", file=err)
-        return EXIT_NO_PLAN
-    traj = result.trajectory
+    return result
 
-    from planner.evaluation.metrics import plan_metrics
+
+def _monte_carlo(args: argparse.Namespace, traj: Trajectory, scenario: Scenario) -> Evaluation:
+    """The Monte Carlo evaluation, with a progress bar on stderr."""
+    from tqdm import tqdm
+
     from planner.evaluation.montecarlo import evaluate
 
-    with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet, file=err) as bar:
-        evaluation = evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
+    with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet,
+              file=sys.stderr) as bar:  # fmt: skip
+        return evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
 
-    metrics = plan_metrics(args.planner, scenario, args.seed, result, evaluation)
-    args.out.mkdir(parents=True, exist_ok=True)
-    _atomic_write(args.out / "trajectory.json", json.dumps(traj.to_dict()))
-    _atomic_write(args.out / "metrics.json", json.dumps(metrics, indent=2))
-    written = [args.out / "trajectory.json", args.out / "metrics.json"]
-    if not args.no_plots:
-        from planner.app.figures import save_figures
 
-        written += save_figures(args.out, evaluation, traj, scenario, result.info)
-    print(_summary(metrics))
-    print("\nwrote " + ", ".join(str(p) for p in written))
-    return EXIT_OK
+def _write(path: Path, text: str) -> None:
+    """Write ``text`` to a new file ``path`` in the staging directory (mode ``0666 & ~umask``)."""
+    with open(path, "x", encoding="utf-8") as fh:
+        fh.write(text)

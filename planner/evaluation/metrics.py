@@ -12,18 +12,26 @@ The keys are public (DESIGN.md output contract: add keys, never rename):
 
 A plan that was not accepted still gets the run and plan keys, plus
 ``violations`` (why it was rejected), so that benchmarks can tabulate failures.
+
+Every number in it is finite (``json.dumps(..., allow_nan=False)`` holds): statistics
+that overflow raise :class:`EvaluationError` naming the keys, instead of writing
+``NaN``, which is not JSON.
 """
 
 from __future__ import annotations
 
 import json
+import math
+from collections.abc import Iterator
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from estimation import layout
-from estimation.montecarlo import MonteCarloResult, anees_bounds
+from estimation.montecarlo import anees_bounds
+from estimation.montecarlo.result import MonteCarloSummary
+from planner.evaluation.errors import EvaluationError
 from planner.problem.filtering import predicted_covariance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
@@ -31,6 +39,26 @@ from planner.registry import PlanResult
 
 if TYPE_CHECKING:
     from planner.evaluation.montecarlo import Evaluation
+
+__all__ = [
+    "EvaluationError",
+    "evaluation_metrics",
+    "non_finite",
+    "plan_metrics",
+    "predicted_final_rmse",
+]
+
+
+def non_finite(value: Any, key: str = "") -> Iterator[str]:
+    """Dotted keys (``final_error[0].mean``) of the floats in ``value`` that are NaN or ±inf."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield key
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield from non_finite(v, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            yield from non_finite(v, f"{key}[{i}]")
 
 
 def predicted_final_rmse(
@@ -67,16 +95,15 @@ def error_stats(err: np.ndarray) -> list[dict[str, float]]:
     ]
 
 
-def _formation(result: MonteCarloResult) -> dict[str, list[float]]:
+def _formation(result: MonteCarloSummary) -> dict[str, list[float]]:
     """RMS common-mode and relative final errors, ``[EKF, dead reckoning]`` [m]."""
-    rms = [
-        [float(np.sqrt(np.mean(a**2))) for a in result.formation_errors(dr)] for dr in (False, True)
-    ]
-    return {"common_rmse": [rms[0][0], rms[1][0]], "relative_rmse": [rms[0][1], rms[1][1]]}
+    rms = result.formation_rmse()  # rows [EKF, DR], columns [common, relative]
+    return {"common_rmse": [float(v) for v in rms[:, 0]],
+            "relative_rmse": [float(v) for v in rms[:, 1]]}  # fmt: skip
 
 
 def evaluation_metrics(
-    result: MonteCarloResult,
+    result: MonteCarloSummary,
     trajectory: Trajectory,
     scenario: Scenario,
     covariance: np.ndarray,
@@ -88,7 +115,7 @@ def evaluation_metrics(
 
     Parameters
     ----------
-    result : MonteCarloResult
+    result : MonteCarloSummary
         All runs.
     trajectory : Trajectory
         The evaluated plan.
@@ -97,10 +124,15 @@ def evaluation_metrics(
         Predicted covariance along the plan.
     runs, seed : int
         As passed to the evaluation.
+
+    Raises
+    ------
+    EvaluationError
+        A statistic is not finite (it names the keys).
     """
-    nees_full, nees_vehicle = result.nees()
+    anees_full, anees_vehicle = result.anees()
     dof = layout.state_dim(len(trajectory.arrival_step))
-    return {
+    metrics = {
         "runs": runs,
         "seed": seed,
         "arrival_time_s": list(trajectory.arrival_time),
@@ -109,16 +141,24 @@ def evaluation_metrics(
         "predicted_final_rmse": predicted_final_rmse(trajectory, scenario, covariance),
         "dead_reckoning_final_error": error_stats(result.dead_reckoning_error()),
         "anees": {
-            "full": float(nees_full.mean()),
-            "vehicles": [float(v) for v in nees_vehicle.mean(axis=0)],
+            "full": float(anees_full),
+            "vehicles": [float(v) for v in anees_vehicle],
             "bounds95": {
                 "full": list(anees_bounds(runs, dof)),
                 "vehicle": list(anees_bounds(runs, layout.STATE_PER_VEHICLE)),
             },
         },
-        "gated_updates": int(result.gated.sum()),
+        "gated_updates": int(result.gated),
         "formation_error": _formation(result),
     }
+    bad = list(non_finite(metrics))
+    if bad:
+        shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise EvaluationError(
+            f"{scenario.source}: the Monte Carlo statistics are not finite ({shown}); "
+            "the noise or initial_cov values are outside the numerically safe range"
+        )
+    return metrics
 
 
 def jsonable_info(info: dict[str, Any]) -> dict[str, Any]:
