@@ -240,6 +240,13 @@ def test_a_team_built_in_code_is_checked_too(change, match):
         dataclasses.replace(load_scenario("thesis"), **change)
 
 
+def test_an_initial_covariance_must_cover_the_team():
+    sc = dataclasses.replace(load_scenario("thesis"), initial_cov=(1.0,) * 6)
+    with pytest.raises(ScenarioError, match=r"^preset:thesis: initial_cov: expected 9 variances"):
+        third_vehicle(sc)
+    assert third_vehicle(dataclasses.replace(sc, initial_cov=None)).n_vehicles == 3
+
+
 def test_dropping_a_linked_vehicle_is_caught():
     sc = load_scenario(TEAM_CHAIN)
     with pytest.raises(ScenarioError, match=r"links\[2\]\.pair: vehicle 4 does not exist"):

@@ -254,6 +254,12 @@ class Scenario:
                 "vehicles",
                 f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {n}",
             )
+        cov = self.initial_cov
+        if cov is not None and len(cov) != state_dim(n):
+            raise where.fail(
+                "initial_cov",
+                f"expected {state_dim(n)} variances (3 per vehicle of {n}), got {len(cov)}",
+            )
         seen: dict[tuple[int, int], int] = {}
         for k, link in enumerate(self.links):
             t = Table({"max_range": link.max_range}, self.source, f"links[{k}]")
