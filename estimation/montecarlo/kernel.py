@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from estimation import layout, models, sensors
+from estimation import layout, models, psd, sensors
 
 _wrap = numba.njit(cache=True, inline="always")(models.wrap_angle)
 _range_value = numba.njit(cache=True, inline="always")(sensors.range_value)
@@ -79,8 +79,9 @@ class Rows(NamedTuple):
     state indices ``(x_i, y_i, θ_i, x_j, y_j)`` of each row's nonzero ``H`` entries
     (a beacon row has only ``x_i, y_i``: its last two entries are zero), ``anchor``
     (m, 2) float64 the beacon position of each beacon row (zeros elsewhere),
-    ``wrap`` (m,) bool, ``R`` (m, m); the step ``dt`` [s] and the gating distance
-    ``min_range`` [m].  Built by :func:`pack_rows`.
+    ``wrap`` (m,) bool, ``R`` (m, m); the step ``dt`` [s], the gating distance
+    ``min_range`` [m] and the covariance floor's ``psd_rtol`` (:mod:`estimation.psd`).
+    Built by :func:`pack_rows`.
     """
 
     table: np.ndarray
@@ -90,6 +91,7 @@ class Rows(NamedTuple):
     R: np.ndarray
     dt: float
     min_range: float
+    psd_rtol: float
 
 
 def contiguous(a: object, dtype: type) -> np.ndarray:
@@ -119,6 +121,7 @@ def pack_rows(suite: sensors.SensorSuite, dt: float) -> Rows:
         R=contiguous(suite.covariance(), np.float64),
         dt=float(dt),
         min_range=float(sensors.MIN_PREDICTED_RANGE),
+        psd_rtol=float(psd.PSD_RTOL),
     )
 
 
@@ -347,34 +350,66 @@ def _correct(x, t: int, sel, Kg, z, h, wrap) -> None:
 
 
 @numba.njit(cache=True, inline="always")
-def _joseph(P, t: int, sel, cols, hval, R, Kg, B, D) -> None:
+def _joseph(P, t: int, sel, cols, hval, R, Kg, B, D, S) -> None:
     """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
 
-    Evaluated as ``M = (I − K H) P = P − K Bᵀ`` and then
-    ``P⁺ = M (I − K H)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ``.
+    Expanded, with ``B = P Hᵀ`` and ``C = H P Hᵀ = H B``, the Joseph form is
+    ``P⁺ = P − K Bᵀ − B Kᵀ + K (C + R) Kᵀ = P − K Bᵀ + D Kᵀ`` with
+    ``D = K (C + R) − B``: an identity for *any* gain (no ``K = B S⁻¹`` used), so
+    it keeps the Joseph form's first-order insensitivity to gain errors.  ``P⁺``
+    is symmetric, so only the upper triangle is computed and mirrored.  ``S``
+    (the gain's Cholesky factor, no longer needed) is reused for ``C + R``.
     """
     n = P.shape[0]
-    for a in range(n):  # P ← M = P − K Bᵀ
-        for b in range(n):
-            acc = P[a, b]
-            for u in range(t):
-                acc -= Kg[a, u] * B[b, u]
-            P[a, b] = acc
-    for a in range(n):  # D = K R − M Hᵀ
+    for v in range(t):  # S ← C + R = H B + R
         for u in range(t):
-            j = sel[u]
-            acc = 0.0
-            for v in range(t):
-                acc += Kg[a, v] * R[sel[v], j]
+            acc = R[sel[v], sel[u]]
             for q in range(5):
-                acc -= P[a, cols[j, q]] * hval[u, q]
+                acc += hval[v, q] * B[cols[sel[v], q], u]
+            S[v, u] = acc
+    for a in range(n):  # D = K (C + R) − B
+        for u in range(t):
+            acc = -B[a, u]
+            for v in range(t):
+                acc += Kg[a, v] * S[v, u]
             D[a, u] = acc
-    for a in range(n):  # P ← M + D Kᵀ
-        for b in range(n):
+    for a in range(n):  # P ← P − K Bᵀ + D Kᵀ, upper triangle, mirrored
+        for b in range(a, n):
             acc = P[a, b]
             for u in range(t):
-                acc += D[a, u] * Kg[b, u]
+                acc += D[a, u] * Kg[b, u] - Kg[a, u] * B[b, u]
             P[a, b] = acc
+            P[b, a] = acc
+
+
+@numba.njit(cache=True, inline="always")
+def _row_variance(P, u: int, j: int, cols, hval, absolute: bool) -> float:
+    """``h_u P h_uᵀ`` on the row's five columns, or ``|h_u| |P| |h_u|ᵀ`` when ``absolute``."""
+    acc = 0.0
+    for q in range(5):
+        for p in range(5):
+            w = hval[u, q] * hval[u, p] * P[cols[j, q], cols[j, p]]
+            acc += abs(w) if absolute else w
+    return acc
+
+
+@numba.njit(cache=True, inline="always")
+def _eigen_floor(P, rtol: float) -> None:
+    """In place: ``P ← V max(Λ, τ) Vᵀ``, ``τ = rtol · max diag P`` (:mod:`estimation.psd`)."""
+    n = P.shape[0]
+    top = 0.0
+    for a in range(n):
+        top = max(top, P[a, a])
+    w, V = np.linalg.eigh(P)
+    for a in range(n):
+        w[a] = max(w[a], rtol * top)
+    for a in range(n):
+        for b in range(a, n):
+            acc = 0.0
+            for c in range(n):
+                acc += V[a, c] * w[c] * V[b, c]
+            P[a, b] = acc
+            P[b, a] = acc
 
 
 @numba.njit(cache=True, inline="always")
@@ -399,7 +434,7 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
     # through a tuple inside a prange body, and re-counts references on each access.
     X, U, moving, z_true, measured, arrival = truth
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
-    table, cols, anchor, wrap, R, dt, min_range = rows
+    table, cols, anchor, wrap, R, dt, min_range, psd_rtol = rows
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], table.shape[0]
     for r in numba.prange(x0.shape[0]):
@@ -415,6 +450,7 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
         Kg = np.empty((n, m))
         D = np.empty((n, m))
         S = np.empty((m, m))
+        scale = np.empty(m)  # |h| |P⁻| |h|ᵀ of each row taken (round-off scale)
         for k in range(K + 1):
             # ---- record step k
             _squared_errors(sq, r, k, x, X)
@@ -448,7 +484,13 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
                 _jacobian_row(hval, u, x, table, anchor, j)
             _gain(P, t, sel, cols, hval, R, B, S, Kg)
             _correct(x, t, sel, Kg, z, h, wrap)
-            _joseph(P, t, sel, cols, hval, R, Kg, B, D)
-            _symmetrize(P)
+            for u in range(t):
+                scale[u] = _row_variance(P, u, sel[u], cols, hval, True)
+            _joseph(P, t, sel, cols, hval, R, Kg, B, D, S)
+            # keep P PSD when a row's posterior variance fell below round-off (estimation.psd)
+            for u in range(t):
+                if _row_variance(P, u, sel[u], cols, hval, False) < psd_rtol * scale[u]:
+                    _eigen_floor(P, psd_rtol)
+                    break
         est_fin[r, :] = x
         cov_fin[r, :, :] = P

@@ -1,0 +1,144 @@
+"""Monte Carlo cost against team size N: 1000 runs × 1400 steps, all links, one beacon.
+
+The team flies a straight parallel formation (vehicle i at y = i · SPACING, all
+heading +x at SPEED), every pair measures range, and one beacon beside the
+route is heard by each vehicle only while within BEACON_RANGE of it (part of
+the time, less for the vehicles further away).  For each N the numba kernel
+(:func:`estimation.montecarlo.simulate`) is timed (best of ``--repeat``, after
+one compile/warm-up call) and printed next to an operation-count model.
+
+Operation count per run and step, n = 3N states and t rows taken:
+
+* predict ``F P Fᵀ + G Σu Gᵀ``: two row and two column axpys of length n per
+  vehicle, ``4 n N = (4/3) n²``;
+* update (the kernel's sparse form, H has five nonzeros a row, t rows taken):
+  ``B = P Hᵀ`` 5nt, ``S = H B + R`` 5t², Cholesky t³/6, ``K = B S⁻¹`` n t²,
+  ``C + R = H B + R`` 5t², ``D = K (C + R) − B`` n t², Joseph
+  ``P − K Bᵀ + D Kᵀ`` on the upper triangle n² t, the PSD check 50t;
+
+so ``ops ≈ n² t + 2 n t² + t³/6 + …`` per run-step, i.e. ~ (3N)² t while t ≲ n.  With
+all links ``t ≈ N²/2`` (plus the beacon rows heard): the Joseph term ``n² t ≈ 4.5 N⁴``
+dominates for small teams, the gain solve and ``D`` (``2 n t² ≈ 1.5 N⁵``) from
+N ≈ 3 on, and the Cholesky ``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The
+model's one constant (seconds per operation) is fitted to the measured times by
+least squares; the printed ratio time/model shows where the machine deviates
+from pure operation counting (threads and caches).
+
+Usage::
+
+    python examples/benchmark_team.py [--runs 1000] [--steps 1400] [--sizes 2 3 4 6 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from estimation import layout, montecarlo
+from estimation.rollout import FilterConfig
+from estimation.sensors import BeaconRange, Range, SensorSuite
+
+DT = 0.1  # [s]
+SPEED = 30.0  # [m/s]
+SPACING = 200.0  # [m] between neighbours in the formation
+SIGMA_V, SIGMA_W = 0.5, 0.003  # odometry noise [m/s], [rad/s]
+SIGMA_RANGE = 1.0  # [m], inter-vehicle and beacon
+BEACON_RANGE = 1000.0  # [m]
+
+
+def formation(n: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """States (K+1, 3N) and controls (K, 2N) of n vehicles flying straight side by side."""
+    s = SPEED * DT * np.arange(steps + 1)
+    xy = np.stack([np.column_stack([s, np.full_like(s, i * SPACING)]) for i in range(n)], axis=1)
+    U = np.tile([SPEED, 0.0], (steps, n))
+    return layout.states_from_poses(xy), U
+
+
+def team_config(n: int, steps: int) -> FilterConfig:
+    """Every pair's range and one beacon beside the middle of the route, below vehicle 0."""
+    beacon = (SPEED * DT * steps / 2, -0.5 * BEACON_RANGE)
+    suite = SensorSuite(
+        (
+            Range(SIGMA_RANGE, tuple(itertools.combinations(range(n), 2))),
+            BeaconRange(SIGMA_RANGE, beacon, tuple(range(n)), max_range=BEACON_RANGE),
+        )
+    )
+    return FilterConfig(dt=DT, control_cov=np.diag([SIGMA_V**2, SIGMA_W**2] * n), sensors=suite)
+
+
+def operations(n_vehicles: int, t: np.ndarray) -> np.ndarray:
+    """Floating-point multiply-adds of one run-step with ``t`` rows taken (module docstring)."""
+    n = 3 * n_vehicles
+    update = n * n * t + 2 * n * t * t + t**3 / 6 + 5 * n * t + 10 * t * t + 50 * t
+    return np.where(t > 0, update, 0.0) + 4 / 3 * n * n
+
+
+def measure(n: int, runs: int, steps: int, repeat: int, seed: int) -> dict:
+    X, U = formation(n, steps)
+    cfg = team_config(n, steps)
+    moving = np.ones((steps, n), dtype=bool)
+    arrival = (steps,) * n
+    P0 = np.diag([1.0, 1.0, 1e-4] * n)
+    draws = montecarlo.draw_noise(np.random.default_rng(seed), runs, steps, cfg.measurement_dim, n)
+    montecarlo.simulate(X[:3], U[:2], moving[:2], (2,) * n, cfg, _cut(draws, 2))  # warm up
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = montecarlo.simulate(X, U, moving, arrival, cfg, draws, P0=P0, keep=0)
+        times.append(time.perf_counter() - t0)
+    measured = cfg.sensors.in_range(X[1:])  # (K, m): rows taken (no gating here)
+    m_taken = measured.sum(axis=1)
+    beacon_rows = measured[:, -n:]
+    return {
+        "N": n,
+        "rows": cfg.measurement_dim,
+        "mean_rows_taken": float(m_taken.mean()),
+        "beacon_heard_fraction": float(beacon_rows.any(axis=1).mean()),
+        "ops_per_run": float(operations(n, m_taken).sum()),
+        "seconds": min(times),
+        "final_error": float(res.final_error().mean()),
+        "dead_reckoning": float(res.dead_reckoning_error().mean()),
+    }
+
+
+def _cut(draws: montecarlo.NoiseDraws, steps: int) -> montecarlo.NoiseDraws:
+    return montecarlo.NoiseDraws(
+        draws.odometry[:1, :steps], draws.measurement[:1, :steps], draws.initial[:1]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=1000)
+    p.add_argument("--steps", type=int, default=1400)
+    p.add_argument("--sizes", type=int, nargs="+", default=[2, 3, 4, 6, 8])
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args(argv)
+    rows = [measure(n, args.runs, args.steps, args.repeat, args.seed) for n in args.sizes]
+    ops = np.array([r["ops_per_run"] * args.runs for r in rows])
+    t = np.array([r["seconds"] for r in rows])
+    c = float(ops @ t / (ops @ ops))  # least squares t ≈ c · ops
+    print(
+        f"Monte Carlo, {args.runs} runs × {args.steps} steps, all links + one beacon "
+        f"(numba threads: {montecarlo.kernel.numba.get_num_threads()}):"
+    )
+    print(
+        f"  {'N':>2} {'m':>3} {'m taken':>8} {'beacon':>7} {'ops [1e9]':>10} "
+        f"{'time [s]':>9} {'model [s]':>10} {'final err':>10} {'dead reck.':>11}"
+    )
+    for r, o in zip(rows, ops, strict=True):
+        print(
+            f"  {r['N']:>2} {r['rows']:>3} {r['mean_rows_taken']:>8.2f} "
+            f"{r['beacon_heard_fraction']:>7.0%} {o / 1e9:>10.2f} {r['seconds']:>9.3f} "
+            f"{c * o:>10.3f} {r['final_error']:>10.2f} {r['dead_reckoning']:>11.2f}"
+        )
+    print(f"  model: time = {c * 1e9:.3f} s per 1e9 operations (least squares over N)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
