@@ -15,7 +15,8 @@ ask the condition once per iteration.
 
 Seeding: OMPL's random generators take their seeds from one global generator
 that ``ou.RNG.setSeed`` may set only before any OMPL object exists, and OMPL
-rejects seed 0.  :func:`seed_ompl` sets ``seed + 1`` when it still can;
+rejects seed 0.  :func:`seed_ompl` sets ``seed + 1`` (:func:`ompl_seed`, which
+wraps seeds of 2⁶⁴ − 1 and above into OMPL's unsigned 64-bit range) when it still can;
 otherwise OMPL's stream goes on and the plan is not reproducible within that
 process (``info["seeded"]`` tells which).  Run one plan per process for
 reproducible OMPL baselines.  The goal sampler is seeded from numpy either way.
@@ -50,17 +51,30 @@ from planner.space.state_space import steering_radius
 _SEEDED: list[int] = []
 
 
+#: OMPL's seeds are unsigned 64-bit integers other than 0.
+_OMPL_SEEDS = 2**64 - 1
+
+
+def ompl_seed(seed: int) -> int:
+    """The OMPL seed of ``seed``: ``seed mod (2⁶⁴ − 1) + 1``, in [1, 2⁶⁴ − 1].
+
+    That is ``seed + 1`` for every seed below 2⁶⁴ − 1 (so today's seeds keep their
+    streams); larger or negative seeds wrap instead of overflowing ``setSeed``.
+    """
+    return int(seed) % _OMPL_SEEDS + 1
+
+
 def seed_ompl(seed: int) -> bool:
-    """Seed OMPL's global generator with ``seed + 1`` on the first OMPL plan of the process.
+    """Seed OMPL's global generator with :func:`ompl_seed` on the first OMPL plan of the process.
 
     Returns whether this plan's OMPL stream starts from that seed (only the first
     call can say yes, and only if no OMPL generator has drawn before it).
     """
     if _SEEDED:
         return False
-    ou.RNG.setSeed(int(seed) + 1)
+    ou.RNG.setSeed(ompl_seed(seed))
     _SEEDED.append(int(seed))
-    return ou.RNG.getSeed() == int(seed) + 1
+    return ou.RNG.getSeed() == ompl_seed(seed)
 
 
 @dataclass(frozen=True)

@@ -641,7 +641,8 @@ def load_scenario(spec: str | Path) -> Scenario:
     Raises
     ------
     ScenarioError
-        For an unknown preset, an unreadable file, invalid TOML or any invalid value.
+        For an unknown preset, an unreadable file, a file that is not UTF-8 text,
+        invalid TOML or any invalid value.
     """
     spec_str = str(spec)
     if spec_str in PRESETS:
@@ -651,11 +652,18 @@ def load_scenario(spec: str | Path) -> Scenario:
         raise ScenarioError(
             f"{spec_str}: no such scenario file or preset (presets: {', '.join(PRESETS)})"
         )
+    if not path.is_file():  # a directory, or a device such as /dev/zero that never ends
+        raise ScenarioError(f"{spec_str}: not a regular file")
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{spec_str}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8: a binary or Latin-1 file
+        raise ScenarioError(
+            f"{spec_str}: not a UTF-8 text file (byte {exc.object[exc.start]:#04x} at offset "
+            f"{exc.start}); TOML files are UTF-8"
+        ) from None
     except OSError as exc:
         raise ScenarioError(f"{spec_str}: cannot read: {exc.strerror}") from None
     return scenario_from_dict(data, spec_str)
