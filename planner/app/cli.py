@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     names = registry.names()
     p = _Parser(
         prog="plan.py",
-        description="Plan paths for two cooperating Dubins vehicles and evaluate the "
+        description="Plan paths for a team of cooperating Dubins vehicles and evaluate the "
         "navigation error at the goal by Monte Carlo.",
     )
     p.add_argument(
@@ -147,8 +147,9 @@ def _summary(metrics: dict) -> str:
     ]
     for i, e in enumerate(fe):
         lines.append(
-            f"{'vehicle ' + str(i + 1):<18}{e['mean']:>9.2f}{e['var']:>10.2f}{e['rmse']:>9.2f}"
-            f"{e['p95']:>9.2f}{metrics['predicted_final_rmse'][i]:>12.2f}{dr[i]['mean']:>12.2f}"
+            # each value after a space: a wide number still stands apart from the next
+            f"{'vehicle ' + str(i + 1):<18} {e['mean']:>8.2f} {e['var']:>9.2f} {e['rmse']:>8.2f}"
+            f" {e['p95']:>8.2f} {metrics['predicted_final_rmse'][i]:>11.2f} {dr[i]['mean']:>11.2f}"
         )
     verdict = "consistent" if lo <= an["full"] <= hi else (
         "overconfident" if an["full"] > hi else "conservative"
