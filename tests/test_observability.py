@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from estimation import models
 from estimation import observability as ob
-from estimation.sensors import Bearing, Range, SensorSuite
+from estimation.sensors import BeaconRange, Bearing, Range, SensorSuite
 
 DT = 0.1
 SPEED = 30.0
@@ -648,3 +648,99 @@ def test_report_script_writes_table_figure_and_strict_json(tmp_path):
             "sine-outphase",
             "sine-diff",
         }
+
+
+# --------------------------------------------------------------------------- teams and beacons
+def _team(links, beacons=()):
+    comps = (Range(1.0, links),) if links else ()
+    comps += tuple(BeaconRange(1.0, p, v) for p, v in beacons)
+    return SensorSuite(comps)
+
+
+B1, B2 = (40.0, 25.0), (-30.0, 60.0)
+TEAM_CASES = {
+    # name: (N, links, beacons (position, vehicles that hear it))
+    "3-path": (3, ((0, 1), (1, 2)), ()),
+    "3-path+beacon": (3, ((0, 1), (1, 2)), ((B1, (0,)),)),
+    "3-path+2-beacons": (3, ((0, 1), (1, 2)), ((B1, (0,)), (B2, (2,)))),
+    "3-one-link": (3, ((0, 1),), ()),
+    "3-one-link+lone-beacon": (3, ((0, 1),), ((B1, (2,)),)),
+    "4-chain": (4, ((0, 1), (1, 2), (2, 3)), ()),
+    "4-all+beacon": (4, ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)), ((B1, (0, 1, 2, 3)),)),
+    "4-split": (4, ((0, 1), (2, 3)), ()),
+    "4-split+beacon": (4, ((0, 1), (2, 3)), ((B1, (1,)),)),
+}
+TEAM_RANKS = {  # 3N − Σ u(c), u = 3 / 1 / 0 for 0 / 1 / ≥ 2 beacons heard in component c
+    "3-path": 6,
+    "3-path+beacon": 8,
+    "3-path+2-beacons": 9,
+    "3-one-link": 3,
+    "3-one-link+lone-beacon": 5,
+    "4-chain": 9,
+    "4-all+beacon": 11,
+    "4-split": 6,
+    "4-split+beacon": 8,
+}
+
+
+def team_states(rng: np.random.Generator, n_vehicles: int, count: int) -> np.ndarray:
+    X = rng.uniform(-100.0, 100.0, (count, 3 * n_vehicles))
+    X[:, 2::3] = rng.uniform(-np.pi, np.pi, (count, n_vehicles))
+    return X
+
+
+@pytest.mark.parametrize("case", list(TEAM_CASES))
+def test_team_lie_rank_is_3n_minus_the_rigid_motions_left_by_the_beacons(case):
+    n, links, beacons = TEAM_CASES[case]
+    suite = _team(links, beacons)
+    X = team_states(np.random.default_rng(len(case)), n, 3)
+    rank = ob.lie_observability_rank(X, suite)
+    np.testing.assert_array_equal(rank, ob.predicted_lie_rank(suite, n))
+    assert ob.predicted_lie_rank(suite, n) == TEAM_RANKS[case]
+
+
+def test_team_null_space_without_beacon_is_the_rigid_motion_and_a_beacon_fixes_its_point():
+    x = team_states(np.random.default_rng(9), 3, 1)[0]
+    path = _team(((0, 1), (1, 2)))
+    res = ob.lie_observability(x, path)
+    G = np.linalg.qr(ob.symmetry_directions(x).T)[0]
+    np.testing.assert_allclose(res.null_space @ res.null_space.T, G @ G.T, atol=1e-8)
+    # one beacon: the null space is the rotation of positions and headings about the beacon
+    beacon = _team(((0, 1), (1, 2)), ((B1, (0,)),))
+    res = ob.lie_observability(x, beacon)
+    assert res.null_space.shape == (9, 1)
+    tx, ty, rot0 = ob.symmetry_directions(x)  # rotation about c = rot0 + c_y tx − c_x ty
+    rot = rot0 + B1[1] * tx - B1[0] * ty
+    rot /= np.linalg.norm(rot)
+    np.testing.assert_allclose(np.abs(res.null_space[:, 0] @ rot), 1.0, atol=1e-8)
+
+
+def test_predicted_rank_reads_the_graph():
+    suite = _team(((0, 1), (2, 3)), ((B1, (1,)), (B2, (0,))))
+    assert [c for c in ob.graph.components(suite, 5)] == [(0, 1), (2, 3), (4,)]
+    assert ob.unobservable_per_component(suite, 5) == [0, 3, 3]
+    assert ob.predicted_lie_rank(suite, 5) == 9
+    with pytest.raises(ValueError, match="measures 4 vehicles, got vehicles = 3"):
+        ob.predicted_lie_rank(suite, 3)
+
+
+def test_team_gramian_with_a_beacon_sees_the_translations():
+    # Three weaving vehicles: ranges on a path graph leave the two translations null
+    # (rank 2N − 2 = 4); a beacon heard by vehicle 0 from changing directions fills them
+    # (rank 2N = 6); a per-row max_range that never hears it leaves rank 4.
+    K = 300
+    t = np.arange(K) * DT
+    U = np.zeros((K, 6))
+    U[:, [0, 2, 4]] = SPEED
+    U[:, 1], U[:, 3], U[:, 5] = 0.1 * np.cos(0.3 * t), 0.08 * np.sin(0.2 * t), 0.05
+    X = simulate(np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0, 200.0, -200.0, 0.3]), U)
+    links = ((0, 1), (1, 2))
+    for beacons, rank in (((), 4), ((((450.0, -100.0), (0,)),), 6)):
+        suite = _team(links, beacons)
+        R = suite.covariance()
+        W = ob.observability_gramian(X, suite, meas_cov=R)
+        W_fd = ob.observability_gramian(X, suite, meas_cov=R, method="fd", controls=U, dt=DT)
+        np.testing.assert_allclose(W_fd, W, rtol=1e-6, atol=1e-7 * np.abs(W).max())
+        assert ob.gramian_spectrum(W).rank == rank
+    deaf = SensorSuite((Range(1.0, links), BeaconRange(1.0, (450.0, -100.0), (0,), max_range=1.0)))
+    assert ob.gramian_spectrum(ob.observability_gramian(X, deaf)).rank == 4

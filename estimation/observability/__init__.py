@@ -103,6 +103,18 @@ module each (inputs are checked in :mod:`.checks`):
 All functions validate their inputs and raise :class:`ValueError` saying what was
 expected and what came.
 
+5. **Teams of N vehicles with beacons (:mod:`.graph`).**  Vehicles joined by
+   pair rows form the components of the measurement graph; a component that
+   hears no beacon keeps its 3 rigid motions unobservable, one that hears one
+   beacon position keeps only the rotation about it, one that hears two keeps
+   none.  :func:`predicted_lie_rank` gives ``3N − Σ_c u(c)`` — 3N − 3 for a
+   connected range graph without beacon, 3N − 1 with one beacon, 3N with two —
+   and the tests hold :func:`lie_observability_rank` to it for N = 3 and 4,
+   connected, disconnected, with and without beacons.  The Gramian of the
+   initial positions (headings given) loses only the translations of each
+   component that hears no beacon: rank 2N − 2 for a connected graph whose lines
+   of sight turn, 2N once a beacon is heard from changing directions.
+
 For N vehicles the state is ``(..., 3N)`` and the initial positions ``2N``
 (:mod:`estimation.layout`); the analyses above are written for any N, except
 :func:`indistinguishability` and :func:`thesis_eq_3_22`, which are the thesis's
@@ -118,6 +130,7 @@ from estimation.observability.gramian import (
     relative_basis,
     translation_basis,
 )
+from estimation.observability.graph import predicted_lie_rank, unobservable_per_component
 from estimation.observability.lie import (
     INPUT_FIELDS,
     input_fields,
@@ -163,6 +176,7 @@ __all__ = [
     "linear_observability",
     "linear_observability_matrix",
     "observability_gramian",
+    "predicted_lie_rank",
     "position_jacobians",
     "relative_basis",
     "relative_gramian",
@@ -170,4 +184,5 @@ __all__ = [
     "symmetry_directions",
     "thesis_eq_3_22",
     "translation_basis",
+    "unobservable_per_component",
 ]

@@ -127,8 +127,8 @@ def observability_gramian(
     meas_cov : ndarray, shape (m, m), optional
         Measurement covariance R; identity when omitted (then ``W = Σ J_kᵀ J_k``).
     max_range : float
-        Rows with a larger pair distance carry no measurement [m] (a suite's own
-        ``max_range`` applies as well).
+        Rows with a longer line of sight carry no measurement [m] (the suite's own
+        per-row limits, :meth:`~estimation.sensors.SensorSuite.row_max_range`, apply as well).
     method : {'analytic', 'fd'}
         ``'analytic'`` uses :func:`position_jacobians`; ``'fd'`` re-simulates the
         trajectory from initial positions shifted by ±``eps`` and differentiates
@@ -152,7 +152,7 @@ def observability_gramian(
     else:
         raise ValueError(f"unknown method {method!r}; expected 'analytic' or 'fd'")
     d = suite.row_distance(X)
-    active = (d <= min(max_range, suite.max_range)) & (d >= MIN_RANGE)
+    active = (d <= np.minimum(max_range, suite.row_max_range())) & (d >= MIN_RANGE)
     J = np.where(active[..., None], J, 0.0)
     # W = Σ_k J_kᵀ R⁻¹ J_k
     return np.einsum("...kai,ab,...kbj->...ij", J, Rinv, J)
