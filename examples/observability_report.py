@@ -22,13 +22,32 @@ The Gramian is weighted by the scenario's measurement noise, ``W = Σ Jᵀ R⁻�
 with σρ = 1 m and σβ = 0.01 rad, so eigenvalues are in 1/m² and ``d(r)`` is in
 standard deviations of the whole measurement record.
 
-Writes a table to stdout, ``gramian_spectra.png`` and ``observability.json`` to
-``--out``.
+For the scenario's own sensors (``--scenario`` preset or TOML file, any team of
+2..8 vehicles with its ``[[links]]`` and ``[[beacons]]``), through
+``planner.problem.filtering.filter_config``, the *team* section gives:
+
+* the measurement graph: components of the vehicles joined by links, the beacons
+  each component hears, and the rank the rigid motions leave,
+  ``3N − Σ_c u(c)`` with ``u`` = 3 / 1 / 0 for 0 / 1 / ≥ 2 beacons
+  (:func:`estimation.observability.predicted_lie_rank`): 3N − 3 for a connected
+  graph without beacon;
+* the Lie-derivative rank computed with every row of the suite at the start,
+  with and without the beacons, and along every family with only the rows in
+  range at each sample (a beacon row counts only where it is heard);
+* the Gramian of the 2N initial positions along every family (each row counted
+  while in range): rank, null dimension (the translations stay null unless a
+  beacon is heard), smallest nonzero eigenvalue and condition number.
+
+The thesis analyses (Lie ranks of the pair, d(r), Monte Carlo and the ordering
+verdicts) are two-vehicle constructions and run only for a pair without beacons.
+
+Writes a table to stdout, ``gramian_spectra.png`` (pairs) and ``observability.json``
+to ``--out``.
 
 Usage::
 
     python examples/observability_report.py [--out examples/output/observability]
-        [--runs 1000] [--seed 1] [--radii 1 10 50]
+        [--scenario thesis | FILE.toml] [--runs 1000] [--seed 1] [--radii 1 10 50]
 """
 
 from __future__ import annotations
@@ -42,9 +61,10 @@ from pathlib import Path
 import numpy as np
 
 from estimation import observability as ob
-from estimation.sensors import SensorSuite
+from estimation.sensors import BeaconRange, SensorSuite
 from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
+from planner.problem.filtering import filter_config
 from planner.problem.scenario import Scenario, load_scenario
 
 #: Thesis §3.3 conclusion, worst to best (families in one group are "similar").
@@ -180,6 +200,97 @@ def lie_summary(trajs: dict, rng: np.random.Generator, n_random: int) -> dict:
         out[measurement] = entry
     out["thesis_eq_3_22_rank_at_start"] = int(np.linalg.matrix_rank(ob.thesis_eq_3_22(start)))
     return out
+
+
+def team_summary(scenario: Scenario, trajs: dict, stride: int = 50) -> dict:
+    """Graph, Lie ranks and Gramians of the scenario's own links and beacons (module docstring)."""
+    suite = filter_config(scenario).sensors
+    n = scenario.n_vehicles
+    beacon_rows = np.concatenate(
+        [np.full(c.rows, isinstance(c, BeaconRange)) for c in suite.components]
+    )
+    pairs_only = tuple(c for c in suite.components if not isinstance(c, BeaconRange))
+    start = scenario.start_state
+    out: dict = {
+        "vehicles": n,
+        "rows": suite.dim,
+        "links": [
+            {"pair": [int(i) + 1, int(j) + 1], "max_range": float(r)}
+            for (i, j), r, b in zip(
+                suite.row_pairs().tolist(), suite.row_max_range(), beacon_rows, strict=True
+            )
+            if not b
+        ],
+        "beacons": [
+            {"position": list(b.position), "max_range": b.max_range, "sigma_range": b.sigma}
+            for b in suite.beacons
+        ],
+        "components": [[i + 1 for i in c] for c in ob.graph.components(suite, n)],
+        "unobservable_per_component": ob.unobservable_per_component(suite, n),
+        "predicted_rank": ob.predicted_lie_rank(suite, n),
+        "rank_at_start": int(ob.lie_observability_rank(start, suite)),
+        "state_dim": 3 * n,
+    }
+    if suite.beacons and pairs_only:
+        bare = SensorSuite(pairs_only)
+        out["predicted_rank_without_beacons"] = ob.predicted_lie_rank(bare, n)
+        out["rank_at_start_without_beacons"] = int(ob.lie_observability_rank(start, bare))
+    families = {}
+    for f, traj in trajs.items():
+        X = traj.states[::stride]
+        active = suite.usable(X)
+        rank = ob.lie_observability_rank(X, suite, active=active)
+        W = ob.observability_gramian(traj.states, suite, meas_cov=suite.covariance())
+        spec = ob.gramian_spectrum(W)
+        heard = suite.usable(traj.states)[:, beacon_rows]
+        families[f] = {
+            "lie_rank_min": int(rank.min()),
+            "lie_rank_max": int(rank.max()),
+            "samples": int(rank.size),
+            "beacon_heard_fraction": float(heard.any(axis=1).mean()) if heard.size else 0.0,
+            "gramian_rank": spec.rank,
+            "gramian_null_dim": spec.null_dim,
+            "smallest_nonzero_eigenvalue": spec.smallest_nonzero,
+            "condition_number": float(spec.eigenvalues.max() / spec.smallest_nonzero),
+            "eigenvalues": spec.eigenvalues.tolist(),
+        }
+    out["families"] = families
+    return out
+
+
+def print_team(team: dict) -> None:
+    n, d = team["vehicles"], team["state_dim"]
+    comps = ", ".join("{" + ", ".join(map(str, c)) + "}" for c in team["components"])
+    print(
+        f"Team of {n} vehicles, {len(team['links'])} links, {len(team['beacons'])} beacons "
+        f"({team['rows']} measurement rows); components of the range graph: {comps}, "
+        f"unobservable rigid motions per component {team['unobservable_per_component']}"
+    )
+    line = (
+        f"  Lie rank with every row: {team['rank_at_start']} of {d} at the start "
+        f"(predicted 3N − Σu = {team['predicted_rank']})"
+    )
+    if "rank_at_start_without_beacons" in team:
+        line += (
+            f"; without the beacons {team['rank_at_start_without_beacons']} "
+            f"(predicted {team['predicted_rank_without_beacons']})"
+        )
+    print(line)
+    print(
+        f"  {'family':<14}{'Lie rank (rows in range)':>26}{'beacon heard':>14}"
+        f"{'W rank':>8}{'null':>6}{'smallest ≠ 0':>14}{'cond':>10}"
+    )
+    for f, e in team["families"].items():
+        print(
+            f"  {f:<14}{e['lie_rank_min']:>13}–{e['lie_rank_max']:<3} of {d:<5}"
+            f"{e['beacon_heard_fraction']:>13.0%} {e['gramian_rank']:>7}{e['gramian_null_dim']:>6}"
+            f"{fmt(e['smallest_nonzero_eigenvalue']):>14}{fmt(e['condition_number']):>10}"
+        )
+    print(
+        f"  W: Gramian of the {2 * n} initial positions, W = Σ Jᵀ R⁻¹ J over the samples with\n"
+        "    each row in range; a null dimension of 2 per component without a beacon is its\n"
+        "    translation.\n"
+    )
 
 
 # --------------------------------------------------------------------------- ordering
@@ -420,14 +531,17 @@ def main(argv: list[str] | None = None) -> int:
         "scenario": scenario.name,
         "noise": dataclasses.asdict(scenario.noise),
         "linear_1d": {"rank": lin.rank, "n": lin.n, "null_space": lin.null_space.T.tolist()},
-        "lie": lie_summary(trajs, np.random.default_rng(args.seed), args.random_states),
-        "gramian": {
-            m: {f: gramian_entry(t, scenario, m, args.radii) for f, t in trajs.items()}
-            for m in ob.MEASUREMENTS
-        },
+        "team": team_summary(scenario, trajs),
         "radii_m": args.radii,
     }
-    if args.runs:
+    pair = scenario.n_vehicles == 2 and not scenario.beacons
+    if pair:
+        report["lie"] = lie_summary(trajs, np.random.default_rng(args.seed), args.random_states)
+        report["gramian"] = {
+            m: {f: gramian_entry(t, scenario, m, args.radii) for f, t in trajs.items()}
+            for m in ob.MEASUREMENTS
+        }
+    if pair and args.runs:
         report["monte_carlo"] = {
             "+".join(meas): {
                 f: monte_carlo(t, scenario, meas, args.runs, args.seed) for f, t in trajs.items()
@@ -437,17 +551,22 @@ def main(argv: list[str] | None = None) -> int:
         report["paired_vs_sine_inphase"] = {
             meas: paired_differences(mc) for meas, mc in report["monte_carlo"].items()
         }
-    report["verdicts"] = verdicts(
-        {"range": report["gramian"]["range"], "monte_carlo": report.get("monte_carlo")},
-        args.radii,
-        args.runs,
-    )
-    print_tables(report, args.radii, args.runs)
+    if pair:
+        report["verdicts"] = verdicts(
+            {"range": report["gramian"]["range"], "monte_carlo": report.get("monte_carlo")},
+            args.radii,
+            args.runs,
+        )
+        print_tables(report, args.radii, args.runs)
+    print_team(report["team"])
 
     args.out.mkdir(parents=True, exist_ok=True)
-    plot(report, trajs, args.out / "gramian_spectra.png")
-    (args.out / "observability.json").write_text(json.dumps(_jsonable(report), indent=2))
-    print(f"\nwrote {args.out / 'gramian_spectra.png'} and {args.out / 'observability.json'}")
+    written = [args.out / "observability.json"]
+    if pair:
+        plot(report, trajs, args.out / "gramian_spectra.png")
+        written.insert(0, args.out / "gramian_spectra.png")
+    written[-1].write_text(json.dumps(_jsonable(report), indent=2))
+    print(f"\nwrote {' and '.join(map(str, written))}")
     return 0
 
 

@@ -649,6 +649,33 @@ def test_report_script_writes_table_figure_and_strict_json(tmp_path):
             "sine-diff",
         }
 
+    assert report["team"]["predicted_rank"] == report["team"]["rank_at_start"] == 3
+
+
+def test_report_script_on_a_team_scenario_file(tmp_path):
+    # team_beacon.toml: three vehicles, every pair linked, one beacon that the families
+    # never hear.  Structurally the beacon lifts the rank from 3N − 3 = 6 to 8; along the
+    # families only the ranges are in range (rank 6) and the Gramian keeps the translations.
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "examples/observability_report.py", "--out", str(tmp_path)]
+    cmd += ["--scenario", "examples/scenarios/team_beacon.toml", "--runs", "0"]
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=True)
+    assert "Team of 3 vehicles" in done.stdout
+    team = json.loads((tmp_path / "observability.json").read_text())["team"]
+    assert (team["rank_at_start"], team["predicted_rank"]) == (8, 8)
+    assert (team["rank_at_start_without_beacons"], team["predicted_rank_without_beacons"]) == (6, 6)
+    assert team["components"] == [[1, 2, 3]] and team["unobservable_per_component"] == [1]
+    straight = team["families"]["straight"]
+    assert straight["beacon_heard_fraction"] == 0.0
+    assert straight["lie_rank_min"] == straight["lie_rank_max"] == 6
+    assert straight["gramian_null_dim"] >= 2
+    assert not (tmp_path / "gramian_spectra.png").exists()  # pair-only figure
+
 
 # --------------------------------------------------------------------------- teams and beacons
 def _team(links, beacons=()):
@@ -713,6 +740,20 @@ def test_team_null_space_without_beacon_is_the_rigid_motion_and_a_beacon_fixes_i
     rot = rot0 + B1[1] * tx - B1[0] * ty
     rot /= np.linalg.norm(rot)
     np.testing.assert_allclose(np.abs(res.null_space[:, 0] @ rot), 1.0, atol=1e-8)
+
+
+def test_lie_rank_with_absent_rows():
+    # a beacon row that is out of range counts as absent: the rank falls back to 3N − 3
+    X = team_states(np.random.default_rng(12), 3, 4)
+    suite = _team(((0, 1), (1, 2)), ((B1, (0,)),))
+    on = np.ones((4, 3), dtype=bool)
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, suite, active=on), 8)
+    on[:, 2] = False
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, suite, active=on), 6)
+    on[:, 1] = False  # the (1, 2) link too: vehicle 2 is cut off
+    np.testing.assert_array_equal(ob.lie_observability_rank(X, suite, active=on), 3)
+    with pytest.raises(ValueError, match=r"expected active with shape \(4, 3\), got \(4, 2\)"):
+        ob.lie_observability_rank(X, suite, active=on[:, :2])
 
 
 def test_predicted_rank_reads_the_graph():

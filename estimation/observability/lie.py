@@ -154,7 +154,11 @@ def _balanced(obs: np.ndarray, x: np.ndarray, suite: SensorSuite) -> tuple[np.nd
 
 
 def lie_observability_rank(
-    x: np.ndarray, measurement: Measurement = "range", order: int = 2, rtol: float = RANK_RTOL
+    x: np.ndarray,
+    measurement: Measurement = "range",
+    order: int = 2,
+    rtol: float = RANK_RTOL,
+    active: np.ndarray | None = None,
 ) -> np.ndarray:
     """Nonlinear observability rank at each state (Hermann–Krener rank condition).
 
@@ -170,6 +174,10 @@ def lie_observability_rank(
         As :func:`lie_observability_matrix`.
     rtol : float
         Relative singular-value tolerance (:data:`RANK_RTOL`).
+    active : ndarray of bool, shape (..., m), optional
+        Measurement rows present at each state (e.g. :meth:`SensorSuite.in_range`):
+        the gradients of an absent row and of all its Lie derivatives are dropped.
+        Default: every row.
 
     Returns
     -------
@@ -178,7 +186,17 @@ def lie_observability_rank(
     """
     rtol = check_rtol(rtol)
     x = finite_array(x, "x")
-    B, _ = _balanced(lie_observability_matrix(x, measurement, order), x, sensor_suite(measurement))
+    suite = sensor_suite(measurement)
+    obs = lie_observability_matrix(x, suite, order)
+    if active is not None:
+        on = np.asarray(active, dtype=bool)
+        if on.shape != x.shape[:-1] + (suite.dim,):
+            raise ValueError(
+                f"expected active with shape {x.shape[:-1] + (suite.dim,)}, got {on.shape}"
+            )
+        words = obs.shape[-2] // suite.dim  # rows are measurement-major (i · words + w)
+        obs = obs * np.repeat(on, words, axis=-1)[..., None]
+    B, _ = _balanced(obs, x, suite)
     s = np.linalg.svd(B, compute_uv=False)
     return (s > rtol * s[..., :1]).sum(axis=-1)
 
