@@ -5,6 +5,8 @@ Before: a binary or Latin-1 scenario file raised UnicodeDecodeError; ``--seed
 Genuine bugs keep their traceback: only the known error classes become one line.
 """
 
+import re
+
 import pytest
 
 from planner import ompl_baselines, registry
@@ -34,7 +36,7 @@ def test_a_scenario_file_that_is_not_utf8_is_one_line(tmp_path, capsys, content,
     code, out = run(tmp_path, "--scenario", str(bad), "--planner", "straight")
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and not out.exists()
-    assert err.startswith(f"error: {bad}: ") and __import__("re").search(match, err), err
+    assert err.startswith(f"error: {bad}: ") and re.search(match, err), err
 
 
 def test_a_scenario_that_is_not_a_regular_file_is_one_line(tmp_path, capsys):

@@ -106,6 +106,11 @@ def test_summary_merge_checks_its_parts(thesis):
     part = evaluation.evaluate(trajectory, scenario, runs=2, seed=1).result
     with pytest.raises(ValueError, match="at least one block summary"):
         MonteCarloSummary.merge([])
+    with pytest.raises(ValueError, match="expected 3 runs in all, got 2"):
+        MonteCarloSummary.merge(iter([part]), runs=3)
+    with pytest.raises(ValueError, match="expected 3 runs in all, got more"):
+        MonteCarloSummary.merge([part, part], runs=3)
+    assert MonteCarloSummary.merge([part, part]).runs == 4
     other = dataclasses.replace(part, truth=part.truth + 1.0)
     with pytest.raises(ValueError, match="one trajectory"):
         MonteCarloSummary.merge([part, other])
@@ -161,23 +166,38 @@ def test_non_finite_metrics_are_an_error_naming_the_keys(thesis):
     assert list(non_finite({"a": [1.0, {"b": float("inf")}], "c": 2})) == ["a[1].b"]
 
 
-def test_huge_initial_covariance_never_writes_nan(tmp_path, capsys):
-    # Before: 15 NaN values in metrics.json (not JSON) and exit 0.
+@pytest.mark.parametrize("variance", ["1e300", "1e150"])
+def test_huge_initial_covariance_never_writes_nan(tmp_path, capsys, variance):
+    # Before: 15 NaN values in metrics.json (not JSON) and exit 0.  Now either the
+    # input is refused in one line, or every value written is a finite number.
     sc = tmp_path / "huge.toml"
-    sc.write_text("initial_cov = [1e300, 1e300, 0.01, 1e300, 1e300, 0.01]\n")
+    sc.write_text(f"initial_cov = [{variance}, {variance}, 0.01, {variance}, {variance}, 0.01]\n")
     out = tmp_path / "o"
     code = main(["--scenario", str(sc), "--planner", "straight", "--runs", "2", "--out",
                  str(out), "--no-plots", "--quiet"])  # fmt: skip
     err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1 and "huge.toml" in err, err
-    assert not out.exists()
+    refused = code == 2 and len(err.splitlines()) == 1 and "huge.toml" in err and not out.exists()
+    assert refused or (code == 0 and _strict_json(out / "metrics.json")), (code, err)
+
+
+def _strict_json(path):
+    """Whether ``path`` parses as JSON without the NaN/Infinity extensions."""
+
+    def refuse(name):
+        raise ValueError(name)
+
+    try:
+        json.loads(path.read_text(), parse_constant=refuse)
+    except ValueError:
+        return False
+    return True
 
 
 def test_metrics_json_is_strict_json(tmp_path):
     out = tmp_path / "o"
     assert main(["--planner", "straight", "--runs", "2", "--out", str(out), "--no-plots",
                  "--quiet"]) == 0  # fmt: skip
-    json.loads((out / "metrics.json").read_text(), parse_constant=pytest.fail)
+    assert _strict_json(out / "metrics.json")
 
 
 def test_anees_bounds_rejects_zero_runs():

@@ -10,6 +10,7 @@ keeps only the summaries, so its memory does not grow with runs × steps.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -193,30 +194,55 @@ class MonteCarloSummary:
             )
 
     @classmethod
-    def merge(cls, parts: list[MonteCarloSummary]) -> MonteCarloSummary:
-        """The summary of all runs of ``parts`` (in order; histories from the first).
+    def merge(
+        cls, parts: Iterable[MonteCarloSummary], runs: int | None = None
+    ) -> MonteCarloSummary:
+        """The summary of all runs of ``parts``, in order (histories from the first part).
+
+        ``parts`` may be a generator that simulates each block as it is asked for:
+        given the total ``runs``, the final errors go straight into arrays of that
+        size and each part can be dropped once copied, so the memory is the result's
+        plus one block's.  Without ``runs`` the parts are collected first.
 
         Raises
         ------
         ValueError
-            No parts, or parts of different trajectories.
+            No parts, parts of different trajectories, or not ``runs`` runs in all.
         """
-        if not parts:
+        if runs is None:
+            parts = list(parts)
+            runs = sum(p.runs for p in parts)
+        it = iter(parts)
+        first = next(it, None)
+        if first is None:
             raise ValueError("expected at least one block summary, got none")
-        first = parts[0]
-        same = (p.arrival_step == first.arrival_step and np.array_equal(p.truth, first.truth)
-                for p in parts)  # fmt: skip
-        if not all(same):
-            raise ValueError("expected block summaries of one trajectory, got several")
+        n = first.vehicles
+        final, dr = np.empty((runs, n)), np.empty((runs, n))
+        nees, nees_vehicle = 0.0, np.zeros(n)
+        formation, gated, at = np.zeros((2, 2)), 0, 0
+        for p in itertools.chain([first], it):
+            if p.arrival_step != first.arrival_step or not np.array_equal(p.truth, first.truth):
+                raise ValueError("expected block summaries of one trajectory, got several")
+            if at + p.runs > runs:
+                raise ValueError(f"expected {runs} runs in all, got more")
+            final[at : at + p.runs] = p.final_errors
+            dr[at : at + p.runs] = p.dead_reckoning_errors
+            nees += p.nees_sum
+            nees_vehicle += p.nees_vehicle_sum
+            formation += p.formation_sq_sum
+            gated += p.gated
+            at += p.runs
+        if at != runs:
+            raise ValueError(f"expected {runs} runs in all, got {at}")
         return cls(
             truth=first.truth,
             arrival_step=first.arrival_step,
-            final_errors=np.concatenate([p.final_errors for p in parts]),
-            dead_reckoning_errors=np.concatenate([p.dead_reckoning_errors for p in parts]),
-            nees_sum=float(sum(p.nees_sum for p in parts)),
-            nees_vehicle_sum=np.sum([p.nees_vehicle_sum for p in parts], axis=0),
-            formation_sq_sum=np.sum([p.formation_sq_sum for p in parts], axis=0),
-            gated=sum(p.gated for p in parts),
+            final_errors=final,
+            dead_reckoning_errors=dr,
+            nees_sum=float(nees),
+            nees_vehicle_sum=nees_vehicle,
+            formation_sq_sum=formation,
+            gated=gated,
             est_history=first.est_history,
             cov_history=first.cov_history,
         )

@@ -13,7 +13,7 @@ block plus 16 N bytes a run (the final errors, which the percentiles need), so
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,11 +109,30 @@ def evaluate(
             f"expected a trajectory with the scenario's dt = {scenario.dt:g} s, "
             f"got dt = {trajectory.dt:g} s"
         )
+    blocks = _blocks(trajectory, scenario, runs, int(seed), keep, progress)
+    result = MonteCarloSummary.merge(blocks, runs=runs)
+    P_pred = predicted_covariance(trajectory, scenario)
+    metrics = evaluation_metrics(result, trajectory, scenario, P_pred, runs=runs, seed=seed)
+    return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
+
+
+def _blocks(
+    trajectory: Trajectory,
+    scenario: Scenario,
+    runs: int,
+    seed: int,
+    keep: int,
+    progress: Callable[[int], None] | None,
+) -> Iterator[MonteCarloSummary]:
+    """Simulate the runs block by block, yielding each block's summary as it is done.
+
+    Block b draws its noise from child b of ``SeedSequence(seed)``; its per-step
+    arrays and draws are dropped before the next block is drawn.
+    """
     config = filter_config(scenario)
     moving = trajectory.moving()
     P0 = scenario.initial_covariance()
-    root = np.random.SeedSequence(int(seed))
-    parts: list[MonteCarloSummary] = []
+    root = np.random.SeedSequence(seed)
     for start in range(0, runs, BLOCK):
         n = min(BLOCK, runs - start)
         # spawn(1) per block yields the same children as one spawn(blocks) up front.
@@ -135,11 +154,9 @@ def evaluate(
             P0=P0,
             keep=keep if start == 0 else 0,
         )
-        parts.append(block.summary())
-        del draws, block  # the per-step arrays go before the next block is drawn
+        del draws
+        summary = block.summary()
+        del block
         if progress is not None:
             progress(n)
-    result = MonteCarloSummary.merge(parts)
-    P_pred = predicted_covariance(trajectory, scenario)
-    metrics = evaluation_metrics(result, trajectory, scenario, P_pred, runs=runs, seed=seed)
-    return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
+        yield summary
