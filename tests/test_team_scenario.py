@@ -414,3 +414,21 @@ def test_figures_draw_each_vehicle_in_its_own_colour_and_the_beacons():
         assert len(colours) == 3
     finally:
         plt.close(fig)
+
+
+def test_a_three_vehicle_beacon_plan_evaluates_and_draws(tmp_path):
+    from planner.app.figures import save_figures
+    from planner.evaluation.montecarlo import evaluate
+
+    sc = load_scenario(TEAM_BEACON)
+    traj, _ = make_family("sine-inphase", sc, FamilyParams((8000.0,) * 3))
+    ev = evaluate(traj, sc, runs=20, seed=3)
+    m = ev.metrics
+    assert len(m["final_error"]) == len(m["predicted_final_rmse"]) == 3
+    assert len(m["dead_reckoning_final_error"]) == len(m["anees"]["vehicles"]) == 3
+    # Ranges and the beacon fused: every vehicle ends better than by dead reckoning.
+    for i in range(3):
+        assert m["final_error"][i]["rmse"] < m["dead_reckoning_final_error"][i]["rmse"]
+    written = save_figures(tmp_path, ev, traj, sc, {})
+    assert {p.name for p in written} >= {"paths.png", "errors.png", "final_error_hist.png"}
+    assert all(p.stat().st_size > 0 for p in written)
