@@ -391,7 +391,7 @@ def test_invalid_toml(tmp_path):
 
 
 def test_unreadable_path_is_a_scenario_error(tmp_path):
-    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(tmp_path))}: cannot read"):
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(tmp_path))}: not a regular file"):
         load_scenario(tmp_path)  # a directory
 
 

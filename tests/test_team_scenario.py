@@ -213,6 +213,11 @@ def test_an_empty_links_array_is_an_error(tmp_path):
             r"^preset:thesis: links\[0\]\.max_range: expected a pos",
         ),
         ({"links": (Link(("a", 1)),)}, r"^preset:thesis: links\[0\]\.pair: expected two vehicle"),
+        ({"links": ((0, 1),)}, r"^preset:thesis: links\[0\]: expected a Link, got tuple$"),
+        (
+            {"beacons": ((0.0, 0.0),)},
+            r"^preset:thesis: beacons\[0\]: expected a Beacon, got tuple$",
+        ),
         (
             {"beacons": (Beacon((0.0, 0.0), 10.0, 0.0),)},
             r"^preset:thesis: beacons\[0\]\.sigma_range: expected a positive finite number",

@@ -261,6 +261,12 @@ class Scenario:
                 f"expected {state_dim(n)} variances (3 per vehicle of {n}), got {len(cov)}",
             )
         seen: dict[tuple[int, int], int] = {}
+        for what, items, cls in (("links", self.links, Link), ("beacons", self.beacons, Beacon)):
+            for k, item in enumerate(items):
+                if not isinstance(item, cls):
+                    raise where.fail(
+                        f"{what}[{k}]", f"expected a {cls.__name__}, got {type(item).__name__}"
+                    )
         for k, link in enumerate(self.links):
             t = Table({"max_range": link.max_range}, self.source, f"links[{k}]")
             p = link.pair
