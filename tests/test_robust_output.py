@@ -257,3 +257,12 @@ def test_output_set_refuses_the_root_directory():
     with pytest.raises(OutputError, match="the root directory cannot be an output directory"):
         with OutputSet.open("/"):
             pass
+
+
+def test_the_current_directory_is_refused(tmp_path, monkeypatch, capsys, counted):
+    monkeypatch.chdir(tmp_path)
+    assert run(".", planner="counted") == 2
+    assert capsys.readouterr().err == (
+        "error: --out .: the current directory or one of its parents cannot be replaced\n"
+    )
+    assert not counted and _listing(tmp_path) == []

@@ -9,7 +9,8 @@ set into ``--out``.  :class:`OutputSet` makes that set consistent:
    creates the missing parents and the lock file there, so a read-only or
    permission-denied location fails now, not after the Monte Carlo); and an
    existing directory holding anything but regular ``*.json`` and ``*.png`` files,
-   so that ``--out .`` or ``--out ~`` is refused, never emptied.
+   or the current directory or one of its parents, so that ``--out .`` or
+   ``--out ~`` is refused, never emptied.
 2. **One writer.**  It takes an exclusive ``fcntl.flock`` on the lock file
    ``.<name>.lock`` beside ``<out>``; a second run into the same ``--out`` fails at
    once with one line.  The kernel drops a flock when its process ends, however it
@@ -201,6 +202,11 @@ class OutputSet:
         """OutputError if ``path`` cannot be this run's output directory (before any work)."""
         if path == path.parent:
             raise OutputError(f"--out {shown}: the root directory cannot be an output directory")
+        cwd = Path.cwd()
+        if path == cwd or path in cwd.parents:  # swapping it would pull the ground away
+            raise OutputError(
+                f"--out {shown}: the current directory or one of its parents cannot be replaced"
+            )
         if path.exists():
             if not path.is_dir():
                 raise OutputError(f"--out {shown} exists and is not a directory")
