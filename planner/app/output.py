@@ -47,8 +47,9 @@ The new set replaces the old one entirely: files a run did not produce (say an
 earlier tree planner's ``tree.png``) are gone.  Each file gets the mode ``open``
 gives (``0666 & ~umask``), the directory ``0777 & ~umask``.  A reader that needs
 one consistent set while runs may replace it opens the directory once
-(``os.open(out, os.O_DIRECTORY)``) and reads the files relative to that
-descriptor (``dir_fd=``): it then sees one set whatever is swapped meanwhile.
+(``os.open(out, os.O_DIRECTORY)``) and opens the files relative to that
+descriptor (``dir_fd=``): it then reads files of one set only, or, if that set
+was replaced and removed meanwhile, finds them gone, never a mix of two sets.
 """
 
 from __future__ import annotations
