@@ -165,7 +165,9 @@ def fake_planners(monkeypatch):
 def test_a_rejected_plan_says_what_was_wrong(tmp_path, capsys, fake_planners):
     sc = tmp_path / "late.toml"
     text = (ROOT / "examples" / "scenarios" / "obstacles.toml").read_text()
-    sc.write_text(text.replace("horizon = 150.0", "horizon = 120.0"))
+    # 132 s: enough for the straight distance to the goal disk ((4000 − 50) / 30 = 131.7 s,
+    # checked when the scenario is read), too little for the fake plan's 133.4 s.
+    sc.write_text(text.replace("horizon = 150.0", "horizon = 132.0"))
     code, out = run(tmp_path, "--scenario", str(sc), "--planner", "fake-rejected")
     err = capsys.readouterr().err.strip()
     # straight lines at 3 m a step: 4000 m take ceil(4000 / 3) steps of 0.1 s
@@ -175,7 +177,7 @@ def test_a_rejected_plan_says_what_was_wrong(tmp_path, capsys, fake_planners):
         "error: fake-rejected found a path but rejected it: "
         f"vehicle 1 enters obstacle 0 at step {_first_step_inside(1200.0)}; "
         f"vehicle 2 enters obstacle 1 at step {_first_step_inside(2600.0)}; "
-        f"arrives at {arrival:.1f} s, {arrival - 120.0:.1f} s after the 120 s horizon"
+        f"arrives at {arrival:.1f} s, {arrival - 132.0:.1f} s after the 132 s horizon"
     ]
 
 
