@@ -437,3 +437,25 @@ def test_a_three_vehicle_beacon_plan_evaluates_and_draws(tmp_path):
     written = save_figures(tmp_path, ev, traj, sc, {})
     assert {p.name for p in written} >= {"paths.png", "errors.png", "final_error_hist.png"}
     assert all(p.stat().st_size > 0 for p in written)
+
+
+def test_explicit_links_are_drawn_between_the_starts():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from planner.app import figures
+
+    sc = load_scenario(TEAM_CHAIN)
+    fig, ax = plt.subplots()
+    try:
+        lines = figures.plot_links(sc, ax)
+        ends = [np.asarray(line.get_xydata()) for line in lines]
+        starts = np.array([v.start[:2] for v in sc.vehicles])
+        assert len(ends) == len(sc.links) == 3
+        for link, xy in zip(sc.links, ends, strict=True):
+            np.testing.assert_array_equal(xy, starts[list(link.pair)])
+        assert figures.plot_links(load_scenario("thesis"), ax) == []  # every pair: not drawn
+    finally:
+        plt.close(fig)

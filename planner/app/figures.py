@@ -188,9 +188,24 @@ def plot_beacons(beacons: Any, ax: Any) -> list:
     return artists
 
 
+def plot_links(scenario: Any, ax: Any) -> list:
+    """Explicit ``[[links]]`` as dotted lines between the starts (every pair: none drawn)."""
+    artists = []
+    for k, link in enumerate(scenario.links):
+        i, j = link.pair
+        (xi, yi), (xj, yj) = scenario.vehicles[i].start[:2], scenario.vehicles[j].start[:2]
+        label = "range link (at start)" if k == 0 else None
+        artists += ax.plot([xi, xj], [yi, yj], ":", color="0.4", lw=1.0, label=label)
+    return artists
+
+
 def plot_scene(scenario: Any, ax: Any) -> list:
-    """What every plan figure shows under the paths: obstacles and beacons."""
-    return [*plot_obstacles(scenario.obstacles, ax), *plot_beacons(scenario.beacons, ax)]
+    """What every plan figure shows under the paths: obstacles, beacons, explicit links."""
+    return [
+        *plot_obstacles(scenario.obstacles, ax),
+        *plot_beacons(scenario.beacons, ax),
+        *plot_links(scenario, ax),
+    ]
 
 
 def save_figures(
