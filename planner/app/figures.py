@@ -229,12 +229,13 @@ def save_figures(
     written.append(_save(fig, out / "paths_3d.png"))
 
     n = trajectory.n_vehicles
-    fig, axes = plt.subplots(2, n, sharex=True, figsize=(5.5 * n, 6), squeeze=False)
+    width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
+    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
     for i in range(n):
         plot_position_errors(t, truth, est, cov, i, axes[:, i])
     written.append(_save(fig, out / "errors.png"))
 
-    fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
     err = res.final_error()
     for i in range(n):
         plot_error_histogram(err[:, i], i, axes[0, i])
