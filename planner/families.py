@@ -314,8 +314,10 @@ def make_family(
     traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
     rate = float(np.abs(traj.controls[:, layout.turn_rate_idx(traj.n_vehicles)]).max())
     if rate > scenario.max_turn_rate * (1 + 1e-6):
-        raise PlanningError(
-            f"{name}: turn rate {rate:.4g} rad/s exceeds max_turn_rate {scenario.max_turn_rate:g}"
+        raise _fail(
+            scenario,
+            "max_turn_rate",
+            f"{name}: turn rate {rate:.4g} rad/s exceeds max_turn_rate {scenario.max_turn_rate:g}",
         )
     return traj, info
 
