@@ -13,10 +13,10 @@ Operation count per run and step, n = 3N states and t rows taken:
   vehicle, ``4 n N = (4/3) n²``;
 * update (the kernel's sparse form, H has five nonzeros a row, t rows taken):
   ``B = P Hᵀ`` 5nt, ``S = H B + R`` 5t², Cholesky t³/6, ``K = B S⁻¹`` n t²,
-  ``C + R = H B + R`` 5t², ``D = K (C + R) − B`` n t², Joseph
-  ``P − K Bᵀ + D Kᵀ`` on the upper triangle n² t, the PSD check 50t;
+  ``D = K S − B`` n t², Joseph ``P − K Bᵀ + D Kᵀ`` on the upper triangle n² t,
+  the PSD check 50t;
 
-so ``ops ≈ n² t + 2 n t² + t³/6 + …`` per run-step, i.e. ~ (3N)² t while t ≲ n.  With
+so ``ops ≈ n² t + 2 n t² + t³/6 + 5 n t + 5 t² + 50 t + (4/3) n²`` per run-step, i.e. ~ (3N)² t while t ≲ n.  With
 all links ``t ≈ N²/2`` (plus the beacon rows heard): the Joseph term ``n² t ≈ 4.5 N⁴``
 dominates for small teams, the gain solve and ``D`` (``2 n t² ≈ 1.5 N⁵``) from
 N ≈ 3 on, and the Cholesky ``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The
@@ -72,7 +72,7 @@ def team_config(n: int, steps: int) -> FilterConfig:
 def operations(n_vehicles: int, t: np.ndarray) -> np.ndarray:
     """Floating-point multiply-adds of one run-step with ``t`` rows taken (module docstring)."""
     n = 3 * n_vehicles
-    update = n * n * t + 2 * n * t * t + t**3 / 6 + 5 * n * t + 10 * t * t + 50 * t
+    update = n * n * t + 2 * n * t * t + t**3 / 6 + 5 * n * t + 5 * t * t + 50 * t
     return np.where(t > 0, update, 0.0) + 4 / 3 * n * n
 
 
@@ -84,11 +84,12 @@ def measure(n: int, runs: int, steps: int, repeat: int, seed: int) -> dict:
     P0 = np.diag([1.0, 1.0, 1e-4] * n)
     draws = montecarlo.draw_noise(np.random.default_rng(seed), runs, steps, cfg.measurement_dim, n)
     montecarlo.simulate(X[:3], U[:2], moving[:2], (2,) * n, cfg, _cut(draws, 2))  # warm up
-    times = []
+    times, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = montecarlo.simulate(X, U, moving, arrival, cfg, draws, P0=P0, keep=0)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     measured = cfg.sensors.in_range(X[1:])  # (K, m): rows taken (no gating here)
     m_taken = measured.sum(axis=1)
     beacon_rows = measured[:, -n:]
@@ -99,6 +100,7 @@ def measure(n: int, runs: int, steps: int, repeat: int, seed: int) -> dict:
         "beacon_heard_fraction": float(beacon_rows.any(axis=1).mean()),
         "ops_per_run": float(operations(n, m_taken).sum()),
         "seconds": min(times),
+        "cpu_seconds": min(cpu),
         "final_error": float(res.final_error().mean()),
         "dead_reckoning": float(res.dead_reckoning_error().mean()),
     }
@@ -128,15 +130,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"  {'N':>2} {'m':>3} {'m taken':>8} {'beacon':>7} {'ops [1e9]':>10} "
-        f"{'time [s]':>9} {'model [s]':>10} {'final err':>10} {'dead reck.':>11}"
+        f"{'time [s]':>9} {'cpu [s]':>8} {'model [s]':>10} {'final err':>10} {'dead reck.':>11}"
     )
     for r, o in zip(rows, ops, strict=True):
         print(
             f"  {r['N']:>2} {r['rows']:>3} {r['mean_rows_taken']:>8.2f} "
             f"{r['beacon_heard_fraction']:>7.0%} {o / 1e9:>10.2f} {r['seconds']:>9.3f} "
+            f"{r['cpu_seconds']:>8.3f} "
             f"{c * o:>10.3f} {r['final_error']:>10.2f} {r['dead_reckoning']:>11.2f}"
         )
     print(f"  model: time = {c * 1e9:.3f} s per 1e9 operations (least squares over N)")
+    print(
+        "  time: wall clock, best of the repeats; cpu: CPU time of all threads (wall × threads\n"
+        "  when the machine is otherwise idle; a larger ratio means other load shared the cores)"
+    )
     return 0
 
 

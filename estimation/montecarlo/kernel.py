@@ -292,53 +292,64 @@ def _select(sel, x, measured, k: int, table, anchor, min_range: float) -> tuple[
 
 
 @numba.njit(cache=True, inline="always")
-def _gain(P, t: int, sel, cols, hval, R, B, S, Kg) -> None:
+def _gain(P, t: int, sel, cols, hval, R, B, S, SR, K) -> None:
     """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
 
-    ``H`` is sparse (five columns ``cols`` per row); ``S`` is solved by its
-    Cholesky factor (it is symmetric positive definite), never inverted.
+    ``B`` and ``K`` are stored transposed, one row per measurement row (``B[u]``
+    is column u of ``P Hᵀ``), so the loops over the state run along contiguous
+    memory.  ``H`` is sparse (five columns ``cols`` per row); ``S`` is solved by
+    its Cholesky factor (it is symmetric positive definite), never inverted; a
+    copy ``SR = S`` is kept for the Joseph form.
     """
     n = P.shape[0]
-    for a in range(n):
-        for u in range(t):
-            j = sel[u]
+    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
+        j = sel[u]
+        for a in range(n):
             acc = 0.0
             for q in range(5):
                 acc += P[a, cols[j, q]] * hval[u, q]
-            B[a, u] = acc
-    for u in range(t):
+            B[u, a] = acc
+    for u in range(t):  # S = H B + R
         j = sel[u]
         for v in range(t):
             acc = R[j, sel[v]]
             for q in range(5):
-                acc += hval[u, q] * B[cols[j, q], v]
+                acc += hval[u, q] * B[v, cols[j, q]]
             S[u, v] = acc
+            SR[u, v] = acc
     if t == 1:
         for a in range(n):
-            Kg[a, 0] = B[a, 0] / S[0, 0]
+            K[0, a] = B[0, a] / S[0, 0]
         return
-    # S = L Lᵀ in place (lower triangle), then L Lᵀ kᵀ = bᵀ for each row b of B
+    # S = L Lᵀ in place (lower triangle), then L Lᵀ K = B row by row, all states at once
     for u in range(t):
         for v in range(u + 1):
             acc = S[u, v]
             for q in range(v):
                 acc -= S[u, q] * S[v, q]
             S[u, v] = np.sqrt(acc) if u == v else acc / S[v, v]
-    for a in range(n):
-        for u in range(t):
-            acc = B[a, u]
-            for q in range(u):
-                acc -= S[u, q] * Kg[a, q]
-            Kg[a, u] = acc / S[u, u]
-        for u in range(t - 1, -1, -1):
-            acc = Kg[a, u]
-            for q in range(u + 1, t):
-                acc -= S[q, u] * Kg[a, q]
-            Kg[a, u] = acc / S[u, u]
+    for u in range(t):  # forward: L y = b
+        for a in range(n):
+            K[u, a] = B[u, a]
+        for q in range(u):
+            s = S[u, q]
+            for a in range(n):
+                K[u, a] -= s * K[q, a]
+        d = S[u, u]
+        for a in range(n):
+            K[u, a] /= d
+    for u in range(t - 1, -1, -1):  # backward: Lᵀ k = y
+        for q in range(u + 1, t):
+            s = S[q, u]
+            for a in range(n):
+                K[u, a] -= s * K[q, a]
+        d = S[u, u]
+        for a in range(n):
+            K[u, a] /= d
 
 
 @numba.njit(cache=True, inline="always")
-def _correct(x, t: int, sel, Kg, z, h, wrap) -> None:
+def _correct(x, t: int, sel, K, z, h, wrap) -> None:
     """``x⁺ = x⁻ + K y`` with ``y = z − h(x⁻)`` on the rows taken (angle rows wrapped)."""
     for u in range(t):
         j = sel[u]
@@ -346,40 +357,37 @@ def _correct(x, t: int, sel, Kg, z, h, wrap) -> None:
         if wrap[j]:
             y = _wrap(y)
         for a in range(x.shape[0]):
-            x[a] += Kg[a, u] * y
+            x[a] += K[u, a] * y
 
 
 @numba.njit(cache=True, inline="always")
-def _joseph(P, t: int, sel, cols, hval, R, Kg, B, D, S) -> None:
+def _joseph(P, t: int, K, B, D, SR) -> None:
     """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
 
-    Expanded, with ``B = P Hᵀ`` and ``C = H P Hᵀ = H B``, the Joseph form is
-    ``P⁺ = P − K Bᵀ − B Kᵀ + K (C + R) Kᵀ = P − K Bᵀ + D Kᵀ`` with
-    ``D = K (C + R) − B``: an identity for *any* gain (no ``K = B S⁻¹`` used), so
-    it keeps the Joseph form's first-order insensitivity to gain errors.  ``P⁺``
-    is symmetric, so only the upper triangle is computed and mirrored.  ``S``
-    (the gain's Cholesky factor, no longer needed) is reused for ``C + R``.
+    Expanded, with ``B = P Hᵀ`` and ``S = H P Hᵀ + R`` (``SR``), the Joseph form is
+    ``P⁺ = P − K Bᵀ − B Kᵀ + K S Kᵀ = P − K Bᵀ + D Kᵀ`` with ``D = K S − B``: an
+    identity for *any* gain (no ``K = B S⁻¹`` used), so it keeps the Joseph
+    form's first-order insensitivity to gain errors.  ``P⁺`` is symmetric, so
+    only the upper triangle is computed, then mirrored.  ``K``, ``B`` and ``D``
+    are stored transposed (one row per measurement row), as in :func:`_gain`.
     """
     n = P.shape[0]
-    for v in range(t):  # S ← C + R = H B + R
-        for u in range(t):
-            acc = R[sel[v], sel[u]]
-            for q in range(5):
-                acc += hval[v, q] * B[cols[sel[v], q], u]
-            S[v, u] = acc
-    for a in range(n):  # D = K (C + R) − B
-        for u in range(t):
-            acc = -B[a, u]
-            for v in range(t):
-                acc += Kg[a, v] * S[v, u]
-            D[a, u] = acc
-    for a in range(n):  # P ← P − K Bᵀ + D Kᵀ, upper triangle, mirrored
-        for b in range(a, n):
-            acc = P[a, b]
-            for u in range(t):
-                acc += D[a, u] * Kg[b, u] - Kg[a, u] * B[b, u]
-            P[a, b] = acc
-            P[b, a] = acc
+    for u in range(t):  # D[u] = (K S − B)[:, u]
+        for a in range(n):
+            D[u, a] = -B[u, a]
+        for v in range(t):
+            s = SR[v, u]
+            for a in range(n):
+                D[u, a] += s * K[v, a]
+    for u in range(t):  # P ← P − K Bᵀ + D Kᵀ, upper triangle
+        for a in range(n):
+            da = D[u, a]
+            ka = K[u, a]
+            for b in range(a, n):
+                P[a, b] += da * K[u, b] - ka * B[u, b]
+    for a in range(n):  # mirror
+        for b in range(a + 1, n):
+            P[b, a] = P[a, b]
 
 
 @numba.njit(cache=True, inline="always")
@@ -446,10 +454,11 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
         h = np.empty(m)
         sel = np.empty(m, dtype=np.int64)  # rows taken this step
         hval = np.empty((m, 5))  # their nonzero H entries
-        B = np.empty((n, m))  # P Hᵀ
-        Kg = np.empty((n, m))
-        D = np.empty((n, m))
-        S = np.empty((m, m))
+        B = np.empty((m, n))  # (P Hᵀ)ᵀ, one row per row taken
+        Kg = np.empty((m, n))  # Kᵀ
+        D = np.empty((m, n))  # (K S − B)ᵀ
+        S = np.empty((m, m))  # H P Hᵀ + R, then its Cholesky factor
+        SR = np.empty((m, m))  # H P Hᵀ + R
         scale = np.empty(m)  # |h| |P⁻| |h|ᵀ of each row taken (round-off scale)
         for k in range(K + 1):
             # ---- record step k
@@ -482,11 +491,11 @@ def run(truth: Truth, noise: Noise, rows: Rows, out: Out) -> None:  # pragma: no
                 z[j] = z_true[k, j] + sig_z[j] * measurement[r, k, j]
                 h[j] = _value(x, table, anchor, j, wrap[j])
                 _jacobian_row(hval, u, x, table, anchor, j)
-            _gain(P, t, sel, cols, hval, R, B, S, Kg)
+            _gain(P, t, sel, cols, hval, R, B, S, SR, Kg)
             _correct(x, t, sel, Kg, z, h, wrap)
             for u in range(t):
                 scale[u] = _row_variance(P, u, sel[u], cols, hval, True)
-            _joseph(P, t, sel, cols, hval, R, Kg, B, D, S)
+            _joseph(P, t, Kg, B, D, SR)
             # keep P PSD when a row's posterior variance fell below round-off (estimation.psd)
             for u in range(t):
                 if _row_variance(P, u, sel[u], cols, hval, False) < psd_rtol * scale[u]:
