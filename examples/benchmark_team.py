@@ -16,13 +16,14 @@ Operation count per run and step, n = 3N states and t rows taken:
   ``D = K S − B`` n t², Joseph ``P − K Bᵀ + D Kᵀ`` on the upper triangle n² t,
   the PSD check 50t;
 
-so ``ops ≈ n² t + 2 n t² + t³/6 + 5 n t + 5 t² + 50 t + (4/3) n²`` per run-step, i.e. ~ (3N)² t while t ≲ n.  With
-all links ``t ≈ N²/2`` (plus the beacon rows heard): the Joseph term ``n² t ≈ 4.5 N⁴``
-dominates for small teams, the gain solve and ``D`` (``2 n t² ≈ 1.5 N⁵``) from
-N ≈ 3 on, and the Cholesky ``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The
-model's one constant (seconds per operation) is fitted to the measured times by
-least squares; the printed ratio time/model shows where the machine deviates
-from pure operation counting (threads and caches).
+so ``ops ≈ n² t + 2 n t² + t³/6 + 5 n t + 5 t² + 50 t + (4/3) n²`` per run-step,
+i.e. ~ (3N)² t while t ≲ n.  With all links ``t ≈ N²/2`` (plus the beacon rows
+heard): the Joseph term ``n² t ≈ 4.5 N⁴`` dominates for small teams, the gain
+solve and ``D`` (``2 n t² ≈ 1.5 N⁵``) from N ≈ 3 on, and the Cholesky
+``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The model's one constant
+(seconds per operation) is fitted to the measured times by least squares; the
+printed time/model ratio shows where the machine deviates from pure operation
+counting (threads and caches).
 
 Usage::
 
