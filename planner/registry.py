@@ -184,10 +184,22 @@ def _load_all() -> None:
         importlib.import_module(module)
 
 
+def _module_rank(entry: Entry) -> int:
+    """Position in :data:`_PLANNER_MODULES` of the module (or package) that registered ``entry``."""
+    module = entry.plan.__module__
+    for rank, name in enumerate(_PLANNER_MODULES):
+        if module == name or module.startswith(name + "."):
+            return rank
+    return len(_PLANNER_MODULES)
+
+
 def names() -> list[str]:
-    """All registered planner names, in registration order."""
+    """All registered planner names: by :data:`_PLANNER_MODULES`, then in registration order.
+
+    The order does not depend on which planner module a program imported first.
+    """
     _load_all()
-    return list(_REGISTRY)
+    return sorted(_REGISTRY, key=lambda name: _module_rank(_REGISTRY[name]))
 
 
 def get(name: str) -> PlanFunction:
@@ -211,7 +223,7 @@ def entry(name: str) -> Entry:
     """
     _load_all()
     if name not in _REGISTRY:
-        raise KeyError(f"unknown planner {name!r} (known: {', '.join(_REGISTRY)})")
+        raise KeyError(f"unknown planner {name!r} (known: {', '.join(names())})")
     return _REGISTRY[name]
 
 

@@ -9,7 +9,7 @@ from estimation import montecarlo
 from estimation.layout import position_var
 from estimation.observability import observability_gramian
 from planner.costs import base, cost_names, make_cost, register_cost
-from planner.costs.base import Candidates, mean_rmse
+from planner.costs.base import Candidates, team_rmse
 from planner.costs.chord import chord_states
 from planner.costs.gramian import GramianCost
 from planner.costs.rollout import RolloutCost
@@ -74,6 +74,8 @@ def test_a_new_cost_is_one_registered_class(monkeypatch):
         (RolloutCost, {"to_go_step": 0.05}, r"expected to_go_step ≥ dt, got 0\.05"),
         (SampledCost, {"sample_runs": 1}, r"expected sample_runs ≥ 2, got 1"),
         (GramianCost, {"gramian_measure": "max_eig"}, r"expected gramian_measure in"),
+        (RolloutCost, {"reduce": "median"}, r"expected cost_reduce in \('mean', 'max'\)"),
+        (SampledCost, {"reduce": "sum"}, r"expected cost_reduce in \('mean', 'max'\)"),
     ],
 )
 def test_bad_cost_parameters_are_refused(cls, kwargs, match):
@@ -128,10 +130,10 @@ def test_an_arrived_candidates_rollout_score_is_its_predicted_final_rmse():
     moving = np.ones((4, 30, 2), dtype=bool)
     cost = RolloutCost(SC)
     done = _candidates(positions, moving, cost, np.ones((4, 2), dtype=bool))
-    np.testing.assert_array_equal(cost.candidate_scores(done), mean_rmse(done.arrival_var))
+    np.testing.assert_array_equal(cost.candidate_scores(done), team_rmse(done.arrival_var))
     # not arrived: the straight-line continuation adds drift
     open_ = _candidates(positions, moving, cost, np.zeros((4, 2), dtype=bool))
-    assert np.all(cost.candidate_scores(open_) > mean_rmse(position_var(open_.cov)))
+    assert np.all(cost.candidate_scores(open_) > team_rmse(position_var(open_.cov)))
 
 
 def test_with_goals_aims_the_continuation():

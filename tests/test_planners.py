@@ -463,10 +463,12 @@ def _toml(tmp_path, text):
 
 
 def test_cli_unreachable_exits_1_with_no_plan_message(tmp_path, capsys):
+    # 132 s is enough for the straight line (131.7 s; a shorter horizon is refused up
+    # front, exit 2), not for the way around the obstacle: found out only by searching.
     path = _toml(
         tmp_path,
         lambda s: (
-            s.replace("horizon = 150.0", "horizon = 100.0")
+            s.replace("horizon = 150.0", "horizon = 132.0")
             + "\n[planners.rrt-cost]\nmax_iterations = 30\n"
         ),
     )
@@ -577,7 +579,7 @@ def test_rrt_cost_picks_the_least_predicted_error_among_its_candidates():
     edges = planner.tree.steer(parents, targets)
     assert len(edges) > 3
     score = planner.cost.candidate_scores(edges)
-    (pick,) = planner.choose(edges)
+    (pick,) = planner.choose(planner.score(edges), edges.goal)
     assert score[pick] == score.min() and score.max() > score.min()
     del planner
     problem.release()

@@ -59,13 +59,23 @@ def test_check_tables_accepts_good_tables():
             r"^run\.toml: planners\.ompl-rrt\.max_iterations: expected an integer, got str 'abc'$",
         ),
         ({"rrt-cost": {"candidats": 3}}, r"^run\.toml: planners\.rrt-cost\.candidats: unknown key"),
-        ({"sine-diff": {"wavelengths": [1.0]}}, r"planners\.sine-diff\.wavelengths: expected a"),
+        ({"sine-diff": {"wavelengths": [1.0]}}, r"planners\.sine-diff: expected 2 to 8 wavel"),
     ],
 )
 def test_check_tables_rejects_bad_tables_in_one_line(tables, match):
     with pytest.raises(ScenarioError, match=match) as info:
         registry.check_tables(with_tables(**tables))
     assert len(str(info.value).splitlines()) == 1
+
+
+def test_names_are_in_module_order_whichever_module_was_imported_first():
+    # Before: importing planner.ompl_baselines before the registry listed the baselines first.
+    import planner.ompl_baselines  # noqa: F401
+
+    names = registry.names()
+    families = [n for n in names if registry.entry(n).factory is None]
+    baselines = [n for n in names if n.startswith("ompl-")]
+    assert names[: len(families)] == families and names[-len(baselines) :] == baselines
 
 
 def test_unknown_name_and_double_registration():

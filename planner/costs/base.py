@@ -122,9 +122,25 @@ class Cost(Protocol):
         ...
 
 
-def mean_rmse(final_var: np.ndarray) -> np.ndarray:
-    """Mean over vehicles of the predicted final RMSE ``√var`` [m], ``(..., N)`` → (...)."""
-    return np.sqrt(final_var).mean(axis=-1)
+#: ``cost_reduce``: how the vehicles' predicted final RMSEs make the team's one score.
+REDUCTIONS: dict[str, Callable[..., np.ndarray]] = {"mean": np.mean, "max": np.max}
+#: The names of :data:`REDUCTIONS`, in order (the default first).
+COST_REDUCTIONS = tuple(REDUCTIONS)
+
+
+def team_rmse(final_var: np.ndarray, reduce: str = "mean") -> np.ndarray:
+    """The team's predicted final error [m]: ``reduce`` over vehicles of ``√var``, (..., N) → (...).
+
+    ``"mean"``: ``(1/N) Σ_i √var_i``; ``"max"``: ``max_i √var_i`` (the worst vehicle).
+
+    Raises
+    ------
+    ValueError
+        For a ``reduce`` not in :data:`COST_REDUCTIONS`.
+    """
+    if reduce not in REDUCTIONS:
+        raise ValueError(f"expected cost_reduce in {COST_REDUCTIONS}, got {reduce!r}")
+    return REDUCTIONS[reduce](np.sqrt(final_var), axis=-1)
 
 
 # ---------------------------------------------------------------------- registry

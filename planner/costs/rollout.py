@@ -14,7 +14,8 @@ line to its goal at the scenario speed, on a coarse clock, with range updates.
 That continuation is the cheapest path the vehicle can still take, so the
 score is what the candidate would cost if the rest of the way were flown
 straight; it is exact for vehicles that have arrived.  The scalar score is the
-mean over the vehicles (:func:`~planner.costs.base.mean_rmse`).
+mean over the vehicles (or, with ``reduce = "max"``, the worst vehicle's:
+:func:`~planner.costs.base.team_rmse`).
 
 The continuation uses the same rollout on a coarse step ``Δ``: odometry noise
 scaled by ``dt / Δ`` and range noise by ``Δ / dt`` keep the accumulated
@@ -31,7 +32,7 @@ import numpy as np
 
 from estimation.layout import position_var
 from estimation.rollout import FilterConfig, covariance_rollout
-from planner.costs.base import Candidates, mean_rmse, register_cost
+from planner.costs.base import COST_REDUCTIONS, Candidates, register_cost, team_rmse
 from planner.costs.chord import chord_states
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import Scenario
@@ -52,6 +53,9 @@ class RolloutCost:
         Where the continuation flies (default: the scenario's goals) [m].
     tolerance : float, optional
         Radius of the goal disks for the continuation (default: ``goal_tolerance``) [m].
+    reduce : str
+        How the vehicles' predicted final RMSEs make one score: ``"mean"`` or
+        ``"max"`` (:data:`~planner.costs.base.COST_REDUCTIONS`).
     """
 
     name: ClassVar[str]
@@ -62,10 +66,13 @@ class RolloutCost:
     to_go_step: float = 2.0
     goals: np.ndarray | None = field(default=None, repr=False)
     tolerance: float | None = None
+    reduce: str = "mean"
 
     def __post_init__(self) -> None:
         if not self.to_go_step >= self.scenario.dt:
             raise ValueError(f"expected to_go_step ≥ dt, got {self.to_go_step!r}")
+        if self.reduce not in COST_REDUCTIONS:
+            raise ValueError(f"expected cost_reduce in {COST_REDUCTIONS}, got {self.reduce!r}")
         if self.goals is None:
             object.__setattr__(self, "goals", np.asarray(self.scenario.goals, dtype=float))
         if self.tolerance is None:
@@ -73,8 +80,8 @@ class RolloutCost:
 
     @classmethod
     def from_params(cls, scenario: Scenario, params: Any) -> RolloutCost:
-        """Built from the planner's parameters (``to_go_step``)."""
-        return cls(scenario, to_go_step=params.to_go_step)
+        """Built from the planner's parameters (``to_go_step``, ``cost_reduce``)."""
+        return cls(scenario, to_go_step=params.to_go_step, reduce=params.cost_reduce)
 
     def with_goals(self, goals: np.ndarray, tolerance: float) -> RolloutCost:
         """The same cost with the continuation aimed at ``goals`` within ``tolerance``."""
@@ -122,12 +129,12 @@ class RolloutCost:
     def candidate_scores(
         self, candidates: Candidates, rng: np.random.Generator | None = None
     ) -> np.ndarray:
-        """Predicted final RMSE, mean over vehicles [m], shape (c,)."""
-        return mean_rmse(self.final_var(candidates, rng))
+        """Predicted final RMSE, :attr:`reduce` over vehicles [m], shape (c,)."""
+        return team_rmse(self.final_var(candidates, rng), self.reduce)
 
     def goal_scores(self, arrival_var: np.ndarray, state: np.ndarray | None) -> np.ndarray:
-        """Predicted final RMSE of goal branches, mean over vehicles [m], shape (g,)."""
-        return mean_rmse(arrival_var)
+        """Predicted final RMSE of goal branches, :attr:`reduce` over vehicles [m], shape (g,)."""
+        return team_rmse(arrival_var, self.reduce)
 
     # ------------------------------------------------------------------ the continuation
     def straight_on(

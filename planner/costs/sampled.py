@@ -22,6 +22,9 @@ from planner.costs.chord import chord_states
 from planner.costs.rollout import RolloutCost
 from planner.problem.scenario import Scenario
 
+#: Fewest simulated runs per candidate: a mean squared error needs two to mean anything.
+MIN_SAMPLE_RUNS = 2
+
 
 @register_cost("sampled")
 @dataclass(frozen=True, eq=False)
@@ -38,13 +41,18 @@ class SampledCost(RolloutCost):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.sample_runs < 2:
-            raise ValueError(f"expected sample_runs ≥ 2, got {self.sample_runs!r}")
+        if self.sample_runs < MIN_SAMPLE_RUNS:
+            raise ValueError(f"expected sample_runs ≥ {MIN_SAMPLE_RUNS}, got {self.sample_runs!r}")
 
     @classmethod
     def from_params(cls, scenario: Scenario, params: Any) -> SampledCost:
-        """Built from the planner's parameters (``to_go_step``, ``sample_runs``)."""
-        return cls(scenario, to_go_step=params.to_go_step, sample_runs=params.sample_runs)
+        """Built from the planner's ``to_go_step``, ``cost_reduce`` and ``sample_runs``."""
+        return cls(
+            scenario,
+            to_go_step=params.to_go_step,
+            reduce=params.cost_reduce,
+            sample_runs=params.sample_runs,
+        )
 
     def final_var(
         self, candidates: Candidates, rng: np.random.Generator | None = None

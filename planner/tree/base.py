@@ -28,7 +28,7 @@ from ompl import util as ou
 
 from estimation import layout
 from planner.costs import make_cost
-from planner.costs.base import Cost, mean_rmse
+from planner.costs.base import Cost, team_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanResult, checked_result, plan_params, search_budget
@@ -40,6 +40,11 @@ from planner.tree.params import TreeParams
 from planner.tree.sampling import InformedSampler
 from planner.tree.steer import Edges
 from planner.tree.tree import Tree
+
+#: Floats of covariance history per batch of candidates (:meth:`TreePlanner.candidate_batch`):
+#: 4e6 (32 MB) is 552 candidates of 20 s for two vehicles and 34 for eight, a few
+#: tens of milliseconds of work each, so a time limit is overrun by that at most.
+BATCH_FLOATS = 4_000_000
 
 
 class TreePlanner(ob.Planner):
@@ -110,8 +115,15 @@ class TreePlanner(ob.Planner):
         """Joint targets ``(c, N, 3)`` and their parents (``None``: the nearest nodes)."""
         raise NotImplementedError
 
-    def choose(self, edges: Edges) -> list[int]:
-        """Indices of the candidate edges to add (default: the first)."""
+    def score(self, edges: Edges) -> np.ndarray:
+        """The cost of each candidate edge, shape (c,) (default: none is computed, zeros)."""
+        return np.zeros(len(edges))
+
+    def choose(self, scores: np.ndarray, goal: np.ndarray) -> list[int]:
+        """Indices of the candidate edges to add, from their scores and goal flags (c,).
+
+        Default: the first candidate.
+        """
         return [0]
 
     # ------------------------------------------------------------------ helpers
@@ -180,11 +192,13 @@ class TreePlanner(ob.Planner):
         limit = self.tree_params.max_iterations
         first = self.iterations
         next_report = t0
-        while not ptc():
+        # Every vehicle starting in its disk makes the root the plan: nothing to search.
+        searching = not self.tree.arrived[0].all()
+        while searching and not ptc():
             if limit and self.iterations - first >= limit:
                 break
             self.iterations += 1
-            self._iterate()
+            self._iterate(ptc)
             if len(self.tree.goal_nodes) > found:
                 if self.first_solution_s is None:
                     self.first_solution_s = time.perf_counter() - t0
@@ -226,18 +240,41 @@ class TreePlanner(ob.Planner):
         )
         return None
 
-    def _iterate(self) -> None:
-        # sample (propose), nearest, steer, add
+    def candidate_batch(self) -> int:
+        """Candidates steered and scored at once: about :data:`BATCH_FLOATS` floats of history.
+
+        One candidate's covariance history holds ``(max_steps + 1) (3N)²`` floats.
+        """
+        per = (self.tree.max_steps + 1) * layout.state_dim(self.tree.n_vehicles) ** 2
+        return max(1, BATCH_FLOATS // per)
+
+    def _iterate(self, ptc: ob.PlannerTerminationCondition) -> None:
+        # sample (propose), nearest, steer, score, add.  Candidates go in batches,
+        # with ``ptc`` asked between them: one iteration of many candidates stops
+        # at the time limit with the batches it has (the first always runs).
         targets, parents = self.propose()
-        if parents is None:
-            parents = self.tree.nearest(targets)
-        edges = self.tree.steer(parents, targets)
+        batch = self.candidate_batch()
+        done: list[tuple[Edges, np.ndarray]] = []
+        for lo in range(0, len(targets), batch):
+            if lo and ptc():
+                break
+            part = targets[lo : lo + batch]
+            near = self.tree.nearest(part) if parents is None else parents[lo : lo + batch]
+            edges = self.tree.steer(near, part)
+            if edges is not None:
+                done.append((edges, self.score(edges)))
         self.newest = -1
-        if edges is not None:
-            for i in self.choose(edges):
-                j = self.tree.add(edges, i)
-                if not edges.goal[i]:
-                    self.newest = j
+        if not done:
+            return
+        scores = np.concatenate([s for _, s in done])
+        goal = np.concatenate([e.goal for e, _ in done])
+        starts = np.cumsum([0] + [len(e) for e, _ in done])
+        for flat in self.choose(scores, goal):
+            b = int(np.searchsorted(starts, flat, side="right")) - 1
+            edges, i = done[b][0], int(flat - starts[b])
+            j = self.tree.add(edges, i)
+            if not edges.goal[i]:
+                self.newest = j
 
     def _report(self, t0: float) -> None:
         frac = (time.perf_counter() - t0) / self.time_limit if self.time_limit > 0 else 0.0
@@ -287,7 +324,7 @@ class TreePlanner(ob.Planner):
         if best is not None:
             var = self.tree.arrival_var[best]
             info["predicted_final_rmse"] = np.sqrt(var).tolist()
-            info["predicted_cost"] = float(mean_rmse(var))
+            info["predicted_cost"] = float(team_rmse(var, self.tree_params.cost_reduce))
             if self.cost.result_key is not None:
                 score = self.tree.goal_scores()[self.tree.goal_nodes.index(best)]
                 info[self.cost.result_key] = float(score)

@@ -44,7 +44,11 @@ class CostRRT(TreePlanner):
             targets = self.forward_targets(node, n)
         return targets, np.full(n, node)
 
-    def choose(self, edges: Edges) -> list[int]:
+    def score(self, edges: Edges) -> np.ndarray:
+        """The cost's score of each candidate (:meth:`Tree.scores`, the planner's generator)."""
+        return self.tree.scores(edges, self.rng)
+
+    def choose(self, scores: np.ndarray, goal: np.ndarray) -> list[int]:
         """The candidate with the least cost.
 
         Goal-reaching candidates are exact solutions, while the others carry a
@@ -52,14 +56,12 @@ class CostRRT(TreePlanner):
         goal leaves.  So the best goal-reaching candidate is added only when it
         beats every solution so far, and the tree grows with the best of the rest.
         """
-        score = self.tree.scores(edges, self.rng)
-        goal = edges.goal
         out = []
         if goal.any():
-            i = int(np.flatnonzero(goal)[np.argmin(score[goal])])
+            i = int(np.flatnonzero(goal)[np.argmin(scores[goal])])
             known = self.tree.goal_scores()
-            if not len(known) or score[i] < known.min():
+            if not len(known) or scores[i] < known.min():
                 out.append(i)
         if (~goal).any():
-            out.append(int(np.flatnonzero(~goal)[np.argmin(score[~goal])]))
+            out.append(int(np.flatnonzero(~goal)[np.argmin(scores[~goal])]))
         return out

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
 
 from planner.costs import cost_names
+from planner.costs.base import COST_REDUCTIONS
 from planner.costs.gramian import GRAMIAN_MEASURES
+from planner.costs.sampled import MIN_SAMPLE_RUNS
 from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
 
@@ -39,10 +42,15 @@ class TreeParams:
     cost_mode : str
         A registered cost (:func:`planner.costs.cost_names`): ``"rollout"``,
         ``"sampled"`` or ``"gramian"`` (see :mod:`planner.costs`).
+    cost_reduce : str
+        How the vehicles' predicted final errors make one score in ``"rollout"``
+        and ``"sampled"`` mode: ``"mean"`` over the vehicles (the default, the
+        thesis's) or ``"max"`` (the worst vehicle).  ``"gramian"`` scores the
+        team's Gramian as a whole.
     gramian_measure : str
         ``"min_eig"`` or ``"inv_cond"``: the Gramian measure in ``"gramian"`` mode.
     sample_runs : int
-        Simulated runs per candidate in ``"sampled"`` mode.
+        Simulated runs per candidate in ``"sampled"`` mode (≥ 2, checked in every mode).
     max_iterations : int
         Stop each ``solve`` after this many iterations (0: only the termination condition).
         With it, anytime planners are deterministic whatever the machine speed.
@@ -58,11 +66,16 @@ class TreeParams:
     nearest_pool: int = 128
     to_go_step: float = 2.0
     cost_mode: str = field(default="rollout", metadata={"choices": cost_names()})
+    cost_reduce: str = field(default="mean", metadata={"choices": COST_REDUCTIONS})
     gramian_measure: str = field(default="min_eig", metadata={"choices": GRAMIAN_MEASURES})
     sample_runs: int = 20
     max_iterations: int = 0
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "float" and not math.isfinite(value):
+                raise ValueError(f"expected a finite {f.name}, got {value!r}")
         if not 0 < self.min_edge_time <= self.edge_time:
             raise ValueError(
                 f"expected 0 < min_edge_time ≤ edge_time, got {self.min_edge_time}, "
@@ -75,12 +88,16 @@ class TreeParams:
                 raise ValueError(f"expected {name} ≥ 1, got {getattr(self, name)}")
         if self.max_iterations < 0 or self.epsilon <= 0:
             raise ValueError("expected max_iterations ≥ 0 and epsilon > 0")
+        if self.sample_runs < MIN_SAMPLE_RUNS:
+            raise ValueError(f"expected sample_runs ≥ {MIN_SAMPLE_RUNS}, got {self.sample_runs}")
         if self.cost_mode not in cost_names():
             raise ValueError(f"expected cost_mode in {cost_names()}, got {self.cost_mode!r}")
         if self.gramian_measure not in GRAMIAN_MEASURES:
             raise ValueError(
                 f"expected gramian_measure in {GRAMIAN_MEASURES}, got {self.gramian_measure!r}"
             )
+        if self.cost_reduce not in COST_REDUCTIONS:
+            raise ValueError(f"expected cost_reduce in {COST_REDUCTIONS}, got {self.cost_reduce!r}")
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:

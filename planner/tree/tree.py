@@ -16,6 +16,8 @@ request, the tree as ``ob.PlannerData`` (:meth:`Tree.planner_data`).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from ompl import base as ob
 
@@ -91,6 +93,8 @@ class Tree:
         self.arrived[0] = goal.reached(self.pose[:1], np.ones((1, V), dtype=bool))[0]
         self.arrival_var[0] = np.where(self.arrived[0], position_var(P0), np.nan)
         self.arrival_k[0] = np.where(self.arrived[0], 0, -1)
+        if self.arrived[0].all():  # every vehicle starts in its disk: the root is the plan
+            self.goal_nodes.append(0)
         self.samples.append(self.pose[0][None, :, :2].copy())
         root = self.cost.root_state(self.pose[0, :, :2])
         self.cost_state = None if root is None else np.zeros((cap,) + root.shape)
@@ -184,11 +188,21 @@ class Tree:
         return np.concatenate(parts, axis=0)
 
     def trajectory(self, node: int, planner: str) -> Trajectory:
-        """The :class:`Trajectory` of the branch to goal node ``node``."""
+        """The :class:`Trajectory` of the branch to goal node ``node``.
+
+        A vehicle that starts inside its goal disk arrives at step 0 and holds
+        still (DESIGN.md: its final error is taken at its arrival).  A trajectory
+        has at least one step and builds each path from two points or more, so
+        such a vehicle's path is its start held for one step, and its arrival
+        step is then set back to 0.
+        """
         pos = self.branch_positions(node)
-        arrival = self.arrival_k[node]
-        paths = tuple(pos[: int(arrival[i]) + 1, i] for i in range(self.n_vehicles))
-        return Trajectory.from_positions(self.scenario.dt, paths, planner)
+        if len(pos) < 2:  # the root itself: every vehicle started in its disk
+            pos = np.concatenate([pos, pos])
+        arrival = tuple(int(a) for a in self.arrival_k[node])
+        paths = tuple(pos[: max(a, 1) + 1, i] for i, a in enumerate(arrival))
+        traj = Trajectory.from_positions(self.scenario.dt, paths, planner)
+        return replace(traj, arrival_step=arrival)
 
     def goal_scores(self) -> np.ndarray:
         """Cost of every goal node (in :attr:`goal_nodes` order), as :meth:`scores` rates it."""
