@@ -110,8 +110,9 @@ def test_suite_rows_with_per_pair_ranges_and_a_beacon():
     rows = kernel.pack_rows(suite, DT)
     np.testing.assert_array_equal(rows.table[:, 0], [0, 0, 2, 2])
     np.testing.assert_array_equal(rows.anchor, suite.anchors())
-    # the kernel's one gated beacon row: the update is counted gated and the rest still used
-    # (the two-vehicle suite of from_names keeps no limit: every row_max_range is inf)
+    # a bearing pair's two rows share its max_range; from_names keeps today's "no limit"
+    both = Bearing(0.01, ((0, 1), (1, 2)), max_range=(10.0, 20.0))
+    np.testing.assert_array_equal(both.row_max_range(), [10.0, 10.0, 20.0, 20.0])
     assert np.isinf(SensorSuite.from_names(("range", "bearing")).row_max_range()).all()
 
 
