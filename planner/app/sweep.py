@@ -547,7 +547,7 @@ def _completed(
     cluster = None
     if scheduler is None:
         kwargs = {"n_workers": workers or os.cpu_count() or 1, "threads_per_worker": 1,
-                  "processes": True, "dashboard_address": None,
+                  "processes": True, "dashboard_address": ":0",
                   "silence_logs": logging.ERROR} | (cluster_kwargs or {})  # fmt: skip
         if kwargs["processes"]:  # the workers are the parallelism: one numba thread each
             kwargs.setdefault("env", {"NUMBA_NUM_THREADS": "1"})
