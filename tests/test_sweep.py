@@ -308,13 +308,17 @@ def test_failing_cell_is_an_error_row(tiny):
     assert all(len({k for k in r if k.startswith("final_error_mean_")}) == 2 for r in good)
 
 
-def test_no_plan_is_an_error_row(tmp_path):
-    # A deadline the sinusoids cannot meet while the straight line can.
-    path = _write(tmp_path, "scenario = 'thesis'\nplanners = ['sine-diff']\nruns = 10\n"
-                  "[grid]\nhorizon = [132.0]\n")  # fmt: skip
-    (row,) = sw.run_cells(sw.load_sweep(path).cells(), serial=True, progress=False)
-    assert not row["solved"] and row["error"]
-    assert "\n" not in row["error"]
+def test_no_plan_and_planning_error_are_error_rows(tmp_path):
+    # 132 s: the straight line arrives at 133.4 s (a plan, rejected); sine-diff refuses to plan.
+    path = _write(tmp_path, "scenario = 'thesis'\nplanners = ['straight', 'sine-diff']\n"
+                  "runs = 10\n[grid]\nhorizon = [132.0]\n")  # fmt: skip
+    straight, sine = sw.run_cells(sw.load_sweep(path).cells(), serial=True, progress=False)
+    assert not straight["solved"] and not sine["solved"]
+    assert straight["error"] == (
+        "straight found a path but rejected it: arrives at 133.4 s, 1.4 s after the 132 s horizon"
+    )
+    assert sine["error"].startswith("preset:thesis: horizon: sine-diff: vehicle 1: the deadline")
+    assert straight["planning_time_s"] > 0 and "final_error_mean" not in straight
 
 
 def test_cell_equals_plan_py(tiny, tmp_path):

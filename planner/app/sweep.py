@@ -710,7 +710,10 @@ def _draw(ax: Any, sweep: Sweep, table: np.ndarray, ratio: bool) -> None:
     else:
         image = ax.imshow(table.T, origin="lower", cmap="viridis")
     for (i, j), v in np.ndenumerate(table):
-        ax.text(i, j, "—" if math.isnan(v) else f"{v:.3g}", ha="center", va="center", fontsize=8)
+        rgba = image.cmap(image.norm(v)) if not math.isnan(v) else (1.0, 1.0, 1.0, 1.0)
+        dark = 0.299 * rgba[0] + 0.587 * rgba[1] + 0.114 * rgba[2] < 0.5  # luma
+        ax.text(i, j, "—" if math.isnan(v) else f"{v:.3g}", ha="center", va="center",
+                fontsize=8, color="white" if dark else "black")  # fmt: skip
     ax.set_xticks(range(table.shape[0]), [_label(v) for v in first.labels])
     ax.set_yticks(range(table.shape[1]), [_label(v) for v in second.labels])
     ax.set_xlabel(first.name)
