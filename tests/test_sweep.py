@@ -348,6 +348,16 @@ def test_serial_and_dask_give_the_same_table(tiny):
     assert _columns(dask_rows) == _columns(serial)
 
 
+def test_existing_scheduler_gives_the_same_table(tiny):
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] (the sweep extra)")
+    s, serial = tiny
+    # one in-process worker with one thread: the scheduler path without spawning processes
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=":0") as cluster:  # fmt: skip
+        rows = sw.run_cells(s.cells(), scheduler=cluster.scheduler_address, progress=False)
+    assert _columns(rows) == _columns(serial)
+
+
 def test_outputs_csv_json_and_figure(tiny, tmp_path):
     s, rows = tiny
     paths = sw.write_outputs(tmp_path, s, rows)

@@ -555,8 +555,8 @@ def _completed(
     try:
         with Client(cluster if cluster is not None else scheduler) as client:
             client.run(_warm_up)
-            futures = client.map(run_cell, cells, key=[f"cell-{c.index}" for c in cells],
-                                 pure=False)  # fmt: skip
+            # pure=False: fresh task keys, so two sweeps on one scheduler never share results
+            futures = client.map(run_cell, cells, pure=False)
             try:
                 for future in as_completed(futures):
                     yield future.result()
