@@ -93,6 +93,12 @@ def _is_index(a: object) -> bool:
 def _check_sigma(name: str, s: object) -> None:
     if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (np.isfinite(s) and s > 0):
         raise ValueError(f"{name}: expected sigma as a positive finite number, got {s!r}")
+    var = float(s) * float(s)
+    if not (np.isfinite(var) and var > 0):  # σ² must be a float64 too (R = diag σ²)
+        raise ValueError(
+            f"{name}: expected sigma whose square is a positive finite float64 "
+            f"(about 1e-154 to 1e154), got {s!r}"
+        )
 
 
 def _positive_range(name: str, r: object) -> float:

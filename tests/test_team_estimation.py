@@ -207,6 +207,8 @@ def test_eigen_floor_and_keep_psd():
     [
         (lambda: BeaconRange(0.0, (0, 0)), "beacon range: expected sigma as a positive finite"),
         (lambda: BeaconRange(np.inf, (0, 0)), "expected sigma as a positive finite number"),
+        (lambda: BeaconRange(1e200, (0, 0)), "sigma whose square is a positive finite float64"),
+        (lambda: Range(1e-170), "range: expected sigma whose square is a positive finite"),
         (lambda: BeaconRange(1.0, (0.0,)), r"position as two finite numbers \(x, y\)"),
         (lambda: BeaconRange(1.0, (0.0, np.nan)), "position as two finite numbers"),
         (lambda: BeaconRange(1.0, "ab"), "position as two finite numbers"),
