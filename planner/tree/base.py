@@ -4,8 +4,9 @@
 from the ``ProblemDefinition``'s input states, the goal from its goal
 (:func:`planner.tree.goals.tree_goal`) and validity from the
 ``SpaceInformation``'s checker (:func:`planner.space.validity.sample_checker`).
-``solve(ptc)`` returns when ``ptc`` says so, after ``max_iterations``, or (for
-``rrt``) at the first solution; ``clear()`` forgets the tree; a second ``solve``
+``solve(ptc)`` returns when ``ptc`` says so (asked between batches of candidates,
+so that one iteration of many candidates stops too), after ``max_iterations``, or
+(for ``rrt``) at the first solution; ``clear()`` forgets the tree; a second ``solve``
 continues it; problems it cannot use are statuses, not exceptions.  The tree is
 exported by :meth:`TreePlanner.planner_data` (a Python method: OMPL 2.0.1 aborts
 when C++ calls a Python ``getPlannerData``).
