@@ -410,3 +410,7 @@ def test_cli_serial_writes_the_set(tmp_path, capsys):
     assert sw.main([str(path), "--out", str(out), "--serial", "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["results.csv", "sweep.json", "sweep.png"]
     assert "1 cells (0 failed)" in capsys.readouterr().out
+    # A second sweep into the same --out replaces the set (before: results.csv was
+    # refused as a file plan.py does not write).
+    assert sw.main([str(path), "--out", str(out), "--serial", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "sweep.json", "sweep.png"]

@@ -64,8 +64,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-#: Suffixes of the files plan.py writes; an existing --out holding anything else is refused.
-OUTPUT_SUFFIXES = (".json", ".png")
+#: Suffixes of the files coopnav's tools write (plan.py: JSON and figures; the sweep
+#: also a CSV table); an existing --out holding anything else is refused.
+OUTPUT_SUFFIXES = (".json", ".png", ".csv")
 _DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
