@@ -202,7 +202,7 @@ def test_metrics_json_is_strict_json(tmp_path):
 
 def test_anees_bounds_rejects_zero_runs():
     # Before: anees_bounds(0, 6) returned (nan, nan).
-    with pytest.raises(ValueError, match=r"expected integers runs ≥ 1 and dof ≥ 1, got 0, 6"):
+    with pytest.raises(ValueError, match=r"expected integer runs ≥ 1 and dof > 0, got 0, 6"):
         montecarlo.anees_bounds(0, 6)
     with pytest.raises(ValueError, match=r"expected a level in \(0, 1\), got 1.5"):
         montecarlo.anees_bounds(10, 6, level=1.5)
@@ -285,3 +285,51 @@ def test_covariance_rollout_names_the_wrong_shape():
         covariance_rollout(X, np.ones((2, 4)), np.eye(4), config)
     with pytest.raises(ValueError, match=r"expected moving \(\.\.\., 2, 2\), got \(2, 3\)"):
         covariance_rollout(X, np.ones((2, 4)), np.eye(6), config, np.ones((2, 3), bool))
+
+
+# --------------------------------------------------------------------------- NEES rank
+def test_nees_on_support_is_the_solve_for_a_regular_and_the_pseudo_inverse_for_a_singular_p():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(5, 4, 4))
+    P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(4)
+    e = rng.normal(size=(5, 4))
+    eps, dof = montecarlo.nees_on_support(e, P)
+    assert np.allclose(eps, [ei @ np.linalg.solve(Pi, ei) for ei, Pi in zip(e, P, strict=True)])
+    assert dof.tolist() == [4] * 5
+    G = rng.normal(size=(5, 4, 2))  # rank 2, errors in its range (as odometry noise makes them)
+    Ps = G @ G.transpose(0, 2, 1)
+    es = np.einsum("rij,rj->ri", G, rng.normal(size=(5, 2)))
+    eps, dof = montecarlo.nees_on_support(es, Ps)
+    assert np.allclose(eps, [ei @ np.linalg.pinv(Pi) @ ei for ei, Pi in zip(es, Ps, strict=True)])
+    assert dof.tolist() == [2] * 5
+    eps, dof = montecarlo.nees_on_support(np.zeros((2, 3)), np.zeros((2, 3, 3)))
+    assert eps.tolist() == [0.0, 0.0] and dof.tolist() == [0, 0]
+
+
+@pytest.mark.parametrize(
+    ("planner", "start_x", "dof", "has_nees"),
+    [("rrt", 3990.0, 0, False), ("straight", 3998.0, 2, True)],
+)
+def test_a_vehicle_known_exactly_at_arrival_has_no_nees_not_a_traceback(
+    tmp_path, capsys, planner, start_x, dof, has_nees
+):
+    # Before: np.linalg.solve raised "Singular matrix" (a traceback, exit 1) when a
+    # vehicle arrived at step 0 (P = 0) or after one step (rank 2), start known exactly.
+    path = tmp_path / "s.toml"
+    path.write_text(
+        f"[[vehicles]]\nstart = [{start_x}, 0.0, 0.0]\ngoal = [4000.0, 0.0]\n"
+        "[[vehicles]]\nstart = [0.0, 300.0, 0.0]\ngoal = [4000.0, 300.0]\n"
+        "[planners.rrt]\nmax_iterations = 300\n"
+    )
+    out = tmp_path / "o"
+    args = ["--scenario", str(path), "--planner", planner, "--runs", "20", "--no-plots"]
+    args += ["--time-limit", "60"]  # a backstop: the search is bounded by iterations
+    assert main([*args, "--quiet", "--out", str(out)]) == 0
+    an = json.loads((out / "metrics.json").read_text())["anees"]
+    assert an["dof"]["vehicles"] == [dof, 3]
+    assert an["dof"]["full"] == 3 + dof
+    # a pose known exactly has no NEES (null), one step of odometry gives a rank-2 one
+    assert (an["vehicles"][0] is not None) == has_nees
+    assert (an["bounds95"]["vehicles"][0] is not None) == has_nees
+    assert an["vehicles"][1] > 0 and an["full"] > 0
+    assert "Singular" not in capsys.readouterr().err

@@ -8,6 +8,14 @@
 
 from estimation.montecarlo.engine import simulate, warm_up
 from estimation.montecarlo.noise import NoiseDraws, draw_noise
-from estimation.montecarlo.result import MonteCarloResult, anees_bounds
+from estimation.montecarlo.result import MonteCarloResult, anees_bounds, nees_on_support
 
-__all__ = ["MonteCarloResult", "NoiseDraws", "anees_bounds", "draw_noise", "simulate", "warm_up"]
+__all__ = [
+    "MonteCarloResult",
+    "NoiseDraws",
+    "anees_bounds",
+    "draw_noise",
+    "nees_on_support",
+    "simulate",
+    "warm_up",
+]

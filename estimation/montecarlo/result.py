@@ -106,24 +106,38 @@ class MonteCarloResult:
     def nees(self) -> tuple[np.ndarray, np.ndarray]:
         """NEES of the full state at step K (R,) and of each vehicle's pose at arrival (R, N).
 
-        ``ε = eᵀ P⁻¹ e`` with ``e = x̂ − x`` (headings wrapped), solved not inverted.
+        ``ε = eᵀ P⁺ e`` with ``e = x̂ − x`` (headings wrapped) over the support of
+        ``P`` (:func:`nees_on_support`): ``eᵀ P⁻¹ e``, solved, wherever ``P`` is
+        regular.
         """
+        return self._nees()[:2]
+
+    def nees_dof(self) -> tuple[np.ndarray, np.ndarray]:
+        """Degrees of freedom of each NEES of :meth:`nees`: the rank of its ``P``, (R,), (R, N).
+
+        ``3N`` and ``3`` unless some state is known exactly, e.g. a vehicle that
+        starts in its goal disk with no initial uncertainty (rank 0 for its pose)
+        or arrives after one step (rank 2: one step of speed and turn-rate noise).
+        """
+        return self._nees()[2:]
+
+    def _nees(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         heading = layout.heading_idx(self.vehicles)
         e = self.est_final - self.truth[-1]
         e[:, heading] = wrap_angle(e[:, heading])
-        full = np.einsum("ni,ni->n", e, np.linalg.solve(self.cov_final, e[..., None])[..., 0])
+        full, full_dof = nees_on_support(e, self.cov_final)
         per = np.empty((self.runs, self.vehicles))
+        per_dof = np.empty((self.runs, self.vehicles), dtype=np.int64)
         for i, a in enumerate(self.arrival_step):
             sl = layout.pose_slice(i)
             ei = self.est_arrival[:, i, sl] - self.truth[a, sl]
             ei[:, layout.THETA] = wrap_angle(ei[:, layout.THETA])
-            Pi = self.cov_arrival[:, i, sl, sl]
-            per[:, i] = np.einsum("ni,ni->n", ei, np.linalg.solve(Pi, ei[..., None])[..., 0])
-        return full, per
+            per[:, i], per_dof[:, i] = nees_on_support(ei, self.cov_arrival[:, i, sl, sl])
+        return full, per, full_dof, per_dof
 
     def summary(self) -> MonteCarloSummary:
         """The block reduced to what the statistics need (O(R · N) floats, no per-step arrays)."""
-        full, per = self.nees()
+        full, per, full_dof, per_dof = self._nees()
         formation = np.array(
             [[np.sum(a**2) for a in self.formation_errors(dr)] for dr in (False, True)]
         )
@@ -134,6 +148,7 @@ class MonteCarloResult:
             dead_reckoning_errors=self.dead_reckoning_error(),
             nees_sum=float(np.sum(full)),
             nees_vehicle_sum=per.sum(axis=0),
+            nees_dof_sum=np.concatenate([[full_dof.sum()], per_dof.sum(axis=0)]),
             formation_sq_sum=formation,
             gated=int(self.gated.sum()),
             est_history=self.est_history,
@@ -161,6 +176,9 @@ class MonteCarloSummary:
         Σ over runs of the full-state NEES at step K.
     nees_vehicle_sum : ndarray, shape (N,)
         Σ over runs of each vehicle's pose NEES at its arrival.
+    nees_dof_sum : ndarray of int, shape (N+1,)
+        Σ over runs of the NEES degrees of freedom (:meth:`MonteCarloResult.nees_dof`):
+        the full state's, then each vehicle's.
     formation_sq_sum : ndarray, shape (2, 2)
         Σ over runs of the squared ``[common, relative]`` formation errors
         (:meth:`MonteCarloResult.formation_errors`), rows ``[EKF, dead reckoning]`` [m²].
@@ -176,6 +194,7 @@ class MonteCarloSummary:
     dead_reckoning_errors: np.ndarray
     nees_sum: float
     nees_vehicle_sum: np.ndarray
+    nees_dof_sum: np.ndarray
     formation_sq_sum: np.ndarray
     gated: int
     est_history: np.ndarray
@@ -185,9 +204,10 @@ class MonteCarloSummary:
         """Check that the per-run arrays and the sums describe the same N vehicles."""
         n = len(self.arrival_step)
         shapes = (self.final_errors.shape, self.dead_reckoning_errors.shape,
-                  np.shape(self.nees_vehicle_sum), np.shape(self.formation_sq_sum))  # fmt: skip
+                  np.shape(self.nees_vehicle_sum), np.shape(self.formation_sq_sum),
+                  np.shape(self.nees_dof_sum))  # fmt: skip
         runs = self.final_errors.shape[0] if self.final_errors.ndim == 2 else -1
-        if shapes != ((runs, n), (runs, n), (n,), (2, 2)) or runs < 1:
+        if shapes != ((runs, n), (runs, n), (n,), (2, 2), (n + 1,)) or runs < 1:
             raise ValueError(
                 f"expected final errors (R, {n}) with R ≥ 1, vehicle NEES sums ({n},) and "
                 f"formation sums (2, 2); got {shapes}"
@@ -218,7 +238,7 @@ class MonteCarloSummary:
             raise ValueError("expected at least one block summary, got none")
         n = first.vehicles
         final, dr = np.empty((runs, n)), np.empty((runs, n))
-        nees, nees_vehicle = 0.0, np.zeros(n)
+        nees, nees_vehicle, nees_dof = 0.0, np.zeros(n), np.zeros(n + 1, dtype=np.int64)
         formation, gated, at = np.zeros((2, 2)), 0, 0
         for p in itertools.chain([first], it):
             if p.arrival_step != first.arrival_step or not np.array_equal(p.truth, first.truth):
@@ -229,6 +249,7 @@ class MonteCarloSummary:
             dr[at : at + p.runs] = p.dead_reckoning_errors
             nees += p.nees_sum
             nees_vehicle += p.nees_vehicle_sum
+            nees_dof += p.nees_dof_sum
             formation += p.formation_sq_sum
             gated += p.gated
             at += p.runs
@@ -241,6 +262,7 @@ class MonteCarloSummary:
             dead_reckoning_errors=dr,
             nees_sum=float(nees),
             nees_vehicle_sum=nees_vehicle,
+            nees_dof_sum=nees_dof,
             formation_sq_sum=formation,
             gated=gated,
             est_history=first.est_history,
@@ -269,27 +291,72 @@ class MonteCarloSummary:
         """Average NEES: ``Σ_r ε_r / R`` of the full state and of each vehicle's pose (N,)."""
         return self.nees_sum / self.runs, self.nees_vehicle_sum / self.runs
 
+    def mean_dof(self) -> tuple[float, np.ndarray]:
+        """Mean NEES degrees of freedom: the full state's and each vehicle's (N,)."""
+        d = self.nees_dof_sum / self.runs
+        return float(d[0]), d[1:]
+
     def formation_rmse(self) -> np.ndarray:
         """RMS ``[common, relative]`` formation errors, rows ``[EKF, dead reckoning]`` [m]."""
         return np.sqrt(self.formation_sq_sum / self.runs)
 
 
-def anees_bounds(runs: int, dof: int, level: float = 0.95) -> tuple[float, float]:
+def nees_on_support(e: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """NEES ``ε = eᵀ P⁺ e`` over the support of ``P``, and its degrees of freedom.
+
+    With ``P = V diag(λ) Vᵀ``, ``ε = Σ_k (v_kᵀ e)² / λ_k`` over the eigenvalues
+    ``λ_k > n · eps · λ_max`` (numpy's ``matrix_rank`` tolerance), and
+    ``dof = #{k}`` = rank of ``P``.  For a regular ``P`` this is ``eᵀ P⁻¹ e``, and
+    it is computed that way (``solve``), so the usual case is unchanged.  A
+    direction the filter holds exactly (``λ = 0``: a state known exactly and never
+    perturbed) carries no error either, and is left out rather than dividing 0 by 0.
+
+    Parameters
+    ----------
+    e : ndarray, shape (R, n)
+        Errors ``x̂ − x``.
+    P : ndarray, shape (R, n, n)
+        Covariances.
+
+    Returns
+    -------
+    eps : ndarray, shape (R,)
+    dof : ndarray of int, shape (R,)
+    """
+    w, V = np.linalg.eigh(P)
+    tol = w[:, -1:] * P.shape[-1] * np.finfo(float).eps
+    support = w > tol
+    dof = support.sum(axis=-1)
+    proj = np.einsum("rji,rj->ri", V, e)
+    eps = np.where(support, proj**2 / np.where(support, w, 1.0), 0.0).sum(axis=-1)
+    regular = dof == P.shape[-1]
+    if regular.any():
+        er = e[regular]
+        eps[regular] = np.einsum("ri,ri->r", er, np.linalg.solve(P[regular], er[..., None])[..., 0])
+    return eps, dof
+
+
+def anees_bounds(runs: int, dof: float, level: float = 0.95) -> tuple[float, float]:
     """Two-sided chi-square bounds on the ANEES of ``runs`` runs of a ``dof``-state filter.
 
     ``R · ANEES ~ χ²(R · dof)`` for a consistent filter, so the bounds are
-    ``χ²⁻¹((1 ∓ level)/2, R dof) / R``.
+    ``χ²⁻¹((1 ∓ level)/2, R dof) / R``.  ``dof`` may be a mean over runs
+    (:meth:`MonteCarloSummary.mean_dof`); ``R · dof`` is then the total.
 
     Raises
     ------
     ValueError
-        ``runs`` or ``dof`` not an integer ≥ 1, or ``level`` not in (0, 1).
+        ``runs`` not an integer ≥ 1, ``dof`` not a number > 0, or ``level`` not in (0, 1).
     """
-    counts = (runs, dof)
-    if not all(isinstance(c, int | np.integer) and not isinstance(c, bool) for c in counts) or (
-        min(counts) < 1
+    if (
+        isinstance(runs, bool)
+        or not isinstance(runs, int | np.integer)
+        or runs < 1
+        or isinstance(dof, bool)
+        or not isinstance(dof, int | float | np.integer | np.floating)
+        or not (np.isfinite(dof) and dof > 0)
     ):
-        raise ValueError(f"expected integers runs ≥ 1 and dof ≥ 1, got {runs!r}, {dof!r}")
+        raise ValueError(f"expected integer runs ≥ 1 and dof > 0, got {runs!r}, {dof!r}")
     if not 0.0 < level < 1.0:
         raise ValueError(f"expected a level in (0, 1), got {level!r}")
     a = (1.0 - level) / 2.0

@@ -131,10 +131,24 @@ def no_plan_message(planner: str, result: PlanResult, time_limit: float) -> str:
     return f"{planner} found no path to the goals within {budget}"
 
 
+def _anees_text(value: float | None, bounds: list[float] | None, dof: float, n: int) -> str:
+    """``full state 5.98 (95% bounds [5.89, 6.11]: consistent)``, or why there is none.
+
+    The degrees of freedom are shown when some state is known exactly (fewer than 3N).
+    """
+    if value is None or bounds is None:
+        return "full state n/a (the whole state is known exactly)"
+    lo, hi = bounds
+    verdict = "consistent" if lo <= value <= hi else (
+        "overconfident" if value > hi else "conservative"
+    )  # fmt: skip
+    rank = "" if dof == 3 * n else f", {dof:g} dof"
+    return f"full state {value:.2f} (95% bounds [{lo:.2f}, {hi:.2f}]{rank}: {verdict})"
+
+
 def _summary(metrics: dict) -> str:
     fe, dr = metrics["final_error"], metrics["dead_reckoning_final_error"]
     an = metrics["anees"]
-    lo, hi = an["bounds95"]["full"]
     lines = [
         f"planner {metrics['planner']} on {metrics['scenario']}: "
         f"{metrics['runs']} runs, seed {metrics['seed']}, "
@@ -151,14 +165,10 @@ def _summary(metrics: dict) -> str:
             f"{'vehicle ' + str(i + 1):<18} {e['mean']:>8.2f} {e['var']:>9.2f} {e['rmse']:>8.2f}"
             f" {e['p95']:>8.2f} {metrics['predicted_final_rmse'][i]:>11.2f} {dr[i]['mean']:>11.2f}"
         )
-    verdict = "consistent" if lo <= an["full"] <= hi else (
-        "overconfident" if an["full"] > hi else "conservative"
-    )  # fmt: skip
     lines.append("")
-    lines.append(
-        f"ANEES full state {an['full']:.2f} (95% bounds [{lo:.2f}, {hi:.2f}]: {verdict}); "
-        f"vehicles {', '.join(f'{v:.2f}' for v in an['vehicles'])}"
-    )
+    per = ", ".join("n/a" if v is None else f"{v:.2f}" for v in an["vehicles"])
+    full = _anees_text(an["full"], an["bounds95"]["full"], an["dof"]["full"], len(fe))
+    lines.append(f"ANEES {full}; vehicles {per}")
     return "\n".join(lines)
 
 

@@ -474,7 +474,7 @@ def headline(metrics: dict[str, Any]) -> dict[str, float]:
         "final_error_p95": float(np.mean([v["p95"] for v in fe])),
         "predicted_final_rmse": float(np.mean(metrics["predicted_final_rmse"])),
         "dead_reckoning_mean": float(np.mean([v["mean"] for v in dr])),
-        "anees": float(metrics["anees"]["full"]),
+        "anees": float("nan") if metrics["anees"]["full"] is None else metrics["anees"]["full"],
         "arrival_time_s": float(max(metrics["arrival_time_s"])),
     }
     out |= {f"final_error_mean_{i + 1}": float(v["mean"]) for i, v in enumerate(fe)}

@@ -131,7 +131,7 @@ def evaluation_metrics(
         A statistic is not finite (it names the keys).
     """
     anees_full, anees_vehicle = result.anees()
-    dof = layout.state_dim(len(trajectory.arrival_step))
+    dof_full, dof_vehicle = result.mean_dof()
     metrics = {
         "runs": runs,
         "seed": seed,
@@ -140,14 +140,9 @@ def evaluation_metrics(
         "final_error": error_stats(result.final_error()),
         "predicted_final_rmse": predicted_final_rmse(trajectory, scenario, covariance),
         "dead_reckoning_final_error": error_stats(result.dead_reckoning_error()),
-        "anees": {
-            "full": float(anees_full),
-            "vehicles": [float(v) for v in anees_vehicle],
-            "bounds95": {
-                "full": list(anees_bounds(runs, dof)),
-                "vehicle": list(anees_bounds(runs, layout.STATE_PER_VEHICLE)),
-            },
-        },
+        "anees": _anees(
+            runs, (anees_full, dof_full), list(zip(anees_vehicle, dof_vehicle, strict=True))
+        ),
         "gated_updates": int(result.gated),
         "formation_error": _formation(result),
     }
@@ -173,6 +168,33 @@ def jsonable_info(info: dict[str, Any]) -> dict[str, Any]:
             continue
         out[key] = value
     return out
+
+
+def _anees(runs: int, full: tuple, vehicles: list[tuple]) -> dict[str, Any]:
+    """The ``anees`` entry: values, their degrees of freedom and 95% chi-square bounds.
+
+    ``dof`` is the rank of the covariance (:meth:`MonteCarloResult.nees_dof`),
+    ``3N`` and ``3`` unless a state is known exactly; a NEES with no degree of
+    freedom (a pose known exactly at its arrival) is ``null``, as are its bounds.
+    """
+
+    def one(value: float, dof: float) -> tuple[float | None, list[float] | None]:
+        if dof == 0:
+            return None, None
+        return float(value), list(anees_bounds(runs, dof))
+
+    full_value, full_bounds = one(*full)
+    per = [one(v, d) for v, d in vehicles]
+    return {
+        "full": full_value,
+        "vehicles": [v for v, _ in per],
+        "dof": {"full": float(full[1]), "vehicles": [float(d) for _, d in vehicles]},
+        "bounds95": {
+            "full": full_bounds,
+            "vehicle": list(anees_bounds(runs, layout.STATE_PER_VEHICLE)),
+            "vehicles": [b for _, b in per],
+        },
+    }
 
 
 def plan_metrics(
