@@ -247,7 +247,7 @@ def test_tree_params_refuse_what_the_reader_refuses(params, match):
 # ---------------------------------------------------------------- issue 11, item 5
 
 
-def in_goal(first_start=(0.0, 0.0, 0.0), first_goal=(20.0, 0.0)):
+def in_goal(first_start=(0.0, 0.0, 0.7), first_goal=(20.0, 0.0)):
     sc = formation(3)
     return replace(sc, vehicles=(Vehicle(first_start, first_goal), *sc.vehicles[1:]))
 
@@ -260,8 +260,10 @@ def test_a_vehicle_that_starts_in_its_disk_arrives_at_step_0_and_holds(name):
     assert result.solved, result.info.get("violations")
     traj = result.trajectory
     assert traj.arrival_step[0] == 0 and min(traj.arrival_step[1:]) > 0
-    p = traj.positions(0)
-    np.testing.assert_array_equal(p, np.broadcast_to(p[0], p.shape))
+    # it holds still at its start pose, heading included (before: heading 0)
+    np.testing.assert_array_equal(
+        traj.states[:, :3], np.tile(sc.vehicles[0].start, (traj.steps + 1, 1))
+    )
     np.testing.assert_array_equal(traj.controls[:, :2], 0.0)
     assert traj.violations(sc) == [] and traj.deadline_met(sc)
     # its predicted error is its initial one (the start is known exactly: 0 m)

@@ -85,9 +85,23 @@ def test_pause_in_a_path_adds_no_spurious_turn():
     np.testing.assert_allclose(traj.positions(0), p1, atol=1e-12)
 
 
-def test_from_positions_rejects_single_point_paths():
-    with pytest.raises(TrajectoryError, match="at least two points"):
-        Trajectory.from_positions(DT, (np.zeros((1, 2)), line([0, 300], [3, 0], 5)))
+def test_a_single_point_path_is_a_vehicle_at_rest_at_its_start_heading():
+    p2 = line([0, 300], [3, 0], 5)
+    traj = Trajectory.from_positions(DT, (np.array([[7.0, 8.0]]), p2), headings=(1.25, 0.0))
+    assert traj.arrival_step == (0, 5)
+    np.testing.assert_array_equal(traj.states[:, :3], np.tile([7.0, 8.0, 1.25], (6, 1)))
+    np.testing.assert_array_equal(traj.controls[:, :2], 0.0)
+
+
+def test_from_positions_rejects_paths_with_no_step():
+    with pytest.raises(
+        TrajectoryError, match=r"one path two points or more, got paths of \[1, 1\]"
+    ):
+        Trajectory.from_positions(DT, (np.zeros((1, 2)), np.zeros((1, 2))))
+    with pytest.raises(TrajectoryError, match="expected 2 start headings, got 1"):
+        Trajectory.from_positions(
+            DT, (np.zeros((1, 2)), line([0, 300], [3, 0], 5)), headings=(0.0,)
+        )
 
 
 # ------------------------------------------------------------------- violations

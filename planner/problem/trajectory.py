@@ -140,14 +140,19 @@ class Trajectory:
     # ------------------------------------------------------------------ build
     @classmethod
     def from_positions(
-        cls, dt: float, paths: tuple[np.ndarray, ...], planner: str = ""
+        cls,
+        dt: float,
+        paths: tuple[np.ndarray, ...],
+        planner: str = "",
+        headings: tuple[float, ...] | None = None,
     ) -> Trajectory:
         """Build a trajectory from each vehicle's positions at successive steps.
 
         Each step's heading is the chord direction ``atan2(Δy, Δx)`` and its speed
         ``‖Δp‖ / dt``, so the Euler kinematics pass exactly through the given
         points; the turn rate is the heading change over the step.  The shorter
-        paths are padded with a hold (zero controls) up to the longest.
+        paths are padded with a hold (zero controls) up to the longest.  A path of
+        one point is a vehicle that has arrived at step 0 and holds still.
 
         Parameters
         ----------
@@ -157,10 +162,18 @@ class Trajectory:
             Positions [m] at steps 0..n_i; vehicle i arrives at step n_i.
         planner : str
             Name recorded in the trajectory.
+        headings : tuple of N float, optional
+            Start headings [rad]: the heading of a vehicle that never moves
+            (default 0); a moving vehicle's headings are its chords'.
         """
         arrival = tuple(len(p) - 1 for p in paths)
-        if min(arrival) < 1:
-            raise TrajectoryError("each vehicle path needs at least two points")
+        if min(arrival) < 0 or max(arrival) < 1:
+            raise TrajectoryError(
+                "expected each vehicle path to have a point and one path two points or more, "
+                f"got paths of {[len(p) for p in paths]} points"
+            )
+        if headings is not None and len(headings) != len(paths):
+            raise TrajectoryError(f"expected {len(paths)} start headings, got {len(headings)}")
         K = max(arrival)
         X = np.zeros((K + 1, layout.state_dim(len(paths))))
         U = np.zeros((K, layout.control_dim(len(paths))))
@@ -175,11 +188,13 @@ class Trajectory:
             # leading pause takes the first direction of travel).  Filled before
             # unwrapping, so that a pause cannot insert a spurious 2π turn.
             still = chord < 1e-12
-            first = heading[np.argmax(~still)] if not still.all() else 0.0
+            rest = 0.0 if headings is None else float(headings[i])
+            first = heading[np.argmax(~still)] if not still.all() else rest
             for k in np.flatnonzero(still):
                 heading[k] = heading[k - 1] if k > 0 else first
             heading = np.unwrap(heading)
-            theta = np.concatenate([heading, heading[-1:]])  # θ_0..θ_n
+            # θ_0..θ_n: the last chord's heading held at arrival; at rest from step 0
+            theta = np.concatenate([heading, heading[-1:]]) if n else np.array([rest])
             pose = layout.pose_slice(i)
             X[: n + 1, pose] = np.column_stack([p, theta])
             X[n + 1 :, pose] = X[n, pose]

@@ -191,18 +191,20 @@ class Tree:
         """The :class:`Trajectory` of the branch to goal node ``node``.
 
         A vehicle that starts inside its goal disk arrives at step 0 and holds
-        still (DESIGN.md: its final error is taken at its arrival).  A trajectory
-        has at least one step and builds each path from two points or more, so
-        such a vehicle's path is its start held for one step, and its arrival
-        step is then set back to 0.
+        still at its start pose (DESIGN.md: its final error is taken at its
+        arrival).  When every vehicle does, the plan is the start held for one step.
         """
         pos = self.branch_positions(node)
-        if len(pos) < 2:  # the root itself: every vehicle started in its disk
-            pos = np.concatenate([pos, pos])
         arrival = tuple(int(a) for a in self.arrival_k[node])
-        paths = tuple(pos[: max(a, 1) + 1, i] for i, a in enumerate(arrival))
-        traj = Trajectory.from_positions(self.scenario.dt, paths, planner)
-        return replace(traj, arrival_step=arrival)
+        headings = tuple(
+            float(h) for h in self.scenario.start_state[layout.heading_idx(len(arrival))]
+        )
+        if len(pos) < 2:  # the root itself: every vehicle started in its disk
+            paths = tuple(np.concatenate([pos, pos])[:, i] for i in range(len(arrival)))
+            traj = Trajectory.from_positions(self.scenario.dt, paths, planner, headings)
+            return replace(traj, arrival_step=arrival)
+        paths = tuple(pos[: a + 1, i] for i, a in enumerate(arrival))
+        return Trajectory.from_positions(self.scenario.dt, paths, planner, headings)
 
     def goal_scores(self) -> np.ndarray:
         """Cost of every goal node (in :attr:`goal_nodes` order), as :meth:`scores` rates it."""
