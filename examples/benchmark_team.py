@@ -20,10 +20,10 @@ so ``ops ≈ n² t + 2 n t² + t³/6 + 5 n t + 5 t² + 50 t + (4/3) n²`` per ru
 i.e. ~ (3N)² t while t ≲ n.  With all links ``t ≈ N²/2`` (plus the beacon rows
 heard): the Joseph term ``n² t ≈ 4.5 N⁴`` dominates for small teams, the gain
 solve and ``D`` (``2 n t² ≈ 1.5 N⁵``) from N ≈ 3 on, and the Cholesky
-``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The model's one constant
-(seconds per operation) is fitted to the measured times by least squares; the
-printed time/model ratio shows where the machine deviates from pure operation
-counting (threads and caches).
+``t³/6 ≈ N⁶/48`` stays below both up to N = 8.  The model's two constants (a
+fixed cost per run-step: odometry, trigonometry, recording the errors; and
+seconds per counted operation) are fitted to the measured CPU times by least
+squares on the relative error; where cpu and model differ, caches do.
 
 Usage::
 
@@ -123,24 +123,32 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     rows = [measure(n, args.runs, args.steps, args.repeat, args.seed) for n in args.sizes]
     ops = np.array([r["ops_per_run"] * args.runs for r in rows])
-    t = np.array([r["seconds"] for r in rows])
-    c = float(ops @ t / (ops @ ops))  # least squares t ≈ c · ops
+    t = np.array([r["cpu_seconds"] for r in rows])  # CPU time: robust to other load
+    # cpu ≈ c0 · runs · steps + c1 · ops: a fixed cost per run-step (odometry,
+    # trigonometry, recording the errors) plus the counted operations, fitted by
+    # least squares on the relative error (every N weighs the same)
+    A = np.column_stack([np.full(len(ops), float(args.runs * args.steps)), ops])
+    (c0, c1), *_ = np.linalg.lstsq(A / t[:, None], np.ones_like(t), rcond=None)
+    model = A @ (c0, c1)
     print(
         f"Monte Carlo, {args.runs} runs × {args.steps} steps, all links + one beacon "
         f"(numba threads: {montecarlo.kernel.numba.get_num_threads()}):"
     )
     print(
         f"  {'N':>2} {'m':>3} {'m taken':>8} {'beacon':>7} {'ops [1e9]':>10} "
-        f"{'time [s]':>9} {'cpu [s]':>8} {'model [s]':>10} {'final err':>10} {'dead reck.':>11}"
+        f"{'time [s]':>9} {'cpu [s]':>8} {'model cpu':>10} {'final err':>10} {'dead reck.':>11}"
     )
-    for r, o in zip(rows, ops, strict=True):
+    for r, o, m in zip(rows, ops, model, strict=True):
         print(
             f"  {r['N']:>2} {r['rows']:>3} {r['mean_rows_taken']:>8.2f} "
             f"{r['beacon_heard_fraction']:>7.0%} {o / 1e9:>10.2f} {r['seconds']:>9.3f} "
             f"{r['cpu_seconds']:>8.3f} "
-            f"{c * o:>10.3f} {r['final_error']:>10.2f} {r['dead_reckoning']:>11.2f}"
+            f"{m:>10.3f} {r['final_error']:>10.2f} {r['dead_reckoning']:>11.2f}"
         )
-    print(f"  model: time = {c * 1e9:.3f} s per 1e9 operations (least squares over N)")
+    print(
+        f"  model cpu = {c0 * 1e9:.0f} ns per run-step + {c1 * 1e9:.3f} s per 1e9 operations "
+        "(least squares on the relative error over N)"
+    )
     print(
         "  time: wall clock, best of the repeats; cpu: CPU time of all threads (wall × threads\n"
         "  when the machine is otherwise idle; a larger ratio means other load shared the cores)"
