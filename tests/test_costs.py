@@ -1,5 +1,6 @@
 """The planners' costs: one protocol, a registry by name, and references for each cost."""
 
+import dataclasses
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -174,3 +175,24 @@ def test_the_sampled_cost_takes_a_singular_initial_covariance_and_equals_the_sim
     res = montecarlo.simulate(states, controls, moving[0], (20, 20), config, draws, P0[0])
     np.testing.assert_array_equal(got[0], res.sq_error[:, 20, [0, 1]].mean(axis=0))
     assert np.all(np.isfinite(got)) and np.all(got > 0)
+
+
+def test_the_sampled_cost_is_prepared_before_the_planning_clock(monkeypatch):
+    # Before: the numba kernel compiled inside the first search (33 s on a fresh
+    # install, charged to --time-limit).  Now prepare() runs before the clock.
+    from planner import registry
+    from planner.costs.sampled import SampledCost
+    from planner.tree import base
+
+    calls = []
+    monkeypatch.setattr(SampledCost, "prepare", staticmethod(lambda: calls.append("prepare")))
+    real = base.time.perf_counter
+    monkeypatch.setattr(base.time, "perf_counter", lambda: calls.append("clock") or real())
+    sc = dataclasses.replace(
+        SC, planners={"rrt-cost": {"cost_mode": "sampled", "max_iterations": 1}}
+    )
+    registry.get("rrt-cost")(sc, seed=1, time_limit=30.0)
+    assert calls[:2] == ["prepare", "clock"] and calls.count("prepare") == 1
+    calls.clear()
+    registry.get("rrt-cost")(dataclasses.replace(SC, planners={}), seed=1, time_limit=0.2)
+    assert "prepare" not in calls  # the rollout cost needs no preparation

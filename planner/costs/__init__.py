@@ -6,6 +6,13 @@ module that registers itself: ``rollout`` (predicted final error),
 """
 
 from planner.costs import gramian, rollout, sampled  # noqa: F401 - importing registers them
-from planner.costs.base import Candidates, Cost, cost_names, make_cost, register_cost
+from planner.costs.base import (
+    Candidates,
+    Cost,
+    cost_names,
+    make_cost,
+    prepare_cost,
+    register_cost,
+)
 
-__all__ = ["Candidates", "Cost", "cost_names", "make_cost", "register_cost"]
+__all__ = ["Candidates", "Cost", "cost_names", "make_cost", "prepare_cost", "register_cost"]

@@ -145,21 +145,22 @@ def team_rmse(final_var: np.ndarray, reduce: str = "mean") -> np.ndarray:
 
 # ---------------------------------------------------------------------- registry
 C = TypeVar("C")
-_COSTS: dict[str, Callable[[Scenario, Any], Cost]] = {}
+_COSTS: dict[str, Any] = {}
 
 
 def register_cost(name: str) -> Callable[[type[C]], type[C]]:
     """Class decorator: register a cost class under ``name``.
 
     The class is built by ``cls.from_params(scenario, params)``, where ``params``
-    is the planner's parameters (:class:`~planner.tree.params.TreeParams`).
+    is the planner's parameters (:class:`~planner.tree.params.TreeParams`); an
+    optional static ``prepare()`` runs before the planning clock (:func:`prepare_cost`).
     """
 
     def deco(cls: type[C]) -> type[C]:
         if name in _COSTS:
             raise ValueError(f"cost {name!r} registered twice")
         cls.name = name
-        _COSTS[name] = cls.from_params
+        _COSTS[name] = cls
         return cls
 
     return deco
@@ -180,4 +181,17 @@ def make_cost(name: str, scenario: Scenario, params: Any) -> Cost:
     """
     if name not in _COSTS:
         raise ValueError(f"expected cost mode in {cost_names()}, got {name!r}")
-    return _COSTS[name](scenario, params)
+    return _COSTS[name].from_params(scenario, params)
+
+
+def prepare_cost(name: str) -> None:
+    """One-time work the cost ``name`` needs before any planning clock starts.
+
+    A cost class may define ``prepare()`` (a static method): the sampled cost
+    compiles or loads the numba Monte Carlo kernel there, which on a fresh
+    install takes seconds that would otherwise be charged to the first search.
+    An unknown name is left for :func:`make_cost` to report.
+    """
+    prepare = getattr(_COSTS.get(name), "prepare", None)
+    if prepare is not None:
+        prepare()

@@ -39,6 +39,13 @@ class SampledCost(RolloutCost):
 
     sample_runs: int = 20
 
+    @staticmethod
+    def prepare() -> None:
+        """Compile (first run after install) or load the numba Monte Carlo kernel."""
+        from estimation.montecarlo import warm_up
+
+        warm_up()
+
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.sample_runs < MIN_SAMPLE_RUNS:

@@ -28,7 +28,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from estimation import layout
-from planner.costs import make_cost
+from planner.costs import make_cost, prepare_cost
 from planner.costs.base import Cost, team_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
@@ -356,8 +356,9 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
-        t0 = time.perf_counter()
         params = plan_params(TreeParams, scenario, name)
+        prepare_cost(params.cost_mode)  # e.g. numba compiling: before the clock
+        t0 = time.perf_counter()
         problem = make_problem(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
         problem.setup.setPlanner(planner)
