@@ -90,15 +90,28 @@ def _is_index(a: object) -> bool:
     return isinstance(a, int | np.integer) and not isinstance(a, bool) and a >= 0
 
 
-def _check_sigma(name: str, s: object) -> None:
+def sigma_problem(s: object) -> str | None:
+    """Why ``s`` cannot be a noise standard deviation, or ``None`` if it can.
+
+    A sigma is a positive finite number whose square (the variance in ``R`` or
+    ``Σu``) is a positive finite float64 too: about 1e-154 to 1e154.  The one
+    rule, used by the components here and by the scenario reader.
+    """
     if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (np.isfinite(s) and s > 0):
-        raise ValueError(f"{name}: expected sigma as a positive finite number, got {s!r}")
+        return f"expected sigma as a positive finite number, got {s!r}"
     var = float(s) * float(s)
     if not (np.isfinite(var) and var > 0):  # σ² must be a float64 too (R = diag σ²)
-        raise ValueError(
-            f"{name}: expected sigma whose square is a positive finite float64 "
+        return (
+            "expected sigma whose square is a positive finite float64 "
             f"(about 1e-154 to 1e154), got {s!r}"
         )
+    return None
+
+
+def _check_sigma(name: str, s: object) -> None:
+    problem = sigma_problem(s)
+    if problem is not None:
+        raise ValueError(f"{name}: {problem}")
 
 
 def _positive_range(name: str, r: object) -> float:

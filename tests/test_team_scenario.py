@@ -459,3 +459,23 @@ def test_explicit_links_are_drawn_between_the_starts():
         assert figures.plot_links(load_scenario("thesis"), ax) == []  # every pair: not drawn
     finally:
         plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("[noise]\nsigma_range = 1e200\n", "noise.sigma_range"),
+        ("[noise]\nsigma_speed = 1e-170\n", "noise.sigma_speed"),
+        (
+            "[[beacons]]\nposition = [0.0, -500.0]\nmax_range = 100.0\nsigma_range = 1e-300\n",
+            r"beacons\[0\].sigma_range",
+        ),
+    ],
+)
+def test_a_sigma_whose_square_is_not_a_float64_names_its_key(tmp_path, text, key):
+    # Before: 1e200 passed the reader and ended in a ValueError traceback from the
+    # sensor suite; 1e-170 squared to a zero variance silently.
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=rf"s.toml: {key}: expected sigma whose square"):
+        load_scenario(path)

@@ -295,7 +295,7 @@ class Scenario:
             )
             t.vector_value(list(beacon.position), "position", 2)
             t.number("max_range", 0.0, positive=True)
-            t.number("sigma_range", 0.0, positive=True)
+            t.sigma("sigma_range", 0.0)
 
     def range_links(self) -> tuple[Link, ...]:
         """The links with every default resolved: ``()`` gives every pair ``(i, j)``, ``i < j``.
@@ -409,9 +409,7 @@ def read_top(top: Table) -> dict[str, Any]:
 def read_noise(table: Table) -> Noise:
     """``[noise]``: every standard deviation a positive finite number."""
     default = Noise()
-    return Noise(
-        **{k: table.number(k, getattr(default, k), positive=True) for k in _field_names(Noise)}
-    )
+    return Noise(**{k: table.sigma(k, getattr(default, k)) for k in _field_names(Noise)})
 
 
 def read_sensors(table: Table) -> Sensors:
@@ -484,7 +482,7 @@ def read_beacons(top: Table) -> tuple[Beacon, ...]:
             Beacon(
                 position=t.vector("position", (), 2),
                 max_range=t.number("max_range", math.nan),
-                sigma_range=t.number("sigma_range", math.nan),
+                sigma_range=t.sigma("sigma_range", math.nan),
             )
         )
     return tuple(out)

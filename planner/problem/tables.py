@@ -13,6 +13,8 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from estimation.sensors import sigma_problem
+
 
 class ScenarioError(ValueError):
     """A scenario file or preset is malformed; the message names the file and the key."""
@@ -103,6 +105,17 @@ class Table:
         if name not in self.data:
             return default
         return self._number(self.data[name], name, positive=positive, nonnegative=nonnegative)
+
+    def sigma(self, name: str, default: float) -> float:
+        """A noise standard deviation (``default`` when absent).
+
+        Positive, finite, with a float64 square: :func:`estimation.sensors.sigma_problem`.
+        """
+        value = self.number(name, default, positive=True)
+        problem = sigma_problem(value)
+        if problem is not None:
+            raise self.fail(name, problem)
+        return value
 
     def integer(self, name: str, default: int) -> int:
         """A whole number (``default`` when absent); ``3.0`` is accepted as ``3``."""
