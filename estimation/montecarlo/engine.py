@@ -23,15 +23,7 @@ from estimation.montecarlo.noise import NoiseDraws, draw_noise
 from estimation.montecarlo.result import MonteCarloResult
 from estimation.rollout import FilterConfig
 
-
-def _c(a: object, dtype: type) -> np.ndarray:
-    """``a`` as a C-contiguous, aligned, writable array of ``dtype`` (copied only if needed).
-
-    The kernel is compiled for exactly this specialisation; a read-only input
-    (e.g. a frozen :class:`~planner.problem.trajectory.Trajectory` array) would
-    otherwise make numba compile a second one.
-    """
-    return np.require(a, dtype=dtype, requirements=("C", "A", "W"))
+_c = kernel.contiguous  # the one C-contiguous, writable specialisation the kernel takes
 
 
 #: Relative tolerance of the symmetry and positive semi-definiteness checks of P0.
@@ -130,8 +122,6 @@ def simulate(
             f"noise draws have shapes {draws.odometry.shape}, {draws.measurement.shape}, "
             f"{draws.initial.shape}; expected (R, {K}, {nu}), (R, {K}, {m}) and (R, {nx})"
         )
-    if not set(suite.row_table()[:, 0]) <= set(kernel.KINDS):
-        raise ValueError(f"the kernel evaluates row kinds {kernel.KINDS}, the suite has others")
     P0 = np.zeros((nx, nx)) if P0 is None else _c(P0, np.float64)
     S = _square_root(P0, nx)
     R = _c(suite.covariance(), np.float64)
