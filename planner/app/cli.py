@@ -51,12 +51,16 @@ EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MAX_SEED = 2**64 - 1
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, like every bad input
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit 2, like every bad input."""
+
+    def error(self, message: str) -> None:
+        """Print ``prog: error: message`` and exit 2."""
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
     try:
         value = int(text)
     except ValueError:
@@ -67,7 +71,7 @@ def _positive_int(text: str) -> int:
 
 
 def _seed(text: str) -> int:
-    value = _positive_int(text)
+    value = positive_int(text)
     if value > MAX_SEED:
         raise argparse.ArgumentTypeError(f"expected an integer in [1, 2**64 - 1], got {text!r}")
     return value
@@ -86,7 +90,7 @@ def _positive_float(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     """The ``plan.py`` argument parser (choices come from the planner registry)."""
     names = registry.names()
-    p = _Parser(
+    p = OneLineParser(
         prog="plan.py",
         description="Plan paths for a team of cooperating Dubins vehicles and evaluate the "
         "navigation error at the goal by Monte Carlo.",
@@ -104,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"one of: {', '.join(names)}; default: {registry.default_planner()}",
     )
     p.add_argument(
-        "--runs", type=_positive_int, default=1000, help="Monte Carlo runs (2 to 10 000 000)"
+        "--runs", type=positive_int, default=1000, help="Monte Carlo runs (2 to 10 000 000)"
     )
     p.add_argument(
         "--seed", type=_seed, default=1, help="seed (1 to 2**64 - 1) of planner and noise"

@@ -730,21 +730,23 @@ def main(argv: list[str] | None = None) -> int:
     Exit codes as ``plan.py``: 0 done (failed cells are rows, not failures), 2 bad
     input (one line on stderr, nothing written), 130 interrupted.
     """
-    import argparse
-
-    from planner.app.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
+    from planner.app.cli import (
+        EXIT_BAD_INPUT,
+        EXIT_INTERRUPTED,
+        EXIT_OK,
+        OneLineParser,
+        positive_int,
+    )
     from planner.app.output import OutputError, OutputSet
 
-    class Parser(argparse.ArgumentParser):
-        def error(self, message: str) -> None:  # one line, exit 2, like every bad input
-            self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
-
-    p = Parser(prog="sweep.py", description="Run a parameter sweep (planners × seeds × grid).")
+    p = OneLineParser(
+        prog="sweep.py", description="Run a parameter sweep (planners × seeds × grid)."
+    )
     p.add_argument("sweep", type=Path, help="sweep TOML file")
     p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output directory")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--serial", action="store_true", help="run in this process, no Dask")
-    where.add_argument("--workers", type=_positive_int, help="LocalCluster worker processes")
+    where.add_argument("--workers", type=positive_int, help="LocalCluster worker processes")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -790,15 +792,3 @@ def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
                  med("predicted_final_rmse"), med("dead_reckoning_mean")]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
