@@ -2,9 +2,10 @@
 
 :class:`MonteCarloResult` holds one block of runs in full (per-run, per-step
 arrays); :meth:`MonteCarloResult.summary` reduces it to a
-:class:`MonteCarloSummary`, whose memory is a few floats per run, and
-:meth:`MonteCarloSummary.merge` joins the blocks' summaries.  The evaluator
-keeps only the summaries, so its memory does not grow with runs × steps.
+:class:`MonteCarloSummary`, whose memory is a few numbers per run (final errors
+and NEES, no per-step arrays), and :meth:`MonteCarloSummary.merge` joins the
+blocks' summaries.  The evaluator keeps only the summaries, so its memory does
+not grow with runs × steps.
 """
 
 from __future__ import annotations
@@ -146,9 +147,11 @@ class MonteCarloResult:
             arrival_step=self.arrival_step,
             final_errors=self.final_error(),
             dead_reckoning_errors=self.dead_reckoning_error(),
-            nees_sum=float(np.sum(full)),
-            nees_vehicle_sum=per.sum(axis=0),
-            nees_dof_sum=np.concatenate([[full_dof.sum()], per_dof.sum(axis=0)]),
+            nees_full=full,
+            nees_vehicle=per,
+            nees_full_dof=full_dof.astype(DOF_DTYPE),
+            nees_vehicle_dof=per_dof.astype(DOF_DTYPE),
+            block_runs=(self.runs,),
             formation_sq_sum=formation,
             gated=int(self.gated.sum()),
             est_history=self.est_history,
@@ -156,13 +159,19 @@ class MonteCarloResult:
         )
 
 
+#: dtype of the per-run NEES degrees of freedom (≤ 3N ≤ 24): one byte a number.
+DOF_DTYPE = np.int8
+
+
 @dataclass(frozen=True)
 class MonteCarloSummary:
     """The statistics of R runs, streamed block by block (R runs, N vehicles, K steps).
 
-    Keeps the per-run final errors (the percentiles and the histogram need every
-    one: 16 N bytes a run), sums for the means (NEES, formation errors, gated
-    updates), and the full histories of the few runs kept for figures.
+    Keeps, per run, the final errors (the percentiles and the histogram need
+    every one) and the NEES with their degrees of freedom: ``(3N + 1) · 8 + N + 1``
+    bytes a run (59 for two vehicles), no per-step arrays; sums for the formation
+    errors and the gated updates; and the full histories of the few runs kept for
+    figures.
 
     Attributes
     ----------
@@ -172,13 +181,16 @@ class MonteCarloSummary:
         Each vehicle's arrival step.
     final_errors, dead_reckoning_errors : ndarray, shape (R, N)
         ‖p̂i − pi‖ at each vehicle's arrival, EKF and dead reckoning [m].
-    nees_sum : float
-        Σ over runs of the full-state NEES at step K.
-    nees_vehicle_sum : ndarray, shape (N,)
-        Σ over runs of each vehicle's pose NEES at its arrival.
-    nees_dof_sum : ndarray of int, shape (N+1,)
-        Σ over runs of the NEES degrees of freedom (:meth:`MonteCarloResult.nees_dof`):
-        the full state's, then each vehicle's.
+    nees_full : ndarray, shape (R,)
+        NEES of the full state at step K, over the covariance's support
+        (:func:`nees_on_support`: 0 where it has no degree of freedom).
+    nees_vehicle : ndarray, shape (R, N)
+        NEES of each vehicle's pose at its arrival (the same rule).
+    nees_full_dof, nees_vehicle_dof : ndarray of :data:`DOF_DTYPE`, shapes (R,), (R, N)
+        Their degrees of freedom (:meth:`MonteCarloResult.nees_dof`).
+    block_runs : tuple of int
+        Runs of each block merged, in order (they sum to R): the sums of
+        :meth:`anees` are taken block by block, as the blocks were simulated.
     formation_sq_sum : ndarray, shape (2, 2)
         Σ over runs of the squared ``[common, relative]`` formation errors
         (:meth:`MonteCarloResult.formation_errors`), rows ``[EKF, dead reckoning]`` [m²].
@@ -192,25 +204,32 @@ class MonteCarloSummary:
     arrival_step: tuple[int, ...]
     final_errors: np.ndarray
     dead_reckoning_errors: np.ndarray
-    nees_sum: float
-    nees_vehicle_sum: np.ndarray
-    nees_dof_sum: np.ndarray
+    nees_full: np.ndarray
+    nees_vehicle: np.ndarray
+    nees_full_dof: np.ndarray
+    nees_vehicle_dof: np.ndarray
+    block_runs: tuple[int, ...]
     formation_sq_sum: np.ndarray
     gated: int
     est_history: np.ndarray
     cov_history: np.ndarray
 
     def __post_init__(self) -> None:
-        """Check that the per-run arrays and the sums describe the same N vehicles."""
+        """Check that the per-run arrays and the sums describe the same R runs of N vehicles."""
         n = len(self.arrival_step)
         shapes = (self.final_errors.shape, self.dead_reckoning_errors.shape,
-                  np.shape(self.nees_vehicle_sum), np.shape(self.formation_sq_sum),
-                  np.shape(self.nees_dof_sum))  # fmt: skip
+                  self.nees_vehicle.shape, self.nees_vehicle_dof.shape,
+                  self.nees_full.shape, self.nees_full_dof.shape,
+                  np.shape(self.formation_sq_sum))  # fmt: skip
         runs = self.final_errors.shape[0] if self.final_errors.ndim == 2 else -1
-        if shapes != ((runs, n), (runs, n), (n,), (2, 2), (n + 1,)) or runs < 1:
+        if shapes != ((runs, n),) * 4 + ((runs,),) * 2 + ((2, 2),) or runs < 1:
             raise ValueError(
-                f"expected final errors (R, {n}) with R ≥ 1, vehicle NEES sums ({n},) and "
-                f"formation sums (2, 2); got {shapes}"
+                f"expected final errors, vehicle NEES and their dof (R, {n}) with R ≥ 1, "
+                f"full-state NEES and dof (R,) and formation sums (2, 2); got {shapes}"
+            )
+        if sum(self.block_runs) != runs or min(self.block_runs, default=0) < 1:
+            raise ValueError(
+                f"expected block runs ≥ 1 summing to R = {runs}, got {self.block_runs}"
             )
 
     @classmethod
@@ -220,9 +239,9 @@ class MonteCarloSummary:
         """The summary of all runs of ``parts``, in order (histories from the first part).
 
         ``parts`` may be a generator that simulates each block as it is asked for:
-        given the total ``runs``, the final errors go straight into arrays of that
-        size and each part can be dropped once copied, so the memory is the result's
-        plus one block's.  Without ``runs`` the parts are collected first.
+        given the total ``runs``, the per-run arrays go straight into arrays of
+        that size and each part can be dropped once copied, so the memory is the
+        result's plus one block's.  Without ``runs`` the parts are collected first.
 
         Raises
         ------
@@ -237,32 +256,33 @@ class MonteCarloSummary:
         if first is None:
             raise ValueError("expected at least one block summary, got none")
         n = first.vehicles
-        final, dr = np.empty((runs, n)), np.empty((runs, n))
-        nees, nees_vehicle, nees_dof = 0.0, np.zeros(n), np.zeros(n + 1, dtype=np.int64)
-        formation, gated, at = np.zeros((2, 2)), 0, 0
+        per_run = {  # name -> (array of all runs, the part's array)
+            "final_errors": np.empty((runs, n)),
+            "dead_reckoning_errors": np.empty((runs, n)),
+            "nees_full": np.empty(runs),
+            "nees_vehicle": np.empty((runs, n)),
+            "nees_full_dof": np.empty(runs, dtype=DOF_DTYPE),
+            "nees_vehicle_dof": np.empty((runs, n), dtype=DOF_DTYPE),
+        }
+        formation, gated, at, blocks = np.zeros((2, 2)), 0, 0, []
         for p in itertools.chain([first], it):
             if p.arrival_step != first.arrival_step or not np.array_equal(p.truth, first.truth):
                 raise ValueError("expected block summaries of one trajectory, got several")
             if at + p.runs > runs:
                 raise ValueError(f"expected {runs} runs in all, got more")
-            final[at : at + p.runs] = p.final_errors
-            dr[at : at + p.runs] = p.dead_reckoning_errors
-            nees += p.nees_sum
-            nees_vehicle += p.nees_vehicle_sum
-            nees_dof += p.nees_dof_sum
+            for name, out in per_run.items():
+                out[at : at + p.runs] = getattr(p, name)
             formation += p.formation_sq_sum
             gated += p.gated
+            blocks.extend(p.block_runs)
             at += p.runs
         if at != runs:
             raise ValueError(f"expected {runs} runs in all, got {at}")
         return cls(
             truth=first.truth,
             arrival_step=first.arrival_step,
-            final_errors=final,
-            dead_reckoning_errors=dr,
-            nees_sum=float(nees),
-            nees_vehicle_sum=nees_vehicle,
-            nees_dof_sum=nees_dof,
+            **per_run,
+            block_runs=tuple(blocks),
             formation_sq_sum=formation,
             gated=gated,
             est_history=first.est_history,
@@ -288,13 +308,26 @@ class MonteCarloSummary:
         return self.dead_reckoning_errors
 
     def anees(self) -> tuple[float, np.ndarray]:
-        """Average NEES: ``Σ_r ε_r / R`` of the full state and of each vehicle's pose (N,)."""
-        return self.nees_sum / self.runs, self.nees_vehicle_sum / self.runs
+        """Average NEES: ``Σ_r ε_r / R`` of the full state and of each vehicle's pose (N,).
+
+        A NEES with no degree of freedom counts as ``ε_r = 0`` (:func:`nees_on_support`).
+        The sum is taken over each block (numpy's sum), then over the blocks in
+        order: the floating-point sum the streamed evaluator has always taken, so a
+        seed gives the same ANEES to the bit; any other order agrees to rounding
+        (about 1e-15 relative).
+        """
+        full, per = 0.0, np.zeros(self.vehicles)
+        for a, b in itertools.pairwise(itertools.accumulate(self.block_runs, initial=0)):
+            full += float(np.sum(self.nees_full[a:b]))
+            per += self.nees_vehicle[a:b].sum(axis=0)
+        return full / self.runs, per / self.runs
 
     def mean_dof(self) -> tuple[float, np.ndarray]:
         """Mean NEES degrees of freedom: the full state's and each vehicle's (N,)."""
-        d = self.nees_dof_sum / self.runs
-        return float(d[0]), d[1:]
+        return (
+            float(np.sum(self.nees_full_dof, dtype=np.int64) / self.runs),
+            np.sum(self.nees_vehicle_dof, axis=0, dtype=np.int64) / self.runs,
+        )
 
     def formation_rmse(self) -> np.ndarray:
         """RMS ``[common, relative]`` formation errors, rows ``[EKF, dead reckoning]`` [m]."""

@@ -17,12 +17,20 @@ on purpose (:class:`ScenarioError`, :class:`PlanningError`,
 one line: any other exception is a bug and keeps its traceback (exit 1, Python's),
 so that it can be seen and reported; ``--out`` is then left as it was too.
 
-The outputs (``trajectory.json``, ``metrics.json``, the figures) are one set,
+The outputs (``trajectory.json``, ``metrics.json``, ``runs.npz``, the figures) are one set,
 written aside and swapped in whole (:mod:`planner.app.output` states the exact
 guarantees): at every instant ``--out`` holds either the previous complete set or
 the new one, and the new set holds only what this run produced.  Output files get
 the mode ``open`` gives them (``0666 & ~umask``: 0644 under the usual umask 022),
 figures and JSON alike.
+
+``runs.npz`` (numpy's ``savez``, uncompressed, numeric arrays only, so
+``np.load(path)`` needs no ``allow_pickle``) holds every Monte Carlo run's final
+errors and NEES, and the seed, runs, block size, steps and measurement rows that
+fix each run's noise draws; ``metrics.json``'s error statistics and ANEES follow
+from it (:meth:`planner.evaluation.montecarlo.Evaluation.run_arrays` lists the
+keys and how; the evaluator's module docstring says when run r of two plans
+shares its draws).  It is written with or without ``--no-plots``.
 """
 
 from __future__ import annotations
@@ -209,6 +217,7 @@ def _run(args: argparse.Namespace) -> int:
         metrics = plan_metrics(args.planner, scenario, args.seed, result, evaluation)
         _write(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
         _write(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
+        _write_arrays(out.staging / "runs.npz", evaluation.run_arrays())
         if not args.no_plots:
             from planner.app.figures import save_figures
 
@@ -251,3 +260,11 @@ def _write(path: Path, text: str) -> None:
     """Write ``text`` to a new file ``path`` in the staging directory (mode ``0666 & ~umask``)."""
     with open(path, "x", encoding="utf-8") as fh:
         fh.write(text)
+
+
+def _write_arrays(path: Path, arrays: dict) -> None:
+    """Write ``arrays`` to a new ``.npz`` file ``path`` (``np.savez``: uncompressed, no pickles)."""
+    import numpy as np
+
+    with open(path, "xb") as fh:
+        np.savez(fh, **arrays)

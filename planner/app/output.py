@@ -1,14 +1,15 @@
 """The output directory as one set: checked before any work, written aside, swapped in whole.
 
-``plan.py`` writes ``trajectory.json``, ``metrics.json`` and the figures as one
-set into ``--out``.  :class:`OutputSet` makes that set consistent:
+``plan.py`` writes ``trajectory.json``, ``metrics.json``, ``runs.npz`` and the
+figures as one set into ``--out``.  :class:`OutputSet` makes that set consistent:
 
 1. **Checked before any work.**  :meth:`OutputSet.open` (called before planning)
    refuses, with an :class:`OutputError` of one line: an ``--out`` that exists and
    is not a directory; one under a file; one whose parent cannot be written (it
    creates the missing parents and the lock file there, so a read-only or
    permission-denied location fails now, not after the Monte Carlo); and an
-   existing directory holding anything but regular ``*.json`` and ``*.png`` files,
+   existing directory holding anything but regular files with the suffixes of
+   :data:`OUTPUT_SUFFIXES` (``*.json``, ``*.png``, ``*.csv``, ``*.npz``),
    or the current directory or one of its parents, so that ``--out .`` or
    ``--out ~`` is refused, never emptied.
 2. **One writer.**  It takes an exclusive ``fcntl.flock`` on the lock file
@@ -64,9 +65,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-#: Suffixes of the files coopnav's tools write (plan.py: JSON and figures; the sweep
-#: also a CSV table); an existing --out holding anything else is refused.
-OUTPUT_SUFFIXES = (".json", ".png", ".csv")
+#: Suffixes of the files coopnav's tools write (plan.py: JSON, the per-run arrays
+#: runs.npz and figures; the sweep also a CSV table); an existing --out holding
+#: anything else is refused.
+OUTPUT_SUFFIXES = (".json", ".png", ".csv", ".npz")
 _DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 

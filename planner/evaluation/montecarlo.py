@@ -1,4 +1,4 @@
-"""Trajectory + Scenario → Monte Carlo metrics (the evaluator every planner feeds).
+"""Trajectory + Scenario → Monte Carlo metrics and per-run arrays (the evaluator of every plan).
 
 Runs :func:`estimation.montecarlo.simulate` in fixed blocks of :data:`BLOCK`
 runs, each block with its own child of ``SeedSequence(seed)``, so the results
@@ -6,8 +6,41 @@ depend only on the seed and the number of runs (not on how the work is split)
 and progress can be reported between blocks.  Each block is reduced to its
 :class:`~estimation.montecarlo.result.MonteCarloSummary` as soon as it is done,
 and its per-step arrays and noise draws are dropped: the memory is that of one
-block plus 16 N bytes a run (the final errors, which the percentiles need), so
-``runs`` is bounded by :data:`MAX_RUNS` (0.32 GB of final errors for two vehicles).
+block plus ``(3N + 1) · 8 + N + 1`` bytes a run (the final errors, which the
+percentiles need, and the NEES with their degrees of freedom: 59 bytes for two
+vehicles), so ``runs`` is bounded by :data:`MAX_RUNS` (0.6 GB for two vehicles).
+
+**Per-run arrays** (:meth:`Evaluation.run_arrays`, ``plan.py``'s ``runs.npz``):
+every run's final errors and NEES, from which ``metrics.json``'s ``final_error``,
+``dead_reckoning_final_error`` and ``anees`` follow (the method's docstring says
+how).
+
+**Which runs share their noise.**  Run ``r`` is run ``r mod BLOCK`` of block
+``b = r // BLOCK``, which holds ``n_b = min(BLOCK, runs − b · BLOCK)`` runs.  Block
+``b`` draws from ``default_rng(SeedSequence(seed).spawn(…)[b])`` (child ``b``
+whatever the trajectory), in one fixed order
+(:func:`~estimation.montecarlo.draw_noise`): ``(n_b, K, 2N)`` odometry draws,
+then ``(n_b, K, m)`` measurement draws, then ``(n_b, 3N)`` initial errors, each
+filled in C order.  Run ``r``'s draws are therefore slices of one stream at
+offsets set by ``n_b``, ``K``, ``N`` and ``m``.  So for two evaluations with the
+same ``seed`` and :data:`BLOCK`:
+
+- run ``r`` gets **the same standard-normal draws** (odometry, measurement and
+  initial) exactly when its block holds as many runs in both (true for every run
+  when ``runs`` is the same, and for every run of a full block otherwise) and
+  the trajectories have the same number of steps ``K``, vehicles ``N`` and
+  measurement rows ``m``;
+- with the same ``n_b``, ``K`` and ``N`` but another ``m``, only the odometry
+  draws are shared; with another ``K`` or ``N`` (or ``n_b``), no run's draws are
+  the same in general.
+
+Identical draws are identical noise only where both plans use them alike: the
+odometry draws are scaled by the scenario's control noise and zeroed while a
+vehicle holds after its arrival, the measurement draws by the sensor sigmas, and
+a row out of range is not used, so the noise realised along two plans differs
+where their arrival steps or ranges differ.  ``runs.npz`` records ``seed``,
+``runs``, ``block``, ``steps``, ``vehicles``, ``measurement_rows`` and
+``arrival_step`` so that a paired comparison can check these conditions.
 """
 
 from __future__ import annotations
@@ -20,6 +53,7 @@ import numpy as np
 
 from estimation import montecarlo
 from estimation.montecarlo.result import MonteCarloSummary
+from estimation.rollout import FilterConfig
 from planner.evaluation.errors import EvaluationError
 from planner.evaluation.metrics import evaluation_metrics
 from planner.problem.filtering import filter_config, predicted_covariance
@@ -28,17 +62,86 @@ from planner.problem.trajectory import Trajectory
 
 #: Runs per block; fixed so that a seed always yields the same draws.
 BLOCK = 250
-#: Most runs one evaluation takes: the per-run final errors it keeps are 16 N bytes a run.
+#: Most runs one evaluation takes: it keeps (3N + 1) · 8 + N + 1 bytes a run (module docstring).
 MAX_RUNS = 10_000_000
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Metrics plus the arrays the figures need."""
+    """Metrics plus the arrays the figures and ``runs.npz`` need.
+
+    Attributes
+    ----------
+    metrics : dict
+        The evaluator's part of ``metrics.json`` (:func:`evaluate`).
+    result : MonteCarloSummary
+        All runs.
+    predicted_cov : ndarray, shape (K+1, 3N, 3N)
+        Predicted covariance along the plan.
+    seed : int
+        Seed of the noise draws.
+    steps, measurement_rows : int
+        The trajectory's steps K and the sensor suite's rows m: with ``seed``,
+        the runs and :data:`BLOCK` they fix every run's draws (module docstring).
+    """
 
     metrics: dict
     result: MonteCarloSummary
     predicted_cov: np.ndarray
+    seed: int
+    steps: int
+    measurement_rows: int
+
+    def run_arrays(self) -> dict[str, np.ndarray]:
+        """The per-run arrays of ``runs.npz``, numeric only (no pickled objects).
+
+        ========================  ================  =======  ===============================
+        key                       shape             dtype    meaning
+        ========================  ================  =======  ===============================
+        ``seed``                  ()                uint64   seed of the noise draws
+        ``runs``                  ()                int64    R
+        ``block``                 ()                int64    runs per block (:data:`BLOCK`)
+        ``steps``                 ()                int64    K
+        ``vehicles``              ()                int64    N
+        ``measurement_rows``      ()                int64    m
+        ``arrival_step``          (N,)              int64    each vehicle's arrival step
+        ``run``                   (R,)              int64    run index r = 0 … R−1
+        ``final_error``           (R, N)            float64  EKF ‖p̂i − pi‖ at vehicle i's
+                                                             arrival [m]
+        ``dead_reckoning_error``  (R, N)            float64  the same, dead reckoning on the
+                                                             same draws [m]
+        ``nees_full``             (R,)              float64  NEES of the full state at step K
+        ``nees_full_dof``         (R,)              int8     its degrees of freedom
+        ``nees_vehicle``          (R, N)            float64  NEES of vehicle i's pose at its
+                                                             arrival
+        ``nees_vehicle_dof``      (R, N)            int8     their degrees of freedom
+        ========================  ================  =======  ===============================
+
+        A NEES with 0 degrees of freedom (a state known exactly) is NaN.  The
+        metrics follow: ``final_error[i]`` and ``dead_reckoning_final_error[i]``
+        are the mean, ``var`` (ddof 0), RMSE and the 50th and 95th percentiles
+        (numpy's linear interpolation) of column i; ``anees.full`` is
+        ``nansum(nees_full) / R`` and ``anees.vehicles[i]``
+        ``nansum(nees_vehicle[:, i]) / R`` (``null`` when every run of it has 0
+        dof); ``anees.dof`` are the means of the dof arrays.
+        """
+        res = self.result
+        return {
+            "seed": np.array(self.seed, dtype=np.uint64),
+            "runs": np.array(res.runs, dtype=np.int64),
+            "block": np.array(BLOCK, dtype=np.int64),
+            "steps": np.array(self.steps, dtype=np.int64),
+            "vehicles": np.array(res.vehicles, dtype=np.int64),
+            "measurement_rows": np.array(self.measurement_rows, dtype=np.int64),
+            "arrival_step": np.array(res.arrival_step, dtype=np.int64),
+            "run": np.arange(res.runs, dtype=np.int64),
+            "final_error": res.final_error(),
+            "dead_reckoning_error": res.dead_reckoning_error(),
+            "nees_full": np.where(res.nees_full_dof > 0, res.nees_full, np.nan),
+            "nees_full_dof": res.nees_full_dof,
+            "nees_vehicle": np.where(res.nees_vehicle_dof > 0, res.nees_vehicle, np.nan),
+            "nees_vehicle_dof": res.nees_vehicle_dof,
+        }
 
 
 def check_runs(runs: object, name: str = "runs") -> int:
@@ -109,16 +212,25 @@ def evaluate(
             f"expected a trajectory with the scenario's dt = {scenario.dt:g} s, "
             f"got dt = {trajectory.dt:g} s"
         )
-    blocks = _blocks(trajectory, scenario, runs, int(seed), keep, progress)
+    config = filter_config(scenario)
+    blocks = _blocks(trajectory, scenario, config, runs, int(seed), keep, progress)
     result = MonteCarloSummary.merge(blocks, runs=runs)
     P_pred = predicted_covariance(trajectory, scenario)
     metrics = evaluation_metrics(result, trajectory, scenario, P_pred, runs=runs, seed=seed)
-    return Evaluation(metrics=metrics, result=result, predicted_cov=P_pred)
+    return Evaluation(
+        metrics=metrics,
+        result=result,
+        predicted_cov=P_pred,
+        seed=int(seed),
+        steps=trajectory.steps,
+        measurement_rows=config.measurement_dim,
+    )
 
 
 def _blocks(
     trajectory: Trajectory,
     scenario: Scenario,
+    config: FilterConfig,
     runs: int,
     seed: int,
     keep: int,
@@ -129,7 +241,6 @@ def _blocks(
     Block b draws its noise from child b of ``SeedSequence(seed)``; its per-step
     arrays and draws are dropped before the next block is drawn.
     """
-    config = filter_config(scenario)
     moving = trajectory.moving()
     P0 = scenario.initial_covariance()
     root = np.random.SeedSequence(seed)
