@@ -91,6 +91,12 @@ def test_streamed_statistics_equal_those_of_all_runs_at_once(thesis):
     np.testing.assert_allclose(got.final_error(), full.final_error(), rtol=1e-12)
     np.testing.assert_allclose(got.dead_reckoning_error(), full.dead_reckoning_error(), rtol=1e-12)
     nees_full, nees_vehicle = full.nees()
+    dof_full, dof_vehicle = full.nees_dof()
+    np.testing.assert_allclose(got.nees_full, nees_full, rtol=1e-12)
+    np.testing.assert_allclose(got.nees_vehicle, nees_vehicle, rtol=1e-12)
+    np.testing.assert_array_equal(got.nees_full_dof, dof_full)
+    np.testing.assert_array_equal(got.nees_vehicle_dof, dof_vehicle)
+    assert got.block_runs == (evaluation.BLOCK, 37)
     anees_full, anees_vehicle = got.anees()
     np.testing.assert_allclose(anees_full, nees_full.mean(), rtol=1e-12)
     np.testing.assert_allclose(anees_vehicle, nees_vehicle.mean(axis=0), rtol=1e-12)
@@ -114,8 +120,17 @@ def test_summary_merge_checks_its_parts(thesis):
     other = dataclasses.replace(part, truth=part.truth + 1.0)
     with pytest.raises(ValueError, match="one trajectory"):
         MonteCarloSummary.merge([part, other])
-    with pytest.raises(ValueError, match=r"expected final errors \(R, 2\)"):
+    with pytest.raises(
+        ValueError, match=r"expected final errors, vehicle NEES and their dof \(R, 2\)"
+    ):
         dataclasses.replace(part, final_errors=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"got \(\(2, 2\), \(2, 2\), \(3, 2\)"):
+        dataclasses.replace(part, nees_vehicle=np.zeros((3, 2)))
+    with pytest.raises(ValueError, match=r"block runs ≥ 1 summing to R = 2, got \(1,\)"):
+        dataclasses.replace(part, block_runs=(1,))
+    with pytest.raises(ValueError, match=r"block runs ≥ 1 summing to R = 2, got \(0, 2\)"):
+        dataclasses.replace(part, block_runs=(0, 2))
+    assert MonteCarloSummary.merge([part, part]).block_runs == (2, 2)
 
 
 @pytest.mark.parametrize(
@@ -158,7 +173,7 @@ def test_evaluate_rejects_a_trajectory_on_another_clock(thesis):
 def test_non_finite_metrics_are_an_error_naming_the_keys(thesis):
     scenario, trajectory = thesis
     ev = evaluation.evaluate(trajectory, scenario, runs=2, seed=1)
-    bad = dataclasses.replace(ev.result, nees_sum=float("nan"))
+    bad = dataclasses.replace(ev.result, nees_full=np.full(2, np.nan))
     with pytest.raises(
         EvaluationError, match=r"not finite \(anees\.full\); the noise or initial_cov"
     ):

@@ -56,7 +56,7 @@ def test_a_second_run_replaces_the_whole_set(tmp_path):
     (out / "tree.png").write_bytes(b"an earlier run's figure")
     first = (out / "metrics.json").read_text()
     assert run(out, "--seed", "4") == 0
-    assert _listing(out) == ["metrics.json", "trajectory.json"]
+    assert _listing(out) == ["metrics.json", "runs.npz", "trajectory.json"]
     assert json.loads((out / "metrics.json").read_text())["seed"] == 4 != json.loads(first)["seed"]
     assert _listing(tmp_path) == ["o"]  # no staging, old-set or lock file left
 
@@ -67,7 +67,7 @@ def test_the_swap_without_rename_exchange_gives_the_same_set(tmp_path, monkeypat
     assert run(out, "--seed", "3") == 0
     (out / "stale.png").write_bytes(b"x")
     assert run(out, "--seed", "4") == 0
-    assert _listing(out) == ["metrics.json", "trajectory.json"]
+    assert _listing(out) == ["metrics.json", "runs.npz", "trajectory.json"]
     assert _listing(tmp_path) == ["o"]
 
 
@@ -166,7 +166,11 @@ def test_a_killed_run_leaves_no_lock_and_its_leftovers_are_cleaned(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     assert (tmp_path / ".o.new" / "metrics.json").exists()  # what the kill left
     assert run(out) == 0
-    assert _listing(tmp_path) == ["o"] and _listing(out) == ["metrics.json", "trajectory.json"]
+    assert _listing(tmp_path) == ["o"] and _listing(out) == [
+        "metrics.json",
+        "runs.npz",
+        "trajectory.json",
+    ]
 
 
 def test_a_crash_between_the_two_renames_is_undone_by_the_next_run(tmp_path, fake_none):
@@ -248,7 +252,7 @@ def test_output_modes_follow_the_umask(tmp_path, umask, mode):
     finally:
         os.umask(old)
     modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()}
-    assert {"metrics.json", "trajectory.json", "paths.png"} <= set(modes)
+    assert {"metrics.json", "runs.npz", "trajectory.json", "paths.png"} <= set(modes)
     assert modes == dict.fromkeys(modes, mode)
     assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~umask
 
