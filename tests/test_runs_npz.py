@@ -170,15 +170,19 @@ def test_run_r_of_two_plans_with_the_same_steps_and_rows_uses_the_same_draws(str
         np.testing.assert_allclose(b, a, rtol=1e-8)
 
 
-def test_run_r_shares_its_draws_only_when_its_block_holds_as_many_runs(straight):
+def test_run_r_shares_its_measurement_draws_only_when_its_block_holds_as_many_runs(
+    straight,
+):
     scenario, trajectory = straight
     block = evaluation.BLOCK
-    short, long = (
-        _errors(trajectory, scenario, block + 20)[0],
-        _errors(trajectory, scenario, 2 * block)[0],
-    )
-    np.testing.assert_array_equal(short[:block], long[:block])  # block 0 full in both
-    assert not np.any(short[block:] == long[block : block + 20])  # block 1: 20 vs 250 runs
+    ekf_s, dr_s = _errors(trajectory, scenario, block + 20)
+    ekf_l, dr_l = _errors(trajectory, scenario, 2 * block)
+    np.testing.assert_array_equal(ekf_s[:block], ekf_l[:block])  # block 0 full in both
+    # block 1 holds 20 runs, then 250: the measurement draws move, the odometry does
+    # not (it comes first), and with P0 = 0 dead reckoning uses the odometry alone
+    assert not np.any(ekf_s[block:] == ekf_l[block : block + 20])
+    assert scenario.initial_cov is None
+    np.testing.assert_array_equal(dr_s[block:], dr_l[block : block + 20])
 
 
 def test_another_number_of_measurement_rows_shares_only_the_odometry(straight):

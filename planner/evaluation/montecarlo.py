@@ -15,24 +15,27 @@ every run's final errors and NEES, from which ``metrics.json``'s ``final_error``
 ``dead_reckoning_final_error`` and ``anees`` follow (the method's docstring says
 how).
 
-**Which runs share their noise.**  Run ``r`` is run ``r mod BLOCK`` of block
+**Which runs share their noise.**  Run ``r`` is run ``j = r mod BLOCK`` of block
 ``b = r // BLOCK``, which holds ``n_b = min(BLOCK, runs − b · BLOCK)`` runs.  Block
 ``b`` draws from ``default_rng(SeedSequence(seed).spawn(…)[b])`` (child ``b``
 whatever the trajectory), in one fixed order
-(:func:`~estimation.montecarlo.draw_noise`): ``(n_b, K, 2N)`` odometry draws,
-then ``(n_b, K, m)`` measurement draws, then ``(n_b, 3N)`` initial errors, each
-filled in C order.  Run ``r``'s draws are therefore slices of one stream at
-offsets set by ``n_b``, ``K``, ``N`` and ``m``.  So for two evaluations with the
-same ``seed`` and :data:`BLOCK`:
+(:func:`~estimation.montecarlo.draw_noise`), each array filled in C order:
+``(n_b, K, 2N)`` odometry draws, then ``(n_b, K, m)`` measurement draws, then
+``(n_b, 3N)`` initial errors.  Run ``r``'s draws are therefore slices of one
+stream: its odometry at offset ``j · K · 2N``, its measurements at
+``n_b · K · 2N + j · K · m``, its initial error at ``n_b · K · (2N + m) + j · 3N``.
+So, for two evaluations with the same ``seed`` and :data:`BLOCK`:
 
-- run ``r`` gets **the same standard-normal draws** (odometry, measurement and
-  initial) exactly when its block holds as many runs in both (true for every run
-  when ``runs`` is the same, and for every run of a full block otherwise) and
-  the trajectories have the same number of steps ``K``, vehicles ``N`` and
-  measurement rows ``m``;
-- with the same ``n_b``, ``K`` and ``N`` but another ``m``, only the odometry
-  draws are shared; with another ``K`` or ``N`` (or ``n_b``), no run's draws are
-  the same in general.
+- run ``r`` gets **the same standard-normal draws**, all three kinds, if and only
+  if (barring coincidences of the stream) the trajectories have the same number
+  of steps ``K``, vehicles ``N`` and measurement rows ``m`` and run ``r``'s block
+  holds as many runs ``n_b`` in both: for every run when ``runs`` is the same, and
+  for every run of a block that is full in both otherwise;
+- its **odometry draws** alone are shared whenever ``K`` and ``N`` agree, whatever
+  ``m`` and ``runs``; its measurement draws and initial errors need ``n_b`` and
+  ``m`` to agree as well;
+- with another ``K`` or ``N`` no run's draws are the same (beyond the first
+  ``min(K)`` steps of odometry of each block's first run).
 
 Identical draws are identical noise only where both plans use them alike: the
 odometry draws are scaled by the scenario's control noise and zeroed while a
