@@ -34,8 +34,8 @@ So, for two evaluations with the same ``seed`` and :data:`BLOCK`:
 - its **odometry draws** alone are shared whenever ``K`` and ``N`` agree, whatever
   ``m`` and ``runs``; its measurement draws and initial errors need ``n_b`` and
   ``m`` to agree as well;
-- with another ``K`` or ``N`` no run's draws are the same (beyond the first
-  ``min(K)`` steps of odometry of each block's first run).
+- with another ``K`` or ``N`` no run's draws are the same, beyond the start of
+  the odometry of each block's first run (offset 0 in both streams).
 
 Identical draws are identical noise only where both plans use them alike: the
 odometry draws are scaled by the scenario's control noise and zeroed while a
