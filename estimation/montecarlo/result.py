@@ -256,7 +256,7 @@ class MonteCarloSummary:
         if first is None:
             raise ValueError("expected at least one block summary, got none")
         n = first.vehicles
-        per_run = {  # name -> (array of all runs, the part's array)
+        per_run = {  # attribute -> its array over all runs, filled part by part
             "final_errors": np.empty((runs, n)),
             "dead_reckoning_errors": np.empty((runs, n)),
             "nees_full": np.empty(runs),
