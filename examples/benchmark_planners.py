@@ -17,13 +17,28 @@ Usage::
 
     python examples/benchmark_planners.py [--seeds 10] [--time-limit 5] [--runs 1000]
         [--scenarios thesis examples/scenarios/obstacles.toml] [--planners ...] [--out DIR]
+        [--ompl-benchmark [--max-iterations N]]
 
 Writes ``DIR/benchmark_planners.json`` (every plan's metrics.json mapping,
 :func:`planner.evaluation.metrics.plan_metrics`) and ``DIR/benchmark_planners.md``.
-With ``--ompl-benchmark`` it also runs the OMPL-planner objects through
-``ompl.tools.Benchmark`` (:func:`planner.app.benchmark.run_benchmark`, ``--seeds``
-runs each) and writes OMPL's log ``DIR/ompl_<scenario>.log`` with the predicted
-final error, arrival time and deadline of every run.
+
+``--ompl-benchmark`` runs ``ompl.tools.Benchmark`` instead
+(:func:`planner.app.benchmark.run_benchmark`, ``--seeds`` runs per planner, seed 1):
+planners are our OMPL planners (default: every one) and any ``ompl.geometric``
+planner by its class name (``RRTstar``, ``BITstar``, ``AORRTC``, ...), logged as
+OMPL logs them (``geometric_rrt-cost``, ``geometric_RRTstar``).  Every run's plan
+gets its predicted error and the Monte Carlo final error of that same plan
+(``--runs``/``--mc-runs`` runs, mean, RMSE and p95 per vehicle) as run properties;
+our tree planners' best predicted error over time goes into the progress rows.
+For each scenario it writes ``DIR/ompl_<scenario>.log``, the Planner Arena
+database ``DIR/ompl_<scenario>.db`` (OMPL's converter), the figures
+``DIR/ompl_<scenario>_mc_error.png`` (box plot of the Monte Carlo error per
+planner) and ``DIR/ompl_<scenario>_convergence.png`` (best predicted error
+against time, from the database's progress table), and ``DIR/ompl_benchmark.md``.
+``--max-iterations N`` bounds our tree planners (OMPL's stop at the time limit).
+
+A planner name that is neither ours nor an OMPL planner class is one ``error:``
+line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -36,10 +51,11 @@ from pathlib import Path
 import numpy as np
 
 from planner import registry
-from planner.app.benchmark import benchmarkable, run_benchmark
+from planner.app import benchmark
+from planner.app.figures import save_error_boxplot
 from planner.evaluation.metrics import plan_metrics
 from planner.evaluation.montecarlo import evaluate
-from planner.problem.scenario import load_scenario
+from planner.problem.scenario import ScenarioError, load_scenario
 from planner.registry import PlanningError
 
 
@@ -106,41 +122,195 @@ def table(name: str, summary: dict[str, dict]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def ompl_table(scenario, args, planners: list[str]) -> str:
-    """Run ``ompl.tools.Benchmark`` and summarise its runs (medians over runs)."""
-    args.out.mkdir(parents=True, exist_ok=True)
-    log = args.out / f"ompl_{scenario.name}.log"
-    runs = run_benchmark(scenario, planners, time_limit=args.time_limit, runs=args.seeds, log=log)
+def _median(values: list) -> float:
+    """Median of the finite values (NaN if none)."""
+    finite = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(finite)) if finite else float("nan")
+
+
+def _vehicle_mean(row: dict, statistic: str, n_vehicles: int) -> float | None:
+    """Mean over vehicles of the run's ``mc_final_error_<statistic>_v<i>`` column."""
+    values = [row.get(f"mc_final_error_{statistic}_v{i}") for i in range(1, n_vehicles + 1)]
+    return None if any(v is None for v in values) else float(np.mean(values))
+
+
+def ompl_table(scenario, rows: list[dict], runs: int, db: Path) -> str:
+    """Medians over each planner's deadline-met runs, read back from the database ``db``."""
+    n = len(scenario.vehicles)
     lines = [
-        f"#### ompl.tools.Benchmark on {scenario.name} ({args.seeds} runs, log `{log.name}`)\n",
-        "| planner | solved | deadline met | time [s] | predicted [m] | arrival [s] |",
-        "|---|---|---|---|---|---|",
+        f"#### ompl.tools.Benchmark on {scenario.name} ({runs} runs, database `{db.name}`)\n",
+        "| planner | solved | deadline met | time [s] | predicted [m] | MC mean [m] | "
+        "MC RMSE [m] | MC p95 [m] | arrival [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, rows in runs.items():
-        ok = [r for r in rows if r["deadline met BOOLEAN"]]
-        pred = np.median([r["predicted final error REAL"] for r in ok]) if ok else np.nan
-        arr = np.median([r["arrival time REAL"] for r in ok]) if ok else np.nan
+    for name in dict.fromkeys(r["planner"] for r in rows):
+        mine = [r for r in rows if r["planner"] == name]
+        ok = [r for r in mine if r["deadline_met"]]
         lines.append(
-            f"| {name} | {sum(r['solved BOOLEAN'] for r in rows)}/{len(rows)} | "
-            f"{len(ok)}/{len(rows)} | {np.median([r['time REAL'] for r in rows]):.2f} | "
-            f"{pred:.2f} | {arr:.1f} |"
+            f"| {name} | {sum(bool(r['solved']) for r in mine)}/{len(mine)} | "
+            f"{len(ok)}/{len(mine)} | {_median([r['time'] for r in mine]):.2f} | "
+            f"{_median([r['predicted_final_error'] for r in ok]):.2f} | "
+            f"{_median([r['mc_final_error_mean'] for r in ok]):.2f} | "
+            f"{_median([_vehicle_mean(r, 'rmse', n) for r in ok]):.2f} | "
+            f"{_median([_vehicle_mean(r, 'p95', n) for r in ok]):.2f} | "
+            f"{_median([r['arrival_time'] for r in ok]):.1f} |"
         )
     return "\n".join(lines) + "\n"
 
 
+def save_convergence(path: Path, progress: dict[str, list], title: str) -> Path:
+    """Best predicted error against time, one step line per run, one colour per planner."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for k, (name, series) in enumerate(progress.items()):
+        for j, (t, value) in enumerate(series):
+            ax.step(t, value, where="post", color=f"C{k}", alpha=0.7, label=None if j else name)
+            ax.plot(t[-1:], value[-1:], "o", color=f"C{k}", markersize=3)
+    ax.set_xlabel("time since the run started [s]")
+    ax.set_ylabel("best predicted final error [m] (mean over vehicles)")
+    ax.grid(alpha=0.3)
+    if progress:
+        ax.legend(loc="best", fontsize="small")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def ompl_benchmark(scenario, args, planners: list[str]) -> str:
+    """One scenario through ``ompl.tools.Benchmark``: log, database, figures and its table."""
+    stem = args.out / f"ompl_{scenario.name}"
+    log, db = stem.with_suffix(".log"), stem.with_suffix(".db")
+    params = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
+    benchmark.run_benchmark(
+        scenario,
+        planners,
+        time_limit=args.time_limit,
+        runs=args.seeds,
+        mc_runs=args.runs,
+        params=params,
+        log=log,
+    )
+    benchmark.write_database([log], db)
+    rows = benchmark.read_runs(db)
+    names = list(dict.fromkeys(r["planner"] for r in rows))
+    errors = [
+        np.array([r["mc_final_error_mean"] for r in rows if r["planner"] == name
+                  and r["mc_final_error_mean"] is not None])
+        for name in names
+    ]  # fmt: skip
+    keep = [i for i, e in enumerate(errors) if e.size]
+    save_error_boxplot(
+        Path(f"{stem}_mc_error.png"),
+        [errors[i] for i in keep],
+        [names[i] for i in keep],
+        f"{scenario.name}: Monte Carlo final error of each run's plan\n"
+        f"(mean over vehicles, {args.runs} runs per plan)",
+    )
+    save_convergence(
+        Path(f"{stem}_convergence.png"),
+        benchmark.read_progress(db),
+        f"{scenario.name}: best predicted final error during the search",
+    )
+    return ompl_table(scenario, rows, args.seeds, db)
+
+
+def check_planners(planners: list[str], ompl: bool) -> None:
+    """Refuse, in one line, a name the chosen mode cannot run."""
+    if ompl:
+        benchmark.resolve(planners)
+        return
+    for name in planners:
+        if name in registry.names():
+            continue
+        if benchmark.ompl_class(name) is not None:
+            raise benchmark.BenchmarkError(
+                f"{name} is an OMPL planner class: it runs with --ompl-benchmark"
+            )
+        raise benchmark.BenchmarkError(
+            f"unknown planner {name!r} (known: {', '.join(registry.names())}; "
+            "with --ompl-benchmark also any ompl.geometric planner class)"
+        )
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _iterations(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--seeds", type=_count, default=10, help="plans (Benchmark runs) per planner")
     p.add_argument("--time-limit", type=float, default=5.0)
-    p.add_argument("--runs", type=int, default=1000)
+    p.add_argument(
+        "--runs", "--mc-runs", dest="runs", type=_count, default=1000,
+        help="Monte Carlo runs per plan",
+    )  # fmt: skip
     p.add_argument(
         "--scenarios", nargs="+", default=["thesis", "examples/scenarios/obstacles.toml"]
     )
-    p.add_argument("--planners", nargs="+", default=None, help="default: every registered one")
+    p.add_argument(
+        "--planners", nargs="+", default=None,
+        help="registry names (default: every one; with --ompl-benchmark every OMPL planner "
+        "of ours), and with --ompl-benchmark any ompl.geometric class (RRTstar, BITstar, ...)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("examples/output"))
-    p.add_argument("--ompl-benchmark", action="store_true", help="also run ompl.tools.Benchmark")
+    p.add_argument(
+        "--ompl-benchmark", action="store_true",
+        help="run ompl.tools.Benchmark instead: log, database and figures in --out",
+    )  # fmt: skip
+    p.add_argument(
+        "--max-iterations", type=_iterations, default=None,
+        help="with --ompl-benchmark: bound our tree planners' iterations",
+    )  # fmt: skip
     args = p.parse_args(argv)
-    planners = args.planners or registry.names()
+    try:
+        if args.ompl_benchmark:
+            planners = args.planners or benchmark.benchmarkable()
+            check_planners(planners, ompl=True)
+            return ompl_main(args, planners)
+        planners = args.planners or registry.names()
+        check_planners(planners, ompl=False)
+        return families_main(args, planners)
+    except (ScenarioError, benchmark.BenchmarkError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def ompl_main(args, planners: list[str]) -> int:
+    """``--ompl-benchmark``: every scenario through ``ompl.tools.Benchmark``."""
+    scenarios = [load_scenario(spec) for spec in args.scenarios]
+    for scenario in scenarios:
+        registry.check_tables(scenario)
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = [
+        f"ompl.tools.Benchmark: {args.seeds} runs per planner, {args.time_limit:g} s limit, "
+        f"{args.runs} Monte Carlo runs per plan (noise seed 1 for every plan).\n"
+    ]
+    for scenario in scenarios:
+        report.append(ompl_benchmark(scenario, args, planners))
+        print(report[-1], file=sys.stderr, flush=True)
+    (args.out / "ompl_benchmark.md").write_text("\n".join(report))
+    print("\n".join(report))
+    return 0
+
+
+def families_main(args, planners: list[str]) -> int:
+    """Planners against the families: plan, evaluate that plan, summarise."""
     rows: list[dict] = []
     report = [
         f"Planners vs families: {args.seeds} seeds, {args.time_limit:g} s limit, "
@@ -158,9 +328,6 @@ def main(argv: list[str] | None = None) -> int:
             summary[planner] = summarise(mine)
             print(f"{scenario.name} {planner}: {summary[planner]}", file=sys.stderr, flush=True)
         report.append(table(scenario.name, summary))
-        if args.ompl_benchmark:
-            ompl = [p for p in planners if p in benchmarkable()]
-            report.append(ompl_table(scenario, args, ompl))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "benchmark_planners.json").write_text(json.dumps(rows, indent=1))
     (args.out / "benchmark_planners.md").write_text("\n".join(report))
