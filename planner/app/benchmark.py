@@ -28,7 +28,9 @@ Each run also gets, for the plan that run produced (:data:`PROPERTIES`,
 
 A run without an exact solution has these empty (``NULL`` in the database).  The
 number of Monte Carlo runs and their seed are experiment parameters
-(``addExperimentParameter``: columns ``mc_runs`` and ``mc_seed`` of ``experiments``).
+(``addExperimentParameter``: columns ``mc_runs`` and ``mc_seed`` of ``experiments``;
+named with underscores, as the converter joins an experiment property's words
+without a separator, while it joins a run property's with ``_``).
 
 Our tree planners also get progress rows (``progress`` table): the predicted
 final error of the plan they would return, ``best predicted error REAL``, against
@@ -311,8 +313,8 @@ def run_benchmark(
         gc.collect()
         raise
     bench = tools.Benchmark(problem.setup, f"coopnav-{scenario.name}")
-    bench.addExperimentParameter("mc runs", "INTEGER", str(mc_runs))
-    bench.addExperimentParameter("mc seed", "INTEGER", str(mc_seed))
+    bench.addExperimentParameter("mc_runs", "INTEGER", str(mc_runs))
+    bench.addExperimentParameter("mc_seed", "INTEGER", str(mc_seed))
     progress: dict[str, _Progress] = {}
     for logged, planner in objects.items():
         if isinstance(planner, TreePlanner):

@@ -1,0 +1,210 @@
+"""The OMPL benchmark database (issue 10, item 1): examples/benchmark_planners.py --ompl-benchmark.
+
+One small run (rrt-cost bounded by iterations, OMPL's RRTConnect by class name, two
+runs each, 50 Monte Carlo runs per plan) is shared by the database tests; every
+planner is bounded by iterations or stops at its first solution, so the time
+limit is only a backstop.
+"""
+
+from __future__ import annotations
+
+import gc
+import importlib.util
+import math
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner import evaluate, make_planner, make_problem, solution_trajectory
+from planner.app import benchmark
+from planner.problem.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS, MC_RUNS, ITERATIONS = 2, 50, 40
+MC_COLUMNS = [f"mc_final_error_{s}_v{i}" for i in (1, 2) for s in ("mean", "rmse", "p95")]
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location(
+        "benchmark_planners", ROOT / "examples" / "benchmark_planners.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def example():
+    return _example()
+
+
+@pytest.fixture(scope="module")
+def small_run(example, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "out"
+    argv = ["--ompl-benchmark", "--planners", "rrt-cost", "RRTConnect", "--seeds", str(RUNS),
+            "--runs", str(MC_RUNS), "--max-iterations", str(ITERATIONS), "--time-limit", "60",
+            "--scenarios", "thesis", "--out", str(out)]  # fmt: skip
+    assert example.main(argv) == 0
+    return out
+
+
+def _rows(db: Path, sql: str, *args) -> list[tuple]:
+    with sqlite3.connect(db) as conn:
+        return conn.execute(sql, args).fetchall()
+
+
+def test_outputs_written(small_run):
+    names = sorted(p.name for p in small_run.iterdir())
+    assert names == [
+        "ompl_benchmark.md",
+        "ompl_thesis.db",
+        "ompl_thesis.log",
+        "ompl_thesis_convergence.png",
+        "ompl_thesis_mc_error.png",
+    ]
+    for png in small_run.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_planners_logged_under_ompl_names(small_run):
+    names = [r[0] for r in _rows(small_run / "ompl_thesis.db", "SELECT name FROM plannerConfigs")]
+    assert names == ["geometric_rrt-cost", "geometric_RRTConnect"]
+
+
+def test_every_run_has_predicted_and_monte_carlo_errors(small_run):
+    rows = benchmark.read_runs(small_run / "ompl_thesis.db")
+    assert [r["planner"] for r in rows] == ["geometric_rrt-cost"] * RUNS + [
+        "geometric_RRTConnect"
+    ] * RUNS
+    for r in rows:
+        assert r["solved"] == 1
+        values = [r[c] for c in ["predicted_final_error", "mc_final_error_mean", *MC_COLUMNS]]
+        assert all(v is not None and math.isfinite(v) and v > 0 for v in values), r["planner"]
+        # The headline is the mean over vehicles of the per-vehicle columns.
+        means = [r["mc_final_error_mean_v1"], r["mc_final_error_mean_v2"]]
+        assert r["mc_final_error_mean"] == pytest.approx(np.mean(means), rel=1e-12)
+        pred = [r["predicted_final_error_v1"], r["predicted_final_error_v2"]]
+        assert r["predicted_final_error"] == pytest.approx(np.mean(pred), rel=1e-12)
+        # RMSE ≥ mean (Jensen).
+        assert r["mc_final_error_rmse_v1"] >= r["mc_final_error_mean_v1"]
+    mc = _rows(small_run / "ompl_thesis.db", "SELECT mc_runs, mc_seed FROM experiments")
+    assert mc == [(MC_RUNS, 1)]
+
+
+def test_monte_carlo_belongs_to_the_logged_plan(small_run):
+    """The first rrt-cost run is the plan the library makes with the same seed and bound."""
+    scenario = load_scenario("thesis")
+    problem = make_problem(scenario, 1)
+    planner = make_planner("rrt-cost", problem, 1, max_iterations=ITERATIONS)
+    problem.setup.setPlanner(planner)
+    problem.setup.solve(60.0)
+    trajectory = solution_trajectory(problem)
+    del planner
+    problem.release()
+    gc.collect()
+    final = evaluate(trajectory, scenario, runs=MC_RUNS, seed=1).metrics["final_error"]
+    first = benchmark.read_runs(small_run / "ompl_thesis.db")[0]
+    assert first["planner"] == "geometric_rrt-cost"
+    for i, f in enumerate(final, 1):
+        for s in ("mean", "rmse", "p95"):
+            assert first[f"mc_final_error_{s}_v{i}"] == pytest.approx(f[s], rel=1e-9)
+    assert first["arrival_time"] == pytest.approx(max(trajectory.arrival_time))
+
+
+def test_progress_rows_for_rrt_cost(small_run):
+    db = small_run / "ompl_thesis.db"
+    progress = benchmark.read_progress(db)
+    assert list(progress) == ["geometric_rrt-cost"]
+    runs = {r["id"]: r for r in benchmark.read_runs(db)}
+    series = progress["geometric_rrt-cost"]
+    assert len(series) == RUNS
+    ids = [r[0] for r in _rows(db, "SELECT DISTINCT runid FROM progress ORDER BY runid")]
+    for run_id, (t, value) in zip(ids, series, strict=True):
+        assert len(t) >= 1 and np.all(np.diff(t) > 0)
+        # The anytime best never gets worse, and ends at the logged plan's prediction.
+        assert np.all(np.diff(value) <= 1e-9)
+        assert value[-1] == pytest.approx(runs[run_id]["predicted_final_error"], rel=1e-9)
+        assert t[-1] == pytest.approx(runs[run_id]["time"], abs=1e-5)
+
+
+def test_printed_table_reads_the_database(small_run):
+    text = (small_run / "ompl_benchmark.md").read_text()
+    lines = [line for line in text.splitlines() if line.startswith("| geometric_")]
+    assert [line.split(" | ")[0] for line in lines] == [
+        "| geometric_rrt-cost",
+        "| geometric_RRTConnect",
+    ]
+    assert all(f"{RUNS}/{RUNS} | {RUNS}/{RUNS}" in line for line in lines)
+    assert "nan" not in text
+
+
+def test_baseline_names_log_as_ompl_names():
+    """``ompl-rrt`` is logged as OMPL's RRT; naming one OMPL planner twice is refused."""
+    scenario = load_scenario("thesis")
+    out = benchmark.run_benchmark(scenario, ["ompl-rrt"], time_limit=60.0, runs=1, mc_runs=2)
+    assert list(out) == ["geometric_RRT"]
+    with pytest.raises(benchmark.BenchmarkError, match="logged as geometric_RRTConnect"):
+        benchmark.run_benchmark(scenario, ["ompl-rrtconnect", "RRTConnect"], runs=1, mc_runs=2)
+
+
+@pytest.mark.parametrize(
+    ("planners", "match"),
+    [
+        (["NoSuchPlanner"], "unknown planner 'NoSuchPlanner': neither ours"),
+        (["rrtstar"], "unknown planner 'rrtstar'"),
+        (["SimpleSetup"], "unknown planner 'SimpleSetup'"),  # in ompl.geometric, not a planner
+        (["straight"], "straight designs a trajectory"),
+        (["RRT", "RRT"], "planner given twice: RRT"),
+    ],
+)
+def test_resolve_refuses(planners, match):
+    with pytest.raises(benchmark.BenchmarkError, match=match):
+        benchmark.resolve(planners)
+
+
+def test_bad_monte_carlo_runs_refused():
+    with pytest.raises(benchmark.BenchmarkError, match="expected 2 to 10000000 Monte Carlo runs"):
+        benchmark.run_benchmark(load_scenario("thesis"), ["RRT"], mc_runs=1)
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--ompl-benchmark", "--planners", "rrt-cost", "BITstarr"], "unknown planner 'BITstarr'"),
+        (["--ompl-benchmark", "--planners", "sine-diff"], "sine-diff designs a trajectory"),
+        (["--planners", "RRTstar"], "RRTstar is an OMPL planner class: it runs with"),
+        (["--planners", "nope"], "unknown planner 'nope'"),
+    ],
+)
+def test_bad_name_is_one_line_exit_2(example, tmp_path, capsys, extra, match):
+    out = tmp_path / "out"
+    assert example.main([*extra, "--scenarios", "thesis", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0]
+    assert not out.exists()
+
+
+def test_families_mode_output_unchanged(example, tmp_path, capsys):
+    """The default mode (no --ompl-benchmark) keeps its table and files."""
+    out = tmp_path / "out"
+    argv = ["--planners", "straight", "--seeds", "1", "--runs", "20", "--scenarios", "thesis",
+            "--out", str(out)]  # fmt: skip
+    assert example.main(argv) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "benchmark_planners.json",
+        "benchmark_planners.md",
+    ]
+    text = (out / "benchmark_planners.md").read_text()
+    assert text.startswith(
+        "Planners vs families: 1 seeds, 5 s limit, 20 Monte Carlo runs per plan."
+    )
+    assert (
+        "| planner | solved | planning time [s] | first plan [s] | predicted [m] | "
+        "MC mean ± var [m, m²] | best plan MC mean ± var | arrival [s] |" in text
+    )
+    assert "| straight | 1/1 |" in text
+    assert capsys.readouterr().out.strip() == text.strip()
