@@ -18,9 +18,14 @@
       L(A) = ∫₀ᴰ √(1 + (A k cos(k a + φ))²) da,   k = 2π/λ,
 
   equals speed × horizon, so that both vehicles arrive exactly at the deadline
-  (thesis §4.6).  The largest turn rate on a sinusoid is speed × A k² (its peak
-  curvature A k² at the crests); a family that would exceed ``max_turn_rate`` is
-  an error.
+  (thesis §4.6).  ``amplitudes = [A1, …, AN]`` in the same table flies the given
+  amplitudes instead (thesis Tables 4.1 and 4.2 list theirs): each vehicle flies
+  its arc L(Ai) at the scenario speed and arrives when it gets there, which may be
+  before or after the horizon; a late plan is then rejected by the registry's
+  :func:`~planner.registry.checked_result` with the miss in seconds (the family
+  itself builds it, so a study can still evaluate it).  The largest turn rate on
+  a sinusoid is speed × A k² (its peak curvature A k² at the crests); a family
+  that would exceed ``max_turn_rate`` is an error.
 
 Sinusoid families start with the heading of their curve (``atan(A k)`` off the
 start→goal line), not the scenario's start heading, as in the thesis.
@@ -168,33 +173,69 @@ def solve_amplitude(wavelength: float, length: float, arc: float, phase: float =
     )
 
 
+def _given_amplitude(
+    scenario: Scenario, i: int, wavelength: float, amplitude: float, phase: float, family: str
+) -> float:
+    """``amplitude`` [m] if its arc, flown at speed, fits :data:`MAX_HORIZON_STEPS` steps."""
+    key = f"planners.{family}.amplitudes[{i}]"
+    if not (math.isfinite(amplitude) and amplitude > 0):
+        raise _fail(scenario, key, f"expected a positive finite amplitude [m], got {amplitude!r}")
+    _, _, _, D = _frame(scenario, i, family)
+    arc = sine_arc_length(amplitude, wavelength, D, phase)  # flown at speed: L(A) / v seconds
+    steps = math.ceil(arc / (scenario.speed * scenario.dt) - 1e-9)
+    if steps > MAX_HORIZON_STEPS:
+        raise _fail(
+            scenario,
+            key,
+            f"{family}: vehicle {i + 1}: amplitude {amplitude:g} m makes an arc of {arc:.6g} m, "
+            f"{steps} steps at {scenario.speed:g} m/s, more than {MAX_HORIZON_STEPS}",
+        )
+    return amplitude
+
+
 def sine_positions(
-    scenario: Scenario, i: int, wavelength: float, phase: float, family: str = "sine"
+    scenario: Scenario,
+    i: int,
+    wavelength: float,
+    phase: float,
+    family: str = "sine",
+    amplitude: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """Vehicle ``i`` on its sinusoid, one point per step; returns positions and amplitude [m].
 
+    ``amplitude`` ``None`` (the default): A is solved so that the arc length is
+    speed × horizon (:func:`solve_amplitude`), arrival at the deadline.  Given: that
+    A [m] is flown at the scenario speed, arrival after L(A) / speed, before or
+    after the horizon.
+
     Errors name the scenario's file and ``planners.<family>.wavelengths[i]`` (the key
-    that changes the sinusoid), or ``horizon`` when the deadline is shorter than the line.
+    that changes the sinusoid) or ``planners.<family>.amplitudes[i]`` for a given
+    amplitude, or ``horizon`` when the deadline is shorter than the line.
     """
     key = f"planners.{family}.wavelengths[{i}]"
     if not (math.isfinite(wavelength) and wavelength > 0):
         raise _fail(scenario, key, f"expected a positive finite wavelength [m], got {wavelength!r}")
     start, e, n, D = _frame(scenario, i, family)
-    arc = scenario.speed * scenario.horizon
-    try:
-        A = solve_amplitude(wavelength, D, arc, phase)
-    except PlanningError as exc:
-        raise _fail(scenario, "horizon", f"{family}: vehicle {i + 1}: {exc}") from None
+    if amplitude is None:
+        arc = scenario.speed * scenario.horizon
+        try:
+            A = solve_amplitude(wavelength, D, arc, phase)
+        except PlanningError as exc:
+            raise _fail(scenario, "horizon", f"{family}: vehicle {i + 1}: {exc}") from None
+        fix = "use a longer wavelength"
+    else:
+        A = _given_amplitude(scenario, i, wavelength, amplitude, phase, family)
+        fix = "use a smaller amplitude or a longer wavelength"
     a = np.linspace(0.0, D, int(D * _TABLE_DENSITY) + 1)
     off = A * (np.sin(2 * math.pi * a / wavelength + phase) - math.sin(phase))
     peak_rate = scenario.speed * A * (2 * math.pi / wavelength) ** 2
     if peak_rate > scenario.max_turn_rate:
         raise _fail(
             scenario,
-            key,
+            key if amplitude is None else f"planners.{family}.amplitudes[{i}]",
             f"{family}: vehicle {i + 1}: a sinusoid of wavelength {wavelength:g} m needs "
             f"amplitude {A:.4g} m and a peak turn rate of {peak_rate:.4g} rad/s, above "
-            f"max_turn_rate {scenario.max_turn_rate:g} rad/s; use a longer wavelength",
+            f"max_turn_rate {scenario.max_turn_rate:g} rad/s; {fix}",
         )
     miss = abs(off[-1])
     if miss > scenario.goal_tolerance:
@@ -219,21 +260,31 @@ class FamilyParams:
         has vehicles (checked by :func:`make_family`, which knows the team).  Empty
         (the default): :meth:`for_team`'s defaults, 615.38 m for every vehicle for
         ``sine-inphase`` and ``sine-outphase`` (thesis Table 4.1).
+    amplitudes : tuple of float
+        Amplitude A of each vehicle, in vehicle order [m], flown as given: each
+        vehicle flies its arc at the scenario speed and arrives when it gets there,
+        before or after the horizon (a late plan is rejected by the registry with
+        its miss; :func:`make_family` still builds it).  As many as the scenario has
+        vehicles.  Empty (the default): each A is solved so that every vehicle
+        arrives at the deadline.
     """
 
     wavelengths: tuple[float, ...] = ()
+    amplitudes: tuple[float, ...] = ()
     #: Default wavelengths, repeated in turn over the team.
     defaults: ClassVar[tuple[float, ...]] = (DEFAULT_WAVELENGTH,)
 
     def __post_init__(self) -> None:
-        w = tuple(self.wavelengths)
-        if w and not _TEAM[0] <= len(w) <= _TEAM[1]:
-            raise ValueError(
-                f"expected {_TEAM[0]} to {_TEAM[1]} wavelengths [m], one per vehicle, got {list(w)}"
-            )
-        if not all(x > 0 for x in w):
-            raise ValueError(f"expected positive wavelengths [m], got {list(w)}")
-        object.__setattr__(self, "wavelengths", w)
+        for name in ("wavelengths", "amplitudes"):
+            values = tuple(getattr(self, name))
+            if values and not _TEAM[0] <= len(values) <= _TEAM[1]:
+                raise ValueError(
+                    f"expected {_TEAM[0]} to {_TEAM[1]} {name} [m], one per vehicle, "
+                    f"got {list(values)}"
+                )
+            if not all(math.isfinite(x) and x > 0 for x in values):
+                raise ValueError(f"expected positive {name} [m], got {list(values)}")
+            object.__setattr__(self, name, values)
 
     def for_team(self, n_vehicles: int) -> tuple[float, ...]:
         """One wavelength per vehicle [m]: the given list, or the defaults in turn."""
@@ -289,6 +340,8 @@ def make_family(
         (:func:`~planner.problem.scenario.check_deadline`, checked before any sampling).
     PlanningError
         Unknown family, a shape beyond the deadline, or a turn rate above the limit.
+        Given ``amplitudes`` whose arcs arrive after the horizon are no error here:
+        the trajectory is built as flown (the registered planner rejects it as late).
     """
     if name not in PARAMS:
         raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
@@ -306,9 +359,18 @@ def make_family(
                 "wavelengths",
                 f"expected {n} wavelengths [m], one per vehicle, got {len(wl)}: {list(wl)}",
             )
+        given = params.amplitudes
+        if given and len(given) != n:
+            raise planner_table(scenario, name).fail(
+                "amplitudes",
+                f"expected {n} amplitudes [m], one per vehicle, got {len(given)}: {list(given)}",
+            )
+        amps: tuple[float | None, ...] = given or (None,) * n
         # Out of phase: every second vehicle is shifted by half a wave.
         shift = math.pi if name == "sine-outphase" else 0.0
-        sines = [sine_positions(scenario, i, wl[i], shift * (i % 2), name) for i in range(n)]
+        sines = [
+            sine_positions(scenario, i, wl[i], shift * (i % 2), name, amps[i]) for i in range(n)
+        ]
         paths = tuple(p for p, _ in sines)
         info = {"wavelengths": list(wl), "amplitudes": [a for _, a in sines]}
     traj = Trajectory.from_positions(scenario.dt, paths, planner=name)

@@ -215,3 +215,97 @@ def test_thesis_heading_straight_points_vehicle_two_at_its_goal():
 def test_unknown_family():
     with pytest.raises(PlanningError, match="unknown family 'zigzag'"):
         make_family("zigzag", load_scenario("thesis"))
+
+
+# --------------------------------------------------------------------------- given amplitudes
+
+
+def _with(thesis, name, **table):
+    return dataclasses.replace(thesis, planners={name: table})
+
+
+def test_given_amplitudes_are_flown_exactly(thesis):
+    # thesis Table 4.1, different wavelengths: the listed amplitudes, flown at speed
+    wl, amps = [615.38, 666.67], [40.6, 44.65]
+    sc = _with(thesis, "sine-diff", wavelengths=wl, amplitudes=amps)
+    traj, info = make_family("sine-diff", sc)
+    assert info["amplitudes"] == amps
+    assert traj.violations(sc) == []
+    for i, (lam, A) in enumerate(zip(wl, amps, strict=True)):
+        p = traj.positions(i)[: traj.arrival_step[i] + 1]
+        y0 = thesis.vehicles[i].start[1]
+        np.testing.assert_allclose(p[:, 1] - y0, A * np.sin(2 * math.pi * p[:, 0] / lam), atol=1e-5)
+        assert np.abs(p[:, 1] - y0).max() == pytest.approx(A, rel=1e-4)
+        # arrives when the arc is flown: L(A) / speed, rounded up to a step
+        arc = sine_arc_length(A, lam, 4000.0)
+        assert traj.arrival_step[i] == math.ceil(arc / (thesis.speed * thesis.dt) - 1e-9)
+        flown = np.hypot(*np.diff(p, axis=0).T).sum()
+        assert flown == pytest.approx(arc, rel=1e-5)  # chords of 3 m: 3e-6 short of the arc
+
+
+@pytest.mark.parametrize("name", FAMILIES[1:])
+def test_given_the_solved_amplitudes_the_trajectory_is_todays(thesis, name):
+    # Without amplitudes each A is solved for the deadline, as before; flying those
+    # same amplitudes as given gives the same trajectory to round-off.
+    solved, info = make_family(name, thesis)
+    assert set(info) == {"wavelengths", "amplitudes"}
+    assert all(abs(a - thesis.horizon_steps) <= 1 for a in solved.arrival_step)
+    given, _ = make_family(name, _with(thesis, name, amplitudes=info["amplitudes"]))
+    assert given.arrival_step == solved.arrival_step
+    np.testing.assert_allclose(given.states, solved.states, atol=1e-6)
+
+
+def test_given_amplitudes_may_arrive_late_and_the_planner_says_by_how_much(thesis):
+    sc = _with(thesis, "sine-inphase", wavelengths=[2000.0, 2000.0], amplitudes=[200.0, 200.0])
+    traj, _ = make_family("sine-inphase", sc)  # built as flown, not refused
+    late = max(traj.arrival_time)
+    assert late > thesis.horizon + 1.0
+    result = registry.get("sine-inphase")(sc, seed=1, time_limit=1.0)
+    assert not result.solved and result.trajectory is not None
+    assert result.info["violations"] == [
+        f"arrives at {late:.1f} s, {late - thesis.horizon:.1f} s after the 140 s horizon"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("amplitudes", "match"),
+    [
+        (
+            [40.0],
+            r"^preset:thesis: planners\.sine-diff: expected 2 to 8 amplitudes \[m\], one per "
+            r"vehicle, got \[40\.0\]$",
+        ),
+        (
+            [40.0, 40.0, 40.0],
+            r"^preset:thesis: planners\.sine-diff\.amplitudes: expected 2 amplitudes \[m\], one "
+            r"per vehicle, got 3: \[40\.0, 40\.0, 40\.0\]$",
+        ),
+        ([40.0, 0.0], r"^preset:thesis: planners\.sine-diff: expected positive amplitudes \[m\]"),
+        ([-1.0, 40.0], r"^preset:thesis: planners\.sine-diff: expected positive amplitudes \[m\]"),
+        (["a", 40.0], r"^preset:thesis: planners\.sine-diff\.amplitudes\[0\]: expected a number"),
+        (40.0, r"^preset:thesis: planners\.sine-diff\.amplitudes: expected a list of numbers"),
+    ],
+)
+def test_bad_amplitudes_name_the_key(thesis, amplitudes, match):
+    sc = _with(thesis, "sine-diff", amplitudes=amplitudes)
+    with pytest.raises(ScenarioError, match=match):
+        make_family("sine-diff", sc)
+
+
+def test_an_amplitude_beyond_the_turn_rate_or_the_step_limit_names_its_key(thesis):
+    steep = _with(thesis, "sine-inphase", amplitudes=[41.2, 100.0])
+    match = (
+        r"^preset:thesis: planners\.sine-inphase\.amplitudes\[1\]: sine-inphase: vehicle 2: .* "
+        r"amplitude 100 m and a peak turn rate of .* above max_turn_rate 0\.15 rad/s; use a "
+        r"smaller amplitude"
+    )
+    with pytest.raises(PlanningError, match=match):
+        make_family("sine-inphase", steep)
+    huge = _with(thesis, "sine-inphase", amplitudes=[1e6, 1e6])  # a 2.5e7 m arc
+    with pytest.raises(
+        PlanningError,
+        match=r"^preset:thesis: planners\.sine-inphase\.amplitudes\[0\]: .* more than 100000$",
+    ):
+        make_family("sine-inphase", huge)
+    with pytest.raises(ValueError, match=r"expected positive amplitudes"):
+        FamilyParams(amplitudes=(40.0, math.inf))
