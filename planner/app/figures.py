@@ -142,6 +142,60 @@ def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins:
     return [*patches, line]
 
 
+def plot_error_boxplot(
+    errors: list[np.ndarray], labels: list[str], ax: Any = None, title: str = ""
+) -> dict:
+    """Final-error distributions of several trajectory types side by side (thesis Fig. 4.16).
+
+    Each box spans the 25th to 75th percentile with the median marked; whiskers
+    reach the furthest run within 1.5 interquartile ranges; a diamond marks the
+    mean.
+
+    Parameters
+    ----------
+    errors : list of ndarray
+        One array of final position errors [m] per trajectory type (any shape:
+        every run and vehicle is one sample).
+    labels : list of str
+        One label per array.
+    ax : Axes, optional
+    title : str, optional
+
+    Returns
+    -------
+    dict
+        Matplotlib's boxplot artists.
+    """
+    if len(errors) != len(labels):
+        raise ValueError(f"expected one label per error array, got {len(labels)} for {len(errors)}")
+    if ax is None:
+        plt = _plt()
+        _, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(errors) + 2.0), 4.5))
+    data = [np.ravel(e) for e in errors]
+    artists = ax.boxplot(
+        data,
+        showmeans=True,
+        meanprops={"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k"},
+        flierprops={"markersize": 2, "alpha": 0.4},
+    )
+    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right", fontsize="small")
+    ax.set_ylabel("final position error [m]")
+    ax.grid(axis="y", alpha=0.3)
+    if title:
+        ax.set_title(title)
+    return artists
+
+
+def save_error_boxplot(
+    path: Path, errors: list[np.ndarray], labels: list[str], title: str = ""
+) -> Path:
+    """:func:`plot_error_boxplot` written to ``path`` (a figure sized to the number of boxes)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(min(max(7.0, 0.8 * len(errors) + 2.0), 24.0), 5))
+    plot_error_boxplot(errors, labels, ax, title)
+    return _save(fig, path)
+
+
 def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
     """A planner's search tree and the chosen paths.
 
@@ -209,10 +263,23 @@ def plot_scene(scenario: Any, ax: Any) -> list:
 
 
 def save_figures(
-    out: Path, evaluation: Any, trajectory: Any, scenario: Any, info: dict
+    out: Path,
+    evaluation: Any,
+    trajectory: Any,
+    scenario: Any,
+    info: dict,
+    prefix: str = "",
+    label: str = "",
 ) -> list[Path]:
-    """Write the standard figure set to ``out`` and return the paths written."""
+    """Write the standard figure set to ``out`` and return the paths written.
+
+    ``paths.png``, ``paths_3d.png``, ``errors.png``, ``final_error_hist.png`` and,
+    for a tree planner (``info["tree"]``), ``tree.png``; each name starts with
+    ``prefix`` (default none: plan.py's names) so that several sets can share a
+    directory.  ``label`` names the plan in the titles (default: its planner).
+    """
     plt = _plt()
+    label = label or trajectory.planner
     res = evaluation.result
     truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
     written = []
@@ -220,34 +287,39 @@ def save_figures(
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plot_scene(scenario, ax)
     plot_paths(truth, est, ax)
-    ax.set_title(f"{trajectory.planner}: true and estimated paths (run 1)")
-    written.append(_save(fig, out / "paths.png"))
+    ax.set_title(f"{label}: true and estimated paths (run 1)")
+    written.append(_save(fig, out / f"{prefix}paths.png"))
 
     fig = plt.figure(figsize=(8, 6))
     ax = fig.add_subplot(111, projection="3d")
     plot_paths_3d(truth, est, t, ax)
-    written.append(_save(fig, out / "paths_3d.png"))
+    if label != trajectory.planner:
+        ax.set_title(label)
+    written.append(_save(fig, out / f"{prefix}paths_3d.png"))
 
     n = trajectory.n_vehicles
     width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
     fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
     for i in range(n):
         plot_position_errors(t, truth, est, cov, i, axes[:, i])
-    written.append(_save(fig, out / "errors.png"))
+    if label != trajectory.planner:
+        fig.suptitle(label)
+    written.append(_save(fig, out / f"{prefix}errors.png"))
 
     fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
     err = res.final_error()
     for i in range(n):
         plot_error_histogram(err[:, i], i, axes[0, i])
-    fig.suptitle(f"final position error over {res.runs} runs")
-    written.append(_save(fig, out / "final_error_hist.png"))
+    head = "" if label == trajectory.planner else f"{label}: "
+    fig.suptitle(f"{head}final position error over {res.runs} runs")
+    written.append(_save(fig, out / f"{prefix}final_error_hist.png"))
 
     if "tree" in info and len(info["tree"]):
         fig, ax = plt.subplots(figsize=(9, 4.5))
         plot_scene(scenario, ax)
         plot_tree(np.asarray(info["tree"]), truth, ax)
-        ax.set_title(f"{trajectory.planner}: search tree and chosen paths")
-        written.append(_save(fig, out / "tree.png"))
+        ax.set_title(f"{label}: search tree and chosen paths")
+        written.append(_save(fig, out / f"{prefix}tree.png"))
     return written
 
 
