@@ -21,7 +21,9 @@ vehicles):
   ``thesis-heading``, §4.5);
 * the thesis's three RRT rows beside ``rrt``, ``rrt-iterative`` and
   ``rrt-cost``, each planned for seeds 1..K with ``--time-limit`` seconds (the
-  Monte Carlo noise seed is the plan seed), median and spread over the seeds.
+  Monte Carlo noise seed is the plan seed), median and spread over the seeds;
+  and again with the thesis's arrival time (170, 159, 149 s, §4.8–4.10) as the
+  horizon, since the thesis's sampled paths did not keep the 140 s deadline.
 
 For each case the report gives the evidence a disagreement is explained by: the
 arrival time, the amplitudes flown, and the split of the final error into the
@@ -78,7 +80,8 @@ THESIS_RUNS = 1000
 FAMILY_SEED = 1
 
 # Variants of a case.
-DEADLINE, THESIS_AMPLITUDES, AS_IS, SEEDS = "deadline", "thesis amplitudes", "", "seeds"
+DEADLINE, THESIS_AMPLITUDES, AS_IS = "deadline", "thesis amplitudes", ""
+SEEDS, THESIS_HORIZON = "seeds", "thesis horizon"
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,9 @@ class ThesisRow:
         Short label for the boxplot of trajectory types.
     note : str
         What the thesis text says about the row, where it differs from the table.
+    arrival : float
+        The thesis's arrival time for a sampling-planner row [s] (§4.8–4.10), past
+        our 140 s deadline: the row is also run with it as the horizon.
     """
 
     key: str
@@ -123,6 +129,7 @@ class ThesisRow:
     figures: str = ""
     label: str = ""
     note: str = ""
+    arrival: float = 0.0
 
     @property
     def sinusoid(self) -> bool:
@@ -189,13 +196,15 @@ THESIS_ROWS: tuple[ThesisRow, ...] = (
               132.49, "straight", scenario="thesis-heading", figures="4.10–4.12",
               label="straight, heading"),
     ThesisRow("rrt", ("4.1", "4.2"), "RRT", "Random", 5.57, 63.92, "rrt", figures="4.17–4.19",
-              label="RRT", note="§4.8: RRT, arrives in about 170 s"),
+              label="RRT", note="§4.8: RRT, arrives in about 170 s", arrival=170.0),
     ThesisRow("rrt-iterative", ("4.1", "4.2"), "RRT", "Random", 21.36, 498.63, "rrt-iterative",
               figures="4.20–4.22", label="iterative",
-              note="§4.9: iterative sampling (21.36 / 21.51 m), arrives in about 159 s"),
+              note="§4.9: iterative sampling (21.36 / 21.51 m), arrives in about 159 s",
+              arrival=159.0),
     ThesisRow("rrt-cost", ("4.1", "4.2"), "Iterative Sampling", "Random", 13.14, 339.97,
               "rrt-cost", figures="4.23–4.25", label="cost RRT",
-              note="§4.10: RRT with the cost function, arrives in about 149 s"),
+              note="§4.10: RRT with the cost function, arrives in about 149 s",
+              arrival=149.0),
 )  # fmt: skip
 
 
@@ -209,7 +218,8 @@ class Case:
     @property
     def key(self) -> str:
         """Unique slug of the case."""
-        suffix = {DEADLINE: "-solved", THESIS_AMPLITUDES: "-thesisA"}.get(self.variant, "")
+        suffix = {DEADLINE: "-solved", THESIS_AMPLITUDES: "-thesisA",
+                  THESIS_HORIZON: f"-{self.row.arrival:g}s"}.get(self.variant, "")  # fmt: skip
         return self.row.key + suffix
 
     @property
@@ -219,20 +229,27 @@ class Case:
 
 
 def cases(rows: tuple[ThesisRow, ...] | None = None) -> list[Case]:
-    """The cases of ``rows`` (default :data:`THESIS_ROWS`): sinusoids twice, the rest once."""
+    """The cases of ``rows`` (default :data:`THESIS_ROWS`).
+
+    A sinusoid twice (amplitudes solved for the deadline, the thesis's amplitudes);
+    a sampling planner over seeds twice (our 140 s deadline, the thesis's arrival
+    as the horizon); a straight row once.
+    """
     out = []
     rows = THESIS_ROWS if rows is None else rows
     for row in rows:
         if row.sinusoid:
             out += [Case(row, DEADLINE), Case(row, THESIS_AMPLITUDES)]
         else:
-            out.append(Case(row, SEEDS if row.tree else AS_IS))
+            out += [Case(row, SEEDS), Case(row, THESIS_HORIZON)] if row.tree else [Case(row, AS_IS)]
     return out
 
 
 def case_scenario(case: Case) -> Scenario:
-    """The preset of ``case`` with its ``[planners.<family>]`` table (wavelengths, amplitudes)."""
+    """The preset of ``case``: its ``[planners.<family>]`` table, or the thesis's horizon."""
     scenario = load_scenario(case.row.scenario)
+    if case.variant == THESIS_HORIZON:
+        return dataclasses.replace(scenario, horizon=case.row.arrival)
     if not case.row.sinusoid:
         return scenario
     table: dict[str, Any] = {"wavelengths": list(case.row.wavelengths)}
@@ -412,11 +429,14 @@ def explain(row: ThesisRow, m: dict[str, Any], horizon: float, runs: int) -> str
         )
     if row.tree:
         lo, hi = m["mean_range"]
-        parts.append(
-            f"our plans keep the {horizon:g} s deadline (median arrival {late:.1f} s) "
-            f"where the thesis's did not ({row.note}); over our {m['solved']} seeds "
-            f"the mean ranges {lo:.2f}–{hi:.2f} m, the thesis ran one random plan"
-        )
+        if horizon == row.arrival:
+            flown = (f"flown with the thesis's arrival as the horizon, {horizon:g} s (median "
+                     f"arrival {late:.1f} s; {row.note})")  # fmt: skip
+        else:
+            flown = (f"our plans keep the {horizon:g} s deadline (median arrival {late:.1f} s) "
+                     f"where the thesis's did not ({row.note})")  # fmt: skip
+        parts.append(f"{flown}; over our {m['solved']} seeds the mean ranges {lo:.2f}–{hi:.2f} "
+                     "m, the thesis ran one random plan")  # fmt: skip
     return "; ".join(parts)
 
 
@@ -465,6 +485,24 @@ def findings(records: list[dict[str, Any]]) -> list[str]:
             f"{max(commons):.2f} m in these cases; the thesis's RMS √(mean²+var) is "
             f"{min(rms):.2f}–{max(rms):.2f} m."
         )
+    longer = []
+    for row in THESIS_ROWS:
+        a, b = by.get((row.key, SEEDS)), by.get((row.key, THESIS_HORIZON))
+        if row.tree and a and b and a["evaluated"] and b["evaluated"]:
+            longer.append(
+                f"`{row.planner}` {a['mean']:.2f} m (arrival {max(a['arrival_time_s']):.1f} s) → "
+                f"{b['mean']:.2f} m ({max(b['arrival_time_s']):.1f} s, horizon {row.arrival:g} s; "
+                f"common mode {a['common_rmse'][0]:.2f} → {b['common_rmse'][0]:.2f} m, dead "
+                f"reckoning's {a['common_rmse'][1]:.2f} → {b['common_rmse'][1]:.2f} m), thesis "
+                f"{row.mean:g} m"
+            )
+    if longer:
+        out.append(
+            "**Sampling planners given the thesis's flight time** (its RRT paths arrive at "
+            "170, 159 and 149 s, past the 140 s deadline ours keep; median over seeds): "
+            + "; ".join(longer)
+            + "."
+        )
     same = []
     for row in THESIS_ROWS:
         if row.transition == "In phase":
@@ -502,14 +540,15 @@ def run_case(
     """
     scenario = case_scenario(case)
     keep = 1 if (case.figured and out is not None) else 0
-    seed_list = list(range(1, seeds + 1)) if case.variant == SEEDS else [FAMILY_SEED]
+    over_seeds = case.variant in (SEEDS, THESIS_HORIZON)
+    seed_list = list(range(1, seeds + 1)) if over_seeds else [FAMILY_SEED]
     per_seed, plans, evals = [], [], []
     for seed in seed_list:
         m, plan, ev = measure_plan(case, scenario, seed, runs, time_limit, keep)
         per_seed.append(m)
         plans.append(plan)
         evals.append(ev)
-    if case.variant == SEEDS:
+    if over_seeds:
         summary = summarize_seeds(per_seed)
         pick = median_seed(per_seed)
     else:
@@ -522,7 +561,7 @@ def run_case(
         "scenario": scenario.name,
         "thesis": {"mean": case.row.mean, "var": case.row.var, "rms": case.row.thesis_rms},
         "measured": summary,
-        "per_seed": per_seed if case.variant == SEEDS else [],
+        "per_seed": per_seed if over_seeds else [],
         "verdict": verdict(case.row, summary["mean"]) if summary["evaluated"] else "no plan",
         "explanation": "",
         "figures": [],
@@ -536,7 +575,7 @@ def run_case(
             from planner.app.figures import save_figures
 
             label = f"{case.row.label} ({case.variant or case.row.planner})"
-            if case.variant == SEEDS:
+            if over_seeds:
                 label = f"{case.row.label}: {case.row.planner}, seed {seed_list[pick]}"
             files = save_figures(
                 out,
@@ -628,13 +667,33 @@ def _measured_cell(rec: dict[str, Any] | None) -> str:
     return cell
 
 
+def _arrival(rec: dict[str, Any] | None) -> str:
+    """The last vehicle's arrival [s] of a record, ``–`` without one."""
+    if rec is None or not rec["measured"]["evaluated"]:
+        return "–"
+    return f"{max(rec['measured']['arrival_time_s']):.1f}"
+
+
+def _seeds_cell(row: ThesisRow, rec: dict[str, Any] | None) -> str:
+    """A tree planner's median over seeds, with the number solved and the spread of the mean."""
+    if rec is None:
+        return "–"
+    m = rec["measured"]
+    cell = f"`{row.planner}`: {_measured_cell(rec)}"
+    if m["evaluated"]:
+        lo, hi = m["mean_range"]
+        cell += f" (median of {m['solved']}/{m['seeds']} seeds; mean {lo:.2f}–{hi:.2f})"
+    return cell
+
+
 def table_markdown(table: str, records: list[dict[str, Any]]) -> str:
     """Thesis Table ``table`` beside ours: one line per thesis row."""
     by = {(r["row"], r["variant"]): r for r in records}
     head = (
         "| motion | transition | λ1 / λ2 [m] | thesis A1 / A2 [m] | thesis mean ± var | "
-        "ours, A solved for the deadline: A1 / A2 [m] | mean ± var | ours, thesis A: "
-        "mean ± var | arrival, solved / thesis A [s] |"
+        "ours, A solved for the deadline: A1 / A2 [m] | mean ± var | ours, thesis A "
+        "(RRT: the thesis's arrival as the horizon): mean ± var | arrival, solved / thesis A "
+        "(RRT: 140 s / thesis horizon) [s] |"
     )
     lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     for row in THESIS_ROWS:
@@ -662,21 +721,16 @@ def table_markdown(table: str, records: list[dict[str, Any]]) -> str:
                 arrivals,
             ]
         else:
-            rec = by.get((row.key, SEEDS if row.tree else AS_IS))
-            ours = _measured_cell(rec)
-            arrival = "–"
-            if rec and rec["measured"]["evaluated"]:
-                arrival = f"{max(rec['measured']['arrival_time_s']):.1f}"
-                if row.tree:
-                    lo, hi = rec["measured"]["mean_range"]
-                    m = rec["measured"]
-                    ours = (
-                        f"`{row.planner}`: {ours} (median of {m['solved']}/{m['seeds']} "
-                        f"seeds; mean {lo:.2f}–{hi:.2f})"
-                    )
-                    arrival += " (median)"
-            name = f"{row.transition} ({row.scenario})" if not row.tree else row.transition
-            cells = [row.motion, name, "NA", "NA", thesis, "–", ours, "–", arrival]
+            if row.tree:
+                recs = [by.get((row.key, SEEDS)), by.get((row.key, THESIS_HORIZON))]
+                ours, longer = (_seeds_cell(row, r) for r in recs)
+                arrival = " / ".join(_arrival(r) for r in recs) + " (median)"
+                cells = [row.motion, row.transition, "NA", "NA", thesis, "–", ours, longer,
+                         arrival]  # fmt: skip
+            else:
+                rec = by.get((row.key, AS_IS))
+                cells = [row.motion, f"{row.transition} ({row.scenario})", "NA", "NA", thesis,
+                         "–", _measured_cell(rec), "–", _arrival(rec)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -761,7 +815,8 @@ def report_markdown(
         f"{AGREE_RTOL:.0%} of the thesis's mean. A sinusoid row is run twice: with the "
         "amplitudes solved so that both vehicles arrive at the 140 s deadline, and with the "
         "thesis's amplitudes flown at 30 m/s, arriving when they arrive (a late arrival is "
-        "evaluated anyway and marked late).",
+        "evaluated anyway and marked late). A sampling-planner row is run with our 140 s "
+        "deadline and again with the thesis's arrival time as the horizon.",
         "",
         "## Table 4.1",
         "",

@@ -49,13 +49,17 @@ def test_every_thesis_row_is_there_once(rep):
 
 def test_cases_run_each_sinusoid_twice_and_the_rest_once(rep):
     cases = rep.cases()
-    sines = [r for r in rep.THESIS_ROWS if r.sinusoid]
-    assert len(cases) == 2 * len(sines) + (len(rep.THESIS_ROWS) - len(sines))
+    twice = [r for r in rep.THESIS_ROWS if r.sinusoid or r.tree]
+    assert len(cases) == 2 * len(twice) + (len(rep.THESIS_ROWS) - len(twice))
     assert len({c.key for c in cases}) == len(cases)
-    for row in sines:
+    for row in rep.THESIS_ROWS:
         variants = sorted(c.variant for c in cases if c.row is row)
-        assert variants == sorted([rep.DEADLINE, rep.THESIS_AMPLITUDES])
-    assert {c.variant for c in cases if c.row.tree} == {rep.SEEDS}
+        if row.sinusoid:
+            assert variants == sorted([rep.DEADLINE, rep.THESIS_AMPLITUDES])
+        elif row.tree:
+            assert variants == sorted([rep.SEEDS, rep.THESIS_HORIZON])
+        else:
+            assert variants == [rep.AS_IS]
 
 
 def test_case_scenario_sets_the_wavelengths_and_only_the_thesis_variant_its_amplitudes(rep):
@@ -67,6 +71,10 @@ def test_case_scenario_sets_the_wavelengths_and_only_the_thesis_variant_its_ampl
         "sine-diff": {"wavelengths": [1600.0, 1142.86], "amplitudes": [112.0, 79.6]}
     }
     assert rep.case_scenario(rep.Case(_row(rep, "straight"), rep.AS_IS)).planners == {}
+    # the sampling rows also fly with the thesis's arrival (§4.8: about 170 s) as the horizon
+    rrt = _row(rep, "rrt")
+    assert rep.case_scenario(rep.Case(rrt, rep.SEEDS)).horizon == 140.0
+    assert rep.case_scenario(rep.Case(rrt, rep.THESIS_HORIZON)).horizon == rrt.arrival == 170.0
 
 
 def test_thesis_rms_and_verdict(rep):
@@ -128,6 +136,7 @@ def test_a_late_family_is_evaluated_and_says_by_how_much(rep, monkeypatch):
 def test_the_report_lists_every_thesis_row_beside_ours(rep):
     family_cases = [c for c in rep.cases() if not c.row.tree]
     tree = [c for c in rep.cases() if c.row.planner == "rrt"]  # first plan: quick
+    assert len(tree) == 2
     records, errors = rep.run_all(family_cases + tree, 5, 1, 5.0, None)
     text = rep.report_markdown(records, [], {"out": "o", "runs": 5, "seeds": 1,
                                              "time_limit": 5.0}, 1.5)  # fmt: skip
