@@ -290,7 +290,7 @@ def measure_plan(
         "violations": list(result.info.get("violations", [])),
         "planning_time_s": result.planning_time_s,
     }
-    if traj is None or not (result.solved or not case.row.tree):
+    if traj is None or (case.row.tree and not result.solved):  # a family is evaluated anyway
         return {**base, "evaluated": False}, result, None
     ev = evaluate(traj, scenario, runs=runs, seed=seed, keep=keep)
     m = ev.metrics
