@@ -164,6 +164,20 @@ def test_resolve_refuses(planners, match):
         benchmark.resolve(planners)
 
 
+@pytest.mark.parametrize(
+    ("planners", "match"),
+    [
+        (["KPIECE1"], "KPIECE1 cannot run on this problem: No projection evaluator specified"),
+        (["PRM"], "PRM is multithreaded: its threads and our Python validity checker deadlock"),
+        # AORRTC, built and set up before KPIECE1 is refused, is released without a crash.
+        (["AORRTC", "KPIECE1"], "KPIECE1 cannot run on this problem"),
+    ],
+)
+def test_ompl_planners_this_problem_cannot_run(planners, match):
+    with pytest.raises(benchmark.BenchmarkError, match=match):
+        benchmark.run_benchmark(load_scenario("thesis"), planners, runs=1, mc_runs=2)
+
+
 def test_bad_monte_carlo_runs_refused():
     with pytest.raises(benchmark.BenchmarkError, match="expected 2 to 10000000 Monte Carlo runs"):
         benchmark.run_benchmark(load_scenario("thesis"), ["RRT"], mc_runs=1)

@@ -53,6 +53,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
+import re
 import sqlite3
 import sys
 import time
@@ -90,6 +91,10 @@ MC_STATISTICS = ("mean", "rmse", "p95")
 
 #: The Benchmark's prefix for geometric planners (``Benchmark.cpp``).
 PREFIX = "geometric_"
+
+
+#: How ``Planner.printProperties()`` flags a multithreaded planner (``getSpecs`` is not bound).
+_MULTITHREADED = re.compile(r"^Multithreaded:\s*Yes", re.MULTILINE)
 
 
 class BenchmarkError(ValueError):
@@ -160,15 +165,28 @@ def _build(name: str, problem: JointProblem, seed: int, params: Mapping[str, Any
     name); ``params`` go to our tree planners only (OMPL's planners stop at the
     Benchmark's time limit, whose termination condition OMPL builds).
     """
-    if name in BASELINES:
-        return BASELINES[name][0](problem.si)
-    cls = ompl_class(name)
-    if cls is not None:
-        try:
-            return cls(problem.si)
-        except TypeError as exc:
-            raise BenchmarkError(f"ompl.geometric.{name}(si) cannot be built: {exc}") from None
-    return make_planner(name, problem, seed, **params)
+    if name not in BASELINES and ompl_class(name) is None:
+        return make_planner(name, problem, seed, **params)
+    try:
+        planner = (
+            BASELINES[name][0](problem.si) if name in BASELINES else ompl_class(name)(problem.si)
+        )
+    except TypeError as exc:
+        raise BenchmarkError(f"ompl.geometric.{name}(si) cannot be built: {exc}") from None
+    if _MULTITHREADED.search(planner.printProperties()):
+        raise BenchmarkError(
+            f"{name} is multithreaded: its threads and our Python validity checker deadlock "
+            "(OMPL 2.0.1 bindings)"
+        )
+    # Set up now, as the Benchmark would: a planner this problem cannot serve is one
+    # line (KPIECE: "No projection evaluator specified"), and some of OMPL's planners
+    # (AORRTC) crash when destroyed without a setup.
+    planner.setProblemDefinition(problem.pdef)
+    try:
+        planner.setup()
+    except RuntimeError as exc:
+        raise BenchmarkError(f"{name} cannot run on this problem: {exc}") from None
+    return planner
 
 
 class _Progress:
