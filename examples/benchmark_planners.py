@@ -33,8 +33,9 @@ our tree planners' best predicted error over time goes into the progress rows.
 For each scenario it writes ``DIR/ompl_<scenario>.log``, the Planner Arena
 database ``DIR/ompl_<scenario>.db`` (OMPL's converter), the figures
 ``DIR/ompl_<scenario>_mc_error.png`` (box plot of the Monte Carlo error per
-planner) and ``DIR/ompl_<scenario>_convergence.png`` (best predicted error
-against time, from the database's progress table), and ``DIR/ompl_benchmark.md``.
+planner, over the plans that met the deadline; not written if none did) and
+``DIR/ompl_<scenario>_convergence.png`` (best predicted error against time, from
+the database's progress table), and ``DIR/ompl_benchmark.md``.
 ``--max-iterations N`` bounds our tree planners (OMPL's stop at the time limit).
 
 A planner name that is neither ours nor an OMPL planner class is one ``error:``
@@ -185,7 +186,7 @@ def save_convergence(path: Path, progress: dict[str, list], title: str) -> Path:
 def ompl_benchmark(scenario, args, planners: list[str]) -> str:
     """One scenario through ``ompl.tools.Benchmark``: log, database, figures and its table."""
     stem = args.out / f"ompl_{scenario.name}"
-    log, db = stem.with_suffix(".log"), stem.with_suffix(".db")
+    log, db = Path(f"{stem}.log"), Path(f"{stem}.db")
     params = {} if args.max_iterations is None else {"max_iterations": args.max_iterations}
     benchmark.run_benchmark(
         scenario,
@@ -198,20 +199,19 @@ def ompl_benchmark(scenario, args, planners: list[str]) -> str:
     )
     benchmark.write_database([log], db)
     rows = benchmark.read_runs(db)
-    names = list(dict.fromkeys(r["planner"] for r in rows))
-    errors = [
-        np.array([r["mc_final_error_mean"] for r in rows if r["planner"] == name
-                  and r["mc_final_error_mean"] is not None])
-        for name in names
-    ]  # fmt: skip
-    keep = [i for i, e in enumerate(errors) if e.size]
-    save_error_boxplot(
-        Path(f"{stem}_mc_error.png"),
-        [errors[i] for i in keep],
-        [names[i] for i in keep],
-        f"{scenario.name}: Monte Carlo final error of each run's plan\n"
-        f"(mean over vehicles, {args.runs} runs per plan)",
-    )
+    # Only plans that are valid and in time (deadline met), as in the table.
+    ok = [r for r in rows if r["deadline_met"]]
+    names = [
+        n for n in dict.fromkeys(r["planner"] for r in rows) if any(r["planner"] == n for r in ok)
+    ]
+    if names:
+        save_error_boxplot(
+            Path(f"{stem}_mc_error.png"),
+            [np.array([r["mc_final_error_mean"] for r in ok if r["planner"] == n]) for n in names],
+            names,
+            f"{scenario.name}: Monte Carlo final error of each run's plan (deadline met)\n"
+            f"(mean over vehicles, {args.runs} runs per plan)",
+        )
     save_convergence(
         Path(f"{stem}_convergence.png"),
         benchmark.read_progress(db),
