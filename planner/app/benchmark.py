@@ -67,6 +67,7 @@ from ompl import geometric as og
 from ompl import tools
 
 from planner import make_planner, make_problem, registry, solution_trajectory
+from planner.costs.base import team_rmse
 from planner.evaluation.metrics import predicted_final_rmse
 from planner.evaluation.montecarlo import MAX_RUNS, evaluate
 from planner.ompl_baselines import BASELINES, seed_ompl
@@ -206,12 +207,15 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.samples = []
 
-    def best(self) -> float:
-        """Predicted final error (mean over vehicles) of the goal node the planner would return."""
-        node = self.planner.best_goal()
+    def predicted(self, node: int | None) -> float:
+        """Predicted final error of tree ``node`` (mean over vehicles, NaN for ``None``) [m]."""
         if node is None:
             return math.nan
-        return float(np.mean(np.sqrt(self.planner.tree.arrival_var[node])))
+        return float(team_rmse(self.planner.tree.arrival_var[node], "mean"))
+
+    def best(self) -> float:
+        """:meth:`predicted` of the goal node the planner would return now."""
+        return self.predicted(self.planner.best_goal())
 
     def __call__(self, fraction: float, message: str) -> None:
         self.samples.append((time.perf_counter() - self.t0, self.best()))
@@ -221,8 +225,7 @@ class _Progress:
         tree, first = self.planner.tree, self.planner.first_solution_s
         points = list(self.samples)
         if first is not None and tree.n and tree.goal_nodes:
-            value = float(np.mean(np.sqrt(tree.arrival_var[tree.goal_nodes[0]])))
-            points.append((first, value))
+            points.append((first, self.predicted(tree.goal_nodes[0])))
         points.append((max(run_time, max((t for t, _ in points), default=0.0)), final))
         series: dict[float, float] = {}
         for t, value in sorted(points):  # one value per time (the database's key)
