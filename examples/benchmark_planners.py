@@ -123,10 +123,10 @@ def table(name: str, summary: dict[str, dict]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def _median(values: list) -> float:
-    """Median of the finite values (NaN if none)."""
+def _median(values: list, digits: int = 2) -> str:
+    """Median of the finite values, with ``digits`` decimals ("–" if none)."""
     finite = [v for v in values if v is not None and np.isfinite(v)]
-    return float(np.median(finite)) if finite else float("nan")
+    return f"{np.median(finite):.{digits}f}" if finite else "–"
 
 
 def _vehicle_mean(row: dict, statistic: str, n_vehicles: int) -> float | None:
@@ -149,12 +149,12 @@ def ompl_table(scenario, rows: list[dict], runs: int, db: Path) -> str:
         ok = [r for r in mine if r["deadline_met"]]
         lines.append(
             f"| {name} | {sum(bool(r['solved']) for r in mine)}/{len(mine)} | "
-            f"{len(ok)}/{len(mine)} | {_median([r['time'] for r in mine]):.2f} | "
-            f"{_median([r['predicted_final_error'] for r in ok]):.2f} | "
-            f"{_median([r['mc_final_error_mean'] for r in ok]):.2f} | "
-            f"{_median([_vehicle_mean(r, 'rmse', n) for r in ok]):.2f} | "
-            f"{_median([_vehicle_mean(r, 'p95', n) for r in ok]):.2f} | "
-            f"{_median([r['arrival_time'] for r in ok]):.1f} |"
+            f"{len(ok)}/{len(mine)} | {_median([r['time'] for r in mine])} | "
+            f"{_median([r['predicted_final_error'] for r in ok])} | "
+            f"{_median([r['mc_final_error_mean'] for r in ok])} | "
+            f"{_median([_vehicle_mean(r, 'rmse', n) for r in ok])} | "
+            f"{_median([_vehicle_mean(r, 'p95', n) for r in ok])} | "
+            f"{_median([r['arrival_time'] for r in ok], 1)} |"
         )
     return "\n".join(lines) + "\n"
 
