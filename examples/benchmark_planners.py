@@ -136,7 +136,7 @@ def _vehicle_mean(row: dict, statistic: str, n_vehicles: int) -> float | None:
 
 
 def ompl_table(scenario, rows: list[dict], runs: int, db: Path) -> str:
-    """Medians over each planner's deadline-met runs, read back from the database ``db``."""
+    """The runs of ``db``: time median over every run, the rest over deadline-met runs."""
     n = len(scenario.vehicles)
     lines = [
         f"#### ompl.tools.Benchmark on {scenario.name} ({runs} runs, database `{db.name}`)\n",
