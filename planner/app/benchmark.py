@@ -221,16 +221,21 @@ class _Progress:
         self.samples.append((time.perf_counter() - self.t0, self.best()))
 
     def finish(self, run_time: float, final: float) -> list[tuple[float, float]]:
-        """The run's series by time: samples, first solution, ``final`` at ``run_time``."""
+        """The run's series by time: samples, first solution, then ``final`` at ``run_time``.
+
+        ``run_time`` is OMPL's ``time REAL`` of the run; a sample at or after it (our
+        clock starts at the pre-run event, just before OMPL's) gives way to ``final``.
+        """
         tree, first = self.planner.tree, self.planner.first_solution_s
         points = list(self.samples)
         if first is not None and tree.n and tree.goal_nodes:
             points.append((first, self.predicted(tree.goal_nodes[0])))
-        points.append((max(run_time, max((t for t, _ in points), default=0.0)), final))
         series: dict[float, float] = {}
-        for t, value in sorted(points):  # one value per time (the database's key)
-            series[round(t, 6)] = value
-        return sorted(series.items())
+        for t, value in sorted(points, key=lambda p: p[0]):  # one value per time: the key
+            if round(t, 6) < round(run_time, 6):
+                series[round(t, 6)] = value
+        series[round(run_time, 6)] = final
+        return list(series.items())
 
 
 def _text(value: float | int) -> str:
