@@ -159,23 +159,41 @@ def ompl_table(scenario, rows: list[dict], runs: int, db: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot_convergence(progress: dict[str, list], ax=None) -> list:
+    """Best predicted error [m] against time [s]: one step line per run, a colour per planner.
+
+    ``progress`` is :func:`planner.app.benchmark.read_progress`'s mapping; returns the lines.
+    """
+    if ax is None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(8, 5))
+    artists = []
+    for k, (name, series) in enumerate(progress.items()):
+        for j, (t, value) in enumerate(series):
+            label = None if j else name
+            artists += ax.step(t, value, where="post", color=f"C{k}", alpha=0.7, label=label)
+            artists += ax.plot(t[-1:], value[-1:], "o", color=f"C{k}", markersize=3)
+    ax.set_xlabel("time since the run started [s]")
+    ax.set_ylabel("best predicted final error [m] (mean over vehicles)")
+    ax.grid(alpha=0.3)
+    if progress:
+        ax.legend(loc="best", fontsize="small")
+    return artists
+
+
 def save_convergence(path: Path, progress: dict[str, list], title: str) -> Path:
-    """Best predicted error against time, one step line per run, one colour per planner."""
+    """:func:`plot_convergence` written to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 5))
-    for k, (name, series) in enumerate(progress.items()):
-        for j, (t, value) in enumerate(series):
-            ax.step(t, value, where="post", color=f"C{k}", alpha=0.7, label=None if j else name)
-            ax.plot(t[-1:], value[-1:], "o", color=f"C{k}", markersize=3)
-    ax.set_xlabel("time since the run started [s]")
-    ax.set_ylabel("best predicted final error [m] (mean over vehicles)")
-    ax.grid(alpha=0.3)
-    if progress:
-        ax.legend(loc="best", fontsize="small")
+    plot_convergence(progress, ax)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
