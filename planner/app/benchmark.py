@@ -354,6 +354,10 @@ def run_benchmark(
         recorder = progress.get(PREFIX + planner.getName())
         if recorder is not None:
             recorder.start()
+        else:
+            # OMPL's planner, just cleared by the Benchmark: set it up again, as
+            # SimpleSetup.solve would (AORRTC's second solve after clear() crashes otherwise).
+            planner.setup()
 
     plans: dict[str, list[Trajectory | None]] = {name: [] for name in objects}
     series: dict[str, list[list[tuple[float, float]]]] = {name: [] for name in progress}
