@@ -347,6 +347,7 @@ def summarize_seeds(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
         med("arrival_time_s", i) for i in range(len(done[0]["arrival_time_s"]))
     ]
     out["mean_range"] = [min(p["mean"] for p in done), max(p["mean"] for p in done)]
+    out["var_range"] = [min(p["var"] for p in done), max(p["var"] for p in done)]
     out["deadline_met"] = all(p["deadline_met"] for p in done)
     out["amplitudes"] = []
     return out
@@ -402,6 +403,18 @@ def explain(row: ThesisRow, m: dict[str, Any], horizon: float, runs: int) -> str
             "the pair that no inter-vehicle measurement sees, is lowered only through the "
             f"correlation of the two drifts: here from dead reckoning's {common_dr:.2f} m by "
             f"{_percent(removed)}; the thesis's number needs {_percent(need)}"
+        )
+    elif row.thesis_rms > math.hypot(common_dr, rel_dr / 2):
+        parts.append(
+            f"ours is {row.mean - m['mean']:.2f} m lower. The thesis's RMS √(mean²+var) = "
+            f"{row.thesis_rms:.2f} m is above even our dead reckoning's on this path "
+            f"({math.hypot(common_dr, rel_dr / 2):.2f} m = √({common_dr:.2f}² + "
+            f"{rel_dr:.2f}²/4), no range at all), and its standard deviation "
+            f"{math.sqrt(row.var):.1f} m is {math.sqrt(row.var / m['var']):.1f}× ours "
+            f"({math.sqrt(max(m.get('var_range', [m['var']]))):.1f} m at most over our seeds): "
+            "the thesis's filter did worse on its path than odometry alone does in our model; "
+            f"our common mode is {common:.2f} m, {_percent((common_dr - common) / common_dr)} "
+            "below dead reckoning's"
         )
     elif m["mean"] > row.mean:
         parts.append(
