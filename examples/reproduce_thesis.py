@@ -62,9 +62,9 @@ from planner.app.cli import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     OneLineParser,
+    positive_float,
     positive_int,
 )
-from planner.app.cli import _positive_float as positive_float
 from planner.app.output import OutputError, OutputSet
 from planner.evaluation.errors import EvaluationError
 from planner.problem.scenario import Scenario, ScenarioError, load_scenario

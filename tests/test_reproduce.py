@@ -177,6 +177,10 @@ def test_main_writes_the_report_and_figures(rep, tmp_path, monkeypatch, capsys):
     assert seconds is not None
     printed = capsys.readouterr().out
     assert f"in {seconds.group(1)} s" in printed
+    # a second reproduction into the same --out replaces the set (before: report.md
+    # was refused as a file plan.py does not write)
+    assert rep.main(["--out", str(out), "--runs", "5", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == names
 
 
 @pytest.mark.parametrize(

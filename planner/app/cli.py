@@ -85,7 +85,8 @@ def _seed(text: str) -> int:
     return value
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -121,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=_seed, default=1, help="seed (1 to 2**64 - 1) of planner and noise"
     )
-    p.add_argument("--time-limit", type=_positive_float, default=5.0, help="planning time [s]")
+    p.add_argument("--time-limit", type=positive_float, default=5.0, help="planning time [s]")
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
