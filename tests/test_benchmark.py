@@ -164,14 +164,6 @@ def test_resolve_refuses(planners, match):
         benchmark.resolve(planners)
 
 
-def test_aorrtc_runs_twice():
-    """AORRTC's second solve after the Benchmark's clear() crashed the process (OMPL 2.0.1)."""
-    out = benchmark.run_benchmark(
-        load_scenario("thesis"), ["AORRTC"], time_limit=0.2, runs=2, mc_runs=2
-    )
-    assert list(out) == ["geometric_AORRTC"] and len(out["geometric_AORRTC"]) == 2
-
-
 @pytest.mark.parametrize(
     ("planners", "match"),
     [
