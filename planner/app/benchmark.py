@@ -12,7 +12,11 @@ geometric planner (``RRTstar``, ``BITstar``, ``AORRTC``, ...: ``ompl.geometric.<
 built on the problem's ``SpaceInformation``).  Every planner is logged as the
 Benchmark names it, ``geometric_`` + ``getName()``: ``geometric_rrt-cost``, and
 OMPL's planners under their own names (``geometric_RRTstar``, ``geometric_kBITstar``),
-the ``ompl-*`` baselines included.
+the ``ompl-*`` baselines included.  Refused in one line: KPIECE1, BKPIECE1 and
+LBKPIECE1 (the joint space has no projection) and the multithreaded PRM and PRMstar
+(their threads deadlock on the Python validity checker).  AORRTC runs, but OMPL
+2.0.1's ``AOXRRTConnect::findNeighbour`` segfaults on some seeds (about 1 in 16 on
+the thesis preset): the process dies, with the logs of earlier scenarios written.
 
 Each run also gets, for the plan that run produced (:data:`PROPERTIES`,
 :func:`vehicle_properties`; names end in their SQL type, as OMPL's do):
