@@ -58,17 +58,14 @@ import numpy as np
 
 from planner import registry
 from planner.app.cli import (
-    EXIT_BAD_INPUT,
-    EXIT_INTERRUPTED,
     EXIT_OK,
     OneLineParser,
+    exit_code,
     positive_float,
     positive_int,
 )
-from planner.app.output import OutputError, OutputSet
-from planner.evaluation.errors import EvaluationError
-from planner.problem.scenario import Scenario, ScenarioError, load_scenario
-from planner.problem.trajectory import TrajectoryError
+from planner.app.output import OutputSet
+from planner.problem.scenario import Scenario, load_scenario
 from planner.registry import PlanningError, PlanResult
 
 #: A measured mean within this fraction of the thesis's agrees (the tolerance σω was
@@ -901,7 +898,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the reproduction; returns the exit code (module docstring)."""
     args = build_parser().parse_args(argv)
     t0 = time.perf_counter()
-    try:
+
+    def work() -> int:
         from planner.evaluation.montecarlo import check_runs
 
         check_runs(args.runs, "--runs")
@@ -930,17 +928,13 @@ def main(argv: list[str] | None = None) -> int:
                 json.dumps(data, indent=1, allow_nan=False), encoding="utf-8"
             )
             out.commit()
-    except (ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    print(
-        f"reproduction of thesis chapter 4: {len(records)} cases, {args.runs} runs each, "
-        f"in {seconds:.0f} s; wrote {args.out / 'report.md'}"
-    )
-    return EXIT_OK
+        print(
+            f"reproduction of thesis chapter 4: {len(records)} cases, {args.runs} runs each, "
+            f"in {seconds:.0f} s; wrote {args.out / 'report.md'}"
+        )
+        return EXIT_OK
+
+    return exit_code(work)
 
 
 if __name__ == "__main__":

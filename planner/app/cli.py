@@ -39,6 +39,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -185,17 +186,30 @@ def _summary(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run ``plan.py``; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(argv)
+#: The errors that are bad input, not bugs: one line on stderr and exit 2.
+KNOWN_ERRORS = (ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError)
+
+
+def exit_code(body: Callable[[], int]) -> int:
+    """``body()``'s exit code; a known error is one ``error:`` line and 2, Ctrl-C 130.
+
+    The one rule of every command (``plan.py``, the sweep, the reproduction): any
+    other exception is a bug and keeps its traceback.
+    """
     try:
-        return _run(args)
-    except (ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError) as exc:
+        return body()
+    except KNOWN_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``plan.py``; returns the exit code (module docstring)."""
+    args = build_parser().parse_args(argv)
+    return exit_code(lambda: _run(args))
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -730,14 +730,8 @@ def main(argv: list[str] | None = None) -> int:
     Exit codes as ``plan.py``: 0 done (failed cells are rows, not failures), 2 bad
     input (one line on stderr, nothing written), 130 interrupted.
     """
-    from planner.app.cli import (
-        EXIT_BAD_INPUT,
-        EXIT_INTERRUPTED,
-        EXIT_OK,
-        OneLineParser,
-        positive_int,
-    )
-    from planner.app.output import OutputError, OutputSet
+    from planner.app.cli import EXIT_OK, OneLineParser, exit_code, positive_int
+    from planner.app.output import OutputSet
 
     p = OneLineParser(
         prog="sweep.py", description="Run a parameter sweep (planners × seeds × grid)."
@@ -750,7 +744,8 @@ def main(argv: list[str] | None = None) -> int:
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    try:
+
+    def work() -> int:
         sweep = load_sweep(args.sweep)
         cells = sweep.cells()
         with OutputSet.open(args.out) as out:  # checked before any work
@@ -758,18 +753,14 @@ def main(argv: list[str] | None = None) -> int:
                              scheduler=args.scheduler, progress=not args.quiet)  # fmt: skip
             write_outputs(out.staging, sweep, rows)
             written = out.commit()
-    except (ScenarioError, OutputError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    failed = sum(not r["solved"] for r in rows)
-    if not args.quiet:
-        print(summary(sweep, rows))
-    print(f"{len(rows)} cells ({failed} failed); wrote "
-          + ", ".join(str(args.out / q.name) for q in written))  # fmt: skip
-    return EXIT_OK
+        failed = sum(not r["solved"] for r in rows)
+        if not args.quiet:
+            print(summary(sweep, rows))
+        print(f"{len(rows)} cells ({failed} failed); wrote "
+              + ", ".join(str(args.out / q.name) for q in written))  # fmt: skip
+        return EXIT_OK
+
+    return exit_code(work)
 
 
 def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
