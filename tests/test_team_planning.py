@@ -284,14 +284,25 @@ def test_every_vehicle_in_its_disk_is_planned_at_once(name):
 # ---------------------------------------------------------------- issue 11, item 7
 
 
-def test_one_iteration_of_many_candidates_stops_at_the_time_limit():
-    # Before: candidates = 100000 at a 1 s limit took 133 s (one iteration, all at once).
-    sc = load_scenario("thesis")
-    limit = 1.0
-    result = plan("rrt-cost", sc, time_limit=limit, max_iterations=0, candidates=100_000)
-    assert result.info["iterations"] >= 1
-    # a batch of candidates is tens of milliseconds; 3 s allows for a busy machine
-    assert result.planning_time_s < limit + 3.0
+def test_one_iteration_of_many_candidates_stops_when_the_condition_says_so():
+    # Before: candidates = 100000 at a 1 s limit took 133 s: the one iteration scored
+    # every candidate before the condition was asked again.  The condition here is
+    # true from its third check on (termination counts the checks), whatever the
+    # machine's speed: the while-check, then one check between batches, then stop.
+    import planner
+    from planner.ompl_baselines import termination
+
+    problem = make_problem(load_scenario("thesis"))
+    p = planner.make_planner("rrt-cost", problem, seed=1, candidates=100_000)
+    scored = []
+    score = p.score
+    p.score = lambda edges: scored.append(len(edges)) or score(edges)
+    problem.setup.setPlanner(p)
+    problem.setup.solve(termination(BACKSTOP, max_iterations=2))
+    assert p.iterations == 1
+    # two batches scored (steering may drop a few candidates of each), of ~180
+    assert len(scored) == 2 and max(scored) <= p.candidate_batch() < 100_000 // 100
+    problem.release()
 
 
 def test_sampled_cost_reuses_the_one_compiled_kernel():

@@ -60,16 +60,11 @@ def check_state(x: object, name: str = "x") -> np.ndarray:
 
 def check_states(states: object, min_steps: int = 1) -> np.ndarray:
     """State sequences ``(..., K+1, 3N)`` with at least ``min_steps`` samples."""
-    try:
-        X = np.asarray(states, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"expected states as an array of numbers, got {type(states).__name__}"
-        ) from None
+    X = finite_array(states, "states")
     n = X.shape[-1] if X.ndim else 0
     if X.ndim < 2 or n == 0 or n % layout.STATE_PER_VEHICLE or X.shape[-2] < min_steps:
         raise ValueError(f"expected states with shape (..., K+1, 3N), got {X.shape}")
-    return finite_array(X, "states")
+    return X
 
 
 def check_rtol(rtol: float) -> float:
