@@ -39,12 +39,17 @@ class PlanResult:
     info : dict
         Planner-specific extras (e.g. ``tree`` edges for the figure, iterations,
         predicted cost).
+    candidates : list of Trajectory
+        Other goal-reaching plans the planner found, best first (the anytime tree
+        planners' next-best branches; empty for the others), e.g. for
+        :func:`planner.refine.refine_many`.  Not written to any output.
     """
 
     trajectory: Trajectory | None
     solved: bool
     planning_time_s: float
     info: dict[str, Any] = field(default_factory=dict)
+    candidates: list[Trajectory] = field(default_factory=list)
 
 
 class PlanFunction(Protocol):
@@ -153,7 +158,7 @@ class Entry:
 
 _REGISTRY: dict[str, Entry] = {}
 #: Modules whose import registers planners, in CLI order.
-_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.ompl_baselines")
+_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.ompl_baselines", "planner.trajopt")
 
 
 def register(

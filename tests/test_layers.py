@@ -23,8 +23,11 @@ LAYERS = {
     "planner.tree": 4,
     "planner.ompl_baselines": 4,
     "planner.families": 4,
-    "planner": 5,  # the public API in planner/__init__.py
-    "planner.app": 6,
+    "planner.refine": 4,
+    "planner.pipeline": 5,
+    "planner.trajopt": 5,
+    "planner": 6,  # the public API in planner/__init__.py
+    "planner.app": 7,
 }
 
 

@@ -112,10 +112,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--planner",
-        default=registry.default_planner(),
+        default=None,
         choices=names,
         metavar="NAME",
-        help=f"one of: {', '.join(names)}; default: {registry.default_planner()}",
+        help=f"one of: {', '.join(names)}; default: {registry.default_planner()} with --refine",
+    )
+    p.add_argument(
+        "--refine",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="refine the plan by trajectory optimisation within the same --time-limit "
+        "(default: on without --planner, off with it)",
     )
     p.add_argument(
         "--runs", type=positive_int, default=1000, help="Monte Carlo runs (2 to 10 000 000)"
@@ -209,6 +216,10 @@ def exit_code(body: Callable[[], int]) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run ``plan.py``; returns the exit code (module docstring)."""
     args = build_parser().parse_args(argv)
+    if args.refine is None:  # the default pipeline: the best planner, refined
+        args.refine = args.planner is None
+    if args.planner is None:
+        args.planner = registry.default_planner()
     return exit_code(lambda: _run(args))
 
 
@@ -229,7 +240,8 @@ def _run(args: argparse.Namespace) -> int:
             return EXIT_NO_PLAN
         traj = result.trajectory
         evaluation = _monte_carlo(args, traj, scenario)
-        metrics = plan_metrics(args.planner, scenario, args.seed, result, evaluation)
+        name = f"{args.planner}+refine" if args.refine else args.planner
+        metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
         _write(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
         _write(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
         _write_arrays(out.staging / "runs.npz", evaluation.run_arrays())
@@ -247,15 +259,19 @@ def _plan(args: argparse.Namespace, scenario: Scenario) -> PlanResult:
     """The planner's result, with a progress bar on stderr."""
     from tqdm import tqdm
 
-    plan = registry.get(args.planner)
-    with tqdm(total=1.0, desc=f"planning ({args.planner})", disable=args.quiet, file=sys.stderr,
+    from planner import pipeline
+
+    with tqdm(total=1.0, desc=f"planning ({args.planner}{' + refine' if args.refine else ''})", disable=args.quiet, file=sys.stderr,
               bar_format="{desc}: {percentage:3.0f}% {postfix}") as bar:  # fmt: skip
 
         def progress(fraction: float, message: str) -> None:
             bar.n = min(max(fraction, 0.0), 1.0)
             bar.set_postfix_str(message, refresh=True)
 
-        result = plan(scenario, seed=args.seed, time_limit=args.time_limit, progress=progress)
+        result = pipeline.plan(
+            args.planner, scenario, seed=args.seed, time_limit=args.time_limit,
+            refine=args.refine, progress=progress,
+        )  # fmt: skip
         progress(1.0, "done")
     return result
 

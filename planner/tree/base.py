@@ -46,6 +46,8 @@ from planner.tree.tree import Tree
 #: 4e6 (32 MB) is 552 candidates of 20 s for two vehicles and 34 for eight, a few
 #: tens of milliseconds of work each, so a time limit is overrun by that at most.
 BATCH_FLOATS = 4_000_000
+#: Next-best goal branches an anytime planner's ``plan`` returns as ``PlanResult.candidates``.
+CANDIDATES = 3
 
 
 class TreePlanner(ob.Planner):
@@ -311,6 +313,29 @@ class TreePlanner(ob.Planner):
         best = self.best_goal()
         return None if best is None else self.tree.trajectory(best, self.getName())
 
+    def candidate_trajectories(self, count: int) -> list[Trajectory]:
+        """Up to ``count`` goal branches after :meth:`best_goal`, best first, one per parent.
+
+        Only anytime planners keep several; branches that end on the same parent
+        node differ only in their last edge, so one of them stands for all.
+        """
+        best = self.best_goal()
+        if best is None or not self.anytime or count <= 0:
+            return []
+        goals = np.asarray(self.tree.goal_nodes)
+        order = goals[np.argsort(self.tree.goal_scores(), kind="stable")]
+        seen = {int(self.tree.parent[best])}
+        out: list[Trajectory] = []
+        for node in order:
+            parent = int(self.tree.parent[node])
+            if node == best or parent in seen:
+                continue
+            seen.add(parent)
+            out.append(self.tree.trajectory(int(node), self.getName()))
+            if len(out) == count:
+                break
+        return out
+
     def result_info(self) -> dict:
         """Extras for :class:`~planner.registry.PlanResult`: tree, cost, counts."""
         info: dict = {
@@ -365,12 +390,15 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         problem.setup.solve(search_budget(time_limit, t0))
         exact = problem.setup.haveExactSolutionPath()
         trajectory = planner.result_trajectory() if exact else None
+        others = planner.candidate_trajectories(CANDIDATES) if exact else []
         info = planner.result_info()
         elapsed = time.perf_counter() - t0
         del planner
         problem.release()
         gc.collect()
-        return checked_result(trajectory, scenario, elapsed, info)
+        result = checked_result(trajectory, scenario, elapsed, info)
+        result.candidates = [c for c in others if not c.violations(scenario)]
+        return result
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
     plan.__doc__ = f"Plan with ``{name}`` (see :mod:`planner.tree`)."

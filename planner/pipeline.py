@@ -1,0 +1,105 @@
+"""Plan, then refine: one call on one clock, the default pipeline of ``plan.py``.
+
+``plan(name, scenario, seed=…, time_limit=…, refine=True)`` runs the registered
+planner ``name`` for at most :data:`SEARCH_SHARE` of ``time_limit``, then refines
+its plan and, for the anytime tree planners, its next-best goal branches
+(``PlanResult.candidates``) with :func:`planner.refine.refine_many` for the rest of
+the budget, so the whole call stays within ``time_limit``.  A planner that
+returns early (a family, ``rrt`` at its first solution) leaves the refiner more.
+The refined plan is never worse than the planner's by the predicted final error.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from planner import registry
+from planner.problem.scenario import Scenario
+from planner.refine import planner_reduce, prepare, refine_many
+from planner.registry import PlanResult, checked_result
+
+#: Most of the time limit the search may take before refinement [fraction].
+SEARCH_SHARE = 0.4
+#: Time kept back at the end for building the result [s] (at most 5% of the limit).
+RESERVE = 0.05
+
+
+def plan(
+    name: str,
+    scenario: Scenario,
+    *,
+    seed: int,
+    time_limit: float,
+    refine: bool = True,
+    progress: Callable[[float, str], None] | None = None,
+) -> PlanResult:
+    """Plan with ``name`` and, with ``refine``, refine within the same ``time_limit`` [s].
+
+    Returns the planner's :class:`PlanResult` when ``refine`` is off or it found no
+    plan; otherwise a result whose trajectory is the refined plan (named
+    ``<planner>+refine``), ``planning_time_s`` the whole call, and ``info`` the
+    planner's extras plus ``refine`` (costs before and after [m], iterations,
+    rollouts, seconds, plans refined) and the refined ``predicted_cost`` and
+    ``predicted_final_rmse``.
+
+    Raises
+    ------
+    KeyError
+        Unknown planner.
+    planner.registry.PlanningError
+        The planner's own errors (bad parameters, unreachable goals).
+    """
+    entry = registry.entry(name)
+    if not refine:
+        return entry.plan(scenario, seed=seed, time_limit=time_limit, progress=progress)
+    reduce = planner_reduce(name, scenario)
+    prepare()
+    t0 = time.perf_counter()
+
+    def search_progress(fraction: float, message: str) -> None:
+        if progress is not None:
+            progress(SEARCH_SHARE * fraction, message)
+
+    result = entry.plan(
+        scenario, seed=seed, time_limit=SEARCH_SHARE * time_limit, progress=search_progress
+    )
+    if not result.solved or result.trajectory is None:
+        result.planning_time_s = time.perf_counter() - t0
+        return result
+    remaining = time_limit - (time.perf_counter() - t0) - min(RESERVE, 0.05 * time_limit)
+    if remaining <= 0:
+        return result
+    plans = [result.trajectory, *result.candidates]
+    started = time.perf_counter()
+
+    def refine_progress(message: str) -> None:
+        if progress is not None:
+            done = (time.perf_counter() - started) / remaining
+            progress(SEARCH_SHARE + (1 - SEARCH_SHARE) * min(done, 1.0), message)
+
+    refined = refine_many(
+        plans, scenario, remaining, reduce=reduce, progress=refine_progress, seed=seed
+    )
+    rmse = np.sqrt(_arrival_var(refined.trajectory, scenario))
+    info = {k: v for k, v in result.info.items() if k != "path"}
+    info["refine"] = {
+        "initial_cost": refined.initial_cost,
+        "cost": refined.cost,
+        "iterations": refined.iterations,
+        "rollouts": refined.rollouts,
+        "time_s": refined.time_s,
+        "plans": len(plans),
+    }
+    info["predicted_cost"] = refined.cost
+    info["predicted_final_rmse"] = rmse.tolist()
+    return checked_result(refined.trajectory, scenario, time.perf_counter() - t0, info)
+
+
+def _arrival_var(trajectory, scenario: Scenario) -> np.ndarray:
+    """Predicted position variance of each vehicle at its arrival [m²]."""
+    from planner.evaluation.metrics import predicted_final_rmse
+
+    return np.square(predicted_final_rmse(trajectory, scenario))

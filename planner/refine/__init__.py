@@ -1,0 +1,206 @@
+"""Refinement by trajectory optimisation: a plan in, a locally optimised valid plan out.
+
+``refine(trajectory, scenario, time_limit)`` bends the plan by lateral bumps of
+its turn rate (:mod:`planner.refine.controls`) to lower the predicted final
+error, the covariance-rollout cost the tree planners minimise
+(:mod:`planner.refine.objective`), by L-BFGS on batched central differences at
+several bump widths (:mod:`planner.refine.optimize`), and keeps every
+constraint: turn-rate limit, speeds, goal disks, deadline, workspace, obstacles,
+separation, and the arrival-and-hold rule.  The result is never worse than the
+input by the exact cost, and valid sample by sample
+(:meth:`~planner.problem.trajectory.Trajectory.violations` is empty).
+
+:func:`refine_many` shares one budget over several plans (e.g. the goal
+branches of an anytime planner): each gets a first share, then the best
+continues; time left once they have converged goes to *kicks*: random bumps
+on the best plan, refined again, kept when better (basin hopping).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner import registry
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+from planner.refine.controls import TurnRatePerturbation
+from planner.refine.optimize import (
+    Descent,
+    MultiScale,
+    RefineParams,
+    Refinement,
+    plan_cost,
+    plan_problems,
+)
+
+__all__ = [
+    "Descent",
+    "MultiScale",
+    "RefineParams",
+    "Refinement",
+    "kicked_start",
+    "plan_cost",
+    "plan_problems",
+    "planner_reduce",
+    "prepare",
+    "refine",
+    "refine_many",
+]
+
+#: Share of a :func:`refine_many` budget spread over all the plans before the best continues.
+FIRST_ROUND_SHARE = 0.5
+#: Random kicks tried before one is feasible, per kick.
+KICK_TRIES = 20
+
+
+def prepare() -> None:
+    """Compile (or load) the batch rollout kernel: call before any planning clock starts."""
+    from estimation.batch_rollout import warm_up
+
+    warm_up()
+
+
+def planner_reduce(name: str, scenario: Scenario) -> str:
+    """The registered planner's ``cost_reduce`` in ``scenario`` (``"mean"`` if it has none)."""
+    entry = registry.entry(name)
+    params = registry.plan_params(entry.params, scenario, name) if entry.params else None
+    return str(getattr(params, "cost_reduce", "mean"))
+
+
+def refine(
+    trajectory: Trajectory,
+    scenario: Scenario,
+    time_limit: float,
+    params: RefineParams | None = None,
+    reduce: str = "mean",
+    progress: Callable[[str], None] | None = None,
+    seed: int = 1,
+) -> Trajectory:
+    """A locally optimised plan, never worse than ``trajectory`` (the refined plan or itself).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A valid plan of ``scenario`` (deadline met, every vehicle in its goal disk).
+    scenario : Scenario
+    time_limit : float
+        Wall-clock budget of the whole call [s].
+    params : RefineParams, optional
+        Tuning; ``max_iterations`` bounds each descent independently of the clock.
+    reduce : str
+        ``"mean"`` or ``"max"`` of the vehicles' predicted errors (the planners' ``cost_reduce``).
+    progress : callable, optional
+        ``progress(message)`` after each iteration.
+    seed : int
+        Seeds the kicks.
+
+    Raises
+    ------
+    TrajectoryError
+        ``trajectory`` breaks the scenario (one line listing how).
+    ValueError
+        A non-positive ``time_limit`` or bad ``params``.
+    """
+    return refine_many(
+        [trajectory], scenario, time_limit, params, reduce, progress, seed
+    ).trajectory
+
+
+def kicked_start(
+    trajectory: Trajectory,
+    scenario: Scenario,
+    params: RefineParams,
+    rng: np.random.Generator,
+    size: float | None = None,
+) -> np.ndarray | None:
+    """Random coarse-scale bump coefficients [m] that keep ``trajectory`` feasible (or ``None``).
+
+    Draws ``N(0, size²)`` per bump at the coarsest knot spacing, halving the size
+    after each infeasible draw, :data:`KICK_TRIES` draws at most.
+    """
+    from planner.refine.objective import Objective
+
+    space = TurnRatePerturbation(trajectory, scenario, params.knot_times[0])
+    if space.size == 0:
+        return None
+    objective = Objective(scenario, "mean", params.barrier)
+    sigma = params.kick if size is None else size
+    for _ in range(KICK_TRIES):
+        c = rng.normal(0.0, sigma, size=space.size)
+        if objective.feasible(space.motion(c[None]))[0]:
+            return c
+        sigma *= 0.5
+    return None
+
+
+def refine_many(
+    trajectories: Sequence[Trajectory],
+    scenario: Scenario,
+    time_limit: float,
+    params: RefineParams | None = None,
+    reduce: str = "mean",
+    progress: Callable[[str], None] | None = None,
+    seed: int = 1,
+    kicks: bool = True,
+    first_share: float = 1.0,
+) -> Refinement:
+    """Refine several plans on one budget and return the best refinement.
+
+    Every plan first gets an equal part of :data:`FIRST_ROUND_SHARE` of the
+    budget; then the plans continue, best first, until each converges or
+    ``first_share`` of the budget is spent.  With ``kicks``, time left after that restarts the search
+    from random coarse bumps on the best plan (:func:`kicked_start`), keeping
+    any better result.  Plans are taken in the given order (best first, as the
+    planners list them); ``history`` holds ``(s, m)`` improvements of the best.
+    """
+    if isinstance(time_limit, bool) or not (np.isfinite(time_limit) and time_limit > 0):
+        raise ValueError(f"expected time_limit as a positive number [s], got {time_limit!r}")
+    if not trajectories:
+        raise ValueError("expected at least one trajectory to refine")
+    params = params or RefineParams()
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    end = start + time_limit
+    runs: list[MultiScale] = []
+    if not 0 < first_share <= 1:
+        raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
+    share = FIRST_ROUND_SHARE * first_share * time_limit / len(trajectories)
+    for i, traj in enumerate(trajectories):
+        if runs and time.perf_counter() >= end:
+            break
+        run = MultiScale(traj, scenario, params, reduce)
+        runs.append(run)
+        run.run(min(end, start + share * (i + 1)), progress)
+    for run in sorted(runs, key=lambda r: r.cost):
+        if time.perf_counter() >= start + first_share * time_limit:
+            break
+        run.run(min(end, start + first_share * time_limit), progress)
+    best = min(runs, key=lambda r: r.cost)
+    result = best.result
+    initial = min(r.result.initial_cost for r in runs)
+    history = [(best.t0 - start + t, c) for t, c in result.history]
+    iterations = sum(r.result.iterations for r in runs)
+    rollouts = sum(r.result.rollouts for r in runs)
+    while kicks and time.perf_counter() < end - 2 * best.descent.step_s:
+        c0 = kicked_start(result.trajectory, scenario, params, rng)
+        if c0 is None:
+            break
+        kick = MultiScale(result.trajectory, scenario, params, reduce, initial=c0)
+        kick.run(end, progress)
+        iterations += kick.result.iterations
+        rollouts += kick.result.rollouts
+        if kick.cost < result.cost:
+            history += [(kick.t0 - start + t, c) for t, c in kick.result.history if c < result.cost]
+            result = Refinement(kick.result.trajectory, result.initial_cost, kick.cost)
+    return Refinement(
+        trajectory=result.trajectory,
+        initial_cost=initial,
+        cost=result.cost,
+        iterations=iterations,
+        rollouts=rollouts,
+        time_s=time.perf_counter() - start,
+        history=history,
+    )

@@ -1,0 +1,223 @@
+"""Turn-rate perturbations of a plan: the refiner's decision variables and their motion.
+
+A plan's controls are kept as the *base*: each vehicle's speed ``v_i[k]`` and turn
+rate ``ω̄_i[k]`` on the shared clock, extended past its arrival by flying straight
+on at the scenario speed up to the horizon (so that a perturbed path may take
+longer to reach its goal disk).  The refiner moves the turn rate only, by local
+*lateral bumps*: coefficient ``c_ij`` [m] of vehicle i is the peak sideways offset
+of a cubic B-spline bump ``β_j`` centred at ``(j + 2) T`` with support
+``[jT, (j + 4)T]`` inside the vehicle's planned flight ``[0, t_arrival]``.  A
+sideways offset ``e(t)`` of a path flown at speed ``v`` needs the heading change
+``e'(t)/v`` and the turn rate ``e''(t)/v`` (small angles), so::
+
+    ω_i[k] = clip(ω̄_i[k] + Σ_j c_ij β_j''(t_k) / v, −ω_max, ω_max),   t_k = k dt,
+    β_j(t) = (3/2) B₃((t − jT)/T),   B₃ the uniform cubic B-spline (peak 2/3).
+
+``β_j''`` is piecewise linear, so the turn rate stays continuous.  Because a bump
+starts and ends with zero offset and zero slope, it leaves the heading and the
+end point of a straight segment unchanged to first order: the coefficients are
+well scaled (metres, all alike), and a change of one does not swing the whole
+rest of the path, unlike a perturbation of the turn rate itself, whose effect on
+the end point grows with the time left.  ``c = 0`` is the plan itself (up to the
+arrival rule below); the clip keeps the turn-rate limit at every sample; speeds
+never change, so every speed stays within ``[0, speed]``.
+
+The motion is the Euler kinematics of thesis eq. 3.11, integrated in closed form
+by cumulative sums (``θ_{k+1} = θ_k + ω_k dt``, ``p_{k+1} = p_k + v_k (cos θ_k,
+sin θ_k) dt``).  Arrival and hold follow DESIGN.md and the tree planners: vehicle
+i arrives at the first sample inside its goal disk (``‖p_k − g_i‖ ≤ tolerance``)
+and holds still from then on (zero speed and turn rate, no odometry noise); a
+vehicle that is not in its disk by the horizon has not arrived.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation import layout
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A batch of perturbed plans on the fine clock.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (b, K+1, N, 2)
+        Positions [m], held after each vehicle's arrival; ``K`` is the horizon in steps.
+    theta : ndarray, shape (b, K+1, N)
+        Headings [rad], held after arrival.
+    speed, turn_rate : ndarray, shape (b, K, N)
+        Controls [m/s], [rad/s]; zero from the arrival step on.
+    arrival : ndarray of int, shape (b, N)
+        Step of arrival (``K`` where not ``reached``).
+    arrival_time : ndarray, shape (b, N)
+        Arrival time [s] with the crossing of the disk's edge interpolated between
+        samples (a smooth stand-in for ``arrival × dt``, used by the coarse cost).
+    reached : ndarray of bool, shape (b, N)
+        In the goal disk by the horizon.
+    """
+
+    positions: np.ndarray
+    theta: np.ndarray
+    speed: np.ndarray
+    turn_rate: np.ndarray
+    arrival: np.ndarray
+    arrival_time: np.ndarray
+    reached: np.ndarray
+
+    def __len__(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def steps(self) -> np.ndarray:
+        """Steps ``max_i arrival_i`` of each plan, shape (b,)."""
+        return self.arrival.max(axis=-1)
+
+    def moving(self) -> np.ndarray:
+        """``(b, K, N)`` bool: vehicle under way during step k (before its arrival)."""
+        k = np.arange(self.speed.shape[1])[None, :, None]
+        return k < self.arrival[:, None, :]
+
+    def trajectory(self, index: int, dt: float, planner: str) -> Trajectory:
+        """Plan ``index`` as a :class:`Trajectory`, cut at its last arrival."""
+        K = max(int(self.steps[index]), 1)
+        poses = np.concatenate(
+            [self.positions[index, : K + 1], self.theta[index, : K + 1, :, None]], axis=-1
+        )
+        controls = np.stack([self.speed[index, :K], self.turn_rate[index, :K]], axis=-1)
+        return Trajectory(
+            dt=dt,
+            states=layout.join_state(poses),
+            controls=layout.join_control(controls),
+            arrival_step=tuple(int(a) for a in self.arrival[index]),
+            planner=planner,
+        )
+
+
+def bump_curvature(u: np.ndarray) -> np.ndarray:
+    """Second derivative of the uniform cubic B-spline ``B₃(u)`` on ``[0, 4]`` (0 outside).
+
+    Piecewise linear through ``(0, 0), (1, 1), (2, −2), (3, 1), (4, 0)``:
+    ``B₃'' = u, 4 − 3u, 3u − 8, 4 − u`` on the four unit segments.
+    """
+    u = np.asarray(u, dtype=float)
+    out = np.interp(u, [0.0, 1.0, 2.0, 3.0, 4.0], [0.0, 1.0, -2.0, 1.0, 0.0])
+    return np.where((u > 0) & (u < 4), out, 0.0)
+
+
+class TurnRatePerturbation:
+    """The decision variables of a refinement of ``trajectory`` and the motion they give.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan to perturb (its controls are the base).
+    scenario : Scenario
+        Speed, turn-rate limit, horizon, goals and tolerance.
+    knot_time : float
+        Knot spacing ``T`` of the bumps [s]; each bump spans ``4T``.
+
+    Attributes
+    ----------
+    shape : tuple of int
+        ``(N, J)``: one coefficient [m] per vehicle and bump (bumps that do not fit
+        inside a vehicle's flight have no effect).
+    """
+
+    def __init__(self, trajectory: Trajectory, scenario: Scenario, knot_time: float) -> None:
+        if not (np.isfinite(knot_time) and knot_time > 0):
+            raise ValueError(f"expected knot_time as a positive number [s], got {knot_time!r}")
+        n = trajectory.n_vehicles
+        if n != scenario.n_vehicles:
+            raise ValueError(
+                f"expected a trajectory of the scenario's {scenario.n_vehicles} vehicles, got {n}"
+            )
+        dt = trajectory.dt
+        if not np.isclose(dt, scenario.dt, rtol=1e-9, atol=0.0):
+            raise ValueError(f"expected a trajectory on the scenario's dt {scenario.dt}, got {dt}")
+        self.dt = dt
+        self.n_vehicles = n
+        self.max_turn_rate = float(scenario.max_turn_rate)
+        self.goals = np.asarray(scenario.goals, dtype=float)  # (N, 2)
+        self.tolerance = float(scenario.goal_tolerance)
+        K = max(scenario.horizon_steps, trajectory.steps)
+        self.horizon_steps = K
+        U = layout.split_control(trajectory.controls)  # (K_in, N, 2)
+        speed = np.full((K, n), float(scenario.speed))
+        turn = np.zeros((K, n))
+        moving = trajectory.moving()
+        speed[: trajectory.steps] = np.where(moving, U[..., 0], speed[: trajectory.steps])
+        turn[: trajectory.steps] = np.where(moving, U[..., 1], 0.0)
+        self.base_speed, self.base_turn = speed, turn  # (K, N)
+        self.start = layout.split_state(trajectory.states[0])  # (N, 3)
+        # Bumps inside each vehicle's planned flight: (N, K, J+1), zero outside.
+        t = np.arange(K) * dt
+        flight = np.maximum(np.asarray(trajectory.arrival_time), 0.0)  # (N,)
+        J = max(int(np.floor(flight.max() / knot_time)) - 4, -1) + 1  # bumps of the longest
+        u = t[None, :, None] / knot_time - np.arange(J)[None, None, :]  # (1, K, J)
+        ends = (np.arange(J) + 4) * knot_time  # (J,)
+        inside = ends[None, :] <= flight[:, None] + 1e-9  # (N, J)
+        curve = bump_curvature(u) * 1.5 / (knot_time**2 * float(scenario.speed))
+        self.basis = np.where(inside[:, None, :], curve, 0.0)  # (N, K, J) [rad/s per m]
+        self.shape = (n, J)
+
+    @property
+    def size(self) -> int:
+        """Number of coefficients ``N J``."""
+        return int(np.prod(self.shape))
+
+    def turn_rates(self, coefficients: np.ndarray) -> np.ndarray:
+        """``ω`` (b, K, N) [rad/s] for coefficients (b, N·J) [m], clipped to the limit."""
+        c = np.asarray(coefficients, dtype=float)
+        c = c.reshape((c.shape[0] if c.ndim else 1,) + self.shape)
+        delta = np.einsum("ikj,bij->bki", self.basis, c)
+        w = self.base_turn[None] + delta
+        return np.clip(w, -self.max_turn_rate, self.max_turn_rate)
+
+    def motion(self, coefficients: np.ndarray) -> Motion:
+        """The perturbed plans of a batch of coefficient vectors (b, N·J) [m] on the fine clock."""
+        dt, K = self.dt, self.horizon_steps
+        w = self.turn_rates(coefficients)  # (b, K, N)
+        b = w.shape[0]
+        v = np.broadcast_to(self.base_speed, w.shape)
+        theta = np.empty((b, K + 1, self.n_vehicles))
+        theta[:, 0] = self.start[:, 2]
+        np.cumsum(w * dt, axis=1, out=theta[:, 1:])
+        theta[:, 1:] += self.start[None, None, :, 2]
+        step = np.stack([v * np.cos(theta[:, :-1]), v * np.sin(theta[:, :-1])], axis=-1) * dt
+        pos = np.empty((b, K + 1, self.n_vehicles, 2))
+        pos[:, 0] = self.start[:, :2]
+        np.cumsum(step, axis=1, out=pos[:, 1:])
+        pos[:, 1:] += self.start[None, None, :, :2]
+        # Arrival: the first sample inside the goal disk; hold from there on.
+        dist = np.linalg.norm(pos - self.goals[None, None], axis=-1)  # (b, K+1, N)
+        inside = dist <= self.tolerance
+        reached = inside.any(axis=1)
+        arrival = np.where(reached, np.argmax(inside, axis=1), K)  # (b, N)
+        # Interpolated crossing time of the disk's edge between samples a-1 and a.
+        a = np.maximum(arrival, 1)
+        d_before = np.take_along_axis(dist, (a - 1)[:, None, :], axis=1)[:, 0]
+        d_at = np.take_along_axis(dist, a[:, None, :], axis=1)[:, 0]
+        frac = np.clip((d_before - self.tolerance) / np.maximum(d_before - d_at, 1e-12), 0, 1)
+        arrival_time = np.where(arrival > 0, (a - 1 + frac) * dt, 0.0)
+        arrival_time = np.where(reached, arrival_time, K * dt)
+        k = np.arange(K + 1)[None, :, None]
+        after = k > arrival[:, None, :]  # (b, K+1, N): held samples
+        held = np.minimum(k, arrival[:, None, :])
+        pos = np.where(after[..., None], np.take_along_axis(pos, held[..., None], axis=1), pos)
+        theta = np.where(after, np.take_along_axis(theta, held, axis=1), theta)
+        moving = k[:, :-1] < arrival[:, None, :]
+        return Motion(
+            positions=pos,
+            theta=theta,
+            speed=np.where(moving, v, 0.0),
+            turn_rate=np.where(moving, w, 0.0),
+            arrival=arrival,
+            arrival_time=arrival_time,
+            reached=reached,
+        )

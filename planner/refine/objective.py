@@ -1,0 +1,113 @@
+"""What the refiner minimises and what it must keep: the rollout cost and the constraints.
+
+**Cost.** The predicted final error the tree planners minimise: the EKF's
+covariance rolled out along the nominal plan without noise, each vehicle's
+position variance ``Pxx + Pyy`` at its own arrival, and the team's score
+``reduce_i √var_i`` (:func:`planner.costs.base.team_rmse`, ``mean`` by default) [m].
+The rollouts of a batch of plans run in the compiled
+:func:`estimation.batch_rollout.arrival_variance` on the scenario's own clock
+(held to the numpy :func:`~estimation.rollout.covariance_rollout` by the tests), so
+:meth:`Objective.exact` equals :func:`planner.evaluation.metrics.predicted_final_rmse`
+of the built trajectory.
+
+**Merit** (what the descent steers by, :meth:`Objective.merit`): the cost read
+at each vehicle's interpolated crossing time ``T_i`` of its disk's edge,
+``var_i = (1 − w) var(a_i − 1) + w var(a_i)``, so that a one-step shift of an
+arrival is no jump for finite differences, plus a logarithmic barrier on the
+deadline slack::
+
+    M(c) = reduce_i √var_i(c) − μ Σ_i log(s_i / dt),   s_i = (K + ½) dt − T_i(c) > 0,
+
+which keeps every iterate on time while letting it use the slack (the optimum
+of the cost usually spends the whole deadline: rrt-cost's plans arrive at it).
+``μ`` [m] is small (``barrier``): at the barrier's equilibrium the slack left is
+``μ / (∂cost/∂T)``, a fraction of a second.
+
+**Constraints** (:meth:`Objective.feasible`, every fine sample): each vehicle in
+its goal disk by the horizon, the workspace, the obstacles and the minimum
+separation of :class:`~planner.problem.geometry.FreeSpace`.  The turn-rate limit
+and the speeds hold by construction (:mod:`planner.refine.controls`); a plan is
+also passed through :meth:`Trajectory.violations` before it is returned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import layout
+from estimation.batch_rollout import arrival_variance
+from planner.costs.base import team_rmse
+from planner.problem.filtering import filter_config
+from planner.problem.geometry import FreeSpace
+from planner.problem.scenario import Scenario
+from planner.refine.controls import Motion
+
+
+class Objective:
+    """Rollout cost, merit and constraints of one scenario for batches of :class:`Motion`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    reduce : str
+        ``"mean"`` or ``"max"`` over vehicles (:data:`~planner.costs.base.COST_REDUCTIONS`).
+    barrier : float
+        Weight ``μ`` of the deadline barrier [m].
+    """
+
+    def __init__(self, scenario: Scenario, reduce: str = "mean", barrier: float = 1e-3) -> None:
+        team_rmse(np.ones(1), reduce)  # the one check of ``reduce``
+        if not (np.isfinite(barrier) and barrier >= 0):
+            raise ValueError(f"expected the barrier weight as a number ≥ 0 [m], got {barrier!r}")
+        self.scenario = scenario
+        self.reduce = reduce
+        self.barrier = float(barrier)
+        self.config = filter_config(scenario)
+        self.P0 = scenario.initial_covariance()
+        self.free = FreeSpace(scenario)
+        self.horizon_steps = scenario.horizon_steps
+        self.dt = float(scenario.dt)
+
+    def _variances(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """Variance at each arrival step and one step before, (b, N) each [m²]."""
+        K = max(int(motion.steps.max()), 1)
+        poses = np.concatenate(
+            [motion.positions[:, : K + 1], motion.theta[:, : K + 1, :, None]], axis=-1
+        )
+        controls = np.stack([motion.speed[:, :K], motion.turn_rate[:, :K]], axis=-1)
+        return arrival_variance(
+            layout.join_state(poses),
+            layout.join_control(controls),
+            motion.moving()[:, :K],
+            np.minimum(motion.arrival, K),
+            self.P0,
+            self.config,
+            before=True,
+        )
+
+    def exact(self, motion: Motion) -> np.ndarray:
+        """Predicted final error of each plan at its arrival steps [m], shape (b,)."""
+        return team_rmse(self._variances(motion)[0], self.reduce)
+
+    def merit(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """The descent's merit ``M`` (inf where a vehicle is late) and the exact cost, (b,) each."""
+        at, before = self._variances(motion)
+        exact = team_rmse(at, self.reduce)
+        steps = motion.arrival_time / self.dt  # fractional crossing, in steps
+        w = np.clip(steps - (motion.arrival - 1), 0.0, 1.0)
+        w = np.where(motion.arrival > 0, w, 1.0)
+        smooth = team_rmse((1 - w) * before + w * at, self.reduce)
+        slack = (self.horizon_steps + 0.5) - steps  # [steps]
+        late = ~motion.reached.all(axis=-1) | (slack <= 0).any(axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bar = -self.barrier * np.log(np.where(slack > 0, slack, 1.0)).sum(axis=-1)
+        return np.where(late, np.inf, smooth + bar), exact
+
+    # ------------------------------------------------------------------ constraints
+    def feasible(self, motion: Motion) -> np.ndarray:
+        """Every vehicle in its disk by the horizon and every sample in free space, (b,) bool."""
+        ok = motion.reached.all(axis=-1) & (motion.steps <= self.horizon_steps)
+        for b in np.flatnonzero(ok):
+            K = int(motion.steps[b])
+            ok[b] = bool(self.free.valid(motion.positions[b, : K + 1]).all())
+        return ok

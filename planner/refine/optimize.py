@@ -1,0 +1,411 @@
+"""Local descent on the turn-rate perturbation: L-BFGS directions, batched line search.
+
+One iteration, with ``c`` the coefficients of :mod:`planner.refine.controls` and
+``M`` the merit of :mod:`planner.refine.objective`:
+
+1. **Gradient by batched central differences**::
+
+       ∂M/∂c_i ≈ (M(c + h e_i) − M(c − h e_i)) / 2h,
+
+   all ``2p`` perturbed plans rolled out in one call of the compiled batch
+   rollout (:func:`estimation.batch_rollout.arrival_variance`), on the scenario's
+   own clock: about 30 ms for the thesis preset (p = 58, 1400 steps, 2 cores).
+   Differences need no second model of the filter (no hand-written adjoint, no
+   autodiff copy of the rollout): whatever the sensors, beacons, gating or team
+   size, the gradient is of the one cost the planners use.
+2. **Direction**: L-BFGS two-loop recursion (Nocedal & Wright, Alg. 7.4) on the
+   last ``memory`` pairs; steepest descent when it is not a descent direction.
+3. **Line search, batched**: the plans ``c + α_j d`` for a ladder of step sizes
+   are rolled out at once; the best *feasible* one (every constraint checked on
+   every fine sample) that lowers the merit is taken, else the memory is dropped
+   and the steepest direction tried; if that fails too, the search has converged.
+
+Whenever a feasible plan has a lower exact cost than the best so far, it is built
+as a :class:`Trajectory`, checked with :meth:`Trajectory.violations` and its
+deadline, and kept: the result is never worse than the input, and valid.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.costs.base import team_rmse
+from planner.evaluation.metrics import predicted_final_rmse
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory, TrajectoryError
+from planner.refine.controls import TurnRatePerturbation
+from planner.refine.objective import Objective
+
+#: Step-size ladder of the batched line search, relative to the trial step.
+LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
+
+
+@dataclass(frozen=True)
+class RefineParams:
+    """Tuning of the refiner (defaults are the measured choice; see the README).
+
+    Attributes
+    ----------
+    knot_times : tuple of float
+        Knot spacings of the lateral bumps [s] (:mod:`planner.refine.controls`), coarse
+        to fine: a descent runs at each in turn, and the cycle repeats while it
+        lowers the cost by more than ``cycle_tolerance``.
+    fd_step : float
+        Central-difference step ``h`` on a coefficient [m].
+    first_step : float
+        Largest offset change of the first trial step [m].
+    memory : int
+        L-BFGS pairs kept.
+    barrier : float
+        Weight ``μ`` of the deadline barrier [m] (:mod:`planner.refine.objective`).
+    max_iterations : int
+        Gradient evaluations per plan (0: no cap, the time limit stops it).
+    tolerance : float
+        Relative decrease of the merit below which an iteration counts as stalled;
+        three stalled iterations in a row end the search.
+    cycle_tolerance : float
+        Relative decrease of the exact cost over a cycle of scales below which the
+        plan counts as converged.
+    kick : float
+        Size [m] of the random bumps (at the coarsest scale) that restart a converged
+        search from a perturbed best plan (:func:`planner.refine.refine_many`).
+    """
+
+    knot_times: tuple[float, ...] = (20.0, 10.0, 5.0)
+    fd_step: float = 0.01
+    first_step: float = 10.0
+    memory: int = 8
+    barrier: float = 1e-3
+    max_iterations: int = 0
+    tolerance: float = 1e-6
+    cycle_tolerance: float = 1e-3
+    kick: float = 30.0
+
+    def __post_init__(self) -> None:
+        times = self.knot_times
+        if isinstance(times, str) or not hasattr(times, "__len__") or len(times) == 0:
+            raise ValueError(f"expected knot_times as a list of positive numbers [s], got {times!r}")
+        for t in times:
+            if isinstance(t, bool) or not isinstance(t, int | float) or not (np.isfinite(t) and t > 0):
+                raise ValueError(f"expected knot_times as positive numbers [s], got {times!r}")
+        object.__setattr__(self, "knot_times", tuple(float(t) for t in times))
+        for name in ("fd_step", "first_step", "tolerance", "barrier", "cycle_tolerance", "kick"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+                raise ValueError(f"expected {name} as a positive number, got {value!r}")
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"expected {name} as a positive number, got {value!r}")
+        for name in ("memory", "max_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise ValueError(f"expected {name} as a non-negative integer, got {value!r}")
+
+
+@dataclass
+class Refinement:
+    """The outcome of refining one plan.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+        The best valid plan found (the input when nothing better was).
+    initial_cost, cost : float
+        Exact predicted final error of the input and of ``trajectory`` [m].
+    iterations : int
+        Gradient evaluations.
+    rollouts : int
+        Plans rolled out (coarse and exact).
+    time_s : float
+        Wall-clock time [s].
+    history : list of (float, float)
+        ``(elapsed s, exact cost m)`` each time the best plan improved.
+    """
+
+    trajectory: Trajectory
+    initial_cost: float
+    cost: float
+    iterations: int = 0
+    rollouts: int = 0
+    time_s: float = 0.0
+    history: list[tuple[float, float]] = field(default_factory=list)
+
+
+def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
+    """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of the predicted RMSE."""
+    rmse = np.asarray(predicted_final_rmse(trajectory, scenario))
+    return float(team_rmse(rmse**2, reduce))
+
+
+def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
+    """Why a plan is not acceptable: :meth:`Trajectory.violations` and a missed deadline."""
+    problems = trajectory.violations(scenario)
+    if not trajectory.deadline_met(scenario):
+        problems.append(f"arrives at {max(trajectory.arrival_time):.1f} s, after the horizon")
+    return problems
+
+
+class Descent:
+    """One plan's refinement, steppable so that several plans can share a budget.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A valid plan of ``scenario`` (checked).
+    scenario : Scenario
+    params : RefineParams
+    knot_time : float
+        Knot spacing of this descent's bumps [s].
+    reduce : str
+        ``"mean"`` or ``"max"`` over vehicles.
+    initial : ndarray, optional
+        Starting coefficients (default zero: the plan itself), e.g. a perturbation.
+
+    Raises
+    ------
+    TrajectoryError
+        When ``trajectory`` breaks the scenario (the message lists how).
+    """
+
+    def __init__(
+        self,
+        trajectory: Trajectory,
+        scenario: Scenario,
+        params: RefineParams,
+        knot_time: float,
+        reduce: str = "mean",
+        initial: np.ndarray | None = None,
+    ) -> None:
+        problems = plan_problems(trajectory, scenario)
+        if problems:
+            raise TrajectoryError(
+                f"refine needs a valid plan, {trajectory.planner or 'the input'} is not: "
+                + "; ".join(problems)
+            )
+        self.scenario, self.params, self.reduce = scenario, params, reduce
+        base = trajectory.planner.removesuffix("+refine")
+        self.name = f"{base}+refine" if base else "refine"
+        self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
+        self.objective = Objective(scenario, reduce, params.barrier)
+        self.t0 = time.perf_counter()
+        cost = plan_cost(trajectory, scenario, reduce)
+        self.result = Refinement(trajectory, cost, cost, rollouts=1)
+        self.c = np.zeros(self.space.size) if initial is None else np.array(initial, dtype=float)
+        if self.c.shape != (self.space.size,):
+            raise ValueError(f"expected {self.space.size} initial coefficients, got {self.c.shape}")
+        self.s_list: list[np.ndarray] = []
+        self.y_list: list[np.ndarray] = []
+        self.alpha = params.first_step
+        self.stalled = 0
+        self.done = False
+        t = time.perf_counter()
+        motion = self.space.motion(self.c[None])
+        merit, exact = self.objective.merit(motion)
+        self.f = float(merit[0])
+        self._offer(motion, exact, self.objective.feasible(motion), 0)
+        if not np.isfinite(self.f) or self.c.size == 0:  # late start, or no bump fits
+            self.done = True
+            self.g = np.zeros_like(self.c)
+        else:
+            self.g = self._gradient(self.c)
+        #: Seconds of one iteration (updated as it runs).
+        self.step_s = time.perf_counter() - t
+
+    @property
+    def cost(self) -> float:
+        """Exact cost of the best plan so far [m]."""
+        return self.result.cost
+
+    # ------------------------------------------------------------------ pieces
+    def _gradient(self, c: np.ndarray) -> np.ndarray:
+        h = self.params.fd_step
+        p = c.size
+        trial = np.repeat(c[None], 2 * p, axis=0)
+        trial[np.arange(p), np.arange(p)] += h
+        trial[p + np.arange(p), np.arange(p)] -= h
+        M, _ = self.objective.merit(self.space.motion(trial))
+        self.result.rollouts += 2 * p
+        self.result.iterations += 1
+        # A late side (M = inf) gives a one-sided difference towards the inside.
+        fp, fm = M[:p], M[p:]
+        with np.errstate(invalid="ignore"):
+            g = (fp - fm) / (2 * h)
+            g = np.where(np.isfinite(fp) & ~np.isfinite(fm), (fp - self.f) / h, g)
+            g = np.where(~np.isfinite(fp) & np.isfinite(fm), (self.f - fm) / h, g)
+        return np.where(np.isfinite(g), g, 0.0)
+
+    def _direction(self) -> np.ndarray:
+        """L-BFGS two-loop recursion: ``d = −H g``."""
+        q = self.g.copy()
+        alphas = []
+        for s, y in zip(reversed(self.s_list), reversed(self.y_list), strict=True):
+            rho = 1.0 / float(y @ s)
+            a = rho * float(s @ q)
+            alphas.append((rho, a))
+            q -= a * y
+        if self.s_list:
+            s, y = self.s_list[-1], self.y_list[-1]
+            q *= float(s @ y) / float(y @ y)
+        for (rho, a), s, y in zip(reversed(alphas), self.s_list, self.y_list, strict=True):
+            q += s * (a - rho * float(y @ q))
+        return -q
+
+    def _offer(self, motion, exact: np.ndarray, feasible: np.ndarray, j: int) -> None:
+        """Keep plan ``j`` of ``motion`` if it is feasible, valid and better than the best."""
+        if not (feasible[j] and exact[j] < self.result.cost):
+            return
+        try:
+            traj = motion.trajectory(j, self.space.dt, self.name)
+        except TrajectoryError:
+            return
+        if plan_problems(traj, self.scenario):
+            return
+        self.result.trajectory, self.result.cost = traj, float(exact[j])
+        self.result.history.append((time.perf_counter() - self.t0, float(exact[j])))
+
+    def step(self) -> bool:
+        """One iteration; ``False`` once converged or out of iterations."""
+        cap = self.params.max_iterations
+        if self.done or (cap and self.result.iterations >= cap):
+            self.done = True
+            return False
+        d = self._direction()
+        if float(d @ self.g) >= 0:
+            self.s_list.clear(), self.y_list.clear()
+            d = -self.g
+        if self._line_search(d):
+            return True
+        if self.s_list:  # retry along the steepest direction with a fresh memory
+            self.s_list.clear(), self.y_list.clear()
+            if self._line_search(-self.g):
+                return True
+        self.done = True
+        return False
+
+    def _line_search(self, d: np.ndarray) -> bool:
+        norm = float(np.abs(d).max())
+        if norm == 0.0:
+            return False
+        # Quasi-Newton steps try α = 1; steepest steps scale to the last accepted change.
+        base = 1.0 if self.s_list else self.alpha / norm
+        trial = self.c[None] + (base * LADDER)[:, None] * d[None]
+        motion = self.space.motion(trial)
+        M, exact = self.objective.merit(motion)
+        feasible = self.objective.feasible(motion)
+        self.result.rollouts += len(trial)
+        ok = feasible & (M < self.f)
+        if not ok.any():
+            return False
+        j = int(np.argmin(np.where(ok, M, np.inf)))
+        for i in np.argsort(np.where(feasible, exact, np.inf))[:1]:
+            self._offer(motion, exact, feasible, int(i))
+        c_new, f_new = trial[j], float(M[j])
+        g_new = self._gradient(c_new)
+        s, y = c_new - self.c, g_new - self.g
+        if float(s @ y) > 1e-12 * float(s @ s):
+            self.s_list.append(s), self.y_list.append(y)
+            if len(self.s_list) > self.params.memory:
+                self.s_list.pop(0), self.y_list.pop(0)
+        self.alpha = float(np.abs(s).max())
+        drop = (self.f - f_new) / max(abs(self.f), 1e-12)
+        self.stalled = self.stalled + 1 if drop < self.params.tolerance else 0
+        self.c, self.f, self.g = c_new, f_new, g_new
+        if self.stalled >= 3:
+            self.done = True
+        return True
+
+    def run(self, deadline: float, progress: Callable[[str], None] | None = None) -> Refinement:
+        """Step until converged, out of iterations or ``deadline`` (a ``perf_counter`` time).
+
+        An iteration starts only if it is expected to end by ``deadline`` (from the
+        measured duration of the slowest recent one), so the call overruns it by
+        at most the error of that estimate.
+        """
+        while time.perf_counter() + self.step_s < deadline:
+            t = time.perf_counter()
+            if not self.step():
+                break
+            self.step_s = max(self.step_s * 0.5, time.perf_counter() - t)
+            if progress is not None:
+                progress(f"refine: {self.result.iterations} iterations, best {self.cost:.4g} m")
+        self.result.time_s = time.perf_counter() - self.t0
+        return self.result
+
+
+class MultiScale:
+    """Descents at each knot spacing in turn, cycled until a cycle stops paying.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A valid plan of ``scenario``.
+    scenario : Scenario
+    params : RefineParams
+    reduce : str
+    initial : ndarray, optional
+        Coefficients of the first descent (at the coarsest scale), e.g. a kick.
+    """
+
+    def __init__(
+        self,
+        trajectory: Trajectory,
+        scenario: Scenario,
+        params: RefineParams,
+        reduce: str = "mean",
+        initial: np.ndarray | None = None,
+    ) -> None:
+        self.scenario, self.params, self.reduce = scenario, params, reduce
+        self.t0 = time.perf_counter()
+        self._stage = 0
+        self._cycle_start = None
+        self.done = False
+        self.descent = Descent(trajectory, scenario, params, params.knot_times[0], reduce, initial)
+        r = self.descent.result
+        self.result = Refinement(r.trajectory, r.initial_cost, r.cost)
+        self._mark = (0, 0, 0)  # the descent's counts already absorbed
+        self._absorb()
+        self._cycle_start = self.result.initial_cost
+
+    @property
+    def cost(self) -> float:
+        """Exact cost of the best plan so far [m]."""
+        return self.result.cost
+
+    def _absorb(self) -> None:
+        """Add the descent's work since the last call to the result."""
+        r, before = self.descent.result, self._mark
+        self.result.iterations += r.iterations - before[0]
+        self.result.rollouts += r.rollouts - before[1]
+        offset = self.descent.t0 - self.t0
+        self.result.history += [(t + offset, c) for t, c in r.history[before[2] :]]
+        self._mark = (r.iterations, r.rollouts, len(r.history))
+        if r.cost < self.result.cost:
+            self.result.trajectory, self.result.cost = r.trajectory, r.cost
+
+    def run(self, deadline: float, progress: Callable[[str], None] | None = None) -> Refinement:
+        """Refine until converged or ``deadline`` (a ``perf_counter`` time)."""
+        times = self.params.knot_times
+        while not self.done and time.perf_counter() < deadline:
+            self.descent.run(deadline, progress)
+            self._absorb()
+            if not self.descent.done:
+                break  # out of time
+            self._stage += 1
+            if self._stage % len(times) == 0:  # a cycle ended: did it pay?
+                gain = self._cycle_start - self.result.cost
+                if gain <= self.params.cycle_tolerance * self._cycle_start:
+                    self.done = True
+                    break
+                self._cycle_start = self.result.cost
+            if time.perf_counter() >= deadline:
+                break
+            kt = times[self._stage % len(times)]
+            self.descent = Descent(self.result.trajectory, self.scenario, self.params, kt,
+                                   self.reduce)  # fmt: skip
+            self._mark = (0, 0, 0)
+            self._absorb()
+        self.result.time_s = time.perf_counter() - self.t0
+        return self.result

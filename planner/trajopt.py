@@ -1,0 +1,120 @@
+"""``trajopt``: the reference optimum, by refining many starts and keeping the best.
+
+Sampling followed by local optimisation, run long: every start is refined by
+:func:`planner.refine.refine_many` (lateral bumps, L-BFGS, several scales), and
+the best result is the plan.  The starts are
+
+1. every trajectory family that is a valid plan of the scenario (``straight``,
+   ``sine-inphase``, ``sine-outphase``, ``sine-diff``),
+2. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
+   searched for ``rrt_time`` seconds, and
+3. random perturbations of the best so far (kicks, basin hopping) for the rest of
+   the budget.
+
+Half the budget goes to refining the starts (in equal parts, all of them first
+briefly, then best first), the other half to kicks from the best.  With minutes
+of budget it is the yardstick the other planners are scored against
+(``examples/convergence.py``), not a default: it is slow on purpose.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from planner import registry
+from planner.problem.scenario import Scenario
+from planner.refine import planner_reduce, prepare, refine_many
+from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
+
+#: Families tried as starts, in order.
+FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
+
+
+@dataclass(frozen=True)
+class TrajoptParams:
+    """``[planners.trajopt]``.
+
+    Attributes
+    ----------
+    rrt_seeds : int
+        ``rrt-cost`` plans among the starts (0: families only).
+    rrt_time : float
+        Search time of each ``rrt-cost`` start [s].
+    start_share : float
+        Share of the budget spent refining the starts; the rest goes to kicks.
+    """
+
+    rrt_seeds: int = 4
+    rrt_time: float = 3.0
+    start_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.rrt_seeds < 0:
+            raise ValueError(f"expected rrt_seeds ≥ 0, got {self.rrt_seeds}")
+        if not self.rrt_time > 0:
+            raise ValueError(f"expected rrt_time > 0 [s], got {self.rrt_time}")
+        if not 0 < self.start_share <= 1:
+            raise ValueError(f"expected start_share in (0, 1], got {self.start_share}")
+
+
+@register(
+    "trajopt",
+    "reference optimum: refine families, rrt-cost seeds and kicks; give it minutes",
+    params=TrajoptParams,
+)
+def plan_trajopt(
+    scenario: Scenario,
+    *,
+    seed: int,
+    time_limit: float,
+    progress: Callable[[float, str], None] | None = None,
+) -> PlanResult:
+    """Multi-start refinement within ``time_limit`` [s] (module docstring)."""
+    params = plan_params(TrajoptParams, scenario, "trajopt")
+    prepare()
+    t0 = time.perf_counter()
+    end = t0 + time_limit
+
+    def report(message: str) -> None:
+        if progress is not None:
+            progress(min((time.perf_counter() - t0) / time_limit, 1.0), message)
+
+    starts = []
+    for name in FAMILY_STARTS:
+        try:
+            r = registry.get(name)(scenario, seed=seed, time_limit=time_limit)
+        except PlanningError:
+            continue
+        if r.solved and r.trajectory is not None:
+            starts.append(r.trajectory)
+    for s in range(params.rrt_seeds):
+        budget = min(params.rrt_time, end - time.perf_counter())
+        if budget <= 0:
+            break
+        r = registry.get("rrt-cost")(scenario, seed=seed + s, time_limit=budget)
+        if r.solved and r.trajectory is not None:
+            starts.append(r.trajectory)
+        report(f"trajopt: {len(starts)} starts")
+    if not starts:
+        return PlanResult(None, False, time.perf_counter() - t0, {"starts": 0})
+    reduce = planner_reduce("rrt-cost", scenario)
+    remaining = end - time.perf_counter()
+    if remaining <= 0:
+        return PlanResult(None, False, time.perf_counter() - t0, {"starts": len(starts)})
+    # Starts refined on the start share; kicks take the rest (refine_many's own phases).
+    ref = refine_many(
+        starts, scenario, remaining, reduce=reduce, progress=report, seed=seed,
+        first_share=params.start_share,
+    )  # fmt: skip
+    info = {
+        "starts": len(starts),
+        "iterations": ref.iterations,
+        "rollouts": ref.rollouts,
+        "predicted_cost": ref.cost,
+        "best_start_cost": ref.initial_cost,
+    }
+    traj = ref.trajectory
+    out = type(traj)(traj.dt, traj.states, traj.controls, traj.arrival_step, "trajopt")
+    return checked_result(out, scenario, time.perf_counter() - t0, info)
