@@ -36,8 +36,9 @@ def test_every_parameter_class_is_one_the_reader_reads(name):
 
 
 @pytest.mark.parametrize("name", registry.names())
-def test_only_the_families_lack_an_ompl_factory(name):
-    assert (registry.entry(name).factory is None) == (name in FAMILIES)
+def test_only_the_families_and_trajopt_lack_an_ompl_factory(name):
+    # trajopt refines many plans (families, rrt-cost seeds): it is no single OMPL planner
+    assert (registry.entry(name).factory is None) == (name in (*FAMILIES, "trajopt"))
 
 
 def test_check_tables_accepts_good_tables():

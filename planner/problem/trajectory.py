@@ -212,9 +212,9 @@ class Trajectory:
 
         Checks each sample against :class:`~planner.problem.geometry.FreeSpace`
         (workspace, obstacles with their boundary, ``min_separation``), then speed ≤
-        scenario speed, |turn rate| ≤ limit, each vehicle within ``goal_tolerance``
-        of its goal at its arrival step, and ``X[k+1]`` equal to the Euler step of
-        ``X[k]`` under ``U[k]``.
+        scenario speed, |turn rate| ≤ limit, and ``X[k+1]`` equal to the Euler step
+        of ``X[k]`` under ``U[k]``.  Whether it ends in the goal disks is
+        :meth:`goal_misses`.
         """
         out = [str(v) for v in FreeSpace(scenario).violations(self.joint_positions())]
         X, U = self.states, self.controls
@@ -229,18 +229,21 @@ class Trajectory:
                     f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
                     f"{scenario.max_turn_rate} rad/s"
                 )
-        goals = np.asarray(scenario.goals, dtype=float)
-        end = self.joint_positions()[np.asarray(self.arrival_step), np.arange(self.n_vehicles)]
-        gap = np.linalg.norm(end - goals, axis=-1)
-        for i in np.flatnonzero(gap > scenario.goal_tolerance * (1 + LIMIT_RTOL)):
-            out.append(
-                f"vehicle {i + 1} arrives {gap[i]:.4g} m from its goal, outside "
-                f"goal_tolerance {scenario.goal_tolerance:g} m"
-            )
         err = np.abs(team_step(X[:-1], U, self.dt) - X[1:]).max()
         if err > KINEMATIC_ATOL:
             out.append(f"states inconsistent with the kinematics (max mismatch {err:.3g})")
         return out
+
+    def goal_misses(self, scenario: Scenario) -> list[str]:
+        """Vehicles that are not within ``goal_tolerance`` of their goal at their arrival step."""
+        goals = np.asarray(scenario.goals, dtype=float)
+        end = self.joint_positions()[np.asarray(self.arrival_step), np.arange(self.n_vehicles)]
+        gap = np.linalg.norm(end - goals, axis=-1)
+        return [
+            f"vehicle {i + 1} arrives {gap[i]:.4g} m from its goal, outside "
+            f"goal_tolerance {scenario.goal_tolerance:g} m"
+            for i in np.flatnonzero(gap > scenario.goal_tolerance * (1 + LIMIT_RTOL))
+        ]
 
     def validate(self, scenario: Scenario) -> None:
         """Raise :class:`TrajectoryError` listing every violation of ``scenario``."""

@@ -141,8 +141,8 @@ def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") 
 
 
 def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
-    """Why a plan is not acceptable: :meth:`Trajectory.violations` and a missed deadline."""
-    problems = trajectory.violations(scenario)
+    """Why a plan is not acceptable: violations, goal disks missed, a missed deadline."""
+    problems = trajectory.violations(scenario) + trajectory.goal_misses(scenario)
     if not trajectory.deadline_met(scenario):
         problems.append(f"arrives at {max(trajectory.arrival_time):.1f} s, after the horizon")
     return problems
