@@ -158,7 +158,7 @@ class Entry:
 
 _REGISTRY: dict[str, Entry] = {}
 #: Modules whose import registers planners, in CLI order.
-_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.ompl_baselines", "planner.trajopt")
+_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.trajopt", "planner.ompl_baselines")
 
 
 def register(

@@ -74,7 +74,7 @@ def test_names_are_in_module_order_whichever_module_was_imported_first():
     import planner.ompl_baselines  # noqa: F401
 
     names = registry.names()
-    families = [n for n in names if registry.entry(n).factory is None]
+    families = [n for n in names if n in FAMILIES]
     baselines = [n for n in names if n.startswith("ompl-")]
     assert names[: len(families)] == families and names[-len(baselines) :] == baselines
 
