@@ -46,7 +46,7 @@ class TrajoptParams:
         Share of the budget spent refining the starts; the rest goes to kicks.
     """
 
-    rrt_seeds: int = 4
+    rrt_seeds: int = 6
     rrt_time: float = 3.0
     start_share: float = 0.5
 

@@ -194,7 +194,9 @@ def refine_many(
         rollouts += kick.result.rollouts
         if kick.cost < result.cost:
             history += [(kick.t0 - start + t, c) for t, c in kick.result.history if c < result.cost]
-            result = Refinement(kick.result.trajectory, result.initial_cost, kick.cost)
+            result = Refinement(
+                kick.result.trajectory, result.initial_cost, kick.cost, start=result.start
+            )
     return Refinement(
         trajectory=result.trajectory,
         initial_cost=initial,
@@ -203,4 +205,5 @@ def refine_many(
         rollouts=rollouts,
         time_s=time.perf_counter() - start,
         history=history,
+        start=best.result.start,
     )

@@ -123,6 +123,8 @@ class Refinement:
         Wall-clock time [s].
     history : list of (float, float)
         ``(elapsed s, exact cost m)`` each time the best plan improved.
+    start : Trajectory or None
+        The input plan this refinement started from.
     """
 
     trajectory: Trajectory
@@ -132,6 +134,7 @@ class Refinement:
     rollouts: int = 0
     time_s: float = 0.0
     history: list[tuple[float, float]] = field(default_factory=list)
+    start: Trajectory | None = None
 
 
 def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
@@ -192,7 +195,7 @@ class Descent:
         self.objective = Objective(scenario, reduce, params.barrier)
         self.t0 = time.perf_counter()
         cost = plan_cost(trajectory, scenario, reduce)
-        self.result = Refinement(trajectory, cost, cost, rollouts=1)
+        self.result = Refinement(trajectory, cost, cost, rollouts=1, start=trajectory)
         self.c = np.zeros(self.space.size) if initial is None else np.array(initial, dtype=float)
         if self.c.shape != (self.space.size,):
             raise ValueError(f"expected {self.space.size} initial coefficients, got {self.c.shape}")
@@ -364,7 +367,7 @@ class MultiScale:
         self.done = False
         self.descent = Descent(trajectory, scenario, params, params.knot_times[0], reduce, initial)
         r = self.descent.result
-        self.result = Refinement(r.trajectory, r.initial_cost, r.cost)
+        self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
         self._mark = (0, 0, 0)  # the descent's counts already absorbed
         self._absorb()
         self._cycle_start = self.result.initial_cost
