@@ -31,8 +31,22 @@ _c = mk.contiguous
 
 @numba.njit(cache=True, parallel=True)
 def _arrival_var(
-    X, U, moving, measured, arrival, P0, sig_u, table, cols, anchor, R, dt, min_range, psd_rtol,
-    out, before,
+    X,
+    U,
+    moving,
+    measured,
+    arrival,
+    P0,
+    sig_u,
+    table,
+    cols,
+    anchor,
+    R,
+    dt,
+    min_range,
+    psd_rtol,
+    out,
+    before,
 ):  # pragma: no cover - numba
     n, m = X.shape[2], table.shape[0]
     K = U.shape[1]

@@ -7,7 +7,8 @@ the best result is the plan.  The starts are
 1. every trajectory family that is a valid plan of the scenario (``straight``,
    ``sine-inphase``, ``sine-outphase``, ``sine-diff``),
 2. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
-   searched for ``rrt_time`` seconds, and
+   searched for ``rrt_time`` seconds (all of them within :data:`SEARCH_SHARE` of
+   the budget), and
 3. random perturbations of the best so far (kicks, basin hopping) for the rest of
    the budget.
 
@@ -25,9 +26,11 @@ from dataclasses import dataclass
 
 from planner import registry
 from planner.problem.scenario import Scenario
-from planner.refine import planner_reduce, prepare, refine_many
+from planner.refine import plan_cost, planner_reduce, prepare, refine_many
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
 
+#: Most of the budget the rrt-cost searches for starts may take [fraction].
+SEARCH_SHARE = 0.25
 #: Families tried as starts, in order.
 FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 
@@ -89,8 +92,10 @@ def plan_trajopt(
             continue
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
+    # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.
+    per_search = min(params.rrt_time, SEARCH_SHARE * time_limit / max(params.rrt_seeds, 1))
     for s in range(params.rrt_seeds):
-        budget = min(params.rrt_time, end - time.perf_counter())
+        budget = min(per_search, end - time.perf_counter())
         if budget <= 0:
             break
         r = registry.get("rrt-cost")(scenario, seed=seed + s, time_limit=budget)
@@ -101,20 +106,19 @@ def plan_trajopt(
         return PlanResult(None, False, time.perf_counter() - t0, {"starts": 0})
     reduce = planner_reduce("rrt-cost", scenario)
     remaining = end - time.perf_counter()
-    if remaining <= 0:
-        return PlanResult(None, False, time.perf_counter() - t0, {"starts": len(starts)})
-    # Starts refined on the start share; kicks take the rest (refine_many's own phases).
-    ref = refine_many(
-        starts, scenario, remaining, reduce=reduce, progress=report, seed=seed,
-        first_share=params.start_share,
-    )  # fmt: skip
-    info = {
-        "starts": len(starts),
-        "iterations": ref.iterations,
-        "rollouts": ref.rollouts,
-        "predicted_cost": ref.cost,
-        "best_start_cost": ref.initial_cost,
-    }
-    traj = ref.trajectory
+    if remaining > 0:
+        # Starts refined on the start share; kicks take the rest (refine_many's own phases).
+        ref = refine_many(
+            starts, scenario, remaining, reduce=reduce, progress=report, seed=seed,
+            first_share=params.start_share,
+        )  # fmt: skip
+        traj, cost, best_start = ref.trajectory, ref.cost, ref.initial_cost
+        work = {"iterations": ref.iterations, "rollouts": ref.rollouts}
+    else:  # no time left to refine: the best start is the plan
+        costs = [plan_cost(t, scenario, reduce) for t in starts]
+        i = min(range(len(starts)), key=costs.__getitem__)
+        traj, cost, best_start = starts[i], costs[i], costs[i]
+        work = {"iterations": 0, "rollouts": 0}
+    info = {"starts": len(starts), **work, "predicted_cost": cost, "best_start_cost": best_start}
     out = type(traj)(traj.dt, traj.states, traj.controls, traj.arrival_step, "trajopt")
     return checked_result(out, scenario, time.perf_counter() - t0, info)

@@ -261,7 +261,8 @@ def _plan(args: argparse.Namespace, scenario: Scenario) -> PlanResult:
 
     from planner import pipeline
 
-    with tqdm(total=1.0, desc=f"planning ({args.planner}{' + refine' if args.refine else ''})", disable=args.quiet, file=sys.stderr,
+    what = f"{args.planner} + refine" if args.refine else args.planner
+    with tqdm(total=1.0, desc=f"planning ({what})", disable=args.quiet, file=sys.stderr,
               bar_format="{desc}: {percentage:3.0f}% {postfix}") as bar:  # fmt: skip
 
         def progress(fraction: float, message: str) -> None:

@@ -30,8 +30,8 @@ from planner.refine.controls import TurnRatePerturbation
 from planner.refine.optimize import (
     Descent,
     MultiScale,
-    RefineParams,
     Refinement,
+    RefineParams,
     plan_cost,
     plan_problems,
 )
@@ -151,10 +151,11 @@ def refine_many(
 
     Every plan first gets an equal part of :data:`FIRST_ROUND_SHARE` of the
     budget; then the plans continue, best first, until each converges or
-    ``first_share`` of the budget is spent.  With ``kicks``, time left after that restarts the search
-    from random coarse bumps on the best plan (:func:`kicked_start`), keeping
-    any better result.  Plans are taken in the given order (best first, as the
-    planners list them); ``history`` holds ``(s, m)`` improvements of the best.
+    ``first_share`` of the budget is spent; they are taken best first (by the
+    exact cost).  With ``kicks``, time left after that restarts the search from
+    random coarse bumps on the best plan (:func:`kicked_start`), keeping any
+    better result.  The result is never worse than the best input;
+    ``history`` holds ``(s, m)`` improvements of the best.
     """
     if isinstance(time_limit, bool) or not (np.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"expected time_limit as a positive number [s], got {time_limit!r}")
@@ -163,6 +164,9 @@ def refine_many(
     params = params or RefineParams()
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
+    # Best input first (stable): if the budget ends early, the best has been refined.
+    costs = [plan_cost(t, scenario, reduce) for t in trajectories]
+    trajectories = [trajectories[i] for i in np.argsort(costs, kind="stable")]
     end = start + time_limit
     runs: list[MultiScale] = []
     if not 0 < first_share <= 1:

@@ -33,8 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from estimation.batch_rollout import arrival_variance
 from planner.costs.base import team_rmse
-from planner.evaluation.metrics import predicted_final_rmse
+from planner.problem.filtering import filter_config
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, TrajectoryError
 from planner.refine.controls import TurnRatePerturbation
@@ -87,11 +88,14 @@ class RefineParams:
 
     def __post_init__(self) -> None:
         times = self.knot_times
+        wrong = f"expected knot_times as a list of positive numbers [s], got {times!r}"
         if isinstance(times, str) or not hasattr(times, "__len__") or len(times) == 0:
-            raise ValueError(f"expected knot_times as a list of positive numbers [s], got {times!r}")
+            raise ValueError(wrong)
         for t in times:
-            if isinstance(t, bool) or not isinstance(t, int | float) or not (np.isfinite(t) and t > 0):
-                raise ValueError(f"expected knot_times as positive numbers [s], got {times!r}")
+            if isinstance(t, bool) or not isinstance(t, int | float):
+                raise ValueError(wrong)
+            if not (np.isfinite(t) and t > 0):
+                raise ValueError(wrong)
         object.__setattr__(self, "knot_times", tuple(float(t) for t in times))
         for name in ("fd_step", "first_step", "tolerance", "barrier", "cycle_tolerance", "kick"):
             value = getattr(self, name)
@@ -138,13 +142,52 @@ class Refinement:
 
 
 def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
-    """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of the predicted RMSE."""
-    rmse = np.asarray(predicted_final_rmse(trajectory, scenario))
-    return float(team_rmse(rmse**2, reduce))
+    """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of the predicted RMSE.
+
+    The compiled batch rollout (:func:`estimation.batch_rollout.arrival_variance`,
+    about 0.5 ms for the thesis preset), which the tests hold to
+    :func:`planner.evaluation.metrics.predicted_final_rmse` (the numpy rollout that
+    metrics.json reports) at 1e-9.
+
+    Raises
+    ------
+    ValueError
+        A trajectory for another team size or clock than ``scenario``'s.
+    """
+    _check_fits(trajectory, scenario)
+    var = arrival_variance(
+        trajectory.states[None],
+        trajectory.controls[None],
+        trajectory.moving()[None],
+        np.asarray(trajectory.arrival_step)[None],
+        scenario.initial_covariance(),
+        filter_config(scenario),
+    )[0]
+    return float(team_rmse(var, reduce))
+
+
+def _check_fits(trajectory: Trajectory, scenario: Scenario) -> None:
+    """A ValueError unless ``trajectory`` has the scenario's vehicles and ``dt``."""
+    if trajectory.n_vehicles != scenario.n_vehicles:
+        raise ValueError(
+            f"expected a trajectory of the scenario's {scenario.n_vehicles} vehicles, "
+            f"got {trajectory.n_vehicles}"
+        )
+    if not np.isclose(trajectory.dt, scenario.dt, rtol=1e-9, atol=0.0):
+        raise ValueError(
+            f"expected a trajectory on the scenario's dt {scenario.dt} s, got {trajectory.dt} s"
+        )
 
 
 def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
-    """Why a plan is not acceptable: violations, goal disks missed, a missed deadline."""
+    """Why a plan is not acceptable: violations, goal disks missed, a missed deadline.
+
+    Raises
+    ------
+    ValueError
+        A trajectory for another team size or clock than ``scenario``'s.
+    """
+    _check_fits(trajectory, scenario)
     problems = trajectory.violations(scenario) + trajectory.goal_misses(scenario)
     if not trajectory.deadline_met(scenario):
         problems.append(f"arrives at {max(trajectory.arrival_time):.1f} s, after the horizon")
