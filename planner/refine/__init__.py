@@ -32,6 +32,7 @@ from planner.refine.optimize import (
     MultiScale,
     Refinement,
     RefineParams,
+    Work,
     plan_cost,
     plan_problems,
 )
@@ -89,7 +90,8 @@ def refine(
     time_limit : float
         Wall-clock budget of the whole call [s].
     params : RefineParams, optional
-        Tuning; ``max_iterations`` bounds each descent independently of the clock.
+        Tuning; ``max_iterations`` bounds the whole call's gradient evaluations
+        independently of the clock.
     reduce : str
         ``"mean"`` or ``"max"`` of the vehicles' predicted errors (the planners' ``cost_reduce``).
     progress : callable, optional
@@ -167,6 +169,7 @@ def refine_many(
     # Best input first (stable): if the budget ends early, the best has been refined.
     costs = [plan_cost(t, scenario, reduce) for t in trajectories]
     trajectories = [trajectories[i] for i in np.argsort(costs, kind="stable")]
+    work = Work(params.max_iterations)  # one cap over every plan, scale and kick
     end = start + time_limit
     runs: list[MultiScale] = []
     if not 0 < first_share <= 1:
@@ -175,7 +178,7 @@ def refine_many(
     for i, traj in enumerate(trajectories):
         if runs and time.perf_counter() >= end:
             break
-        run = MultiScale(traj, scenario, params, reduce)
+        run = MultiScale(traj, scenario, params, reduce, work=work)
         runs.append(run)
         run.run(min(end, start + share * (i + 1)), progress)
     for run in sorted(runs, key=lambda r: r.cost):
@@ -188,11 +191,11 @@ def refine_many(
     history = [(best.t0 - start + t, c) for t, c in result.history]
     iterations = sum(r.result.iterations for r in runs)
     rollouts = sum(r.result.rollouts for r in runs)
-    while kicks and time.perf_counter() < end - 2 * best.descent.step_s:
+    while kicks and not work.exhausted and time.perf_counter() < end - 2 * best.descent.step_s:
         c0 = kicked_start(result.trajectory, scenario, params, rng)
         if c0 is None:
             break
-        kick = MultiScale(result.trajectory, scenario, params, reduce, initial=c0)
+        kick = MultiScale(result.trajectory, scenario, params, reduce, initial=c0, work=work)
         kick.run(end, progress)
         iterations += kick.result.iterations
         rollouts += kick.result.rollouts

@@ -64,7 +64,9 @@ class RefineParams:
     barrier : float
         Weight ``μ`` of the deadline barrier [m] (:mod:`planner.refine.objective`).
     max_iterations : int
-        Gradient evaluations per plan (0: no cap, the time limit stops it).
+        Gradient evaluations of the whole refinement, over every plan, scale and
+        kick (0: no cap, the time limit stops it); bounds the work independently of
+        the clock.
     tolerance : float
         Relative decrease of the merit below which an iteration counts as stalled;
         three stalled iterations in a row end the search.
@@ -194,6 +196,25 @@ def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
     return problems
 
 
+class Work:
+    """Gradient evaluations spent, shared by every descent of one refinement.
+
+    Parameters
+    ----------
+    cap : int
+        Most evaluations allowed (0: no cap).
+    """
+
+    def __init__(self, cap: int = 0) -> None:
+        self.cap = int(cap)
+        self.spent = 0
+
+    @property
+    def exhausted(self) -> bool:
+        """The cap is reached."""
+        return bool(self.cap) and self.spent >= self.cap
+
+
 class Descent:
     """One plan's refinement, steppable so that several plans can share a budget.
 
@@ -209,6 +230,9 @@ class Descent:
         ``"mean"`` or ``"max"`` over vehicles.
     initial : ndarray, optional
         Starting coefficients (default zero: the plan itself), e.g. a perturbation.
+    work : Work, optional
+        The shared count of gradient evaluations (default: a new one capped at
+        ``params.max_iterations``).
 
     Raises
     ------
@@ -224,7 +248,9 @@ class Descent:
         knot_time: float,
         reduce: str = "mean",
         initial: np.ndarray | None = None,
+        work: Work | None = None,
     ) -> None:
+        self.work = Work(params.max_iterations) if work is None else work
         problems = plan_problems(trajectory, scenario)
         if problems:
             raise TrajectoryError(
@@ -252,7 +278,7 @@ class Descent:
         merit, exact = self.objective.merit(motion)
         self.f = float(merit[0])
         self._offer(motion, exact, self.objective.feasible(motion), 0)
-        if not np.isfinite(self.f) or self.c.size == 0:  # late start, or no bump fits
+        if not np.isfinite(self.f) or self.c.size == 0 or self.work.exhausted:
             self.done = True
             self.g = np.zeros_like(self.c)
         else:
@@ -275,6 +301,7 @@ class Descent:
         M, _ = self.objective.merit(self.space.motion(trial))
         self.result.rollouts += 2 * p
         self.result.iterations += 1
+        self.work.spent += 1
         # A late side (M = inf) gives a one-sided difference towards the inside.
         fp, fm = M[:p], M[p:]
         with np.errstate(invalid="ignore"):
@@ -314,8 +341,7 @@ class Descent:
 
     def step(self) -> bool:
         """One iteration; ``False`` once converged or out of iterations."""
-        cap = self.params.max_iterations
-        if self.done or (cap and self.result.iterations >= cap):
+        if self.done or self.work.exhausted:
             self.done = True
             return False
         d = self._direction()
@@ -393,6 +419,8 @@ class MultiScale:
     reduce : str
     initial : ndarray, optional
         Coefficients of the first descent (at the coarsest scale), e.g. a kick.
+    work : Work, optional
+        The shared count of gradient evaluations.
     """
 
     def __init__(
@@ -402,13 +430,17 @@ class MultiScale:
         params: RefineParams,
         reduce: str = "mean",
         initial: np.ndarray | None = None,
+        work: Work | None = None,
     ) -> None:
         self.scenario, self.params, self.reduce = scenario, params, reduce
+        self.work = Work(params.max_iterations) if work is None else work
         self.t0 = time.perf_counter()
         self._stage = 0
         self._cycle_start = None
         self.done = False
-        self.descent = Descent(trajectory, scenario, params, params.knot_times[0], reduce, initial)
+        self.descent = Descent(
+            trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work
+        )
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
         self._mark = (0, 0, 0)  # the descent's counts already absorbed
@@ -435,6 +467,9 @@ class MultiScale:
         """Refine until converged or ``deadline`` (a ``perf_counter`` time)."""
         times = self.params.knot_times
         while not self.done and time.perf_counter() < deadline:
+            if self.work.exhausted:
+                self.done = True
+                break
             self.descent.run(deadline, progress)
             self._absorb()
             if not self.descent.done:
@@ -449,8 +484,10 @@ class MultiScale:
             if time.perf_counter() >= deadline:
                 break
             kt = times[self._stage % len(times)]
-            self.descent = Descent(self.result.trajectory, self.scenario, self.params, kt,
-                                   self.reduce)  # fmt: skip
+            self.descent = Descent(
+                self.result.trajectory, self.scenario, self.params, kt, self.reduce,
+                work=self.work,
+            )  # fmt: skip
             self._mark = (0, 0, 0)
             self._absorb()
         self.result.time_s = time.perf_counter() - self.t0

@@ -1,0 +1,356 @@
+"""Reference and behaviour tests of the refiner (:mod:`planner.refine`) and its users.
+
+* the descent's batched central-difference gradient against an independent
+  scalar finite difference with another step, and the objective's exact cost
+  (compiled batch rollout) against :func:`plan_cost` (numpy rollout);
+* never worse, never invalid (hypothesis, random valid plans on the thesis
+  preset and the obstacle scenario), keeping arrival-and-hold semantics;
+* refinement improves a plan that is not optimal; bad input, one clear error each;
+* the plan-then-refine pipeline, ``plan.py``'s ``--refine`` and the ``trajopt`` planner.
+
+Work is bounded by iterations (``RefineParams(max_iterations=...)`` with the kicks
+off, :func:`refine_many` ``kicks=False``); wall-clock limits are generous backstops,
+except where a call is by design spent on its whole budget (the pipeline, the CLI,
+``trajopt``), whose budgets are kept to a few seconds.
+"""
+
+import dataclasses
+import functools
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+
+from estimation import layout
+from planner import pipeline, registry
+from planner.app import cli
+from planner.costs.base import team_rmse
+from planner.evaluation.metrics import predicted_final_rmse
+from planner.problem.scenario import load_scenario
+from planner.problem.trajectory import Trajectory, TrajectoryError
+from planner.refine import (
+    Descent,
+    RefineParams,
+    kicked_start,
+    plan_cost,
+    plan_problems,
+    prepare,
+    refine,
+    refine_many,
+)
+from planner.refine.controls import TurnRatePerturbation
+from planner.refine.objective import Objective
+
+OBSTACLES = "examples/scenarios/obstacles.toml"
+TEAM = "examples/scenarios/team_beacon.toml"
+FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
+BACKSTOP = 30.0  # [s] time limit that only a hung refinement reaches (work is iteration-bound)
+#: Over-run allowed on a time-limited call [s]: the refiner starts an iteration only if its
+#: measured duration (~0.1 s here) fits, keeps 5 % back, then builds and checks the result;
+#: 1 s also covers a loaded 2-core machine.  A backstop against a runaway, not a benchmark.
+OVERRUN = 1.0
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled() -> None:
+    """Compile (or load) the batch rollout kernel before any test runs."""
+    prepare()
+
+
+# ------------------------------------------------------------------ shared plans
+
+
+@functools.cache
+def thesis() -> tuple:
+    """The thesis preset and its sine-diff plan (a valid, not optimal plan)."""
+    sc = load_scenario("thesis")
+    return sc, registry.get("sine-diff")(sc, seed=1, time_limit=5).trajectory
+
+
+@functools.cache
+def obstacles() -> tuple:
+    """The obstacle scenario and an iteration-capped (deterministic) rrt-cost plan of it."""
+    sc = load_scenario(OBSTACLES)
+    capped = dataclasses.replace(sc, planners={**sc.planners, "rrt-cost": {"max_iterations": 250}})
+    result = registry.get("rrt-cost")(capped, seed=1, time_limit=120.0)
+    assert result.solved
+    return sc, result.trajectory
+
+
+@functools.cache
+def refined_thesis() -> tuple:
+    """``(scenario, input, output)``: sine-diff refined by 20-iteration descents, no kicks."""
+    sc, traj = thesis()
+    out = refine_many([traj], sc, BACKSTOP, RefineParams(max_iterations=20), kicks=False)
+    return sc, traj, out.trajectory
+
+
+def check_arrival_and_hold(traj: Trajectory, sc) -> None:
+    """Held still after arrival, in the goal disk at arrival, on time, within the limits."""
+    U = layout.split_control(traj.controls)  # (K, N, 2)
+    P = traj.joint_positions()  # (K+1, N, 2)
+    X = layout.split_state(traj.states)  # (K+1, N, 3)
+    for i, a in enumerate(traj.arrival_step):
+        assert (U[a:, i] == 0).all(), f"vehicle {i + 1} moves after its arrival"
+        assert (X[a:, i] == X[a, i]).all(), f"vehicle {i + 1} drifts after its arrival"
+        gap = np.linalg.norm(P[a, i] - sc.goals[i])
+        assert gap <= sc.goal_tolerance * (1 + 1e-9), f"vehicle {i + 1} {gap:.1f} m off"
+        assert a * traj.dt <= sc.horizon + 0.5 * traj.dt
+    assert traj.deadline_met(sc)
+    assert np.abs(U[..., 1]).max() <= sc.max_turn_rate * (1 + 1e-9)
+    assert U[..., 0].min() >= 0 and U[..., 0].max() <= sc.speed * (1 + 1e-9)
+
+
+# ------------------------------------------------------------------ gradient and exact cost
+
+
+def test_descent_gradient_matches_an_independent_scalar_finite_difference():
+    sc, traj = thesis()
+    descent = Descent(traj, sc, RefineParams(), knot_time=10.0)
+    assert descent.space.size >= 10  # bumps of both vehicles
+    c = np.random.default_rng(3).normal(0.0, 5.0, descent.space.size)  # offsets [m]
+    motion = descent.space.motion(c[None])
+    assert descent.objective.feasible(motion)[0]
+
+    def merit(x: np.ndarray) -> float:
+        return float(descent.objective.merit(descent.space.motion(x[None]))[0][0])
+
+    h = 0.03  # [m], three times the descent's fd_step (0.01 m)
+    fd = np.empty_like(c)
+    for i in range(c.size):
+        e = np.zeros_like(c)
+        e[i] = h
+        up, down = merit(c + e), merit(c - e)
+        assert np.isfinite(up) and np.isfinite(down)  # both sides on time: central differences
+        fd[i] = (up - down) / (2 * h)
+    g = descent._gradient(c)
+    assert np.linalg.norm(fd) > 0
+    # Both are central differences of one smooth merit, so they differ by the truncation
+    # error h² f'''/6 at the two steps: measured ~3e-7 relative here.  1e-3 keeps a wide margin
+    # (and far tighter than any real error: a wrong step, sign, index or scale is O(1)).
+    rel = np.linalg.norm(g - fd) / np.linalg.norm(fd)
+    cosine = g @ fd / (np.linalg.norm(g) * np.linalg.norm(fd))
+    assert rel < 1e-3 and cosine > 0.9999, (rel, cosine)
+
+
+def numpy_cost(traj: Trajectory, sc, reduce: str = "mean") -> float:
+    """Reference cost [m]: ``reduce`` of the numpy rollout's RMSE at each arrival (metrics.json)."""
+    return float(team_rmse(np.square(predicted_final_rmse(traj, sc)), reduce))
+
+
+@pytest.mark.parametrize("reduce", ["mean", "max"])
+@pytest.mark.parametrize("case", ["thesis", "obstacles"])
+def test_exact_cost_equals_the_numpy_rollout_of_the_built_trajectory(case, reduce):
+    sc, traj = thesis() if case == "thesis" else obstacles()
+    space = TurnRatePerturbation(traj, sc, 20.0)
+    objective = Objective(sc, reduce)
+    rng = np.random.default_rng(5)
+    C = np.vstack([np.zeros(space.size), rng.normal(0.0, 3.0, (3, space.size))])
+    motion = space.motion(C)
+    exact = objective.exact(motion)
+    for j in range(len(C)):
+        built = motion.trajectory(j, sc.dt, "x")
+        # two implementations of one filter: compiled batch vs numpy rollout
+        want = numpy_cost(built, sc, reduce)
+        assert exact[j] == pytest.approx(want, rel=1e-9, abs=0)
+        assert plan_cost(built, sc, reduce) == pytest.approx(want, rel=1e-9, abs=0)
+    assert len(set(np.round(exact, 9))) == len(C)  # different plans, different costs
+
+
+# ------------------------------------------------------------------ never worse, never invalid
+
+
+def random_valid_plan(which: str, kind: str, seed: int, size: float, knot: float):
+    """A random feasible perturbation of a planner's plan, or ``None``.
+
+    ``kind`` "kick": :func:`kicked_start` bumps of ``size`` [m] at the coarsest knots;
+    "bumps": normal coefficients of ``size`` [m] at knot spacing ``knot`` [s], halved
+    until feasible (:meth:`Objective.feasible`), three tries.
+    """
+    sc, base = thesis() if which == "thesis" else obstacles()
+    rng = np.random.default_rng(seed)
+    if kind == "kick":
+        space = TurnRatePerturbation(base, sc, RefineParams().knot_times[0])
+        c = kicked_start(base, sc, RefineParams(kick=size), rng)
+        candidates = [] if c is None else [c]
+    else:
+        space = TurnRatePerturbation(base, sc, knot)
+        candidates = [rng.normal(0.0, size * 0.5**t, space.size) for t in range(3)]
+    objective = Objective(sc)
+    for c in candidates:
+        motion = space.motion(c[None])
+        if objective.feasible(motion)[0]:
+            return sc, motion.trajectory(0, sc.dt, "perturbed")
+    return sc, None
+
+
+@pytest.mark.parametrize("which", ["thesis", "obstacles"])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    kind=st.sampled_from(["kick", "bumps"]),
+    seed=st.integers(0, 2**32 - 1),
+    size=st.floats(1.0, 40.0),
+    knot=st.sampled_from([20.0, 10.0, 5.0]),
+)
+def test_refinement_is_never_worse_and_never_invalid(which, kind, seed, size, knot):
+    sc, plan = random_valid_plan(which, kind, seed, size, knot)
+    assume(plan is not None and plan_problems(plan, sc) == [])
+    event(kind)
+    before = plan_cost(plan, sc)
+    out = refine_many([plan], sc, BACKSTOP, RefineParams(max_iterations=3), kicks=False)
+    traj = out.trajectory
+    assert plan_cost(traj, sc) <= before + 1e-12
+    assert numpy_cost(traj, sc) <= numpy_cost(plan, sc) * (1 + 2e-9)  # by the numpy reference
+    assert plan_problems(traj, sc) == []
+    assert out.cost == pytest.approx(plan_cost(traj, sc), rel=1e-9)
+    check_arrival_and_hold(traj, sc)
+
+
+def test_refine_with_kicks_on_a_short_budget_is_never_worse_and_valid():
+    # refine() itself, kicks on; max_iterations bounds the work, the budget is a backstop.
+    sc, traj = obstacles()
+    out = refine(traj, sc, 2.0, RefineParams(max_iterations=3))
+    assert plan_cost(out, sc) <= plan_cost(traj, sc) + 1e-12
+    assert plan_problems(out, sc) == []
+    check_arrival_and_hold(out, sc)
+
+
+def test_max_iterations_bounds_refine_independently_of_the_clock():
+    # Before: the kicks ran until the time limit whatever max_iterations said.
+    sc, traj = thesis()
+    params = RefineParams(max_iterations=4)
+    short = refine_many([traj], sc, 20.0, params)
+    longer = refine_many([traj], sc, 40.0, params)
+    assert short.iterations == longer.iterations <= 4
+    np.testing.assert_array_equal(short.trajectory.states, longer.trajectory.states)
+
+
+# ------------------------------------------------------------------ semantics and improvement
+
+
+def test_refined_plan_keeps_arrival_and_hold():
+    sc, _, out = refined_thesis()
+    assert plan_problems(out, sc) == []
+    check_arrival_and_hold(out, sc)
+
+
+def test_refinement_improves_a_plan_that_is_not_optimal():
+    sc, traj, out = refined_thesis()
+    assert out.planner == "sine-diff+refine"
+    assert plan_cost(out, sc) < plan_cost(traj, sc)
+
+
+# ------------------------------------------------------------------ bad input
+
+
+def test_invalid_plans_are_refused_with_the_reason():
+    sc, traj = thesis()
+    early = dataclasses.replace(sc, horizon=120.0)  # the plan arrives at 140 s
+    with pytest.raises(TrajectoryError, match="refine needs a valid plan.*after the horizon"):
+        refine(traj, early, 5.0)
+    cut = Trajectory(traj.dt, traj.states[:701], traj.controls[:700], (700, 700), "cut")
+    with pytest.raises(TrajectoryError, match="refine needs a valid plan.*goal_tolerance"):
+        refine(cut, sc, 5.0)
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, math.nan, math.inf])
+def test_bad_time_limit_raises(limit):
+    sc, traj = thesis()
+    with pytest.raises(ValueError, match="expected time_limit as a positive number"):
+        refine(traj, sc, limit)
+
+
+BAD_PARAMS = {
+    "negative fd_step": ({"fd_step": -0.01}, "fd_step"),
+    "zero first_step": ({"first_step": 0.0}, "first_step"),
+    "empty knot_times": ({"knot_times": ()}, "knot_times"),
+    "negative knot time": ({"knot_times": (10.0, -5.0)}, "knot_times"),
+    "non-integer memory": ({"memory": 2.5}, "memory"),
+    "negative max_iterations": ({"max_iterations": -1}, "max_iterations"),
+    "NaN kick": ({"kick": math.nan}, "kick"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_PARAMS))
+def test_bad_refine_params_raise(case):
+    kwargs, name = BAD_PARAMS[case]
+    with pytest.raises(ValueError, match=f"expected {name}"):
+        RefineParams(**kwargs)
+
+
+@pytest.mark.parametrize("direction", ["3 on a 2-vehicle scenario", "2 on a 3-vehicle scenario"])
+def test_wrong_number_of_vehicles_raises_a_clear_error(direction):
+    sc, traj = thesis()
+    team = load_scenario(TEAM)
+    team_plan = registry.get("straight")(team, seed=1, time_limit=5).trajectory
+    plan, scenario = (team_plan, sc) if direction.startswith("3") else (traj, team)
+    want = f"expected a trajectory of the scenario's {scenario.n_vehicles} vehicles"
+    with pytest.raises(ValueError, match=want):
+        refine(plan, scenario, 5.0)
+
+
+# ------------------------------------------------------------------ pipeline, CLI, trajopt
+
+
+def test_pipeline_refines_within_its_time_limit():
+    sc, _ = thesis()
+    T = 3.0
+    result = pipeline.plan("rrt-cost", sc, seed=1, time_limit=T, refine=True)
+    assert result.solved and result.trajectory.planner == "rrt-cost+refine"
+    info = result.info
+    assert info["predicted_cost"] <= info["refine"]["initial_cost"]
+    assert info["predicted_cost"] == pytest.approx(plan_cost(result.trajectory, sc), rel=1e-9)
+    assert plan_problems(result.trajectory, sc) == []
+    assert result.planning_time_s <= T + OVERRUN
+
+
+def test_pipeline_without_refine_is_the_planners_plain_result():
+    sc, _ = thesis()
+    capped = dataclasses.replace(sc, planners={**sc.planners, "rrt-cost": {"max_iterations": 60}})
+    plain = pipeline.plan("rrt-cost", capped, seed=1, time_limit=120.0, refine=False)
+    direct = registry.get("rrt-cost")(capped, seed=1, time_limit=120.0)
+    assert plain.solved and plain.trajectory.planner == "rrt-cost"
+    assert "refine" not in plain.info
+    np.testing.assert_array_equal(plain.trajectory.states, direct.trajectory.states)
+
+
+def _cli(tmp_path, name, *extra, limit="2"):
+    out = tmp_path / name
+    code = cli.main(
+        ["--runs", "20", "--time-limit", limit, "--no-plots", "--quiet", "--out", str(out), *extra]
+    )
+    assert code == 0
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_cli_default_refines_the_default_planner_within_its_time_limit(tmp_path):
+    m = _cli(tmp_path, "default")
+    assert m["planner"] == "rrt-cost+refine"
+    assert "refine" in m["plan_info"]
+    assert m["planning_time_s"] <= 2.0 + OVERRUN
+
+
+def test_cli_refines_a_named_planner_only_with_refine(tmp_path):
+    plain = _cli(tmp_path, "plain", "--planner", "sine-diff")
+    assert plain["planner"] == "sine-diff" and "refine" not in plain["plan_info"]
+    refined = _cli(tmp_path, "refined", "--planner", "sine-diff", "--refine")
+    assert refined["planner"] == "sine-diff+refine" and "refine" in refined["plan_info"]
+    assert refined["planning_time_s"] <= 2.0 + OVERRUN
+
+
+def test_trajopt_beats_every_family():
+    sc, _ = thesis()
+    tables = {**sc.planners, "trajopt": {"rrt_seeds": 1, "rrt_time": 0.5}}
+    scenario = dataclasses.replace(sc, planners=tables)
+    T = 4.0
+    result = registry.get("trajopt")(scenario, seed=1, time_limit=T)
+    assert result.solved and result.trajectory.planner == "trajopt"
+    assert plan_problems(result.trajectory, sc) == []
+    best = min(
+        plan_cost(registry.get(f)(sc, seed=1, time_limit=5).trajectory, sc) for f in FAMILIES
+    )
+    assert plan_cost(result.trajectory, sc) <= best + 1e-12
+    assert result.planning_time_s <= T + OVERRUN
