@@ -20,6 +20,7 @@ import numpy as np
 
 from planner import registry
 from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
 from planner.refine import planner_reduce, prepare, refine_many
 from planner.registry import PlanResult, checked_result
 
@@ -106,7 +107,9 @@ def plan(
     }
     info["predicted_cost"] = refined.cost
     info["predicted_final_rmse"] = rmse.tolist()
-    return checked_result(refined.trajectory, scenario, time.perf_counter() - t0, info)
+    t = refined.trajectory  # named for the pipeline, whichever start it grew from
+    out = Trajectory(t.dt, t.states, t.controls, t.arrival_step, f"{name}+refine")
+    return checked_result(out, scenario, time.perf_counter() - t0, info)
 
 
 def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:

@@ -40,7 +40,8 @@ from planner.tree import RRT, CostRRT, IterativeRRT
 from planner.tree.params import TreeParams
 
 OBSTACLES = "examples/scenarios/obstacles.toml"
-PLANNERS = registry.names()
+#: trajopt refines until its time limit (minutes by design): tested in tests/test_refine.py.
+PLANNERS = [n for n in registry.names() if n != "trajopt"]
 TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 FAMILIES = [p for p in PLANNERS if p not in TREE and p not in BASELINES]
 #: Iteration caps that solve thesis and obstacles: ours with seed 1 (rrt on obstacles needs
