@@ -58,10 +58,12 @@ KICK_TRIES = 20
 
 
 def prepare() -> None:
-    """Compile (or load) the batch rollout kernel: call before any planning clock starts."""
+    """Compile (or load) the refiner's kernels: call before any planning clock starts."""
     from estimation.batch_rollout import warm_up
+    from planner.refine import controls
 
     warm_up()
+    controls.warm_up()
 
 
 def planner_reduce(name: str, scenario: Scenario) -> str:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from estimation import layout
@@ -110,6 +111,52 @@ def bump_curvature(u: np.ndarray) -> np.ndarray:
     return np.where((u > 0) & (u < 4), out, 0.0)
 
 
+def _bumps(t: np.ndarray, flight: np.ndarray, T: float, speed: float) -> np.ndarray:
+    """``β_j''(t) / v`` of the bumps of spacing ``T`` in each flight, (N, K, J) [rad/s / m]."""
+    J = max(int(np.floor(flight.max() / T)) - 4, -1) + 1  # bumps that fit the longest flight
+    u = t[None, :, None] / T - np.arange(J)[None, None, :]  # (1, K, J)
+    ends = (np.arange(J) + 4) * T  # (J,)
+    inside = ends[None, :] <= flight[:, None] + 1e-9  # (N, J)
+    curve = bump_curvature(u) * 1.5 / (T**2 * speed)
+    return np.where(inside[:, None, :], curve, 0.0)
+
+
+@numba.njit(cache=True, parallel=True)
+def _fly(w, v, start, goals, tol, dt, pos, theta, arrival, arrival_time):  # pragma: no cover
+    """Euler kinematics, first entry into the goal disk, then hold; plans in parallel.
+
+    ``arrival`` is ``K + 1`` where a vehicle is not in its disk by step K (then it
+    flies on to K and ``arrival_time`` is ``K dt``).
+    """
+    b, K, n = w.shape
+    for r in numba.prange(b):
+        for i in range(n):
+            x, y, th = start[i, 0], start[i, 1], start[i, 2]
+            a = K + 1
+            d_prev = 0.0
+            for k in range(K + 1):
+                if k < a:
+                    d = np.hypot(x - goals[i, 0], y - goals[i, 1])
+                    if d <= tol:
+                        a = k
+                        if k == 0:
+                            arrival_time[r, i] = 0.0
+                        else:  # the disk's edge crossed between samples k-1 and k
+                            f = (d_prev - tol) / max(d_prev - d, 1e-12)
+                            arrival_time[r, i] = (k - 1 + min(max(f, 0.0), 1.0)) * dt
+                    d_prev = d
+                pos[r, k, i, 0] = x
+                pos[r, k, i, 1] = y
+                theta[r, k, i] = th
+                if k < K and k < a:  # under way: one Euler step (eq. 3.11)
+                    x += v[r, k, i] * np.cos(th) * dt
+                    y += v[r, k, i] * np.sin(th) * dt
+                    th += w[r, k, i] * dt
+            arrival[r, i] = a
+            if a > K:
+                arrival_time[r, i] = K * dt
+
+
 class TurnRatePerturbation:
     """The decision variables of a refinement of ``trajectory`` and the motion they give.
 
@@ -129,9 +176,12 @@ class TurnRatePerturbation:
         inside a vehicle's flight have no effect).
     """
 
-    def __init__(self, trajectory: Trajectory, scenario: Scenario, knot_time: float) -> None:
-        if not (np.isfinite(knot_time) and knot_time > 0):
-            raise ValueError(f"expected knot_time as a positive number [s], got {knot_time!r}")
+    def __init__(
+        self, trajectory: Trajectory, scenario: Scenario, knot_time: float | tuple[float, ...]
+    ) -> None:
+        spacings = tuple(np.atleast_1d(np.asarray(knot_time, dtype=float)))
+        if not spacings or not all(np.isfinite(T) and T > 0 for T in spacings):
+            raise ValueError(f"expected knot_time as positive numbers [s], got {knot_time!r}")
         n = trajectory.n_vehicles
         if n != scenario.n_vehicles:
             raise ValueError(
@@ -155,16 +205,13 @@ class TurnRatePerturbation:
         turn[: trajectory.steps] = np.where(moving, U[..., 1], 0.0)
         self.base_speed, self.base_turn = speed, turn  # (K, N)
         self.start = layout.split_state(trajectory.states[0])  # (N, 3)
-        # Bumps inside each vehicle's planned flight: (N, K, J+1), zero outside.
+        # Bumps inside each vehicle's planned flight: (N, K, J), zero outside; one
+        # block of bumps per knot spacing (several spacings: one multilevel basis).
         t = np.arange(K) * dt
         flight = np.maximum(np.asarray(trajectory.arrival_time), 0.0)  # (N,)
-        J = max(int(np.floor(flight.max() / knot_time)) - 4, -1) + 1  # bumps of the longest
-        u = t[None, :, None] / knot_time - np.arange(J)[None, None, :]  # (1, K, J)
-        ends = (np.arange(J) + 4) * knot_time  # (J,)
-        inside = ends[None, :] <= flight[:, None] + 1e-9  # (N, J)
-        curve = bump_curvature(u) * 1.5 / (knot_time**2 * float(scenario.speed))
-        self.basis = np.where(inside[:, None, :], curve, 0.0)  # (N, K, J) [rad/s per m]
-        self.shape = (n, J)
+        blocks = [_bumps(t, flight, T, float(scenario.speed)) for T in spacings]
+        self.basis = np.concatenate(blocks, axis=-1)  # (N, K, J) [rad/s per m]
+        self.shape = (n, self.basis.shape[-1])
 
     @property
     def size(self) -> int:
@@ -182,36 +229,18 @@ class TurnRatePerturbation:
     def motion(self, coefficients: np.ndarray) -> Motion:
         """The perturbed plans of a batch of coefficient vectors (b, N·J) [m] on the fine clock."""
         dt, K = self.dt, self.horizon_steps
-        w = self.turn_rates(coefficients)  # (b, K, N)
+        w = np.ascontiguousarray(self.turn_rates(coefficients))  # (b, K, N)
         b = w.shape[0]
-        v = np.broadcast_to(self.base_speed, w.shape)
-        theta = np.empty((b, K + 1, self.n_vehicles))
-        theta[:, 0] = self.start[:, 2]
-        np.cumsum(w * dt, axis=1, out=theta[:, 1:])
-        theta[:, 1:] += self.start[None, None, :, 2]
-        step = np.stack([v * np.cos(theta[:, :-1]), v * np.sin(theta[:, :-1])], axis=-1) * dt
+        v = np.ascontiguousarray(np.broadcast_to(self.base_speed, w.shape))
         pos = np.empty((b, K + 1, self.n_vehicles, 2))
-        pos[:, 0] = self.start[:, :2]
-        np.cumsum(step, axis=1, out=pos[:, 1:])
-        pos[:, 1:] += self.start[None, None, :, :2]
-        # Arrival: the first sample inside the goal disk; hold from there on.
-        dist = np.linalg.norm(pos - self.goals[None, None], axis=-1)  # (b, K+1, N)
-        inside = dist <= self.tolerance
-        reached = inside.any(axis=1)
-        arrival = np.where(reached, np.argmax(inside, axis=1), K)  # (b, N)
-        # Interpolated crossing time of the disk's edge between samples a-1 and a.
-        a = np.maximum(arrival, 1)
-        d_before = np.take_along_axis(dist, (a - 1)[:, None, :], axis=1)[:, 0]
-        d_at = np.take_along_axis(dist, a[:, None, :], axis=1)[:, 0]
-        frac = np.clip((d_before - self.tolerance) / np.maximum(d_before - d_at, 1e-12), 0, 1)
-        arrival_time = np.where(arrival > 0, (a - 1 + frac) * dt, 0.0)
-        arrival_time = np.where(reached, arrival_time, K * dt)
-        k = np.arange(K + 1)[None, :, None]
-        after = k > arrival[:, None, :]  # (b, K+1, N): held samples
-        held = np.minimum(k, arrival[:, None, :])
-        pos = np.where(after[..., None], np.take_along_axis(pos, held[..., None], axis=1), pos)
-        theta = np.where(after, np.take_along_axis(theta, held, axis=1), theta)
-        moving = k[:, :-1] < arrival[:, None, :]
+        theta = np.empty((b, K + 1, self.n_vehicles))
+        arrival = np.empty((b, self.n_vehicles), dtype=np.int64)
+        arrival_time = np.empty((b, self.n_vehicles))
+        _fly(w, v, self.start, self.goals, self.tolerance, dt, pos, theta, arrival, arrival_time)
+        reached = arrival <= K
+        arrival = np.minimum(arrival, K)
+        k = np.arange(K)[None, :, None]
+        moving = k < arrival[:, None, :]
         return Motion(
             positions=pos,
             theta=theta,
@@ -221,3 +250,10 @@ class TurnRatePerturbation:
             arrival_time=arrival_time,
             reached=reached,
         )
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kinematics kernel on a two-step problem."""
+    w = np.zeros((1, 2, 1))
+    out = np.empty((1, 3, 1, 2)), np.empty((1, 3, 1)), np.empty((1, 1), np.int64), np.empty((1, 1))
+    _fly(w, np.ones((1, 2, 1)), np.zeros((1, 3)), np.ones((1, 2)), 0.5, 0.1, *out)
