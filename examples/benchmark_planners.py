@@ -301,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
             planners = args.planners or benchmark.benchmarkable()
             check_planners(planners, ompl=True)
             return ompl_main(args, planners)
-        planners = args.planners or registry.names()
+        # trajopt (minutes by design) is the yardstick of examples/convergence.py, not a row here
+        planners = args.planners or [n for n in registry.names() if n != "trajopt"]
         check_planners(planners, ompl=False)
         return families_main(args, planners)
     except (ScenarioError, benchmark.BenchmarkError) as exc:

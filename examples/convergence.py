@@ -53,9 +53,9 @@ import numpy as np
 from planner import pipeline, registry
 from planner.app.cli import EXIT_OK, OneLineParser, exit_code, positive_float, positive_int
 from planner.app.output import OutputSet
+from planner.app.studies import gap, json_safe, load_reference, write_new
 from planner.problem.scenario import PRESETS, Scenario, load_scenario
-from planner.problem.trajectory import Trajectory, TrajectoryError
-from planner.refine import plan_cost, plan_problems, prepare
+from planner.refine import plan_cost, prepare
 from planner.registry import PlanningError
 
 DEFAULT_PLANNERS = ("rrt", "rrt-iterative", "rrt-cost")
@@ -113,37 +113,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
-def load_reference(path: Path, scenario: Scenario) -> Trajectory:
-    """The reference plan read from ``path``, checked to be a valid plan of ``scenario``.
-
-    Raises
-    ------
-    TrajectoryError
-        One line: unreadable, not a trajectory.json, another team or clock, or not
-        a valid plan (violations, goal disks missed, deadline missed).
-    """
-    try:
-        traj = Trajectory.load(path)
-    except OSError as exc:
-        raise TrajectoryError(f"--reference {path}: {exc.strerror or exc}") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise TrajectoryError(f"--reference {path}: not a trajectory.json ({exc})") from None
-    if traj.n_vehicles != scenario.n_vehicles:
-        raise TrajectoryError(
-            f"--reference {path}: {traj.n_vehicles} vehicles, the scenario has "
-            f"{scenario.n_vehicles}"
-        )
-    if not math.isclose(traj.dt, scenario.dt):
-        raise TrajectoryError(
-            f"--reference {path}: dt {traj.dt:g} s, the scenario's is {scenario.dt:g} s"
-        )
-    problems = plan_problems(traj, scenario)
-    if problems:
-        raise TrajectoryError(f"--reference {path}: not a plan of {scenario.name}: "
-                              + "; ".join(problems))  # fmt: skip
-    return traj
-
-
 def is_constant(name: str) -> bool:
     """A hand-designed family: its plan depends on neither the budget nor the seed."""
     return registry.entry(name).plan.__module__ == "planner.families"
@@ -195,13 +164,6 @@ def run_all(scenario: Scenario, calls: list[tuple], quiet: bool) -> list[dict]:
 def label(name: str, refine: bool) -> str:
     """Row label of a planner with or without refinement."""
     return f"{name} + refine" if refine else name
-
-
-def gap(cost: float, reference: float | None) -> float | None:
-    """Gap of ``cost`` to the reference, ``100 (J − J_ref) / J_ref`` [%] (``None``: none)."""
-    if reference is None or not math.isfinite(cost):
-        return None
-    return 100.0 * (cost - reference) / reference
 
 
 def summarise(rows: list[dict], reference: float | None) -> list[dict]:
@@ -305,23 +267,6 @@ def csv_text(rows: list[dict]) -> str:
         writer.writerow([r["planner"], int(r["refine"]), f"{r['budget_s']:g}", r["seed"],
                          f"{r['predicted_error_m']:.6f}", f"{r['wall_s']:.3f}"])  # fmt: skip
     return buf.getvalue()
-
-
-def json_safe(value):
-    """``value`` with every non-finite float replaced by ``None`` (strict JSON)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    return value
-
-
-def write_new(path: Path, text: str) -> None:
-    """Write ``text`` to the new file ``path`` (in the staging directory)."""
-    with open(path, "x", encoding="utf-8") as fh:
-        fh.write(text)
 
 
 def run(args) -> int:

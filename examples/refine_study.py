@@ -58,9 +58,10 @@ from planner.app.cli import (
     positive_int,
 )
 from planner.app.output import OutputSet
+from planner.app.studies import gap, json_safe, load_reference, write_new
 from planner.problem.scenario import PRESETS, Scenario, load_scenario
-from planner.problem.trajectory import Trajectory, TrajectoryError
-from planner.refine import plan_cost, plan_problems, prepare
+from planner.problem.trajectory import Trajectory
+from planner.refine import plan_cost, prepare
 from planner.registry import PlanResult
 
 PLANNER = "rrt-cost"
@@ -95,37 +96,6 @@ def build_parser() -> OneLineParser:
     p.add_argument("--out", type=Path, default=Path("out/refine_study"), help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
-
-
-def load_reference(path: Path, scenario: Scenario) -> Trajectory:
-    """The reference plan read from ``path``, checked to be a valid plan of ``scenario``.
-
-    Raises
-    ------
-    TrajectoryError
-        One line: unreadable, not a trajectory.json, another team or clock, or not
-        a valid plan (violations, goal disks missed, deadline missed).
-    """
-    try:
-        traj = Trajectory.load(path)
-    except OSError as exc:
-        raise TrajectoryError(f"--reference {path}: {exc.strerror or exc}") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise TrajectoryError(f"--reference {path}: not a trajectory.json ({exc})") from None
-    if traj.n_vehicles != scenario.n_vehicles:
-        raise TrajectoryError(
-            f"--reference {path}: {traj.n_vehicles} vehicles, the scenario has "
-            f"{scenario.n_vehicles}"
-        )
-    if not math.isclose(traj.dt, scenario.dt):
-        raise TrajectoryError(
-            f"--reference {path}: dt {traj.dt:g} s, the scenario's is {scenario.dt:g} s"
-        )
-    problems = plan_problems(traj, scenario)
-    if problems:
-        raise TrajectoryError(f"--reference {path}: not a plan of {scenario.name}: "
-                              + "; ".join(problems))  # fmt: skip
-    return traj
 
 
 def score(traj: Trajectory, scenario: Scenario, runs: int, seed: int) -> dict:
@@ -169,13 +139,6 @@ def trajopt_plan(scenario: Scenario, seconds: float, quiet: bool) -> PlanResult:
 
         return pipeline.plan("trajopt", scenario, seed=1, time_limit=seconds, refine=False,
                              progress=progress)  # fmt: skip
-
-
-def gap(cost: float, reference: float | None) -> float | None:
-    """Gap of ``cost`` to the reference, ``100 (J − J_ref) / J_ref`` [%] (``None``: none)."""
-    if reference is None:
-        return None
-    return 100.0 * (cost - reference) / reference
 
 
 def summarise(rows: list[dict], reference: dict | None) -> dict:
@@ -283,23 +246,6 @@ def markdown(rows: list[dict], summary: dict, reference: dict | None, scenario: 
         f"(unrefined rrt-cost {_m(s['unrefined_median_mc_mean_m'])} m)",
     ]
     return "\n".join(lines) + "\n"
-
-
-def json_safe(value):
-    """``value`` with every non-finite float replaced by ``None`` (strict JSON)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    return value
-
-
-def write_new(path: Path, text: str) -> None:
-    """Write ``text`` to the new file ``path`` (in the staging directory)."""
-    with open(path, "x", encoding="utf-8") as fh:
-        fh.write(text)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,7 +1,8 @@
 """Plan, then refine: one call on one clock, the default pipeline of ``plan.py``.
 
 ``plan(name, scenario, seed=…, time_limit=…, refine=True)`` runs the registered
-planner ``name`` for at most :data:`SEARCH_SHARE` of ``time_limit``, then refines
+planner ``name`` for :data:`SEARCH_SHARE` of ``time_limit`` (searching on with the
+rest if that finds no plan), then refines
 its plan, for the anytime tree planners its next-best goal branches
 (``PlanResult.candidates``), and the :data:`EXTRA_STARTS` families, with
 :func:`planner.refine.refine_many` for the rest of the budget, so the whole call
@@ -24,8 +25,9 @@ from planner.problem.trajectory import Trajectory
 from planner.refine import planner_reduce, prepare, refine_many
 from planner.registry import PlanResult, checked_result
 
-#: Most of the time limit the search may take before refinement [fraction].
-SEARCH_SHARE = 0.4
+#: Share of the time limit the search takes before refinement [fraction] (measured on the
+#: thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m at 0.4).
+SEARCH_SHARE = 0.2
 #: Families refined besides the planner's plans: the straight lines are the shortest
 #: plan, the one with the most slack for the refiner to bend (measured: refined from
 #: straight lines, the thesis preset reaches 10.2-10.3 m in 5 s on every seed).
@@ -73,11 +75,18 @@ def plan(
     result = entry.plan(
         scenario, seed=seed, time_limit=SEARCH_SHARE * time_limit, progress=search_progress
     )
+    left = time_limit - (time.perf_counter() - t0)
+    if not result.solved and left > 0:
+        # No plan in the search's share: search again, same seed, with all that is left
+        # (the tree replays its first iterations and goes on, as one longer search would;
+        # an anytime planner then uses it all, and the plan is returned unrefined).
+        result = entry.plan(scenario, seed=seed, time_limit=left, progress=search_progress)
     if not result.solved or result.trajectory is None:
         result.planning_time_s = time.perf_counter() - t0
         return result
     remaining = time_limit - (time.perf_counter() - t0) - min(RESERVE, 0.05 * time_limit)
     if remaining <= 0:
+        result.planning_time_s = time.perf_counter() - t0  # the whole call, retry included
         return result
     plans = [result.trajectory, *result.candidates, *_extra_starts(name, scenario, seed)]
     started = time.perf_counter()
@@ -118,7 +127,10 @@ def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:
     for family in EXTRA_STARTS:
         if family == name:
             continue
-        r = registry.get(family)(scenario, seed=seed, time_limit=1.0)
+        try:
+            r = registry.get(family)(scenario, seed=seed, time_limit=1.0)
+        except registry.PlanningError:  # e.g. straight lines through an obstacle
+            continue
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
     return out

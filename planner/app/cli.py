@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 
 from planner import registry
 from planner.app.output import OutputError, OutputSet
+from planner.app.studies import write_new
 from planner.evaluation.errors import EvaluationError
 from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
 from planner.problem.trajectory import TrajectoryError
@@ -242,8 +243,8 @@ def _run(args: argparse.Namespace) -> int:
         evaluation = _monte_carlo(args, traj, scenario)
         name = f"{args.planner}+refine" if args.refine else args.planner
         metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
-        _write(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
-        _write(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
+        write_new(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
+        write_new(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
         _write_arrays(out.staging / "runs.npz", evaluation.run_arrays())
         if not args.no_plots:
             from planner.app.figures import save_figures
@@ -286,12 +287,6 @@ def _monte_carlo(args: argparse.Namespace, traj: Trajectory, scenario: Scenario)
     with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet,
               file=sys.stderr) as bar:  # fmt: skip
         return evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
-
-
-def _write(path: Path, text: str) -> None:
-    """Write ``text`` to a new file ``path`` in the staging directory (mode ``0666 & ~umask``)."""
-    with open(path, "x", encoding="utf-8") as fh:
-        fh.write(text)
 
 
 def _write_arrays(path: Path, arrays: dict) -> None:

@@ -153,12 +153,12 @@ def refine_many(
 ) -> Refinement:
     """Refine several plans on one budget and return the best refinement.
 
-    Every plan first gets an equal part of :data:`FIRST_ROUND_SHARE` of the
-    budget; then the plans continue, best first, until each converges or
-    ``first_share`` of the budget is spent; they are taken best first (by the
-    exact cost).  With ``kicks``, time left after that restarts the search from
-    random coarse bumps on the best plan (:func:`kicked_start`), keeping any
-    better result.  The result is never worse than the best input;
+    Every plan first gets an equal part of :data:`FIRST_ROUND_SHARE` of
+    ``first_share`` of the budget, best input first (by the exact cost); then the
+    best of them continues alone until it converges or ``first_share`` of the
+    budget is spent.  With ``kicks``, time left after that restarts the search
+    from random coarse bumps on the best plan (:func:`kicked_start`), keeping any
+    better result (basin hopping).  The result is never worse than the best input;
     ``history`` holds ``(s, m)`` improvements of the best.
     """
     if isinstance(time_limit, bool) or not (np.isfinite(time_limit) and time_limit > 0):
@@ -183,11 +183,10 @@ def refine_many(
         run = MultiScale(traj, scenario, params, reduce, work=work)
         runs.append(run)
         run.run(min(end, start + share * (i + 1)), progress)
-    for run in sorted(runs, key=lambda r: r.cost):
-        if time.perf_counter() >= start + first_share * time_limit:
-            break
-        run.run(min(end, start + first_share * time_limit), progress)
+    # The best after the first round continues alone until it converges: weaker plans
+    # continued gained little (thesis, seed 1: 13.62 -> 13.35 m in 1.2 s, the best 10.61 m).
     best = min(runs, key=lambda r: r.cost)
+    best.run(min(end, start + first_share * time_limit), progress)
     result = best.result
     initial = min(r.result.initial_cost for r in runs)
     history = [(best.t0 - start + t, c) for t, c in result.history]

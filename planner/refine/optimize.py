@@ -78,7 +78,7 @@ class RefineParams:
         search from a perturbed best plan (:func:`planner.refine.refine_many`).
     """
 
-    knot_times: tuple[float, ...] = (20.0, 10.0, 5.0)
+    knot_times: tuple[float, ...] = (15.0, 7.5, 5.0)
     fd_step: float = 0.01
     first_step: float = 10.0
     memory: int = 8
