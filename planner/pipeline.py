@@ -22,7 +22,7 @@ import numpy as np
 from planner import registry
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.refine import planner_reduce, prepare, refine_many
+from planner.refine import plan_problems, planner_reduce, prepare, refine_many
 from planner.registry import PlanResult, checked_result
 
 #: Share of the time limit the search takes before refinement [fraction] (measured on the
@@ -89,6 +89,10 @@ def plan(
         result.planning_time_s = time.perf_counter() - t0  # the whole call, retry included
         return result
     plans = [result.trajectory, *result.candidates, *_extra_starts(name, scenario, seed)]
+    plans = [p for p in plans if not plan_problems(p, scenario)]  # refine takes valid plans
+    if not plans:
+        result.planning_time_s = time.perf_counter() - t0
+        return result
     started = time.perf_counter()
 
     def refine_progress(message: str) -> None:
@@ -110,7 +114,7 @@ def plan(
         "time_s": refined.time_s,
         "plans": len(plans),
         # which plan the best refinement started from: 0 the planner's, then its
-        # next-best branches, then the extra starts (EXTRA_STARTS)
+        # next-best branches, then the extra starts (EXTRA_STARTS), the valid ones
         "start": start,
         "start_planner": plans[start].planner,
     }
