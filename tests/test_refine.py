@@ -188,7 +188,7 @@ def random_valid_plan(which: str, kind: str, seed: int, size: float, knot: float
 
 
 @pytest.mark.parametrize("which", ["thesis", "obstacles"])
-@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     kind=st.sampled_from(["kick", "bumps"]),
     seed=st.integers(0, 2**32 - 1),
