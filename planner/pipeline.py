@@ -14,6 +14,7 @@ The refined plan is never worse than the planner's by the predicted final error.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -21,8 +22,14 @@ import numpy as np
 
 from planner import registry
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory
-from planner.refine import plan_problems, planner_reduce, prepare, refine_many
+from planner.refine import (
+    RefineParams,
+    plan_problems,
+    plan_variance,
+    planner_reduce,
+    prepare,
+    refine_many,
+)
 from planner.registry import PlanResult, checked_result
 
 #: Share of the time limit the search takes before refinement [fraction] (measured on the
@@ -44,6 +51,7 @@ def plan(
     time_limit: float,
     refine: bool = True,
     progress: Callable[[float, str], None] | None = None,
+    params: RefineParams | None = None,
 ) -> PlanResult:
     """Plan with ``name`` and, with ``refine``, refine within the same ``time_limit`` [s].
 
@@ -52,7 +60,8 @@ def plan(
     ``<planner>+refine``), ``planning_time_s`` the whole call, and ``info`` the
     planner's extras plus ``refine`` (costs before and after [m], iterations,
     rollouts, seconds, plans refined) and the refined ``predicted_cost`` and
-    ``predicted_final_rmse``.
+    ``predicted_final_rmse``.  ``params`` tunes the refinement (e.g. ``max_iterations``
+    bounds its work whatever the clock).
 
     Raises
     ------
@@ -100,11 +109,9 @@ def plan(
             done = (time.perf_counter() - started) / remaining
             progress(SEARCH_SHARE + (1 - SEARCH_SHARE) * min(done, 1.0), message)
 
-    refined = refine_many(
-        plans, scenario, remaining, reduce=reduce, progress=refine_progress, seed=seed
-    )
+    refined = refine_many(plans, scenario, remaining, params, reduce, refine_progress, seed)
     start = next(i for i, p in enumerate(plans) if refined.start is p)
-    rmse = np.sqrt(_arrival_var(refined.trajectory, scenario))
+    rmse = np.sqrt(plan_variance(refined.trajectory, scenario))
     info = {k: v for k, v in result.info.items() if k != "path"}
     info["refine"] = {
         "initial_cost": refined.initial_cost,
@@ -120,8 +127,8 @@ def plan(
     }
     info["predicted_cost"] = refined.cost
     info["predicted_final_rmse"] = rmse.tolist()
-    t = refined.trajectory  # named for the pipeline, whichever start it grew from
-    out = Trajectory(t.dt, t.states, t.controls, t.arrival_step, f"{name}+refine")
+    # named for the pipeline, whichever start it grew from
+    out = dataclasses.replace(refined.trajectory, planner=f"{name}+refine")
     return checked_result(out, scenario, time.perf_counter() - t0, info)
 
 
@@ -138,10 +145,3 @@ def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
     return out
-
-
-def _arrival_var(trajectory, scenario: Scenario) -> np.ndarray:
-    """Predicted position variance of each vehicle at its arrival [m²]."""
-    from planner.evaluation.metrics import predicted_final_rmse
-
-    return np.square(predicted_final_rmse(trajectory, scenario))

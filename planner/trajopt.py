@@ -20,6 +20,7 @@ of budget it is the yardstick the other planners are scored against
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -120,5 +121,5 @@ def plan_trajopt(
         traj, cost, best_start = starts[i], costs[i], costs[i]
         work = {"iterations": 0, "rollouts": 0}
     info = {"starts": len(starts), **work, "predicted_cost": cost, "best_start_cost": best_start}
-    out = type(traj)(traj.dt, traj.states, traj.controls, traj.arrival_step, "trajopt")
+    out = dataclasses.replace(traj, planner="trajopt")
     return checked_result(out, scenario, time.perf_counter() - t0, info)

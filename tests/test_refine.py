@@ -150,7 +150,7 @@ def test_exact_cost_equals_the_numpy_rollout_of_the_built_trajectory(case, reduc
     rng = np.random.default_rng(5)
     C = np.vstack([np.zeros(space.size), rng.normal(0.0, 3.0, (3, space.size))])
     motion = space.motion(C)
-    exact = objective.exact(motion)
+    _, exact = objective.merit(motion)
     for j in range(len(C)):
         built = motion.trajectory(j, sc.dt, "x")
         # two implementations of one filter: compiled batch vs numpy rollout
@@ -296,9 +296,15 @@ def test_wrong_number_of_vehicles_raises_a_clear_error(direction):
 
 
 def test_pipeline_refines_within_its_time_limit():
+    # Work bounded by iterations (the search by max_iterations, the refinement by
+    # RefineParams): a busy machine cannot make the 20% search share miss its plan.
     sc, _ = thesis()
-    T = 3.0
-    result = pipeline.plan("rrt-cost", sc, seed=1, time_limit=T, refine=True)
+    capped = dataclasses.replace(sc, planners={**sc.planners, "rrt-cost": {"max_iterations": 40}})
+    T = 20.0
+    result = pipeline.plan(
+        "rrt-cost", capped, seed=1, time_limit=T, refine=True,
+        params=RefineParams(max_iterations=8),
+    )  # fmt: skip
     assert result.solved and result.trajectory.planner == "rrt-cost+refine"
     info = result.info
     assert info["predicted_cost"] <= info["refine"]["initial_cost"]
@@ -327,10 +333,15 @@ def _cli(tmp_path, name, *extra, limit="2"):
 
 
 def test_cli_default_refines_the_default_planner_within_its_time_limit(tmp_path):
-    m = _cli(tmp_path, "default")
+    # The default pipeline on the thesis defaults; rrt-cost capped at 40 iterations (it
+    # solves in 15 or so) so that its plan is found well inside the 1 s search share on a
+    # busy machine, and the refinement gets the rest of the 5 s.
+    scenario = tmp_path / "capped.toml"
+    scenario.write_text("[planners.rrt-cost]\nmax_iterations = 40\n")
+    m = _cli(tmp_path, "default", "--scenario", str(scenario), limit="5")
     assert m["planner"] == "rrt-cost+refine"
     assert "refine" in m["plan_info"]
-    assert m["planning_time_s"] <= 2.0 + OVERRUN
+    assert m["planning_time_s"] <= 5.0 + OVERRUN
 
 
 def test_cli_refines_a_named_planner_only_with_refine(tmp_path):

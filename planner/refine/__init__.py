@@ -35,6 +35,7 @@ from planner.refine.optimize import (
     Work,
     plan_cost,
     plan_problems,
+    plan_variance,
 )
 
 __all__ = [
@@ -45,6 +46,7 @@ __all__ = [
     "kicked_start",
     "plan_cost",
     "plan_problems",
+    "plan_variance",
     "planner_reduce",
     "prepare",
     "refine",
@@ -167,20 +169,20 @@ def refine_many(
         raise ValueError("expected at least one trajectory to refine")
     params = params or RefineParams()
     rng = np.random.default_rng(seed)
+    if not 0 < first_share <= 1:
+        raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
     start = time.perf_counter()
     # Best input first (stable): if the budget ends early, the best has been refined.
     costs = [plan_cost(t, scenario, reduce) for t in trajectories]
-    trajectories = [trajectories[i] for i in np.argsort(costs, kind="stable")]
+    order = np.argsort(costs, kind="stable")
     work = Work(params.max_iterations)  # one cap over every plan, scale and kick
     end = start + time_limit
     runs: list[MultiScale] = []
-    if not 0 < first_share <= 1:
-        raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
     share = FIRST_ROUND_SHARE * first_share * time_limit / len(trajectories)
-    for i, traj in enumerate(trajectories):
+    for i, j in enumerate(order):
         if runs and time.perf_counter() >= end:
             break
-        run = MultiScale(traj, scenario, params, reduce, work=work)
+        run = MultiScale(trajectories[j], scenario, params, reduce, work=work, cost=costs[j])
         runs.append(run)
         run.run(min(end, start + share * (i + 1)), progress)
     # The best after the first round continues alone until it converges: weaker plans
@@ -196,7 +198,9 @@ def refine_many(
         c0 = kicked_start(result.trajectory, scenario, params, rng)
         if c0 is None:
             break
-        kick = MultiScale(result.trajectory, scenario, params, reduce, initial=c0, work=work)
+        kick = MultiScale(
+            result.trajectory, scenario, params, reduce, initial=c0, work=work, cost=result.cost
+        )
         kick.run(end, progress)
         iterations += kick.result.iterations
         rollouts += kick.result.rollouts

@@ -71,9 +71,6 @@ class Motion:
     arrival_time: np.ndarray
     reached: np.ndarray
 
-    def __len__(self) -> int:
-        return self.positions.shape[0]
-
     @property
     def steps(self) -> np.ndarray:
         """Steps ``max_i arrival_i`` of each plan, shape (b,)."""

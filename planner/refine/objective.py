@@ -7,8 +7,8 @@ position variance ``Pxx + Pyy`` at its own arrival, and the team's score
 The rollouts of a batch of plans run in the compiled
 :func:`estimation.batch_rollout.arrival_variance` on the scenario's own clock
 (held to the numpy :func:`~estimation.rollout.covariance_rollout` by the tests), so
-:meth:`Objective.exact` equals :func:`planner.evaluation.metrics.predicted_final_rmse`
-of the built trajectory.
+the exact cost :meth:`Objective.merit` returns equals
+:func:`planner.evaluation.metrics.predicted_final_rmse` of the built trajectory.
 
 **Merit** (what the descent steers by, :meth:`Objective.merit`): the cost read
 at each vehicle's interpolated crossing time ``T_i`` of its disk's edge,
@@ -84,10 +84,6 @@ class Objective:
             self.config,
             before=True,
         )
-
-    def exact(self, motion: Motion) -> np.ndarray:
-        """Predicted final error of each plan at its arrival steps [m], shape (b,)."""
-        return team_rmse(self._variances(motion)[0], self.reduce)
 
     def merit(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
         """The descent's merit ``M`` (inf where a vehicle is late) and the exact cost, (b,) each."""

@@ -143,8 +143,8 @@ class Refinement:
     start: Trajectory | None = None
 
 
-def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
-    """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of the predicted RMSE.
+def plan_variance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
+    """Each vehicle's predicted position variance at its arrival, shape (N,) [m²].
 
     The compiled batch rollout (:func:`estimation.batch_rollout.arrival_variance`,
     about 0.5 ms for the thesis preset), which the tests hold to
@@ -157,7 +157,7 @@ def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") 
         A trajectory for another team size or clock than ``scenario``'s.
     """
     _check_fits(trajectory, scenario)
-    var = arrival_variance(
+    return arrival_variance(
         trajectory.states[None],
         trajectory.controls[None],
         trajectory.moving()[None],
@@ -165,7 +165,17 @@ def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") 
         scenario.initial_covariance(),
         filter_config(scenario),
     )[0]
-    return float(team_rmse(var, reduce))
+
+
+def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
+    """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of √ plan_variance.
+
+    Raises
+    ------
+    ValueError
+        A trajectory for another team size or clock than ``scenario``'s.
+    """
+    return float(team_rmse(plan_variance(trajectory, scenario), reduce))
 
 
 def _check_fits(trajectory: Trajectory, scenario: Scenario) -> None:
@@ -233,6 +243,8 @@ class Descent:
     work : Work, optional
         The shared count of gradient evaluations (default: a new one capped at
         ``params.max_iterations``).
+    cost : float, optional
+        :func:`plan_cost` of ``trajectory`` if the caller has it (saves a rollout).
 
     Raises
     ------
@@ -249,6 +261,7 @@ class Descent:
         reduce: str = "mean",
         initial: np.ndarray | None = None,
         work: Work | None = None,
+        cost: float | None = None,
     ) -> None:
         self.work = Work(params.max_iterations) if work is None else work
         problems = plan_problems(trajectory, scenario)
@@ -263,7 +276,8 @@ class Descent:
         self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
         self.objective = Objective(scenario, reduce, params.barrier)
         self.t0 = time.perf_counter()
-        cost = plan_cost(trajectory, scenario, reduce)
+        if cost is None:
+            cost = plan_cost(trajectory, scenario, reduce)
         self.result = Refinement(trajectory, cost, cost, rollouts=1, start=trajectory)
         self.c = np.zeros(self.space.size) if initial is None else np.array(initial, dtype=float)
         if self.c.shape != (self.space.size,):
@@ -421,6 +435,8 @@ class MultiScale:
         Coefficients of the first descent (at the coarsest scale), e.g. a kick.
     work : Work, optional
         The shared count of gradient evaluations.
+    cost : float, optional
+        :func:`plan_cost` of ``trajectory`` if the caller has it.
     """
 
     def __init__(
@@ -431,6 +447,7 @@ class MultiScale:
         reduce: str = "mean",
         initial: np.ndarray | None = None,
         work: Work | None = None,
+        cost: float | None = None,
     ) -> None:
         self.scenario, self.params, self.reduce = scenario, params, reduce
         self.work = Work(params.max_iterations) if work is None else work
@@ -439,7 +456,7 @@ class MultiScale:
         self._cycle_start = None
         self.done = False
         self.descent = Descent(
-            trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work
+            trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost
         )
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
@@ -486,7 +503,7 @@ class MultiScale:
             kt = times[self._stage % len(times)]
             self.descent = Descent(
                 self.result.trajectory, self.scenario, self.params, kt, self.reduce,
-                work=self.work,
+                work=self.work, cost=self.result.cost,
             )  # fmt: skip
             self._mark = (0, 0, 0)
             self._absorb()
