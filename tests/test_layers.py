@@ -27,6 +27,7 @@ LAYERS = {
     "planner.pipeline": 5,
     "planner.trajopt": 5,
     "planner": 6,  # the public API in planner/__init__.py
+    "planner.testing": 6,
     "planner.app": 7,
 }
 

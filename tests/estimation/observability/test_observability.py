@@ -629,7 +629,7 @@ def test_report_script_writes_table_figure_and_strict_json(tmp_path):
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[3]
     cmd = [sys.executable, "examples/observability_report.py", "--out", str(tmp_path)]
     cmd += ["--runs", "0", "--random-states", "20", "--radii", "10"]
     done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=True)
@@ -661,7 +661,7 @@ def test_report_script_on_a_team_scenario_file(tmp_path):
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[3]
     cmd = [sys.executable, "examples/observability_report.py", "--out", str(tmp_path)]
     cmd += ["--scenario", "examples/scenarios/team_beacon.toml", "--runs", "0"]
     done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=True)

@@ -22,7 +22,7 @@ from planner.problem.scenario import (
     scenario_from_dict,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 EXAMPLES = sorted((ROOT / "examples" / "scenarios").glob("*.toml"))
 
 

@@ -22,7 +22,7 @@ from planner.app.cli import main
 from planner.app.output import OutputError, OutputSet
 from planner.registry import Entry
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def run(out, *extra, planner="straight"):

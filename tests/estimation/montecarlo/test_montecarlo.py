@@ -7,33 +7,18 @@ a plain integration of the same odometry.
 
 import numpy as np
 import pytest
-from filterpy.kalman import ExtendedKalmanFilter
 
 from estimation import ekf, layout, models, montecarlo
 from estimation.montecarlo import kernel
 from estimation.rollout import FilterConfig
 from estimation.sensors import Bearing, Range, SensorSuite
+from estimation.testing import check_engine, numpy_ekf, scaled_inputs, three_vehicles
 from planner.problem.trajectory import Trajectory
+from planner.testing import weaving_pair
 
 DT = 0.1
 CONTROL_COV = np.diag([0.5**2, 0.003**2] * 2)
 P0 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4])
-
-
-def weaving_pair(steps: int = 300, hold1: int = 40, in_line: bool = False) -> Trajectory:
-    """Out-of-phase sinusoids (separation 140–460 m); vehicle 1 arrives ``hold1`` steps early.
-
-    ``in_line``: vehicle 1 flies straight and vehicle 2 weaves slightly 300 m behind
-    it, so that vehicle 1's bearing to vehicle 2 stays within noise of ±π.
-    """
-    s = 30.0 * DT * np.arange(steps + 1)
-    if in_line:
-        p1 = np.column_stack([s, np.zeros_like(s)])
-        p2 = np.column_stack([s - 300.0, 2.0 * np.sin(2 * np.pi * s / 300.0)])
-    else:
-        p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
-        p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
-    return Trajectory.from_positions(DT, (p1[: steps + 1 - hold1], p2))
 
 
 def config(use_bearing: bool, max_range: float = 1e9) -> FilterConfig:
@@ -58,111 +43,12 @@ def run(traj, cfg, draws, P0=P0, keep=None):
     )
 
 
-def scaled_inputs(states, controls, moving, cfg, draws, P0=P0):
-    """The initial estimates, measured controls and measurements the draws stand for."""
-    mov = np.repeat(moving.astype(float), 2, axis=-1)  # (K, 2N)
-    sig_u = np.sqrt(np.diag(cfg.control_cov))
-    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, 2N)
-    sig_z = np.sqrt(cfg.sensors.variances())
-    z = cfg.sensors.h(states[1:]) + sig_z * draws.measurement
-    L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros_like(P0)
-    x0 = states[0] + draws.initial @ L0.T
-    active = cfg.sensors.in_range(states[1:])  # (K, m)
-    return x0, u_meas, z, active
-
-
-def numpy_ekf(states, controls, moving, cfg, draws, P0=P0):
-    """Batched estimation.ekf predict/update; histories (K+1, R, 3N) and (K+1, R, 3N, 3N)."""
-    x0, u_meas, z, active = scaled_inputs(states, controls, moving, cfg, draws, P0)
-    x = x0.copy()
-    P = np.broadcast_to(P0, (draws.runs,) + P0.shape).copy()
-    xs, Ps, gated = [x], [P], np.zeros(draws.runs, dtype=int)
-    for k in range(len(controls)):
-        x, P = ekf.predict(x, P, u_meas[:, k], DT, cfg.step_control_cov(moving[k]))
-        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k])
-        gated += g
-        xs.append(x)
-        Ps.append(P)
-    return np.stack(xs), np.stack(Ps), gated
-
-
-class TeamEKF(ExtendedKalmanFilter):
-    def __init__(self, dim_x: int, dim_z: int) -> None:
-        super().__init__(dim_x=dim_x, dim_z=dim_z)
-
-    def predict_x(self, u=0):
-        self.x = models.team_step(self.x, u, DT)
-
-
-def filterpy_run(controls, moving, cfg, x0, u_meas, z, active, P0=P0):
-    """One run with filterpy's EKF on the active rows; histories (K+1, 3N), (K+1, 3N, 3N)."""
-    suite, R = cfg.sensors, cfg.meas_cov
-    f = TeamEKF(dim_x=x0.size, dim_z=suite.dim)
-    f.x, f.P = x0.copy(), P0.copy()
-    xs, Ps = [f.x.copy()], [f.P.copy()]
-    for k in range(len(controls)):
-        F, G = models.team_jacobians(f.x, u_meas[k], DT)
-        f.F, f.Q = F, G @ cfg.step_control_cov(moving[k]) @ G.T
-        f.predict(u=u_meas[k])
-        rows = np.flatnonzero(active[k])
-        if rows.size:
-            f.update(
-                z[k, rows],
-                HJacobian=lambda x, rows=rows: suite.jacobian(x)[rows],
-                Hx=lambda x, rows=rows: suite.h(x)[rows],
-                R=R[np.ix_(rows, rows)],
-                residual=lambda a, b, rows=rows: wrapped_difference(suite, rows, a, b),
-            )
-        xs.append(f.x.copy())
-        Ps.append(f.P.copy())
-    return np.stack(xs), np.stack(Ps)
-
-
-def wrapped_difference(suite, rows, a, b):
-    y = np.subtract(a, b)
-    w = suite.wrapped()[rows]
-    y[w] = models.wrap_angle(y[w])
-    return y
-
-
 CASES = {
     "range": (False, 1e9, False),
     "range+bearing": (True, 1e9, False),
     "range+bearing-in-line": (True, 1e9, True),  # a bearing crosses ±π
     "range-max_range": (False, 300.0, False),  # updates only on part of the path
 }
-
-
-def check_engine(states, controls, moving, arrival, cfg, draws, P0):
-    """The kernel equals the batched numpy EKF and a filterpy loop on the same draws."""
-    res = montecarlo.simulate(states, controls, moving, arrival, cfg, draws, P0=P0, keep=draws.runs)
-    x0, u_meas, z, active = scaled_inputs(states, controls, moving, cfg, draws, P0)
-
-    # numpy EKF, batched over runs.
-    xs, Ps, gated = numpy_ekf(states, controls, moving, cfg, draws, P0)
-    xs, Ps = np.swapaxes(xs, 0, 1), np.swapaxes(Ps, 0, 1)  # (R, K+1, ...)
-    np.testing.assert_allclose(res.est_history, xs, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(res.cov_history, Ps, rtol=1e-9, atol=1e-12)
-    np.testing.assert_array_equal(res.gated, gated)
-    np.testing.assert_allclose(res.est_final, xs[:, -1], rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(res.cov_final, Ps[:, -1], rtol=1e-9, atol=1e-12)
-    for i, a in enumerate(arrival):
-        np.testing.assert_allclose(res.est_arrival[:, i], xs[:, a], rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(res.cov_arrival[:, i], Ps[:, a], rtol=1e-9, atol=1e-12)
-
-    # filterpy, one run at a time.
-    for r in range(draws.runs):
-        fx, fP = filterpy_run(controls, moving, cfg, x0[r], u_meas[r], z[r], active, P0)
-        np.testing.assert_allclose(res.est_history[r], fx, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(res.cov_history[r], fP, rtol=1e-9, atol=1e-12)
-
-    # Squared errors and final errors follow from the estimates.
-    pos = layout.position_idx(len(arrival))
-    for i, a in enumerate(arrival):
-        e2 = ((res.est_history[..., pos[i]] - states[:, pos[i]]) ** 2).sum(-1)
-        np.testing.assert_allclose(res.sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(res.final_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
-    return res, z, u_meas, xs, active
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -183,22 +69,6 @@ def test_engine_equals_numpy_ekf_and_filterpy(case):
     x_pred = models.team_step(xs[:, :-1], u_meas, DT)
     raw = z[..., 1:] - cfg.sensors.h(x_pred)[..., 1:] if use_bearing else np.zeros(1)
     assert ((np.abs(raw) > np.pi).sum() > 10) == in_line
-
-
-def three_vehicles(steps: int = 250):
-    """Vehicle 0 weaves between 1 (300 m left) and 2 (250 m right, arrives 30 steps early)."""
-    t = np.arange(steps) * DT
-    U = np.zeros((steps, 6))
-    U[:, [0, 2, 4]] = 30.0
-    U[:, 1] = 0.12 * np.cos(2 * np.pi * 0.05 * t)
-    U[:, 3] = -0.08 * np.sin(2 * np.pi * 0.03 * t)
-    moving = np.ones((steps, 3), dtype=bool)
-    moving[steps - 30 :, 2] = False
-    U[~np.repeat(moving, 2, axis=1)] = 0.0
-    X = [np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0, 40.0, -250.0, 0.0])]
-    for u in U:
-        X.append(models.team_step(X[-1], u, DT))
-    return np.array(X), U, moving, (steps, steps, steps - 30)
 
 
 @pytest.mark.parametrize("bearing", [False, True], ids=["ranges", "ranges+bearing"])
@@ -233,7 +103,7 @@ def test_kernel_compiles_once():
     traj = weaving_pair(steps=40, hold1=5)
     for cfg in (config(False), config(True)):
         draws = montecarlo.draw_noise(np.random.default_rng(1), 2, 40, cfg.measurement_dim)
-        run(traj, cfg, draws)
+        run(traj, cfg, draws, P0)
     assert not traj.states.flags.writeable  # the Trajectory's arrays are frozen
     wide = np.zeros((41, 12))
     wide[:, ::2] = traj.states  # a strided view
@@ -259,7 +129,7 @@ def test_dead_reckoning_is_the_odometry_integration():
     cfg = config(False)
     draws = montecarlo.draw_noise(np.random.default_rng(32), 6, traj.steps, 1)
     res = run(traj, cfg, draws, keep=0)
-    x0, u_meas, _, _ = scaled_inputs(traj.states, traj.controls, traj.moving(), cfg, draws)
+    x0, u_meas, _, _ = scaled_inputs(traj.states, traj.controls, traj.moving(), cfg, draws, P0)
     x = x0.copy()
     dr = [x]
     for k in range(traj.steps):

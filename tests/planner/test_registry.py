@@ -14,7 +14,7 @@ from planner.problem.trajectory import Trajectory
 from planner.registry import checked_result
 
 FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
-OBSTACLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "obstacles.toml"
+OBSTACLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios" / "obstacles.toml"
 
 
 def with_tables(**tables):

@@ -21,7 +21,7 @@ from planner.problem.scenario import (
 )
 from planner.problem.trajectory import Trajectory
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 TEAM_BEACON = str(ROOT / "examples" / "scenarios" / "team_beacon.toml")
 TEAM_CHAIN = str(ROOT / "examples" / "scenarios" / "team_chain.toml")
 

@@ -5,39 +5,17 @@ own model, for two and three vehicles and across the ±π wrap of a bearing; the
 suite's stacked quantities are held to the components'.
 """
 
-import itertools
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimation import models, sensors
+from estimation import sensors
 from estimation.sensors import MIN_PREDICTED_RANGE, Bearing, Range, SensorSuite
+from estimation.testing import check_component_jacobian, random_state
 
 FD_STEP = 1e-4  # balances round-off (coordinates up to 3 km) against truncation (ρ ≥ 1 m)
 ALL_PAIRS_3 = ((0, 1), (1, 2), (0, 2))
-
-
-def random_state(rng: np.random.Generator, n: int, min_range: float = 1.0) -> np.ndarray:
-    """n vehicles with positions in a few km, any heading, all ≥ min_range apart."""
-    far = SensorSuite((Range(1.0, tuple(itertools.combinations(range(n), 2))),))
-    while True:
-        x = np.column_stack([rng.uniform(-2000, 2000, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
-        if far.row_distance(x.reshape(-1)).min() >= min_range:
-            return x.reshape(-1)
-
-
-def central_diff(f, x: np.ndarray, wrap: np.ndarray) -> np.ndarray:
-    """∂f/∂x by central differences, shape (m, x.size); rows in ``wrap`` are angles."""
-    cols = []
-    for j in range(x.size):
-        e = np.zeros_like(x)
-        e[j] = FD_STEP
-        diff = f(x + e) - f(x - e)
-        diff[wrap] = models.wrap_angle(diff[wrap])
-        cols.append(diff / (2 * FD_STEP))
-    return np.stack(cols, axis=-1)
 
 
 COMPONENTS = {
@@ -46,13 +24,6 @@ COMPONENTS = {
     "range-3": Range(1.0, ALL_PAIRS_3),
     "bearing-3": Bearing(0.01, ((2, 0), (1, 2))),
 }
-
-
-def check_component_jacobian(sensor, x: np.ndarray) -> None:
-    H = sensor.jacobian(x)
-    assert H.shape == (sensor.rows, x.size)
-    fd = central_diff(sensor.h, x, np.full(sensor.rows, sensor.wrapped))
-    np.testing.assert_allclose(H, fd, rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize("name", list(COMPONENTS))

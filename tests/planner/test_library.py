@@ -18,7 +18,7 @@ from planner import registry
 from planner.ompl_baselines import termination
 from planner.problem.scenario import ScenarioError, load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BACKSTOP = 120.0  # [s]
 OMPL_PLANNERS = [n for n in registry.names() if registry.entry(n).factory is not None]
 

@@ -15,7 +15,7 @@ from planner.families import straight_positions
 from planner.problem.trajectory import Trajectory
 from planner.registry import Entry, PlanResult, checked_result
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 METRICS_KEYS = {
     "planner", "scenario", "seed", "runs", "solved", "planning_time_s", "arrival_time_s",
     "deadline_met", "final_error", "predicted_final_rmse", "dead_reckoning_final_error", "anees",

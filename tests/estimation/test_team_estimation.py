@@ -15,16 +15,24 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from test_montecarlo import DT, check_engine, numpy_ekf, three_vehicles, weaving_pair
-from test_sensors import check_component_jacobian, random_state
 
 from estimation import ekf, montecarlo, psd
 from estimation.montecarlo import kernel
 from estimation.rollout import FilterConfig, covariance_rollout
 from estimation.sensors import BeaconRange, Bearing, Range, SensorSuite
+from estimation.testing import (
+    check_component_jacobian,
+    check_engine,
+    numpy_ekf,
+    random_state,
+    three_vehicles,
+)
 from planner.families import make_family
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import load_scenario
+from planner.testing import weaving_pair
+
+DT = 0.1
 
 P0_3 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4, 1.0, 1.0, 1e-4])
 BEACON = BeaconRange(0.5, (400.0, -150.0), (0, 2), max_range=300.0)
