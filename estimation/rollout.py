@@ -13,7 +13,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimation import ekf, layout, models
+from estimation import ekf, filters, layout, models
+from estimation.models import Team
 from estimation.sensors import SensorSuite
 
 
@@ -29,11 +30,18 @@ class FilterConfig:
         Odometry noise Σu, e.g. diag(σv², σω², σv², σω²) for two vehicles.
     sensors : SensorSuite
         Measurement rows, their noise and ``max_range``.
+    team : Team, optional
+        The vehicle models; default all unicycles (N from ``control_cov``).
+    filter : str
+        The registered filter (:mod:`estimation.filters`) every engine runs;
+        default ``"ekf"``.
     """
 
     dt: float
     control_cov: np.ndarray
     sensors: SensorSuite
+    team: Team | None = None
+    filter: str = filters.DEFAULT
 
     def __post_init__(self) -> None:
         if isinstance(self.dt, bool) or not (np.isfinite(self.dt) and self.dt > 0):
@@ -52,6 +60,13 @@ class FilterConfig:
                 f"but control_cov is for {n} vehicles"
             )
         object.__setattr__(self, "control_cov", Q)
+        team = Team.uniform(n) if self.team is None else self.team
+        if not isinstance(team, Team) or team.control_dim != Q.shape[0]:
+            raise ValueError(
+                f"expected a team whose controls match control_cov {Q.shape}, got {self.team!r}"
+            )
+        object.__setattr__(self, "team", team)
+        filters.get(self.filter)  # a ValueError naming the choices
 
     @property
     def vehicles(self) -> int:

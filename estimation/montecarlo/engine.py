@@ -141,9 +141,9 @@ def simulate(
         x0=_c(X[0] + _c(draws.initial, np.float64) @ S.T, np.float64),
         P0=P0,
     )
-    rows = kernel.pack_rows(suite, config.dt)
+    rows = kernel.pack_rows(suite, config.dt, config.team, config.filter)
     out = kernel.allocate(draws.runs, K, int(min(max(keep, 0), draws.runs)), n)
-    kernel.run(truth, noise, rows, out)
+    kernel.run(truth, noise, rows, kernel.pack_team(config.team), out)
     # Out's fields are MonteCarloResult's per-run fields, in the same names.
     return MonteCarloResult(truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict())
 

@@ -17,9 +17,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from estimation import ekf, montecarlo, psd
+from estimation.models import Team
 from estimation.montecarlo import kernel
 from estimation.rollout import FilterConfig, covariance_rollout
-from estimation.sensors import BeaconRange, Bearing, Range, SensorSuite
+from estimation.sensors import BeaconRange, Bearing, Range, SensorSuite, sensor_kinds
 from estimation.testing import (
     check_component_jacobian,
     check_engine,
@@ -115,9 +116,12 @@ def test_suite_rows_with_per_pair_ranges_and_a_beacon():
     np.testing.assert_array_equal(suite.in_range(x), [False, False, True, True])
     np.testing.assert_array_equal(suite.gated(x), [False, False, False, True])
     np.testing.assert_array_equal(suite.usable(x), [False, False, True, False])
-    rows = kernel.pack_rows(suite, DT)
-    np.testing.assert_array_equal(rows.table[:, 0], [0, 0, 2, 2])
-    np.testing.assert_array_equal(rows.anchor, suite.anchors())
+    kinds, idx, par = kernel.pack_rows(suite, DT, Team.uniform(3))[:3]
+    ids = list(sensor_kinds().values())
+    assert [ids[k].name for k in kinds] == ["range", "range", "beacon range", "beacon range"]
+    np.testing.assert_array_equal(idx[:, 0], [0, 3, 0, 6])  # observers' positions
+    np.testing.assert_array_equal(idx[:, 2], [3, 6, -1, -1])  # targets': none for a beacon
+    np.testing.assert_array_equal(par, suite.anchors())
     # a bearing pair's two rows share its max_range; from_names keeps today's "no limit"
     both = Bearing(0.01, ((0, 1), (1, 2)), max_range=(10.0, 20.0))
     np.testing.assert_array_equal(both.row_max_range(), [10.0, 10.0, 20.0, 20.0])

@@ -8,8 +8,7 @@ a plain integration of the same odometry.
 import numpy as np
 import pytest
 
-from estimation import ekf, layout, models, montecarlo
-from estimation.montecarlo import kernel
+from estimation import compiled, ekf, layout, models, montecarlo
 from estimation.rollout import FilterConfig
 from estimation.sensors import Bearing, Range, SensorSuite
 from estimation.testing import check_engine, numpy_ekf, scaled_inputs, three_vehicles
@@ -121,7 +120,7 @@ def test_kernel_compiles_once():
     montecarlo.simulate(
         X, U, moving, arrival, cfg3, montecarlo.draw_noise(np.random.default_rng(2), 2, 40, 2, 3)
     )
-    assert len(kernel.run.signatures) == 1
+    assert len(compiled.kernels().mc_run.signatures) == 1
 
 
 def test_dead_reckoning_is_the_odometry_integration():

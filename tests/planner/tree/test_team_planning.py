@@ -308,12 +308,11 @@ def test_one_iteration_of_many_candidates_stops_when_the_condition_says_so():
 def test_sampled_cost_reuses_the_one_compiled_kernel():
     # The session fixture compiled (or loaded) the kernel; the sampled cost must not
     # make numba compile a second specialisation (issue 11: 33 s at its first use).
-    from estimation.montecarlo import kernel
 
-    before = len(kernel.run.signatures)
+    before = len(compiled.kernels().mc_run.signatures)
     result = plan("rrt-cost", formation(3), max_iterations=3, cost_mode="sampled", sample_runs=4)
     assert result.info["iterations"] == 3
-    assert len(kernel.run.signatures) == before == 1
+    assert len(compiled.kernels().mc_run.signatures) == before == 1
 
 
 def test_metrics_of_a_team_plan_through_the_cli(tmp_path):

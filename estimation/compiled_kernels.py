@@ -1,0 +1,231 @@
+"""The compiled loops: the Monte Carlo run and the batched covariance rollout (a template).
+
+This file is not imported as it stands: :func:`estimation.compiled.kernels`
+appends it to the dispatch it generates from the registered parts (the names
+``model_step``, ``model_jacobian``, ``row_value``, ``row_gradient``,
+``row_sight``, ``filter_predict_block`` and ``filter_update`` below), writes the
+whole as one module into the cache directory under a name that hashes every
+source it contains, and imports that.  So numba's on-disk cache, which sees only
+the file a function is defined in, is never stale: a change to any part or to
+this file gives a new module.
+
+The loops never name a vehicle model, a sensor kind or a filter: per vehicle
+they call the model by its id (its step, its sparse Jacobian entries), per row
+the sensor kind by its id (value, gradient over its own columns, line of sight),
+and the filter by its id.  Every helper takes plain arrays and indices, never
+tuples or slices (numba reference-counts those, which made the kernel two to
+three times slower).
+"""
+
+# ruff: noqa: F821  (the dispatch names are defined by the generated header)
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap(a):
+    """Wrap to [-π, π) (:func:`estimation.models.wrap_angle`, compiled)."""
+    return wrap_angle(a)
+
+
+@numba.njit(cache=True, inline="always")
+def _squared_errors(sq, r, k, x, X, ppos, npos):
+    """``sq[r, k, i] = ‖p̂i − pi‖²`` for every vehicle at step k [m²]."""
+    for i in range(sq.shape[2]):
+        acc = 0.0
+        for d in range(npos[i]):
+            e = x[ppos[i, d]] - X[k, ppos[i, d]]
+            acc += e * e
+        sq[r, k, i] = acc
+
+
+@numba.njit(cache=True, inline="always")
+def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
+    """``ũ = u + σ n`` per control at step k of run r, zero noise for a vehicle that holds."""
+    for j in range(um.shape[0]):
+        um[j] = U[k, j] + sig_u[j] * moving[k, cveh[j]] * odometry[r, k, j]
+
+
+@numba.njit(cache=True, inline="always")
+def _predict(fid, P, x, um, moving, k, sig_u, dt, team, fv, gv, q):
+    """The filter's covariance prediction at the prior ``x`` for every vehicle.
+
+    ``q[c] = moving · σ_c²``: no odometry noise on a vehicle that holds.
+    """
+    vmod, soff, coff, fe, nfe, ge, nge, cveh = team
+    for c in range(q.shape[0]):
+        q[c] = moving[k, cveh[c]] * sig_u[c] * sig_u[c]
+    for i in range(vmod.shape[0]):
+        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv, gv)
+        filter_predict_block(fid, P, fv, gv, fe, nfe, ge, nge, i, q)
+
+
+@numba.njit(cache=True, inline="always")
+def _step(x, um, dt, team):
+    """In place: every vehicle's Euler step (its model's ``step``)."""
+    vmod, soff, coff = team[0], team[1], team[2]
+    for i in range(vmod.shape[0]):
+        model_step(vmod[i], x, soff[i], um, coff[i], dt, x)
+
+
+@numba.njit(cache=True, inline="always")
+def _select(sel, x, measured, k, kinds, idx, par, gate, min_range):
+    """Rows taken at the estimate ``x``: measured and not gated, their indices into ``sel``.
+
+    Returns the number of rows taken and whether a measured row was gated (a
+    gated kind's line of sight at the prediction shorter than ``min_range``,
+    where ``H`` is undefined).
+    """
+    taken = 0
+    gated = False
+    for j in range(measured.shape[1]):
+        if measured[k, j]:
+            if gate[j] and row_sight(kinds[j], x, idx, par, j) < min_range:
+                gated = True
+            else:
+                sel[taken] = j
+                taken += 1
+    return taken, gated
+
+
+@numba.njit(cache=True, parallel=True)
+def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
+    """Fill ``out`` for every run of ``noise`` along ``truth``, runs in parallel.
+
+    Per run: record, odometry, predict (filter, at the prior), step the mean and
+    the dead reckoning (model), select the rows, measure, update (filter).
+    """
+    # Unpacked before the parallel loop: numba loses writes to arrays reached
+    # through a tuple inside a prange body, and re-counts references on each access.
+    X, U, moving, z_true, measured, arrival = truth
+    sig_u, sig_z, odometry, measurement, x0, P0 = noise
+    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
+    vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
+    parts = (vmod, soff, coff, fe, nfe, ge, nge, cveh)
+    est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
+    K, n, m = U.shape[0], X.shape[1], kinds.shape[0]
+    C = cols.shape[1]
+    for r in numba.prange(x0.shape[0]):
+        x = x0[r].copy()
+        dr = x0[r].copy()
+        P = P0.copy()
+        um = np.empty(U.shape[1])
+        q = np.empty(U.shape[1])
+        fv = np.empty(fe.shape[1])
+        gv = np.empty(ge.shape[1])
+        y = np.empty(m)
+        sel = np.empty(m, dtype=np.int64)  # rows taken this step
+        hval = np.empty((m, C))  # their nonzero H entries
+        B = np.empty((m, n))  # (P Hᵀ)ᵀ, one row per row taken
+        Kg = np.empty((m, n))  # Kᵀ
+        D = np.empty((m, n))  # (K S − B)ᵀ
+        S = np.empty((m, m))  # H P Hᵀ + R, then its Cholesky factor
+        SR = np.empty((m, m))  # H P Hᵀ + R
+        scale = np.empty(m)  # |h| |P⁻| |h|ᵀ of each row taken (round-off scale)
+        for k in range(K + 1):
+            # ---- record step k
+            _squared_errors(sq, r, k, x, X, ppos, npos)
+            _squared_errors(dr_sq, r, k, dr, X, ppos, npos)
+            for i in range(arrival.shape[0]):
+                if k == arrival[i]:
+                    est_arr[r, i, :] = x
+                    cov_arr[r, i, :, :] = P
+                    dr_arr[r, i, :] = dr
+            if r < hx.shape[0]:
+                hx[r, k, :] = x
+                hP[r, k, :, :] = P
+            if k == K:
+                break
+            # ---- odometry, then predict covariance (at the prior) and state
+            _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
+            _predict(fid, P, x, um, moving, k, sig_u, dt, parts, fv, gv, q)
+            _step(x, um, dt, parts)
+            _step(dr, um, dt, parts)
+            # ---- update with the rows measured at the true state k+1, not gated
+            t, skipped = _select(sel, x, measured, k, kinds, idx, par, gate, min_range)
+            if skipped:
+                gated[r] += 1
+            if t == 0:
+                filter_symmetrize(fid, P)
+                continue
+            for u in range(t):
+                j = sel[u]
+                zj = z_true[k, j] + sig_z[j] * measurement[r, k, j]
+                yj = zj - row_value(kinds[j], x, idx, par, j)
+                if wrap[j]:
+                    yj = _wrap(yj)  # angle residuals wrapped (h and z both unwrapped)
+                y[j] = yj
+                row_gradient(kinds[j], x, idx, par, j, hval, u)
+            filter_update(fid, P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, Kg, D, scale,
+                          psd_rtol)  # fmt: skip
+        est_fin[r, :] = x
+        cov_fin[r, :, :] = P
+
+
+@numba.njit(cache=True, parallel=True)
+def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final):
+    """Covariance-only rollout of b plans along their nominal states (no noise), in parallel.
+
+    For k = 0..K−1: the filter's prediction with the model's Jacobians at
+    ``(X[k], U[k])`` (no odometry noise while holding), then its update with the
+    rows in range at ``X[k+1]`` and not gated there.  Fills, per plan and vehicle,
+    the position variance ``Σ_d P[p_d, p_d]`` at the arrival step (``out``) and
+    one step before it (``before``, step 0 for an arrival at 0), and the final
+    covariance of each plan (``final``, shape (b, n, n), or (0, n, n) to skip).
+    ``P0`` has shape (b, n, n) or (1, n, n) (shared).
+    """  # pragma: no cover - numba
+    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
+    vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
+    parts = (vmod, soff, coff, fe, nfe, ge, nge, cveh)
+    n, m = X.shape[2], kinds.shape[0]
+    K = U.shape[1]
+    C = cols.shape[1]
+    for b in numba.prange(X.shape[0]):
+        P = P0[min(b, P0.shape[0] - 1)].copy()
+        x = np.empty(n)
+        um = np.empty(U.shape[2])
+        q = np.empty(U.shape[2])
+        fv = np.empty(fe.shape[1])
+        gv = np.empty(ge.shape[1])
+        y = np.empty(0)
+        nox = np.empty(0)
+        sel = np.empty(m, dtype=np.int64)
+        hval = np.empty((m, C))
+        B = np.empty((m, n))
+        Kg = np.empty((m, n))
+        D = np.empty((m, n))
+        S = np.empty((m, m))
+        SR = np.empty((m, m))
+        scale = np.empty(m)
+        mv = moving[b]
+        ms = measured[b]
+        for k in range(K + 1):
+            for i in range(arrival.shape[1]):
+                if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
+                    v = 0.0
+                    for d in range(npos[i]):
+                        v += P[ppos[i, d], ppos[i, d]]
+                    if k == arrival[b, i]:
+                        out[b, i] = v
+                    if k == max(arrival[b, i] - 1, 0):
+                        before[b, i] = v
+            if k == K:
+                break
+            for a in range(n):
+                x[a] = X[b, k, a]
+            for a in range(um.shape[0]):
+                um[a] = U[b, k, a]
+            _predict(fid, P, x, um, mv, k, sig_u, dt, parts, fv, gv, q)
+            for a in range(n):
+                x[a] = X[b, k + 1, a]
+            t, _ = _select(sel, x, ms, k, kinds, idx, par, gate, min_range)
+            if t == 0:
+                filter_symmetrize(fid, P)
+                continue
+            for u in range(t):
+                row_gradient(kinds[sel[u]], x, idx, par, sel[u], hval, u)
+            filter_update(fid, P, nox, t, sel, cols, ncols, hval, R, y, B, S, SR, Kg, D, scale,
+                          psd_rtol)  # fmt: skip
+        if final.shape[0] > 0:
+            final[b, :, :] = P

@@ -1,0 +1,214 @@
+"""The extended Kalman filter as a part: Joseph-form update with a PSD floor (thesis §3.1.3).
+
+The compiled steps below are the filter's only implementation of its algebra;
+the Monte Carlo kernel, the planners' and the refiner's covariance rollouts and
+the numpy front (:func:`estimation.filters.predict` / :func:`~estimation.filters.update`)
+all call them through :mod:`estimation.compiled`.  They take the model's and the
+sensors' derivatives already evaluated (the kernel evaluates the parts), so the
+filter never contains a model:
+
+* prediction (eq. 3.16–3.18): ``P⁻ = F P Fᵀ + G Σu Gᵀ`` with ``F = I + Σ_e fv_e E_e``
+  given by the model's sparse entries (``(F − I)² = 0``, so the row and column
+  passes work in place) and ``G`` by its control entries, ``Σu`` diagonal;
+* update (eq. 3.20–3.22): ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` (Cholesky, never
+  an inverse), ``x⁺ = x⁻ + K y`` and the Joseph form
+  ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` as rank-m corrections on the rows
+  taken, each row of ``H`` sparse (its kind's columns);
+* floor: when a row's posterior variance falls below round-off the covariance is
+  clipped to ``V max(Λ, τ) Vᵀ`` (:mod:`estimation.psd`).
+
+Every helper takes plain arrays and indices, never tuples or slices: numba
+reference-counts every array taken out of a tuple or sliced, and doing that in
+the inner loops made the kernel two to three times slower.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.extending import register_jitable
+
+
+@register_jitable
+def predict_block(P, fv, gv, fe, nfe, ge, nge, i: int, q) -> None:
+    """In place, vehicle ``i``: ``P ← Φ_i P Φ_iᵀ + Γ_i diag(q) Γ_iᵀ`` (eq. 3.16–3.18).
+
+    ``fe[i, e] = (r, c)`` (joint indices) carry ``fv[e]`` of ``Φ_i − I``;
+    ``ge[i, e] = (r, c)`` (joint state row, joint control column) carry ``gv[e]``
+    of ``Γ_i``; ``q[c]`` is the odometry variance of control c this step (0 while
+    holding).  Vehicles' blocks are disjoint, so applying them one by one is
+    ``F P Fᵀ + G Σu Gᵀ``.
+    """
+    n = P.shape[0]
+    for e in range(nfe[i]):  # rows: P ← Φ P
+        r = fe[i, e, 0]
+        c = fe[i, e, 1]
+        f = fv[e]
+        for j in range(n):
+            P[r, j] += f * P[c, j]
+    for e in range(nfe[i]):  # columns: P ← P Φᵀ
+        r = fe[i, e, 0]
+        c = fe[i, e, 1]
+        f = fv[e]
+        for j in range(n):
+            P[j, r] += f * P[j, c]
+    for e1 in range(nge[i]):  # + Γ Σu Γᵀ
+        for e2 in range(nge[i]):
+            if ge[i, e1, 1] == ge[i, e2, 1]:
+                P[ge[i, e1, 0], ge[i, e2, 0]] += gv[e1] * gv[e2] * q[ge[i, e1, 1]]
+
+
+@register_jitable
+def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
+    """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
+
+    ``B`` and ``K`` are stored transposed, one row per measurement row (``B[u]``
+    is column u of ``P Hᵀ``), so the loops over the state run along contiguous
+    memory.  Row ``u`` of ``H`` has ``ncols[sel[u]]`` nonzero entries ``hval[u, q]``
+    at the columns ``cols[sel[u], q]``; ``S`` is solved by its Cholesky factor
+    (it is symmetric positive definite), never inverted; a copy ``SR = S`` is
+    kept for the Joseph form.
+    """
+    n = P.shape[0]
+    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
+        j = sel[u]
+        for a in range(n):
+            acc = 0.0
+            for q in range(ncols[j]):
+                acc += P[a, cols[j, q]] * hval[u, q]
+            B[u, a] = acc
+    for u in range(t):  # S = H B + R
+        j = sel[u]
+        for v in range(t):
+            acc = R[j, sel[v]]
+            for q in range(ncols[j]):
+                acc += hval[u, q] * B[v, cols[j, q]]
+            S[u, v] = acc
+            SR[u, v] = acc
+    if t == 1:
+        for a in range(n):
+            K[0, a] = B[0, a] / S[0, 0]
+        return
+    # S = L Lᵀ in place (lower triangle), then L Lᵀ K = B row by row, all states at once
+    for u in range(t):
+        for v in range(u + 1):
+            acc = S[u, v]
+            for q in range(v):
+                acc -= S[u, q] * S[v, q]
+            S[u, v] = np.sqrt(acc) if u == v else acc / S[v, v]
+    for u in range(t):  # forward: L y = b
+        for a in range(n):
+            K[u, a] = B[u, a]
+        for q in range(u):
+            s = S[u, q]
+            for a in range(n):
+                K[u, a] -= s * K[q, a]
+        d = S[u, u]
+        for a in range(n):
+            K[u, a] /= d
+    for u in range(t - 1, -1, -1):  # backward: Lᵀ k = y
+        for q in range(u + 1, t):
+            s = S[q, u]
+            for a in range(n):
+                K[u, a] -= s * K[q, a]
+        d = S[u, u]
+        for a in range(n):
+            K[u, a] /= d
+
+
+@register_jitable
+def correct(x, t: int, sel, K, y) -> None:
+    """``x⁺ = x⁻ + K y`` on the ``t`` rows taken (``y`` the innovations, angle rows wrapped)."""
+    for u in range(t):
+        yj = y[sel[u]]
+        for a in range(x.shape[0]):
+            x[a] += K[u, a] * yj
+
+
+@register_jitable
+def joseph(P, t: int, K, B, D, SR) -> None:
+    """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
+
+    Expanded, with ``B = P Hᵀ`` and ``S = H P Hᵀ + R`` (``SR``), the Joseph form is
+    ``P⁺ = P − K Bᵀ − B Kᵀ + K S Kᵀ = P − K Bᵀ + D Kᵀ`` with ``D = K S − B``: an
+    identity for *any* gain (no ``K = B S⁻¹`` used), so it keeps the Joseph
+    form's first-order insensitivity to gain errors.  ``P⁺`` is symmetric, so
+    only the upper triangle is computed, then mirrored.
+    """
+    n = P.shape[0]
+    for u in range(t):  # D[u] = (K S − B)[:, u]
+        for a in range(n):
+            D[u, a] = -B[u, a]
+        for v in range(t):
+            s = SR[v, u]
+            for a in range(n):
+                D[u, a] += s * K[v, a]
+    for u in range(t):  # P ← P − K Bᵀ + D Kᵀ, upper triangle
+        for a in range(n):
+            da = D[u, a]
+            ka = K[u, a]
+            for b in range(a, n):
+                P[a, b] += da * K[u, b] - ka * B[u, b]
+    for a in range(n):  # mirror
+        for b in range(a + 1, n):
+            P[b, a] = P[a, b]
+
+
+@register_jitable
+def row_variance(P, u: int, j: int, cols, ncols, hval, absolute: bool) -> float:
+    """``h_u P h_uᵀ`` on the row's columns, or ``|h_u| |P| |h_u|ᵀ`` when ``absolute``."""
+    acc = 0.0
+    for q in range(ncols[j]):
+        for p in range(ncols[j]):
+            w = hval[u, q] * hval[u, p] * P[cols[j, q], cols[j, p]]
+            acc += abs(w) if absolute else w
+    return acc
+
+
+@register_jitable
+def eigen_floor(P, rtol: float) -> None:
+    """In place: ``P ← V max(Λ, τ) Vᵀ``, ``τ = rtol · max diag P`` (:mod:`estimation.psd`)."""
+    n = P.shape[0]
+    top = 0.0
+    for a in range(n):
+        top = max(top, P[a, a])
+    w, V = np.linalg.eigh(P)
+    for a in range(n):
+        w[a] = max(w[a], rtol * top)
+    for a in range(n):
+        for b in range(a, n):
+            acc = 0.0
+            for c in range(n):
+                acc += V[a, c] * w[c] * V[b, c]
+            P[a, b] = acc
+            P[b, a] = acc
+
+
+@register_jitable
+def symmetrize(P) -> None:
+    """In place: ``P ← (P + Pᵀ) / 2`` against round-off asymmetry."""
+    n = P.shape[0]
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+
+
+@register_jitable
+def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol) -> None:
+    """The EKF update on the ``t`` rows taken (``y`` innovations; ``x`` may be a dummy).
+
+    Gain, correction, Joseph form; then the PSD floor when a row's posterior
+    variance ``h P⁺ hᵀ`` fell below ``psd_rtol`` times its round-off scale
+    ``|h| |P⁻| |h|ᵀ``.  ``update_mean = x.shape[0] > 0``.
+    """
+    gain(P, t, sel, cols, ncols, hval, R, B, S, SR, K)
+    if x.shape[0] > 0:
+        correct(x, t, sel, K, y)
+    for u in range(t):
+        scale[u] = row_variance(P, u, sel[u], cols, ncols, hval, True)
+    joseph(P, t, K, B, D, SR)
+    for u in range(t):
+        if row_variance(P, u, sel[u], cols, ncols, hval, False) < psd_rtol * scale[u]:
+            eigen_floor(P, psd_rtol)
+            break
