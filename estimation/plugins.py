@@ -1,4 +1,4 @@
-"""Parts from other installed packages, found through entry points (placeholder; see parts-planner)."""
+"""Parts from other installed packages, found through entry points."""
 
 from __future__ import annotations
 

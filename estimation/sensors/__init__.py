@@ -494,7 +494,7 @@ class SensorSuite:
         return max(c.vehicles_needed for c in self.components)
 
     def row_table(self) -> np.ndarray:
-        """``(kind, observer, target)`` of every row, shape (m, 3), int64; ``kind`` :func:`kind_id`."""
+        """``(kind, observer, target)`` of every row, shape (m, 3), int64 (:func:`kind_id`)."""
         return self._table
 
     def row_index(self, team: Team) -> np.ndarray:
@@ -505,7 +505,8 @@ class SensorSuite:
         """The state indices each row's gradient fills (:meth:`Sensor.columns`), per row."""
         idx = self.row_index(team)
         kinds = list(sensor_kinds().values())
-        return tuple(kinds[k].columns(*map(int, r)) for k, r in zip(self._table[:, 0], idx))
+        pairs = zip(self._table[:, 0], idx, strict=True)
+        return tuple(kinds[k].columns(*map(int, r)) for k, r in pairs)
 
     def gated_rows(self) -> np.ndarray:
         """Which rows obey the gating rule (their kind's ``gated``), shape (m,), bool."""

@@ -308,6 +308,7 @@ def test_one_iteration_of_many_candidates_stops_when_the_condition_says_so():
 def test_sampled_cost_reuses_the_one_compiled_kernel():
     # The session fixture compiled (or loaded) the kernel; the sampled cost must not
     # make numba compile a second specialisation (issue 11: 33 s at its first use).
+    from estimation import compiled
 
     before = len(compiled.kernels().mc_run.signatures)
     result = plan("rrt-cost", formation(3), max_iterations=3, cost_mode="sampled", sample_runs=4)
