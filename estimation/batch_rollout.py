@@ -3,10 +3,9 @@
 :func:`arrival_variance` gives, for a batch of b nominal plans, each vehicle's
 position variance ``Pxx + Pyy`` at its own arrival step: the same quantity as
 :func:`estimation.rollout.covariance_rollout` followed by
-:func:`estimation.layout.position_var` at the arrival, computed by the Monte
-Carlo kernel's helpers (:mod:`estimation.montecarlo.kernel`: the structured
-``F P Fᵀ + G Σu Gᵀ``, the sparse-row gain and the expanded Joseph form, the same
-covariance floor) with the plans in parallel (``prange``).  For k = 0..K−1::
+:func:`estimation.layout.position_var` at the arrival, computed by the compiled
+``rollout_run`` of :mod:`estimation.compiled_kernels` (the same model, sensor and
+filter parts as the Monte Carlo kernel) with the plans in parallel.  For k = 0..K−1::
 
     P ← F P Fᵀ + G Σu Gᵀ     F, G at (X[k], U[k]); no odometry noise while holding
     P ← Joseph(P, H, R)       rows in range at X[k+1] and not gated there
@@ -19,80 +18,12 @@ Carlo kernel).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from estimation import layout
-from estimation.montecarlo import kernel as mk
+from estimation import compiled, layout
 from estimation.rollout import FilterConfig
 
-_c = mk.contiguous
-
-
-@numba.njit(cache=True, parallel=True)
-def _arrival_var(
-    X,
-    U,
-    moving,
-    measured,
-    arrival,
-    P0,
-    sig_u,
-    table,
-    cols,
-    anchor,
-    R,
-    dt,
-    min_range,
-    psd_rtol,
-    out,
-    before,
-):  # pragma: no cover - numba
-    n, m = X.shape[2], table.shape[0]
-    K = U.shape[1]
-    for b in numba.prange(X.shape[0]):
-        P = P0.copy()
-        x = np.empty(n)
-        um = np.empty(U.shape[2])
-        sel = np.empty(m, dtype=np.int64)
-        hval = np.empty((m, 5))
-        B = np.empty((m, n))
-        Kg = np.empty((m, n))
-        D = np.empty((m, n))
-        S = np.empty((m, m))
-        SR = np.empty((m, m))
-        scale = np.empty(m)
-        mv = moving[b]
-        ms = measured[b]
-        for k in range(K + 1):
-            for i in range(arrival.shape[1]):
-                if k == arrival[b, i]:
-                    out[b, i] = P[3 * i, 3 * i] + P[3 * i + 1, 3 * i + 1]
-                if k == max(arrival[b, i] - 1, 0):
-                    before[b, i] = P[3 * i, 3 * i] + P[3 * i + 1, 3 * i + 1]
-            if k == K:
-                break
-            for a in range(n):
-                x[a] = X[b, k, a]
-            for a in range(um.shape[0]):
-                um[a] = U[b, k, a]
-            mk._predict_cov(P, x, um, mv, k, sig_u, dt)
-            for a in range(n):
-                x[a] = X[b, k + 1, a]
-            t, _ = mk._select(sel, x, ms, k, table, anchor, min_range)
-            if t == 0:
-                mk._symmetrize(P)
-                continue
-            for u in range(t):
-                mk._jacobian_row(hval, u, x, table, anchor, sel[u])
-            mk._gain(P, t, sel, cols, hval, R, B, S, SR, Kg)
-            for u in range(t):
-                scale[u] = mk._row_variance(P, u, sel[u], cols, hval, True)
-            mk._joseph(P, t, Kg, B, D, SR)
-            for u in range(t):
-                if mk._row_variance(P, u, sel[u], cols, hval, False) < psd_rtol * scale[u]:
-                    mk._eigen_floor(P, psd_rtol)
-                    break
+_c = compiled.contiguous
 
 
 def arrival_variance(
@@ -154,14 +85,13 @@ def arrival_variance(
     Q = config.control_cov
     if np.any(Q != np.diag(np.diag(Q))):
         raise ValueError("expected a diagonal control_cov (independent odometry noise)")
-    P = _c(np.broadcast_to(P0, (n, n)), np.float64)
-    rows = mk.pack_rows(config.sensors, config.dt)
+    P = _c(np.broadcast_to(P0, (n, n))[None], np.float64)
+    rows = compiled.pack_rows(config.sensors, config.dt, config.team, config.filter)
     measured = _c(config.sensors.in_range(X[:, 1:]), np.bool_)
     out, prev = np.empty((b, N)), np.empty((b, N))
-    _arrival_var(
+    compiled.kernels().rollout_run(
         X, U, _c(moving, np.float64), measured, arr, P, _c(np.sqrt(np.diag(Q)), np.float64),
-        rows.table, rows.cols, rows.anchor, rows.R, rows.dt, rows.min_range, rows.psd_rtol,
-        out, prev,
+        rows, compiled.pack_team(config.team), out, prev, np.empty((0, n, n)),
     )  # fmt: skip
     return (out, prev) if before else out
 

@@ -182,7 +182,9 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     K = U.shape[1]
     C = cols.shape[1]
     for b in numba.prange(X.shape[0]):
-        P = P0[min(b, P0.shape[0] - 1)].copy()
+        P = P0[0].copy()
+        if P0.shape[0] > 1:
+            P[:, :] = P0[b]
         x = np.empty(n)
         um = np.empty(U.shape[2])
         q = np.empty(U.shape[2])
