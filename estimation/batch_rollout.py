@@ -92,6 +92,7 @@ def arrival_variance(
     compiled.kernels().rollout_run(
         X, U, _c(moving, np.float64), measured, arr, P, _c(np.sqrt(np.diag(Q)), np.float64),
         rows, compiled.pack_team(config.team), out, prev, np.empty((0, n, n)),
+        np.empty((0, 1, n, n)),
     )  # fmt: skip
     return (out, prev) if before else out
 

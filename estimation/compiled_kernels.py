@@ -164,7 +164,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, parallel=True)
-def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final):
+def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final, hist):
     """Covariance-only rollout of b plans along their nominal states (no noise), in parallel.
 
     For k = 0..K−1: the filter's prediction with the model's Jacobians at
@@ -172,7 +172,8 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     rows in range at ``X[k+1]`` and not gated there.  Fills, per plan and vehicle,
     the position variance ``Σ_d P[p_d, p_d]`` at the arrival step (``out``) and
     one step before it (``before``, step 0 for an arrival at 0), and the final
-    covariance of each plan (``final``, shape (b, n, n), or (0, n, n) to skip).
+    covariance of each plan (``final``, shape (b, n, n), or (0, n, n) to skip) and
+    every covariance (``hist``, shape (b, K+1, n, n), or (0, 1, n, n) to skip).
     ``P0`` has shape (b, n, n) or (1, n, n) (shared).
     """  # pragma: no cover - numba
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
@@ -203,6 +204,8 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         mv = moving[b]
         ms = measured[b]
         for k in range(K + 1):
+            if hist.shape[0] > 0:
+                hist[b, k, :, :] = P
             for i in range(arrival.shape[1]):
                 if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
                     v = 0.0

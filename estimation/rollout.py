@@ -4,7 +4,10 @@ Along a planned (noise-free) trajectory the EKF's covariance depends only on the
 states where the Jacobians are evaluated.  Evaluating them at the nominal states
 gives the filter's predicted covariance without simulating any noise, and the
 same code, batched over a leading axis, scores many candidate edges at once.
-It reuses :mod:`estimation.ekf`'s covariance steps; there is no second filter.
+It runs the compiled ``rollout_run`` (:mod:`estimation.compiled_kernels`): the
+scenario's filter, vehicle models and sensor kinds, the same parts as the Monte
+Carlo kernel and the refiner's batch rollout; there is no second filter.  (The
+plain-numpy form it is held to is :func:`estimation.testing.numpy_rollout`.)
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimation import ekf, filters, layout, models
+from estimation import compiled, filters, layout
 from estimation.models import Team
 from estimation.sensors import SensorSuite
 
@@ -168,20 +171,30 @@ def covariance_rollout(
         raise ValueError(f"expected P0 (..., {n}, {n}), got {np.shape(P0)}")
     if moving is not None and np.shape(moving)[-2:] != (K, N):
         raise ValueError(f"expected moving (..., {K}, {N}), got {np.shape(moving)}")
-    F, G = models.team_jacobians(X[..., :-1, :], U, config.dt)
-    nxt = X[..., 1:, :]
-    sensors = config.sensors
-    H = np.where(sensors.usable(nxt)[..., None], sensors.jacobian(nxt), 0.0)
-    R = sensors.covariance()
-    Qk = None if moving is None else config.step_control_cov(moving)
-    P = np.broadcast_to(np.asarray(P0, dtype=float), X.shape[:-2] + (n, n)).copy()
-    out = np.empty(X.shape[:-2] + (K + 1, n, n)) if history else None
+    mlead = () if moving is None else np.shape(moving)[:-2]
+    lead = np.broadcast_shapes(X.shape[:-2], U.shape[:-2], np.shape(P0)[:-2], mlead)
+    b = int(np.prod(lead, dtype=np.int64))
+    mov = np.ones((K, N)) if moving is None else moving
+    c_ = compiled.contiguous
+    Xb = c_(np.broadcast_to(X, lead + X.shape[-2:]).reshape(b, K + 1, n), np.float64)
+    Ub = c_(np.broadcast_to(U, lead + U.shape[-2:]).reshape(b, K, c), np.float64)
+    Mb = c_(np.broadcast_to(mov, lead + (K, N)).reshape(b, K, N), np.float64)
+    Pb = np.broadcast_to(np.asarray(P0, dtype=float), lead + (n, n)).reshape(b, n, n)
+    Pb = c_(Pb, np.float64)
+    Q = config.control_cov
+    if np.any(Q != np.diag(np.diag(Q))):
+        raise ValueError("expected a diagonal control_cov (independent odometry noise)")
+    measured = c_(config.sensors.in_range(Xb[:, 1:]), np.bool_)
+    final = np.empty((b, n, n))
+    hist = np.empty((b, K + 1, n, n)) if history else np.empty((0, 1, n, n))
+    scratch = np.zeros((b, N))
+    compiled.kernels().rollout_run(
+        Xb, Ub, Mb, measured, np.zeros((b, N), np.int64), Pb,
+        c_(np.sqrt(np.diag(Q)), np.float64),
+        compiled.pack_rows(config.sensors, config.dt, config.team, config.filter),
+        compiled.pack_team(config.team), scratch, scratch.copy(), final, hist,
+    )  # fmt: skip
     if history:
-        out[..., 0, :, :] = P
-    for k in range(K):
-        q = config.control_cov if Qk is None else Qk[..., k, :, :]
-        P = ekf.propagate_cov(P, F[..., k, :, :], G[..., k, :, :], q)
-        _, P = ekf.gain_and_joseph(P, H[..., k, :, :], R)
-        if history:
-            out[..., k + 1, :, :] = P
-    return out if history else P
+        return hist.reshape(lead + (K + 1, n, n))
+    return final.reshape(lead + (n, n))
+

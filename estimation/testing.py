@@ -168,3 +168,33 @@ def three_vehicles(steps: int = 250, dt: float = 0.1):
     for u in U:
         X.append(models.team_step(X[-1], u, dt))
     return np.array(X), U, moving, (steps, steps, steps - 30)
+
+
+def numpy_rollout(states, controls, P0, config, moving=None, history=False):
+    """The covariance-only rollout in plain numpy (dense ``F``, ``G``, ``H``): the oracle.
+
+    For k = 0..K−1: ``P ← F P Fᵀ + G Σu Gᵀ`` at ``(X[k], U[k])``, then the Joseph
+    update with ``H`` at ``X[k+1]`` on the usable rows (no PSD floor).  What
+    :func:`estimation.rollout.covariance_rollout` computes, compiled.
+    """
+    X = np.asarray(states, dtype=float)
+    U = np.asarray(controls, dtype=float)
+    n = X.shape[-1]
+    K = U.shape[-2]
+    F, G = models.team_jacobians(X[..., :-1, :], U, config.dt, config.team)
+    nxt = X[..., 1:, :]
+    sensors = config.sensors
+    H = np.where(sensors.usable(nxt)[..., None], sensors.jacobian(nxt), 0.0)
+    R = sensors.covariance()
+    Qk = None if moving is None else config.step_control_cov(moving)
+    P = np.broadcast_to(np.asarray(P0, dtype=float), X.shape[:-2] + (n, n)).copy()
+    out = np.empty(X.shape[:-2] + (K + 1, n, n)) if history else None
+    if history:
+        out[..., 0, :, :] = P
+    for k in range(K):
+        q = config.control_cov if Qk is None else Qk[..., k, :, :]
+        P = ekf.propagate_cov(P, F[..., k, :, :], G[..., k, :, :], q)
+        _, P = ekf.gain_and_joseph(P, H[..., k, :, :], R)
+        if history:
+            out[..., k + 1, :, :] = P
+    return out if history else P
