@@ -197,4 +197,3 @@ def covariance_rollout(
     if history:
         return hist.reshape(lead + (K + 1, n, n))
     return final.reshape(lead + (n, n))
-

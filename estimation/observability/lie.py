@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from estimation import layout
+from estimation.models import Team, input_field
 from estimation.observability import dual
 from estimation.observability.checks import (
     RANK_RTOL,
@@ -43,26 +44,17 @@ INPUT_FIELDS = input_fields(2)
 
 
 def _fields(vehicles: int) -> dict[str, Field]:
-    """The vector fields ``g_j`` of ``ẋ = Σ_j g_j(x) u_j`` (eq. 3.29), keyed by input name."""
-    dim = layout.state_dim(vehicles)
+    """The vector fields ``g_j`` of ``ẋ = Σ_j g_j(x) u_j`` (eq. 3.29), keyed by input name.
 
-    def speed(i: int) -> Field:  # g_vi = (cosθ_i, sinθ_i) on (x_i, y_i)
-        b = layout.STATE_PER_VEHICLE * i
+    Each is the vehicle model's own step (:func:`estimation.models.input_field`),
+    so the analysis holds no copy of the kinematics.
+    """
+    team = Team.uniform(vehicles)
 
-        def g(z: Sequence[object]) -> list[object]:
-            out: list[object] = [0.0] * dim
-            out[b + layout.X] = np.cos(z[b + layout.THETA])
-            out[b + layout.Y] = np.sin(z[b + layout.THETA])
-            return out
+    def field(j: int) -> Field:
+        return lambda z: input_field(team, j, z)
 
-        return g
-
-    def turn(i: int) -> Field:  # g_ωi = e_θi
-        out: list[object] = [0.0] * dim
-        out[layout.STATE_PER_VEHICLE * i + layout.THETA] = 1.0
-        return lambda z: out
-
-    made = [f for i in range(vehicles) for f in (speed(i), turn(i))]
+    made = [field(j) for j in range(team.control_dim)]
     return dict(zip(input_fields(vehicles), made, strict=True))
 
 

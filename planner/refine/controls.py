@@ -22,9 +22,9 @@ the end point grows with the time left.  ``c = 0`` is the plan itself (up to the
 arrival rule below); the clip keeps the turn-rate limit at every sample; speeds
 never change, so every speed stays within ``[0, speed]``.
 
-The motion is the Euler kinematics of thesis eq. 3.11, integrated in closed form
-by cumulative sums (``θ_{k+1} = θ_k + ω_k dt``, ``p_{k+1} = p_k + v_k (cos θ_k,
-sin θ_k) dt``).  Arrival and hold follow DESIGN.md and the tree planners: vehicle
+The motion is the Euler kinematics of thesis eq. 3.11, stepped by the unicycle
+model's own ``step`` (:mod:`estimation.models.unicycle`, compiled into ``_fly``).
+Arrival and hold follow DESIGN.md and the tree planners: vehicle
 i arrives at the first sample inside its goal disk (``‖p_k − g_i‖ ≤ tolerance``)
 and holds still from then on (zero speed and turn rate, no odometry noise); a
 vehicle that is not in its disk by the horizon has not arrived.
@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from estimation import layout
+from estimation.models.unicycle import step as unicycle_step
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
@@ -127,8 +128,11 @@ def _fly(w, v, start, goals, tol, dt, pos, theta, arrival, arrival_time):  # pra
     """
     b, K, n = w.shape
     for r in numba.prange(b):
+        s = np.empty(3)  # one vehicle's state [x, y, θ]
+        u = np.empty(2)  # its control [v, ω]
         for i in range(n):
-            x, y, th = start[i, 0], start[i, 1], start[i, 2]
+            s[0], s[1], s[2] = start[i, 0], start[i, 1], start[i, 2]
+            x, y, th = s[0], s[1], s[2]
             a = K + 1
             d_prev = 0.0
             for k in range(K + 1):
@@ -145,10 +149,10 @@ def _fly(w, v, start, goals, tol, dt, pos, theta, arrival, arrival_time):  # pra
                 pos[r, k, i, 0] = x
                 pos[r, k, i, 1] = y
                 theta[r, k, i] = th
-                if k < K and k < a:  # under way: one Euler step (eq. 3.11)
-                    x += v[r, k, i] * np.cos(th) * dt
-                    y += v[r, k, i] * np.sin(th) * dt
-                    th += w[r, k, i] * dt
+                if k < K and k < a:  # under way: the model's Euler step (eq. 3.11)
+                    u[0], u[1] = v[r, k, i], w[r, k, i]
+                    unicycle_step(s, 0, u, 0, dt, s)
+                    x, y, th = s[0], s[1], s[2]
             arrival[r, i] = a
             if a > K:
                 arrival_time[r, i] = K * dt
