@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-from estimation import sensors
 from planner import registry
 from planner.evaluation.montecarlo import evaluate
 from planner.problem.filtering import filter_config
@@ -66,7 +65,7 @@ def formation(
 def beacon_share(trajectory, scenario) -> float:
     """Fraction of the steps 1..K at which at least one beacon row is in range."""
     suite = filter_config(scenario).sensors
-    beacon_rows = suite.row_table()[:, 0] == sensors.BEACON_RANGE
+    beacon_rows = suite.kind_rows("beacon range")
     if not beacon_rows.any():
         return 0.0
     measured = np.asarray(suite.in_range(trajectory.states[1:]), dtype=bool)

@@ -508,6 +508,10 @@ class SensorSuite:
         pairs = zip(self._table[:, 0], idx, strict=True)
         return tuple(kinds[k].columns(*map(int, r)) for k, r in pairs)
 
+    def kind_rows(self, name: str) -> np.ndarray:
+        """Which rows belong to components of the kind ``name``, shape (m,), bool."""
+        return np.concatenate([np.full(c.rows, c.name == name) for c in self.components])
+
     def gated_rows(self) -> np.ndarray:
         """Which rows obey the gating rule (their kind's ``gated``), shape (m,), bool."""
         return self._gate

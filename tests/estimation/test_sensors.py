@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimation import sensors
 from estimation.sensors import MIN_PREDICTED_RANGE, Bearing, Range, SensorSuite
 from estimation.testing import check_component_jacobian, random_state
 
@@ -90,9 +89,9 @@ def test_range_and_bearing_analytic_values():
 def test_components_describe_their_rows():
     r, b = Range(2.0, ((0, 1), (1, 2))), Bearing(0.1, ((2, 0),))
     assert (r.rows, b.rows) == (2, 2)
-    np.testing.assert_array_equal(r.row_table(), [[sensors.RANGE, 0, 1], [sensors.RANGE, 1, 2]])
+    assert r.row_vehicles() == ((0, 1), (1, 2))
     # a bearing pair is seen from both ends: (2 sees 0), (0 sees 2)
-    np.testing.assert_array_equal(b.row_table(), [[sensors.BEARING, 2, 0], [sensors.BEARING, 0, 2]])
+    assert b.row_vehicles() == ((2, 0), (0, 2))
     np.testing.assert_array_equal(r.variances(), [4.0, 4.0])
     np.testing.assert_allclose(b.variances(), [0.01, 0.01], rtol=1e-15)
     assert (r.wrapped, b.wrapped) == (False, True)
@@ -109,7 +108,7 @@ def test_suite_stacks_its_components():
     np.testing.assert_array_equal(
         suite.jacobian(x), np.concatenate([r.jacobian(x), b.jacobian(x)], axis=-2)
     )
-    np.testing.assert_array_equal(suite.row_table(), np.vstack([r.row_table(), b.row_table()]))
+    assert suite.row_pairs().tolist() == [list(p) for p in r.row_pairs() + b.row_pairs()]
     np.testing.assert_array_equal(suite.wrapped(), [False, False, True, True])
     np.testing.assert_allclose(suite.covariance(), np.diag([4.0, 4.0, 0.01, 0.01]), rtol=1e-15)
     # the row distance of a range row is its value

@@ -311,7 +311,7 @@ def test_team_beacon_straight_never_hears_the_beacon_and_a_detour_does():
     sc = load_scenario(TEAM_BEACON)
     suite = sensor_suite(sc)
     beacon = np.asarray(sc.beacons[0].position)
-    rows = np.flatnonzero(suite.row_table()[:, 0] == suite.beacons[0].kind)
+    rows = np.flatnonzero(suite.kind_rows("beacon range"))
     straight, _ = make_family("straight", sc)
     gap = np.linalg.norm(straight.joint_positions() - beacon, axis=-1)
     assert gap.min() > sc.beacons[0].max_range
