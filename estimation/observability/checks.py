@@ -89,7 +89,7 @@ def meas_cov_inverse(meas_cov: object, m: int) -> np.ndarray:
 def check_separation(x: np.ndarray, suite: SensorSuite) -> np.ndarray:
     """Distances of the measured pairs (..., m); refuses states where a pair coincides."""
     d = suite.row_distance(x)
-    if (d < MIN_RANGE).any():
+    if ((d < MIN_RANGE) & suite.gated_rows()).any():
         raise ValueError(
             f"the vehicles coincide (range < {MIN_RANGE:g} m) at some state; "
             "range and bearing are undefined there"

@@ -152,7 +152,8 @@ def observability_gramian(
     else:
         raise ValueError(f"unknown method {method!r}; expected 'analytic' or 'fd'")
     d = suite.row_distance(X)
-    active = (d <= np.minimum(max_range, suite.row_max_range())) & (d >= MIN_RANGE)
+    close = (d < MIN_RANGE) & suite.gated_rows()
+    active = (d <= np.minimum(max_range, suite.row_max_range())) & ~close
     J = np.where(active[..., None], J, 0.0)
     # W = Σ_k J_kᵀ R⁻¹ J_k
     return np.einsum("...kai,ab,...kbj->...ij", J, Rinv, J)

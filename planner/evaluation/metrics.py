@@ -222,6 +222,7 @@ def plan_metrics(
     out: dict[str, Any] = {
         "planner": planner,
         "scenario": scenario.name,
+        "filter": scenario.filter_kind,
         "seed": seed,
         "runs": 0,
         "solved": bool(plan.solved),

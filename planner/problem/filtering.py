@@ -6,10 +6,12 @@ scenario implies; it is built here, once, so neither reaches into the other.
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 
 from estimation import rollout
-from estimation.sensors import COMPONENTS, BeaconRange, SensorSuite
+from estimation.sensors import COMPONENTS, BeaconRange, PairSensor, SensorSuite
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
@@ -22,7 +24,9 @@ def sensor_suite(scenario: Scenario) -> SensorSuite:
     * ``range`` over the links (:meth:`Scenario.range_links`), σ = ``noise.sigma_range``,
       each pair up to its link's ``max_range``;
     * ``bearing`` over the same links when ``sensors.measurements`` lists it,
-      σ = ``noise.sigma_bearing``;
+      σ = ``noise.sigma_bearing``; likewise ``relative_heading`` (σ =
+      ``noise.sigma_relative_heading``), and ``compass`` on every vehicle (σ =
+      ``noise.sigma_compass``);
     * one :class:`~estimation.sensors.BeaconRange` per beacon, measured by every
       vehicle up to the beacon's ``max_range`` with its ``sigma_range``.
 
@@ -35,13 +39,20 @@ def sensor_suite(scenario: Scenario) -> SensorSuite:
     links = scenario.range_links()
     pairs = tuple(link.pair for link in links)
     reach = tuple(float(link.max_range) for link in links)  # type: ignore[arg-type]
+    sigmas = asdict(n)
     if not scenario.beacons and all(r == s.max_range for r in reach):
         return SensorSuite.from_names(
-            s.measurements, n.sigma_range, n.sigma_bearing, pairs=pairs, max_range=s.max_range
+            s.measurements, pairs=pairs, max_range=s.max_range, sigmas=sigmas
         )
-    sigma = {"range": n.sigma_range, "bearing": n.sigma_bearing}
-    pair_rows = [COMPONENTS[m](sigma[m], pairs, max_range=reach) for m in s.measurements]
     everyone = tuple(range(scenario.n_vehicles))
+    pair_rows = []
+    for m in s.measurements:
+        kind = COMPONENTS[m]
+        sigma = sigmas[kind.scenario_sigma]
+        if issubclass(kind, PairSensor):
+            pair_rows.append(kind(sigma, pairs, max_range=reach))
+        else:
+            pair_rows.append(kind(sigma, everyone))
     beacon_rows = [
         BeaconRange(b.sigma_range, b.position, everyone, max_range=b.max_range)
         for b in scenario.beacons
@@ -55,6 +66,7 @@ def filter_config(scenario: Scenario) -> rollout.FilterConfig:
         dt=scenario.dt,
         control_cov=scenario.noise.control_cov(scenario.n_vehicles),
         sensors=sensor_suite(scenario),
+        filter=scenario.filter_kind,
     )
 
 

@@ -94,6 +94,8 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         out["obstacles"] = [{"polygon": [list(p) for p in poly]} for poly in s.obstacles]
     if s.initial_cov is not None:
         out["initial_cov"] = list(s.initial_cov)
+    if s.filter_kind != "ekf":
+        out["filter"] = {"kind": s.filter_kind}
     if s.planners:
         out["planners"] = copy.deepcopy({k: dict(v) for k, v in s.planners.items()})
     return out

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from estimation import filters
 from estimation.layout import STATE_PER_VEHICLE, join_state, state_dim
 from estimation.sensors import COMPONENTS
 from planner.problem.geometry import FreeSpace
@@ -88,12 +89,18 @@ class Noise:
         Inter-vehicle range noise [m].
     sigma_bearing : float
         Relative bearing noise [rad].
+    sigma_compass : float
+        Compass (absolute heading) noise [rad], when ``measurements`` lists ``"compass"``.
+    sigma_relative_heading : float
+        Relative heading noise [rad], when ``measurements`` lists ``"relative_heading"``.
     """
 
     sigma_speed: float = 0.5
     sigma_turn_rate: float = 0.003
     sigma_range: float = 1.0
     sigma_bearing: float = 0.01
+    sigma_compass: float = 0.01
+    sigma_relative_heading: float = 0.01
 
     def control_cov(self, n_vehicles: int) -> np.ndarray:
         """Odometry covariance Σu = diag(σv², σω², …, σv², σω²), shape (2N, 2N)."""
@@ -213,6 +220,8 @@ class Scenario:
         Diagonal of the initial estimate covariance (3 values per vehicle,
         [m², m², rad², ...]);
         ``None`` means the initial state is known exactly.
+    filter_kind : str
+        The registered filter every engine runs (``[filter] kind``, default ``"ekf"``).
     planners : dict
         Per-planner parameter tables, keyed by planner name.
     source : str
@@ -239,6 +248,7 @@ class Scenario:
     obstacles: tuple[tuple[tuple[float, float], ...], ...] = ()
     initial_cov: tuple[float, ...] | None = None
     planners: dict[str, dict[str, Any]] = field(default_factory=dict)
+    filter_kind: str = "ekf"
     source: str = "preset:thesis"
     links: tuple[Link, ...] = ()
     beacons: tuple[Beacon, ...] = ()
@@ -360,6 +370,7 @@ _TABLES = (
     "obstacles",
     "initial_cov",
     "planners",
+    "filter",
 )
 _TOP_KEYS = ("name", *_SCALARS, *_TABLES)
 
@@ -424,7 +435,9 @@ def read_sensors(table: Table) -> Sensors:
         or len(set(meas)) != len(meas)
     ):
         raise table.fail(
-            "measurements", f'expected ["range"] or ["range", "bearing"], got {meas!r}'
+            "measurements",
+            f'expected "range" and any of {", ".join(MEASUREMENT_KINDS[1:])}, each once, '
+            f"got {meas!r}",
         )
     return Sensors(
         measurements=tuple(m for m in MEASUREMENT_KINDS if m in meas),
@@ -535,6 +548,11 @@ def read_planners(top: Table) -> dict[str, dict[str, Any]]:
     return {k: dict(v) for k, v in planners.items()}
 
 
+def read_filter(table: Table) -> str:
+    """``[filter] kind``: a registered filter (:mod:`estimation.filters`), default ``"ekf"``."""
+    return table.string("kind", filters.DEFAULT, filters.filter_names())
+
+
 def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     """Build and validate a :class:`Scenario` from a parsed TOML mapping.
 
@@ -554,6 +572,7 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         obstacles=read_obstacles(top),
         initial_cov=read_initial_cov(top, len(vehicles)),
         planners=read_planners(top),
+        filter_kind=read_filter(top.table("filter", ("kind",))),
         source=source,
     )
     check_geometry(scenario)
