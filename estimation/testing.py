@@ -198,3 +198,187 @@ def numpy_rollout(states, controls, P0, config, moving=None, history=False):
         if history:
             out[..., k + 1, :, :] = P
     return out if history else P
+
+
+# --------------------------------------------------------------------------- conformance
+def _team_state(rng: np.random.Generator, team, spread: float = 2000.0) -> np.ndarray:
+    """A joint state of ``team``: positions within ``spread`` m, angles anywhere."""
+    x = rng.uniform(-spread, spread, team.state_dim)
+    x[team.angle_mask()] = rng.uniform(-np.pi, np.pi, int(team.angle_mask().sum()))
+    return x
+
+
+def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
+    """A vehicle model conforms: Jacobians, compiled equals numpy, OMPL interpolation.
+
+    * ``team_jacobians`` equal central differences of ``team_step`` (rtol 1e-6);
+    * the compiled ``model_step`` / ``model_jacobian`` of the generated kernels
+      equal the numpy front at 1e-9;
+    * flying a full-rate turn with the step stays within one Euler step
+      (``v Δt``) of the model's OMPL space's interpolation of the same arc.
+    """
+    from estimation import compiled
+
+    team = models.Team((model, model))
+    rng = np.random.default_rng(seed)
+    x = _team_state(rng, team)
+    u = rng.uniform(0.5, 30.0, team.control_dim)
+    F, G = models.team_jacobians(x, u, dt, team)
+    wrap = np.zeros(team.state_dim, dtype=bool)  # states are not wrapped by the step
+    fd_x = central_diff(lambda z: models.team_step(z, u, dt, team), x, wrap, 1e-6)
+    fd_u = central_diff(lambda w: models.team_step(x, w, dt, team), u, wrap, 1e-6)
+    np.testing.assert_allclose(F, fd_x, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(G, fd_u, rtol=1e-6, atol=1e-8)
+    # compiled == numpy
+    k = compiled.kernels()
+    which = list(models._all_models()).index(model.name)
+    out = x.copy()
+    for a, c in zip(team.state_offsets, team.control_offsets, strict=True):
+        k.model_step(which, x, int(a), u, int(c), dt, out)
+    np.testing.assert_allclose(out, models.team_step(x, u, dt, team), rtol=1e-9, atol=1e-9)
+    fv = np.zeros(len(model.state_entries))
+    gv = np.zeros(len(model.control_entries))
+    k.model_jacobian(which, x, 0, u, 0, dt, fv, gv)
+    for e, (r, s) in enumerate(model.state_entries):
+        np.testing.assert_allclose(fv[e], F[r, s], rtol=1e-9, atol=1e-12)
+    for e, (r, s) in enumerate(model.control_entries):
+        np.testing.assert_allclose(gv[e], G[r, s], rtol=1e-9, atol=1e-12)
+    _check_ompl_arc(model, dt)
+
+
+def _check_ompl_arc(model, dt: float) -> None:
+    """A full-rate left turn flown by the step lies near the OMPL space's interpolated path.
+
+    The space's turning radius is taken 5 % below ``v / ω`` so that the Euler end
+    point (a little off the exact arc) is reached by a short, nearly circular
+    path rather than a loop; the midpoints then agree within 5 % of the radius.
+    """
+    v, w_max = 30.0, 0.1
+    radius = 0.95 * v / w_max
+    space = model.ompl_space(radius)
+    one = models.Team((model,))
+    x0 = np.zeros(one.state_dim)
+    u = np.zeros(one.control_dim)
+    u[0], u[1] = v, w_max  # speed and turn rate are a model's first two controls
+    xs = [x0]
+    for _ in range(int(round(np.pi / 2 / w_max / dt))):  # a quarter turn
+        xs.append(models.team_step(xs[-1], u, dt, one))
+    a, b = space.allocState(), space.allocState()
+    for st, x in ((a, xs[0]), (b, xs[-1])):
+        st.setX(float(x[model.position[0]]))
+        st.setY(float(x[model.position[1]]))
+        st.setYaw(float(x[model.heading]))
+    mid = space.allocState()
+    space.interpolate(a, b, 0.5, mid)
+    half = xs[len(xs) // 2]
+    gap = np.hypot(mid.getX() - half[model.position[0]], mid.getY() - half[model.position[1]])
+    assert gap <= 0.05 * radius, f"{model.name}: the step is {gap:.3g} m off OMPL's path"
+
+
+def check_sensor(sensor, seed: int = 0, n: int | None = None) -> None:
+    """A sensor component conforms: Jacobian equals dual numbers and differences; compiled.
+
+    * ``jacobian`` equals exact derivatives of ``evaluate`` by the dual numbers of
+      :mod:`estimation.observability.dual` (rtol 1e-9) and central differences of
+      ``h`` (rtol 1e-5);
+    * the compiled ``row_value`` / ``row_gradient`` equal ``h`` / ``jacobian`` at 1e-9.
+    """
+    from estimation import compiled
+    from estimation.observability import dual
+    from estimation.sensors import SensorSuite
+
+    n = sensor.vehicles_needed if n is None else n
+    team = models.Team.uniform(max(n, 2))
+    x = random_state(np.random.default_rng(seed), team.size, min_range=50.0)
+    H = sensor.jacobian(x)
+    assert H.shape == (sensor.rows, x.size)
+    exact = np.zeros_like(H)
+    for k in range(x.size):
+        z = [dual.Dual(float(v), 1.0 if i == k else 0.0, 1) for i, v in enumerate(x)]
+        for r, val in enumerate(sensor.evaluate(z)):
+            exact[r, k] = dual.split(val, 1)[1] if isinstance(val, dual.Dual) else 0.0
+    np.testing.assert_allclose(H, exact, rtol=1e-9, atol=1e-12)
+    check_component_jacobian(sensor, x)
+    suite = SensorSuite((sensor,))
+    kern = compiled.kernels()
+    kinds, idx, par, cols, ncols = compiled.pack_rows(suite, 0.1, team)[:5]
+    g = np.zeros((1, cols.shape[1]))
+    h = sensor.h(x)
+    for j in range(suite.dim):
+        v = kern.row_value(kinds[j], x, idx, par, j)
+        if sensor.wrapped:
+            v = models.wrap_angle(v)
+        np.testing.assert_allclose(v, h[j], rtol=1e-9, atol=1e-12)
+        kern.row_gradient(kinds[j], x, idx, par, j, g, 0)
+        dense = np.zeros(x.size)
+        dense[cols[j, : ncols[j]]] = g[0, : ncols[j]]
+        np.testing.assert_allclose(dense, H[j], rtol=1e-9, atol=1e-12)
+
+
+def check_filter(name: str, seed: int = 0, runs: int = 200) -> None:
+    """A filter conforms on the compiled engines (Monte Carlo and rollout).
+
+    * on a linear model — the headings with a compass, vehicles at rest (``v = 0``:
+      ``θ_k = θ_{k−1} + ω Δt``, ``z = θ``) — its heading estimates and variances equal
+      the scalar Kalman filter's on the same draws (1e-9);
+    * its covariance rollout stays symmetric positive semi-definite;
+    * its ANEES on a small Monte Carlo of the weaving pair lies within the 99.9 %
+      chi-square bounds.  For ``"ekf"`` the rollout also equals
+      :func:`numpy_rollout` at 1e-9.
+    """
+    from estimation.montecarlo.result import anees_bounds
+    from estimation.rollout import FilterConfig, covariance_rollout
+    from estimation.sensors import Compass, Range, SensorSuite
+
+    dt, K = 0.1, 200
+    rng = np.random.default_rng(seed)
+    # ---- linear: headings with a compass
+    sw, sc = 0.01, 0.02
+    cfg = FilterConfig(
+        dt, np.diag([0.5**2, sw**2] * 2), SensorSuite((Compass(sc, (0, 1)),)), filter=name
+    )
+    U = np.zeros((K, 4))
+    U[:, [1, 3]] = [0.05, -0.03]
+    X = [np.array([0.0, 0.0, 0.3, 500.0, 0.0, -1.0])]
+    for u in U:
+        X.append(models.team_step(X[-1], u, dt))
+    X = np.array(X)
+    draws = montecarlo.draw_noise(rng, 3, K, 2)
+    P0 = np.diag([1.0, 1.0, 0.04, 1.0, 1.0, 0.09])
+    res = montecarlo.simulate(X, U, np.ones((K, 2), bool), (K, K), cfg, draws, P0=P0, keep=3)
+    x0 = X[0] + draws.initial @ np.sqrt(P0).T
+    for i, th in enumerate((2, 5)):
+        m, p = x0[:, th].copy(), np.full(3, P0[th, th])
+        for k in range(K):
+            m += (U[k, 2 * i + 1] + sw * draws.odometry[:, k, 2 * i + 1]) * dt  # predict
+            p += (sw * dt) ** 2
+            z = X[k + 1, th] + sc * draws.measurement[:, k, i]
+            gain = p / (p + sc**2)  # update
+            m += gain * models.wrap_angle(z - models.wrap_angle(m))
+            p = (1 - gain) ** 2 * p + gain**2 * sc**2
+            np.testing.assert_allclose(res.est_history[:, k + 1, th], m, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(res.cov_history[:, k + 1, th, th], p, rtol=1e-9)
+    # ---- a weaving pair with range: PSD rollout, ANEES
+    t = np.arange(K) * dt
+    U = np.zeros((K, 4))
+    U[:, [0, 2]] = 30.0
+    U[:, 1] = 0.12 * np.cos(2 * np.pi * 0.05 * t)
+    U[:, 3] = -0.08 * np.sin(2 * np.pi * 0.03 * t)
+    Xs = [np.array([0.0, 0.0, 0.0, 0.0, 300.0, 0.0])]
+    for u in U:
+        Xs.append(models.team_step(Xs[-1], u, dt))
+    X = np.array(Xs)
+    cfg = FilterConfig(dt, np.diag([0.5**2, 0.003**2] * 2), SensorSuite((Range(1.0),)), filter=name)
+    P0 = np.diag([4.0, 4.0, 1e-4, 9.0, 9.0, 4e-4])
+    hist = covariance_rollout(X, U, P0, cfg, history=True)
+    assert np.allclose(hist, np.swapaxes(hist, -1, -2), rtol=0, atol=1e-9 * np.abs(hist).max())
+    assert np.linalg.eigvalsh(hist).min() >= -1e-9 * np.abs(hist).max()
+    if name == "ekf":
+        ref = numpy_rollout(X, U, P0, cfg, history=True)
+        np.testing.assert_allclose(hist, ref, rtol=1e-9, atol=1e-12)
+    draws = montecarlo.draw_noise(rng, runs, K, 1)
+    mc = montecarlo.simulate(X, U, np.ones((K, 2), bool), (K, K), cfg, draws, P0=P0)
+    summary = mc.summary()
+    anees = summary.anees()[0]
+    lo, hi = anees_bounds(runs, summary.mean_dof()[0], level=0.999)
+    assert lo <= anees <= hi, f"{name}: ANEES {anees:.3g} outside [{lo:.3g}, {hi:.3g}]"

@@ -1,0 +1,50 @@
+"""Every registered part passes its conformance suite (estimation.testing), no hand-kept lists.
+
+The vehicle models, the sensor kinds (a component of each, on a team large
+enough for it) and the filters come from the registries, plug-ins included.
+"""
+
+import pytest
+
+from estimation import filters, models, sensors, testing
+from estimation.sensors import BeaconRange, PairSensor, VehicleSensor
+
+
+@pytest.mark.parametrize("name", models.model_names())
+def test_vehicle_model_conforms(name):
+    testing.check_vehicle_model(models.model_class(name))
+
+
+def _component(cls):
+    if cls is BeaconRange:
+        return BeaconRange(0.5, (400.0, -150.0), (0, 2))
+    if issubclass(cls, PairSensor):
+        return cls(cls.default_sigma, ((0, 1), (2, 0)))
+    if issubclass(cls, VehicleSensor):
+        return cls(cls.default_sigma, (0, 2))
+    pytest.skip(f"no generic component for {cls.__name__}")
+
+
+@pytest.mark.parametrize("name", list(sensors.sensor_kinds()))
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sensor_kind_conforms(name, seed):
+    testing.check_sensor(_component(sensors.sensor_kinds()[name]), seed=seed, n=3)
+
+
+@pytest.mark.parametrize("name", filters.filter_names())
+def test_filter_conforms(name):
+    testing.check_filter(name)
+
+
+def test_a_model_whose_jacobian_cannot_be_applied_in_place_is_refused():
+    class Bad(models.VehicleModel):
+        name = "bad"
+        state_names = ("x", "y", "theta")
+        control_names = ("v", "omega")
+        position, heading, angles = (0, 1), 2, (2,)
+        state_entries = ((0, 2), (2, 1))  # row 2 is written and read
+        control_entries = ((0, 0),)
+        noise_keys = ("sigma_speed", "sigma_turn_rate")
+
+    with pytest.raises(ValueError, match="reads row 2, which another entry writes|reads row 1"):
+        models.register_model(Bad)
