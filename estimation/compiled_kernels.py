@@ -48,12 +48,11 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(fid, P, x, um, moving, k, sig_u, dt, team, fv, gv, q):
+def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh, fv, gv, q):
     """The filter's covariance prediction at the prior ``x`` for every vehicle.
 
     ``q[c] = moving · σ_c²``: no odometry noise on a vehicle that holds.
     """
-    vmod, soff, coff, fe, nfe, ge, nge, cveh = team
     for c in range(q.shape[0]):
         q[c] = moving[k, cveh[c]] * sig_u[c] * sig_u[c]
     for i in range(vmod.shape[0]):
@@ -62,9 +61,8 @@ def _predict(fid, P, x, um, moving, k, sig_u, dt, team, fv, gv, q):
 
 
 @numba.njit(cache=True, inline="always")
-def _step(x, um, dt, team):
+def _step(x, um, dt, vmod, soff, coff):
     """In place: every vehicle's Euler step (its model's ``step``)."""
-    vmod, soff, coff = team[0], team[1], team[2]
     for i in range(vmod.shape[0]):
         model_step(vmod[i], x, soff[i], um, coff[i], dt, x)
 
@@ -102,7 +100,6 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
     vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
-    parts = (vmod, soff, coff, fe, nfe, ge, nge, cveh)
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], kinds.shape[0]
     C = cols.shape[1]
@@ -139,9 +136,10 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
                 break
             # ---- odometry, then predict covariance (at the prior) and state
             _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
-            _predict(fid, P, x, um, moving, k, sig_u, dt, parts, fv, gv, q)
-            _step(x, um, dt, parts)
-            _step(dr, um, dt, parts)
+            _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh,
+                     fv, gv, q)  # fmt: skip
+            _step(x, um, dt, vmod, soff, coff)
+            _step(dr, um, dt, vmod, soff, coff)
             # ---- update with the rows measured at the true state k+1, not gated
             t, skipped = _select(sel, x, measured, k, kinds, idx, par, gate, min_range)
             if skipped:
@@ -178,7 +176,6 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     """  # pragma: no cover - numba
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
     vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
-    parts = (vmod, soff, coff, fe, nfe, ge, nge, cveh)
     n, m = X.shape[2], kinds.shape[0]
     K = U.shape[1]
     C = cols.shape[1]
@@ -221,7 +218,8 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
                 x[a] = X[b, k, a]
             for a in range(um.shape[0]):
                 um[a] = U[b, k, a]
-            _predict(fid, P, x, um, mv, k, sig_u, dt, parts, fv, gv, q)
+            _predict(fid, P, x, um, mv, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh,
+                     fv, gv, q)  # fmt: skip
             for a in range(n):
                 x[a] = X[b, k + 1, a]
             t, _ = _select(sel, x, ms, k, kinds, idx, par, gate, min_range)
