@@ -1,12 +1,11 @@
 """coopnav's planners as a library: the OMPL problem, its planners, and how to score a plan.
 
-The public API is five functions, imported lazily (``import planner`` loads
+The public API is six functions, imported lazily (``import planner`` loads
 neither OMPL nor the filter)::
 
     import planner
-    from planner.problem.scenario import load_scenario
 
-    scenario = load_scenario("thesis")
+    scenario = planner.load_scenario("thesis")
     problem = planner.make_problem(scenario, seed=1)       # problem.setup: an og.SimpleSetup
     problem.setup.setPlanner(planner.make_planner("rrt-cost", problem, seed=1,
                                                   max_iterations=100))
@@ -16,6 +15,8 @@ neither OMPL nor the filter)::
     planner.evaluate(trajectory, scenario, runs=1000).metrics
     problem.release()
 
+- :func:`load_scenario` — a scenario from a preset name or a TOML file
+  (:func:`planner.problem.scenario.load_scenario`);
 - :func:`make_problem` — the OMPL objects of a scenario
   (:func:`planner.space.setup.make_problem`);
 - :func:`make_planner` — an ``ob.Planner`` by registry name: our tree planners
@@ -29,13 +30,23 @@ neither OMPL nor the filter)::
 
 Any OMPL planner works on ``problem.setup`` (BIT*, AORRTC, …), and every planner,
 ours included, honours a validity checker or goal the user puts there instead.
+
+This package owns the built-in planners: importing it hands
+:mod:`planner.registry` the loader that imports their modules (which register
+themselves) the first time a planner name is asked for.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+from planner import registry as _registry
+
 if TYPE_CHECKING:
+    from pathlib import Path
+
     import numpy as np
     from ompl import base as ob
 
@@ -46,11 +57,36 @@ if TYPE_CHECKING:
 
 __all__ = [
     "evaluate",
+    "load_scenario",
     "make_planner",
     "make_problem",
     "predicted_final_error",
     "solution_trajectory",
 ]
+
+
+def _builtin_planners() -> Sequence[ModuleType]:
+    """Import the modules of the built-in planners (they register themselves), in CLI order."""
+    from planner import families, ompl_baselines, trajopt, tree
+
+    return (families, tree, trajopt, ompl_baselines)
+
+
+_registry.set_loader(_builtin_planners)
+
+
+def load_scenario(spec: str | Path) -> Scenario:
+    """A scenario from a preset name (``"thesis"``, …) or a TOML file path.
+
+    Raises
+    ------
+    planner.problem.scenario.ScenarioError
+        One line: an unknown preset, an unreadable file, invalid TOML or any
+        invalid value (:func:`planner.problem.scenario.load_scenario`).
+    """
+    from planner.problem.scenario import load_scenario as load
+
+    return load(spec)
 
 
 def make_problem(scenario: Scenario, seed: int = 1) -> JointProblem:

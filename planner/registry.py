@@ -6,18 +6,30 @@ OMPL's own planners, is called the same way::
     result = plan(scenario, seed=1, time_limit=5.0, progress=None)
 
 and returns a :class:`PlanResult` whose ``trajectory`` feeds the evaluator.
+
+The registry imports nothing above it.  Planners register themselves when their
+module is imported (:func:`register`); the package that owns the built-in ones
+(:mod:`planner`, the public API) hands the registry a loader that imports them
+(:func:`set_loader`), and planners of other installed packages arrive through
+the ``coopnav.planners`` entry points (:func:`estimation.plugins.discover`),
+each an :class:`Entry`.  Module-level imports are the standard library only, so
+that ``import planner`` stays light.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Protocol
 
-from planner.problem.params import scenario_params
-from planner.problem.scenario import Scenario, ScenarioError
-from planner.problem.trajectory import Trajectory
+if TYPE_CHECKING:
+    from planner.problem.scenario import Scenario
+    from planner.problem.trajectory import Trajectory
+
+#: The entry-point group of planner plug-ins.
+PLUGIN_GROUP = "coopnav.planners"
 
 
 class PlanningError(RuntimeError):
@@ -99,6 +111,9 @@ def plan_params(cls: type, scenario: Scenario, name: str) -> Any:
     PlanningError
         With the reader's one-line message (the CLI reports it with exit code 2).
     """
+    from planner.problem.params import scenario_params
+    from planner.problem.scenario import ScenarioError
+
     try:
         return scenario_params(cls, scenario, name)
     except ScenarioError as exc:
@@ -153,12 +168,17 @@ class Entry:
         ScenarioError
             A key it does not have, or a bad value.
         """
+        from planner.problem.params import scenario_params
+
         return scenario_params(self.params, scenario, self.name)
 
 
 _REGISTRY: dict[str, Entry] = {}
-#: Modules whose import registers planners, in CLI order.
-_PLANNER_MODULES = ("planner.families", "planner.tree", "planner.trajopt", "planner.ompl_baselines")
+#: Imports the built-in planners and returns their modules in CLI order (:func:`set_loader`).
+_LOADER: Callable[[], Sequence[ModuleType]] | None = None
+#: Module names of the built-in planners, in CLI order (filled by the first load).
+_ORDER: list[str] = []
+_PLUGINS_LOADED = False
 
 
 def register(
@@ -171,37 +191,65 @@ def register(
     """Decorator adding a planning function under ``name`` (see :class:`Entry`)."""
 
     def deco(fn: PlanFunction) -> PlanFunction:
-        if name in _REGISTRY:
-            raise ValueError(f"planner {name!r} registered twice")
-        _REGISTRY[name] = Entry(name, description, fn, params, factory)
+        _add(Entry(name, description, fn, params, factory))
         return fn
 
     return deco
 
 
-def _load_all() -> None:
-    # Importing the planner modules registers them; kept lazy so that the
-    # estimation-only paths never import OMPL.  A module that fails to import is
-    # an error, not a planner silently missing from the CLI.
-    import importlib
+def _add(entry: Entry) -> None:
+    if entry.name in _REGISTRY:
+        raise ValueError(f"planner {entry.name!r} registered twice")
+    _REGISTRY[entry.name] = entry
 
-    for module in _PLANNER_MODULES:
-        importlib.import_module(module)
+
+def set_loader(load: Callable[[], Sequence[ModuleType]]) -> None:
+    """Install the function that imports the built-in planners' modules (which register them).
+
+    Called once by the package that owns them (:mod:`planner`) as it is
+    imported; ``load()`` returns the modules in CLI order.  It runs at the first
+    question about the registered names, so that the estimation-only paths never
+    import OMPL; a module that fails to import is an error, not a planner
+    silently missing from the CLI.
+    """
+    global _LOADER
+    _LOADER = load
+
+
+def _load_all() -> None:
+    global _PLUGINS_LOADED
+    if _LOADER is not None and not _ORDER:
+        _ORDER.extend(module.__name__ for module in _LOADER())
+    if not _PLUGINS_LOADED:
+        from estimation.plugins import discover
+
+        builtin = set(_REGISTRY)
+        for name, found in discover(PLUGIN_GROUP, reserved=builtin).items():
+            if isinstance(found, Entry) and found.name == name:
+                _add(found)
+            elif name not in _REGISTRY or _REGISTRY[name].plan is not found:
+                # (a plan function that its module registered under ``name`` is fine too)
+                raise ValueError(
+                    f"{PLUGIN_GROUP} entry point {name!r}: expected a planner.registry.Entry "
+                    f"named {name!r} or a function registered under it, got {found!r}"
+                )
+        _PLUGINS_LOADED = True
 
 
 def _module_rank(entry: Entry) -> int:
-    """Position in :data:`_PLANNER_MODULES` of the module (or package) that registered ``entry``."""
+    """Position in the loader's modules of the module (or package) that registered ``entry``."""
     module = entry.plan.__module__
-    for rank, name in enumerate(_PLANNER_MODULES):
+    for rank, name in enumerate(_ORDER):
         if module == name or module.startswith(name + "."):
             return rank
-    return len(_PLANNER_MODULES)
+    return len(_ORDER)
 
 
 def names() -> list[str]:
-    """All registered planner names: by :data:`_PLANNER_MODULES`, then in registration order.
+    """All registered planner names: by the loader's modules, then in registration order.
 
-    The order does not depend on which planner module a program imported first.
+    Plug-ins come last.  The order does not depend on which planner module a
+    program imported first.
     """
     _load_all()
     return sorted(_REGISTRY, key=lambda name: _module_rank(_REGISTRY[name]))
@@ -244,6 +292,8 @@ def check_tables(scenario: Scenario) -> None:
     ScenarioError
         One line naming the file and the table (with the known planners) or the key.
     """
+    from planner.problem.scenario import ScenarioError
+
     known = names()
     for name in scenario.planners:
         if name not in _REGISTRY:

@@ -38,7 +38,8 @@ def test_importing_planner_loads_neither_ompl_nor_the_filter():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
     assert set(planner.__all__) == {
-        "make_problem", "make_planner", "solution_trajectory", "predicted_final_error", "evaluate"
+        "load_scenario", "make_problem", "make_planner", "solution_trajectory",
+        "predicted_final_error", "evaluate",
     }  # fmt: skip
 
 
