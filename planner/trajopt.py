@@ -13,7 +13,9 @@ the best result is the plan.  The starts are
    the budget.
 
 Half the budget goes to refining the starts (in equal parts, all of them first
-briefly, then best first), the other half to kicks from the best.  With minutes
+briefly, then best first), the other half to kicks from the best.  The cost
+refined is the predicted final error (with ``rrt-cost``'s ``reduce``) unless
+``[planners.trajopt.cost]`` names another registered cost.  With minutes
 of budget it is the yardstick the other planners are scored against
 (``examples/convergence.py``), not a default: it is slow on purpose.
 """
@@ -26,8 +28,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from planner import registry
+from planner.costs import CostSpec, cost_field
 from planner.problem.scenario import Scenario
-from planner.refine import plan_cost, planner_reduce, prepare, refine_many
+from planner.refine import planner_reduce, prepare, rating, refine_many
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
 
 #: Most of the budget the rrt-cost searches for starts may take [fraction].
@@ -48,11 +51,15 @@ class TrajoptParams:
         Search time of each ``rrt-cost`` start [s].
     start_share : float
         Share of the budget spent refining the starts; the rest goes to kicks.
+    cost : CostSpec or None
+        ``[planners.trajopt.cost]``: the cost refined (``None``: the rollout cost
+        with ``rrt-cost``'s ``reduce``).
     """
 
     rrt_seeds: int = 6
     rrt_time: float = 3.0
     start_share: float = 0.5
+    cost: CostSpec | None = cost_field()
 
     def __post_init__(self) -> None:
         if self.rrt_seeds < 0:
@@ -78,6 +85,8 @@ def plan_trajopt(
     """Multi-start refinement within ``time_limit`` [s] (module docstring)."""
     params = plan_params(TrajoptParams, scenario, "trajopt")
     prepare()
+    if params.cost is not None:
+        params.cost.prepare()
     t0 = time.perf_counter()
     end = t0 + time_limit
 
@@ -105,21 +114,27 @@ def plan_trajopt(
         report(f"trajopt: {len(starts)} starts")
     if not starts:
         return PlanResult(None, False, time.perf_counter() - t0, {"starts": 0})
-    reduce = planner_reduce("rrt-cost", scenario)
+    if params.cost is None:
+        rated = rating("rollout", scenario, planner_reduce("rrt-cost", scenario))
+    else:
+        rated = params.cost.build(scenario)
     remaining = end - time.perf_counter()
     if remaining > 0:
         # Starts refined on the start share; kicks take the rest (refine_many's own phases).
         ref = refine_many(
-            starts, scenario, remaining, reduce=reduce, progress=report, seed=seed,
-            first_share=params.start_share,
+            starts, scenario, remaining, progress=report, seed=seed,
+            first_share=params.start_share, cost=rated,
         )  # fmt: skip
         traj, cost, best_start = ref.trajectory, ref.cost, ref.initial_cost
         work = {"iterations": ref.iterations, "rollouts": ref.rollouts}
     else:  # no time left to refine: the best start is the plan
-        costs = [plan_cost(t, scenario, reduce) for t in starts]
+        costs = [rated.evaluate(t) for t in starts]
         i = min(range(len(starts)), key=costs.__getitem__)
         traj, cost, best_start = starts[i], costs[i], costs[i]
         work = {"iterations": 0, "rollouts": 0}
-    info = {"starts": len(starts), **work, "predicted_cost": cost, "best_start_cost": best_start}
+    key = rated.result_key or "predicted_cost"  # the plan's score, as the tree planners name it
+    info = {"starts": len(starts), **work, key: cost, "best_start_cost": best_start}
+    if params.cost is not None:
+        info["cost_mode"] = rated.name
     out = dataclasses.replace(traj, planner="trajopt")
     return checked_result(out, scenario, time.perf_counter() - t0, info)

@@ -1,26 +1,45 @@
-"""The cost protocol the tree planners score with, and the registry of costs by name.
+"""What a cost is, its incremental form for the tree, and the registry of costs by name.
 
-A cost rates candidate edges and goal-reaching branches (lower is better).  Every
-cost also rolls out the EKF covariance along each edge, so that every plan
-reports its predicted final error whatever it was chosen by.  A cost may carry a
-statistic along each branch (the Gramian cost carries the observability
-Gramian): the tree stores whatever :meth:`Cost.root_state` and
-:meth:`Cost.edge_state` return, and hands it back when scoring.
+A cost is one objective over a trajectory, lower is better:
+:meth:`Cost.evaluate` rates a whole plan, and every user of a cost calls it:
+the tree planners' reported score, the refiner (:mod:`planner.refine`),
+``trajopt`` and the tests that hold the tree to it.  Where a planner needs it, a
+cost also has the **incremental form** the tree grows with
+(:class:`Incremental`): it rates candidate edges and goal-reaching branches, and
+rolls out the EKF covariance along each edge, so that every plan reports its
+predicted final error whatever it was chosen by.  An incremental cost may carry
+a statistic along each branch (the Gramian cost carries the observability
+Gramian): the tree stores whatever :meth:`Incremental.root_state` and
+:meth:`Incremental.edge_state` return, and hands it back when scoring.  The goal
+score of a branch is :meth:`Cost.evaluate` of its trajectory (the tests hold
+the two to 1e-9).
 
-Costs register under a name (``@register_cost``); :func:`make_cost` builds one
-from the scenario and the planner's parameters, and :func:`cost_names` gives the
-choices of ``TreeParams.cost_mode``.
+Each cost declares its parameters as a frozen dataclass (``Params``), read from
+a planner's nested ``[planners.<name>.cost]`` table, whose ``mode`` names the
+cost (:func:`read_cost_table`).  Costs register under a name
+(``@register_cost``) or, from another installed package, through the
+``coopnav.costs`` entry points; :func:`make_cost` builds one by name.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
 from planner.problem.scenario import Scenario
+from planner.problem.tables import Table
+
+if TYPE_CHECKING:
+    from planner.problem.trajectory import Trajectory
+
+#: The entry-point group of cost plug-ins.
+PLUGIN_GROUP = "coopnav.costs"
+#: The cost of a table that names none.
+DEFAULT_COST = "rollout"
 
 
 @dataclass
@@ -76,24 +95,41 @@ class Candidates:
 
 
 class Cost(Protocol):
-    """What the tree asks of a cost.
+    """One objective over a trajectory, lower is better.
 
     Attributes
     ----------
     name : str
-        Registry name (``TreeParams.cost_mode``).
+        Registry name (the ``mode`` of a ``[planners.<name>.cost]`` table).
     unit : str
         Printed after a score in progress messages.
     result_key : str or None
         ``plan_info`` key of the returned plan's score, if it is not the
         predicted error itself (``"gramian_cost"``).
+    Params : dataclass type
+        Its parameters (every field with a default), the keys of its table.
     """
 
     name: ClassVar[str]
     unit: ClassVar[str]
     result_key: ClassVar[str | None]
+    Params: ClassVar[type]
 
-    def with_goals(self, goals: np.ndarray, tolerance: float) -> Cost:
+    @classmethod
+    def from_params(cls, scenario: Scenario, params: Any) -> Cost:
+        """The cost for ``scenario`` with ``params`` (a ``Params`` instance)."""
+        ...
+
+    def evaluate(self, trajectory: Trajectory) -> float:
+        """The cost of a whole plan of the cost's scenario (lower is better)."""
+        ...
+
+
+@runtime_checkable
+class Incremental(Protocol):
+    """The incremental form of a cost, what the tree planners grow with (optional)."""
+
+    def with_goals(self, goals: np.ndarray, tolerance: float) -> Incremental:
         """The same cost aiming its continuation at ``goals`` (N, 2) within ``tolerance`` [m]."""
         ...
 
@@ -118,7 +154,10 @@ class Cost(Protocol):
         ...
 
     def goal_scores(self, arrival_var: np.ndarray, state: np.ndarray | None) -> np.ndarray:
-        """Cost of goal branches from their arrival variances ``(g, N)`` and statistics, (g,)."""
+        """Cost of goal branches from their arrival variances ``(g, N)`` and statistics, (g,).
+
+        Equals :meth:`Cost.evaluate` of each branch's trajectory.
+        """
         ...
 
 
@@ -146,14 +185,16 @@ def team_rmse(final_var: np.ndarray, reduce: str = "mean") -> np.ndarray:
 # ---------------------------------------------------------------------- registry
 C = TypeVar("C")
 _COSTS: dict[str, Any] = {}
+#: Cost plug-ins, loaded at the first question about the names (``None``: not yet).
+_PLUGINS: dict[str, Any] | None = None
 
 
 def register_cost(name: str) -> Callable[[type[C]], type[C]]:
     """Class decorator: register a cost class under ``name``.
 
-    The class is built by ``cls.from_params(scenario, params)``, where ``params``
-    is the planner's parameters (:class:`~planner.tree.params.TreeParams`); an
-    optional static ``prepare()`` runs before the planning clock (:func:`prepare_cost`).
+    The class declares ``Params`` and is built by ``cls.from_params(scenario,
+    params)``; an optional static ``prepare()`` runs before the planning clock
+    (:func:`prepare_cost`).
     """
 
     def deco(cls: type[C]) -> type[C]:
@@ -166,22 +207,71 @@ def register_cost(name: str) -> Callable[[type[C]], type[C]]:
     return deco
 
 
+def _plugins() -> dict[str, Any]:
+    global _PLUGINS
+    if _PLUGINS is None:
+        from estimation.plugins import discover
+
+        found = discover(PLUGIN_GROUP, reserved=_COSTS)
+        for name, cls in found.items():
+            if not (
+                isinstance(cls, type) and hasattr(cls, "from_params") and hasattr(cls, "evaluate")
+            ):
+                raise ValueError(
+                    f"{PLUGIN_GROUP} entry point {name!r}: expected a cost class with "
+                    f"from_params and evaluate, got {cls!r}"
+                )
+            cls.name = name
+        _PLUGINS = found
+    return _PLUGINS
+
+
+def _costs() -> dict[str, Any]:
+    """Every cost class by name: the built-in ones, then the plug-ins."""
+    return {**_COSTS, **_plugins()}
+
+
 def cost_names() -> tuple[str, ...]:
-    """Registered cost names, in registration order."""
-    return tuple(_COSTS)
+    """Registered cost names: the built-in ones in registration order, then the plug-ins."""
+    return tuple(_costs())
 
 
-def make_cost(name: str, scenario: Scenario, params: Any) -> Cost:
-    """The cost registered under ``name`` for ``scenario`` with the planner's ``params``.
+def cost_class(name: str) -> Any:
+    """The class registered under ``name``.
 
     Raises
     ------
     ValueError
-        For an unknown name (listing the known ones) or parameters the cost rejects.
+        For an unknown name, listing the known ones.
     """
-    if name not in _COSTS:
-        raise ValueError(f"expected cost mode in {cost_names()}, got {name!r}")
-    return _COSTS[name].from_params(scenario, params)
+    costs = _costs()
+    if name not in costs:
+        raise ValueError(f"expected cost mode in {tuple(costs)}, got {name!r}")
+    return costs[name]
+
+
+def make_cost(name: str, scenario: Scenario, params: Any = None) -> Cost:
+    """The cost registered under ``name`` for ``scenario``.
+
+    Parameters
+    ----------
+    name : str
+    scenario : Scenario
+    params : the cost's ``Params``, a mapping of its keys, or None (its defaults)
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (listing the known ones) or parameters the cost
+        rejects (a :class:`~planner.problem.tables.ScenarioError` naming the key
+        for a mapping).
+    """
+    cls = cost_class(name)
+    if params is None or isinstance(params, Mapping):
+        from planner.problem.params import read_params
+
+        params = read_params(cls.Params, dict(params or {}), f"cost {name}")
+    return cls.from_params(scenario, params)
 
 
 def prepare_cost(name: str) -> None:
@@ -192,6 +282,62 @@ def prepare_cost(name: str) -> None:
     install takes seconds that would otherwise be charged to the first search.
     An unknown name is left for :func:`make_cost` to report.
     """
-    prepare = getattr(_COSTS.get(name), "prepare", None)
+    prepare = getattr(_costs().get(name), "prepare", None)
     if prepare is not None:
         prepare()
+
+
+# ---------------------------------------------------------------------- the cost table
+@dataclass(frozen=True)
+class CostSpec:
+    """A cost chosen by a table: its registered name and its parameters.
+
+    Attributes
+    ----------
+    mode : str
+        A registered cost (:func:`cost_names`).
+    params : dataclass
+        That cost's ``Params``.
+    """
+
+    mode: str = DEFAULT_COST
+    params: Any = None
+
+    def build(self, scenario: Scenario) -> Cost:
+        """The cost for ``scenario``."""
+        return make_cost(self.mode, scenario, self.params)
+
+    def prepare(self) -> None:
+        """The cost's one-time work before a planning clock (:func:`prepare_cost`)."""
+        prepare_cost(self.mode)
+
+
+def read_cost_table(table: Table) -> CostSpec:
+    """The cost a ``[planners.<name>.cost]`` table chooses: ``mode`` plus that cost's keys.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the key: an unknown ``mode`` (listing the costs), a key
+        the cost does not have (listing its keys) or a value it rejects.
+    """
+    from planner.problem.params import parameter_names, read_params
+
+    mode = table.string("mode", DEFAULT_COST)
+    try:
+        cls = cost_class(mode)
+    except ValueError:
+        raise table.fail(
+            "mode", f"expected one of {', '.join(map(repr, cost_names()))}, got {mode!r}"
+        ) from None
+    keys = {k: v for k, v in table.data.items() if k != "mode"}
+    Table.of(keys, table.source, table.path, parameter_names(cls.Params))
+    return CostSpec(mode, read_params(cls.Params, Table(keys, table.source, table.path)))
+
+
+def cost_field() -> Any:
+    """A planner parameters' field ``cost``: its nested ``[planners.<name>.cost]`` table.
+
+    The value is a :class:`CostSpec`, or ``None`` when the scenario has no such table.
+    """
+    return dataclasses.field(default=None, metadata={"table": read_cost_table})

@@ -7,23 +7,47 @@ samples and the rollout cost's straight-line continuation to the goals, and the
 score is :func:`estimation.observability.cost_from_gramian` (``−λ_min`` or
 ``−λ_min/λ_max`` of the Gramian beyond the translations; lower is more
 observable).  The covariance is still rolled out, so the plan's predicted error
-is reported as with every cost.
+is reported as with every cost.  A whole plan is rated the same way
+(:meth:`GramianCost.evaluate`): the Gramian of every sample of its trajectory.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from estimation import layout
 from planner.costs.base import Candidates, register_cost
-from planner.costs.rollout import RolloutCost
+from planner.costs.rollout import RolloutCost, RolloutParams
 from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
 
 #: Measures of :func:`estimation.observability.cost_from_gramian`.
 GRAMIAN_MEASURES = ("min_eig", "inv_cond")
+
+
+@dataclass(frozen=True)
+class GramianParams(RolloutParams):
+    """``[planners.<name>.cost]`` with ``mode = "gramian"``: the rollout's keys and ``measure``.
+
+    ``reduce`` only says how the plan's reported ``predicted_cost`` is made.
+
+    Attributes
+    ----------
+    measure : str
+        ``"min_eig"`` or ``"inv_cond"`` (:data:`GRAMIAN_MEASURES`).
+    """
+
+    measure: str = field(default="min_eig", metadata={"choices": GRAMIAN_MEASURES})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.measure not in GRAMIAN_MEASURES:
+            raise ValueError(
+                f"expected gramian_measure in {GRAMIAN_MEASURES}, got {self.measure!r}"
+            )
 
 
 @register_cost("gramian")
@@ -39,20 +63,42 @@ class GramianCost(RolloutCost):
 
     unit: ClassVar[str] = " (Gramian cost)"
     result_key: ClassVar[str | None] = "gramian_cost"
+    Params: ClassVar[type] = GramianParams
 
     gramian_measure: str = "min_eig"
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.gramian_measure not in GRAMIAN_MEASURES:
-            raise ValueError(
-                f"expected gramian_measure in {GRAMIAN_MEASURES}, got {self.gramian_measure!r}"
-            )
-
     @classmethod
-    def from_params(cls, scenario: Scenario, params: Any) -> GramianCost:
-        """Built from the planner's parameters (``to_go_step``, ``gramian_measure``)."""
-        return cls(scenario, to_go_step=params.to_go_step, gramian_measure=params.gramian_measure)
+    def from_params(cls, scenario: Scenario, params: GramianParams) -> GramianCost:
+        """Built from its parameters."""
+        return cls(
+            scenario,
+            to_go_step=params.to_go_step,
+            reduce=params.reduce,
+            gramian_measure=params.measure,
+        )
+
+    def params(self) -> GramianParams:
+        """Its parameters (the inverse of :meth:`from_params`)."""
+        return GramianParams(self.to_go_step, self.reduce, self.gramian_measure)
+
+    def evaluate(self, trajectory: Trajectory) -> float:
+        """Gramian cost of a whole plan: the information of each of its samples, summed.
+
+        The samples are those of the tree's branches: every ``dt`` from the start
+        to the last vehicle's arrival, a vehicle that has arrived holding its place.
+
+        Raises
+        ------
+        ValueError
+            A trajectory for another team size or clock than the scenario's.
+        """
+        from estimation.observability import cost_from_gramian
+
+        trajectory.check_fits(self.scenario)
+        end = int(max(trajectory.arrival_step))
+        positions = layout.positions(trajectory.states[: end + 1])
+        W = self.sample_gramians(positions, self.scenario.dt).sum(axis=0)
+        return float(cost_from_gramian(W, self.gramian_measure))
 
     def sample_gramians(self, positions: np.ndarray, dt: float) -> np.ndarray:
         """Information ``dt · J_kᵀ R⁻¹ J_k`` of each sample, ``(..., N, 2)`` → ``(..., 2N, 2N)``.

@@ -21,21 +21,75 @@ The continuation uses the same rollout on a coarse step ``Δ``: odometry noise
 scaled by ``dt / Δ`` and range noise by ``Δ / dt`` keep the accumulated
 dead-reckoning variance and the range information per second equal to the
 fine clock's.
+
+A whole plan is rated by :meth:`RolloutCost.evaluate`: the same score from the
+compiled batch rollout along the flown trajectory (:func:`plan_variance`), which
+is what the refiner and ``trajopt`` minimise and what the goal score of a tree
+branch equals.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
+from estimation.batch_rollout import arrival_variance
 from estimation.layout import position_var
 from estimation.rollout import FilterConfig, covariance_rollout
 from planner.costs.base import COST_REDUCTIONS, Candidates, register_cost, team_rmse
 from planner.costs.chord import chord_states
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+
+
+def plan_variance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
+    """Each vehicle's predicted position variance at its arrival, shape (N,) [m²].
+
+    The compiled batch rollout (:func:`estimation.batch_rollout.arrival_variance`,
+    about 0.5 ms for the thesis preset), which the tests hold to
+    :func:`planner.evaluation.metrics.predicted_final_rmse` (the numpy rollout that
+    metrics.json reports) at 1e-9.
+
+    Raises
+    ------
+    ValueError
+        A trajectory for another team size or clock than ``scenario``'s.
+    """
+    trajectory.check_fits(scenario)
+    return arrival_variance(
+        trajectory.states[None],
+        trajectory.controls[None],
+        trajectory.moving()[None],
+        np.asarray(trajectory.arrival_step)[None],
+        scenario.initial_covariance(),
+        filter_config(scenario),
+    )[0]
+
+
+@dataclass(frozen=True)
+class RolloutParams:
+    """``[planners.<name>.cost]`` with ``mode = "rollout"`` (also under ``sampled``, ``gramian``).
+
+    Attributes
+    ----------
+    to_go_step : float
+        Coarse step of the straight-line continuation [s] (≥ the scenario's ``dt``).
+    reduce : str
+        How the vehicles' predicted final errors make one score: ``"mean"`` over
+        the vehicles (the default, the thesis's) or ``"max"`` (the worst vehicle).
+    """
+
+    to_go_step: float = 2.0
+    reduce: str = field(default="mean", metadata={"choices": COST_REDUCTIONS})
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.to_go_step):
+            raise ValueError(f"expected a finite to_go_step, got {self.to_go_step!r}")
+        team_rmse(np.ones(1), self.reduce)  # the one check of ``reduce``
 
 
 @register_cost("rollout")
@@ -61,6 +115,7 @@ class RolloutCost:
     name: ClassVar[str]
     unit: ClassVar[str] = " m"
     result_key: ClassVar[str | None] = None
+    Params: ClassVar[type] = RolloutParams
 
     scenario: Scenario
     to_go_step: float = 2.0
@@ -71,17 +126,34 @@ class RolloutCost:
     def __post_init__(self) -> None:
         if not self.to_go_step >= self.scenario.dt:
             raise ValueError(f"expected to_go_step ≥ dt, got {self.to_go_step!r}")
-        if self.reduce not in COST_REDUCTIONS:
-            raise ValueError(f"expected cost_reduce in {COST_REDUCTIONS}, got {self.reduce!r}")
+        self.params()  # its checks
         if self.goals is None:
             object.__setattr__(self, "goals", np.asarray(self.scenario.goals, dtype=float))
         if self.tolerance is None:
             object.__setattr__(self, "tolerance", float(self.scenario.goal_tolerance))
 
     @classmethod
-    def from_params(cls, scenario: Scenario, params: Any) -> RolloutCost:
-        """Built from the planner's parameters (``to_go_step``, ``cost_reduce``)."""
-        return cls(scenario, to_go_step=params.to_go_step, reduce=params.cost_reduce)
+    def from_params(cls, scenario: Scenario, params: RolloutParams) -> RolloutCost:
+        """Built from its parameters."""
+        return cls(scenario, to_go_step=params.to_go_step, reduce=params.reduce)
+
+    def params(self) -> RolloutParams:
+        """Its parameters (the inverse of :meth:`from_params`)."""
+        return RolloutParams(to_go_step=self.to_go_step, reduce=self.reduce)
+
+    def evaluate(self, trajectory: Trajectory) -> float:
+        """Predicted final RMSE of a plan, :attr:`reduce` over vehicles [m].
+
+        Raises
+        ------
+        ValueError
+            A trajectory for another team size or clock than the scenario's.
+        """
+        return float(self.score_variances(plan_variance(trajectory, self.scenario)))
+
+    def score_variances(self, final_var: np.ndarray) -> np.ndarray:
+        """The score of predicted arrival variances ``(..., N)`` [m²]: :attr:`reduce` of √."""
+        return team_rmse(final_var, self.reduce)
 
     def with_goals(self, goals: np.ndarray, tolerance: float) -> RolloutCost:
         """The same cost with the continuation aimed at ``goals`` within ``tolerance``."""
@@ -130,11 +202,11 @@ class RolloutCost:
         self, candidates: Candidates, rng: np.random.Generator | None = None
     ) -> np.ndarray:
         """Predicted final RMSE, :attr:`reduce` over vehicles [m], shape (c,)."""
-        return team_rmse(self.final_var(candidates, rng), self.reduce)
+        return self.score_variances(self.final_var(candidates, rng))
 
     def goal_scores(self, arrival_var: np.ndarray, state: np.ndarray | None) -> np.ndarray:
         """Predicted final RMSE of goal branches, :attr:`reduce` over vehicles [m], shape (g,)."""
-        return team_rmse(arrival_var, self.reduce)
+        return self.score_variances(arrival_var)
 
     # ------------------------------------------------------------------ the continuation
     def straight_on(

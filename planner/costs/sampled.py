@@ -6,24 +6,45 @@ variance is replaced by the mean squared error of ``sample_runs`` simulated runs
 of the filter (truth, noisy odometry and ranges, the EKF:
 :func:`estimation.montecarlo.simulate`) along the edge, started from estimates
 drawn from ``N(x, P)`` at the parent node.  The straight-line continuation
-after the edge is still the rollout's.
+after the edge is still the rollout's.  The simulated runs only guide the
+search: a whole plan is rated as the rollout cost rates it (its
+:meth:`~planner.costs.rollout.RolloutCost.evaluate`, the predicted final error),
+and so are the goal branches.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 
 from estimation.layout import position_var
 from planner.costs.base import Candidates, register_cost
 from planner.costs.chord import chord_states
-from planner.costs.rollout import RolloutCost
+from planner.costs.rollout import RolloutCost, RolloutParams
 from planner.problem.scenario import Scenario
 
 #: Fewest simulated runs per candidate: a mean squared error needs two to mean anything.
 MIN_SAMPLE_RUNS = 2
+
+
+@dataclass(frozen=True)
+class SampledParams(RolloutParams):
+    """``[planners.<name>.cost]`` with ``mode = "sampled"``: the rollout's keys and ``sample_runs``.
+
+    Attributes
+    ----------
+    sample_runs : int
+        Simulated runs per candidate (≥ 2).
+    """
+
+    sample_runs: int = 20
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sample_runs < MIN_SAMPLE_RUNS:
+            raise ValueError(f"expected sample_runs ≥ {MIN_SAMPLE_RUNS}, got {self.sample_runs!r}")
 
 
 @register_cost("sampled")
@@ -37,6 +58,8 @@ class SampledCost(RolloutCost):
         Simulated runs per candidate (≥ 2).
     """
 
+    Params: ClassVar[type] = SampledParams
+
     sample_runs: int = 20
 
     @staticmethod
@@ -46,20 +69,19 @@ class SampledCost(RolloutCost):
 
         warm_up()
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.sample_runs < MIN_SAMPLE_RUNS:
-            raise ValueError(f"expected sample_runs ≥ {MIN_SAMPLE_RUNS}, got {self.sample_runs!r}")
-
     @classmethod
-    def from_params(cls, scenario: Scenario, params: Any) -> SampledCost:
-        """Built from the planner's ``to_go_step``, ``cost_reduce`` and ``sample_runs``."""
+    def from_params(cls, scenario: Scenario, params: SampledParams) -> SampledCost:
+        """Built from its parameters."""
         return cls(
             scenario,
             to_go_step=params.to_go_step,
-            reduce=params.cost_reduce,
+            reduce=params.reduce,
             sample_runs=params.sample_runs,
         )
+
+    def params(self) -> SampledParams:
+        """Its parameters (the inverse of :meth:`from_params`)."""
+        return SampledParams(self.to_go_step, self.reduce, self.sample_runs)
 
     def final_var(
         self, candidates: Candidates, rng: np.random.Generator | None = None

@@ -12,7 +12,12 @@ got str 'abc'``.
 
 Supported field types: ``int``, ``float``, ``str``, ``bool`` and tuples of
 floats (``tuple[float, ...]`` for any length, ``tuple[float, float]`` for a fixed
-one).  A ``str`` field whose metadata has ``choices`` accepts only those strings.
+one).  A ``str`` field whose metadata has ``choices`` (a collection, or a function
+returning one, for choices only known later, such as the registered costs)
+accepts only those strings.  A field whose metadata has ``table`` is a nested
+table ``[planners.<name>.<field>]`` of any type: ``metadata["table"](Table)``
+reads it (the value is the field's default when the table is absent); the cost of
+a tree planner is one (:func:`planner.costs.cost_field`).
 """
 
 from __future__ import annotations
@@ -53,7 +58,9 @@ def field_types(cls: type) -> dict[str, Any]:
     out = {}
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
-        if kind not in (int, float, str, bool) and not _float_tuple_length(kind)[0]:
+        if "table" in f.metadata:
+            kind = dict
+        elif kind not in (int, float, str, bool) and not _float_tuple_length(kind)[0]:
             raise TypeError(f"{cls.__name__}.{f.name}: unsupported parameter type {kind!r}")
         if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise TypeError(f"{cls.__name__}.{f.name}: a planner parameter needs a default")
@@ -71,15 +78,25 @@ def _read(table: Table, f: dataclasses.Field, kind: Any) -> Any:
     default = f.default
     if f.default_factory is not dataclasses.MISSING:
         default = f.default_factory()
+    if "table" in f.metadata:
+        return f.metadata["table"](table.table(f.name, _anything()))
     if kind is bool:
         return table.boolean(f.name, default)
     if kind is str:
-        return table.string(f.name, default, f.metadata.get("choices"))
+        choices = f.metadata.get("choices")
+        return table.string(f.name, default, choices() if callable(choices) else choices)
     if kind is int:
         return table.integer(f.name, default)
     if kind is float:
         return table.number(f.name, default)
     return table.vector(f.name, default, _float_tuple_length(kind)[1])
+
+
+class _anything:
+    """Every key is allowed (a nested table's reader checks its own keys)."""
+
+    def __contains__(self, key: object) -> bool:
+        return True
 
 
 def read_params(cls: type[T], table: Table | Mapping[str, Any], where: str = "") -> T:

@@ -207,6 +207,18 @@ class Trajectory:
         return cls(dt=dt, states=Xi, controls=U, arrival_step=arrival, planner=planner)
 
     # ------------------------------------------------------------------ checks
+    def check_fits(self, scenario: Scenario) -> None:
+        """A ValueError unless the trajectory has the scenario's vehicles and ``dt``."""
+        if self.n_vehicles != scenario.n_vehicles:
+            raise ValueError(
+                f"expected a trajectory of the scenario's {scenario.n_vehicles} vehicles, "
+                f"got {self.n_vehicles}"
+            )
+        if not np.isclose(self.dt, scenario.dt, rtol=1e-9, atol=0.0):
+            raise ValueError(
+                f"expected a trajectory on the scenario's dt {scenario.dt} s, got {self.dt} s"
+            )
+
     def violations(self, scenario: Scenario) -> list[str]:
         """Every way this trajectory breaks the scenario, as readable lines (empty if none).
 

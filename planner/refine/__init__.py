@@ -1,12 +1,13 @@
 """Refinement by trajectory optimisation: a plan in, a locally optimised valid plan out.
 
 ``refine(trajectory, scenario, time_limit)`` bends the plan by lateral bumps of
-its turn rate (:mod:`planner.refine.controls`) to lower the predicted final
-error, the covariance-rollout cost the tree planners minimise
-(:mod:`planner.refine.objective`), by L-BFGS on batched central differences at
-several bump widths (:mod:`planner.refine.optimize`), and keeps every
-constraint: turn-rate limit, speeds, goal disks, deadline, workspace, obstacles,
-separation, and the arrival-and-hold rule.  The result is never worse than the
+its turn rate (:mod:`planner.refine.controls`) to lower a registered cost
+(``cost``, by default ``"rollout"``: the predicted final error, the
+covariance-rollout cost the tree planners minimise; :mod:`planner.refine.objective`),
+by L-BFGS on batched central differences at several bump widths
+(:mod:`planner.refine.optimize`), and keeps every constraint: turn-rate limit,
+speeds, goal disks, deadline, workspace, obstacles, separation, and the
+arrival-and-hold rule.  The result is never worse than the
 input by the exact cost, and valid sample by sample
 (:meth:`~planner.problem.trajectory.Trajectory.violations` is empty).
 
@@ -18,12 +19,15 @@ on the best plan, refined again, kept when better (basin hopping).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from planner import registry
+from planner.costs import Cost, cost_class, make_cost
+from planner.costs.rollout import plan_variance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.refine.controls import TurnRatePerturbation
@@ -35,7 +39,6 @@ from planner.refine.optimize import (
     Work,
     plan_cost,
     plan_problems,
-    plan_variance,
 )
 
 __all__ = [
@@ -49,6 +52,7 @@ __all__ = [
     "plan_variance",
     "planner_reduce",
     "prepare",
+    "rating",
     "refine",
     "refine_many",
 ]
@@ -69,10 +73,32 @@ def prepare() -> None:
 
 
 def planner_reduce(name: str, scenario: Scenario) -> str:
-    """The registered planner's ``cost_reduce`` in ``scenario`` (``"mean"`` if it has none)."""
+    """The ``reduce`` of the registered planner's cost in ``scenario`` (``"mean"`` if none)."""
     entry = registry.entry(name)
     params = registry.plan_params(entry.params, scenario, name) if entry.params else None
-    return str(getattr(params, "cost_reduce", "mean"))
+    spec = params.cost_spec() if hasattr(params, "cost_spec") else None
+    return str(getattr(spec.params, "reduce", "mean")) if spec is not None else "mean"
+
+
+def rating(cost: str | Cost, scenario: Scenario, reduce: str = "mean") -> Cost:
+    """The cost to refine by: ``cost`` itself, or the cost registered under that name.
+
+    A name is built with its defaults and, if the cost has one, ``reduce``.
+
+    Raises
+    ------
+    ValueError
+        An unknown name (listing the costs), or a ``reduce`` other than ``"mean"``
+        for a cost that has none.
+    """
+    if not isinstance(cost, str):
+        return cost
+    names = {f.name for f in dataclasses.fields(cost_class(cost).Params)}
+    if "reduce" in names:
+        return make_cost(cost, scenario, {"reduce": reduce})
+    if reduce != "mean":
+        raise ValueError(f"the {cost!r} cost has no reduce, got reduce={reduce!r}")
+    return make_cost(cost, scenario)
 
 
 def refine(
@@ -83,6 +109,7 @@ def refine(
     reduce: str = "mean",
     progress: Callable[[str], None] | None = None,
     seed: int = 1,
+    cost: str | Cost = "rollout",
 ) -> Trajectory:
     """A locally optimised plan, never worse than ``trajectory`` (the refined plan or itself).
 
@@ -102,16 +129,19 @@ def refine(
         ``progress(message)`` after each iteration.
     seed : int
         Seeds the kicks.
+    cost : str or Cost
+        The cost minimised: a registered name (:func:`planner.costs.cost_names`)
+        or a built cost (:func:`rating`); default the predicted final error.
 
     Raises
     ------
     TrajectoryError
         ``trajectory`` breaks the scenario (one line listing how).
     ValueError
-        A non-positive ``time_limit`` or bad ``params``.
+        A non-positive ``time_limit``, bad ``params`` or an unknown cost.
     """
     return refine_many(
-        [trajectory], scenario, time_limit, params, reduce, progress, seed
+        [trajectory], scenario, time_limit, params, reduce, progress, seed, cost=cost
     ).trajectory
 
 
@@ -152,6 +182,7 @@ def refine_many(
     seed: int = 1,
     kicks: bool = True,
     first_share: float = 1.0,
+    cost: str | Cost = "rollout",
 ) -> Refinement:
     """Refine several plans on one budget and return the best refinement.
 
@@ -160,8 +191,8 @@ def refine_many(
     best of them continues alone until it converges or ``first_share`` of the
     budget is spent.  With ``kicks``, time left after that restarts the search
     from random coarse bumps on the best plan (:func:`kicked_start`), keeping any
-    better result (basin hopping).  The result is never worse than the best input;
-    ``history`` holds ``(s, m)`` improvements of the best.
+    better result (basin hopping).  The result is never worse than the best input
+    by ``cost`` (as :func:`refine`); ``history`` holds ``(s, m)`` improvements of the best.
     """
     if isinstance(time_limit, bool) or not (np.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"expected time_limit as a positive number [s], got {time_limit!r}")
@@ -173,7 +204,8 @@ def refine_many(
         raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
     start = time.perf_counter()
     # Best input first (stable): if the budget ends early, the best has been refined.
-    costs = [plan_cost(t, scenario, reduce) for t in trajectories]
+    rated = rating(cost, scenario, reduce)
+    costs = [rated.evaluate(t) for t in trajectories]
     order = np.argsort(costs, kind="stable")
     work = Work(params.max_iterations)  # one cap over every plan, scale and kick
     end = start + time_limit
@@ -182,7 +214,9 @@ def refine_many(
     for i, j in enumerate(order):
         if runs and time.perf_counter() >= end:
             break
-        run = MultiScale(trajectories[j], scenario, params, reduce, work=work, cost=costs[j])
+        run = MultiScale(
+            trajectories[j], scenario, params, reduce, work=work, cost=costs[j], rating=rated
+        )
         runs.append(run)
         run.run(min(end, start + share * (i + 1)), progress)
     # The best after the first round continues alone until it converges: weaker plans
@@ -199,8 +233,9 @@ def refine_many(
         if c0 is None:
             break
         kick = MultiScale(
-            result.trajectory, scenario, params, reduce, initial=c0, work=work, cost=result.cost
-        )
+            result.trajectory, scenario, params, reduce, initial=c0, work=work,
+            cost=result.cost, rating=rated,
+        )  # fmt: skip
         kick.run(end, progress)
         iterations += kick.result.iterations
         rollouts += kick.result.rollouts

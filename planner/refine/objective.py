@@ -1,6 +1,8 @@
-"""What the refiner minimises and what it must keep: the rollout cost and the constraints.
+"""What the refiner minimises and what it must keep: a cost and the constraints.
 
-**Cost.** The predicted final error the tree planners minimise: the EKF's
+**Cost.** Any registered cost (:meth:`planner.costs.Cost.evaluate` of each
+perturbed plan); by default the rollout cost, the predicted final error the
+tree planners minimise: the EKF's
 covariance rolled out along the nominal plan without noise, each vehicle's
 position variance ``Pxx + Pyy`` at its own arrival, and the team's score
 ``reduce_i √var_i`` (:func:`planner.costs.base.team_rmse`, ``mean`` by default) [m].
@@ -10,7 +12,9 @@ The rollouts of a batch of plans run in the compiled
 the exact cost :meth:`Objective.merit` returns equals
 :func:`planner.evaluation.metrics.predicted_final_rmse` of the built trajectory.
 
-**Merit** (what the descent steers by, :meth:`Objective.merit`): the cost read
+**Merit** (what the descent steers by, :meth:`Objective.merit`): for the
+rollout cost and any cost that rates a plan as it does, by its arrival
+variances (:meth:`~planner.costs.rollout.RolloutCost.score_variances`), the cost read
 at each vehicle's interpolated crossing time ``T_i`` of its disk's edge,
 ``var_i = (1 − w) var(a_i − 1) + w var(a_i)``, so that a one-step shift of an
 arrival is no jump for finite differences, plus a logarithmic barrier on the
@@ -20,6 +24,8 @@ deadline slack::
 
 which keeps every iterate on time while letting it use the slack (the optimum
 of the cost usually spends the whole deadline: rrt-cost's plans arrive at it).
+Any other cost is evaluated on each perturbed plan as a trajectory, plus the
+same barrier.
 ``μ`` [m] is small (``barrier``): at the barrier's equilibrium the slack left is
 ``μ / (∂cost/∂T)``, a fraction of a second.
 
@@ -36,7 +42,8 @@ import numpy as np
 
 from estimation import layout
 from estimation.batch_rollout import arrival_variance
-from planner.costs.base import team_rmse
+from planner.costs.base import Cost, team_rmse
+from planner.costs.rollout import RolloutCost
 from planner.problem.filtering import filter_config
 from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
@@ -44,23 +51,38 @@ from planner.refine.controls import Motion
 
 
 class Objective:
-    """Rollout cost, merit and constraints of one scenario for batches of :class:`Motion`.
+    """A cost, its merit and the constraints of one scenario for batches of :class:`Motion`.
 
     Parameters
     ----------
     scenario : Scenario
     reduce : str
-        ``"mean"`` or ``"max"`` over vehicles (:data:`~planner.costs.base.COST_REDUCTIONS`).
+        ``"mean"`` or ``"max"`` over vehicles (:data:`~planner.costs.base.COST_REDUCTIONS`)
+        of the default rating, the rollout cost.
     barrier : float
         Weight ``μ`` of the deadline barrier [m].
+    rating : Cost, optional
+        The cost to minimise, built for ``scenario`` (then ``reduce`` is unused);
+        default: the rollout cost with ``reduce``.
     """
 
-    def __init__(self, scenario: Scenario, reduce: str = "mean", barrier: float = 1e-3) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        reduce: str = "mean",
+        barrier: float = 1e-3,
+        rating: Cost | None = None,
+    ) -> None:
         team_rmse(np.ones(1), reduce)  # the one check of ``reduce``
         if not (np.isfinite(barrier) and barrier >= 0):
             raise ValueError(f"expected the barrier weight as a number ≥ 0 [m], got {barrier!r}")
         self.scenario = scenario
-        self.reduce = reduce
+        self.rating = RolloutCost(scenario, reduce=reduce) if rating is None else rating
+        # The rollout's own rating of a plan: its arrival variances, compiled and smoothed.
+        self.by_variance = (
+            isinstance(self.rating, RolloutCost)
+            and type(self.rating).evaluate is RolloutCost.evaluate
+        )
         self.barrier = float(barrier)
         self.config = filter_config(scenario)
         self.P0 = scenario.initial_covariance()
@@ -87,14 +109,23 @@ class Objective:
 
     def merit(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
         """The descent's merit ``M`` (inf where a vehicle is late) and the exact cost, (b,) each."""
-        at, before = self._variances(motion)
-        exact = team_rmse(at, self.reduce)
         steps = motion.arrival_time / self.dt  # fractional crossing, in steps
-        w = np.clip(steps - (motion.arrival - 1), 0.0, 1.0)
-        w = np.where(motion.arrival > 0, w, 1.0)
-        smooth = team_rmse((1 - w) * before + w * at, self.reduce)
         slack = (self.horizon_steps + 0.5) - steps  # [steps]
         late = ~motion.reached.all(axis=-1) | (slack <= 0).any(axis=-1)
+        if self.by_variance:
+            at, before = self._variances(motion)
+            exact = self.rating.score_variances(at)
+            w = np.clip(steps - (motion.arrival - 1), 0.0, 1.0)
+            w = np.where(motion.arrival > 0, w, 1.0)
+            smooth = self.rating.score_variances((1 - w) * before + w * at)
+        else:
+            exact = np.array(
+                [
+                    np.inf if late[b] else self.rating.evaluate(motion.trajectory(b, self.dt, ""))
+                    for b in range(len(late))
+                ]
+            )
+            smooth = exact
         with np.errstate(divide="ignore", invalid="ignore"):
             bar = -self.barrier * np.log(np.where(slack > 0, slack, 1.0)).sum(axis=-1)
         return np.where(late, np.inf, smooth + bar), exact

@@ -33,9 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimation.batch_rollout import arrival_variance
-from planner.costs.base import team_rmse
-from planner.problem.filtering import filter_config
+from planner.costs.base import Cost
+from planner.costs.rollout import RolloutCost
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, TrajectoryError
 from planner.refine.controls import TurnRatePerturbation
@@ -143,52 +142,17 @@ class Refinement:
     start: Trajectory | None = None
 
 
-def plan_variance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
-    """Each vehicle's predicted position variance at its arrival, shape (N,) [m²].
-
-    The compiled batch rollout (:func:`estimation.batch_rollout.arrival_variance`,
-    about 0.5 ms for the thesis preset), which the tests hold to
-    :func:`planner.evaluation.metrics.predicted_final_rmse` (the numpy rollout that
-    metrics.json reports) at 1e-9.
-
-    Raises
-    ------
-    ValueError
-        A trajectory for another team size or clock than ``scenario``'s.
-    """
-    _check_fits(trajectory, scenario)
-    return arrival_variance(
-        trajectory.states[None],
-        trajectory.controls[None],
-        trajectory.moving()[None],
-        np.asarray(trajectory.arrival_step)[None],
-        scenario.initial_covariance(),
-        filter_config(scenario),
-    )[0]
-
-
 def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") -> float:
     """Exact predicted final error of a plan [m]: ``reduce`` over vehicles of √ plan_variance.
 
+    The rollout cost's :meth:`~planner.costs.rollout.RolloutCost.evaluate`.
+
     Raises
     ------
     ValueError
         A trajectory for another team size or clock than ``scenario``'s.
     """
-    return float(team_rmse(plan_variance(trajectory, scenario), reduce))
-
-
-def _check_fits(trajectory: Trajectory, scenario: Scenario) -> None:
-    """A ValueError unless ``trajectory`` has the scenario's vehicles and ``dt``."""
-    if trajectory.n_vehicles != scenario.n_vehicles:
-        raise ValueError(
-            f"expected a trajectory of the scenario's {scenario.n_vehicles} vehicles, "
-            f"got {trajectory.n_vehicles}"
-        )
-    if not np.isclose(trajectory.dt, scenario.dt, rtol=1e-9, atol=0.0):
-        raise ValueError(
-            f"expected a trajectory on the scenario's dt {scenario.dt} s, got {trajectory.dt} s"
-        )
+    return RolloutCost(scenario, reduce=reduce).evaluate(trajectory)
 
 
 def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
@@ -199,7 +163,7 @@ def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
     ValueError
         A trajectory for another team size or clock than ``scenario``'s.
     """
-    _check_fits(trajectory, scenario)
+    trajectory.check_fits(scenario)
     problems = trajectory.violations(scenario) + trajectory.goal_misses(scenario)
     if not trajectory.deadline_met(scenario):
         problems.append(f"arrives at {max(trajectory.arrival_time):.1f} s, after the horizon")
@@ -244,7 +208,10 @@ class Descent:
         The shared count of gradient evaluations (default: a new one capped at
         ``params.max_iterations``).
     cost : float, optional
-        :func:`plan_cost` of ``trajectory`` if the caller has it (saves a rollout).
+        The rating of ``trajectory`` if the caller has it (saves a rollout).
+    rating : Cost, optional
+        The cost minimised (:class:`~planner.refine.objective.Objective`); default:
+        the rollout cost with ``reduce``.
 
     Raises
     ------
@@ -262,6 +229,7 @@ class Descent:
         initial: np.ndarray | None = None,
         work: Work | None = None,
         cost: float | None = None,
+        rating: Cost | None = None,
     ) -> None:
         self.work = Work(params.max_iterations) if work is None else work
         problems = plan_problems(trajectory, scenario)
@@ -274,10 +242,11 @@ class Descent:
         base = trajectory.planner.removesuffix("+refine")
         self.name = f"{base}+refine" if base else "refine"
         self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
-        self.objective = Objective(scenario, reduce, params.barrier)
+        self.objective = Objective(scenario, reduce, params.barrier, rating)
+        self.rating = self.objective.rating
         self.t0 = time.perf_counter()
         if cost is None:
-            cost = plan_cost(trajectory, scenario, reduce)
+            cost = self.rating.evaluate(trajectory)
         self.result = Refinement(trajectory, cost, cost, rollouts=1, start=trajectory)
         self.c = np.zeros(self.space.size) if initial is None else np.array(initial, dtype=float)
         if self.c.shape != (self.space.size,):
@@ -436,7 +405,9 @@ class MultiScale:
     work : Work, optional
         The shared count of gradient evaluations.
     cost : float, optional
-        :func:`plan_cost` of ``trajectory`` if the caller has it.
+        The rating of ``trajectory`` if the caller has it.
+    rating : Cost, optional
+        The cost minimised (default: the rollout cost with ``reduce``).
     """
 
     def __init__(
@@ -448,16 +419,19 @@ class MultiScale:
         initial: np.ndarray | None = None,
         work: Work | None = None,
         cost: float | None = None,
+        rating: Cost | None = None,
     ) -> None:
         self.scenario, self.params, self.reduce = scenario, params, reduce
+        self.rating = rating
         self.work = Work(params.max_iterations) if work is None else work
         self.t0 = time.perf_counter()
         self._stage = 0
         self._cycle_start = None
         self.done = False
         self.descent = Descent(
-            trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost
-        )
+            trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost,
+            rating,
+        )  # fmt: skip
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
         self._mark = (0, 0, 0)  # the descent's counts already absorbed
@@ -503,7 +477,7 @@ class MultiScale:
             kt = times[self._stage % len(times)]
             self.descent = Descent(
                 self.result.trajectory, self.scenario, self.params, kt, self.reduce,
-                work=self.work, cost=self.result.cost,
+                work=self.work, cost=self.result.cost, rating=self.rating,
             )  # fmt: skip
             self._mark = (0, 0, 0)
             self._absorb()

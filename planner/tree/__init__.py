@@ -13,7 +13,7 @@ from planner.registry import register
 from planner.tree.base import tree_factory, tree_plan
 from planner.tree.cost_rrt import CostRRT
 from planner.tree.iterative import IterativeRRT
-from planner.tree.params import TreeParams
+from planner.tree.params import CostRRTParams, IterativeParams, TreeParams
 from planner.tree.rrt import RRT
 
 #: name → (class, description), in CLI order.
@@ -30,8 +30,8 @@ _VARIANTS = {
 }
 
 for _name, (_cls, _description) in _VARIANTS.items():
-    register(_name, _description, params=TreeParams, factory=tree_factory(_cls, _name))(
+    register(_name, _description, params=_cls.Params, factory=tree_factory(_cls, _name))(
         tree_plan(_cls, _name)
     )
 
-__all__ = ["RRT", "CostRRT", "IterativeRRT", "TreeParams"]
+__all__ = ["RRT", "CostRRT", "CostRRTParams", "IterativeRRT", "IterativeParams", "TreeParams"]

@@ -28,8 +28,8 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from estimation import layout
-from planner.costs import make_cost, prepare_cost
-from planner.costs.base import Cost, team_rmse
+from planner.costs import Incremental
+from planner.costs.base import team_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanResult, checked_result, plan_params, search_budget
@@ -66,7 +66,7 @@ class TreePlanner(ob.Planner):
     seed : int
         Seeds the numpy generator behind every random draw (OMPL's RNG is unused).
     params : TreeParams, optional
-        Defaults to the scenario's table for ``name``.
+        The variant's :attr:`Params`; defaults to the scenario's table for ``name``.
     progress : callable, optional
         ``progress(fraction, message)``, called about every 0.25 s with the
         fraction of ``time_limit`` used.
@@ -81,6 +81,8 @@ class TreePlanner(ob.Planner):
     """
 
     anytime = False
+    #: The variant's parameters (its ``[planners.<name>]`` table).
+    Params: type[TreeParams] = TreeParams
 
     def __init__(
         self,
@@ -93,11 +95,18 @@ class TreePlanner(ob.Planner):
     ) -> None:
         super().__init__(problem.si, name)
         self.problem = problem
-        self.tree_params = params or TreeParams.from_scenario(problem.scenario, name)
+        self.tree_params = params or self.Params.from_scenario(problem.scenario, name)
+        spec = self.tree_params.cost_spec()
         try:
-            cost = make_cost(self.tree_params.cost_mode, problem.scenario, self.tree_params)
+            cost = spec.build(problem.scenario)
         except ValueError as exc:
             raise ScenarioError(f"{problem.scenario.source}: planners.{name}: {exc}") from None
+        if not isinstance(cost, Incremental):
+            raise ScenarioError(
+                f"{problem.scenario.source}: planners.{name}.cost: the {spec.mode!r} cost has no "
+                "incremental form (with_goals, edge_rollout, root_state, edge_state, "
+                "candidate_scores, goal_scores), which a tree planner grows with"
+            )
         self.tree = Tree(problem.scenario, cost, self.tree_params)
         self.rng = np.random.default_rng(seed)
         self.progress = progress
@@ -109,7 +118,7 @@ class TreePlanner(ob.Planner):
         self._informed: InformedSampler | None = None
 
     @property
-    def cost(self) -> Cost:
+    def cost(self) -> Incremental:
         """The tree's cost (aimed at the problem's goal once a solve has started)."""
         return self.tree.cost
 
@@ -137,34 +146,6 @@ class TreePlanner(ob.Planner):
         if to_goal.any():
             t[to_goal] = self.tree.goal.sample(self.rng, int(to_goal.sum()))
         return t
-
-    def forward_targets(self, node: int, n: int) -> np.ndarray:
-        """``n`` joint targets one edge ahead of ``node``, time-aware.
-
-        Each vehicle's target lies between half and one full edge length ``r``
-        from its position, at an angle ``a`` off the line to its goal with
-        ``|a| ≤ spread``, and no wider than its slack allows: the detour
-        ``r (1 − cos a)`` may use at most a share ``slack_share × r / remaining``
-        of the metres it can still lose before the deadline: the slack is spread
-        along the way, and every target stays reachable in time.
-        """
-        sc = self.problem.scenario
-        tree, p = self.tree, self.tree_params
-        pos = tree.pose[node, :, :2]
-        d = tree.goal.goals - pos
-        toward = np.arctan2(d[:, 1], d[:, 0])
-        left = np.maximum(np.linalg.norm(d, axis=-1) - tree.goal.tolerance, 0.0)
-        slack = sc.speed * (sc.horizon - tree.k[node] * sc.dt) - left  # (N,) [m]
-        r = sc.speed * p.edge_time * self.rng.uniform(0.5, 1.0, size=(n, tree.n_vehicles))
-        # Spend the slack in proportion to the way still to go, not all at once.
-        share = np.minimum(1.0, p.slack_share * r / np.maximum(left, 1.0))
-        widest = np.arccos(np.clip(1.0 - share * np.maximum(slack, 0.0) / r, -1.0, 1.0))
-        a = toward + np.minimum(widest, p.spread) * self.rng.uniform(-1, 1, size=r.shape)
-        q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
-        out = np.empty(r.shape + (3,))
-        out[..., :2] = q
-        out[..., 2] = self._informed.headings(q)
-        return out
 
     def best_goal(self) -> int | None:
         """The goal node to return: the first for ``rrt``, the least cost otherwise."""
@@ -350,7 +331,8 @@ class TreePlanner(ob.Planner):
         if best is not None:
             var = self.tree.arrival_var[best]
             info["predicted_final_rmse"] = np.sqrt(var).tolist()
-            info["predicted_cost"] = float(team_rmse(var, self.tree_params.cost_reduce))
+            reduce = getattr(self.cost, "reduce", "mean")
+            info["predicted_cost"] = float(team_rmse(var, reduce))
             if self.cost.result_key is not None:
                 score = self.tree.goal_scores()[self.tree.goal_nodes.index(best)]
                 info[self.cost.result_key] = float(score)
@@ -381,8 +363,8 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
-        params = plan_params(TreeParams, scenario, name)
-        prepare_cost(params.cost_mode)  # e.g. numba compiling: before the clock
+        params = plan_params(cls.Params, scenario, name)
+        params.cost_spec().prepare()  # e.g. numba compiling: before the clock
         t0 = time.perf_counter()
         problem = make_problem(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)

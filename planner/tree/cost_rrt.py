@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.tree.base import TreePlanner
+from planner.tree.params import CostRRTParams
 from planner.tree.steer import Edges
 
 
@@ -20,6 +21,7 @@ class CostRRT(TreePlanner):
     """Thesis Algorithm 3: of n random candidates, extend toward the least predicted error."""
 
     anytime = True
+    Params = CostRRTParams
 
     def propose(self) -> tuple[np.ndarray, np.ndarray]:
         """``candidates`` joint targets around the newest vertex x_new, extended from it.
@@ -64,4 +66,32 @@ class CostRRT(TreePlanner):
                 out.append(i)
         if (~goal).any():
             out.append(int(np.flatnonzero(~goal)[np.argmin(scores[~goal])]))
+        return out
+
+    def forward_targets(self, node: int, n: int) -> np.ndarray:
+        """``n`` joint targets one edge ahead of ``node``, time-aware.
+
+        Each vehicle's target lies between half and one full edge length ``r``
+        from its position, at an angle ``a`` off the line to its goal with
+        ``|a| ≤ spread``, and no wider than its slack allows: the detour
+        ``r (1 − cos a)`` may use at most a share ``slack_share × r / remaining``
+        of the metres it can still lose before the deadline: the slack is spread
+        along the way, and every target stays reachable in time.
+        """
+        sc = self.problem.scenario
+        tree, p = self.tree, self.tree_params
+        pos = tree.pose[node, :, :2]
+        d = tree.goal.goals - pos
+        toward = np.arctan2(d[:, 1], d[:, 0])
+        left = np.maximum(np.linalg.norm(d, axis=-1) - tree.goal.tolerance, 0.0)
+        slack = sc.speed * (sc.horizon - tree.k[node] * sc.dt) - left  # (N,) [m]
+        r = sc.speed * p.edge_time * self.rng.uniform(0.5, 1.0, size=(n, tree.n_vehicles))
+        # Spend the slack in proportion to the way still to go, not all at once.
+        share = np.minimum(1.0, p.slack_share * r / np.maximum(left, 1.0))
+        widest = np.arccos(np.clip(1.0 - share * np.maximum(slack, 0.0) / r, -1.0, 1.0))
+        a = toward + np.minimum(widest, p.spread) * self.rng.uniform(-1, 1, size=r.shape)
+        q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
+        out = np.empty(r.shape + (3,))
+        out[..., :2] = q
+        out[..., 2] = self._informed.headings(q)
         return out

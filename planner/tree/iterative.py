@@ -11,10 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from planner.tree.cost_rrt import CostRRT
+from planner.tree.params import IterativeParams
 
 
 class IterativeRRT(CostRRT):
     """Thesis Algorithm 2: the leader alternates; the followers' n candidates surround it."""
+
+    Params = IterativeParams
 
     def propose(self) -> tuple[np.ndarray, None]:
         """Leader target plus ``candidates`` follower targets within ``epsilon`` of it."""

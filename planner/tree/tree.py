@@ -23,7 +23,7 @@ from ompl import base as ob
 
 from estimation import layout
 from estimation.layout import position_var
-from planner.costs.base import Cost
+from planner.costs.base import Incremental
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.space import dubins
@@ -41,8 +41,8 @@ class Tree:
     ----------
     scenario : Scenario
         Clock, speed, horizon and the number of vehicles.
-    cost : Cost
-        Covariance rollouts and scores.
+    cost : Incremental
+        Covariance rollouts and scores (the incremental form of a cost).
     params : TreeParams
         Edge lengths and the nearest-node pool.
 
@@ -54,7 +54,7 @@ class Tree:
         The problem's validity checker, batched (set by :meth:`reset`).
     """
 
-    def __init__(self, scenario: Scenario, cost: Cost, params: TreeParams) -> None:
+    def __init__(self, scenario: Scenario, cost: Incremental, params: TreeParams) -> None:
         sc = scenario
         self.scenario = sc
         self.cost = cost

@@ -36,19 +36,25 @@ def _path(rng, n, start):
 def test_the_three_costs_are_registered_and_are_the_cost_mode_choices():
     assert set(cost_names()) == {"rollout", "sampled", "gramian"}
     choices = {f.name: f.metadata.get("choices") for f in fields(TreeParams)}["cost_mode"]
-    assert tuple(choices) == cost_names()
+    assert tuple(choices()) == cost_names()
     for name in cost_names():
-        cost = make_cost(name, SC, TreeParams(cost_mode=name))
+        cost = make_cost(name, SC, TreeParams(cost_mode=name).cost_spec().params)
         assert cost.name == name
-    assert isinstance(make_cost("sampled", SC, TreeParams(sample_runs=7)), SampledCost)
-    assert make_cost("sampled", SC, TreeParams(sample_runs=7)).sample_runs == 7
-    measure = make_cost("gramian", SC, TreeParams(gramian_measure="inv_cond")).gramian_measure
+        assert make_cost(name, SC).params() == cost.params()  # defaults either way
+    assert isinstance(make_cost("sampled", SC, {"sample_runs": 7}), SampledCost)
+    assert (
+        make_cost(
+            "sampled", SC, TreeParams(sample_runs=7, cost_mode="sampled").cost_spec().params
+        ).sample_runs
+        == 7
+    )
+    measure = make_cost("gramian", SC, {"measure": "inv_cond"}).gramian_measure
     assert measure == "inv_cond"
 
 
 def test_unknown_or_twice_registered_costs_are_refused():
     with pytest.raises(ValueError, match=r"expected cost mode in \(.*'rollout'.*\), got 'bogus'"):
-        make_cost("bogus", SC, TreeParams())
+        make_cost("bogus", SC)
     with pytest.raises(ValueError, match="cost 'rollout' registered twice"):
         register_cost("rollout")(RolloutCost)
 
@@ -64,7 +70,7 @@ def test_a_new_cost_is_one_registered_class(monkeypatch):
         def candidate_scores(self, candidates, rng=None):
             return -candidates.steps.astype(float)
 
-    cost = make_cost("slowest", SC, TreeParams())
+    cost = make_cost("slowest", SC)
     assert isinstance(cost, Slowest) and cost.name == "slowest"
     assert "slowest" in cost_names()
 

@@ -236,8 +236,8 @@ def test_params_is_ompls_not_hidden_by_ours(planner):
     # Before: TreePlanner assigned self.params, so planner.params() raised
     # "TypeError: 'TreeParams' object is not callable".
     problem = make_problem(load_scenario("thesis"))
-    p = _make(planner, problem, candidates=7)
-    assert p.tree_params.candidates == 7
+    p = _make(planner, problem, max_iterations=7)
+    assert p.tree_params.max_iterations == 7
     assert "params" not in vars(p) and callable(p.params)
     # OMPL 2.0.1 cannot convert the ParamSet it returns (og.RRT(si).params() fails
     # the same way): the call reaches OMPL's method.
@@ -529,7 +529,7 @@ def test_bad_cost_mode_is_refused():
 
 def _solved(name, scenario, seed, **params):
     problem = make_problem(scenario)
-    p = TREE[name](problem, name, seed=seed, params=TreeParams(**params))
+    p = TREE[name](problem, name, seed=seed, params=TREE[name].Params(**params))
     problem.setup.setPlanner(p)
     problem.setup.solve(BACKSTOP)
     return problem, p

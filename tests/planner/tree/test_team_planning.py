@@ -24,7 +24,7 @@ from planner.space.setup import check_problem, make_problem
 from planner.space.state_space import array_to_state, steering_radius, vehicle_count
 from planner.tree import RRT, CostRRT, IterativeRRT
 from planner.tree import base as tree_base
-from planner.tree.params import TreeParams
+from planner.tree.params import CostRRTParams
 
 TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 #: Iteration caps that solve the three-vehicle formation with seed 1 (rrt stops at its
@@ -154,7 +154,7 @@ def test_candidates_in_batches_grow_the_same_tree_as_one_batch(name, monkeypatch
     one = plan(name, sc, seed=4, max_iterations=40)
     monkeypatch.setattr(tree_base, "BATCH_FLOATS", 3 * 201 * 36)
     problem = make_problem(sc)
-    planner = TREE[name](problem, name, 4, TreeParams(max_iterations=40))
+    planner = TREE[name](problem, name, 4, TREE[name].Params(max_iterations=40))
     assert planner.candidate_batch() == 3
     del planner
     problem.release()
@@ -241,7 +241,7 @@ def test_bad_tree_parameters_are_one_line_and_exit_2(tmp_path, capsys, line, mat
 def test_tree_params_refuse_what_the_reader_refuses(params, match):
     # Before: TreeParams(edge_time=inf) was accepted and the tree raised OverflowError.
     with pytest.raises(ValueError, match=match):
-        TreeParams(**params)
+        CostRRTParams(**params)
 
 
 # ---------------------------------------------------------------- issue 11, item 5
