@@ -10,8 +10,8 @@ A package adds a part by declaring an entry point in one of the groups of
 (``importlib.metadata``), once per process, and hands back name → object; each
 registry (planners, costs, vehicle models, sensors, filters) calls it and adds
 the objects as its own kind of part.  A plug-in that fails to import, or that
-takes the name of a built-in part, is a :class:`ValueError` of one line naming
-the group, the entry point and the package that declares it.
+takes the name of a built-in part, is a :class:`PluginError` (a ``ValueError``)
+of one line naming the group, the entry point and the package that declares it.
 """
 
 from __future__ import annotations
@@ -27,6 +27,11 @@ GROUPS = (
     "coopnav.filters",
     "coopnav.costs",
 )
+
+
+class PluginError(ValueError):
+    """A plug-in that cannot be used (one line naming its entry point and package)."""
+
 
 #: group → (name → loaded object, name → its entry point).
 _LOADED: dict[str, tuple[dict[str, object], dict[str, metadata.EntryPoint]]] = {}
@@ -47,13 +52,13 @@ def _load(group: str) -> tuple[dict[str, object], dict[str, metadata.EntryPoint]
     points: dict[str, metadata.EntryPoint] = {}
     for point in sorted(metadata.entry_points(group=group), key=lambda p: p.name):
         if point.name in points:
-            raise ValueError(f"{_where(group, point)}: the name is declared twice")
+            raise PluginError(f"{_where(group, point)}: the name is declared twice")
         points[point.name] = point
         try:
             out[point.name] = point.load()
         except Exception as exc:  # any failure of foreign code is one line
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            raise ValueError(
+            raise PluginError(
                 f"{_where(group, point)}: fails to import ({type(exc).__name__}: {first})"
             ) from None
     return out, points
@@ -77,7 +82,9 @@ def discover(group: str, reserved: Iterable[str] = ()) -> dict[str, object]:
     Raises
     ------
     ValueError
-        An unknown group, or one line naming the group, the entry point and its
+        An unknown group.
+    PluginError
+        One line naming the group, the entry point and its
         package when a plug-in fails to import, is declared twice or clashes
         with a built-in name.
     """
@@ -87,7 +94,7 @@ def discover(group: str, reserved: Iterable[str] = ()) -> dict[str, object]:
         _LOADED[group] = _load(group)
     loaded, points = _LOADED[group]
     for name in sorted(set(reserved) & set(points)):
-        raise ValueError(f"{_where(group, points[name])}: {name!r} is a built-in name")
+        raise PluginError(f"{_where(group, points[name])}: {name!r} is a built-in name")
     return dict(loaded)
 
 

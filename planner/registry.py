@@ -221,7 +221,7 @@ def _load_all() -> None:
     if _LOADER is not None and not _ORDER:
         _ORDER.extend(module.__name__ for module in _LOADER())
     if not _PLUGINS_LOADED:
-        from estimation.plugins import discover
+        from estimation.plugins import PluginError, discover
 
         builtin = set(_REGISTRY)
         for name, found in discover(PLUGIN_GROUP, reserved=builtin).items():
@@ -229,7 +229,7 @@ def _load_all() -> None:
                 _add(found)
             elif name not in _REGISTRY or _REGISTRY[name].plan is not found:
                 # (a plan function that its module registered under ``name`` is fine too)
-                raise ValueError(
+                raise PluginError(
                     f"{PLUGIN_GROUP} entry point {name!r}: expected a planner.registry.Entry "
                     f"named {name!r} or a function registered under it, got {found!r}"
                 )

@@ -43,9 +43,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from estimation.plugins import PluginError
 from planner import registry
 from planner.app.output import OutputError, OutputSet
 from planner.app.studies import write_new
+from planner.costs import cost_names
 from planner.evaluation.errors import EvaluationError
 from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
 from planner.problem.trajectory import TrajectoryError
@@ -105,6 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="plan.py",
         description="Plan paths for a team of cooperating Dubins vehicles and evaluate the "
         "navigation error at the goal by Monte Carlo.",
+        epilog=f"costs ([planners.NAME.cost] mode): {', '.join(cost_names())}",
     )
     p.add_argument(
         "--scenario",
@@ -195,7 +198,9 @@ def _summary(metrics: dict) -> str:
 
 
 #: The errors that are bad input, not bugs: one line on stderr and exit 2.
-KNOWN_ERRORS = (ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError)
+KNOWN_ERRORS = (
+    ScenarioError, PlanningError, TrajectoryError, EvaluationError, OutputError, PluginError
+)  # fmt: skip
 
 
 def exit_code(body: Callable[[], int]) -> int:
@@ -216,7 +221,12 @@ def exit_code(body: Callable[[], int]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``plan.py``; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(argv)
+    try:
+        parser = build_parser()  # lists the plug-ins: a broken one is bad input
+    except PluginError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    args = parser.parse_args(argv)
     if args.refine is None:  # the default pipeline: the best planner, refined
         args.refine = args.planner is None
     if args.planner is None:

@@ -210,14 +210,14 @@ def register_cost(name: str) -> Callable[[type[C]], type[C]]:
 def _plugins() -> dict[str, Any]:
     global _PLUGINS
     if _PLUGINS is None:
-        from estimation.plugins import discover
+        from estimation.plugins import PluginError, discover
 
         found = discover(PLUGIN_GROUP, reserved=_COSTS)
         for name, cls in found.items():
             if not (
                 isinstance(cls, type) and hasattr(cls, "from_params") and hasattr(cls, "evaluate")
             ):
-                raise ValueError(
+                raise PluginError(
                     f"{PLUGIN_GROUP} entry point {name!r}: expected a cost class with "
                     f"from_params and evaluate, got {cls!r}"
                 )

@@ -1,0 +1,65 @@
+"""A plug-in package, installed by pip, used through ``plan.py``: a planner and a cost.
+
+The package is ``tests/plugins/coopnav_beeline`` (the example of docs/parts.md):
+``beeline`` (``coopnav.planners``) and ``rms`` (``coopnav.costs``).
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+
+
+def plan_py(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    return subprocess.run(
+        [sys.executable, str(ROOT / "plan.py"), *args],
+        env=env, cwd=cwd, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+
+
+def test_help_lists_the_plugin_planner_and_cost(plugin_site, tmp_path):
+    out = plan_py(plugin_site, tmp_path, "--help")
+    assert out.returncode == 0, out.stderr
+    assert "beeline" in out.stdout and "rms" in out.stdout.split("costs")[-1]
+
+
+def test_plan_py_plans_with_the_plugin_planner_and_its_parameters(plugin_site, tmp_path):
+    (tmp_path / "s.toml").write_text("[planners.beeline]\nmargin = 10.0\n")
+    out = plan_py(plugin_site, tmp_path, "--scenario", "s.toml", "--planner", "beeline",
+                  "--runs", "20", "--no-plots", "--quiet", "--out", "o")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["planner"] == "beeline" and metrics["solved"] and metrics["deadline_met"]
+    assert metrics["plan_info"] == {"margin": 10.0}
+    trajectory = json.loads((tmp_path / "o" / "trajectory.json").read_text())
+    assert trajectory["planner"] == "beeline"
+    # a bad key of the plug-in's table is one line, as for a built-in planner
+    (tmp_path / "bad.toml").write_text("[planners.beeline]\nmargin = -1.0\n")
+    out = plan_py(plugin_site, tmp_path, "--scenario", "bad.toml", "--planner", "beeline",
+                  "--runs", "20", "--no-plots", "--quiet", "--out", "o2")  # fmt: skip
+    assert out.returncode == 2
+    assert out.stderr.strip() == (
+        "error: bad.toml: planners.beeline: expected margin ≥ 0 [m], got -1.0"
+    )
+
+
+def test_plan_py_plans_with_the_plugin_cost(plugin_site, tmp_path):
+    (tmp_path / "s.toml").write_text(
+        '[planners.rrt-cost]\nmax_iterations = 15\n[planners.rrt-cost.cost]\nmode = "rms"\n'
+    )
+    out = plan_py(plugin_site, tmp_path, "--scenario", "s.toml", "--planner", "rrt-cost",
+                  "--runs", "20", "--no-plots", "--quiet", "--out", "o")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    info = json.loads((tmp_path / "o" / "metrics.json").read_text())["plan_info"]
+    rmse = info["predicted_final_rmse"]
+    assert info["iterations"] == 15
+    assert info["rms_cost"] == pytest.approx(math.sqrt(sum(e * e for e in rmse) / len(rmse)))
