@@ -9,16 +9,22 @@ import pytest
 from estimation import montecarlo
 from estimation.layout import position_var
 from estimation.observability import observability_gramian
-from planner.costs import base, cost_names, make_cost, register_cost
+from planner.costs import CostSpec, base, cost_names, make_cost, register_cost
 from planner.costs.base import Candidates, team_rmse
 from planner.costs.chord import chord_states
-from planner.costs.gramian import GramianCost
-from planner.costs.rollout import RolloutCost
-from planner.costs.sampled import SampledCost
+from planner.costs.gramian import GramianCost, GramianParams
+from planner.costs.rollout import RolloutCost, RolloutParams
+from planner.costs.sampled import SampledCost, SampledParams
+from planner.evaluation.metrics import predicted_final_rmse
+from planner.families import make_family
 from planner.problem.filtering import filter_config
+from planner.problem.params import read_params
 from planner.problem.scenario import load_scenario
+from planner.problem.tables import ScenarioError, Table
 from planner.problem.trajectory import Trajectory
-from planner.tree.params import TreeParams
+from planner.tree.params import CostRRTParams, TreeParams
+
+TEAM = "examples/scenarios/team_beacon.toml"
 
 SC = load_scenario("thesis")
 
@@ -202,3 +208,68 @@ def test_the_sampled_cost_is_prepared_before_the_planning_clock(monkeypatch):
     calls.clear()
     registry.get("rrt-cost")(dataclasses.replace(SC, planners={}), seed=1, time_limit=0.2)
     assert "prepare" not in calls  # the rollout cost needs no preparation
+
+
+# ---------------------------------------------------------------- the cost table
+
+
+def _read(table):
+    return read_params(CostRRTParams, Table(table, "run.toml", "planners.rrt-cost"))
+
+
+def test_the_cost_table_chooses_the_cost_and_its_own_parameters():
+    nested = _read({"cost": {"mode": "gramian", "measure": "inv_cond", "to_go_step": 4.0}})
+    flat = _read({"cost_mode": "gramian", "gramian_measure": "inv_cond", "to_go_step": 4.0})
+    assert (
+        nested.cost_spec()
+        == flat.cost_spec()
+        == CostSpec("gramian", GramianParams(to_go_step=4.0, measure="inv_cond"))
+    )
+    assert (
+        _read({}).cost_spec()
+        == _read({"cost": {}}).cost_spec()
+        == CostSpec("rollout", RolloutParams())
+    )
+    assert _read({"cost": {"mode": "sampled", "sample_runs": 5}}).cost_spec().params == (
+        SampledParams(sample_runs=5)
+    )
+    cost = _read({"cost": {"mode": "sampled", "sample_runs": 5}}).cost_spec().build(SC)
+    assert isinstance(cost, SampledCost) and cost.sample_runs == 5
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({"cost": {"mode": "bogus"}},
+         "run.toml: planners.rrt-cost.cost.mode: expected one of 'rollout', 'gramian', "
+         "'sampled', got 'bogus'"),
+        ({"cost": {"measure": "inv_cond"}},
+         "run.toml: planners.rrt-cost.cost.measure: unknown key (allowed: reduce, to_go_step)"),
+        ({"cost": {"mode": "sampled", "sample_runs": 1}},
+         "run.toml: planners.rrt-cost.cost: expected sample_runs ≥ 2, got 1"),
+        ({"cost": {"mode": "gramian", "measure": 3}},
+         "run.toml: planners.rrt-cost.cost.measure: expected a string, got int 3"),
+        ({"cost": 3}, "run.toml: planners.rrt-cost.cost: expected a table, got int"),
+        ({"cost_mode": "sampled", "cost": {"mode": "sampled"}},
+         "run.toml: planners.rrt-cost: the cost is set twice: by cost_mode and by the cost table"),
+        ({"sample_runs": 7, "cost": {}},
+         "run.toml: planners.rrt-cost: the cost is set twice: by sample_runs and by the cost "
+         "table"),
+    ],
+)  # fmt: skip
+def test_a_bad_cost_table_is_one_line_naming_the_key(table, message):
+    with pytest.raises(ScenarioError) as err:
+        _read(table)
+    assert str(err.value) == message
+
+
+@pytest.mark.parametrize("reduce", ["mean", "max"])
+def test_the_rollout_cost_of_a_plan_is_the_numpy_rollouts_predicted_final_error(reduce):
+    traj, _ = make_family("sine-diff", SC)
+    want = team_rmse(np.square(predicted_final_rmse(traj, SC)), reduce)
+    got = make_cost("rollout", SC, {"reduce": reduce}).evaluate(traj)
+    assert got == pytest.approx(float(want), rel=1e-9, abs=0)
+    # the sampled cost rates a whole plan as the rollout does: its runs only guide the search
+    assert make_cost("sampled", SC, {"reduce": reduce}).evaluate(traj) == got
+    with pytest.raises(ValueError, match=r"scenario's 3 vehicles, got 2"):
+        make_cost("rollout", load_scenario(TEAM)).evaluate(traj)

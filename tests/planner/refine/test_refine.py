@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 from estimation import layout
 from planner import pipeline, registry
 from planner.app import cli
+from planner.costs import make_cost
 from planner.costs.base import team_rmse
 from planner.evaluation.metrics import predicted_final_rmse
 from planner.problem.scenario import load_scenario
@@ -38,6 +39,7 @@ from planner.refine import (
     plan_cost,
     plan_problems,
     prepare,
+    rating,
     refine,
     refine_many,
 )
@@ -229,6 +231,34 @@ def test_max_iterations_bounds_refine_independently_of_the_clock():
 
 
 # ------------------------------------------------------------------ semantics and improvement
+
+
+def test_refine_takes_a_registered_cost_by_name():
+    sc, traj = thesis()
+    params = RefineParams(max_iterations=3)
+    default = refine_many([traj], sc, BACKSTOP, params, kicks=False)
+    named = refine_many([traj], sc, BACKSTOP, params, kicks=False, cost="rollout")
+    np.testing.assert_array_equal(named.trajectory.states, default.trajectory.states)
+    gramian = make_cost("gramian", sc)
+    out = refine_many([traj], sc, BACKSTOP, params, kicks=False, cost="gramian")
+    assert out.initial_cost == gramian.evaluate(traj)
+    assert out.cost == gramian.evaluate(out.trajectory) < out.initial_cost
+    assert plan_problems(out.trajectory, sc) == []
+    with pytest.raises(ValueError, match=r"the 'gramian' cost has no reduce, got reduce='max'"):
+        rating("gramian", sc, "max")
+    with pytest.raises(ValueError, match=r"expected cost mode in \(.*\), got 'bogus'"):
+        refine(traj, sc, 1.0, params, cost="bogus")
+
+
+def test_trajopt_refines_the_cost_of_its_table():
+    sc, _ = thesis()
+    table = {"rrt_seeds": 0, "cost": {"mode": "gramian", "measure": "inv_cond"}}
+    scenario = dataclasses.replace(sc, planners={"trajopt": table})
+    result = registry.get("trajopt")(scenario, seed=1, time_limit=2.0)
+    assert result.solved and result.info["cost_mode"] == "gramian"
+    cost = make_cost("gramian", sc, {"measure": "inv_cond"})
+    assert result.info["gramian_cost"] == pytest.approx(cost.evaluate(result.trajectory), rel=1e-9)
+    assert result.info["gramian_cost"] <= result.info["best_start_cost"]
 
 
 def test_refined_plan_keeps_arrival_and_hold():
