@@ -23,14 +23,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from planner.costs import CostSpec, cost_class, cost_field, cost_names
+from planner.costs import CostSpec, cost_class, cost_field, cost_names, read_cost_table
 from planner.costs.base import COST_REDUCTIONS
 from planner.costs.gramian import GRAMIAN_MEASURES
 from planner.problem.params import scenario_params
 from planner.problem.scenario import Scenario
+from planner.problem.tables import Table
 
 #: Flat key of a tree planner's table → the cost parameter it sets (the accepted older form).
 FLAT_COST_KEYS = {
@@ -59,7 +61,8 @@ class TreeParams:
         Stop each ``solve`` after this many iterations (0: only the termination condition).
         With it, anytime planners are deterministic whatever the machine speed.
     cost : CostSpec or None
-        The nested ``[planners.<name>.cost]`` table (``None``: the flat keys below).
+        The nested ``[planners.<name>.cost]`` table (``None``: the flat keys below);
+        a mapping given here is read as that table.
     cost_mode : str
         Flat form of ``cost.mode``: a registered cost (:func:`planner.costs.cost_names`),
         ``"rollout"`` (the default), ``"sampled"`` or ``"gramian"`` (see :mod:`planner.costs`).
@@ -88,6 +91,9 @@ class TreeParams:
     to_go_step: float = 2.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.cost, Mapping):  # e.g. TreeParams(cost={"mode": "gramian"})
+            table = Table(dict(self.cost), type(self).__name__, "cost")
+            object.__setattr__(self, "cost", read_cost_table(table))
         for f in fields(self):
             value = getattr(self, f.name)
             if f.type == "float" and not math.isfinite(value):

@@ -244,8 +244,7 @@ def test_refine_takes_a_registered_cost_by_name():
     assert out.initial_cost == gramian.evaluate(traj)
     assert out.cost == gramian.evaluate(out.trajectory) < out.initial_cost
     assert plan_problems(out.trajectory, sc) == []
-    with pytest.raises(ValueError, match=r"the 'gramian' cost has no reduce, got reduce='max'"):
-        rating("gramian", sc, "max")
+    assert rating(gramian, sc) is gramian and rating("sampled", sc, "max").reduce == "max"
     with pytest.raises(ValueError, match=r"expected cost mode in \(.*\), got 'bogus'"):
         refine(traj, sc, 1.0, params, cost="bogus")
 

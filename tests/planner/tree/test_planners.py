@@ -16,7 +16,7 @@ import hashlib
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ from planner.app import cli
 from planner.costs.rollout import RolloutCost
 from planner.ompl_baselines import BASELINES, termination
 from planner.problem.filtering import filter_config, predicted_covariance
-from planner.problem.scenario import load_scenario
+from planner.problem.scenario import ScenarioError, load_scenario
 from planner.registry import PlanningError
 from planner.space.goal import JointGoal
 from planner.space.setup import make_problem
@@ -554,6 +554,60 @@ def test_cached_node_covariances_equal_a_full_rollout_along_the_path(scenario_na
     np.testing.assert_allclose(planner.result_info()["predicted_final_rmse"], expected, rtol=1e-9)
     np.testing.assert_allclose(library.predicted_final_error(traj, sc), expected, rtol=1e-12)
     del planner
+    problem.release()
+
+
+@pytest.mark.parametrize(
+    ("scenario_name", "cost"),
+    [
+        ("thesis", {}),
+        ("thesis", {"cost_reduce": "max"}),
+        (OBSTACLES, {"cost": {"mode": "gramian", "measure": "inv_cond"}}),
+        ("thesis", {"cost_mode": "gramian"}),
+    ],
+)
+def test_the_goal_score_of_the_plan_is_its_cost_evaluated_on_the_trajectory(scenario_name, cost):
+    # One objective: the tree's incremental goal score equals Cost.evaluate of the flown plan.
+    sc = load_scenario(scenario_name)
+    problem, planner = _solved("rrt-cost", sc, 3, max_iterations=150, **cost)
+    best = planner.best_goal()
+    assert best is not None
+    score = planner.tree.goal_scores()[planner.tree.goal_nodes.index(best)]
+    whole = planner.cost.evaluate(planner.result_trajectory())
+    assert whole == pytest.approx(float(score), rel=1e-9, abs=1e-12)
+    del planner
+    problem.release()
+
+
+def test_a_cost_without_the_incremental_form_is_refused_by_the_tree_in_one_line(monkeypatch):
+    from planner.costs import base
+
+    @dataclass(frozen=True)
+    class WholeParams:
+        weight: float = 1.0
+
+    class Whole:
+        """A cost of whole plans only: the arrival time of the last vehicle [s]."""
+
+        Params = WholeParams
+        unit, result_key = " s", None
+
+        def __init__(self, scenario, weight):
+            self.scenario, self.weight = scenario, weight
+
+        @classmethod
+        def from_params(cls, scenario, params):
+            return cls(scenario, params.weight)
+
+        def evaluate(self, trajectory):
+            return self.weight * max(trajectory.arrival_time)
+
+    monkeypatch.setattr(base, "_COSTS", dict(base._COSTS))
+    base.register_cost("whole")(Whole)
+    sc = with_params(load_scenario("thesis"), **{"rrt-cost": {"cost": {"mode": "whole"}}})
+    with pytest.raises(ScenarioError, match=r"^preset:thesis: planners\.rrt-cost\.cost: the "
+                       r"'whole' cost has no incremental form \(with_goals, "):  # fmt: skip
+        _make("rrt-cost", problem := make_problem(sc))
     problem.release()
 
 
