@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+import planner
 from estimation import models, montecarlo
 from planner.evaluation.montecarlo import evaluate
 from planner.families import make_family
 from planner.problem.filtering import filter_config
-from planner.problem.scenario import load_scenario
 
 #: Thesis Table 4.1 "Mean Error" column (mean ± variance) [m, m²], for comparison only.
 THESIS_TABLE_4_1 = {
@@ -110,7 +110,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     report: dict = {}
 
-    scenario = load_scenario("thesis")
+    scenario = planner.load_scenario("thesis")
     traj, _ = make_family("sine-diff", scenario)
     config = filter_config(scenario)
     rng = np.random.default_rng(args.seed)
@@ -162,7 +162,7 @@ def main() -> None:
     table = []
     errors = {}
     for (preset, family), (t_mean, t_var) in THESIS_TABLE_4_1.items():
-        sc = load_scenario(preset)
+        sc = planner.load_scenario(preset)
         tr, info = make_family(family, sc)
         ev = evaluate(tr, sc, runs=args.runs, seed=args.seed)
         m = ev.metrics

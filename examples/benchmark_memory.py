@@ -35,11 +35,10 @@ import json, resource, sys, time
 import planner
 from estimation import montecarlo
 from planner.evaluation.montecarlo import evaluate
-from planner.problem.scenario import load_scenario
 from planner.registry import get
 
 runs = int(sys.argv[1])
-scenario = load_scenario("thesis")
+scenario = planner.load_scenario("thesis")
 plan = get("straight")(scenario, seed=1, time_limit=5.0)
 montecarlo.warm_up()
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

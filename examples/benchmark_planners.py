@@ -51,12 +51,12 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import registry
+from planner import load_scenario, registry
 from planner.app import benchmark
 from planner.app.figures import save_error_boxplot
 from planner.evaluation.metrics import plan_metrics
 from planner.evaluation.montecarlo import evaluate
-from planner.problem.scenario import ScenarioError, load_scenario
+from planner.problem.scenario import ScenarioError
 from planner.registry import PlanningError
 
 

@@ -22,13 +22,13 @@ import numpy as np
 from ompl import base as ob
 
 import planner
-from planner.problem.scenario import Vehicle, load_scenario
+from planner.problem.scenario import Vehicle
 
 
 def formation(n: int, gap: float):
     """The thesis preset with ``n`` vehicles side by side, ``gap`` metres apart."""
     vehicles = tuple(Vehicle((0.0, gap * i, 0.0), (4000.0, gap * i)) for i in range(n))
-    return replace(load_scenario("thesis"), vehicles=vehicles)
+    return replace(planner.load_scenario("thesis"), vehicles=vehicles)
 
 
 def run(n: int, seed: int, gap: float, iterations: int, time_limit: float) -> dict:

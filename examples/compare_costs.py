@@ -27,7 +27,7 @@ from pathlib import Path
 
 from benchmark_planners import measure, summarise, table
 
-from planner.problem.scenario import load_scenario
+from planner import load_scenario
 
 VARIANTS = {
     "rollout": {"cost_mode": "rollout"},

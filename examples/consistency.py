@@ -17,10 +17,10 @@ import dataclasses
 
 import numpy as np
 
+import planner
 from estimation import layout, models, montecarlo
 from planner.families import make_family
 from planner.problem.filtering import filter_config
-from planner.problem.scenario import load_scenario
 
 
 def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> list[float]:
@@ -47,7 +47,7 @@ def main() -> None:
     p.add_argument("--runs", type=int, default=200)
     p.add_argument("--seed", type=int, default=5)
     args = p.parse_args()
-    base = load_scenario("thesis")
+    base = planner.load_scenario("thesis")
     lo, hi = montecarlo.anees_bounds(args.runs, layout.state_dim(len(base.vehicles)))
     print(f"ANEES of the full state, {args.runs} runs; 95% bounds [{lo:.2f}, {hi:.2f}]")
     for meas in (("range",), ("range", "bearing")):

@@ -50,11 +50,12 @@ from pathlib import Path
 
 import numpy as np
 
+import planner
 from planner import pipeline, registry
-from planner.app.cli import EXIT_OK, OneLineParser, exit_code, positive_float, positive_int
 from planner.app.output import OutputSet
+from planner.app.scripts import EXIT_OK, OneLineParser, exit_code, positive_float, positive_int
 from planner.app.studies import gap, json_safe, load_reference, write_new
-from planner.problem.scenario import PRESETS, Scenario, load_scenario
+from planner.problem.scenario import PRESETS, Scenario
 from planner.refine import plan_cost, prepare
 from planner.registry import PlanningError
 
@@ -271,7 +272,7 @@ def csv_text(rows: list[dict]) -> str:
 
 def run(args) -> int:
     """Load, check ``--out``, plan every call, then write the set and print the table."""
-    scenario = load_scenario(args.scenario)
+    scenario = planner.load_scenario(args.scenario)
     registry.check_tables(scenario)
     ref_traj = None if args.reference is None else load_reference(args.reference, scenario)
     reference = None if ref_traj is None else plan_cost(ref_traj, scenario)

@@ -29,7 +29,6 @@ from ompl import geometric as og
 
 import planner
 from planner.ompl_baselines import seed_ompl, termination
-from planner.problem.scenario import load_scenario
 from planner.registry import checked_result
 
 #: The user's constraint: vehicle 1 stays below this y [m].
@@ -83,7 +82,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--seed", type=int, default=1)
     args = p.parse_args(argv)
     seed_ompl(args.seed)  # before any OMPL object: OMPL's planners become reproducible
-    scenario = load_scenario(args.scenario)
+    scenario = planner.load_scenario(args.scenario)
     rows = [run(name, scenario, args) for name in ("RRTstar", "BITstar", "rrt-cost")]
     for row in rows:
         print(", ".join(f"{k}: {_fmt(v)}" for k, v in row.items()), flush=True)

@@ -60,12 +60,13 @@ from pathlib import Path
 
 import numpy as np
 
+import planner
 from estimation import observability as ob
 from estimation.sensors import BeaconRange, SensorSuite
 from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
 from planner.problem.filtering import filter_config
-from planner.problem.scenario import Scenario, load_scenario
+from planner.problem.scenario import Scenario
 
 #: Thesis §3.3 conclusion, worst to best (families in one group are "similar").
 THESIS_GROUPS = (("straight", "sine-inphase"), ("sine-outphase",), ("sine-diff",))
@@ -523,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.runs == 1 or args.runs < 0:
         p.error("--runs must be 0 or ≥ 2")
-    scenario = load_scenario(args.scenario)
+    scenario = planner.load_scenario(args.scenario)
     trajs = {f: make_family(f, scenario)[0] for f in FAMILIES}
 
     lin = ob.linear_observability()

@@ -48,7 +48,8 @@ import numpy as np
 
 import planner
 from planner import pipeline, registry
-from planner.app.cli import (
+from planner.app.output import OutputSet
+from planner.app.scripts import (
     EXIT_NO_PLAN,
     EXIT_OK,
     OneLineParser,
@@ -57,9 +58,8 @@ from planner.app.cli import (
     positive_float,
     positive_int,
 )
-from planner.app.output import OutputSet
 from planner.app.studies import gap, json_safe, load_reference, write_new
-from planner.problem.scenario import PRESETS, Scenario, load_scenario
+from planner.problem.scenario import PRESETS, Scenario
 from planner.problem.trajectory import Trajectory
 from planner.refine import plan_cost, prepare
 from planner.registry import PlanResult
@@ -255,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
     from estimation.montecarlo.engine import warm_up
     from planner.evaluation.montecarlo import check_runs
 
-    scenario = load_scenario(args.scenario)
+    scenario = planner.load_scenario(args.scenario)
     registry.check_tables(scenario)
     check_runs(args.runs, "--runs")
     # read before --out is touched (it may lie in --out, whose set is replaced)

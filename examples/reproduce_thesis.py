@@ -56,16 +56,17 @@ from typing import Any
 
 import numpy as np
 
+import planner
 from planner import registry
-from planner.app.cli import (
+from planner.app.output import OutputSet
+from planner.app.scripts import (
     EXIT_OK,
     OneLineParser,
     exit_code,
     positive_float,
     positive_int,
 )
-from planner.app.output import OutputSet
-from planner.problem.scenario import Scenario, load_scenario
+from planner.problem.scenario import Scenario
 from planner.registry import PlanningError, PlanResult
 
 #: A measured mean within this fraction of the thesis's agrees (the tolerance σω was
@@ -244,7 +245,7 @@ def cases(rows: tuple[ThesisRow, ...] | None = None) -> list[Case]:
 
 def case_scenario(case: Case) -> Scenario:
     """The preset of ``case``: its ``[planners.<family>]`` table, or the thesis's horizon."""
-    scenario = load_scenario(case.row.scenario)
+    scenario = planner.load_scenario(case.row.scenario)
     if case.variant == THESIS_HORIZON:
         return dataclasses.replace(scenario, horizon=case.row.arrival)
     if not case.row.sinusoid:

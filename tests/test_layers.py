@@ -129,3 +129,9 @@ def test_imports_point_down_the_layers(module, path):
         m for m in _imports(path) if _package(m) != here and LAYERS[_package(m)] >= LAYERS[here]
     ]
     assert wrong == [], f"{module} (layer {LAYERS[here]}) imports upward or sideways: {wrong}"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "examples").glob("*.py")), ids=lambda p: p.name)
+def test_examples_use_no_cli_internals(path):
+    # The examples show the public names: the library API and planner.app.scripts.
+    assert "planner.app.cli" not in _imports(path)
