@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from planner import registry
+from planner.app import logs
 from planner.app.output import OutputError, OutputSet
 from planner.app.studies import write_new
 from planner.evaluation.errors import EvaluationError
@@ -61,8 +62,27 @@ EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MAX_SEED = 2**64 - 1
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows each option's default (``(default: 5.0)``), except ``None`` and flags."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "%(default)" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        if isinstance(action, argparse._CountAction | argparse._VersionAction):
+            return text
+        return super()._get_help_string(action)
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit 2, like every bad input."""
+    """An argument parser whose errors are one line and exit 2, like every bad input.
+
+    Its help shows the defaults (:class:`HelpFormatter`).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:
         """Print ``prog: error: message`` and exit 2."""
@@ -98,18 +118,18 @@ def positive_float(text: str) -> float:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``plan.py`` argument parser (choices come from the planner registry)."""
+def build_parser(prog: str = "plan.py") -> argparse.ArgumentParser:
+    """The ``plan.py`` / ``coopnav plan`` argument parser (choices come from the registry)."""
     names = registry.names()
     p = OneLineParser(
-        prog="plan.py",
+        prog=prog,
         description="Plan paths for a team of cooperating Dubins vehicles and evaluate the "
         "navigation error at the goal by Monte Carlo.",
     )
     p.add_argument(
         "--scenario",
         default="thesis",
-        help=f"TOML file or preset ({', '.join(PRESETS)}); default: thesis",
+        help=f"TOML file or preset ({', '.join(PRESETS)})",
     )
     p.add_argument(
         "--planner",
@@ -131,10 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=_seed, default=1, help="seed (1 to 2**64 - 1) of planner and noise"
     )
-    p.add_argument("--time-limit", type=positive_float, default=5.0, help="planning time [s]")
+    p.add_argument(
+        "--time-limit", type=positive_float, default=5.0,
+        help="planning time [s], search and refinement together",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true", help="no progress bars; log level error")
+    logs.add_arguments(p)
     return p
 
 
@@ -214,20 +238,28 @@ def exit_code(body: Callable[[], int]) -> int:
         return EXIT_INTERRUPTED
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run ``plan.py``; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(argv)
+def main(argv: list[str] | None = None, prog: str = "plan.py") -> int:
+    """Run ``plan.py`` (``coopnav plan``); returns the exit code (module docstring)."""
+    args = build_parser(prog).parse_args(argv)
     if args.refine is None:  # the default pipeline: the best planner, refined
         args.refine = args.planner is None
     if args.planner is None:
         args.planner = registry.default_planner()
-    return exit_code(lambda: _run(args))
+    logs.configure(logs.level_of(args))
+
+    def body() -> int:
+        with logs.ompl_messages():
+            return _run(args)
+
+    return exit_code(body)
 
 
 def _run(args: argparse.Namespace) -> int:
     """Load, check ``--out``, plan, evaluate, write the set; the known errors propagate."""
     scenario = load_scenario(args.scenario)
     registry.check_tables(scenario)
+    logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
+                     scenario.n_vehicles)  # fmt: skip
 
     from planner.evaluation.metrics import plan_metrics
     from planner.evaluation.montecarlo import check_runs

@@ -724,8 +724,8 @@ def _draw(ax: Any, sweep: Sweep, table: np.ndarray, ratio: bool) -> None:
 # --------------------------------------------------------------------------- command line
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python examples/sweep.py SWEEP.toml [--out DIR] [--serial | --workers N | --scheduler A]``.
+def main(argv: list[str] | None = None, prog: str = "sweep.py") -> int:
+    """``coopnav sweep SWEEP.toml [--out DIR] [--serial | --workers N | --scheduler A]``.
 
     Exit codes as ``plan.py``: 0 done (failed cells are rows, not failures), 2 bad
     input (one line on stderr, nothing written), 130 interrupted.
@@ -733,9 +733,7 @@ def main(argv: list[str] | None = None) -> int:
     from planner.app.cli import EXIT_OK, OneLineParser, exit_code, positive_int
     from planner.app.output import OutputSet
 
-    p = OneLineParser(
-        prog="sweep.py", description="Run a parameter sweep (planners × seeds × grid)."
-    )
+    p = OneLineParser(prog=prog, description="Run a parameter sweep (planners × seeds × grid).")
     p.add_argument("sweep", type=Path, help="sweep TOML file")
     p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output directory")
     where = p.add_mutually_exclusive_group()

@@ -1,4 +1,4 @@
-"""The OMPL benchmark database (issue 10, item 1): examples/benchmark_planners.py --ompl-benchmark.
+"""The OMPL benchmark database (issue 10, item 1): coopnav benchmark --ompl-benchmark.
 
 One small run (rrt-cost bounded by iterations, OMPL's RRTConnect by class name, two
 runs each, 50 Monte Carlo runs per plan) is shared by the database tests; every
@@ -9,7 +9,7 @@ limit is only a backstop.
 from __future__ import annotations
 
 import gc
-import importlib.util
+import importlib
 import math
 import sqlite3
 from pathlib import Path
@@ -27,12 +27,7 @@ MC_COLUMNS = [f"mc_final_error_{s}_v{i}" for i in (1, 2) for s in ("mean", "rmse
 
 
 def _example():
-    spec = importlib.util.spec_from_file_location(
-        "benchmark_planners", ROOT / "examples" / "benchmark_planners.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module("planner.app.benchmark_planners")
 
 
 @pytest.fixture(scope="module")

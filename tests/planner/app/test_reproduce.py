@@ -1,26 +1,18 @@
-"""examples/reproduce_thesis.py: the thesis rows, the cases built from them, the report, the CLI."""
+"""planner.app.reproduce (`coopnav reproduce`): thesis rows, their cases, the report, the CLI."""
 
-import importlib.util
+import importlib
 import math
 import re
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")
 def rep():
-    spec = importlib.util.spec_from_file_location(
-        "reproduce_thesis", ROOT / "examples" / "reproduce_thesis.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve annotations through it
-    spec.loader.exec_module(module)
-    yield module
-    sys.modules.pop(spec.name, None)
+    return importlib.import_module("planner.app.reproduce")
 
 
 def _row(rep, key):
