@@ -15,6 +15,18 @@ Carlo runs, the planning time and a ``[grid]`` of scenario values::
                    values = [[[0, 300, 0], [4000, 300]], [[0, 600, 0], [4000, 600]]],
                    labels = [300, 600] }                 # one axis setting several keys
 
+Planner settings: a sweep file may hold ``[planners.NAME]`` tables, read as the
+scenario's own (:mod:`planner.problem.params`) and laid over the base scenario's
+tables key by key, for every cell.  TOML cannot hold both a ``planners`` list and
+``[planners.NAME]`` tables, so a file with tables names its planners in
+``planner_names = [...]``, or, without it, compares exactly the planners that have
+a table (an empty ``[planners.straight]`` includes ``straight``)::
+
+    scenario = "thesis"
+    planner_names = ["straight", "rrt-cost"]
+    [planners.rrt-cost]
+    max_iterations = 200
+
 A grid axis is either a dotted scenario key (quoted, the key the scenario's own
 messages use: :mod:`planner.problem.mapping`) with a list of values, or a table
 ``{keys, values[, labels]}`` whose every value is a list with one entry per key,
@@ -50,6 +62,7 @@ order), ``sweep.json`` (the sweep definition and the rows) and ``sweep.png``
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import itertools
 import json
@@ -86,7 +99,7 @@ __all__ = [
 ]
 
 #: Keys a sweep file may have.
-SWEEP_KEYS = ("scenario", "planners", "seeds", "runs", "time_limit", "grid")
+SWEEP_KEYS = ("scenario", "planners", "planner_names", "seeds", "runs", "time_limit", "grid")
 #: Keys of a multi-key grid axis.
 AXIS_KEYS = ("keys", "values", "labels")
 #: The errors a cell turns into its row's ``error`` (any other exception is a bug).
@@ -313,6 +326,7 @@ def _read(top: Table, path: Path) -> Sweep:
         raise top.fail("scenario", "missing (a preset or a scenario file)")
     base = _base_scenario(top, spec, path)
     planners = _planners(top)
+    base = _with_planner_tables(top, base)
     seeds = _seeds(top)
     runs = top.integer("runs", 1000)
     try:
@@ -335,18 +349,65 @@ def _base_scenario(top: Table, spec: str, path: Path) -> Scenario:
 
 
 def _planners(top: Table) -> tuple[str, ...]:
-    names = top.require("planners")
-    known = registry.names()
+    """The planners compared: ``planners = [...]``, or ``planner_names = [...]``, or the
+    names of the ``[planners.NAME]`` tables (in file order) when neither list is given.
+    """  # noqa: D205
+    value = top.data.get("planners")
+    key = "planners"
+    if isinstance(value, dict) or value is None:
+        if "planner_names" in top:
+            key, names = "planner_names", top.data["planner_names"]
+        elif isinstance(value, dict) and value:
+            return tuple(_check_names(top, "planners", list(value), tables=True))
+        else:
+            raise top.fail("planners", "missing: a list of planner names, or [planners.NAME] "
+                           "tables")  # fmt: skip
+    else:
+        if "planner_names" in top:
+            raise top.fail("planner_names", "expected either planner_names or a planners list, "
+                           "not both")  # fmt: skip
+        names = value
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        raise top.fail("planners", f"expected a non-empty list of planner names, got {names!r}")
+        raise top.fail(key, f"expected a non-empty list of planner names, got {names!r}")
+    return tuple(_check_names(top, key, names))
+
+
+def _check_names(top: Table, key: str, names: list[str], tables: bool = False) -> list[str]:
+    known = registry.names()
     for i, name in enumerate(names):
+        where = f"{key}.{name}" if tables else f"{key}[{i}]"
         if name not in known:
-            raise top.fail(
-                f"planners[{i}]", f"unknown planner {name!r} (known: {', '.join(known)})"
-            )
+            raise top.fail(where, f"unknown planner {name!r} (known: {', '.join(known)})")
         if name in names[:i]:
-            raise top.fail(f"planners[{i}]", f"{name!r} is listed twice")
-    return tuple(names)
+            raise top.fail(where, f"{name!r} is listed twice")
+    return names
+
+
+def _with_planner_tables(top: Table, base: Scenario) -> Scenario:
+    """``base`` with the sweep's ``[planners.NAME]`` tables over its own, key by key.
+
+    Each table is checked against its planner's parameters, errors naming the sweep
+    file (``sweep.toml: planners.rrt-cost.max_iterations: ...``).
+    """
+    tables = top.data.get("planners")
+    if not isinstance(tables, dict):
+        return base
+    from planner.problem.params import read_params
+
+    merged = {name: dict(t) for name, t in base.planners.items()}
+    known = registry.names()
+    for name, settings in tables.items():
+        if name not in known:
+            raise top.fail(f"planners.{name}", f"unknown planner (known: {', '.join(known)})")
+        table = Table.of(settings, top.source, f"planners.{name}",
+                         settings.keys() if isinstance(settings, dict) else ())  # fmt: skip
+        params = registry.entry(name).params
+        if params is None:
+            Table.of(table.data, table.source, table.path, ())
+        else:
+            read_params(params, table)
+        merged[name] = {**merged.get(name, {}), **table.data}
+    return dataclasses.replace(base, planners=merged)
 
 
 def _seeds(top: Table) -> tuple[int, ...]:
@@ -676,30 +737,53 @@ def plot_gain(sweep: Sweep, rows: list[dict[str, Any]], path: Path) -> None:
     for ax, planner in zip(axs[0], shown, strict=True):
         table = gain_table(sweep, rows, planner)
         if table.ndim > 2:
-            with np.errstate(all="ignore"):
-                table = np.nanmedian(table.reshape(*table.shape[:2], -1), axis=2)
-        _draw(ax, sweep, table, ratio)
+            table = _median_of_finite(table.reshape(*table.shape[:2], -1))
+        _draw(ax, sweep, table, ratio, what)
         ax.set_title(f"{planner}: {what}\n(median over seeds)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+def _median_of_finite(table: np.ndarray) -> np.ndarray:
+    """Median over the last axis of the finite entries; NaN where there is none.
+
+    (``np.nanmedian`` warns "All-NaN slice" for a grid point that failed on every
+    seed: that is a failed cell, shown hatched, not a warning.)
+    """
+    out = np.full(table.shape[:-1], np.nan)
+    for index in np.ndindex(out.shape):
+        values = table[index][np.isfinite(table[index])]
+        if values.size:
+            out[index] = float(np.median(values))
+    return out
+
+
 def _label(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else json.dumps(value)
 
 
-def _draw(ax: Any, sweep: Sweep, table: np.ndarray, ratio: bool) -> None:
+def _draw(ax: Any, sweep: Sweep, table: np.ndarray, ratio: bool, what: str) -> None:
+    """One planner's panel: bars, a line or a heat map; failed points are hatched, labelled."""
+    from matplotlib.patches import Rectangle
+
     finite = table[np.isfinite(table)]
     if table.ndim == 0 or not sweep.axes:
-        ax.bar([0], [float(table)] if finite.size else [0.0])
-        ax.set_xticks([])
+        ax.bar([0], [float(table)] if finite.size else [0.0], hatch=None if finite.size else "//")
+        ax.set_xticks([0], ["every seed failed"] if not finite.size else [""])
+        ax.set_ylabel(what)
         return
     first = sweep.axes[0]
     if table.ndim == 1:
         ax.plot(range(len(table)), table, "o-")
+        failed = np.flatnonzero(~np.isfinite(table))
+        if failed.size:
+            ax.plot(failed, np.full(failed.size, np.nanmin(table) if finite.size else 0.0), "x",
+                    color="0.3", label="every seed failed")  # fmt: skip
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
         ax.set_xticks(range(len(table)), [_label(v) for v in first.labels])
         ax.set_xlabel(first.name)
+        ax.set_ylabel(what)
         if ratio:
             ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
         return
@@ -710,15 +794,22 @@ def _draw(ax: Any, sweep: Sweep, table: np.ndarray, ratio: bool) -> None:
     else:
         image = ax.imshow(table.T, origin="lower", cmap="viridis")
     for (i, j), v in np.ndenumerate(table):
-        rgba = image.cmap(image.norm(v)) if not math.isnan(v) else (1.0, 1.0, 1.0, 1.0)
+        if math.isnan(v):  # no seed solved: hatched grey, never a colour of the scale
+            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1.0, 1.0, facecolor="0.85",
+                                   edgecolor="0.4", hatch="///", lw=0.0))  # fmt: skip
+            ax.text(i, j, "failed", ha="center", va="center", fontsize=8, color="black",
+                    bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})  # fmt: skip
+            continue
+        rgba = image.cmap(image.norm(v))
         dark = 0.299 * rgba[0] + 0.587 * rgba[1] + 0.114 * rgba[2] < 0.5  # luma
-        ax.text(i, j, "—" if math.isnan(v) else f"{v:.3g}", ha="center", va="center",
-                fontsize=8, color="white" if dark else "black")  # fmt: skip
+        ax.text(i, j, f"{v:.3g}", ha="center", va="center", fontsize=8,
+                color="white" if dark else "black")  # fmt: skip
     ax.set_xticks(range(table.shape[0]), [_label(v) for v in first.labels])
     ax.set_yticks(range(table.shape[1]), [_label(v) for v in second.labels])
     ax.set_xlabel(first.name)
     ax.set_ylabel(second.name)
-    ax.figure.colorbar(image, ax=ax, shrink=0.8)
+    bar = ax.figure.colorbar(image, ax=ax, shrink=0.8)
+    bar.set_label(what + (" (< 1: planner better)" if ratio else ""), fontsize=8)
 
 
 # --------------------------------------------------------------------------- command line

@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -276,6 +277,89 @@ def test_sweep_bad_base_scenario_planner_table(tmp_path):
     path = _write(tmp_path, f"scenario = '{scen.name}'\nplanners = ['straight']\n")
     with pytest.raises(sw.SweepError, match=r"s\.toml: scenario: .*scen\.toml: planners\.straight"):
         sw.load_sweep(path)
+
+
+def test_sweep_file_sets_planner_tables_with_planner_names(tmp_path):
+    text = (
+        "scenario = 'thesis'\nplanner_names = ['straight', 'rrt-cost']\n"
+        "[planners.rrt-cost]\nmax_iterations = 7\ncandidates = 4\n"
+    )
+    s = sw.load_sweep(_write(tmp_path, text))
+    assert s.planners == ("straight", "rrt-cost")
+    assert {c.scenario().planner_params("rrt-cost")["max_iterations"] for c in s.cells()} == {7}
+    assert s.cells()[0].scenario().planner_params("rrt-cost") == {
+        "max_iterations": 7,
+        "candidates": 4,
+    }
+
+
+def test_sweep_planner_tables_alone_name_the_planners_and_merge_over_the_scenario(tmp_path):
+    scen = _write(tmp_path, "[planners.rrt-cost]\ncandidates = 3\nspread = 0.5\n", "scen.toml")
+    text = f"scenario = '{scen.name}'\n[planners.straight]\n[planners.rrt-cost]\ncandidates = 6\n"
+    s = sw.load_sweep(_write(tmp_path, text))
+    assert s.planners == ("straight", "rrt-cost")
+    assert s.base.planner_params("rrt-cost") == {"candidates": 6, "spread": 0.5}
+
+
+PLANNER_TABLE_ERRORS = [
+    (
+        "planner_names = ['rrt-cost']\n[planners.rrt-cost]\nbogus = 1\n",
+        r"s\.toml: planners\.rrt-cost\.bogus: unknown key",
+    ),
+    (
+        "planner_names = ['rrt-cost']\n[planners.rrt-cost]\nmax_iterations = 'x'\n",
+        r"s\.toml: planners\.rrt-cost\.max_iterations: expected an integer",
+    ),
+    ("[planners.straight]\nbogus = 1\n", r"s\.toml: planners\.straight\.bogus: unknown key"),
+    ("[planners.nope]\n", r"s\.toml: planners\.nope: unknown planner 'nope'"),
+    (
+        "planner_names = ['straight']\n[planners.nope]\n",
+        r"s\.toml: planners\.nope: unknown planner",
+    ),
+    (
+        "planners = ['straight']\nplanner_names = ['straight']\n",
+        r"s\.toml: planner_names: expected either planner_names or a planners list",
+    ),
+    ("planner_names = []\n", r"s\.toml: planner_names: expected a non-empty list"),
+]
+
+
+@pytest.mark.parametrize(("text", "match"), PLANNER_TABLE_ERRORS)
+def test_sweep_planner_table_errors_name_the_sweep_file_and_key(tmp_path, text, match):
+    with pytest.raises(sw.SweepError, match=match):
+        sw.load_sweep(_write(tmp_path, "scenario = 'thesis'\n" + text))
+
+
+def _three_axis_sweep():
+    axes = tuple(sw.Axis(k, (k,), ((v1,), (v2,)), (v1, v2)) for k, v1, v2 in (
+        ("dt", 0.1, 0.2), ("speed", 30.0, 31.0), ("max_turn_rate", 0.15, 0.16)))  # fmt: skip
+    return sw.Sweep("x", "thesis", load_scenario("thesis"), ("straight", "rrt-cost"), (1, 2), 10,
+                    1.0, axes)  # fmt: skip
+
+
+def test_a_grid_point_failed_on_every_seed_is_hatched_not_a_warning(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = _three_axis_sweep()
+    rows = []
+    for cell in s.cells():  # rrt-cost fails on every seed at the first grid point
+        ok = not (cell.planner == "rrt-cost" and cell.point[:2] == (0, 0))
+        rows.append({**cell.labels, "planner": cell.planner, "seed": cell.seed, "solved": ok,
+                     "final_error_mean": 10.0 if cell.planner == "straight" else 8.0})  # fmt: skip
+    sw.plot_gain(s, rows, tmp_path / "sweep.png")  # warnings are errors in the tests
+    table = sw._median_of_finite(sw.gain_table(s, rows, "rrt-cost").reshape(2, 2, -1))
+    assert np.isnan(table[0, 0]) and np.allclose(table[np.isfinite(table)], 0.8)
+    fig, ax = plt.subplots()
+    what = "team mean final error / best family's"
+    sw._draw(ax, s, table, True, what)
+    hatched = [p for p in ax.patches if p.get_hatch()]
+    assert len(hatched) == 1 and hatched[0].get_xy() == (-0.5, -0.5)
+    assert any(t.get_text() == "failed" for t in ax.texts)
+    assert fig.axes[-1].get_ylabel().startswith(what)
+    plt.close(fig)
 
 
 # --------------------------------------------------------------------------- running

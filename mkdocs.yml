@@ -1,0 +1,56 @@
+site_name: coopnav
+site_description: Observability-aware path planning for cooperating Dubins vehicles without GPS
+docs_dir: docs
+strict: true
+exclude_docs: |
+  hooks.py
+hooks:
+  - docs/hooks.py
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+markdown_extensions:
+  - tables
+  - admonition
+  - toc:
+      permalink: true
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Using coopnav:
+      - The command: command.md
+      - Scenario format: scenario.md
+      - Outputs: outputs.md
+      - Library use: library.md
+  - The method:
+      - The model: model.md
+      - Planners: planners.md
+      - Refinement: refinement.md
+      - Teams and beacons: teams.md
+      - Sweeps: sweeps.md
+      - Benchmark and Planner Arena: benchmark.md
+      - OMPL messages: ompl-messages.md
+  - Results:
+      - results/index.md
+      - The thesis, re-measured: results/thesis.md
+      - Observability and consistency: results/observability.md
+      - Planners: results/planners.md
+      - Refinement and convergence: results/refinement.md
+      - Teams, beacons and sweeps: results/teams.md
+      - Speed and memory: results/speed.md
+  - Developer guide:
+      - developer/index.md
+      - Extending coopnav: developer/extending.md
+      - Parts and plug-ins: parts.md
+      - Testing: developer/testing.md
