@@ -55,6 +55,7 @@ reads unchanged: nothing is inserted into the database afterwards.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gc
 import math
 import re
@@ -273,6 +274,38 @@ def _run_properties(
     return out
 
 
+#: Prefix of coopnav's own parameters among a planner's settings in the log.
+SETTING_PREFIX = "coopnav."
+
+
+def coopnav_settings(
+    name: str, scenario: Scenario, params: Mapping[str, Any] | None = None
+) -> dict[str, str]:
+    """Planner ``name``'s parameters as OMPL log settings, ``coopnav.<key>`` → text.
+
+    What :func:`~planner.make_planner` builds the planner with: its parameter
+    dataclass read from the scenario's ``[planners.<name>]`` table with ``params``
+    over it.  Planner Arena shows them among the planner's settings, and its
+    database keeps two configurations of one planner apart.  ``{}`` for OMPL's
+    planners (the baselines and ``ompl.geometric`` classes: OMPL logs their own).
+    """
+    if name in BASELINES or ompl_class(name) is not None:
+        return {}
+    entry = registry.entry(name)
+    if entry.params is None:
+        return {}
+    from planner.problem.params import read_params
+
+    table = {**scenario.planner_params(name), **(params or {})}
+    values = read_params(entry.params, table, f"planners.{name}")
+    out = {}
+    for f in dataclasses.fields(values):
+        value = getattr(values, f.name)
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        out[SETTING_PREFIX + f.name] = text
+    return out
+
+
 def run_benchmark(
     scenario: Scenario,
     planners: list[str],
@@ -330,6 +363,7 @@ def run_benchmark(
     seed_ompl(seed)
     problem = make_problem(scenario, seed)
     objects: dict[str, ob.Planner] = {}
+    settings: dict[str, dict[str, str]] = {}
     try:
         for name in planners:
             planner = _build(name, problem, seed, params or {})
@@ -337,6 +371,7 @@ def run_benchmark(
             if logged in objects:
                 raise BenchmarkError(f"{name} is logged as {logged}, as another planner given")
             objects[logged] = planner
+            settings[logged] = coopnav_settings(name, scenario, params)
     except BaseException:
         del objects
         problem.release()
@@ -384,6 +419,9 @@ def run_benchmark(
     out: dict[str, list[dict[str, float]]] = {}
     for experiment in data.planners:
         name = experiment.name
+        common = experiment.common  # changed in place: the log writes these settings
+        for key, value in settings.get(name, {}).items():
+            common[key] = value
         rows = []
         for run, trajectory in zip(experiment.runs, plans[name], strict=True):
             extra = _run_properties(trajectory, scenario, mc_runs, mc_seed)

@@ -68,6 +68,31 @@ def test_planners_logged_under_ompl_names(small_run):
     assert names == ["geometric_rrt-cost", "geometric_RRTConnect"]
 
 
+def test_our_planners_settings_hold_their_coopnav_parameters(small_run):
+    rows = _rows(small_run / "ompl_thesis.db", "SELECT name, settings FROM plannerConfigs")
+    # the converter joins "key = value" lines with ";"
+    settings = {
+        name: dict(item.strip().split(" = ", 1) for item in text.split(";") if item.strip())
+        for name, text in rows
+    }
+    ours = settings["geometric_rrt-cost"]
+    assert ours["coopnav.max_iterations"] == str(ITERATIONS)
+    assert ours["coopnav.candidates"] == "10" and ours["coopnav.cost_mode"] == "rollout"
+    assert "longest_valid_segment_fraction" in ours  # OMPL's own settings are kept
+    assert not any(k.startswith("coopnav.") for k in settings["geometric_RRTConnect"])
+
+
+def test_coopnav_settings_follow_the_scenario_table_and_overrides():
+    import dataclasses
+
+    base = load_scenario("thesis")
+    scenario = dataclasses.replace(base, planners={"rrt-cost": {"candidates": 4}})
+    got = benchmark.coopnav_settings("rrt-cost", scenario, {"max_iterations": 9})
+    assert got["coopnav.candidates"] == "4" and got["coopnav.max_iterations"] == "9"
+    assert got != benchmark.coopnav_settings("rrt-cost", base)  # two configurations differ
+    assert benchmark.coopnav_settings("RRTstar", base) == {}
+
+
 def test_every_run_has_predicted_and_monte_carlo_errors(small_run):
     rows = benchmark.read_runs(small_run / "ompl_thesis.db")
     assert [r["planner"] for r in rows] == ["geometric_rrt-cost"] * RUNS + [
