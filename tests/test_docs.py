@@ -172,3 +172,28 @@ def test_every_command_help_is_on_the_command_page(site):
     assert "usage: coopnav [-h] [--version]" in page
     for command in console.COMMANDS:
         assert f"usage: coopnav {command} " in page, command
+
+
+# --------------------------------------------------------------------------- README
+
+
+def _blocks(text: str, lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", text, re.S)
+
+
+def test_the_readme_is_short_and_its_test_command_is_what_ci_runs():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 150
+    first, second = _blocks(text, "bash")[0].strip().splitlines()
+    assert first == "pip install -e . && coopnav plan"
+    assert second == "pip install -e '.[test]' && python -m pytest"
+    assert second in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+@pytest.mark.slow
+def test_the_readme_library_example_runs(capsys):
+    (code,) = _blocks((ROOT / "README.md").read_text(encoding="utf-8"), "python")
+    assert len(code.strip().splitlines()) <= 11  # ten lines and a blank one
+    exec(compile(code, "README.md", "exec"), {})  # noqa: S102
+    cost, metrics = capsys.readouterr().out.split(" ", 1)
+    assert 0 < float(cost) and "'deadline_met': True" in metrics
