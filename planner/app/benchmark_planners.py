@@ -160,10 +160,43 @@ def ompl_table(scenario, rows: list[dict], runs: int, db: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_convergence(progress: dict[str, list], ax=None) -> list:
-    """Best predicted error [m] against time [s]: one step line per run, a colour per planner.
+def convergence_bands(
+    series: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Median, minimum and maximum over runs of step series, on ``grid``, and the run count.
 
-    ``progress`` is :func:`planner.app.benchmark.read_progress`'s mapping; returns the lines.
+    Each run is a step function (its value holds from one sample to the next and
+    after its last); before a run's first sample it has no plan and does not count.
+    Where no run has a plan the statistics are NaN.
+
+    Returns
+    -------
+    median, low, high : ndarray, shape (len(grid),)
+        [m]
+    count : ndarray of int, shape (len(grid),)
+        Runs with a plan at each grid time.
+    """
+    values = np.full((len(series), len(grid)), np.nan)
+    for r, (t, v) in enumerate(series):
+        if len(t) == 0:
+            continue
+        k = np.searchsorted(t, grid, side="right") - 1
+        values[r] = np.where(k >= 0, np.asarray(v)[np.maximum(k, 0)], np.nan)
+    count = np.isfinite(values).sum(axis=0)
+    median, low, high = (np.full(len(grid), np.nan) for _ in range(3))
+    for j in np.flatnonzero(count):
+        column = values[np.isfinite(values[:, j]), j]
+        median[j], low[j], high[j] = np.median(column), column.min(), column.max()
+    return median, low, high, count
+
+
+def plot_convergence(progress: dict[str, list], ax=None) -> list:
+    """Best predicted error [m] against time [s]: each planner's median over runs and spread.
+
+    For each planner (one colour): the median over its runs that have a plan by
+    then (thick), the band from their minimum to their maximum, and every run
+    faintly.  ``progress`` is :func:`planner.app.benchmark.read_progress`'s
+    mapping; returns the artists.  The legend sits outside the axes.
     """
     if ax is None:
         import matplotlib
@@ -171,18 +204,24 @@ def plot_convergence(progress: dict[str, list], ax=None) -> list:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        _, ax = plt.subplots(figsize=(8, 5))
+        _, ax = plt.subplots(figsize=(9, 5))
     artists = []
+    ends = [float(t[-1]) for series in progress.values() for t, _ in series if len(t)]
+    grid = np.linspace(0.0, max(ends) if ends else 1.0, 400)
     for k, (name, series) in enumerate(progress.items()):
-        for j, (t, value) in enumerate(series):
-            label = None if j else name
-            artists += ax.step(t, value, where="post", color=f"C{k}", alpha=0.7, label=label)
-            artists += ax.plot(t[-1:], value[-1:], "o", color=f"C{k}", markersize=3)
+        c = f"C{k}"
+        for t, value in series:
+            artists += ax.step(t, value, where="post", color=c, alpha=0.2, lw=0.6)
+        median, low, high, _ = convergence_bands(series, grid)
+        band = ax.fill_between(grid, low, high, step="post", color=c, alpha=0.15, lw=0)
+        artists.append(band)
+        label = f"{name}: median of {len(series)} runs (band: min–max)"
+        artists += ax.step(grid, median, where="post", color=c, lw=2.0, label=label)
     ax.set_xlabel("time since the run started [s]")
     ax.set_ylabel("best predicted final error [m] (mean over vehicles)")
     ax.grid(alpha=0.3)
     if progress:
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     return artists
 
 
@@ -193,11 +232,11 @@ def save_convergence(path: Path, progress: dict[str, list], title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = plt.subplots(figsize=(10, 5))
     plot_convergence(progress, ax)
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 

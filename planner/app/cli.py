@@ -281,7 +281,7 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_plots:
             from planner.app.figures import save_figures
 
-            save_figures(out.staging, evaluation, traj, scenario, result.info)
+            save_figures(out.staging, evaluation, traj, scenario, result.info, label=name)
         written = out.commit()
     print(_summary(metrics))
     print("\nwrote " + ", ".join(str(args.out / p.name) for p in written))

@@ -52,6 +52,11 @@ def _axes(ax: Any, projection: str | None = None) -> Any:
     return fig.add_subplot(111, projection=projection)
 
 
+def legend_outside(ax: Any, **kwargs: Any) -> Any:
+    """The axes' legend beside them, to the right, never over the data."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", **kwargs)
+
+
 def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
     """Paths of every vehicle in the plane, true (solid) and estimated (dashed) [m]."""
     ax = _axes(ax)
@@ -65,25 +70,43 @@ def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
         )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
     return artists
 
 
-def plot_paths_3d(truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, ax: Any = None) -> list:
-    """Paths as x–y–t curves, true and estimated."""
-    ax = _axes(ax, projection="3d")
+def plot_paths_time(
+    truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, axes: Any = None
+) -> list:
+    """Positions against time, x–t and y–t, of every vehicle: true solid, estimated dashed.
+
+    Two panels sharing the time axis, each at its own scale, so that a flight of
+    kilometres over minutes reads as it is (an x–y–t curve makes it a short line).
+
+    Parameters
+    ----------
+    truth, estimate : ndarray, shape (K+1, 3N)
+        One run's truth and estimate.
+    t : ndarray, shape (K+1,)
+        Time [s].
+    axes : pair of Axes, optional
+        Where to draw x–t and y–t.
+    """
+    if axes is None:
+        plt = _plt()
+        _, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
     artists = []
     true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
-    for i in range(true_xy.shape[1]):
-        c = color(i)
-        artists += ax.plot(*true_xy[:, i].T, t, c, label=f"vehicle {i + 1} true")
-        artists += ax.plot(
-            *est_xy[:, i].T, t, "--", color=c, alpha=0.7, label=f"vehicle {i + 1} estimate"
-        )
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("t [s]")
-    ax.legend(loc="best", fontsize="small")
+    for j, name in enumerate("xy"):
+        ax = axes[j]
+        for i in range(true_xy.shape[1]):
+            c = color(i)
+            artists += ax.plot(t, true_xy[:, i, j], c, label=f"vehicle {i + 1} true")
+            artists += ax.plot(t, est_xy[:, i, j], "--", color=c, alpha=0.7,
+                               label=f"vehicle {i + 1} estimate")  # fmt: skip
+        ax.set_ylabel(f"{name} [m]")
+        ax.grid(alpha=0.3)
+    legend_outside(axes[0])
+    axes[-1].set_xlabel("t [s]")
     return artists
 
 
@@ -125,7 +148,6 @@ def plot_position_errors(
         ax.set_ylabel(f"{name} error [m]")
         ax.grid(alpha=0.3)
     axes[0].set_title(f"vehicle {vehicle + 1}")
-    axes[0].legend(loc="upper left", fontsize="small")
     axes[-1].set_xlabel("t [s]")
     return artists
 
@@ -138,7 +160,7 @@ def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins:
     line = ax.axvline(mean, color="k", ls="--", label=f"mean {mean:.2f} m")
     ax.set_xlabel(f"vehicle {vehicle + 1} final position error [m]")
     ax.set_ylabel("runs")
-    ax.legend(loc="best", fontsize="small")
+    ax.set_title(f"vehicle {vehicle + 1}: mean {mean:.2f} m (dashed)", fontsize="medium")
     return [*patches, line]
 
 
@@ -213,7 +235,7 @@ def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
     ax.autoscale()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
     return artists
 
 
@@ -262,6 +284,59 @@ def plot_scene(scenario: Any, ax: Any) -> list:
     ]
 
 
+def figure_set(
+    evaluation: Any, trajectory: Any, scenario: Any, info: dict, label: str = ""
+) -> list[tuple[str, Any]]:
+    """The standard figures as ``(file name, figure)`` pairs (see :func:`save_figures`).
+
+    Every title starts with ``label`` (default: the trajectory's planner), the
+    scenario and the run shown: ``rrt-cost+refine on thesis, run 1 of 1000``.
+    """
+    plt = _plt()
+    label = label or trajectory.planner
+    res = evaluation.result
+    truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
+    head = f"{label} on {scenario.name}, run 1 of {res.runs}"
+    n = trajectory.n_vehicles
+    figures = []
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    plot_scene(scenario, ax)
+    plot_paths(truth, est, ax)
+    ax.set_title(f"{head}: true and estimated paths")
+    figures.append(("paths.png", fig))
+
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(10, 6))
+    plot_paths_time(truth, est, t, axes)
+    axes[0].set_title(f"{head}: x and y against time")
+    figures.append(("paths_xt.png", fig))
+
+    width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
+    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
+    for i in range(n):
+        plot_position_errors(t, truth, est, cov, i, axes[:, i])
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles[:2], names[:2], loc="lower center", ncol=2, fontsize="small",
+               bbox_to_anchor=(0.5, -0.04))  # fmt: skip
+    fig.suptitle(f"{head}: position error and the filter's ±3σ")
+    figures.append(("errors.png", fig))
+
+    fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
+    err = res.final_error()
+    for i in range(n):
+        plot_error_histogram(err[:, i], i, axes[0, i])
+    fig.suptitle(f"{label} on {scenario.name}: final position error over {res.runs} runs")
+    figures.append(("final_error_hist.png", fig))
+
+    if "tree" in info and len(info["tree"]):
+        fig, ax = plt.subplots(figsize=(10, 4.5))
+        plot_scene(scenario, ax)
+        plot_tree(np.asarray(info["tree"]), truth, ax)
+        ax.set_title(f"{label} on {scenario.name}: search tree and chosen paths")
+        figures.append(("tree.png", fig))
+    return figures
+
+
 def save_figures(
     out: Path,
     evaluation: Any,
@@ -273,58 +348,20 @@ def save_figures(
 ) -> list[Path]:
     """Write the standard figure set to ``out`` and return the paths written.
 
-    ``paths.png``, ``paths_3d.png``, ``errors.png``, ``final_error_hist.png`` and,
-    for a tree planner (``info["tree"]``), ``tree.png``; each name starts with
-    ``prefix`` (default none: plan.py's names) so that several sets can share a
-    directory.  ``label`` names the plan in the titles (default: its planner).
+    ``paths.png`` (the plane), ``paths_xt.png`` (x and y against time),
+    ``errors.png``, ``final_error_hist.png`` and, for a tree planner
+    (``info["tree"]``), ``tree.png``; each name starts with ``prefix`` (default
+    none: ``coopnav plan``'s names) so that several sets can share a directory.
+    ``label`` names the plan in the titles (default: its planner; ``coopnav plan``
+    gives the planner as ``metrics.json`` records it, e.g. ``rrt-cost+refine``).
+    Legends sit outside the axes.
     """
-    plt = _plt()
-    label = label or trajectory.planner
-    res = evaluation.result
-    truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
-    written = []
-
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    plot_scene(scenario, ax)
-    plot_paths(truth, est, ax)
-    ax.set_title(f"{label}: true and estimated paths (run 1)")
-    written.append(_save(fig, out / f"{prefix}paths.png"))
-
-    fig = plt.figure(figsize=(8, 6))
-    ax = fig.add_subplot(111, projection="3d")
-    plot_paths_3d(truth, est, t, ax)
-    if label != trajectory.planner:
-        ax.set_title(label)
-    written.append(_save(fig, out / f"{prefix}paths_3d.png"))
-
-    n = trajectory.n_vehicles
-    width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
-    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
-    for i in range(n):
-        plot_position_errors(t, truth, est, cov, i, axes[:, i])
-    if label != trajectory.planner:
-        fig.suptitle(label)
-    written.append(_save(fig, out / f"{prefix}errors.png"))
-
-    fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
-    err = res.final_error()
-    for i in range(n):
-        plot_error_histogram(err[:, i], i, axes[0, i])
-    head = "" if label == trajectory.planner else f"{label}: "
-    fig.suptitle(f"{head}final position error over {res.runs} runs")
-    written.append(_save(fig, out / f"{prefix}final_error_hist.png"))
-
-    if "tree" in info and len(info["tree"]):
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        plot_scene(scenario, ax)
-        plot_tree(np.asarray(info["tree"]), truth, ax)
-        ax.set_title(f"{label}: search tree and chosen paths")
-        written.append(_save(fig, out / f"{prefix}tree.png"))
-    return written
+    figures = figure_set(evaluation, trajectory, scenario, info, label)
+    return [_save(fig, out / f"{prefix}{name}") for name, fig in figures]
 
 
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside the axes included
     _plt().close(fig)
     return path

@@ -34,7 +34,7 @@ obeys RMS² = common² + relative²/4 exactly; a thesis row whose RMS
 inter-vehicle measurement, which sees only r.
 
 Writes ``DIR/report.md``, ``DIR/reproduction.json`` and the figures of chapter 4
-(``fig_<case>_paths.png``, ``_paths_3d.png``, ``_errors.png``,
+(``fig_<case>_paths.png``, ``_paths_xt.png``, ``_errors.png``,
 ``_final_error_hist.png``, ``_tree.png`` for the tree planners,
 ``boxplot_types.png`` as Fig. 4.16 and ``boxplot_rows.png`` over every row),
 as one output set (:mod:`planner.app.output`).  The run time is printed and

@@ -242,3 +242,40 @@ def test_families_mode_output_unchanged(example, tmp_path, capsys):
     )
     assert "| straight | 1/1 |" in text
     assert capsys.readouterr().out.strip() == text.strip()
+
+
+def test_convergence_bands_are_median_and_spread_of_the_runs_with_a_plan(example):
+    series = [
+        (np.array([1.0, 3.0]), np.array([10.0, 8.0])),
+        (np.array([2.0]), np.array([12.0])),
+        (np.array([0.5, 2.5]), np.array([9.0, 6.0])),
+    ]
+    grid = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    median, low, high, count = example.convergence_bands(series, grid)
+    assert count.tolist() == [0, 2, 3, 3, 3]
+    assert np.isnan(median[0]) and np.isnan(low[0]) and np.isnan(high[0])
+    assert median[1:].tolist() == [9.5, 10.0, 8.0, 8.0]
+    assert low[1:].tolist() == [9.0, 9.0, 6.0, 6.0]
+    assert high[1:].tolist() == [10.0, 12.0, 12.0, 12.0]
+
+
+def test_convergence_plot_has_a_median_and_band_per_planner_and_legend_outside(example):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = (np.array([0.5, 1.5]), np.array([10.0, 9.0]))
+    progress = {"geometric_rrt-cost": [run, run], "geometric_RRTstar": [run]}
+    fig, ax = plt.subplots()
+    example.plot_convergence(progress, ax)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == [
+        "geometric_rrt-cost: median of 2 runs (band: min–max)",
+        "geometric_RRTstar: median of 1 runs (band: min–max)",
+    ]
+    assert len(ax.collections) == 2  # one band per planner
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert legend.x0 >= ax.get_window_extent().x1  # beside the data, not over it
+    plt.close(fig)

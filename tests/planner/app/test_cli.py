@@ -79,7 +79,7 @@ def test_tree_planner_bounded_by_iterations_is_reproducible(tmp_path):
 def test_figures_are_written(tmp_path):
     out = tmp_path / "fig"
     assert main(["--planner", "straight", "--runs", "5", "--out", str(out), "--quiet"]) == 0
-    for name in ("paths.png", "paths_3d.png", "errors.png", "final_error_hist.png"):
+    for name in ("paths.png", "paths_xt.png", "errors.png", "final_error_hist.png"):
         assert (out / name).stat().st_size > 1000
 
 

@@ -161,7 +161,7 @@ def test_main_writes_the_report_and_figures(rep, tmp_path, monkeypatch, capsys):
     assert rep.main(["--out", str(out), "--runs", "5", "--quiet"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert {"report.md", "reproduction.json", "boxplot_types.png", "boxplot_rows.png"} <= set(names)
-    for kind in ("paths", "paths_3d", "errors", "final_error_hist"):
+    for kind in ("paths", "paths_xt", "errors", "final_error_hist"):
         assert f"fig_straight_{kind}.png" in names
         assert f"fig_diff-615-667-thesisA_{kind}.png" in names
     report = (out / "report.md").read_text()
