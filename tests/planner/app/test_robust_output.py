@@ -198,7 +198,7 @@ def test_interrupt_while_writing_keeps_the_old_set(tmp_path, capsys, monkeypatch
     capsys.readouterr()
     from planner.app import figures
 
-    def interrupted(out_dir, *args):
+    def interrupted(out_dir, *args, **kwargs):
         (out_dir / "paths.png").write_bytes(b"half a figure")
         raise KeyboardInterrupt
 
