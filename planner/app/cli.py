@@ -157,6 +157,10 @@ def build_parser(prog: str = "plan.py") -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--animation", action="store_true",
+        help="also write flight.gif: run 1 animated, 3σ ellipses, range links lit (a few s)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bars; log level error")
     logs.add_arguments(p)
     return p
@@ -282,6 +286,10 @@ def _run(args: argparse.Namespace) -> int:
             from planner.app.figures import save_figures
 
             save_figures(out.staging, evaluation, traj, scenario, result.info, label=name)
+        if args.animation:
+            from planner.app.figures import save_animation
+
+            save_animation(out.staging / "flight.gif", evaluation, traj, scenario, label=name)
         written = out.commit()
     print(_summary(metrics))
     print("\nwrote " + ", ".join(str(args.out / p.name) for p in written))

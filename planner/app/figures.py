@@ -360,6 +360,118 @@ def save_figures(
     return [_save(fig, out / f"{prefix}{name}") for name, fig in figures]
 
 
+def save_animation(
+    path: Path,
+    evaluation: Any,
+    trajectory: Any,
+    scenario: Any,
+    label: str = "",
+    frames: int = 70,
+    fps: int = 10,
+) -> Path:
+    """An animated GIF of run 1: true and estimated vehicles, 3σ ellipses, range links lit.
+
+    Each frame shows every vehicle's true position (filled) with its trail, its
+    estimate (hollow) and the filter's 3σ position ellipse, magnified so that it
+    reads at the workspace's scale (the factor is in the title); a link is drawn
+    solid while its pair measures range (true distance ≤ the link's range) and
+    faint dotted otherwise; a beacon's line to a vehicle shows while the vehicle
+    hears it.  ``frames`` instants evenly spread over the flight, ``fps`` per second.
+    """
+    from matplotlib.patches import Ellipse
+    from PIL import Image
+
+    plt = _plt()
+    label = label or trajectory.planner
+    res = evaluation.result
+    truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
+    true_xy, est_xy = layout.positions(truth), layout.positions(est)
+    n = true_xy.shape[1]
+    index = layout.position_idx(n)
+    steps = np.unique(np.linspace(0, len(t) - 1, frames).round().astype(int))
+    # 3σ ellipses are metres wide on a kilometres-wide map: magnify them to be seen
+    sigma = np.sqrt(max(float(np.max(np.trace(cov[:, index[0]][:, :, index[0]], axis1=1,
+                                              axis2=2))), 1e-12))  # fmt: skip
+    span = float(np.ptp(true_xy[..., 0]) + np.ptp(true_xy[..., 1]))
+    scale = max(1.0, round(0.05 * span / (3.0 * sigma)))
+
+    fig, ax = plt.subplots(figsize=(10, 4.8), dpi=80)
+    plot_scene(scenario, ax)
+    for i in range(n):
+        ax.plot(*true_xy[:, i].T, color=color(i), lw=0.6, alpha=0.25)
+    links = scenario.range_links()
+    link_lines = [ax.plot([], [], color="0.2", lw=1.2)[0] for _ in links]
+    beacon_lines = [[ax.plot([], [], color=BEACON_COLOR, lw=0.8, ls="--")[0] for _ in range(n)]
+                    for _ in scenario.beacons]  # fmt: skip
+    trails, trues, ests, ellipses = [], [], [], []
+    for i in range(n):
+        c = color(i)
+        trails.append(ax.plot([], [], color=c, lw=1.8)[0])
+        trues.append(ax.plot([], [], "o", color=c, ms=7, label=f"vehicle {i + 1} true")[0])
+        ests.append(ax.plot([], [], "o", mfc="none", mec=c, ms=9, mew=1.5,
+                            label=f"vehicle {i + 1} estimate")[0])  # fmt: skip
+        ellipses.append(ax.add_patch(Ellipse((0, 0), 0, 0, fill=False, color=c, lw=1.0)))
+    ax.plot([], [], color="0.2", lw=1.2, label="range measured")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale()
+    legend_outside(ax)
+    title = ax.set_title(" ")
+
+    def draw(k: int) -> list:
+        for i in range(n):
+            trails[i].set_data(true_xy[: k + 1, i, 0], true_xy[: k + 1, i, 1])
+            trues[i].set_data([true_xy[k, i, 0]], [true_xy[k, i, 1]])
+            ests[i].set_data([est_xy[k, i, 0]], [est_xy[k, i, 1]])
+            block = cov[k][np.ix_(index[i], index[i])]
+            values, vectors = np.linalg.eigh(0.5 * (block + block.T))
+            width, height = 2 * 3 * scale * np.sqrt(np.maximum(values[::-1], 0.0))
+            ellipses[i].set_center(est_xy[k, i])
+            ellipses[i].set_width(width)
+            ellipses[i].set_height(height)
+            ellipses[i].set_angle(np.degrees(np.arctan2(vectors[1, -1], vectors[0, -1])))
+        for line, link in zip(link_lines, links, strict=True):
+            a, b = true_xy[k, link.pair[0]], true_xy[k, link.pair[1]]
+            measured = np.hypot(*(b - a)) <= link.max_range
+            line.set_data([a[0], b[0]], [a[1], b[1]])
+            line.set_linestyle("-" if measured else ":")
+            line.set_alpha(0.9 if measured else 0.25)
+        for lines, beacon in zip(beacon_lines, scenario.beacons, strict=True):
+            for i, line in enumerate(lines):
+                heard = np.hypot(*(true_xy[k, i] - beacon.position)) <= beacon.max_range
+                points = [beacon.position, true_xy[k, i]] if heard else [[np.nan] * 2] * 2
+                line.set_data(*np.transpose(points))
+        title.set_text(f"{label} on {scenario.name}, run 1 of {res.runs}: t = {t[k]:5.1f} s "
+                       f"(3σ ellipses × {scale:g})")  # fmt: skip
+        return [*trails, *trues, *ests, *ellipses, *link_lines, title]
+
+    # The map, the full paths and the legend are drawn once; each frame blits only
+    # what moves onto a copy of them (a full redraw per frame took 0.4 s).
+    moving = [*trails, *trues, *ests, *ellipses, *link_lines, title,
+              *(line for lines in beacon_lines for line in lines)]  # fmt: skip
+    for artist in moving:
+        artist.set_animated(True)
+    fig.subplots_adjust(left=0.07, right=0.78, top=0.9, bottom=0.12)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k in steps:
+        canvas.restore_region(background)
+        for artist in draw(int(k)):
+            ax.draw_artist(artist)
+        for line in (line for lines in beacon_lines for line in lines):
+            ax.draw_artist(line)
+        canvas.blit(fig.bbox)
+        frame = np.asarray(canvas.buffer_rgba())[..., :3]
+        images.append(Image.fromarray(frame.copy()).quantize(colors=64))
+    plt.close(fig)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps),
+                   loop=0, optimize=True)  # fmt: skip
+    return path
+
+
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside the axes included

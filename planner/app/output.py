@@ -68,7 +68,7 @@ from pathlib import Path
 #: Suffixes of the files coopnav's tools write (plan.py: JSON, the per-run arrays
 #: runs.npz and figures; the sweep also a CSV table; the reproduction a Markdown
 #: report); an existing --out holding anything else is refused.
-OUTPUT_SUFFIXES = (".json", ".png", ".csv", ".npz", ".md")
+OUTPUT_SUFFIXES = (".json", ".png", ".csv", ".npz", ".md", ".gif")
 _DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 

@@ -63,3 +63,37 @@ def test_legends_sit_beside_the_data(figure_set, name):
     legend = ax.get_legend()
     assert legend is not None
     assert legend.get_window_extent().x0 >= ax.get_window_extent().x1
+
+
+def test_the_animation_is_a_gif_of_run_1(tmp_path):
+    from PIL import Image
+
+    scenario = load_scenario("thesis")
+    trajectory, _ = make_family("sine-diff", scenario)
+    evaluation = evaluate(trajectory, scenario, runs=3, seed=1)
+    path = figures.save_animation(
+        tmp_path / "flight.gif", evaluation, trajectory, scenario, label=LABEL, frames=4
+    )
+    with Image.open(path) as gif:
+        assert gif.format == "GIF" and gif.n_frames == 4
+        first = gif.convert("RGB").tobytes()
+        gif.seek(3)
+        assert gif.convert("RGB").tobytes() != first  # the vehicles move
+
+
+def test_plan_animation_flag_writes_flight_gif_and_a_rerun_accepts_it(tmp_path, monkeypatch):
+    from planner.app import cli
+
+    calls = []
+
+    def fake(path, *args, **kwargs):  # the real one is tested above; keep this fast
+        calls.append(kwargs["label"])
+        path.write_bytes(b"GIF89a")
+        return path
+
+    monkeypatch.setattr(figures, "save_animation", fake)
+    args = ["--planner", "straight", "--runs", "5", "--no-plots", "--quiet", "--animation"]
+    out = tmp_path / "o"
+    assert cli.main([*args, "--out", str(out)]) == 0
+    assert (out / "flight.gif").exists() and calls == ["straight"]
+    assert cli.main([*args, "--out", str(out)]) == 0  # an output set may hold the GIF
