@@ -356,10 +356,26 @@ def median_seed(per_seed: list[dict[str, Any]]) -> int | None:
     return done[(len(done) - 1) // 2][1] if done else None
 
 
-def verdict(row: ThesisRow, mean: float) -> str:
-    """``agrees`` when our mean is within :data:`AGREE_RTOL` of the thesis's, else ``±x%``."""
+def verdict(row: ThesisRow, mean: float, var: float, runs: int) -> str:
+    """Our mean against the thesis's, in Monte Carlo standard errors of the difference.
+
+    ``agrees within 2 SE (+1.3 SE)`` when the two means differ by at most two
+    standard errors (:func:`z_score`: ours of ``runs`` runs, the thesis's of
+    :data:`THESIS_RUNS`); otherwise the relative difference and its size in SE,
+    ``+100% (+41.2 SE)``, with ``close:`` in front when it is within
+    :data:`AGREE_RTOL` (significant, but small).
+    """
+    z = z_score(row, {"mean": mean, "var": var}, runs)
+    if abs(z) <= 2:
+        return f"agrees within 2 SE ({z:+.1f} SE)"
     rel = (mean - row.mean) / row.mean
-    return "agrees" if abs(rel) <= AGREE_RTOL else f"{rel:+.0%}"
+    close = "close: " if abs(rel) <= AGREE_RTOL else ""
+    return f"{close}{rel:+.0%} ({z:+.1f} SE)"
+
+
+def agrees(text: str) -> bool:
+    """Whether a :func:`verdict` says the means agree."""
+    return text.startswith("agrees")
 
 
 def _percent(fraction: float) -> str:
@@ -393,13 +409,11 @@ def explain(row: ThesisRow, m: dict[str, Any], horizon: float, runs: int) -> str
         removed = (common_dr - common) / common_dr
         need = (common_dr - row.thesis_rms) / common_dr
         parts.append(
-            f"the thesis's RMS √(mean²+var) = {row.thesis_rms:.2f} m is below our common-mode "
-            f"RMS alone, {common:.2f} m (RMS² = common² + relative²/4 for a pair; ours "
-            f"{m['rms']:.2f}² = {common:.2f}² + {rel_ekf:.2f}²/4). The ranges cut the relative "
-            f"error from {rel_dr:.2f} to {rel_ekf:.2f} m, but the common mode, a translation of "
-            "the pair that no inter-vehicle measurement sees, is lowered only through the "
-            f"correlation of the two drifts: here from dead reckoning's {common_dr:.2f} m by "
-            f"{_percent(removed)}; the thesis's number needs {_percent(need)}"
+            f"below the common-mode limit (above): the thesis's RMS {row.thesis_rms:.2f} m is "
+            f"under our common-mode RMS alone, {common:.2f} m (ours {m['rms']:.2f}² = "
+            f"{common:.2f}² + {rel_ekf:.2f}²/4; relative {rel_dr:.2f} → {rel_ekf:.2f} m); the "
+            f"EKF removes {_percent(removed)} of dead reckoning's {common_dr:.2f} m common mode, "
+            f"the thesis's number needs {_percent(need)}"
         )
     elif row.thesis_rms > math.hypot(common_dr, rel_dr / 2):
         parts.append(
@@ -572,11 +586,15 @@ def run_case(
         "thesis": {"mean": case.row.mean, "var": case.row.var, "rms": case.row.thesis_rms},
         "measured": summary,
         "per_seed": per_seed if over_seeds else [],
-        "verdict": verdict(case.row, summary["mean"]) if summary["evaluated"] else "no plan",
+        "verdict": (
+            verdict(case.row, summary["mean"], summary["var"], runs)
+            if summary["evaluated"]
+            else "no plan"
+        ),
         "explanation": "",
         "figures": [],
     }
-    if record["verdict"] != "agrees" or summary.get("violations"):
+    if not agrees(record["verdict"]) or summary.get("violations"):
         record["explanation"] = explain(case.row, summary, scenario.horizon, runs)
     errors = None
     if pick is not None:
@@ -677,13 +695,6 @@ def _measured_cell(rec: dict[str, Any] | None) -> str:
     return cell
 
 
-def _arrival(rec: dict[str, Any] | None) -> str:
-    """The last vehicle's arrival [s] of a record, ``–`` without one."""
-    if rec is None or not rec["measured"]["evaluated"]:
-        return "–"
-    return f"{max(rec['measured']['arrival_time_s']):.1f}"
-
-
 def _seeds_cell(row: ThesisRow, rec: dict[str, Any] | None) -> str:
     """A tree planner's median over seeds, with the number solved and the spread of the mean."""
     if rec is None:
@@ -697,51 +708,51 @@ def _seeds_cell(row: ThesisRow, rec: dict[str, Any] | None) -> str:
 
 
 def table_markdown(table: str, records: list[dict[str, Any]]) -> str:
-    """Thesis Table ``table`` beside ours: one line per thesis row."""
+    """Thesis Table ``table``'s family rows beside ours: one line per thesis row.
+
+    Seven columns, each meaning one thing; the amplitudes we solved and every
+    arrival are in the evidence table, the sampling rows in :func:`sampling_markdown`.
+    """
     by = {(r["row"], r["variant"]): r for r in records}
     head = (
         "| motion | transition | λ1 / λ2 [m] | thesis A1 / A2 [m] | thesis mean ± var | "
-        "ours, A solved for the deadline: A1 / A2 [m] | mean ± var | ours, thesis A "
-        "(RRT: the thesis's arrival as the horizon): mean ± var | arrival, solved / thesis A "
-        "(RRT: 140 s / thesis horizon) [s] |"
+        "ours, A solved for the deadline | ours, thesis A |"
     )
-    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
+    lines = [head, "|---|---|---|---|---|---|---|"]
     for row in THESIS_ROWS:
-        if table not in row.tables:
+        if table not in row.tables or row.tree:
             continue
         thesis = f"{row.mean:g} ± {row.var:g}"
         if row.sinusoid:
             solved, given = by.get((row.key, DEADLINE)), by.get((row.key, THESIS_AMPLITUDES))
-            amps = _pair(solved["measured"].get("amplitudes", [])) if solved else "–"
-            arrivals = " / ".join(
-                f"{max(r['measured']['arrival_time_s']):.1f}"
-                if r and r["measured"]["evaluated"]
-                else "–"
-                for r in (solved, given)
-            )
-            cells = [
-                row.motion,
-                row.transition,
-                _pair(row.wavelengths, "g"),
-                _pair(row.amplitudes, "g"),
-                thesis,
-                amps,
-                _measured_cell(solved),
-                _measured_cell(given),
-                arrivals,
-            ]
+            cells = [row.motion, row.transition, _pair(row.wavelengths, "g"),
+                     _pair(row.amplitudes, "g"), thesis, _measured_cell(solved),
+                     _measured_cell(given)]  # fmt: skip
         else:
-            if row.tree:
-                recs = [by.get((row.key, SEEDS)), by.get((row.key, THESIS_HORIZON))]
-                ours, longer = (_seeds_cell(row, r) for r in recs)
-                arrival = " / ".join(_arrival(r) for r in recs) + " (median)"
-                cells = [row.motion, row.transition, "NA", "NA", thesis, "–", ours, longer,
-                         arrival]  # fmt: skip
-            else:
-                rec = by.get((row.key, AS_IS))
-                cells = [row.motion, f"{row.transition} ({row.scenario})", "NA", "NA", thesis,
-                         "–", _measured_cell(rec), "–", _arrival(rec)]  # fmt: skip
+            rec = by.get((row.key, AS_IS))
+            cells = [row.motion, f"{row.transition} ({row.scenario})", "–", "–", thesis,
+                     _measured_cell(rec), "–"]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def sampling_markdown(records: list[dict[str, Any]]) -> str:
+    """The thesis's sampling-planner rows beside ours, with our 140 s deadline and its horizon."""
+    by = {(r["row"], r["variant"]): r for r in records}
+    lines = [
+        "| thesis row | thesis mean ± var | ours, 140 s deadline | ours, the thesis's arrival "
+        "as the horizon |",
+        "|---|---|---|---|",
+    ]
+    for row in THESIS_ROWS:
+        if not row.tree:
+            continue
+        recs = [by.get((row.key, SEEDS)), by.get((row.key, THESIS_HORIZON))]
+        if all(r is None for r in recs):
+            continue
+        deadline, horizon = (_seeds_cell(row, r) for r in recs)
+        thesis = f"{row.mean:g} ± {row.var:g}"
+        lines.append(f"| {row.note} | {thesis} | {deadline} | {horizon} |")
     return "\n".join(lines)
 
 
@@ -778,27 +789,31 @@ def evidence_markdown(records: list[dict[str, Any]]) -> str:
 
 
 def figures_markdown(records: list[dict[str, Any]], boxplots: list[str]) -> str:
-    """The figure sets, by the thesis figure numbers they reproduce."""
+    """Every figure, embedded, under the case and the thesis figures it reproduces."""
     rows = {r.key: r for r in THESIS_ROWS}
-    lines = ["| thesis figures | case | files |", "|---|---|---|"]
+    parts = []
     for r in records:
         if r["figures"]:
-            figs = rows[r["row"]].figures
-            lines.append(
-                f"| {figs} | {r['key']} | " + ", ".join(f"`{f}`" for f in r["figures"]) + " |"
-            )
-    if "boxplot_types.png" in boxplots:
-        lines.append("| 4.16 | trajectory types | `boxplot_types.png` |")
-    if "boxplot_rows.png" in boxplots:
-        lines.append("| – | every case | `boxplot_rows.png` |")
-    images = [
-        f"![{name}]({name})"
-        for r in records
-        for name in r["figures"]
-        if name.endswith("_paths.png")
-    ]
-    images += [f"![{name}]({name})" for name in boxplots]
-    return "\n".join(lines) + "\n\n" + "\n".join(images)
+            parts.append(f"### {r['key']} (thesis Fig. {rows[r['row']].figures})\n")
+            parts += [f"![{r['key']}: {name}]({name})\n" for name in r["figures"]]
+    titles = {"boxplot_types.png": "Trajectory types (thesis Fig. 4.16)",
+              "boxplot_rows.png": "Every case"}  # fmt: skip
+    for name in boxplots:
+        parts.append(f"### {titles.get(name, name)}\n\n![{name}]({name})\n")
+    return "\n".join(parts)
+
+
+#: The one explanation of why range-only rows cannot reach some thesis numbers.
+COMMON_MODE = (
+    "For a pair, RMS² = common² + relative²/4 exactly, where the common mode is "
+    "‖(e1 + e2)/2‖ and the relative error ‖e2 − e1‖. The ranges fix the relative "
+    "error (about 36 m → 2.5 m). The common mode is a translation of the pair that no "
+    "inter-vehicle measurement sees: the EKF lowers it only through the correlation of "
+    "the two vehicles' drifts, which is zero when the drifts are alike (the same heading "
+    "history, or mirror images). So a thesis row whose RMS √(mean² + var) is below our "
+    "common-mode RMS cannot be reached by inter-vehicle measurements at all; the rows "
+    "below that say *below the common-mode limit* are such rows."
+)
 
 
 def report_markdown(
@@ -821,8 +836,11 @@ def report_markdown(
         f"{args['time_limit']:g} s each). Noise: σv = {noise.sigma_speed} m/s, "
         f"σω = {noise.sigma_turn_rate} rad/s, σρ = {noise.sigma_range} m, range only. "
         '"mean ± var" is the thesis\'s convention: the mean and the variance of the final '
-        'position error [m, m²], ours averaged over the two vehicles. "agrees": within '
-        f"{AGREE_RTOL:.0%} of the thesis's mean. A sinusoid row is run twice: with the "
+        'position error [m, m²], ours averaged over the two vehicles. "agrees within 2 SE": '
+        "the two means differ by at most two standard errors of their difference "
+        f"(√(var / runs) each, the thesis's of {THESIS_RUNS} runs); otherwise the verdict gives "
+        f'the difference in % and in SE ("close:" within {AGREE_RTOL:.0%}). A sinusoid row '
+        "is run twice: with the "
         "amplitudes solved so that both vehicles arrive at the 140 s deadline, and with the "
         "thesis's amplitudes flown at 30 m/s, arriving when they arrive (a late arrival is "
         "evaluated anyway and marked late). A sampling-planner row is run with our 140 s "
@@ -836,6 +854,10 @@ def report_markdown(
         "",
         table_markdown("4.2", records),
         "",
+        "## The sampling planners",
+        "",
+        sampling_markdown(records),
+        "",
         "The straight and RRT rows appear in both thesis tables with the same numbers. The "
         'thesis\'s table labels its three sampling rows "RRT, RRT, Iterative Sampling"; its '
         "text (§4.8–4.10) gives RRT 5.57 m (arrival about 170 s), iterative sampling 21.36 m "
@@ -843,16 +865,18 @@ def report_markdown(
         "`rrt-iterative` and `rrt-cost` by the text. §4.6 gives 3.38 m for the 615.38/666.67 "
         "different-wavelength case, the table 2.974 m.",
         "",
+        "## The common-mode limit",
+        "",
+        COMMON_MODE,
+        "",
         "## Findings",
         "",
         *[f"* {line}" for line in findings(records)],
         "",
         "## Evidence per case",
         "",
-        "Common mode: ‖(e1 + e2)/2‖, relative: ‖e2 − e1‖, RMS over the runs, for the EKF and "
-        "for dead reckoning on the same noise (`formation_error`). For a pair, "
-        "RMS² = common² + relative²/4 exactly, so a thesis row whose RMS is below our "
-        "common-mode RMS cannot be reached by inter-vehicle measurements.",
+        "Common mode and relative error as RMS over the runs, for the EKF and for dead "
+        "reckoning on the same noise (`formation_error`); see the common-mode limit above.",
         "",
         evidence_markdown(records),
         "",

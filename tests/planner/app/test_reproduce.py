@@ -69,11 +69,18 @@ def test_case_scenario_sets_the_wavelengths_and_only_the_thesis_variant_its_ampl
     assert rep.case_scenario(rep.Case(rrt, rep.THESIS_HORIZON)).horizon == rrt.arrival == 170.0
 
 
-def test_thesis_rms_and_verdict(rep):
+def test_thesis_rms_and_verdict_in_standard_errors(rep):
     row = _row(rep, "diff-615-667")
     assert row.thesis_rms == pytest.approx(math.sqrt(2.974**2 + 4.86))
-    assert rep.verdict(row, 2.974 * (1 + rep.AGREE_RTOL / 2)) == "agrees"
-    assert rep.verdict(row, 2.974 * 2) == "+100%"
+    # SE of the difference: √(var / runs + 4.86 / 1000)
+    se = math.sqrt(5.0 / 1000 + 4.86 / 1000)
+    assert rep.verdict(row, 2.974 + 1.5 * se, 5.0, 1000) == "agrees within 2 SE (+1.5 SE)"
+    assert rep.verdict(row, 2.974 * 2, 5.0, 1000) == f"+100% ({2.974 / se:+.1f} SE)"
+    # 5% off but 3 SE away: significant, though within the 10% tolerance
+    assert rep.verdict(row, 2.974 * 1.05, 0.1, 1000).startswith("close: +5% (")
+    # the same 10% difference agrees at 10 runs, where the SE is large
+    assert rep.agrees(rep.verdict(row, 2.974 * 1.1, 5.0, 10))
+    assert not rep.agrees(rep.verdict(row, 2.974 * 1.1, 5.0, 1000))
 
 
 def test_median_seed_and_the_spread(rep):
@@ -97,7 +104,7 @@ def test_a_family_case_measures_the_split_and_its_amplitudes(rep):
     # RMS² = common² + relative²/4, exactly, for a pair
     common, relative = m["common_rmse"][0], m["relative_rmse"][0]
     assert m["rms"] ** 2 == pytest.approx(common**2 + relative**2 / 4, rel=1e-9)
-    assert record["verdict"] != "agrees" and "common-mode" in record["explanation"]
+    assert not rep.agrees(record["verdict"]) and "common-mode limit" in record["explanation"]
 
 
 def test_a_family_that_breaks_the_scenario_is_evaluated_and_labelled(rep):
@@ -136,8 +143,10 @@ def test_the_report_lists_every_thesis_row_beside_ours(rep):
     for table in ("4.1", "4.2"):
         body = text.split(f"## Table {table}\n\n", 1)[1].split("\n\n", 1)[0]
         lines = body.splitlines()[2:]
-        assert len(lines) == 11
-        for row, line in zip([r for r in rep.THESIS_ROWS if table in r.tables], lines, strict=True):
+        rows = [r for r in rep.THESIS_ROWS if table in r.tables and not r.tree]
+        assert len(lines) == len(rows) == 8
+        assert all(line.count("|") == 8 for line in lines)  # seven columns
+        for row, line in zip(rows, lines, strict=True):
             assert f"| {row.mean:g} ± {row.var:g} |" in line
             assert line.startswith(f"| {row.motion} | {row.transition}")
             if row.sinusoid:  # both variants measured, beside the thesis's amplitudes
@@ -145,7 +154,11 @@ def test_the_report_lists_every_thesis_row_beside_ours(rep):
                     r"\| \d+\.\d\d ± \d+\.\d[^|]* \| \d+\.\d\d ± \d+\.\d[^|]* \|", line
                 )
                 assert " / ".join(f"{a:g}" for a in row.amplitudes) in line
-    assert "`rrt`: " in text
+    sampling = text.split("## The sampling planners\n\n", 1)[1].split("\n\n", 1)[0]
+    assert "`rrt`: " in sampling and len(sampling.splitlines()) == 3  # measured: rrt only
+    # the common-mode argument once, the rows refer to it
+    assert text.count("no inter-vehicle measurement sees") == 1
+    assert "below the common-mode limit (above)" in text
     # one evidence line per case, each with its common-mode split
     evidence = text.split("## Evidence per case", 1)[1].split("## Disagreements", 1)[0]
     assert all(f"| {r['key']} |" in evidence for r in records)
@@ -165,6 +178,9 @@ def test_main_writes_the_report_and_figures(rep, tmp_path, monkeypatch, capsys):
         assert f"fig_straight_{kind}.png" in names
         assert f"fig_diff-615-667-thesisA_{kind}.png" in names
     report = (out / "report.md").read_text()
+    for name in names:  # every figure embedded, not listed by name
+        if name.endswith(".png"):
+            assert f"]({name})" in report, name
     seconds = re.search(r"\*\*(\d+) s\*\* \(", report)
     assert seconds is not None
     printed = capsys.readouterr().out
