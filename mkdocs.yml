@@ -54,3 +54,4 @@ nav:
       - Extending coopnav: developer/extending.md
       - Parts and plug-ins: parts.md
       - Testing: developer/testing.md
+      - OMPL 2.0.1 notes: developer/ompl-notes.md
