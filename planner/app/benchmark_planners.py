@@ -215,10 +215,12 @@ def plot_convergence(progress: dict[str, list], ax=None) -> list:
         median, low, high, _ = convergence_bands(series, grid)
         band = ax.fill_between(grid, low, high, step="post", color=c, alpha=0.15, lw=0)
         artists.append(band)
-        label = f"{name}: median of {len(series)} runs (band: min–max)"
+        runs = f"{len(series)} run" + ("s" if len(series) != 1 else "")
+        label = f"{name}: median of {runs} with a plan (band: min–max)"
         artists += ax.step(grid, median, where="post", color=c, lw=2.0, label=label)
     ax.set_xlabel("time since the run started [s]")
     ax.set_ylabel("best predicted final error [m] (mean over vehicles)")
+    ax.ticklabel_format(axis="y", useOffset=False)  # metres, not an offset of 1e-11
     ax.grid(alpha=0.3)
     if progress:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")

@@ -271,8 +271,8 @@ def test_convergence_plot_has_a_median_and_band_per_planner_and_legend_outside(e
     example.plot_convergence(progress, ax)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == [
-        "geometric_rrt-cost: median of 2 runs (band: min–max)",
-        "geometric_RRTstar: median of 1 runs (band: min–max)",
+        "geometric_rrt-cost: median of 2 runs with a plan (band: min–max)",
+        "geometric_RRTstar: median of 1 run with a plan (band: min–max)",
     ]
     assert len(ax.collections) == 2  # one band per planner
     fig.canvas.draw()
