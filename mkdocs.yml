@@ -11,6 +11,17 @@ theme:
   features:
     - navigation.sections
     - content.code.copy
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            heading_level: 3
+            members_order: source
 markdown_extensions:
   - tables
   - admonition
@@ -33,6 +44,7 @@ nav:
       - Scenario format: scenario.md
       - Outputs: outputs.md
       - Library use: library.md
+      - API reference: api.md
   - The method:
       - The model: model.md
       - Planners: planners.md

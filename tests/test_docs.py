@@ -164,6 +164,15 @@ def test_the_reference_defaults_come_from_the_thesis_preset():
     assert "| `noise.sigma_turn_rate` | rad/s | turn-rate odometry noise σω | `0.003` |" in table
 
 
+def test_the_api_reference_renders_the_library_functions(site):
+    page = _page(site, "api")
+    for name in ("make_problem", "make_planner", "solution_trajectory", "predicted_final_error",
+                 "evaluate"):  # fmt: skip
+        assert f'id="planner.{name}"' in page, name
+    assert 'id="planner.problem.scenario.load_scenario"' in page
+    assert 'id="planner.refine.refine"' in page
+
+
 # --------------------------------------------------------------------------- commands
 
 

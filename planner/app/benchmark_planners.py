@@ -15,7 +15,7 @@ seeds (the deterministic families once), then evaluates every plan with
 
 Usage::
 
-    python examples/benchmark_planners.py [--seeds 10] [--time-limit 5] [--runs 1000]
+    coopnav benchmark [--seeds 10] [--time-limit 5] [--runs 1000]
         [--scenarios thesis examples/scenarios/obstacles.toml] [--planners ...] [--out DIR]
         [--ompl-benchmark [--max-iterations N]]
 

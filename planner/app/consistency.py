@@ -7,7 +7,7 @@ runs in the hundreds).
 
 Usage::
 
-    python examples/consistency.py [--runs 200] [--seed 5]
+    coopnav consistency [--runs 200] [--seed 5]
 """
 
 from __future__ import annotations

@@ -46,7 +46,7 @@ to ``--out``.
 
 Usage::
 
-    python examples/observability_report.py [--out examples/output/observability]
+    coopnav observability [--out examples/output/observability]
         [--scenario thesis | FILE.toml] [--runs 1000] [--seed 1] [--radii 1 10 50]
 """
 
