@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 
 from estimation.plugins import PluginError
 from planner import registry
+from planner.app import logs
 from planner.app.output import OutputError, OutputSet
 from planner.app.studies import write_new
 from planner.costs import cost_names
@@ -63,8 +64,27 @@ EXIT_OK, EXIT_NO_PLAN, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MAX_SEED = 2**64 - 1
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows each option's default (``(default: 5.0)``), except ``None`` and flags."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "%(default)" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        if isinstance(action, argparse._CountAction | argparse._VersionAction):
+            return text
+        return super()._get_help_string(action)
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit 2, like every bad input."""
+    """An argument parser whose errors are one line and exit 2, like every bad input.
+
+    Its help shows the defaults (:class:`HelpFormatter`).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:
         """Print ``prog: error: message`` and exit 2."""
@@ -100,11 +120,11 @@ def positive_float(text: str) -> float:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``plan.py`` argument parser (choices come from the planner registry)."""
+def build_parser(prog: str = "plan.py") -> argparse.ArgumentParser:
+    """The ``plan.py`` / ``coopnav plan`` argument parser (choices come from the registry)."""
     names = registry.names()
     p = OneLineParser(
-        prog="plan.py",
+        prog=prog,
         description="Plan paths for a team of cooperating Dubins vehicles and evaluate the "
         "navigation error at the goal by Monte Carlo.",
         epilog=f"costs ([planners.NAME.cost] mode): {', '.join(cost_names())}",
@@ -112,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scenario",
         default="thesis",
-        help=f"TOML file or preset ({', '.join(PRESETS)}); default: thesis",
+        help=f"TOML file or preset ({', '.join(PRESETS)})",
     )
     p.add_argument(
         "--planner",
@@ -134,10 +154,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=_seed, default=1, help="seed (1 to 2**64 - 1) of planner and noise"
     )
-    p.add_argument("--time-limit", type=positive_float, default=5.0, help="planning time [s]")
+    p.add_argument(
+        "--time-limit", type=positive_float, default=5.0,
+        help="planning time [s], search and refinement together",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--animation", action="store_true",
+        help="also write flight.gif: run 1 animated, 3σ ellipses, range links lit (a few s)",
+    )  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bars; log level error")
+    logs.add_arguments(p)
     return p
 
 
@@ -219,10 +247,10 @@ def exit_code(body: Callable[[], int]) -> int:
         return EXIT_INTERRUPTED
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run ``plan.py``; returns the exit code (module docstring)."""
+def main(argv: list[str] | None = None, prog: str = "plan.py") -> int:
+    """Run ``plan.py`` (``coopnav plan``); returns the exit code (module docstring)."""
     try:
-        parser = build_parser()  # lists the plug-ins: a broken one is bad input
+        parser = build_parser(prog)  # lists the plug-ins: a broken one is bad input
     except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -231,13 +259,21 @@ def main(argv: list[str] | None = None) -> int:
         args.refine = args.planner is None
     if args.planner is None:
         args.planner = registry.default_planner()
-    return exit_code(lambda: _run(args))
+    logs.configure(logs.level_of(args))
+
+    def body() -> int:
+        with logs.ompl_messages():
+            return _run(args)
+
+    return exit_code(body)
 
 
 def _run(args: argparse.Namespace) -> int:
     """Load, check ``--out``, plan, evaluate, write the set; the known errors propagate."""
     scenario = load_scenario(args.scenario)
     registry.check_tables(scenario)
+    logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
+                     scenario.n_vehicles)  # fmt: skip
 
     from planner.evaluation.metrics import plan_metrics
     from planner.evaluation.montecarlo import check_runs
@@ -259,7 +295,11 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_plots:
             from planner.app.figures import save_figures
 
-            save_figures(out.staging, evaluation, traj, scenario, result.info)
+            save_figures(out.staging, evaluation, traj, scenario, result.info, label=name)
+        if args.animation:
+            from planner.app.figures import save_animation
+
+            save_animation(out.staging / "flight.gif", evaluation, traj, scenario, label=name)
         written = out.commit()
     print(_summary(metrics))
     print("\nwrote " + ", ".join(str(args.out / p.name) for p in written))

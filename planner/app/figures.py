@@ -52,6 +52,11 @@ def _axes(ax: Any, projection: str | None = None) -> Any:
     return fig.add_subplot(111, projection=projection)
 
 
+def legend_outside(ax: Any, **kwargs: Any) -> Any:
+    """The axes' legend beside them, to the right, never over the data."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", **kwargs)
+
+
 def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
     """Paths of every vehicle in the plane, true (solid) and estimated (dashed) [m]."""
     ax = _axes(ax)
@@ -65,25 +70,43 @@ def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
         )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
     return artists
 
 
-def plot_paths_3d(truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, ax: Any = None) -> list:
-    """Paths as x–y–t curves, true and estimated."""
-    ax = _axes(ax, projection="3d")
+def plot_paths_time(
+    truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, axes: Any = None
+) -> list:
+    """Positions against time, x–t and y–t, of every vehicle: true solid, estimated dashed.
+
+    Two panels sharing the time axis, each at its own scale, so that a flight of
+    kilometres over minutes reads as it is (an x–y–t curve makes it a short line).
+
+    Parameters
+    ----------
+    truth, estimate : ndarray, shape (K+1, 3N)
+        One run's truth and estimate.
+    t : ndarray, shape (K+1,)
+        Time [s].
+    axes : pair of Axes, optional
+        Where to draw x–t and y–t.
+    """
+    if axes is None:
+        plt = _plt()
+        _, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
     artists = []
     true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
-    for i in range(true_xy.shape[1]):
-        c = color(i)
-        artists += ax.plot(*true_xy[:, i].T, t, c, label=f"vehicle {i + 1} true")
-        artists += ax.plot(
-            *est_xy[:, i].T, t, "--", color=c, alpha=0.7, label=f"vehicle {i + 1} estimate"
-        )
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("t [s]")
-    ax.legend(loc="best", fontsize="small")
+    for j, name in enumerate("xy"):
+        ax = axes[j]
+        for i in range(true_xy.shape[1]):
+            c = color(i)
+            artists += ax.plot(t, true_xy[:, i, j], c, label=f"vehicle {i + 1} true")
+            artists += ax.plot(t, est_xy[:, i, j], "--", color=c, alpha=0.7,
+                               label=f"vehicle {i + 1} estimate")  # fmt: skip
+        ax.set_ylabel(f"{name} [m]")
+        ax.grid(alpha=0.3)
+    legend_outside(axes[0])
+    axes[-1].set_xlabel("t [s]")
     return artists
 
 
@@ -125,7 +148,6 @@ def plot_position_errors(
         ax.set_ylabel(f"{name} error [m]")
         ax.grid(alpha=0.3)
     axes[0].set_title(f"vehicle {vehicle + 1}")
-    axes[0].legend(loc="upper left", fontsize="small")
     axes[-1].set_xlabel("t [s]")
     return artists
 
@@ -138,7 +160,7 @@ def plot_error_histogram(errors: np.ndarray, vehicle: int, ax: Any = None, bins:
     line = ax.axvline(mean, color="k", ls="--", label=f"mean {mean:.2f} m")
     ax.set_xlabel(f"vehicle {vehicle + 1} final position error [m]")
     ax.set_ylabel("runs")
-    ax.legend(loc="best", fontsize="small")
+    ax.set_title(f"vehicle {vehicle + 1}: mean {mean:.2f} m (dashed)", fontsize="medium")
     return [*patches, line]
 
 
@@ -213,7 +235,7 @@ def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
     ax.autoscale()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
     return artists
 
 
@@ -262,6 +284,59 @@ def plot_scene(scenario: Any, ax: Any) -> list:
     ]
 
 
+def figure_set(
+    evaluation: Any, trajectory: Any, scenario: Any, info: dict, label: str = ""
+) -> list[tuple[str, Any]]:
+    """The standard figures as ``(file name, figure)`` pairs (see :func:`save_figures`).
+
+    Every title starts with ``label`` (default: the trajectory's planner), the
+    scenario and the run shown: ``rrt-cost+refine on thesis, run 1 of 1000``.
+    """
+    plt = _plt()
+    label = label or trajectory.planner
+    res = evaluation.result
+    truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
+    head = f"{label} on {scenario.name}, run 1 of {res.runs}"
+    n = trajectory.n_vehicles
+    figures = []
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    plot_scene(scenario, ax)
+    plot_paths(truth, est, ax)
+    ax.set_title(f"{head}: true and estimated paths")
+    figures.append(("paths.png", fig))
+
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(10, 6))
+    plot_paths_time(truth, est, t, axes)
+    axes[0].set_title(f"{head}: x and y against time")
+    figures.append(("paths_xt.png", fig))
+
+    width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
+    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
+    for i in range(n):
+        plot_position_errors(t, truth, est, cov, i, axes[:, i])
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles[:2], names[:2], loc="lower center", ncol=2, fontsize="small",
+               bbox_to_anchor=(0.5, -0.04))  # fmt: skip
+    fig.suptitle(f"{head}: position error and the filter's ±3σ")
+    figures.append(("errors.png", fig))
+
+    fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
+    err = res.final_error()
+    for i in range(n):
+        plot_error_histogram(err[:, i], i, axes[0, i])
+    fig.suptitle(f"{label} on {scenario.name}: final position error over {res.runs} runs")
+    figures.append(("final_error_hist.png", fig))
+
+    if "tree" in info and len(info["tree"]):
+        fig, ax = plt.subplots(figsize=(10, 4.5))
+        plot_scene(scenario, ax)
+        plot_tree(np.asarray(info["tree"]), truth, ax)
+        ax.set_title(f"{label} on {scenario.name}: search tree and chosen paths")
+        figures.append(("tree.png", fig))
+    return figures
+
+
 def save_figures(
     out: Path,
     evaluation: Any,
@@ -273,58 +348,132 @@ def save_figures(
 ) -> list[Path]:
     """Write the standard figure set to ``out`` and return the paths written.
 
-    ``paths.png``, ``paths_3d.png``, ``errors.png``, ``final_error_hist.png`` and,
-    for a tree planner (``info["tree"]``), ``tree.png``; each name starts with
-    ``prefix`` (default none: plan.py's names) so that several sets can share a
-    directory.  ``label`` names the plan in the titles (default: its planner).
+    ``paths.png`` (the plane), ``paths_xt.png`` (x and y against time),
+    ``errors.png``, ``final_error_hist.png`` and, for a tree planner
+    (``info["tree"]``), ``tree.png``; each name starts with ``prefix`` (default
+    none: ``coopnav plan``'s names) so that several sets can share a directory.
+    ``label`` names the plan in the titles (default: its planner; ``coopnav plan``
+    gives the planner as ``metrics.json`` records it, e.g. ``rrt-cost+refine``).
+    Legends sit outside the axes.
     """
+    figures = figure_set(evaluation, trajectory, scenario, info, label)
+    return [_save(fig, out / f"{prefix}{name}") for name, fig in figures]
+
+
+def save_animation(
+    path: Path,
+    evaluation: Any,
+    trajectory: Any,
+    scenario: Any,
+    label: str = "",
+    frames: int = 70,
+    fps: int = 10,
+) -> Path:
+    """An animated GIF of run 1: true and estimated vehicles, 3σ ellipses, range links lit.
+
+    Each frame shows every vehicle's true position (filled) with its trail, its
+    estimate (hollow) and the filter's 3σ position ellipse, magnified so that it
+    reads at the workspace's scale (the factor is in the title); a link is drawn
+    solid while its pair measures range (true distance ≤ the link's range) and
+    faint dotted otherwise; a beacon's line to a vehicle shows while the vehicle
+    hears it.  ``frames`` instants evenly spread over the flight, ``fps`` per second.
+    """
+    from matplotlib.patches import Ellipse
+    from PIL import Image
+
     plt = _plt()
     label = label or trajectory.planner
     res = evaluation.result
     truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
-    written = []
+    true_xy, est_xy = layout.positions(truth), layout.positions(est)
+    n = true_xy.shape[1]
+    index = layout.position_idx(n)
+    steps = np.unique(np.linspace(0, len(t) - 1, frames).round().astype(int))
+    # 3σ ellipses are metres wide on a kilometres-wide map: magnify them to be seen
+    sigma = np.sqrt(max(float(np.max(np.trace(cov[:, index[0]][:, :, index[0]], axis1=1,
+                                              axis2=2))), 1e-12))  # fmt: skip
+    span = float(np.ptp(true_xy[..., 0]) + np.ptp(true_xy[..., 1]))
+    scale = max(1.0, round(0.05 * span / (3.0 * sigma)))
 
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.8), dpi=80)
     plot_scene(scenario, ax)
-    plot_paths(truth, est, ax)
-    ax.set_title(f"{label}: true and estimated paths (run 1)")
-    written.append(_save(fig, out / f"{prefix}paths.png"))
-
-    fig = plt.figure(figsize=(8, 6))
-    ax = fig.add_subplot(111, projection="3d")
-    plot_paths_3d(truth, est, t, ax)
-    if label != trajectory.planner:
-        ax.set_title(label)
-    written.append(_save(fig, out / f"{prefix}paths_3d.png"))
-
-    n = trajectory.n_vehicles
-    width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
-    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
     for i in range(n):
-        plot_position_errors(t, truth, est, cov, i, axes[:, i])
-    if label != trajectory.planner:
-        fig.suptitle(label)
-    written.append(_save(fig, out / f"{prefix}errors.png"))
-
-    fig, axes = plt.subplots(1, n, figsize=(width, 4), squeeze=False)
-    err = res.final_error()
+        ax.plot(*true_xy[:, i].T, color=color(i), lw=0.6, alpha=0.25)
+    links = scenario.range_links()
+    link_lines = [ax.plot([], [], color="0.2", lw=1.2)[0] for _ in links]
+    beacon_lines = [[ax.plot([], [], color=BEACON_COLOR, lw=0.8, ls="--")[0] for _ in range(n)]
+                    for _ in scenario.beacons]  # fmt: skip
+    trails, trues, ests, ellipses = [], [], [], []
     for i in range(n):
-        plot_error_histogram(err[:, i], i, axes[0, i])
-    head = "" if label == trajectory.planner else f"{label}: "
-    fig.suptitle(f"{head}final position error over {res.runs} runs")
-    written.append(_save(fig, out / f"{prefix}final_error_hist.png"))
+        c = color(i)
+        trails.append(ax.plot([], [], color=c, lw=1.8)[0])
+        trues.append(ax.plot([], [], "o", color=c, ms=7, label=f"vehicle {i + 1} true")[0])
+        ests.append(ax.plot([], [], "o", mfc="none", mec=c, ms=9, mew=1.5,
+                            label=f"vehicle {i + 1} estimate")[0])  # fmt: skip
+        ellipses.append(ax.add_patch(Ellipse((0, 0), 0, 0, fill=False, color=c, lw=1.0)))
+    ax.plot([], [], color="0.2", lw=1.2, label="range measured")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale()
+    legend_outside(ax)
+    title = ax.set_title(" ")
 
-    if "tree" in info and len(info["tree"]):
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        plot_scene(scenario, ax)
-        plot_tree(np.asarray(info["tree"]), truth, ax)
-        ax.set_title(f"{label}: search tree and chosen paths")
-        written.append(_save(fig, out / f"{prefix}tree.png"))
-    return written
+    def draw(k: int) -> list:
+        for i in range(n):
+            trails[i].set_data(true_xy[: k + 1, i, 0], true_xy[: k + 1, i, 1])
+            trues[i].set_data([true_xy[k, i, 0]], [true_xy[k, i, 1]])
+            ests[i].set_data([est_xy[k, i, 0]], [est_xy[k, i, 1]])
+            block = cov[k][np.ix_(index[i], index[i])]
+            values, vectors = np.linalg.eigh(0.5 * (block + block.T))
+            width, height = 2 * 3 * scale * np.sqrt(np.maximum(values[::-1], 0.0))
+            ellipses[i].set_center(est_xy[k, i])
+            ellipses[i].set_width(width)
+            ellipses[i].set_height(height)
+            ellipses[i].set_angle(np.degrees(np.arctan2(vectors[1, -1], vectors[0, -1])))
+        for line, link in zip(link_lines, links, strict=True):
+            a, b = true_xy[k, link.pair[0]], true_xy[k, link.pair[1]]
+            measured = np.hypot(*(b - a)) <= link.max_range
+            line.set_data([a[0], b[0]], [a[1], b[1]])
+            line.set_linestyle("-" if measured else ":")
+            line.set_alpha(0.9 if measured else 0.25)
+        for lines, beacon in zip(beacon_lines, scenario.beacons, strict=True):
+            for i, line in enumerate(lines):
+                heard = np.hypot(*(true_xy[k, i] - beacon.position)) <= beacon.max_range
+                points = [beacon.position, true_xy[k, i]] if heard else [[np.nan] * 2] * 2
+                line.set_data(*np.transpose(points))
+        title.set_text(f"{label} on {scenario.name}, run 1 of {res.runs}: t = {t[k]:5.1f} s "
+                       f"(3σ ellipses × {scale:g})")  # fmt: skip
+        return [*trails, *trues, *ests, *ellipses, *link_lines, title]
+
+    # The map, the full paths and the legend are drawn once; each frame blits only
+    # what moves onto a copy of them (a full redraw per frame took 0.4 s).
+    moving = [*trails, *trues, *ests, *ellipses, *link_lines, title,
+              *(line for lines in beacon_lines for line in lines)]  # fmt: skip
+    for artist in moving:
+        artist.set_animated(True)
+    fig.subplots_adjust(left=0.07, right=0.78, top=0.9, bottom=0.12)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k in steps:
+        canvas.restore_region(background)
+        for artist in draw(int(k)):
+            ax.draw_artist(artist)
+        for line in (line for lines in beacon_lines for line in lines):
+            ax.draw_artist(line)
+        canvas.blit(fig.bbox)
+        frame = np.asarray(canvas.buffer_rgba())[..., :3]
+        images.append(Image.fromarray(frame.copy()).quantize(colors=64))
+    plt.close(fig)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps),
+                   loop=0, optimize=True)  # fmt: skip
+    return path
 
 
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside the axes included
     _plt().close(fig)
     return path

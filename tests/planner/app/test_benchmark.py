@@ -1,4 +1,4 @@
-"""The OMPL benchmark database (issue 10, item 1): examples/benchmark_planners.py --ompl-benchmark.
+"""The OMPL benchmark database (issue 10, item 1): coopnav benchmark --ompl-benchmark.
 
 One small run (rrt-cost bounded by iterations, OMPL's RRTConnect by class name, two
 runs each, 50 Monte Carlo runs per plan) is shared by the database tests; every
@@ -9,7 +9,7 @@ limit is only a backstop.
 from __future__ import annotations
 
 import gc
-import importlib.util
+import importlib
 import math
 import sqlite3
 from pathlib import Path
@@ -27,12 +27,7 @@ MC_COLUMNS = [f"mc_final_error_{s}_v{i}" for i in (1, 2) for s in ("mean", "rmse
 
 
 def _example():
-    spec = importlib.util.spec_from_file_location(
-        "benchmark_planners", ROOT / "examples" / "benchmark_planners.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module("planner.app.benchmark_planners")
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +66,31 @@ def test_outputs_written(small_run):
 def test_planners_logged_under_ompl_names(small_run):
     names = [r[0] for r in _rows(small_run / "ompl_thesis.db", "SELECT name FROM plannerConfigs")]
     assert names == ["geometric_rrt-cost", "geometric_RRTConnect"]
+
+
+def test_our_planners_settings_hold_their_coopnav_parameters(small_run):
+    rows = _rows(small_run / "ompl_thesis.db", "SELECT name, settings FROM plannerConfigs")
+    # the converter joins "key = value" lines with ";"
+    settings = {
+        name: dict(item.strip().split(" = ", 1) for item in text.split(";") if item.strip())
+        for name, text in rows
+    }
+    ours = settings["geometric_rrt-cost"]
+    assert ours["coopnav.max_iterations"] == str(ITERATIONS)
+    assert ours["coopnav.candidates"] == "10" and ours["coopnav.cost_mode"] == "rollout"
+    assert "longest_valid_segment_fraction" in ours  # OMPL's own settings are kept
+    assert not any(k.startswith("coopnav.") for k in settings["geometric_RRTConnect"])
+
+
+def test_coopnav_settings_follow_the_scenario_table_and_overrides():
+    import dataclasses
+
+    base = load_scenario("thesis")
+    scenario = dataclasses.replace(base, planners={"rrt-cost": {"candidates": 4}})
+    got = benchmark.coopnav_settings("rrt-cost", scenario, {"max_iterations": 9})
+    assert got["coopnav.candidates"] == "4" and got["coopnav.max_iterations"] == "9"
+    assert got != benchmark.coopnav_settings("rrt-cost", base)  # two configurations differ
+    assert benchmark.coopnav_settings("RRTstar", base) == {}
 
 
 def test_every_run_has_predicted_and_monte_carlo_errors(small_run):
@@ -222,3 +242,40 @@ def test_families_mode_output_unchanged(example, tmp_path, capsys):
     )
     assert "| straight | 1/1 |" in text
     assert capsys.readouterr().out.strip() == text.strip()
+
+
+def test_convergence_bands_are_median_and_spread_of_the_runs_with_a_plan(example):
+    series = [
+        (np.array([1.0, 3.0]), np.array([10.0, 8.0])),
+        (np.array([2.0]), np.array([12.0])),
+        (np.array([0.5, 2.5]), np.array([9.0, 6.0])),
+    ]
+    grid = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    median, low, high, count = example.convergence_bands(series, grid)
+    assert count.tolist() == [0, 2, 3, 3, 3]
+    assert np.isnan(median[0]) and np.isnan(low[0]) and np.isnan(high[0])
+    assert median[1:].tolist() == [9.5, 10.0, 8.0, 8.0]
+    assert low[1:].tolist() == [9.0, 9.0, 6.0, 6.0]
+    assert high[1:].tolist() == [10.0, 12.0, 12.0, 12.0]
+
+
+def test_convergence_plot_has_a_median_and_band_per_planner_and_legend_outside(example):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = (np.array([0.5, 1.5]), np.array([10.0, 9.0]))
+    progress = {"geometric_rrt-cost": [run, run], "geometric_RRTstar": [run]}
+    fig, ax = plt.subplots()
+    example.plot_convergence(progress, ax)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == [
+        "geometric_rrt-cost: median of 2 runs with a plan (band: min–max)",
+        "geometric_RRTstar: median of 1 run with a plan (band: min–max)",
+    ]
+    assert len(ax.collections) == 2  # one band per planner
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert legend.x0 >= ax.get_window_extent().x1  # beside the data, not over it
+    plt.close(fig)
