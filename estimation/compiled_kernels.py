@@ -48,7 +48,7 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh, fv, gv, q):
+def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh, fv, gv, q):  # noqa: E501
     """The filter's covariance prediction at the prior ``x`` for every vehicle.
 
     ``q[c] = moving · σ_c²``: no odometry noise on a vehicle that holds.
