@@ -28,7 +28,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 
-@register_jitable
+@register_jitable(inline="always")
 def predict_block(P, fv, gv, fe, nfe, ge, nge, i: int, q) -> None:
     """In place, vehicle ``i``: ``P ← Φ_i P Φ_iᵀ + Γ_i diag(q) Γ_iᵀ`` (eq. 3.16–3.18).
 
@@ -57,7 +57,7 @@ def predict_block(P, fv, gv, fe, nfe, ge, nge, i: int, q) -> None:
                 P[ge[i, e1, 0], ge[i, e2, 0]] += gv[e1] * gv[e2] * q[ge[i, e1, 1]]
 
 
-@register_jitable
+@register_jitable(inline="always")
 def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
     """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
 
@@ -69,13 +69,15 @@ def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
     kept for the Joseph form.
     """
     n = P.shape[0]
-    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
+    for u in range(t):  # B[u] = (P Hᵀ)[:, u] = Σ_q h_uq P[c_q, :] (P symmetric: rows, contiguous)
         j = sel[u]
         for a in range(n):
-            acc = 0.0
-            for q in range(ncols[j]):
-                acc += P[a, cols[j, q]] * hval[u, q]
-            B[u, a] = acc
+            B[u, a] = 0.0
+        for q in range(ncols[j]):
+            c = cols[j, q]
+            w = hval[u, q]
+            for a in range(n):
+                B[u, a] += w * P[c, a]
     for u in range(t):  # S = H B + R
         j = sel[u]
         for v in range(t):
@@ -115,7 +117,7 @@ def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
             K[u, a] /= d
 
 
-@register_jitable
+@register_jitable(inline="always")
 def correct(x, t: int, sel, K, y) -> None:
     """``x⁺ = x⁻ + K y`` on the ``t`` rows taken (``y`` the innovations, angle rows wrapped)."""
     for u in range(t):
@@ -124,7 +126,7 @@ def correct(x, t: int, sel, K, y) -> None:
             x[a] += K[u, a] * yj
 
 
-@register_jitable
+@register_jitable(inline="always")
 def joseph(P, t: int, K, B, D, SR) -> None:
     """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
 
@@ -153,14 +155,23 @@ def joseph(P, t: int, K, B, D, SR) -> None:
             P[b, a] = P[a, b]
 
 
-@register_jitable
-def row_variance(P, u: int, j: int, cols, ncols, hval, absolute: bool) -> float:
-    """``h_u P h_uᵀ`` on the row's columns, or ``|h_u| |P| |h_u|ᵀ`` when ``absolute``."""
+@register_jitable(inline="always")
+def row_variance(P, u: int, j: int, cols, ncols, hval) -> float:
+    """``h_u P h_uᵀ`` on the row's columns."""
     acc = 0.0
     for q in range(ncols[j]):
         for p in range(ncols[j]):
-            w = hval[u, q] * hval[u, p] * P[cols[j, q], cols[j, p]]
-            acc += abs(w) if absolute else w
+            acc += hval[u, q] * hval[u, p] * P[cols[j, q], cols[j, p]]
+    return acc
+
+
+@register_jitable(inline="always")
+def row_scale(P, u: int, j: int, cols, ncols, hval) -> float:
+    """``|h_u| |P| |h_u|ᵀ`` on the row's columns: the round-off scale of :func:`row_variance`."""
+    acc = 0.0
+    for q in range(ncols[j]):
+        for p in range(ncols[j]):
+            acc += abs(hval[u, q] * hval[u, p] * P[cols[j, q], cols[j, p]])
     return acc
 
 
@@ -183,7 +194,7 @@ def eigen_floor(P, rtol: float) -> None:
             P[b, a] = acc
 
 
-@register_jitable
+@register_jitable(inline="always")
 def symmetrize(P) -> None:
     """In place: ``P ← (P + Pᵀ) / 2`` against round-off asymmetry."""
     n = P.shape[0]
@@ -194,7 +205,7 @@ def symmetrize(P) -> None:
             P[b, a] = v
 
 
-@register_jitable
+@register_jitable(inline="always")
 def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol) -> None:
     """The EKF update on the ``t`` rows taken (``y`` innovations; ``x`` may be a dummy).
 
@@ -206,9 +217,9 @@ def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rto
     if x.shape[0] > 0:
         correct(x, t, sel, K, y)
     for u in range(t):
-        scale[u] = row_variance(P, u, sel[u], cols, ncols, hval, True)
+        scale[u] = row_scale(P, u, sel[u], cols, ncols, hval)
     joseph(P, t, K, B, D, SR)
     for u in range(t):
-        if row_variance(P, u, sel[u], cols, ncols, hval, False) < psd_rtol * scale[u]:
+        if row_variance(P, u, sel[u], cols, ncols, hval) < psd_rtol * scale[u]:
             eigen_floor(P, psd_rtol)
             break

@@ -29,7 +29,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 
-@register_jitable
+@register_jitable(inline="always")
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Wrap angles to [-π, π) [rad]; arrays or scalars (the numba kernel compiles it too)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi

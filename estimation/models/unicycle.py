@@ -26,7 +26,7 @@ from numba.extending import register_jitable
 from estimation.models import VehicleModel, register_model
 
 
-@register_jitable
+@register_jitable(inline="always")
 def step(x, a, u, c, dt, out):
     """``out[a:a+3] = f(x[a:a+3], u[c:c+2])`` by eq. 3.11; ``out`` may be ``x``."""
     th = x[a + 2]
@@ -36,7 +36,7 @@ def step(x, a, u, c, dt, out):
     out[a + 2] = th + u[c + 1] * dt
 
 
-@register_jitable
+@register_jitable(inline="always")
 def jacobian(x, a, u, c, dt, fv, gv):
     """Eq. 3.16: ``fv = (−v sinθ Δt, v cosθ Δt)``, ``gv = (cosθ Δt, sinθ Δt, Δt)``."""
     th = x[a + 2]

@@ -18,19 +18,19 @@ from numba.extending import register_jitable
 from estimation.sensors import VehicleSensor, register_sensor
 
 
-@register_jitable
+@register_jitable(inline="always")
 def value(x, pa, ha, pb, hb, par, j):
     """``θ_i`` [rad], unwrapped."""
     return x[ha]
 
 
-@register_jitable
+@register_jitable(inline="always")
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Column ``θ_i``: 1."""
     g[t, 0] = 1.0
 
 
-@register_jitable
+@register_jitable(inline="always")
 def sight(x, pa, ha, pb, hb, par, j):
     """No line of sight: 0 (always within range, never gated)."""
     return 0.0 * x[ha]

@@ -27,13 +27,13 @@ from estimation.sensors import (
 )
 
 
-@register_jitable
+@register_jitable(inline="always")
 def range_value(dx, dy, theta=0.0):
     """``ρ = sqrt(Δx² + Δy²)`` [m]; ``theta`` unused (kept for the old row signature)."""
     return np.sqrt(dx * dx + dy * dy)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def range_gradient(dx, dy):
     """``∂ρ/∂(Δx, Δy, θ_i) = (Δx/ρ, Δy/ρ, 0)``, thesis eq. 3.20 row 1."""
     rho = np.sqrt(dx * dx + dy * dy)
@@ -41,13 +41,13 @@ def range_gradient(dx, dy):
 
 
 # ---- between vehicles: Δ = p_j − p_i
-@register_jitable
+@register_jitable(inline="always")
 def pair_value(x, pa, ha, pb, hb, par, j):
     """``ρ_ij = ‖p_j − p_i‖`` [m]."""
     return range_value(x[pb] - x[pa], x[pb + 1] - x[pa + 1])
 
 
-@register_jitable
+@register_jitable(inline="always")
 def pair_gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i, x_j, y_j)``: ``(−Δx/ρ, −Δy/ρ, Δx/ρ, Δy/ρ)``."""
     gx, gy, _ = range_gradient(x[pb] - x[pa], x[pb + 1] - x[pa + 1])
@@ -58,13 +58,13 @@ def pair_gradient(x, pa, ha, pb, hb, par, j, g, t):
 
 
 # ---- to a beacon: Δ = b − p_i
-@register_jitable
+@register_jitable(inline="always")
 def beacon_value(x, pa, ha, pb, hb, par, j):
     """``ρ_ib = ‖b − p_i‖`` with ``b = par[j]`` [m]."""
     return range_value(par[j, 0] - x[pa], par[j, 1] - x[pa + 1])
 
 
-@register_jitable
+@register_jitable(inline="always")
 def beacon_gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i)``: ``−(b − p_i)/ρ_ib``."""
     gx, gy, _ = range_gradient(par[j, 0] - x[pa], par[j, 1] - x[pa + 1])

@@ -19,13 +19,13 @@ from estimation.sensors import PairSensor, register_sensor
 from estimation.sensors.ranging import pair_value
 
 
-@register_jitable
+@register_jitable(inline="always")
 def value(x, pa, ha, pb, hb, par, j):
     """``θ_j − θ_i`` [rad], unwrapped."""
     return x[hb] - x[ha]
 
 
-@register_jitable
+@register_jitable(inline="always")
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(θ_i, θ_j)``: ``(−1, 1)``."""
     g[t, 0] = -1.0
