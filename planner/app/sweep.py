@@ -263,6 +263,7 @@ class Sweep:
             "source": self.source,
             "scenario": self.scenario_spec,
             "planners": list(self.planners),
+            "planner_tables": {k: dict(v) for k, v in self.base.planners.items()},
             "seeds": list(self.seeds),
             "runs": self.runs,
             "time_limit": self.time_limit,
