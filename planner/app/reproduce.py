@@ -757,31 +757,27 @@ def sampling_markdown(records: list[dict[str, Any]]) -> str:
 
 
 def evidence_markdown(records: list[dict[str, Any]]) -> str:
-    """One line per case: what each disagreement is explained with."""
+    """One line per case: what each disagreement is explained with (eight columns)."""
     head = (
-        "| case | planner | amplitudes [m] | arrival [s] | mean ± var | RMS | "
-        "common-mode RMS EKF / DR [m] | relative RMS EKF / DR [m] | thesis RMS √(m²+v) | "
-        "verdict |"
+        "| case | amplitudes [m] | arrival [s] | mean ± var | RMS ours / thesis [m] | "
+        "common-mode RMS EKF / DR [m] | relative RMS EKF / DR [m] | verdict |"
     )
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in records:
         m = r["measured"]
         if not m["evaluated"]:
             lines.append(
-                f"| {r['key']} | {r['planner']} | – | – | no plan | – | – | – | "
-                f"{r['thesis']['rms']:.2f} | no plan |"
+                f"| {r['key']} | – | – | no plan | – / {r['thesis']['rms']:.2f} | – | – | no plan |"
             )
             continue
         cells = [
             r["key"],
-            r["planner"],
             _pair(m.get("amplitudes", [])),
             _pair(m["arrival_time_s"]),
             _pm(m["mean"], m["var"]),
-            f"{m['rms']:.2f}",
+            f"{m['rms']:.2f} / {r['thesis']['rms']:.2f}",
             _pair(m["common_rmse"], ".2f"),
             _pair(m["relative_rmse"], ".2f"),
-            f"{r['thesis']['rms']:.2f}",
             r["verdict"],
         ]
         lines.append("| " + " | ".join(cells) + " |")

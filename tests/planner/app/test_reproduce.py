@@ -162,6 +162,7 @@ def test_the_report_lists_every_thesis_row_beside_ours(rep):
     # one evidence line per case, each with its common-mode split
     evidence = text.split("## Evidence per case", 1)[1].split("## Disagreements", 1)[0]
     assert all(f"| {r['key']} |" in evidence for r in records)
+    assert all(line.count("|") <= 9 for line in evidence.splitlines() if line.startswith("|"))
 
 
 # --------------------------------------------------------------------------- command line
