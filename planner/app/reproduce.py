@@ -68,12 +68,12 @@ from planner.app.output import OutputSet
 from planner.problem.scenario import Scenario, load_scenario
 from planner.registry import PlanningError, PlanResult
 
-#: A measured mean within this fraction of the thesis's agrees (the tolerance σω was
-#: calibrated to on the straight row, README "Assumptions we chose").
+#: A mean more than 2 SE from the thesis's but within this fraction of it is "close" (the
+#: tolerance σω was calibrated to on the straight row, docs/model.md "Assumptions we chose").
 AGREE_RTOL = 0.10
 #: Monte Carlo runs behind every thesis number (thesis §4.1).
 THESIS_RUNS = 1000
-#: Seed of the family rows' Monte Carlo noise (the README's Table 4.1 uses seed 1).
+#: Seed of the family rows' Monte Carlo noise (docs/results/thesis.md, Table 4.1, uses seed 1).
 FAMILY_SEED = 1
 
 # Variants of a case.
@@ -546,7 +546,7 @@ def findings(records: list[dict[str, Any]]) -> list[str]:
             "**In phase − out of phase** (mean, thesis amplitudes): "
             + "; ".join(same)
             + ". Out of phase leaves the common mode at dead reckoning's when the two "
-            "drifts are mirror images (README, Table 4.1 discussion)."
+            "drifts are mirror images (the common-mode limit above)."
         )
     return out
 
