@@ -1,4 +1,4 @@
-"""The architecture of the README, enforced: every import points down the layers.
+"""The architecture of docs/developer/index.md, enforced: every import points down the layers.
 
 Each package sits on one layer; a module may import from its own package and
 from lower layers only (imports inside functions count too).  A new module that
@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: Package → layer (README "Architecture"); lower layers never import higher ones.
+#: Package → layer (docs/developer/index.md); lower layers never import higher ones.
 LAYERS = {
     "estimation": 0,
     "planner.problem": 1,

@@ -1,6 +1,6 @@
 """metrics.json: the one place that assembles it, for the CLI, the benchmark and the examples.
 
-The keys are public (DESIGN.md output contract: add keys, never rename):
+The keys are public (the output contract, docs/outputs.md: add keys, never rename):
 
 - the run: ``planner``, ``scenario``, ``seed``, ``runs``, ``solved``, ``planning_time_s``;
 - the plan: ``arrival_time_s`` [per vehicle], ``deadline_met``,

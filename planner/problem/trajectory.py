@@ -253,7 +253,7 @@ class Trajectory:
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
-        """The ``trajectory.json`` mapping (DESIGN.md output contract)."""
+        """The ``trajectory.json`` mapping (the output contract, docs/outputs.md)."""
         return {
             "planner": self.planner,
             "dt": self.dt,

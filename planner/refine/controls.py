@@ -24,7 +24,7 @@ never change, so every speed stays within ``[0, speed]``.
 
 The motion is the Euler kinematics of thesis eq. 3.11, integrated in closed form
 by cumulative sums (``θ_{k+1} = θ_k + ω_k dt``, ``p_{k+1} = p_k + v_k (cos θ_k,
-sin θ_k) dt``).  Arrival and hold follow DESIGN.md and the tree planners: vehicle
+sin θ_k) dt``).  Arrival and hold follow the model (docs/model.md) and the tree planners: vehicle
 i arrives at the first sample inside its goal disk (``‖p_k − g_i‖ ≤ tolerance``)
 and holds still from then on (zero speed and turn rate, no odometry noise); a
 vehicle that is not in its disk by the horizon has not arrived.

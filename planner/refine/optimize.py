@@ -47,7 +47,7 @@ LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
 
 @dataclass(frozen=True)
 class RefineParams:
-    """Tuning of the refiner (defaults are the measured choice; see the README).
+    """Tuning of the refiner (defaults are the measured choice; see docs/refinement.md).
 
     Attributes
     ----------

@@ -191,7 +191,7 @@ class Tree:
         """The :class:`Trajectory` of the branch to goal node ``node``.
 
         A vehicle that starts inside its goal disk arrives at step 0 and holds
-        still at its start pose (DESIGN.md: its final error is taken at its
+        still at its start pose (docs/model.md: its final error is taken at its
         arrival).  When every vehicle does, the plan is the start held for one step.
         """
         pos = self.branch_positions(node)

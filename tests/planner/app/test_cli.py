@@ -38,7 +38,7 @@ def test_outputs_follow_the_contract(tmp_path):
     for key in ("final_error", "dead_reckoning_final_error"):
         assert len(m[key]) == 2 and all(set(v) == STAT_KEYS for v in m[key])
     assert set(m["anees"]) == {"full", "vehicles", "bounds95", "dof"}
-    assert {"full", "vehicle"} <= set(m["anees"]["bounds95"])  # DESIGN.md's keys, and per vehicle
+    assert {"full", "vehicle"} <= set(m["anees"]["bounds95"])  # contract keys, and per vehicle
     assert m["anees"]["dof"] == {"full": 6.0, "vehicles": [3.0, 3.0]}
     lo, hi = m["anees"]["bounds95"]["full"]
     assert 0 < lo < 6 < hi
