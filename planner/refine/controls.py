@@ -24,7 +24,7 @@ never change, so every speed stays within ``[0, speed]``.
 
 The motion is the Euler kinematics of thesis eq. 3.11, stepped by the unicycle
 model's own ``step`` (:mod:`estimation.models.unicycle`, compiled into ``_fly``).
-Arrival and hold follow DESIGN.md and the tree planners: vehicle
+Arrival and hold follow the model (docs/model.md) and the tree planners: vehicle
 i arrives at the first sample inside its goal disk (``‖p_k − g_i‖ ≤ tolerance``)
 and holds still from then on (zero speed and turn rate, no odometry noise); a
 vehicle that is not in its disk by the horizon has not arrived.
