@@ -27,3 +27,58 @@ def weaving_pair(
         p1 = np.column_stack([s, 80.0 * np.sin(2 * np.pi * s / 615.38)])
         p2 = np.column_stack([s, 300.0 + 80.0 * np.sin(2 * np.pi * s / 666.67 + np.pi)])
     return Trajectory.from_positions(dt, (p1[: steps + 1 - hold1], p2))
+
+
+def check_planner(name: str, scenario=None, max_iterations: int = 60, backstop: float = 120.0):
+    """A registered planner conforms; returns its plan.
+
+    * its plan is valid (:meth:`Trajectory.violations` empty) and meets the deadline;
+    * with ``max_iterations`` (when its parameters have it) the same seed gives the
+      same plan, to the bit, whatever the machine's speed (the wall-clock limit
+      ``backstop`` [s] is a generous bound only);
+    * an OMPL planner (``factory``) honours a user's validity checker (here:
+      vehicle 1 stays below y = 150 m) and the problem's goal when driven through
+      :func:`planner.make_problem` / :func:`planner.make_planner`.
+    """
+    import dataclasses
+
+    import planner
+    from planner import registry
+    from planner.problem.scenario import load_scenario
+
+    scenario = load_scenario("thesis") if scenario is None else scenario
+    entry = registry.entry(name)
+    fields = {f.name for f in dataclasses.fields(entry.params)} if entry.params else set()
+    capped = "max_iterations" in fields
+    if capped:
+        tables = dict(scenario.planners)
+        tables[name] = {**tables.get(name, {}), "max_iterations": max_iterations}
+        scenario = dataclasses.replace(scenario, planners=tables)
+    first = entry.plan(scenario, seed=3, time_limit=backstop)
+    assert first.solved, f"{name}: no valid plan ({first.info.get('violations')})"
+    traj = first.trajectory
+    assert traj.violations(scenario) == [] and traj.deadline_met(scenario)
+    if capped or entry.factory is None:
+        again = entry.plan(scenario, seed=3, time_limit=backstop).trajectory
+        np.testing.assert_array_equal(again.states, traj.states)
+    if entry.factory is not None and capped:
+        problem = planner.make_problem(scenario, seed=3)
+        ours = problem.checker
+
+        def below(state):
+            return ours.isValid(state) and state[0].getY() < 150.0
+
+        problem.setup.setStateValidityChecker(below)
+        p = planner.make_planner(name, problem, seed=3, max_iterations=20 * max_iterations)
+        problem.setup.setPlanner(p)
+        problem.setup.solve(backstop)
+        user = planner.solution_trajectory(problem)
+        assert user is not None, f"{name}: no plan under the user's validity checker"
+        assert user.states[:, 1].max() < 150.0
+        gx = [v.goal for v in scenario.vehicles]
+        end = [user.states[-1, 3 * i : 3 * i + 2] for i in range(scenario.n_vehicles)]
+        for g, e in zip(gx, end, strict=True):
+            assert np.hypot(*(np.asarray(g) - e)) <= scenario.goal_tolerance + 1e-9
+        del p
+        problem.release()
+    return first
