@@ -197,3 +197,17 @@ def covariance_rollout(
     if history:
         return hist.reshape(lead + (K + 1, n, n))
     return final.reshape(lead + (n, n))
+
+
+def warm_up() -> None:
+    """Compile (first run after install) or load the rollout kernel, on a two-step problem.
+
+    Call before a planning clock starts: every cost rolls out the covariance.
+    """
+    config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=SensorSuite.from_names(
+        ("range",)))  # fmt: skip
+    X = np.zeros((3, 6))
+    X[:, 0] = [0.0, 3.0, 6.0]
+    X[:, 4] = 300.0
+    U = np.tile([30.0, 0.0, 30.0, 0.0], (2, 1))
+    covariance_rollout(X, U, np.eye(6), config, history=True)

@@ -277,11 +277,15 @@ def make_cost(name: str, scenario: Scenario, params: Any = None) -> Cost:
 def prepare_cost(name: str) -> None:
     """One-time work the cost ``name`` needs before any planning clock starts.
 
-    A cost class may define ``prepare()`` (a static method): the sampled cost
+    The covariance rollout every cost uses is compiled or loaded here; a cost
+    class may define ``prepare()`` (a static method) for more: the sampled cost
     compiles or loads the numba Monte Carlo kernel there, which on a fresh
     install takes seconds that would otherwise be charged to the first search.
     An unknown name is left for :func:`make_cost` to report.
     """
+    from estimation.rollout import warm_up
+
+    warm_up()  # every cost rolls out the covariance on the compiled kernel
     prepare = getattr(_costs().get(name), "prepare", None)
     if prepare is not None:
         prepare()
