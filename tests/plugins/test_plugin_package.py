@@ -15,7 +15,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+#: The tests that run plan.py in a subprocess (a few seconds each).
+plan_py_test = pytest.mark.slow
 
 
 def plan_py(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -26,12 +27,14 @@ def plan_py(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+@plan_py_test
 def test_help_lists_the_plugin_planner_and_cost(plugin_site, tmp_path):
     out = plan_py(plugin_site, tmp_path, "--help")
     assert out.returncode == 0, out.stderr
     assert "beeline" in out.stdout and "rms" in out.stdout.split("costs")[-1]
 
 
+@plan_py_test
 def test_plan_py_plans_with_the_plugin_planner_and_its_parameters(plugin_site, tmp_path):
     (tmp_path / "s.toml").write_text("[planners.beeline]\nmargin = 10.0\n")
     out = plan_py(plugin_site, tmp_path, "--scenario", "s.toml", "--planner", "beeline",
@@ -52,6 +55,7 @@ def test_plan_py_plans_with_the_plugin_planner_and_its_parameters(plugin_site, t
     )
 
 
+@plan_py_test
 def test_plan_py_plans_with_the_plugin_cost(plugin_site, tmp_path):
     (tmp_path / "s.toml").write_text(
         '[planners.rrt-cost]\nmax_iterations = 15\n[planners.rrt-cost.cost]\nmode = "rms"\n'
@@ -63,3 +67,11 @@ def test_plan_py_plans_with_the_plugin_cost(plugin_site, tmp_path):
     rmse = info["predicted_final_rmse"]
     assert info["iterations"] == 15
     assert info["rms_cost"] == pytest.approx(math.sqrt(sum(e * e for e in rmse) / len(rmse)))
+
+
+def test_docs_show_the_plugin_files_as_they_are():
+    # docs/parts.md quotes the two files of this package whole: the example is the tested one.
+    doc = (ROOT / "docs" / "parts.md").read_text()
+    for name in ("pyproject.toml", "coopnav_beeline.py"):
+        text = (Path(__file__).parent / "coopnav_beeline" / name).read_text().rstrip()
+        assert f"\n{text}\n```" in doc, name
