@@ -64,6 +64,18 @@ def test_make_planner_refuses_bad_names_and_parameters():
         planner.make_planner("rrt-cost", problem, candidates="many")
     with pytest.raises(ScenarioError, match=r"expected max_iterations ≥ 0"):
         planner.make_planner("ompl-rrt", problem, max_iterations=-1)
+    with pytest.raises(ScenarioError, match=r"^make_planner: rrt-cost\.cost\.measure: unknown key"):
+        planner.make_planner("rrt-cost", problem, cost={"mode": "sampled", "measure": "x"})
+    with pytest.raises(ScenarioError, match=r"^make_planner: rrt\.candidates: unknown key"):
+        planner.make_planner("rrt", problem, candidates=3)  # rrt draws no candidates
+    problem.release()
+
+
+def test_make_planner_takes_the_cost_table():
+    problem = planner.make_problem(load_scenario("thesis"))
+    p = planner.make_planner("rrt-cost", problem, cost={"mode": "gramian", "measure": "inv_cond"})
+    assert p.cost.name == "gramian" and p.cost.gramian_measure == "inv_cond"
+    del p
     problem.release()
 
 
