@@ -231,9 +231,12 @@ def _costs() -> dict[str, Any]:
     return {**_COSTS, **_plugins()}
 
 
-def cost_names() -> tuple[str, ...]:
-    """Registered cost names: the built-in ones in registration order, then the plug-ins."""
-    return tuple(_costs())
+def cost_names(plugins: bool = True) -> tuple[str, ...]:
+    """Registered cost names: the built-in ones in registration order, then the plug-ins.
+
+    ``plugins=False``: the built-in ones only (without loading any plug-in).
+    """
+    return tuple(_costs() if plugins else _COSTS)
 
 
 def cost_class(name: str) -> Any:

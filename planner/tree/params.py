@@ -15,8 +15,8 @@ registered cost and the other keys are that cost's own parameters
 The flat keys of earlier versions are accepted as before, in the planner's own
 table: ``cost_mode`` (the ``mode``), ``cost_reduce`` (``reduce``),
 ``gramian_measure`` (``measure``), ``sample_runs`` and ``to_go_step``.  Each is
-checked by every cost that has it, whatever the mode, as it always was; they may
-not be mixed with a ``cost`` table.
+checked by every built-in cost that has it, whatever the mode, as it always was;
+they may not be mixed with a ``cost`` table.
 """
 
 from __future__ import annotations
@@ -117,8 +117,8 @@ class TreeParams:
                 keys = ", ".join(sorted(flat) + ["cost_mode"] * (self.cost_mode != "rollout"))
                 raise ValueError(f"the cost is set twice: by {keys} and by the cost table")
             return
-        # The flat keys are checked by every cost that has them, as they always were.
-        for name in cost_names():
+        # The flat keys are checked by every built-in cost that has them, as they always were.
+        for name in cost_names(plugins=False):
             self._flat_params(name, flat)
 
     def _flat_cost_values(self) -> dict[str, Any]:
