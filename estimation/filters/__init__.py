@@ -51,7 +51,7 @@ def filters() -> dict[str, Filter]:
     from estimation import plugins
 
     out = dict(FILTERS)
-    for name, f in plugins.discover("coopnav.filters").items():
+    for name, f in plugins.discover("coopnav.filters", FILTERS).items():
         if not isinstance(f, Filter):
             raise ValueError(f"plug-in filter {name!r} is not an estimation.filters.Filter")
         out.setdefault(name, f)

@@ -174,7 +174,7 @@ def _all_models() -> dict[str, type[VehicleModel]]:
     from estimation import plugins
 
     out = dict(MODELS)
-    for name, cls in plugins.discover("coopnav.models").items():
+    for name, cls in plugins.discover("coopnav.models", MODELS).items():
         if name not in out:
             out[name] = register_model(cls)
     return out

@@ -354,7 +354,7 @@ def sensor_kinds() -> dict[str, type[Sensor]]:
     from estimation import plugins
 
     out = dict(KINDS)
-    for name, cls in plugins.discover("coopnav.sensors").items():
+    for name, cls in plugins.discover("coopnav.sensors", KINDS).items():
         if name not in out:
             out[name] = register_sensor(cls)
     return out
