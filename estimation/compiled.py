@@ -104,8 +104,8 @@ def _header() -> tuple[str, list[str]]:
     chain("row_gradient", "which, x, idx, par, j, g, t", grad, row + ", g, t", False)
     chain("row_sight", "which, x, idx, par, j", sight, row, True)
     chain(
-        "filter_predict_block", "which, P, fv, gv, fe, nfe, ge, nge, i, q", pred,
-        "P, fv, gv, fe, nfe, ge, nge, i, q", False,
+        "filter_predict_block", "which, P, fv, gv, fe, nfe, gp, ngp, i, q", pred,
+        "P, fv, gv, fe, nfe, gp, ngp, i, q", False,
     )  # fmt: skip
     upd_args = "P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol"
     chain("filter_update", "which, " + upd_args, upd, upd_args, False)
@@ -149,18 +149,21 @@ def contiguous(a: object, dtype: type) -> np.ndarray:
 
 
 def pack_team(team: models.Team) -> tuple:
-    """The team as the kernels' arrays ``(vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos)``.
+    """The team as the kernels' arrays ``(vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos)``.
 
-    ``fe[i, e]`` / ``ge[i, e]`` are the joint indices of vehicle i's Jacobian entries
-    (``(state row, state column)`` and ``(state row, control column)``),
-    ``cveh[c]`` the vehicle of control c, ``ppos[i, :npos[i]]`` its position indices.
+    ``fe[i, e]`` are the joint indices ``(row, column)`` of vehicle i's entries of
+    ``Φ − I``; ``gp[i, p] = (r1, r2, e1, e2, c)`` the nonzero entries of
+    ``Γ_i diag(q) Γ_iᵀ``: every pair of its control entries ``e1``, ``e2`` in one
+    control column ``c`` (joint rows ``r1``, ``r2``); ``cveh[c]`` the vehicle of
+    control c, ``ppos[i, :npos[i]]`` its position indices.
     """
     names = list(models._all_models())
     N = team.size
     E = max(1, max(len(m.state_entries) for m in team.models))
-    G = max(1, max(len(m.control_entries) for m in team.models))
+    G = max(1, max(len(m.control_entries) for m in team.models) ** 2)
     fe = np.zeros((N, E, 2), np.int64)
-    ge = np.zeros((N, G, 2), np.int64)
+    gp = np.zeros((N, G, 5), np.int64)
+    ngp = np.zeros(N, np.int64)
     ppos = np.zeros((N, MAX_POSITION), np.int64)
     cveh = np.zeros(team.control_dim, np.int64)
     for i, (m, a, c) in enumerate(
@@ -168,8 +171,11 @@ def pack_team(team: models.Team) -> tuple:
     ):
         for e, (r, s) in enumerate(m.state_entries):
             fe[i, e] = (a + r, a + s)
-        for e, (r, s) in enumerate(m.control_entries):
-            ge[i, e] = (a + r, c + s)
+        for e1, (r1, c1) in enumerate(m.control_entries):
+            for e2, (r2, c2) in enumerate(m.control_entries):
+                if c1 == c2:
+                    gp[i, ngp[i]] = (a + r1, a + r2, e1, e2, c + c1)
+                    ngp[i] += 1
         ppos[i, : len(m.position)] = [a + p for p in m.position]
         cveh[c : c + m.control_dim()] = i
     return (
@@ -178,8 +184,8 @@ def pack_team(team: models.Team) -> tuple:
         contiguous(team.control_offsets, np.int64),
         fe,
         np.array([len(m.state_entries) for m in team.models], np.int64),
-        ge,
-        np.array([len(m.control_entries) for m in team.models], np.int64),
+        gp,
+        ngp,
         cveh,
         ppos,
         np.array([len(m.position) for m in team.models], np.int64),

@@ -48,7 +48,7 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh, fv, gv, q):  # noqa: E501
+def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh, fv, gv, q):  # noqa: E501
     """The filter's covariance prediction at the prior ``x`` for every vehicle.
 
     ``q[c] = moving · σ_c²``: no odometry noise on a vehicle that holds.
@@ -57,7 +57,7 @@ def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge,
         q[c] = moving[k, cveh[c]] * sig_u[c] * sig_u[c]
     for i in range(vmod.shape[0]):
         model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv, gv)
-        filter_predict_block(fid, P, fv, gv, fe, nfe, ge, nge, i, q)
+        filter_predict_block(fid, P, fv, gv, fe, nfe, gp, ngp, i, q)
 
 
 @numba.njit(cache=True, inline="always")
@@ -99,7 +99,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
     X, U, moving, z_true, measured, arrival = truth
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
-    vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
+    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos = team
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], kinds.shape[0]
     C = cols.shape[1]
@@ -110,7 +110,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         um = np.empty(U.shape[1])
         q = np.empty(U.shape[1])
         fv = np.empty(fe.shape[1])
-        gv = np.empty(ge.shape[1])
+        gv = np.empty(gp.shape[1])
         y = np.empty(m)
         sel = np.empty(m, dtype=np.int64)  # rows taken this step
         hval = np.empty((m, C))  # their nonzero H entries
@@ -136,7 +136,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
                 break
             # ---- odometry, then predict covariance (at the prior) and state
             _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
-            _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh,
+            _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
                      fv, gv, q)  # fmt: skip
             _step(x, um, dt, vmod, soff, coff)
             _step(dr, um, dt, vmod, soff, coff)
@@ -175,7 +175,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     ``P0`` has shape (b, n, n) or (1, n, n) (shared).
     """  # pragma: no cover - numba
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
-    vmod, soff, coff, fe, nfe, ge, nge, cveh, ppos, npos = team
+    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos = team
     n, m = X.shape[2], kinds.shape[0]
     K = U.shape[1]
     C = cols.shape[1]
@@ -187,7 +187,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         um = np.empty(U.shape[2])
         q = np.empty(U.shape[2])
         fv = np.empty(fe.shape[1])
-        gv = np.empty(ge.shape[1])
+        gv = np.empty(gp.shape[1])
         y = np.empty(0)
         nox = np.empty(0)
         sel = np.empty(m, dtype=np.int64)
@@ -218,7 +218,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
                 x[a] = X[b, k, a]
             for a in range(um.shape[0]):
                 um[a] = U[b, k, a]
-            _predict(fid, P, x, um, mv, k, sig_u, dt, vmod, soff, coff, fe, nfe, ge, nge, cveh,
+            _predict(fid, P, x, um, mv, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
                      fv, gv, q)  # fmt: skip
             for a in range(n):
                 x[a] = X[b, k + 1, a]

@@ -7,7 +7,7 @@ filter their values and sparse derivatives, as filterpy's filters take ``fx``,
 ``hx`` and the residual as arguments.  A filter module provides two compiled
 steps with the signatures of :mod:`estimation.filters.ekf`:
 
-``predict_block(P, fv, gv, fe, nfe, ge, nge, i, q)``
+``predict_block(P, fv, gv, fe, nfe, gp, ngp, i, q)``
     the covariance prediction of vehicle ``i``'s block;
 ``update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol)``
     the update on the ``t`` rows taken.

@@ -29,14 +29,15 @@ from numba.extending import register_jitable
 
 
 @register_jitable(inline="always")
-def predict_block(P, fv, gv, fe, nfe, ge, nge, i: int, q) -> None:
+def predict_block(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
     """In place, vehicle ``i``: ``P ← Φ_i P Φ_iᵀ + Γ_i diag(q) Γ_iᵀ`` (eq. 3.16–3.18).
 
-    ``fe[i, e] = (r, c)`` (joint indices) carry ``fv[e]`` of ``Φ_i − I``;
-    ``ge[i, e] = (r, c)`` (joint state row, joint control column) carry ``gv[e]``
-    of ``Γ_i``; ``q[c]`` is the odometry variance of control c this step (0 while
-    holding).  Vehicles' blocks are disjoint, so applying them one by one is
-    ``F P Fᵀ + G Σu Gᵀ``.
+    ``fe[i, e] = (r, c)`` (joint indices) carry ``fv[e]`` of ``Φ_i − I``; the
+    nonzero entries of ``Γ_i diag(q) Γ_iᵀ`` are listed in ``gp[i, p] = (r1, r2,
+    e1, e2, c)``: ``gv[e1] gv[e2] q[c]`` at ``(r1, r2)``, one per pair of control
+    entries of ``Γ_i`` in the same control column c (:func:`estimation.compiled.pack_team`);
+    ``q[c]`` is the odometry variance of control c this step (0 while holding).
+    Vehicles' blocks are disjoint, so applying them one by one is ``F P Fᵀ + G Σu Gᵀ``.
     """
     n = P.shape[0]
     for e in range(nfe[i]):  # rows: P ← Φ P
@@ -51,10 +52,8 @@ def predict_block(P, fv, gv, fe, nfe, ge, nge, i: int, q) -> None:
         f = fv[e]
         for j in range(n):
             P[j, r] += f * P[j, c]
-    for e1 in range(nge[i]):  # + Γ Σu Γᵀ
-        for e2 in range(nge[i]):
-            if ge[i, e1, 1] == ge[i, e2, 1]:
-                P[ge[i, e1, 0], ge[i, e2, 0]] += gv[e1] * gv[e2] * q[ge[i, e1, 1]]
+    for p in range(ngp[i]):  # + Γ Σu Γᵀ
+        P[gp[i, p, 0], gp[i, p, 1]] += gv[gp[i, p, 2]] * gv[gp[i, p, 3]] * q[gp[i, p, 4]]
 
 
 @register_jitable(inline="always")
