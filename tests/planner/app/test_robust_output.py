@@ -19,10 +19,11 @@ import pytest
 from planner import registry
 from planner.app import output
 from planner.app.cli import main
-from planner.app.output import OutputError, OutputSet
+from planner.app.output import MARKER, OutputError, OutputSet, write_marker
 from planner.registry import Entry
 
 ROOT = Path(__file__).resolve().parents[3]
+SET = sorted([MARKER, "metrics.json", "runs.npz", "trajectory.json"])
 
 
 def run(out, *extra, planner="straight"):
@@ -54,9 +55,10 @@ def test_a_second_run_replaces_the_whole_set(tmp_path):
     out = tmp_path / "o"
     assert run(out, "--seed", "3") == 0
     (out / "tree.png").write_bytes(b"an earlier run's figure")
+    write_marker(out, "complete", ["metrics.json", "runs.npz", "trajectory.json", "tree.png"])
     first = (out / "metrics.json").read_text()
     assert run(out, "--seed", "4") == 0
-    assert _listing(out) == ["metrics.json", "runs.npz", "trajectory.json"]
+    assert _listing(out) == SET
     assert json.loads((out / "metrics.json").read_text())["seed"] == 4 != json.loads(first)["seed"]
     assert _listing(tmp_path) == ["o"]  # no staging, old-set or lock file left
 
@@ -66,8 +68,9 @@ def test_the_swap_without_rename_exchange_gives_the_same_set(tmp_path, monkeypat
     out = tmp_path / "o"
     assert run(out, "--seed", "3") == 0
     (out / "stale.png").write_bytes(b"x")
+    write_marker(out, "complete", ["metrics.json", "runs.npz", "trajectory.json", "stale.png"])
     assert run(out, "--seed", "4") == 0
-    assert _listing(out) == ["metrics.json", "runs.npz", "trajectory.json"]
+    assert _listing(out) == SET
     assert _listing(tmp_path) == ["o"]
 
 
@@ -77,8 +80,9 @@ def test_an_out_with_foreign_files_is_refused_before_any_work(tmp_path, capsys, 
     (out / "notes.txt").write_text("mine")
     assert run(out, planner="counted") == 2
     err = capsys.readouterr().err.strip()
-    assert err == (f"error: --out {out} holds files plan.py does not write (notes.txt); "
-                   "give a new or empty directory")  # fmt: skip
+    assert err == (f"error: --out {out} holds files coopnav did not write (notes.txt; coopnav "
+                   f"replaces only an empty directory or a set listed in its {MARKER}); give a "
+                   "new or empty directory")  # fmt: skip
     assert calls_and_listing(counted, out) == (0, ["notes.txt"])
 
 
@@ -166,20 +170,27 @@ def test_a_killed_run_leaves_no_lock_and_its_leftovers_are_cleaned(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     assert (tmp_path / ".o.new" / "metrics.json").exists()  # what the kill left
     assert run(out) == 0
-    assert _listing(tmp_path) == ["o"] and _listing(out) == [
-        "metrics.json",
-        "runs.npz",
-        "trajectory.json",
-    ]
+    assert _listing(tmp_path) == ["o"] and _listing(out) == SET
 
 
 def test_a_crash_between_the_two_renames_is_undone_by_the_next_run(tmp_path, fake_none):
     # The fallback swap moved the old set aside, then the process died: --out is missing.
-    old = tmp_path / ".o.old"
-    old.mkdir()
-    (old / "metrics.json").write_text("{}")
-    assert run(tmp_path / "o", planner="fake-none") == 1  # no plan: the old set is restored
-    assert _listing(tmp_path) == ["o"] and (tmp_path / "o" / "metrics.json").read_text() == "{}"
+    out = tmp_path / "o"
+    assert run(out, "--seed", "3") == 0
+    before = (out / "metrics.json").read_text()
+    code = (
+        "import os, sys\nfrom planner.app import output\n"
+        "output._exchange = lambda a, b: False\nreal = os.rename\n"
+        "def rename(a, b):\n    real(a, b)\n    os.kill(os.getpid(), 9)\n"
+        "with output.OutputSet.open(sys.argv[1]) as out:\n"
+        "    (out.staging / 'metrics.json').write_text('new')\n"
+        "    os.rename = rename\n    out.commit()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], check=False)
+    assert proc.returncode == -signal.SIGKILL
+    assert not out.exists() and (tmp_path / ".o.old" / "metrics.json").read_text() == before
+    assert run(out, planner="fake-none") == 1  # no plan: the old set is restored
+    assert _listing(tmp_path) == ["o"] and (out / "metrics.json").read_text() == before
 
 
 @pytest.fixture()

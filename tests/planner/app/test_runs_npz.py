@@ -127,11 +127,21 @@ def test_a_nees_with_no_degree_of_freedom_is_nan(written):
 def test_no_plots_writes_runs_npz_and_a_second_run_replaces_it(tmp_path):
     out = tmp_path / "o"
     _plan(out, "thesis", "straight", 3, "--seed", "3", "--no-plots")
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "runs.npz", "trajectory.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".coopnav-set",
+        "metrics.json",
+        "runs.npz",
+        "trajectory.json",
+    ]
     first = _load(out)
     _plan(out, "thesis", "straight", 4, "--seed", "4", "--no-plots")
     second = _load(out)
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "runs.npz", "trajectory.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".coopnav-set",
+        "metrics.json",
+        "runs.npz",
+        "trajectory.json",
+    ]
     assert (int(first["seed"]), int(first["runs"])) == (3, 3)
     assert (int(second["seed"]), int(second["runs"])) == (4, 4)
     m = json.loads((out / "metrics.json").read_text())

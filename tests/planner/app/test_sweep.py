@@ -408,9 +408,19 @@ def test_cli_serial_writes_the_set(tmp_path, capsys):
     path = _write(tmp_path, "scenario = 'thesis'\nplanners = ['straight']\nruns = 10\n")
     out = tmp_path / "out"
     assert sw.main([str(path), "--out", str(out), "--serial", "--quiet"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "sweep.json", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".coopnav-set",
+        "results.csv",
+        "sweep.json",
+        "sweep.png",
+    ]
     assert "1 cells (0 failed)" in capsys.readouterr().out
     # A second sweep into the same --out replaces the set (before: results.csv was
     # refused as a file plan.py does not write).
     assert sw.main([str(path), "--out", str(out), "--serial", "--quiet"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "sweep.json", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".coopnav-set",
+        "results.csv",
+        "sweep.json",
+        "sweep.png",
+    ]
