@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import layout, sensors
+from estimation import layout, sensors, workload
 from estimation.montecarlo import kernel
 from estimation.montecarlo.noise import NoiseDraws, draw_noise
 from estimation.montecarlo.result import MonteCarloResult
@@ -122,6 +122,8 @@ def simulate(
             f"noise draws have shapes {draws.odometry.shape}, {draws.measurement.shape}, "
             f"{draws.initial.shape}; expected (R, {K}, {nu}), (R, {K}, {m}) and (R, {nx})"
         )
+    if not (np.isfinite(X).all() and np.isfinite(U).all()):
+        raise ValueError("expected finite states and controls")
     P0 = np.zeros((nx, nx)) if P0 is None else _c(P0, np.float64)
     S = _square_root(P0, nx)
     R = _c(suite.covariance(), np.float64)
@@ -141,11 +143,47 @@ def simulate(
         x0=_c(X[0] + _c(draws.initial, np.float64) @ S.T, np.float64),
         P0=P0,
     )
+    if not (np.isfinite(noise.sig_u).all() and np.isfinite(noise.sig_z).all()):
+        raise ValueError("expected finite noise standard deviations")
     rows = kernel.pack_rows(suite, config.dt)
-    out = kernel.allocate(draws.runs, K, int(min(max(keep, 0), draws.runs)), n)
-    kernel.run(truth, noise, rows, out)
+    kept = int(min(max(keep, 0), draws.runs))
+    out = kernel.allocate(draws.runs, K, kept, n)
+    per_call = workload.runs_per_call(nx, m, K)
+    for start in range(0, draws.runs, per_call):  # Ctrl-C lands between calls
+        _run_slice(truth, noise, rows, out, start, min(start + per_call, draws.runs), kept)
     # Out's fields are MonteCarloResult's per-run fields, in the same names.
     return MonteCarloResult(truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict())
+
+
+def _run_slice(
+    truth: kernel.Truth,
+    noise: kernel.Noise,
+    rows: kernel.Rows,
+    out: kernel.Out,
+    start: int,
+    stop: int,
+    kept: int,
+) -> None:
+    """The kernel on runs ``start:stop`` (views: C-contiguous slices of the first axis).
+
+    Every run is independent of the others, so the results are those of one call
+    on all the runs, bit for bit; the first ``kept`` runs keep their histories.
+    """
+    first = min(start, kept)
+    part = noise._replace(
+        odometry=noise.odometry[start:stop],
+        measurement=noise.measurement[start:stop],
+        x0=noise.x0[start:stop],
+    )
+    views = {
+        name: a[first:kept] if name in _HISTORIES else a[start:stop]
+        for name, a in out._asdict().items()
+    }
+    kernel.run(truth, part, rows, kernel.Out(**views))
+
+
+#: The fields of the kernel's output that hold the full histories of the kept runs.
+_HISTORIES = ("est_history", "cov_history")
 
 
 def warm_up() -> None:

@@ -56,7 +56,6 @@ import json
 import math
 import os
 import sys
-import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,7 +67,7 @@ from planner import registry
 from planner.evaluation.errors import EvaluationError
 from planner.problem.mapping import OverrideError, scenario_to_mapping, with_overrides
 from planner.problem.scenario import PRESETS, Scenario, ScenarioError, load_scenario
-from planner.problem.tables import Table
+from planner.problem.tables import Table, read_toml
 from planner.problem.trajectory import TrajectoryError
 from planner.registry import PlanningError
 
@@ -294,15 +293,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise SweepError(f"{path}: no such sweep file" if not path.exists() else
                          f"{path}: not a regular file")  # fmt: skip
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: invalid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise SweepError(f"{path}: not a UTF-8 text file; TOML files are UTF-8") from None
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read: {exc.strerror}") from None
+    return read_toml(path, str(path), SweepError)
 
 
 def _read(top: Table, path: Path) -> Sweep:

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import rollout
+from estimation import rollout, workload
+from estimation.layout import state_dim
 from estimation.sensors import COMPONENTS, BeaconRange, SensorSuite
 from planner.problem.scenario import Scenario
+from planner.problem.tables import Table
 from planner.problem.trajectory import Trajectory
 
 
@@ -47,6 +49,48 @@ def sensor_suite(scenario: Scenario) -> SensorSuite:
         for b in scenario.beacons
     ]
     return SensorSuite((*pair_rows, *beacon_rows))
+
+
+def check_workload(scenario: Scenario) -> None:
+    """One Monte Carlo run of ``scenario`` costs at most ``workload.MAX_RUN_OPERATIONS``.
+
+    Counted for the whole horizon with every row taken (an upper bound): a run is
+    the smallest piece of work a kernel call holds Ctrl-C for (275 beacons spent
+    more than 150 s in one block that Ctrl-C could not stop).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``beacons`` (with the most beacons that fit) when the scenario has
+        beacons, ``horizon`` otherwise.
+    """
+    n, steps = state_dim(scenario.n_vehicles), scenario.horizon_steps
+    rows = sensor_suite(scenario).dim
+    cost = workload.run_operations(n, rows, steps)
+    if cost <= workload.MAX_RUN_OPERATIONS:
+        return
+    what = (
+        f"one Monte Carlo run of {steps} steps with {rows} measurement rows would take about "
+        f"{cost:.3g} operations, more than {workload.MAX_RUN_OPERATIONS:.3g} (about a second of "
+        "one core, the longest a run may hold off Ctrl-C)"
+    )
+    where = Table({}, scenario.source)
+    beacons = len(scenario.beacons)
+    if beacons:
+        base = rows - beacons * scenario.n_vehicles
+        fit = 0
+        while (
+            fit < beacons
+            and workload.run_operations(n, base + (fit + 1) * scenario.n_vehicles, steps)
+            <= workload.MAX_RUN_OPERATIONS
+        ):
+            fit += 1
+        raise where.fail(
+            "beacons",
+            f"{beacons} beacons heard by {scenario.n_vehicles} vehicles: {what}; "
+            f"at most {fit} beacons fit this team and horizon",
+        )
+    raise where.fail("horizon", f"{what}; use a larger dt, fewer vehicles or fewer links")
 
 
 def filter_config(scenario: Scenario) -> rollout.FilterConfig:

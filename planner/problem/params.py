@@ -129,10 +129,17 @@ def scenario_params(cls: type[T] | None, scenario: Scenario, planner: str) -> T 
     Raises
     ------
     ScenarioError
-        Naming the file, the table and the key.
+        Naming the file, the table and the key; also a value beyond a limit set by
+        the scenario (the params' optional ``check_scenario(scenario)`` returns the
+        key and why).
     """
     table = planner_table(scenario, planner)
     if cls is None:
         Table.of(table.data, table.source, table.path, ())
         return None
-    return read_params(cls, table)
+    params = read_params(cls, table)
+    check = getattr(params, "check_scenario", None)  # limits that depend on the scenario
+    problem = None if check is None else check(scenario)
+    if problem is not None:
+        raise table.fail(*problem)
+    return params

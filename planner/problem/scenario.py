@@ -33,7 +33,6 @@ or preset) and the dotted key, e.g.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -43,7 +42,7 @@ import numpy as np
 from estimation.layout import STATE_PER_VEHICLE, join_state, state_dim
 from estimation.sensors import COMPONENTS
 from planner.problem.geometry import FreeSpace
-from planner.problem.tables import ScenarioError, Table
+from planner.problem.tables import ScenarioError, Table, read_toml
 
 __all__ = [
     "MAX_HORIZON_STEPS",
@@ -60,6 +59,7 @@ __all__ = [
     "Vehicle",
     "check_deadline",
     "check_geometry",
+    "check_noise",
     "load_scenario",
     "scenario_from_dict",
 ]
@@ -558,6 +558,10 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     )
     check_geometry(scenario)
     check_deadline(scenario)
+    check_noise(scenario)
+    from planner.problem.filtering import check_workload  # it builds on this module
+
+    check_workload(scenario)
     return scenario
 
 
@@ -614,6 +618,69 @@ def check_geometry(scenario: Scenario) -> None:
             raise r.fail(f"beacons[{k}].position", f"({x:g}, {y:g}) is inside obstacles[{hits[0]}]")
 
 
+def noise_limits(scenario: Scenario) -> list[tuple[str, float, float, str]]:
+    """Every noise level and initial variance with its physical limit: ``(key, value, limit, why)``.
+
+    The limits keep the EKF's linearisation meaningful, and so its covariance
+    finite, over the whole horizon ``T`` at the step ``dt``.  With ``D`` the
+    workspace diagonal [m]:
+
+    * a white odometry noise σ drifts by ``σ √(dt T)`` over the horizon: the
+      heading drift of ``sigma_turn_rate`` at most π rad, the position drift of
+      ``sigma_speed`` at most ``D``;
+    * a measurement noise beyond the scale of what it measures measures nothing:
+      ``sigma_bearing`` at most π rad, every range sigma (``noise.sigma_range`` and
+      each beacon's) at most ``D``;
+    * ``initial_cov``: a heading variance at most π² rad², a position variance at
+      most ``D²``.
+    """
+    span = math.hypot(*(hi - lo for lo, hi in scenario.workspace))
+    root = math.sqrt(scenario.dt * scenario.horizon)
+    noise = scenario.noise
+    drift = f"the drift over the horizon, sigma × √(dt × horizon) = sigma × {root:.4g} s,"
+    out = [
+        ("noise.sigma_speed", noise.sigma_speed, span / root,
+         f"{drift} stays within the workspace diagonal {span:.4g} m"),
+        ("noise.sigma_turn_rate", noise.sigma_turn_rate, math.pi / root,
+         f"{drift} stays within π rad"),
+        ("noise.sigma_range", noise.sigma_range, span,
+         f"a range noise beyond the workspace diagonal {span:.4g} m measures nothing"),
+        ("noise.sigma_bearing", noise.sigma_bearing, math.pi,
+         "a bearing noise beyond π rad measures nothing"),
+    ]  # fmt: skip
+    out += [
+        (f"beacons[{k}].sigma_range", b.sigma_range, span,
+         f"a range noise beyond the workspace diagonal {span:.4g} m measures nothing")
+        for k, b in enumerate(scenario.beacons)
+    ]  # fmt: skip
+    for i, var in enumerate(scenario.initial_cov or ()):
+        heading = i % STATE_PER_VEHICLE == 2
+        out.append(
+            (f"initial_cov[{i}]", var, math.pi**2 if heading else span**2,
+             "a heading variance within π² rad²" if heading
+             else f"a position variance within the workspace diagonal squared, ({span:.4g} m)²")
+        )  # fmt: skip
+    return out
+
+
+def check_noise(scenario: Scenario) -> None:
+    """Every noise level and initial variance within its physical limit (:func:`noise_limits`).
+
+    Beyond them the EKF's linearisation is broken (σω = 1e150 predicted an RMSE of
+    6e153 m; σv = 1e150 and initial_cov = 1e308 made the NEES fail after planning).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first key beyond its limit, the limit and why.
+    """
+    for key, value, limit, why in noise_limits(scenario):
+        if value > limit:
+            raise Table({}, scenario.source).fail(
+                key, f"expected at most {limit:.4g} ({why}), got {value!r}"
+            )
+
+
 def check_deadline(scenario: Scenario) -> None:
     """Every vehicle can reach its goal disk by the horizon, flying straight at full speed.
 
@@ -658,18 +725,7 @@ def load_scenario(spec: str | Path) -> Scenario:
         )
     if not path.is_file():  # a directory, or a device such as /dev/zero that never ends
         raise ScenarioError(f"{spec_str}: not a regular file")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{spec_str}: invalid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:  # TOML is UTF-8: a binary or Latin-1 file
-        raise ScenarioError(
-            f"{spec_str}: not a UTF-8 text file (byte {exc.object[exc.start]:#04x} at offset "
-            f"{exc.start}); TOML files are UTF-8"
-        ) from None
-    except OSError as exc:
-        raise ScenarioError(f"{spec_str}: cannot read: {exc.strerror}") from None
+    data = read_toml(path, spec_str)
     return scenario_from_dict(data, spec_str)
 
 

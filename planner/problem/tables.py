@@ -9,8 +9,11 @@ The scenario's own tables (:mod:`planner.problem.scenario`) and the planners'
 from __future__ import annotations
 
 import math
+import sys
+import tomllib
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from estimation.sensors import sigma_problem
@@ -18,6 +21,28 @@ from estimation.sensors import sigma_problem
 
 class ScenarioError(ValueError):
     """A scenario file or preset is malformed; the message names the file and the key."""
+
+
+def read_toml(path: Path, shown: str, error: type[ScenarioError] = ScenarioError) -> dict[str, Any]:
+    """The TOML mapping of the file ``path``; every failure is one ``error`` naming ``shown``.
+
+    Invalid TOML (also nesting too deep for the parser: a ``RecursionError`` in
+    ``tomllib``), a file that is not UTF-8 text, or one that cannot be read.
+    """
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{shown}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{shown}: invalid TOML: values nested too deeply") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8: a binary or Latin-1 file
+        raise error(
+            f"{shown}: not a UTF-8 text file (byte {exc.object[exc.start]:#04x} at offset "
+            f"{exc.start}); TOML files are UTF-8"
+        ) from None
+    except OSError as exc:
+        raise error(f"{shown}: cannot read: {exc.strerror}") from None
 
 
 def _what(value: Any) -> str:
@@ -109,10 +134,21 @@ class Table:
     def sigma(self, name: str, default: float) -> float:
         """A noise standard deviation (``default`` when absent).
 
-        Positive, finite, with a float64 square: :func:`estimation.sensors.sigma_problem`.
+        Positive, finite, with a float64 square: :func:`estimation.sensors.sigma_problem`,
+        and that square a normal float64 (≥ 2.2e-308), so that its inverse is finite.
+        Every sigma of a scenario (``[noise]``, ``[[beacons]]``) is read here; the
+        physical limits over the horizon follow in
+        :func:`planner.problem.scenario.check_noise`.
         """
         value = self.number(name, default, positive=True)
         problem = sigma_problem(value)
+        if problem is None and value * value < sys.float_info.min:
+            # a subnormal variance: its inverse, the information R⁻¹, is not finite
+            # (1e-160 passed and failed after planning); sigma_problem should say so
+            problem = (
+                "expected sigma whose square is a normal float64, at least "
+                f"{math.sqrt(sys.float_info.min):.3g}, got {value!r}"
+            )
         if problem is not None:
             raise self.fail(name, problem)
         return value

@@ -99,6 +99,22 @@ class TreeParams:
         if self.cost_reduce not in COST_REDUCTIONS:
             raise ValueError(f"expected cost_reduce in {COST_REDUCTIONS}, got {self.cost_reduce!r}")
 
+    def check_scenario(self, scenario: Scenario) -> tuple[str, str] | None:
+        """The first key that does not fit ``scenario``, and why; None if all do.
+
+        The durations (``edge_time``, ``min_edge_time``, ``to_go_step``) are at most
+        the scenario's ``horizon``: no edge or step is longer than the whole flight
+        (``edge_time = 1e308`` overflowed the step count).
+        """
+        for name in ("edge_time", "min_edge_time", "to_go_step"):
+            value = getattr(self, name)
+            if not 0 < value <= scenario.horizon:
+                return (
+                    name,
+                    f"expected a duration in (0, horizon = {scenario.horizon:g}] s, got {value!r}",
+                )
+        return None
+
     @classmethod
     def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:
         """Defaults overridden by ``[planners.<planner>]``; bad keys name the table."""
