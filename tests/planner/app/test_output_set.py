@@ -18,11 +18,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import registry
 from planner.app import cli, output
 from planner.app.cli import main
 from planner.app.output import MARKER, OutputError, OutputSet, is_mount_point
-from planner.registry import Entry
 
 SET = sorted([MARKER, "metrics.json", "runs.npz", "trajectory.json"])
 
@@ -39,20 +37,6 @@ def tree(root):
         for p in sorted(Path(root).rglob("*"))
         if p.is_file() and not p.is_symlink()
     }
-
-
-@pytest.fixture()
-def counted(monkeypatch):
-    """A ``counted`` planner that records its calls and plans ``straight``."""
-    calls = []
-    straight = registry.get("straight")
-
-    def plan(scenario, **kw):
-        calls.append(1)
-        return straight(scenario, **kw)
-
-    monkeypatch.setitem(registry._REGISTRY, "counted", Entry("counted", "test double", plan))
-    return calls
 
 
 def one_line(capsys):

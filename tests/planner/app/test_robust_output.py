@@ -36,20 +36,6 @@ def _listing(parent):
     return sorted(p.name for p in parent.iterdir())
 
 
-@pytest.fixture()
-def counted(monkeypatch):
-    """A ``counted`` planner that records its calls and plans ``straight``."""
-    calls = []
-    straight = registry.get("straight")
-
-    def plan(scenario, **kw):
-        calls.append(1)
-        return straight(scenario, **kw)
-
-    monkeypatch.setitem(registry._REGISTRY, "counted", Entry("counted", "test double", plan))
-    return calls
-
-
 def test_a_second_run_replaces_the_whole_set(tmp_path):
     # Before: an earlier run's tree.png stayed beside the new metrics.
     out = tmp_path / "o"
