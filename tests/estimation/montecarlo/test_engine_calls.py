@@ -13,7 +13,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -107,26 +106,34 @@ def test_ctrl_c_between_calls_stops_the_monte_carlo(thesis, calls, monkeypatch):
         _simulate(scenario, trajectory, 20)
 
 
-def test_ctrl_c_ends_a_heavy_monte_carlo_within_seconds(tmp_path):
-    # A real process: 70 beacons, all heard, 250 runs (one block; about a second a
-    # run); before, the block ran to its end, minutes on this machine.
+#: plan.py with every kernel call announced on stderr (``kernel RUNS``) before it starts.
+ANNOUNCED = (
+    "import sys\nfrom estimation.montecarlo import kernel\nreal = kernel.run\n"
+    "def run(truth, noise, rows, out):\n"
+    "    print('kernel', noise.x0.shape[0], file=sys.stderr, flush=True)\n"
+    "    real(truth, noise, rows, out)\n"
+    "kernel.run = run\nfrom planner.app.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+)
+
+
+def test_ctrl_c_in_a_heavy_monte_carlo_waits_for_one_run_only(tmp_path):
+    # A real process and signal: 70 beacons, all heard, one block of 250 runs.
+    # Before, the block was one kernel call: Ctrl-C waited for all 250 runs (minutes).
     sc = tmp_path / "beacons.toml"
     sc.write_text("".join(
         f"[[beacons]]\nposition = [{(k % 25) * 160.0}, {-900 + (k // 25) * 200.0}]\n"
         "max_range = 1e9\nsigma_range = 3.0\n"
         for k in range(70)
     ))  # fmt: skip
-    cmd = [sys.executable, str(ROOT / "plan.py"), "--scenario", str(sc), "--planner", "straight",
-           "--runs", "250", "--out", str(tmp_path / "o"), "--no-plots"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    seen = ""
-    deadline = time.monotonic() + 120
-    while "Monte Carlo" not in seen and time.monotonic() < deadline and proc.poll() is None:
-        seen += proc.stderr.read(1)
-    assert "Monte Carlo" in seen, seen
-    proc.send_signal(signal.SIGINT)
-    rest = proc.communicate(timeout=60)[1]  # a generous backstop: one call is about a second
-    assert proc.returncode == 130 and rest.rstrip().endswith("interrupted")
+    cmd = [sys.executable, "-c", ANNOUNCED, "--scenario", str(sc), "--planner", "straight",
+           "--runs", "250", "--out", str(tmp_path / "o"), "--no-plots", "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()
+    assert first.startswith("kernel "), first
+    proc.send_signal(signal.SIGINT)  # during the first call
+    rest = proc.communicate(timeout=120)[1]  # a backstop only: one run is about a second
+    assert first == "kernel 1\n"  # the call under way holds one run, not the block
+    assert rest == "interrupted\n" and proc.returncode == 130  # no call after it
     assert not (tmp_path / "o").exists()
 
 
