@@ -53,9 +53,10 @@ import numpy as np
 
 from planner import registry
 from planner.app import benchmark
+from planner.app.cli import OneLineParser, exit_code, positive_float, positive_int
 from planner.app.figures import save_error_boxplot
 from planner.evaluation.metrics import plan_metrics
-from planner.evaluation.montecarlo import evaluate
+from planner.evaluation.montecarlo import check_runs, evaluate
 from planner.problem.scenario import ScenarioError, load_scenario
 from planner.registry import PlanningError
 
@@ -256,26 +257,24 @@ def check_planners(planners: list[str], ompl: bool) -> None:
         )
 
 
-def _count(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
-    return value
-
-
 def _iterations(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}") from None
     if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}")
     return value
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=_count, default=10, help="plans (Benchmark runs) per planner")
-    p.add_argument("--time-limit", type=float, default=5.0)
+    p = OneLineParser(prog="benchmark_planners.py", description=__doc__.splitlines()[0])
     p.add_argument(
-        "--runs", "--mc-runs", dest="runs", type=_count, default=1000,
+        "--seeds", type=positive_int, default=10, help="plans (Benchmark runs) per planner"
+    )
+    p.add_argument("--time-limit", type=positive_float, default=5.0, help="per plan [s]")
+    p.add_argument(
+        "--runs", "--mc-runs", dest="runs", type=positive_int, default=1000,
         help="Monte Carlo runs per plan",
     )  # fmt: skip
     p.add_argument(
@@ -296,6 +295,11 @@ def main(argv: list[str] | None = None) -> int:
         help="with --ompl-benchmark: bound our tree planners' iterations",
     )  # fmt: skip
     args = p.parse_args(argv)
+    return exit_code(lambda: _dispatch(args))
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    check_runs(args.runs, "--runs")  # before any work
     try:
         if args.ompl_benchmark:
             planners = args.planners or benchmark.benchmarkable()

@@ -62,10 +62,12 @@ import numpy as np
 
 from estimation import observability as ob
 from estimation.sensors import BeaconRange, SensorSuite
+from planner.app.cli import exit_code
 from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import Scenario, load_scenario
+from planner.registry import PlanningError
 
 #: Thesis §3.3 conclusion, worst to best (families in one group are "similar").
 THESIS_GROUPS = (("straight", "sine-inphase"), ("sine-outphase",), ("sine-diff",))
@@ -523,8 +525,36 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.runs == 1 or args.runs < 0:
         p.error("--runs must be 0 or ≥ 2")
+    return exit_code(lambda: report_on(args))
+
+
+def flyable(scenario: Scenario) -> tuple[dict, dict[str, str]]:
+    """The families that can fly ``scenario`` (name → trajectory), and why each other cannot.
+
+    Raises
+    ------
+    PlanningError
+        None of them can.
+    """
+    trajs, skipped = {}, {}
+    for f in FAMILIES:
+        try:
+            trajs[f] = make_family(f, scenario)[0]
+        except PlanningError as exc:
+            skipped[f] = str(exc)
+    if not trajs:
+        raise PlanningError(
+            f"{scenario.source}: no family can fly the scenario: " + "; ".join(skipped.values())
+        )
+    return trajs, skipped
+
+
+def report_on(args: argparse.Namespace) -> int:
+    """The report of ``main``'s arguments; the known errors propagate (one line, exit 2)."""
     scenario = load_scenario(args.scenario)
-    trajs = {f: make_family(f, scenario)[0] for f in FAMILIES}
+    trajs, skipped = flyable(scenario)
+    for f, why in skipped.items():
+        print(f"skipped {f}: {why}")
 
     lin = ob.linear_observability()
     report: dict = {
@@ -533,8 +563,10 @@ def main(argv: list[str] | None = None) -> int:
         "linear_1d": {"rank": lin.rank, "n": lin.n, "null_space": lin.null_space.T.tolist()},
         "team": team_summary(scenario, trajs),
         "radii_m": args.radii,
+        "skipped": skipped,
     }
-    pair = scenario.n_vehicles == 2 and not scenario.beacons
+    # the thesis comparison (§3.3) needs the pair and all four families
+    pair = scenario.n_vehicles == 2 and not scenario.beacons and not skipped
     if pair:
         report["lie"] = lie_summary(trajs, np.random.default_rng(args.seed), args.random_states)
         report["gramian"] = {

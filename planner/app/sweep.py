@@ -49,6 +49,7 @@ order), ``sweep.json`` (the sweep definition and the rows) and ``sweep.png``
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import itertools
@@ -84,6 +85,14 @@ __all__ = [
     "write_outputs",
 ]
 
+#: Most cells a sweep may have (grid points × planners × seeds), checked before any work:
+#: each cell is a plan and a Monte Carlo evaluation (a 2000 × 2000 grid ran for minutes
+#: without a word).
+MAX_CELLS = 10_000
+#: Seconds to wait for an existing scheduler (``--scheduler``) before giving up.
+CONNECT_TIMEOUT = 10.0
+#: Address schemes of a Dask scheduler.
+SCHEMES = ("tcp", "tls", "inproc", "ws", "wss", "ucx")
 #: Keys a sweep file may have.
 SWEEP_KEYS = ("scenario", "planners", "seeds", "runs", "time_limit", "grid")
 #: Keys of a multi-key grid axis.
@@ -312,6 +321,16 @@ def _read(top: Table, path: Path) -> Sweep:
         raise SweepError(f"{top.source}: {exc}") from None
     time_limit = top.number("time_limit", 5.0, positive=True)
     axes = _axes(top, scenario_to_mapping(base))
+    cells = math.prod(len(a.values) for a in axes) * len(planners) * len(seeds)
+    if cells > MAX_CELLS:
+        shape = " × ".join(
+            [*(f"{len(a.values)} {a.name}" for a in axes), f"{len(planners)} planners",
+             f"{len(seeds)} seeds"]
+        )  # fmt: skip
+        raise top.fail(
+            "grid" if axes else "seeds",
+            f"{shape} = {cells} cells, more than {MAX_CELLS}; split the sweep",
+        )
     return Sweep(top.source, spec, base, planners, seeds, runs, time_limit, axes)
 
 
@@ -354,8 +373,10 @@ def _seeds(top: Table) -> tuple[int, ...]:
                 raise top.fail(f"seeds[{i}]", f"seed {s} is listed twice")
         return seeds
     count = top.integer("seeds", 1)
-    if count < 1:
-        raise top.fail("seeds", f"expected a count ≥ 1 or a list of seeds, got {count}")
+    if not 1 <= count <= MAX_CELLS:
+        raise top.fail(
+            "seeds", f"expected a count in [1, {MAX_CELLS}] or a list of seeds, got {count}"
+        )
     return tuple(range(1, count + 1))
 
 
@@ -544,7 +565,7 @@ def _completed(
             kwargs.setdefault("env", {"NUMBA_NUM_THREADS": "1"})
         cluster = LocalCluster(**kwargs)
     try:
-        with Client(cluster if cluster is not None else scheduler) as client:
+        with _client(Client, cluster, scheduler) as client:
             client.run(_warm_up)
             # pure=False: fresh task keys, so two sweeps on one scheduler never share results
             futures = client.map(run_cell, cells, pure=False)
@@ -556,6 +577,52 @@ def _completed(
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _client(client_class: type, cluster: Any, scheduler: str | None) -> Any:
+    """A Dask client of ``cluster`` or of the scheduler at ``scheduler``.
+
+    Raises
+    ------
+    SweepError
+        The scheduler does not answer within :data:`CONNECT_TIMEOUT` seconds.
+    """
+    if cluster is not None:
+        return client_class(cluster)
+    try:
+        return client_class(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(
+            f"--scheduler {scheduler}: no Dask scheduler answered within "
+            f"{CONNECT_TIMEOUT:g} s ({type(exc).__name__})"
+        ) from None
+
+
+def scheduler_address(text: str) -> str:
+    """An argparse type: a Dask scheduler address ``SCHEME://HOST:PORT``."""
+    scheme, sep, rest = text.partition("://")
+    host, colon, port = rest.rpartition(":")
+    if not (sep and scheme in SCHEMES and host and colon and port.isdigit()) or not (
+        0 < int(port) < 65536
+    ):
+        raise argparse.ArgumentTypeError(
+            f"expected a scheduler address such as tcp://host:8786 (schemes: "
+            f"{', '.join(SCHEMES)}), got {text!r}"
+        )
+    return text
+
+
+def worker_count(text: str) -> int:
+    """An argparse type: a number of worker processes, 1 to this machine's CPUs."""
+    from planner.app.cli import positive_int
+
+    value = positive_int(text)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if value > (cpus or 1):
+        raise argparse.ArgumentTypeError(
+            f"expected at most {cpus or 1} workers (the CPUs this process may use), got {value}"
+        )
+    return value
 
 
 # --------------------------------------------------------------------------- outputs
@@ -721,7 +788,7 @@ def main(argv: list[str] | None = None) -> int:
     Exit codes as ``plan.py``: 0 done (failed cells are rows, not failures), 2 bad
     input (one line on stderr, nothing written), 130 interrupted.
     """
-    from planner.app.cli import EXIT_OK, OneLineParser, exit_code, positive_int
+    from planner.app.cli import EXIT_OK, OneLineParser, exit_code
     from planner.app.output import OutputSet
 
     p = OneLineParser(
@@ -731,8 +798,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output directory")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--serial", action="store_true", help="run in this process, no Dask")
-    where.add_argument("--workers", type=positive_int, help="LocalCluster worker processes")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    where.add_argument(
+        "--workers", type=worker_count, help="LocalCluster worker processes (at most the CPUs)"
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", type=scheduler_address,
+        help="an existing Dask scheduler, e.g. tcp://host:8786",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 

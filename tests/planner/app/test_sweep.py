@@ -56,7 +56,9 @@ positive = st.floats(1e-4, 10.0, allow_nan=False)
 
 @settings(max_examples=40, deadline=None)
 @given(
-    noise=st.fixed_dictionaries({k: positive for k in ("sigma_speed", "sigma_turn_rate")}),
+    noise=st.fixed_dictionaries(
+        {"sigma_speed": positive, "sigma_turn_rate": st.floats(1e-4, 0.8)}  # within π over 140 s
+    ),
     lane=st.floats(25.0, 900.0),
     heading=st.floats(-1.0, 1.0),
     bearing=st.booleans(),
@@ -424,3 +426,79 @@ def test_cli_serial_writes_the_set(tmp_path, capsys):
         "sweep.json",
         "sweep.png",
     ]
+
+
+# --------------------------------------------------------------------------- issue 21: bounds
+
+ONE = "scenario = 'thesis'\nplanners = ['straight']\nruns = 10\n"
+
+
+def _one_line_exit_2(capsys, argv):
+    """``sw.main(argv)``: exit 2 (returned, or argparse's SystemExit) and one line, no traceback."""
+    try:
+        code = sw.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err.strip()
+
+
+@pytest.mark.parametrize("address", ["not a url", "tcp://", "tcp://host:99999", "host:8786"])
+def test_a_malformed_scheduler_address_is_one_line(tmp_path, capsys, address):
+    # Before: a ValueError traceback from dask.
+    path = _write(tmp_path, ONE)
+    err = _one_line_exit_2(
+        capsys, [str(path), "--out", str(tmp_path / "o"), "--scheduler", address]
+    )
+    assert "argument --scheduler: expected a scheduler address such as tcp://host:8786" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path, capsys, monkeypatch):
+    # Before: a traceback after 45 s.  Port 9 (discard) has no scheduler.
+    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", 2.0)
+    path = _write(tmp_path, ONE)
+    out = tmp_path / "o"
+    err = _one_line_exit_2(capsys, [str(path), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
+                                    "--quiet"])  # fmt: skip
+    assert err.startswith(
+        "error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answered within 2 s"
+    ), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_more_workers_than_cpus_are_refused(tmp_path, capsys):
+    # Before: --workers 1000 started 1000 processes on 2 cores.
+    path = _write(tmp_path, ONE)
+    err = _one_line_exit_2(capsys, [str(path), "--workers", "1000"])
+    assert "argument --workers: expected at most" in err and "got 1000" in err
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("seeds = 100000000\n", f"seeds: expected a count in [1, {sw.MAX_CELLS}]"),
+        (
+            "seeds = 101\n[grid]\n'noise.sigma_range' = ["
+            + ", ".join(str(1 + i) for i in range(100))
+            + "]\n",
+            "grid: 100 noise.sigma_range × 1 planners × 101 seeds = 10100 cells, more than 10000",
+        ),
+    ],  # fmt: skip
+)
+def test_a_sweep_beyond_its_cell_limit_is_one_line_before_any_work(tmp_path, capsys, text, says):
+    # Before: seeds = 1e8 or a 2000 × 2000 grid printed and wrote nothing for minutes.
+    path = _write(tmp_path, "scenario = 'thesis'\nplanners = ['straight']\n" + text)
+    err = _one_line_exit_2(capsys, [str(path), "--out", str(tmp_path / "o"), "--serial"])
+    assert err.startswith(f"error: {path}: {says}"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_two_thousand_square_grid_is_refused_at_once(tmp_path, capsys):
+    values = "[" + ", ".join(str(1.0 + i / 1000) for i in range(2000)) + "]"
+    text = (f"scenario = 'thesis'\nplanners = ['straight']\n[grid]\n"
+            f"'noise.sigma_range' = {values}\n'noise.sigma_speed' = {values}\n")  # fmt: skip
+    path = _write(tmp_path, text)
+    with pytest.raises(sw.SweepError, match="= 4000000 cells, more than 10000; split the sweep"):
+        sw.load_sweep(path)
