@@ -11,7 +11,16 @@ Needs ``dask[distributed]`` unless ``--serial`` (``pip install -e '.[sweep]'``).
 
 import sys
 
-from planner.app.sweep import main
+
+def _main() -> int:
+    """``planner.app.sweep.main``; Ctrl-C while the package loads is ``interrupted`` and 130."""
+    try:
+        from planner.app.sweep import main
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return main()
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_main())

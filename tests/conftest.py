@@ -25,3 +25,22 @@ ou.RNG.setSeed(20261212)
 @pytest.fixture(scope="session", autouse=True)
 def _warm_monte_carlo_kernel() -> None:
     montecarlo.warm_up()
+
+
+@pytest.fixture(scope="session")
+def load_example():
+    """``load_example("sweep")``: the script ``examples/sweep.py`` imported as a module."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, root / "examples" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses resolve annotations through it
+        spec.loader.exec_module(module)
+        return module
+
+    return load

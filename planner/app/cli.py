@@ -216,12 +216,17 @@ def exit_code(body: Callable[[], int]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``plan.py``; returns the exit code (module docstring)."""
+    return exit_code(lambda: _run(_arguments(argv)))  # Ctrl-C while parsing too
+
+
+def _arguments(argv: list[str] | None) -> argparse.Namespace:
+    """The parsed arguments, defaults resolved (bad ones: argparse's one line and exit 2)."""
     args = build_parser().parse_args(argv)
     if args.refine is None:  # the default pipeline: the best planner, refined
         args.refine = args.planner is None
     if args.planner is None:
         args.planner = registry.default_planner()
-    return exit_code(lambda: _run(args))
+    return args
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -785,3 +785,43 @@ def test_team_gramian_with_a_beacon_sees_the_translations():
         assert ob.gramian_spectrum(W).rank == rank
     deaf = SensorSuite((Range(1.0, links), BeaconRange(1.0, (450.0, -100.0), (0,), max_range=1.0)))
     assert ob.gramian_spectrum(ob.observability_gramian(X, deaf)).rank == 4
+
+
+TOO_TIGHT = """max_turn_rate = 0.05
+[[vehicles]]
+start = [0.0, 0.0, 0.0]
+goal = [4000.0, 0.0]
+[[vehicles]]
+start = [0.0, 350.0, 0.0]
+goal = [4000.0, 350.0]
+[[vehicles]]
+start = [0.0, 700.0, 0.0]
+goal = [4000.0, 700.0]
+"""
+
+
+def test_report_skips_the_families_that_cannot_fly_the_scenario(load_example, tmp_path, capsys):
+    # Issue 21 item 11; before: a PlanningError traceback (the sinusoids' default
+    # wavelength needs 0.14 rad/s here, above the 0.05 rad/s limit).
+    import json
+
+    rep = load_example("observability_report")
+    sc = tmp_path / "tight.toml"
+    sc.write_text(TOO_TIGHT)
+    out = tmp_path / "o"
+    assert rep.main(["--scenario", str(sc), "--runs", "0", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    report = json.loads((out / "observability.json").read_text())
+    assert sorted(report["skipped"]) == ["sine-diff", "sine-inphase", "sine-outphase"]
+    assert list(report["team"]["families"]) == ["straight"]
+    for family, why in report["skipped"].items():
+        assert f"skipped {family}: {why}" in printed and "above max_turn_rate 0.05" in why
+
+
+def test_report_on_a_bad_scenario_is_one_line(load_example, tmp_path, capsys):
+    rep = load_example("observability_report")
+    sc = tmp_path / "bad.toml"
+    sc.write_text("[noise]\nsigma_speed = -1\n")
+    assert rep.main(["--scenario", str(sc), "--runs", "0", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {sc}: noise.sigma_speed: ")
+    assert not (tmp_path / "o").exists()

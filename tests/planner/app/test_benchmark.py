@@ -222,3 +222,24 @@ def test_families_mode_output_unchanged(example, tmp_path, capsys):
     )
     assert "| straight | 1/1 |" in text
     assert capsys.readouterr().out.strip() == text.strip()
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--time-limit", "-1"], "argument --time-limit: expected a positive number, got '-1'"),
+        (["--time-limit", "nan"], "argument --time-limit: expected a positive number"),
+        (["--seeds", "0"], "argument --seeds: expected a positive integer, got '0'"),
+        (["--runs", "1"], "error: --runs: expected an integer in [2, 10000000], got 1"),
+    ],
+)
+def test_bad_arguments_are_one_line_and_exit_2(load_example, tmp_path, capsys, args, says):
+    # Issue 21 item 14; before: --time-limit -1 exited 0 with "0/10 solved".
+    bench = load_example("benchmark_planners")
+    try:
+        code = bench.main([*args, "--planners", "straight", "--out", str(tmp_path / "o")])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1 and says in err, err
+    assert not (tmp_path / "o").exists()

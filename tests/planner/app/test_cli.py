@@ -238,3 +238,42 @@ def test_plan_py_entry_point_exit_code_and_single_line(tmp_path):
         f"error: {bad}: noise.sigma_range: expected a positive finite number, got -1.0"
     ]
     assert proc.stdout == "" and not (tmp_path / "o").exists()
+
+
+#: Run a script (argv[2:]) with SIGINT raised when the module argv[1] is first imported.
+CTRL_C_AT_IMPORT = (
+    "import os, runpy, signal, sys\n"
+    "module = sys.argv[1]\n"
+    "class Hook:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == module:\n"
+    "            sys.meta_path.remove(self)\n"
+    "            os.kill(os.getpid(), signal.SIGINT)\n"
+    "        return None\n"
+    "sys.meta_path.insert(0, Hook())\n"
+    "sys.argv = sys.argv[2:]\n"
+    "runpy.run_path(sys.argv[0], run_name='__main__')\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("script", "module"),
+    [("plan.py", "numpy"), ("plan.py", "planner.registry"), ("examples/sweep.py", "numpy")],
+)
+def test_ctrl_c_while_the_package_loads_is_one_line_and_130(tmp_path, script, module):
+    # Issue 21 item 10; before: a KeyboardInterrupt traceback and exit −2.
+    args = ["--out", str(tmp_path / "o"), "--quiet"]
+    args += ["--planner", "straight", "--runs", "2"] if script == "plan.py" else ["none.toml"]
+    cmd = [sys.executable, "-c", CTRL_C_AT_IMPORT, module, str(ROOT / script), *args]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert (proc.returncode, proc.stderr) == (130, "interrupted\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_while_the_arguments_are_parsed_is_one_line_and_130(monkeypatch, capsys):
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(registry, "names", interrupted)  # the parser's planner choices
+    assert main(["--planner", "straight"]) == 130
+    assert capsys.readouterr().err == "interrupted\n"
