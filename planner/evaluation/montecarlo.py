@@ -269,7 +269,14 @@ def _blocks(
             keep=keep if start == 0 else 0,
         )
         del draws
-        summary = block.summary()
+        try:
+            summary = block.summary()
+        except np.linalg.LinAlgError:  # NEES of a covariance that overflowed
+            raise EvaluationError(
+                f"{scenario.source}: the filter's covariance is not finite, its linearisation "
+                "is broken: the noise or initial_cov is beyond the limits the scenario reader "
+                "checks (planner.problem.scenario.noise_limits)"
+            ) from None
         del block
         if progress is not None:
             progress(n)

@@ -174,3 +174,14 @@ def test_at_the_scenario_limits_the_covariance_stays_finite(thesis):
     assert np.isfinite(result.predicted_cov).all()
     assert np.isfinite(result.result.cov_history).all()
     assert np.isfinite(result.result.nees_full).all()
+
+
+def test_a_scenario_built_in_code_beyond_the_limits_is_an_evaluation_error(thesis):
+    # Issue 21 item 5 for the library: the reader refuses these values; a scenario
+    # built in code skips the reader, and the NEES raised LinAlgError.
+    from planner.evaluation.errors import EvaluationError
+
+    scenario, trajectory = thesis
+    absurd = dataclasses.replace(scenario, initial_cov=(1e308, 1e308, 1.0) * 2)
+    with pytest.raises(EvaluationError, match="linearisation is broken|not finite"):
+        evaluate(trajectory, absurd, runs=2, seed=1)
