@@ -144,6 +144,12 @@ def test_a_second_concurrent_run_is_refused_with_one_line(tmp_path, capsys, coun
     assert run(out) == 0  # released
 
 
+def killed(code, out):
+    """Run ``code`` with ``out`` as its argument in a new process, which must die by SIGKILL."""
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], check=False)
+    assert proc.returncode == -signal.SIGKILL
+
+
 def test_a_killed_run_leaves_no_lock_and_its_leftovers_are_cleaned(tmp_path):
     out = tmp_path / "o"
     code = (
@@ -152,8 +158,7 @@ def test_a_killed_run_leaves_no_lock_and_its_leftovers_are_cleaned(tmp_path):
         "    (out.staging / 'metrics.json').write_text('half')\n"
         "    os.kill(os.getpid(), 9)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code, str(out)], check=False)
-    assert proc.returncode == -signal.SIGKILL
+    killed(code, out)
     assert (tmp_path / ".o.new" / "metrics.json").exists()  # what the kill left
     assert run(out) == 0
     assert _listing(tmp_path) == ["o"] and _listing(out) == SET
@@ -172,8 +177,7 @@ def test_a_crash_between_the_two_renames_is_undone_by_the_next_run(tmp_path, fak
         "    (out.staging / 'metrics.json').write_text('new')\n"
         "    os.rename = rename\n    out.commit()\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code, str(out)], check=False)
-    assert proc.returncode == -signal.SIGKILL
+    killed(code, out)
     assert not out.exists() and (tmp_path / ".o.old" / "metrics.json").read_text() == before
     assert run(out, planner="fake-none") == 1  # no plan: the old set is restored
     assert _listing(tmp_path) == ["o"] and (out / "metrics.json").read_text() == before
