@@ -224,7 +224,7 @@ def test_an_oserror_that_is_not_the_disk_keeps_its_traceback(tmp_path):
 # --------------------------------------------------------------------------- the property
 
 
-USER_BESIDE = (".o.old", ".o.new", "o.bak", "notes.md")
+USER_BESIDE = (".o.old", ".o.new", ".o.lock", "o.bak", "notes.md")
 USER_INSIDE = ("precious.md", "keep.json", "sub/deep.txt")
 
 
@@ -279,7 +279,7 @@ def _set_token(out: Path, user_inside: set[str]) -> str | None:
 
 ops = st.lists(
     st.one_of(
-        st.tuples(st.just("run"), st.one_of(st.none(), st.integers(1, 260))),
+        st.tuples(st.just("run"), st.one_of(st.none(), st.integers(1, 450))),  # ~350 lines a run
         st.tuples(st.just("beside"), st.sampled_from(USER_BESIDE)),
         st.tuples(st.just("inside"), st.sampled_from(USER_INSIDE)),
         st.tuples(st.just("backup"), st.sampled_from((".o.old", "o.bak"))),
@@ -353,3 +353,13 @@ def test_runs_kills_and_user_files_never_lose_a_file_or_mix_sets(tmp_path_factor
                 assert path.read_bytes() == data, path
     finally:
         output._exchange = real
+
+
+def test_a_users_lock_named_file_is_refused_and_kept(tmp_path, capsys, counted):
+    lock = tmp_path / ".o.lock"
+    lock.write_text("my notes")
+    assert run(tmp_path / "o", planner="counted") == 2
+    assert one_line(capsys) == (
+        f"error: --out {tmp_path / 'o'}: {lock} exists and is not coopnav's lock file; move it away"
+    )
+    assert not counted and lock.read_text() == "my notes"
