@@ -82,6 +82,7 @@ import errno
 import fcntl
 import json
 import os
+import re
 import shutil
 import signal
 import stat
@@ -194,8 +195,8 @@ def _mount_points() -> set[str]:
     points = set()
     for line in lines:
         parts = line.split(" ")
-        if len(parts) > 4:  # field 5 is the mount point, spaces etc. as octal escapes
-            points.add(parts[4].encode().decode("unicode_escape"))
+        if len(parts) > 4:  # field 5 is the mount point, spaces etc. as octal escapes (\040)
+            points.add(re.sub(r"\\([0-7]{3})", lambda m: chr(int(m.group(1), 8)), parts[4]))
     return points
 
 

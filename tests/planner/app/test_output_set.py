@@ -186,10 +186,17 @@ def test_a_mount_point_as_out_is_refused_before_any_work(capsys, counted):
     assert not counted and sorted(os.listdir(point)) == before
 
 
-def test_a_bind_mount_point_is_one():
+def test_a_bind_mount_is_a_mount_point_too(tmp_path, capsys, counted, monkeypatch):
+    # A bind mount of a directory of the same file system (a Docker volume) has the
+    # device of its parent: os.path.ismount misses it, the mount table does not.
     points = output._mount_points()
-    assert "/" in points and all(isinstance(p, str) for p in points)
-    assert is_mount_point(Path("/"))
+    assert "/" in points and is_mount_point(Path("/"))
+    out = tmp_path / "volume"
+    out.mkdir()
+    assert not os.path.ismount(out)
+    monkeypatch.setattr(output, "_mount_points", lambda: {*points, str(out)})
+    assert run(out, planner="counted") == 2
+    assert "is a mount point" in one_line(capsys) and not counted
 
 
 # --------------------------------------------------------------------------- 8: full disk
