@@ -23,6 +23,7 @@ from planner.app.cli import main
 from planner.app.output import MARKER, OutputError, OutputSet, is_mount_point
 
 SET = sorted([MARKER, "metrics.json", "runs.npz", "trajectory.json"])
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def run(out, *extra, planner="straight"):
@@ -218,6 +219,29 @@ def test_a_full_disk_while_writing_is_one_line_and_out_stays(tmp_path, capsys, m
     assert one_line(capsys) == (
         f"error: --out {out}: cannot write the outputs: No space left on device "
         "(--out is as it was)"
+    )
+    assert tree(tmp_path) == before
+
+
+def test_a_file_size_limit_of_the_kernel_is_one_line_and_out_stays(tmp_path):
+    # A real write failure (EFBIG from RLIMIT_FSIZE: trajectory.json is about 100 kB).
+    import resource
+    import subprocess
+
+    out = tmp_path / "o"
+    assert run(out, "--seed", "3") == 0
+    before = tree(tmp_path)
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    cmd = [sys.executable, str(ROOT / "plan.py"), "--planner", "straight", "--runs", "2",
+           "--seed", "4", "--out", str(out), "--no-plots", "--quiet"]  # fmt: skip
+    proc = subprocess.run(cmd, preexec_fn=limit, capture_output=True, text=True, timeout=300)
+    assert (proc.returncode, proc.stderr) == (
+        2,
+        f"error: --out {out}: cannot write the outputs: File too large (--out is as it was)\n",
     )
     assert tree(tmp_path) == before
 
