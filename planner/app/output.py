@@ -58,9 +58,10 @@ and it never deletes or replaces anything it cannot prove it wrote:
    :class:`OutputError` line) removes ``.<name>.new`` and leaves ``<out>`` as it
    was.  After a crash (``SIGKILL``, power loss) the next run into that ``--out``
    cleans up before it starts, from the journal only: it removes a leftover
-   ``.<name>.new`` and, if ``<out>`` is missing, renames a leftover ``.<name>.old``
-   back to ``<out>``, each only if its identity is in the journal and it carries
-   the marker.
+   ``.<name>.new`` whose identity is in the journal (or an empty one, when the
+   journal says it was being made) and, if ``<out>`` is missing, renames a leftover
+   ``.<name>.old`` back to ``<out>`` if its identity is in the journal and it
+   carries the marker.
 
 **What coopnav deletes**: the files of a set it wrote (listed in that set's
 marker) when the next set replaces it, its own staging directory and moved-aside
@@ -311,6 +312,7 @@ class OutputSet:
         try:
             try:
                 self._recover(journal, shown)
+                self._journal(pending=True)  # a kill before the next line leaves it empty
                 staging.mkdir()
                 self._staged = True
                 self._journal(new=[staging])
@@ -402,12 +404,19 @@ class OutputSet:
                 return fd, journal
             os.close(fd)
 
-    def _journal(self, new: list[Path] = (), old: Path | None = None) -> None:
-        """Record in the lock file the directories this run may remove (module docstring, 3)."""
+    def _journal(
+        self, new: list[Path] = (), old: Path | None = None, pending: bool = False
+    ) -> None:
+        """Record in the lock file the directories this run may remove (module docstring, 3).
+
+        ``pending``: the staging directory is about to be made (an empty one may be
+        left by a kill before its identity is recorded).
+        """
         record = {
             "coopnav_lock": 1,
             "new": [list(i) for i in map(_identity, new) if i is not None],
             "old": None if old is None else _identity(old),
+            "pending": pending,
         }
         data = json.dumps(record).encode()
         os.ftruncate(self._lock_fd, 0)
@@ -416,27 +425,27 @@ class OutputSet:
 
     @staticmethod
     def _ours(path: Path, identities: list) -> bool:
-        """``path`` is a directory the journal names and it carries the marker."""
+        """``path`` is a directory (not a symlink) whose identity the journal names."""
         ident = _identity(path)
         return (
             ident is not None
             and list(ident) in identities
             and path.is_dir()
             and not path.is_symlink()
-            and read_marker(path) is not None
         )
 
     def _recover(self, journal: dict, shown: str) -> None:
         """Undo what a crashed run left, from its journal: a staging directory, or the old set."""
         if os.path.lexists(self.staging):
-            if not self._ours(self.staging, journal["new"]):
+            if self._ours(self.staging, journal["new"]):
+                shutil.rmtree(self.staging)
+            elif not (journal["pending"] and _empty_directory(self.staging)):
                 raise OutputError(
                     f"--out {shown}: {self.staging} exists and coopnav did not leave it there; "
                     "move it away"
                 )
-            shutil.rmtree(self.staging)
         old = journal["old"]
-        if old is not None and self._ours(self._old, [old]):
+        if old is not None and self._ours(self._old, [old]) and read_marker(self._old):
             if self.out.exists():
                 shutil.rmtree(self._old)
             else:
@@ -516,7 +525,7 @@ class OutputSet:
 def _parse_journal(raw: bytes) -> dict | None:
     """The journal in a lock file's bytes (empty: a fresh lock), None if it is not coopnav's."""
     if not raw:
-        return {"new": [], "old": None}
+        return {"new": [], "old": None, "pending": False}
     try:
         data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError):
@@ -526,4 +535,15 @@ def _parse_journal(raw: bytes) -> dict | None:
     new, old = data.get("new"), data.get("old")
     if not isinstance(new, list) or not (old is None or isinstance(old, list)):
         return None
-    return {"new": new, "old": old}
+    return {"new": new, "old": old, "pending": data.get("pending") is True}
+
+
+def _empty_directory(path: Path) -> bool:
+    """Remove ``path`` if it is an empty directory (not a symlink); whether it was."""
+    if path.is_symlink():
+        return False
+    try:
+        path.rmdir()
+    except OSError:
+        return False
+    return True

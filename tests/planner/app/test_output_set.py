@@ -10,6 +10,7 @@ The property test drives the set through random runs, kills and user files.
 
 import errno
 import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -382,6 +383,13 @@ def test_runs_kills_and_user_files_never_lose_a_file_or_mix_sets(tmp_path_factor
                 inside.clear()
             for path, data in user.items():
                 assert path.read_bytes() == data, path
+        # and nothing is stuck: once the user's files are gone, a run succeeds
+        for path in sorted(user, key=lambda p: len(p.parts), reverse=True):
+            path.unlink()
+        for name in (*USER_BESIDE, "o.bak", "o/sub"):
+            if (root / name).is_dir():
+                shutil.rmtree(root / name)
+        assert _in_child(out, "last", None) == 0 and _set_token(out, set()) == "last"
     finally:
         output._exchange = real
 
