@@ -12,6 +12,7 @@ import errno
 import os
 import shutil
 import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -150,6 +151,24 @@ def test_a_users_new_beside_out_is_refused_and_kept(tmp_path, capsys, counted, k
     assert not counted and tree(tmp_path) == before
 
 
+def test_a_kill_just_before_the_staging_mkdir_does_not_block_the_next_run(tmp_path):
+    # What a SIGKILL between the journal's "pending" and its inode leaves: an empty
+    # .o.new and the journal; the next run removes that empty directory.
+    code = (
+        "import os, sys\nfrom pathlib import Path\nfrom planner.app import output\n"
+        "real = Path.mkdir\n"
+        "def mkdir(self, *a, **k):\n    real(self, *a, **k)\n"
+        "    if self.name == '.o.new':\n        os.kill(os.getpid(), 9)\n"
+        "Path.mkdir = mkdir\n"
+        "with output.OutputSet.open(sys.argv[1]):\n    pass\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "o")], check=False)
+    assert proc.returncode == -signal.SIGKILL
+    assert os.listdir(tmp_path / ".o.new") == [] and (tmp_path / ".o.lock").exists()
+    assert run(tmp_path / "o") == 0
+    assert sorted(os.listdir(tmp_path)) == ["o"]
+
+
 # --------------------------------------------------------------------------- 3, 4: where
 
 
@@ -227,7 +246,6 @@ def test_a_full_disk_while_writing_is_one_line_and_out_stays(tmp_path, capsys, m
 def test_a_file_size_limit_of_the_kernel_is_one_line_and_out_stays(tmp_path):
     # A real write failure (EFBIG from RLIMIT_FSIZE: trajectory.json is about 100 kB).
     import resource
-    import subprocess
 
     out = tmp_path / "o"
     assert run(out, "--seed", "3") == 0
