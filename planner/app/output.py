@@ -312,7 +312,7 @@ class OutputSet:
         try:
             try:
                 self._recover(journal, shown)
-                self._journal(pending=True)  # a kill before the next line leaves it empty
+                self._journal(pending=True)  # a kill right after the mkdir: an empty one
                 staging.mkdir()
                 self._staged = True
                 self._journal(new=[staging])
@@ -434,10 +434,16 @@ class OutputSet:
             and not path.is_symlink()
         )
 
+    @staticmethod
+    def _touched(directory: Path) -> bool:
+        """A complete set (the old one, moved aside) that has gained entries it does not list."""
+        marker = read_marker(directory)
+        return marker is not None and marker["state"] == "complete" and bool(_foreign(directory))
+
     def _recover(self, journal: dict, shown: str) -> None:
         """Undo what a crashed run left, from its journal: a staging directory, or the old set."""
         if os.path.lexists(self.staging):
-            if self._ours(self.staging, journal["new"]):
+            if self._ours(self.staging, journal["new"]) and not self._touched(self.staging):
                 shutil.rmtree(self.staging)
             elif not (journal["pending"] and _empty_directory(self.staging)):
                 raise OutputError(
@@ -445,7 +451,8 @@ class OutputSet:
                     "move it away"
                 )
         old = journal["old"]
-        if old is not None and self._ours(self._old, [old]) and read_marker(self._old):
+        ours = old is not None and self._ours(self._old, [old])
+        if ours and read_marker(self._old) is not None and not self._touched(self._old):
             if self.out.exists():
                 shutil.rmtree(self._old)
             else:

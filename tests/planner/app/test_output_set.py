@@ -334,6 +334,9 @@ ops = st.lists(
         st.tuples(st.just("inside"), st.sampled_from(USER_INSIDE)),
         st.tuples(st.just("backup"), st.sampled_from((".o.old", "o.bak"))),
         st.tuples(st.just("tidy"), st.none()),
+        # into the old set a killed two-rename swap left (a killed run's own staging
+        # directory is removed whole by the next run: what is in it is not the user's)
+        st.tuples(st.just("leftover"), st.just(".o.old")),
     ),
     min_size=1,
     max_size=10,
@@ -392,6 +395,10 @@ def test_runs_kills_and_user_files_never_lose_a_file_or_mix_sets(tmp_path_factor
                     del user[out / name]
                 inside.clear()
                 current = None
+            elif op == "leftover" and (root / arg).is_dir():  # into what a kill left
+                path = root / arg / f"mine-{n}.txt"
+                path.write_bytes(f"user {n}".encode())
+                user[path] = f"user {n}".encode()
             elif op == "tidy":  # the user takes their files out of --out again
                 for name in inside:
                     (out / name).unlink()
