@@ -60,8 +60,8 @@ and it never deletes or replaces anything it cannot prove it wrote:
    cleans up before it starts, from the journal only: it removes a leftover
    ``.<name>.new`` whose identity is in the journal (or an empty one, when the
    journal says it was being made) and, if ``<out>`` is missing, renames a leftover
-   ``.<name>.old`` back to ``<out>`` if its identity is in the journal and it
-   carries the marker.
+   ``.<name>.old`` back to ``<out>`` if its identity is in the journal, it
+   carries the marker and it holds nothing its marker does not list.
 
 **What coopnav deletes**: the files of a set it wrote (listed in that set's
 marker) when the next set replaces it, its own staging directory and moved-aside
