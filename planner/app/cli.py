@@ -254,18 +254,24 @@ def main(argv: list[str] | None = None, prog: str = "plan.py") -> int:
     except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+    def body() -> int:
+        args = _arguments(parser, argv)
+        logs.configure(logs.level_of(args))
+        with logs.ompl_messages():
+            return _run(args)
+
+    return exit_code(body)  # Ctrl-C while parsing too
+
+
+def _arguments(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """The parsed arguments, defaults resolved (bad ones: argparse's one line and exit 2)."""
     args = parser.parse_args(argv)
     if args.refine is None:  # the default pipeline: the best planner, refined
         args.refine = args.planner is None
     if args.planner is None:
         args.planner = registry.default_planner()
-    logs.configure(logs.level_of(args))
-
-    def body() -> int:
-        with logs.ompl_messages():
-            return _run(args)
-
-    return exit_code(body)
+    return args
 
 
 def _run(args: argparse.Namespace) -> int:

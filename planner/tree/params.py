@@ -143,6 +143,22 @@ class TreeParams:
             return self.cost
         return CostSpec(self.cost_mode, self._flat_params(self.cost_mode, self._flat_cost_values()))
 
+    def check_scenario(self, scenario: Scenario) -> tuple[str, str] | None:
+        """The first key that does not fit ``scenario``, and why; None if all do.
+
+        The durations (``edge_time``, ``min_edge_time``, ``to_go_step``) are at most
+        the scenario's ``horizon``: no edge or step is longer than the whole flight
+        (``edge_time = 1e308`` overflowed the step count).
+        """
+        for name in ("edge_time", "min_edge_time", "to_go_step"):
+            value = getattr(self, name)
+            if not 0 < value <= scenario.horizon:
+                return (
+                    name,
+                    f"expected a duration in (0, horizon = {scenario.horizon:g}] s, got {value!r}",
+                )
+        return None
+
     @classmethod
     def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:
         """Defaults overridden by ``[planners.<planner>]``; bad keys name the table."""

@@ -279,3 +279,24 @@ def test_convergence_plot_has_a_median_and_band_per_planner_and_legend_outside(e
     legend = ax.get_legend().get_window_extent()
     assert legend.x0 >= ax.get_window_extent().x1  # beside the data, not over it
     plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--time-limit", "-1"], "argument --time-limit: expected a positive number, got '-1'"),
+        (["--time-limit", "nan"], "argument --time-limit: expected a positive number"),
+        (["--seeds", "0"], "argument --seeds: expected a positive integer, got '0'"),
+        (["--runs", "1"], "error: --runs: expected an integer in [2, 10000000], got 1"),
+    ],
+)
+def test_bad_arguments_are_one_line_and_exit_2(load_example, tmp_path, capsys, args, says):
+    # Issue 21 item 14; before: --time-limit -1 exited 0 with "0/10 solved".
+    bench = load_example("benchmark_planners")
+    try:
+        code = bench.main([*args, "--planners", "straight", "--out", str(tmp_path / "o")])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1 and says in err, err
+    assert not (tmp_path / "o").exists()
