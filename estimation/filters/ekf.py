@@ -219,6 +219,7 @@ def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rto
         scale[u] = row_scale(P, u, sel[u], cols, ncols, hval)
     joseph(P, t, K, B, D, SR)
     for u in range(t):
-        if row_variance(P, u, sel[u], cols, ncols, hval) < psd_rtol * scale[u]:
+        # (an infinite scale: P is no longer finite, and eigh would raise; leave it)
+        if row_variance(P, u, sel[u], cols, ncols, hval) < psd_rtol * scale[u] < np.inf:
             eigen_floor(P, psd_rtol)
             break
