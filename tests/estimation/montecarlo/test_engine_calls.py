@@ -52,9 +52,9 @@ def calls(monkeypatch):
     seen = []
     real = kernel.run
 
-    def counted(truth, noise, rows, out):
+    def counted(truth, noise, *rest):
         seen.append(noise.x0.shape[0])
-        real(truth, noise, rows, out)
+        real(truth, noise, *rest)
 
     monkeypatch.setattr(kernel, "run", counted)
     return seen
@@ -97,8 +97,8 @@ def test_ctrl_c_between_calls_stops_the_monte_carlo(thesis, calls, monkeypatch):
     real = kernel.run
     monkeypatch.setattr(workload, "CALL_OPERATIONS", 1.0)  # one run a call
 
-    def first_then_ctrl_c(truth, noise, rows, out):
-        real(truth, noise, rows, out)
+    def first_then_ctrl_c(truth, noise, *rest):
+        real(truth, noise, *rest)
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C during the first call
 
     monkeypatch.setattr(kernel, "run", first_then_ctrl_c)
@@ -109,9 +109,9 @@ def test_ctrl_c_between_calls_stops_the_monte_carlo(thesis, calls, monkeypatch):
 #: plan.py with every kernel call announced on stderr (``kernel RUNS``) before it starts.
 ANNOUNCED = (
     "import sys\nfrom estimation.montecarlo import kernel\nreal = kernel.run\n"
-    "def run(truth, noise, rows, out):\n"
+    "def run(truth, noise, *rest):\n"
     "    print('kernel', noise.x0.shape[0], file=sys.stderr, flush=True)\n"
-    "    real(truth, noise, rows, out)\n"
+    "    real(truth, noise, *rest)\n"
     "kernel.run = run\nfrom planner.app.cli import main\nsys.exit(main(sys.argv[1:]))\n"
 )
 
