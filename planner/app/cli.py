@@ -249,14 +249,10 @@ def exit_code(body: Callable[[], int]) -> int:
 
 def main(argv: list[str] | None = None, prog: str = "plan.py") -> int:
     """Run ``plan.py`` (``coopnav plan``); returns the exit code (module docstring)."""
-    try:
-        parser = build_parser(prog)  # lists the plug-ins: a broken one is bad input
-    except PluginError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
 
     def body() -> int:
-        args = _arguments(parser, argv)
+        # the parser lists the plug-ins: a broken one is bad input (PluginError, one line)
+        args = _arguments(build_parser(prog), argv)
         logs.configure(logs.level_of(args))
         with logs.ompl_messages():
             return _run(args)
