@@ -174,7 +174,7 @@ def _all_models() -> dict[str, type[VehicleModel]]:
     from estimation import plugins
 
     out = dict(MODELS)
-    for name, cls in plugins.discover("coopnav.models", MODELS).items():
+    for name, cls in plugins.discover("coopnav.models", _BUILT_IN).items():
         if name not in out:
             out[name] = register_model(cls)
     return out
@@ -372,3 +372,6 @@ def linear_1d_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 from estimation.models import unicycle as _unicycle  # noqa: E402,F401  (registers the built-in)
+
+#: The built-in models' names: a plug-in may not take one.
+_BUILT_IN = tuple(MODELS)

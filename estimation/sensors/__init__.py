@@ -354,7 +354,7 @@ def sensor_kinds() -> dict[str, type[Sensor]]:
     from estimation import plugins
 
     out = dict(KINDS)
-    for name, cls in plugins.discover("coopnav.sensors", KINDS).items():
+    for name, cls in plugins.discover("coopnav.sensors", _BUILT_IN).items():
         if name not in out:
             out[name] = register_sensor(cls)
     return out
@@ -617,7 +617,9 @@ from estimation.sensors.compass import Compass  # noqa: E402
 from estimation.sensors.ranging import BeaconRange, Range, range_gradient, range_value  # noqa: E402
 from estimation.sensors.relative_heading import RelativeHeading  # noqa: E402
 
-#: The kinds a scenario's ``[sensors] measurements`` may list, by name.
+#: The built-in kinds' names: a plug-in may not take one.
+_BUILT_IN = tuple(KINDS)
+#: The kinds a scenario's ``[sensors] measurements`` may list, by name (plug-ins included).
 COMPONENTS = scenario_kinds()
 
 __all__ = [

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 PLUGIN = Path(__file__).parent / "coopnav_beeline"
+SENSOR_PLUGIN = Path(__file__).parent / "coopnav_shoreline"
 
 
 def _record_line(name: str, data: bytes) -> str:
@@ -55,11 +56,8 @@ def build_wheel(source: Path, out: Path) -> Path:
     return wheel
 
 
-@pytest.fixture(scope="session")
-def plugin_site(tmp_path_factory) -> Path:
-    """A directory where pip installed the example plug-in (put it on a subprocess's path)."""
-    tmp = tmp_path_factory.mktemp("plugin")
-    wheel = build_wheel(PLUGIN, tmp)
+def _install(source: Path, tmp: Path) -> Path:
+    wheel = build_wheel(source, tmp)
     site = tmp / "site"
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
@@ -67,3 +65,15 @@ def plugin_site(tmp_path_factory) -> Path:
         check=True, capture_output=True, text=True,
     )  # fmt: skip
     return site
+
+
+@pytest.fixture(scope="session")
+def plugin_site(tmp_path_factory) -> Path:
+    """A directory where pip installed the example plug-in (put it on a subprocess's path)."""
+    return _install(PLUGIN, tmp_path_factory.mktemp("plugin"))
+
+
+@pytest.fixture(scope="session")
+def sensor_plugin_site(tmp_path_factory) -> Path:
+    """A directory where pip installed the example sensor-kind plug-in."""
+    return _install(SENSOR_PLUGIN, tmp_path_factory.mktemp("sensor-plugin"))

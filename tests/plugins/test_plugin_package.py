@@ -1,7 +1,8 @@
-"""A plug-in package, installed by pip, used through ``plan.py``: a planner and a cost.
+"""Plug-in packages, installed by pip, used through ``plan.py``: a planner, a cost, a sensor.
 
 The package is ``tests/plugins/coopnav_beeline`` (the example of docs/parts.md):
-``beeline`` (``coopnav.planners``) and ``rms`` (``coopnav.costs``).
+``beeline`` (``coopnav.planners``) and ``rms`` (``coopnav.costs``); and
+``tests/plugins/coopnav_shoreline``, a sensor kind (``coopnav.sensors``).
 """
 
 import json
@@ -75,3 +76,36 @@ def test_docs_show_the_plugin_files_as_they_are():
     for name in ("pyproject.toml", "coopnav_beeline.py"):
         text = (Path(__file__).parent / "coopnav_beeline" / name).read_text().rstrip()
         assert f"\n{text}\n```" in doc, name
+
+
+@plan_py_test
+def test_plan_py_measures_with_the_plugin_sensor_kind(sensor_plugin_site, tmp_path):
+    # A sensor kind from another package: read from the scenario's measurements,
+    # compiled into the same kernels (Monte Carlo and rollout), and held to the
+    # conformance suite the built-in kinds pass.
+    (tmp_path / "shore.toml").write_text('[sensors]\nmeasurements = ["range", "shoreline"]\n')
+    runs = ("--planner", "straight", "--runs", "100", "--no-plots", "--quiet")
+    out = plan_py(sensor_plugin_site, tmp_path, "--scenario", "shore.toml", *runs, "--out", "s")
+    assert out.returncode == 0, out.stderr
+    plain = plan_py(sensor_plugin_site, tmp_path, *runs, "--out", "p")
+    assert plain.returncode == 0, plain.stderr
+    shore = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    thesis = json.loads((tmp_path / "p" / "metrics.json").read_text())
+    # an absolute reference across the track: both the prediction and the Monte
+    # Carlo error fall (the thesis pair flies along y = 0 and y = 300)
+    for key in ("predicted_final_rmse",):
+        assert all(a < 0.5 * b for a, b in zip(shore[key], thesis[key], strict=True))
+    err = [e["mean"] for e in shore["final_error"]]
+    base = [e["mean"] for e in thesis["final_error"]]
+    assert all(a < 0.5 * b for a, b in zip(err, base, strict=True))
+    check = (
+        "from estimation import sensors, testing\n"
+        "kind = sensors.sensor_kinds()['shoreline']\n"
+        "testing.check_sensor(kind(5.0, (0, 2)), n=3)\n"
+        "assert 'shoreline' in sensors.COMPONENTS\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(sensor_plugin_site), str(ROOT)])}
+    done = subprocess.run(
+        [sys.executable, "-c", check], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr
