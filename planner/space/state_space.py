@@ -14,6 +14,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from estimation import layout
+from estimation.models import Team
 from planner.problem.scenario import Scenario
 
 # OMPL informs and debugs on every solve; warnings and errors still show.
@@ -33,11 +34,15 @@ def steering_radius(scenario: Scenario) -> float:
 
 
 def make_space(scenario: Scenario) -> ob.CompoundStateSpace:
-    """One ``DubinsStateSpace(steering_radius)`` per vehicle, each bounded by the workspace."""
+    """Each vehicle model's own OMPL space, bounded by the workspace.
+
+    For the unicycle: ``DubinsStateSpace(steering_radius)``
+    (:meth:`estimation.models.unicycle.Unicycle.ompl_space`).
+    """
     space = ob.CompoundStateSpace()
     (xmin, xmax), (ymin, ymax) = scenario.workspace
-    for _ in scenario.vehicles:
-        sub = ob.DubinsStateSpace(steering_radius(scenario))
+    for model in Team.uniform(scenario.n_vehicles).models:
+        sub = model.ompl_space(steering_radius(scenario))  # the vehicle model's own space
         bounds = ob.RealVectorBounds(2)
         bounds.setLow(0, xmin)
         bounds.setHigh(0, xmax)
