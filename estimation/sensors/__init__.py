@@ -238,23 +238,23 @@ class Sensor:
         idx, par = self.row_index(team), self.params()
         return [type(self).value(z, *map(int, idx[r]), par, r) for r in range(self.rows)]
 
-    def h(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
-        """Model ``h(x)``, shape (..., rows), angle rows wrapped to [-π, π)."""
+    def _each_row(self, fn: Callable, x: object, team: Team | None) -> np.ndarray:
+        """``fn`` (``value`` or ``sight``) of every row at states ``x``, shape (..., rows)."""
         x, idx, par = self._rows(x, team)
         z = _Entries(x)
         out = np.empty(x.shape[:-1] + (self.rows,))
         for r in range(self.rows):
-            out[..., r] = type(self).value(z, *map(int, idx[r]), par, r)
+            out[..., r] = fn(z, *map(int, idx[r]), par, r)
+        return out
+
+    def h(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
+        """Model ``h(x)``, shape (..., rows), angle rows wrapped to [-π, π)."""
+        out = self._each_row(type(self).value, x, team)
         return wrap_angle(out) if self.wrapped else out
 
     def row_distance(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """Line-of-sight length of each row at states ``x``, shape (..., rows) [m]."""
-        x, idx, par = self._rows(x, team)
-        z = _Entries(x)
-        out = np.empty(x.shape[:-1] + (self.rows,))
-        for r in range(self.rows):
-            out[..., r] = type(self).sight(z, *map(int, idx[r]), par, r)
-        return out
+        return self._each_row(type(self).sight, x, team)
 
     def jacobian(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """``∂h/∂x``, shape (..., rows, n); inf/NaN rows where a gated row's sight is 0."""
