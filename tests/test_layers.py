@@ -32,7 +32,7 @@ LAYERS = {
     "planner.pipeline": 5,
     "planner.trajopt": 5,
     "planner": 6,  # the public API in planner/__init__.py
-    "planner.testing": 6,
+    "planner.testing": 7,  # checks the public API, as the app uses it
     "planner.app": 7,
 }
 

@@ -114,6 +114,32 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
     KeyDoc("noise.sigma_range", "m", "inter-vehicle range noise σρ", _SIGMA),
     KeyDoc("noise.sigma_bearing", "rad", "relative bearing noise σβ", _SIGMA),
     KeyDoc(
+        "noise.sigma_compass",
+        "rad",
+        'compass noise (each vehicle\'s absolute heading), when measurements lists "compass"',
+        _SIGMA,
+    ),
+    KeyDoc(
+        "noise.sigma_relative_heading",
+        "rad",
+        'relative heading θj − θi noise of every link, when measurements lists "relative_heading"',
+        _SIGMA,
+    ),
+    KeyDoc(
+        "filter",
+        "",
+        "the [filter] table: which registered filter every engine runs",
+        "a table",
+        "absent: the EKF",
+    ),
+    KeyDoc(
+        "filter.kind",
+        "",
+        "the registered filter (estimation.filters; plug-ins included)",
+        "a registered filter name",
+        '"ekf"',
+    ),
+    KeyDoc(
         "sensors.measurements",
         "",
         "inter-vehicle measurements of every link",
@@ -301,7 +327,9 @@ def planner_tables() -> str:
             kind = _KINDS.get(kind, kind)
             meaning = _strip_roles(described.get(f.name, ""))
             if "choices" in f.metadata:
-                meaning += " One of " + ", ".join(_text(c) for c in f.metadata["choices"]) + "."
+                choices = f.metadata["choices"]
+                choices = choices() if callable(choices) else choices
+                meaning += " One of " + ", ".join(_text(c) for c in choices) + "."
             cells = (f"`{f.name}`", f"`{kind}`", default, meaning)
             lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
         parts.append("\n".join(lines) + "\n")
