@@ -25,6 +25,8 @@ from planner.problem.mapping import scenario_to_mapping
 from planner.problem.scenario import scenario_from_dict
 from planner.problem.tables import Table
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = sorted((ROOT / "docs").rglob("*.md"))
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")

@@ -18,6 +18,8 @@ from planner import registry
 from planner.ompl_baselines import termination
 from planner.problem.scenario import ScenarioError, load_scenario
 
+pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+
 ROOT = Path(__file__).resolve().parents[2]
 BACKSTOP = 120.0  # [s]
 OMPL_PLANNERS = [n for n in registry.names() if registry.entry(n).factory is not None]

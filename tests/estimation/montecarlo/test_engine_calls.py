@@ -116,6 +116,7 @@ ANNOUNCED = (
 )
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_a_heavy_monte_carlo_waits_for_one_run_only(tmp_path):
     # A real process and signal: 70 beacons, all heard, one block of 250 runs.
     # Before, the block was one kernel call: Ctrl-C waited for all 250 runs (minutes).

@@ -40,6 +40,7 @@ def _peak_bytes(trajectory, scenario, runs):
         tracemalloc.stop()
 
 
+@pytest.mark.slow
 def test_memory_does_not_grow_with_runs(thesis):
     # Before: every block's (runs, K+1, N) squared errors were concatenated, so
     # eight blocks took about eight times the memory of one (21 MB more per block here).

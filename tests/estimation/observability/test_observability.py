@@ -167,6 +167,7 @@ def test_linear_bad_input(A, C, match):
 
 
 # --------------------------------------------------------------------------- §3.2.2 Lie rank
+@pytest.mark.slow
 @pytest.mark.parametrize("measurement", MEASUREMENTS)
 @pytest.mark.parametrize("seed", SEEDS)
 def test_lie_matrix_matches_nested_finite_differences(measurement, seed):
@@ -179,6 +180,7 @@ def test_lie_matrix_matches_nested_finite_differences(measurement, seed):
         assert ob.lie_observability_rank(x, measurement) == rank(fd, 1e-4) == 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("measurement", MEASUREMENTS)
 def test_lie_null_space_is_the_rigid_motion_of_the_formation(measurement):
     X = random_states(np.random.default_rng(7), 50)
@@ -335,6 +337,7 @@ def test_constant_different_headings():
     shift=st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3)),
     measurement=st.sampled_from(MEASUREMENTS),
 )
+@pytest.mark.slow
 def test_rigid_motion_of_the_scenario_leaves_the_spectrum_unchanged(angle, shift, measurement):
     X, _ = weaving_pair(K=300)
     c, s = np.cos(angle), np.sin(angle)
@@ -491,6 +494,7 @@ def three_vehicle_states(rng: np.random.Generator, n: int) -> np.ndarray:
     return X
 
 
+@pytest.mark.slow
 def test_three_vehicle_lie_rank_is_six_with_ranges_on_two_pairs():
     # 9 states minus the 3 rigid motions of the team; one range pair leaves vehicle 2 unseen.
     X = three_vehicle_states(np.random.default_rng(5), 8)
@@ -622,6 +626,7 @@ def test_thesis_families_null_space_dimensions():
     assert null == {"straight": 3, "sine-inphase": 3, "sine-outphase": 3, "sine-diff": 2}
 
 
+@pytest.mark.slow
 def test_report_script_writes_table_figure_and_strict_json(tmp_path):
     pytest.importorskip("matplotlib")
     import json
@@ -652,6 +657,7 @@ def test_report_script_writes_table_figure_and_strict_json(tmp_path):
     assert report["team"]["predicted_rank"] == report["team"]["rank_at_start"] == 3
 
 
+@pytest.mark.slow
 def test_report_script_on_a_team_scenario_file(tmp_path):
     # team_beacon.toml: three vehicles, every pair linked, one beacon that the families
     # never hear.  Structurally the beacon lifts the rank from 3N − 3 = 6 to 8; along the
@@ -716,6 +722,7 @@ def team_states(rng: np.random.Generator, n_vehicles: int, count: int) -> np.nda
     return X
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(TEAM_CASES))
 def test_team_lie_rank_is_3n_minus_the_rigid_motions_left_by_the_beacons(case):
     n, links, beacons = TEAM_CASES[case]
@@ -742,6 +749,7 @@ def test_team_null_space_without_beacon_is_the_rigid_motion_and_a_beacon_fixes_i
     np.testing.assert_allclose(np.abs(res.null_space[:, 0] @ rot), 1.0, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_lie_rank_with_absent_rows():
     # a beacon row that is out of range counts as absent: the rank falls back to 3N − 3
     X = team_states(np.random.default_rng(12), 3, 4)
@@ -800,6 +808,7 @@ goal = [4000.0, 700.0]
 """
 
 
+@pytest.mark.slow
 def test_report_skips_the_families_that_cannot_fly_the_scenario(load_example, tmp_path, capsys):
     # Issue 21 item 11; before: a PlanningError traceback (the sinusoids' default
     # wavelength needs 0.14 rad/s here, above the 0.05 rad/s limit).

@@ -21,6 +21,8 @@ from planner import evaluate, make_planner, make_problem, solution_trajectory
 from planner.app import benchmark
 from planner.problem.scenario import load_scenario
 
+pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+
 ROOT = Path(__file__).resolve().parents[3]
 RUNS, MC_RUNS, ITERATIONS = 2, 50, 40
 MC_COLUMNS = [f"mc_final_error_{s}_v{i}" for i in (1, 2) for s in ("mean", "rmse", "p95")]

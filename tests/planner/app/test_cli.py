@@ -15,6 +15,8 @@ from planner.families import straight_positions
 from planner.problem.trajectory import Trajectory
 from planner.registry import Entry, PlanResult, checked_result
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[3]
 METRICS_KEYS = {
     "planner", "scenario", "seed", "runs", "solved", "planning_time_s", "arrival_time_s",

@@ -92,6 +92,7 @@ def _help(cmd: list[str]) -> str:
     return proc.stdout
 
 
+@pytest.mark.slow
 def test_plan_py_help_is_coopnav_plan_help():
     # argparse wraps by the program name's length: compare the words
     plan_py = _help([sys.executable, "plan.py", "--help"]).replace("plan.py", "PROG")

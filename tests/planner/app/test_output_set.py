@@ -24,6 +24,8 @@ from planner.app import cli, output
 from planner.app.cli import main
 from planner.app.output import MARKER, OutputError, OutputSet, is_mount_point
 
+pytestmark = pytest.mark.slow
+
 SET = sorted([MARKER, "metrics.json", "runs.npz", "trajectory.json"])
 ROOT = Path(__file__).resolve().parents[3]
 

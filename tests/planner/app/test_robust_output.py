@@ -22,6 +22,8 @@ from planner.app.cli import main
 from planner.app.output import MARKER, OutputError, OutputSet, write_marker
 from planner.registry import Entry
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[3]
 SET = sorted([MARKER, "metrics.json", "runs.npz", "trajectory.json"])
 

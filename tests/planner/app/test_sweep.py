@@ -23,6 +23,8 @@ from planner.problem.scenario import (
     scenario_from_dict,
 )
 
+pytestmark = [pytest.mark.slow, pytest.mark.dask]
+
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLES = sorted((ROOT / "examples" / "scenarios").glob("*.toml"))
 

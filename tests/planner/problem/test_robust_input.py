@@ -44,6 +44,7 @@ def test_a_scenario_that_is_not_a_regular_file_is_one_line(tmp_path, capsys):
     assert code == 2 and capsys.readouterr().err == "error: /dev/zero: not a regular file\n"
 
 
+@pytest.mark.slow
 def test_the_largest_seed_reaches_ompl(tmp_path, monkeypatch):
     # The first OMPL plan of a process seeds OMPL; pretend this is it (OMPL has drawn
     # already in the test session, so setSeed only warns and changes nothing).

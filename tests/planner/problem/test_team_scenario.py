@@ -421,6 +421,7 @@ def test_figures_draw_each_vehicle_in_its_own_colour_and_the_beacons():
         plt.close(fig)
 
 
+@pytest.mark.slow
 def test_a_three_vehicle_beacon_plan_evaluates_and_draws(tmp_path):
     from planner.app.figures import save_figures
     from planner.evaluation.montecarlo import evaluate

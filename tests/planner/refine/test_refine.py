@@ -46,6 +46,8 @@ from planner.refine import (
 from planner.refine.controls import TurnRatePerturbation
 from planner.refine.objective import Objective
 
+pytestmark = pytest.mark.slow
+
 OBSTACLES = "examples/scenarios/obstacles.toml"
 TEAM = "examples/scenarios/team_beacon.toml"
 FAMILIES = ("straight", "sine-inphase", "sine-outphase", "sine-diff")

@@ -14,6 +14,8 @@ from planner.space.setup import make_problem
 from planner.space.state_space import array_to_state, state_to_array, steering_radius
 from planner.space.validity import FreeSpaceChecker, sample_checker
 
+pytestmark = pytest.mark.ompl
+
 OBSTACLES = "examples/scenarios/obstacles.toml"
 RADIUS = 200.0
 

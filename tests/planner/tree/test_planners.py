@@ -39,6 +39,8 @@ from planner.space.state_space import array_to_state, state_to_array
 from planner.tree import RRT, CostRRT, IterativeRRT
 from planner.tree.params import TreeParams
 
+pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+
 OBSTACLES = "examples/scenarios/obstacles.toml"
 #: trajopt refines until its time limit (minutes by design): tested in tests/test_refine.py.
 PLANNERS = [n for n in registry.names() if n != "trajopt"]

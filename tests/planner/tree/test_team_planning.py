@@ -26,6 +26,8 @@ from planner.tree import RRT, CostRRT, IterativeRRT
 from planner.tree import base as tree_base
 from planner.tree.params import CostRRTParams
 
+pytestmark = [pytest.mark.slow, pytest.mark.ompl]
+
 TREE = {"rrt": RRT, "rrt-iterative": IterativeRRT, "rrt-cost": CostRRT}
 #: Iteration caps that solve the three-vehicle formation with seed 1 (rrt stops at its
 #: first goal node; the anytime planners use every iteration).
