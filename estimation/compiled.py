@@ -3,7 +3,7 @@
 The kernels (:mod:`estimation.compiled_kernels`) call the parts by integer id.
 This module writes the dispatch from those ids to the parts' own functions —
 the vehicle models' ``step`` and ``jacobian``, the sensor kinds' ``value``,
-``gradient`` and ``sight``, the filters' ``predict_block``, ``update`` and
+``gradient`` and ``sight``, the filters' ``predict_rows``, ``predict_columns``, ``update`` and
 ``symmetrize`` — as generated source, not a hand-written if-chain, so a part
 from another installed package is compiled into the same kernels as the
 built-in ones.  The source, header plus kernels, goes to
@@ -84,7 +84,8 @@ def _header() -> tuple[str, list[str]]:
     val = [alias(k.value) for k in ks]
     grad = [alias(k.gradient) for k in ks]
     sight = [alias(k.sight) for k in ks]
-    pred = [alias(f.module.predict_block) for f in fs]
+    rows_ = [alias(f.module.predict_rows) for f in fs]
+    cols_ = [alias(f.module.predict_columns) for f in fs]
     upd = [alias(f.module.update) for f in fs]
     sym = [alias(f.module.symmetrize) for f in fs]
 
@@ -103,8 +104,9 @@ def _header() -> tuple[str, list[str]]:
     chain("row_value", "which, x, idx, par, j", val, row, True)
     chain("row_gradient", "which, x, idx, par, j, g, t", grad, row + ", g, t", False)
     chain("row_sight", "which, x, idx, par, j", sight, row, True)
+    chain("filter_predict_rows", "which, P, fv, fe, nfe, i", rows_, "P, fv, fe, nfe, i", False)
     chain(
-        "filter_predict_block", "which, P, fv, gv, fe, nfe, gp, ngp, i, q", pred,
+        "filter_predict_columns", "which, P, fv, gv, fe, nfe, gp, ngp, i, q", cols_,
         "P, fv, gv, fe, nfe, gp, ngp, i, q", False,
     )  # fmt: skip
     upd_args = "P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol"

@@ -3,9 +3,10 @@
 This file is not imported as it stands: :func:`estimation.compiled.kernels`
 appends it to the dispatch it generates from the registered parts (the names
 ``model_step``, ``model_jacobian``, ``row_value``, ``row_gradient``,
-``row_sight``, ``filter_predict_block`` and ``filter_update`` below), writes the
-whole as one module into the cache directory under a name that hashes every
-source it contains, and imports that.  So numba's on-disk cache, which sees only
+``row_sight``, ``filter_predict_rows``, ``filter_predict_columns``,
+``filter_update`` and ``filter_symmetrize`` below), writes the whole as one
+module into the cache directory under a name that hashes every source it
+contains, and imports that.  So numba's on-disk cache, which sees only
 the file a function is defined in, is never stale: a change to any part or to
 this file gives a new module.
 
@@ -48,18 +49,26 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(
-    fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh, fv, gv, q
-):  # noqa: E501
+def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh, fv1, gv1, fv, gv, q):  # noqa: E501
     """The filter's covariance prediction at the prior ``x`` for every vehicle.
 
-    ``q[c] = moving · σ_c²``: no odometry noise on a vehicle that holds.
+    Each model's Jacobian entries at the prior (``fv1``/``gv1`` one vehicle's,
+    gathered into ``fv``/``gv`` per vehicle), then the filter's rows of every
+    vehicle, then its columns and noise; ``q[c] = moving · (σ_c Δt)²``
+    (``Γ Σu Γᵀ = B diag(q) Bᵀ``): no odometry noise on a vehicle that holds.
     """
     for c in range(q.shape[0]):
-        q[c] = moving[k, cveh[c]] * sig_u[c] * sig_u[c]
+        q[c] = moving[k, cveh[c]] * (sig_u[c] * dt) ** 2
     for i in range(vmod.shape[0]):
-        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv, gv)
-        filter_predict_block(fid, P, fv, gv, fe, nfe, gp, ngp, i, q)
+        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
+        for e in range(fv1.shape[0]):
+            fv[i, e] = fv1[e]
+        for e in range(gv1.shape[0]):
+            gv[i, e] = gv1[e]
+    for i in range(vmod.shape[0]):
+        filter_predict_rows(fid, P, fv, fe, nfe, i)
+    for i in range(vmod.shape[0]):
+        filter_predict_columns(fid, P, fv, gv, fe, nfe, gp, ngp, i, q)
 
 
 @numba.njit(cache=True, inline="always")
@@ -111,8 +120,10 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         P = P0.copy()
         um = np.empty(U.shape[1])
         q = np.empty(U.shape[1])
-        fv = np.empty(fe.shape[1])
-        gv = np.empty(gp.shape[1])
+        fv1 = np.zeros(fe.shape[1])
+        gv1 = np.zeros(gp.shape[1])
+        fv = np.zeros((fe.shape[0], fe.shape[1]))
+        gv = np.zeros((fe.shape[0], gp.shape[1]))
         y = np.empty(m)
         sel = np.empty(m, dtype=np.int64)  # rows taken this step
         hval = np.empty((m, C))  # their nonzero H entries
@@ -139,7 +150,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
             # ---- odometry, then predict covariance (at the prior) and state
             _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
             _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
-                     fv, gv, q)  # fmt: skip
+                     fv1, gv1, fv, gv, q)  # fmt: skip
             _step(x, um, dt, vmod, soff, coff)
             _step(dr, um, dt, vmod, soff, coff)
             # ---- update with the rows measured at the true state k+1, not gated
@@ -188,8 +199,10 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         x = np.empty(n)
         um = np.empty(U.shape[2])
         q = np.empty(U.shape[2])
-        fv = np.empty(fe.shape[1])
-        gv = np.empty(gp.shape[1])
+        fv1 = np.zeros(fe.shape[1])
+        gv1 = np.zeros(gp.shape[1])
+        fv = np.zeros((fe.shape[0], fe.shape[1]))
+        gv = np.zeros((fe.shape[0], gp.shape[1]))
         y = np.empty(0)
         nox = np.empty(0)
         sel = np.empty(m, dtype=np.int64)
@@ -221,7 +234,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
             for a in range(um.shape[0]):
                 um[a] = U[b, k, a]
             _predict(fid, P, x, um, mv, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
-                     fv, gv, q)  # fmt: skip
+                     fv1, gv1, fv, gv, q)  # fmt: skip
             for a in range(n):
                 x[a] = X[b, k + 1, a]
             t, _ = _select(sel, x, ms, k, kinds, idx, par, gate, min_range)

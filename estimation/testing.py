@@ -242,7 +242,7 @@ def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
     for e, (r, s) in enumerate(model.state_entries):
         np.testing.assert_allclose(fv[e], F[r, s], rtol=1e-9, atol=1e-12)
     for e, (r, s) in enumerate(model.control_entries):
-        np.testing.assert_allclose(gv[e], G[r, s], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(gv[e] * dt, G[r, s], rtol=1e-9, atol=1e-12)
     _check_ompl_arc(model, dt)
 
 

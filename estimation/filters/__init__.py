@@ -7,8 +7,9 @@ filter their values and sparse derivatives, as filterpy's filters take ``fx``,
 ``hx`` and the residual as arguments.  A filter module provides two compiled
 steps with the signatures of :mod:`estimation.filters.ekf`:
 
-``predict_block(P, fv, gv, fe, nfe, gp, ngp, i, q)``
-    the covariance prediction of vehicle ``i``'s block;
+``predict_rows(P, fv, fe, nfe, i)``, ``predict_columns(P, fv, gv, fe, nfe, gp, ngp, i, q)``
+    the covariance prediction, vehicle ``i``'s rows (all vehicles first), then its
+    columns and odometry noise;
 ``update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol)``
     the update on the ``t`` rows taken.
 

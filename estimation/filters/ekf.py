@@ -9,7 +9,9 @@ filter never contains a model:
 
 * prediction (eq. 3.16–3.18): ``P⁻ = F P Fᵀ + G Σu Gᵀ`` with ``F = I + Σ_e fv_e E_e``
   given by the model's sparse entries (``(F − I)² = 0``, so the row and column
-  passes work in place) and ``G`` by its control entries, ``Σu`` diagonal;
+  passes work in place) and ``G = B Δt`` by its input-matrix entries, ``Σu``
+  diagonal: every vehicle's rows (:func:`predict_rows`), then every vehicle's
+  columns and noise (:func:`predict_columns`);
 * update (eq. 3.20–3.22): ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` (Cholesky, never
   an inverse), ``x⁺ = x⁻ + K y`` and the Joseph form
   ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` as rank-m corrections on the rows
@@ -29,31 +31,44 @@ from numba.extending import register_jitable
 
 
 @register_jitable(inline="always")
-def predict_block(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
-    """In place, vehicle ``i``: ``P ← Φ_i P Φ_iᵀ + Γ_i diag(q) Γ_iᵀ`` (eq. 3.16–3.18).
+def predict_rows(P, fv, fe, nfe, i: int) -> None:
+    """In place, vehicle ``i``'s rows: ``P ← Φ_i P`` (eq. 3.17, first half).
 
-    ``fe[i, e] = (r, c)`` (joint indices) carry ``fv[e]`` of ``Φ_i − I``; the
-    nonzero entries of ``Γ_i diag(q) Γ_iᵀ`` are listed in ``gp[i, p] = (r1, r2,
-    e1, e2, c)``: ``gv[e1] gv[e2] q[c]`` at ``(r1, r2)``, one per pair of control
-    entries of ``Γ_i`` in the same control column c (:func:`estimation.compiled.pack_team`);
-    ``q[c]`` is the odometry variance of control c this step (0 while holding).
-    Vehicles' blocks are disjoint, so applying them one by one is ``F P Fᵀ + G Σu Gᵀ``.
+    ``fe[i, e] = (r, c)`` (joint indices) carry ``fv[i, e]`` of ``Φ_i − I``; no
+    entry reads a row another writes (``(Φ_i − I)² = 0``), so the axpys work in
+    place.  The kernels apply every vehicle's rows, then every vehicle's columns
+    (:func:`predict_columns`): ``F P Fᵀ`` in the order the thesis writes it.
     """
     n = P.shape[0]
-    for e in range(nfe[i]):  # rows: P ← Φ P
+    for e in range(nfe[i]):
         r = fe[i, e, 0]
         c = fe[i, e, 1]
-        f = fv[e]
+        f = fv[i, e]
         for j in range(n):
             P[r, j] += f * P[c, j]
-    for e in range(nfe[i]):  # columns: P ← P Φᵀ
+
+
+@register_jitable(inline="always")
+def predict_columns(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
+    """In place, vehicle ``i``'s columns and noise: ``P ← P Φ_iᵀ + B_i diag(q) B_iᵀ``.
+
+    After :func:`predict_rows` of every vehicle this completes eq. 3.17–3.18,
+    ``P⁻ = F P Fᵀ + G Σu Gᵀ``.  The nonzero entries of ``B_i diag(q) B_iᵀ`` are
+    listed in ``gp[i, p] = (r1, r2, e1, e2, c)``: ``gv[i, e1] gv[i, e2] q[c]`` at
+    ``(r1, r2)``, one per pair of entries of the input matrix ``B_i`` in the same
+    control column c (:func:`estimation.compiled.pack_team`); ``q[c] = (σ_c Δt)²``
+    is the odometry variance of control c over this step (0 while holding), so
+    ``B diag(q) Bᵀ = Γ Σu Γᵀ`` with ``Γ = B Δt``.
+    """
+    n = P.shape[0]
+    for e in range(nfe[i]):
         r = fe[i, e, 0]
         c = fe[i, e, 1]
-        f = fv[e]
+        f = fv[i, e]
         for j in range(n):
             P[j, r] += f * P[j, c]
-    for p in range(ngp[i]):  # + Γ Σu Γᵀ
-        P[gp[i, p, 0], gp[i, p, 1]] += gv[gp[i, p, 2]] * gv[gp[i, p, 3]] * q[gp[i, p, 4]]
+    for p in range(ngp[i]):
+        P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
 
 
 @register_jitable(inline="always")
@@ -68,15 +83,13 @@ def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
     kept for the Joseph form.
     """
     n = P.shape[0]
-    for u in range(t):  # B[u] = (P Hᵀ)[:, u] = Σ_q h_uq P[c_q, :] (P symmetric: rows, contiguous)
+    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
         j = sel[u]
         for a in range(n):
-            B[u, a] = 0.0
-        for q in range(ncols[j]):
-            c = cols[j, q]
-            w = hval[u, q]
-            for a in range(n):
-                B[u, a] += w * P[c, a]
+            acc = 0.0
+            for q in range(ncols[j]):
+                acc += P[a, cols[j, q]] * hval[u, q]
+            B[u, a] = acc
     for u in range(t):  # S = H B + R
         j = sel[u]
         for v in range(t):

@@ -76,7 +76,8 @@ class VehicleModel:
         entry's column may be another entry's row (``(Φ − I)² = 0``), so that the
         covariance prediction can apply them in place (:meth:`check_structure`).
     control_entries : tuple of (int, int)
-        The nonzero entries ``(r, c)`` of ``Γ = ∂x_k/∂u_{k−1}``.
+        The nonzero entries ``(r, c)`` of the input matrix ``B(x)`` of the Euler
+        step ``x_k = x_{k−1} + B(x_{k−1}) u Δt + …``: ``Γ = ∂x_k/∂u_{k−1} = B Δt``.
     noise_keys : tuple of str
         The scenario's ``[noise]`` key of each control's odometry sigma, in control order.
 
@@ -86,7 +87,7 @@ class VehicleModel:
         ``out[a:a+s] = f(x[a:a+s], u[c:c+q], dt)``; ``out`` may be ``x``.
     ``jacobian(x, a, u, c, dt, fv, gv)``
         ``fv[e]`` the value of ``state_entries[e]`` of ``Φ − I`` and ``gv[e]`` of
-        ``control_entries[e]`` of ``Γ``, at ``(x, u)``.
+        ``control_entries[e]`` of ``B`` (``Γ = B Δt``), at ``(x, u)``.
 
     Odometry noise enters additively on the controls, ``ũ = u + σ n`` with one
     independent sigma per control, and only while the vehicle is under way.
@@ -306,9 +307,9 @@ def team_jacobians(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians of :func:`team_step`: ``F = blockdiag(Φ_i)``, ``G = blockdiag(Γ_i)``.
 
-    Each ``Φ_i = I + Σ_e fv_e E_{r c}`` and ``Γ_i = Σ_e gv_e E_{r c}`` from the
-    model's declared entries and its ``jacobian`` values (for the unicycle,
-    thesis eq. 3.16).
+    Each ``Φ_i = I + Σ_e fv_e E_{r c}`` and ``Γ_i = B_i Δt = Σ_e gv_e Δt E_{r c}``
+    from the model's declared entries and its ``jacobian`` values (for the
+    unicycle, thesis eq. 3.16).
 
     Returns
     -------
@@ -333,7 +334,7 @@ def team_jacobians(
         for e, (r, s) in enumerate(m.state_entries):
             F[..., a + r, a + s] = fv[..., e]
         for e, (r, s) in enumerate(m.control_entries):
-            G[..., a + r, c + s] = gv[..., e]
+            G[..., a + r, c + s] = gv[..., e] * dt
     return F, G
 
 

@@ -12,10 +12,11 @@ Jacobians, thesis eq. 3.16, with ``c = cosθ``, ``s = sinθ``::
          [0, 1,  v c Δt],             [s Δt, 0 ],
          [0, 0,  1     ]]             [0,    Δt]]
 
-so ``Φ − I`` has the entries (0, 2) and (1, 2), and ``Γ`` the entries (0, 0),
-(1, 0) and (2, 1).  Units: [m, m, rad] and [m/s, rad/s], Δt [s].  The functions
-below are the only copy of these formulas: numpy, the dual numbers and the
-compiled kernels all call them.
+so ``Φ − I`` has the entries (0, 2) and (1, 2), and ``Γ = B(θ) Δt`` the entries
+(0, 0), (1, 0) and (2, 1) of the input matrix ``B = [[c, 0], [s, 0], [0, 1]]``.
+Units: [m, m, rad] and [m/s, rad/s], Δt [s].  The functions below are the only
+copy of these formulas: numpy, the dual numbers and the compiled kernels all
+call them.
 """
 
 from __future__ import annotations
@@ -38,16 +39,16 @@ def step(x, a, u, c, dt, out):
 
 @register_jitable(inline="always")
 def jacobian(x, a, u, c, dt, fv, gv):
-    """Eq. 3.16: ``fv = (−v sinθ Δt, v cosθ Δt)``, ``gv = (cosθ Δt, sinθ Δt, Δt)``."""
+    """Eq. 3.16: ``fv = (−v sinθ Δt, v cosθ Δt)``; ``gv = (cosθ, sinθ, 1)``, the entries of B."""
     th = x[a + 2]
     v = u[c]
     co = np.cos(th)
     si = np.sin(th)
     fv[0] = -v * si * dt
     fv[1] = v * co * dt
-    gv[0] = co * dt
-    gv[1] = si * dt
-    gv[2] = dt
+    gv[0] = co
+    gv[1] = si
+    gv[2] = 1.0
 
 
 @register_model
