@@ -49,7 +49,29 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh, fv1, gv1, fv, gv, q):  # noqa: E501
+def _predict(
+    fid,
+    P,
+    x,
+    um,
+    moving,
+    k,
+    sig_u,
+    dt,
+    vmod,
+    soff,
+    coff,
+    fe,
+    nfe,
+    gp,
+    ngp,
+    cveh,
+    fv1,
+    gv1,
+    fv,
+    gv,
+    q,
+):
     """The filter's covariance prediction at the prior ``x`` for every vehicle.
 
     Each model's Jacobian entries at the prior (``fv1``/``gv1`` one vehicle's,
