@@ -81,13 +81,12 @@ def _predict(
     """
     for c in range(q.shape[0]):
         q[c] = moving[k, cveh[c]] * (sig_u[c] * dt) ** 2
-    for i in range(vmod.shape[0]):
+    for i in range(vmod.shape[0]):  # vehicle i's rows need only its own Jacobian
         model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
-        for e in range(fv1.shape[0]):
+        for e in range(nfe[i]):
             fv[i, e] = fv1[e]
         for e in range(gv1.shape[0]):
             gv[i, e] = gv1[e]
-    for i in range(vmod.shape[0]):
         filter_predict_rows(fid, P, fv, fe, nfe, i)
     for i in range(vmod.shape[0]):
         filter_predict_columns(fid, P, fv, gv, fe, nfe, gp, ngp, i, q)
