@@ -205,7 +205,9 @@ class TurnRatePerturbation:
         speed[: trajectory.steps] = np.where(moving, U[..., 0], speed[: trajectory.steps])
         turn[: trajectory.steps] = np.where(moving, U[..., 1], 0.0)
         self.base_speed, self.base_turn = speed, turn  # (K, N)
-        self.start = layout.split_state(trajectory.states[0])  # (N, 3)
+        # a writable copy: _fly is compiled for writable arrays only (warm_up), a
+        # read-only view of the frozen trajectory would compile a second specialisation
+        self.start = np.array(layout.split_state(trajectory.states[0]))  # (N, 3)
         # Bumps inside each vehicle's planned flight: (N, K, J), zero outside; one
         # block of bumps per knot spacing (several spacings: one multilevel basis).
         t = np.arange(K) * dt
@@ -230,9 +232,10 @@ class TurnRatePerturbation:
     def motion(self, coefficients: np.ndarray) -> Motion:
         """The perturbed plans of a batch of coefficient vectors (b, N·J) [m] on the fine clock."""
         dt, K = self.dt, self.horizon_steps
-        w = np.ascontiguousarray(self.turn_rates(coefficients))  # (b, K, N)
+        # C-contiguous and writable, the one specialisation warm_up compiles
+        w = np.require(self.turn_rates(coefficients), float, ("C", "A", "W"))  # (b, K, N)
         b = w.shape[0]
-        v = np.ascontiguousarray(np.broadcast_to(self.base_speed, w.shape))
+        v = np.require(np.broadcast_to(self.base_speed, w.shape), float, ("C", "A", "W"))
         pos = np.empty((b, K + 1, self.n_vehicles, 2))
         theta = np.empty((b, K + 1, self.n_vehicles))
         arrival = np.empty((b, self.n_vehicles), dtype=np.int64)
