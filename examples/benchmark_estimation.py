@@ -19,7 +19,6 @@ Writes ``DIR/benchmark_estimation.json`` and ``DIR/table_4_1.md``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 import planner
 from estimation import models, montecarlo
+from planner.app.scripts import OneLineParser, exit_code, positive_int
 from planner.evaluation.montecarlo import evaluate
 from planner.families import make_family
 from planner.problem.filtering import filter_config
@@ -100,13 +100,13 @@ def truncated(traj, steps: int):
     )
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=1000)
-    p.add_argument("--filterpy-runs", type=int, default=10)
-    p.add_argument("--seed", type=int, default=1)
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=positive_int, default=1000)
+    p.add_argument("--filterpy-runs", type=positive_int, default=10)
+    p.add_argument("--seed", type=positive_int, default=1)
     p.add_argument("--out", type=Path, default=Path("examples/output"))
-    args = p.parse_args()
+    args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     report: dict = {}
 
@@ -210,6 +210,7 @@ def main() -> None:
     (args.out / "benchmark_estimation.json").write_text(json.dumps(report, indent=2))
     boxplot(errors, args.out / "families_boxplot.png")
     print(f"wrote benchmark_estimation.json, table_4_1.md and families_boxplot.png to {args.out}")
+    return 0
 
 
 def boxplot(errors: dict, path: Path) -> None:
@@ -240,4 +241,4 @@ def boxplot(errors: dict, path: Path) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main))

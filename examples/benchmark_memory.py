@@ -20,12 +20,13 @@ of the evaluator before streaming.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+from planner.app.scripts import OneLineParser, exit_code, positive_int
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,8 +69,8 @@ def measure(runs: int, tree: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """Measure and print one row per run count."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, nargs="+", default=[1000, 10000, 100000])
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=positive_int, nargs="+", default=[1000, 10000, 100000])
     p.add_argument("--tree", type=Path, default=ROOT, help="checkout to measure (default: this)")
     args = p.parse_args(argv)
     tree = args.tree.resolve()
@@ -88,4 +89,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(exit_code(main))

@@ -32,7 +32,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import time
 
@@ -41,6 +40,7 @@ import numpy as np
 from estimation import layout, montecarlo
 from estimation.rollout import FilterConfig
 from estimation.sensors import BeaconRange, Range, SensorSuite
+from planner.app.scripts import OneLineParser, exit_code, positive_int
 
 DT = 0.1  # [s]
 SPEED = 30.0  # [m/s]
@@ -114,12 +114,12 @@ def _cut(draws: montecarlo.NoiseDraws, steps: int) -> montecarlo.NoiseDraws:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=1000)
-    p.add_argument("--steps", type=int, default=1400)
-    p.add_argument("--sizes", type=int, nargs="+", default=[2, 3, 4, 6, 8])
-    p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--seed", type=int, default=1)
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=positive_int, default=1000)
+    p.add_argument("--steps", type=positive_int, default=1400)
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[2, 3, 4, 6, 8])
+    p.add_argument("--repeat", type=positive_int, default=3)
+    p.add_argument("--seed", type=positive_int, default=1)
     args = p.parse_args(argv)
     rows = [measure(n, args.runs, args.steps, args.repeat, args.seed) for n in args.sizes]
     ops = np.array([r["ops_per_run"] * args.runs for r in rows])
@@ -157,4 +157,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main))

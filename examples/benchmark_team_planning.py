@@ -13,7 +13,6 @@ the cost the planner minimises) of the first plan and of the best plan at the en
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import replace
@@ -22,6 +21,7 @@ import numpy as np
 from ompl import base as ob
 
 import planner
+from planner.app.scripts import OneLineParser, exit_code, positive_float, positive_int
 from planner.problem.scenario import Vehicle
 
 
@@ -67,12 +67,12 @@ def run(n: int, seed: int, gap: float, iterations: int, time_limit: float) -> di
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print one line per run and a summary per team size."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[2, 3, 4])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--gap", type=float, default=300.0, help="formation spacing [m]")
-    ap.add_argument("--iterations", type=int, default=300, help="after the first plan")
-    ap.add_argument("--time-limit", type=float, default=60.0, help="per solve [s]")
+    ap = OneLineParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=positive_int, nargs="+", default=[2, 3, 4])
+    ap.add_argument("--seeds", type=positive_int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--gap", type=positive_float, default=300.0, help="formation spacing [m]")
+    ap.add_argument("--iterations", type=positive_int, default=300, help="after the first plan")
+    ap.add_argument("--time-limit", type=positive_float, default=60.0, help="per solve [s]")
     ap.add_argument("--json", help="write the rows here")
     args = ap.parse_args(argv)
     from estimation import montecarlo
@@ -109,4 +109,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main))

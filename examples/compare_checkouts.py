@@ -16,13 +16,14 @@ when one exceeds ``--rtol`` (default 1e-9).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from planner.app.scripts import OneLineParser, exit_code, positive_float, positive_int
 
 CAPPED = """name = "capped"
 [planners.rrt-cost]
@@ -83,11 +84,11 @@ def worst(a: dict[str, object], b: dict[str, object]) -> tuple[float, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("old", type=Path, help="the reference checkout")
     p.add_argument("new", type=Path, help="the checkout under test")
-    p.add_argument("--runs", type=int, default=300, help="Monte Carlo runs per case")
-    p.add_argument("--rtol", type=float, default=1e-9, help="largest relative difference")
+    p.add_argument("--runs", type=positive_int, default=300, help="Monte Carlo runs per case")
+    p.add_argument("--rtol", type=positive_float, default=1e-9, help="largest relative difference")
     args = p.parse_args(argv)
     bad = 0
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,4 +106,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(exit_code(main))

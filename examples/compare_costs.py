@@ -20,14 +20,13 @@ Writes ``DIR/compare_costs.json`` and ``DIR/compare_costs.md``.
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import replace
 from pathlib import Path
 
-from benchmark_planners import measure, summarise, table
-
 from planner import load_scenario
+from planner.app.benchmark_planners import measure, summarise, table
+from planner.app.scripts import OneLineParser, exit_code, positive_float, positive_int
 
 VARIANTS = {
     "rollout": {"cost_mode": "rollout"},
@@ -37,16 +36,16 @@ VARIANTS = {
 }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--time-limit", type=float, default=5.0)
-    p.add_argument("--runs", type=int, default=1000)
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=positive_int, default=10)
+    p.add_argument("--time-limit", type=positive_float, default=5.0)
+    p.add_argument("--runs", type=positive_int, default=1000)
     p.add_argument("--scenario", default="thesis")
     p.add_argument("--out", type=Path, default=Path("examples/output"))
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    base = load_scenario(args.scenario)  # a bad name or file: one line, before any output
     args.out.mkdir(parents=True, exist_ok=True)
-    base = load_scenario(args.scenario)
     rows, summary = {}, {}
     for label, params in VARIANTS.items():
         sc = replace(base, planners={**base.planners, "rrt-cost": params})
@@ -60,7 +59,8 @@ def main() -> None:
     print(md)
     (args.out / "compare_costs.md").write_text(md)
     (args.out / "compare_costs.json").write_text(json.dumps({"rows": rows, "summary": summary}))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main))

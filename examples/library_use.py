@@ -28,6 +28,7 @@ import gc
 from ompl import geometric as og
 
 import planner
+from planner.app.scripts import OneLineParser, exit_code, positive_float, positive_int
 from planner.ompl_baselines import seed_ompl, termination
 from planner.registry import checked_result
 
@@ -72,21 +73,21 @@ def run(name: str, scenario, args: argparse.Namespace) -> dict:
     return row
 
 
-def main(argv: list[str] | None = None) -> list[dict]:
-    """Run the comparison; returns one row per planner."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    """Run the comparison and print one row per planner."""
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="thesis")
-    p.add_argument("--time-limit", type=float, default=4.0, help="per planner [s]")
+    p.add_argument("--time-limit", type=positive_float, default=4.0, help="per planner [s]")
     p.add_argument("--iterations", type=int, default=0, help="also stop after this many (0: off)")
-    p.add_argument("--runs", type=int, default=500, help="Monte Carlo runs")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--runs", type=positive_int, default=500, help="Monte Carlo runs")
+    p.add_argument("--seed", type=positive_int, default=1)
     args = p.parse_args(argv)
     seed_ompl(args.seed)  # before any OMPL object: OMPL's planners become reproducible
     scenario = planner.load_scenario(args.scenario)
     rows = [run(name, scenario, args) for name in ("RRTstar", "BITstar", "rrt-cost")]
     for row in rows:
         print(", ".join(f"{k}: {_fmt(v)}" for k, v in row.items()), flush=True)
-    return rows
+    return 0
 
 
 def _fmt(value) -> str:
@@ -98,4 +99,4 @@ def _fmt(value) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main))

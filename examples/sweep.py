@@ -12,15 +12,15 @@ Needs ``dask[distributed]`` unless ``--serial`` (``pip install -e '.[sweep]'``).
 import sys
 
 
-def _main() -> int:
+def main(argv: list[str] | None = None) -> int:
     """``planner.app.sweep.main``; Ctrl-C while the package loads is ``interrupted`` and 130."""
     try:
-        from planner.app.sweep import main
+        from planner.app.sweep import main as sweep_main
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    return main()
+    return sweep_main(argv)
 
 
 if __name__ == "__main__":
-    sys.exit(_main())
+    sys.exit(main())

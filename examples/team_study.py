@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from planner import registry
+from planner.app.scripts import OneLineParser, exit_code, positive_float, positive_int
 from planner.evaluation.montecarlo import evaluate
 from planner.problem.filtering import filter_config
 from planner.problem.scenario import scenario_from_dict
@@ -163,17 +164,17 @@ def figure(summary: dict, sizes: list[int], path: Path) -> None:
     plt.close(fig)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sizes", type=int, nargs="+", default=[2, 3, 4, 5, 6])
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--time-limit", type=float, default=10.0)
-    p.add_argument("--runs", type=int, default=1000)
-    p.add_argument("--spacing", type=float, default=300.0, help="lane spacing [m]")
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[2, 3, 4, 5, 6])
+    p.add_argument("--seeds", type=positive_int, default=3)
+    p.add_argument("--time-limit", type=positive_float, default=10.0)
+    p.add_argument("--runs", type=positive_int, default=1000)
+    p.add_argument("--spacing", type=positive_float, default=300.0, help="lane spacing [m]")
     p.add_argument("--beacon", type=float, nargs=2, default=[2000.0, -450.0], help="[m]")
-    p.add_argument("--beacon-range", type=float, default=600.0, help="[m]")
+    p.add_argument("--beacon-range", type=positive_float, default=600.0, help="[m]")
     p.add_argument("--out", type=Path, default=Path("examples/output"))
-    args = p.parse_args()
+    args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows: dict = {}
     summary: dict = {}
@@ -195,7 +196,8 @@ def main() -> None:
     (args.out / "team_study.json").write_text(json.dumps(record, indent=1))
     figure(summary, args.sizes, args.out / "team_study.png")
     print(f"wrote {args.out / 'team_study.md'}, team_study.json, team_study.png")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main))

@@ -1,0 +1,41 @@
+"""Every script in ``examples/`` imports, and its usage errors are one line and exit 2.
+
+The scripts are not a package; each is loaded from its file as ``python
+examples/NAME.py`` would run it (``examples/`` on ``sys.path``), without running
+its ``main``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SCRIPTS = sorted(p for p in EXAMPLES.glob("*.py"))
+
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location(f"_example_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(EXAMPLES))
+    return module
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
+def test_example_imports_and_rejects_bad_usage_in_one_line(path, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", [str(path)])  # argparse's prog, as when run
+    module = _load(path)
+    if not hasattr(module, "main"):
+        pytest.fail(f"{path.name} has no main(argv)")
+    with pytest.raises(SystemExit) as done:
+        module.main(["--no-such-flag"])
+    assert done.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{path.name}: error:" in err[0], err  # a required argument first
