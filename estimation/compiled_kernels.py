@@ -268,3 +268,110 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
                           psd_rtol)  # fmt: skip
         if final.shape[0] > 0:
             final[b, :, :] = P
+
+
+@numba.njit(cache=True, inline="always")
+def _mahalanobis(P, t, sel, cols, ncols, hval, R, y, S, v):
+    """``yᵀ (H P Hᵀ + R)⁻¹ y`` of the ``t`` rows taken (the χ² gate's statistic)."""
+    for u in range(t):
+        j = sel[u]
+        for w in range(t):
+            acc = R[j, sel[w]]
+            for a in range(ncols[j]):
+                for b in range(ncols[sel[w]]):
+                    acc += hval[u, a] * P[cols[j, a], cols[sel[w], b]] * hval[w, b]
+            S[u, w] = acc
+        v[u] = y[j]
+    sol = np.linalg.solve(S[:t, :t], v[:t])
+    d2 = 0.0
+    for u in range(t):
+        d2 += v[u] * sol[u]
+    return d2
+
+
+@numba.njit(cache=True)
+def replay_run(T, U, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team, out):
+    """One recorded log through the filter: predict to every time ``T``, update with its rows.
+
+    ``T`` (S+1,) increasing times [s]; ``U`` (S, 2N) the controls held over
+    ``[T[k], T[k+1]]``; the observations ``obs_ptr[k]:obs_ptr[k+1]`` are measured at
+    ``T[k+1]``, each a group of ``obs_rows.shape[1]`` rows (suite row indices) with
+    values ``obs_z``.  The odometry noise is white with spectral density ``qc``
+    (2N,) [(m/s)² s, (rad/s)² s]: over a step Δt the control variance is ``qc/Δt``,
+    so ``Γ Σu Γᵀ = B diag(qc Δt) Bᵀ`` whatever the steps.  An observation whose
+    ``yᵀ (H P Hᵀ + R)⁻¹ y`` exceeds ``chi2`` is gated (status 1), one whose line of
+    sight at the prediction is below ``min_range`` too (status 2); the others are
+    used (status 0), each in its own update.  Records ``x``, ``P`` and the dead
+    reckoning at the times flagged by ``rec``.  The same helpers as :func:`mc_run`.
+    """  # pragma: no cover - numba
+    kinds, idx, par, cols, ncols, gate, wrap, R, dt_, min_range, psd_rtol, fid = rows
+    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos = team
+    hx, hP, hdr, status = out
+    n, m = x0.shape[0], kinds.shape[0]
+    C = cols.shape[1]
+    W = obs_rows.shape[1]
+    x = x0.copy()
+    dr = x0.copy()
+    P = P0.copy()
+    moving = np.ones((1, vmod.shape[0]))
+    um = np.empty(U.shape[1])
+    q = np.empty(U.shape[1])
+    sig = np.empty(U.shape[1])
+    fv1 = np.zeros(fe.shape[1])
+    gv1 = np.zeros(gp.shape[1])
+    fv = np.zeros((fe.shape[0], fe.shape[1]))
+    gv = np.zeros((fe.shape[0], gp.shape[1]))
+    y = np.zeros(m)
+    sel = np.empty(W, dtype=np.int64)
+    hval = np.empty((W, C))
+    B = np.empty((W, n))
+    Kg = np.empty((W, n))
+    D = np.empty((W, n))
+    S = np.empty((W, W))
+    SR = np.empty((W, W))
+    scale = np.empty(W)
+    v = np.empty(W)
+    r = 0
+    for k in range(T.shape[0]):
+        if rec[k]:
+            hx[r, :] = x
+            hP[r, :, :] = P
+            hdr[r, :] = dr
+            r += 1
+        if k == T.shape[0] - 1:
+            break
+        dt = T[k + 1] - T[k]
+        for c in range(um.shape[0]):
+            um[c] = U[k, c]
+            sig[c] = np.sqrt(qc[c] / dt)
+        _predict(fid, P, x, um, moving, 0, sig, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
+                 fv1, gv1, fv, gv, q)  # fmt: skip
+        _step(x, um, dt, vmod, soff, coff)
+        _step(dr, um, dt, vmod, soff, coff)
+        updated = False
+        for o in range(obs_ptr[k], obs_ptr[k + 1]):
+            blocked = False
+            for u in range(W):
+                j = obs_rows[o, u]
+                sel[u] = j
+                if gate[j] and row_sight(kinds[j], x, idx, par, j) < min_range:
+                    blocked = True
+            if blocked:
+                status[o] = 2
+                continue
+            for u in range(W):
+                j = sel[u]
+                yj = obs_z[o, u] - row_value(kinds[j], x, idx, par, j)
+                if wrap[j]:
+                    yj = _wrap(yj)
+                y[j] = yj
+                row_gradient(kinds[j], x, idx, par, j, hval, u)
+            if _mahalanobis(P, W, sel, cols, ncols, hval, R, y, S, v) > chi2:
+                status[o] = 1
+                continue
+            status[o] = 0
+            filter_update(fid, P, x, W, sel, cols, ncols, hval, R, y, B, S, SR, Kg, D, scale,
+                          psd_rtol)  # fmt: skip
+            updated = True
+        if not updated:
+            filter_symmetrize(fid, P)

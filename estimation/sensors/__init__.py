@@ -608,10 +608,12 @@ class SensorSuite:
 
 
 # The built-in kinds, in the order a suite built from names stacks them.
+from estimation.sensors import beacon_bearing as _beacon_bearing  # noqa: E402,F401  (last: ids kept)
 from estimation.sensors import bearing as _bearing  # noqa: E402,F401
 from estimation.sensors import compass as _compass  # noqa: E402,F401
 from estimation.sensors import ranging as _ranging  # noqa: E402,F401
 from estimation.sensors import relative_heading as _relative_heading  # noqa: E402,F401
+from estimation.sensors.beacon_bearing import BeaconBearing  # noqa: E402
 from estimation.sensors.bearing import Bearing  # noqa: E402
 from estimation.sensors.compass import Compass  # noqa: E402
 from estimation.sensors.ranging import BeaconRange, Range, range_gradient, range_value  # noqa: E402
@@ -626,6 +628,7 @@ __all__ = [
     "COMPONENTS",
     "KINDS",
     "MIN_PREDICTED_RANGE",
+    "BeaconBearing",
     "BeaconRange",
     "Bearing",
     "Compass",

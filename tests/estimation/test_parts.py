@@ -7,7 +7,7 @@ enough for it) and the filters come from the registries, plug-ins included.
 import pytest
 
 from estimation import filters, models, sensors, testing
-from estimation.sensors import BeaconRange, PairSensor, VehicleSensor
+from estimation.sensors import BeaconBearing, BeaconRange, PairSensor, VehicleSensor
 
 
 @pytest.mark.parametrize("name", models.model_names())
@@ -16,8 +16,8 @@ def test_vehicle_model_conforms(name):
 
 
 def _component(cls):
-    if cls is BeaconRange:
-        return BeaconRange(0.5, (400.0, -150.0), (0, 2))
+    if cls in (BeaconRange, BeaconBearing):
+        return cls(0.5, (400.0, -150.0), (0, 2))
     if issubclass(cls, PairSensor):
         return cls(cls.default_sigma, ((0, 1), (2, 0)))
     if issubclass(cls, VehicleSensor):

@@ -1,0 +1,356 @@
+"""A recorded MRCLAM log through the compiled filters: the same kernels as the Monte Carlo.
+
+The team is N unicycles (:mod:`estimation.models.unicycle`), one per robot; the
+sensor suite has, for every ordered robot pair (i, j), a range row and a
+bearing row (:class:`~estimation.sensors.Range`, :class:`~estimation.sensors.Bearing`)
+and, for every robot and landmark, a beacon range and a beacon bearing row
+(:class:`~estimation.sensors.BeaconRange`,
+:class:`~estimation.sensors.BeaconBearing`).  One camera detection is one
+observation: its range and bearing rows, updated together.
+
+Time.  Every measurement comes in at its own stamp: the filter predicts from
+stamp to stamp (every odometry stamp, every measurement stamp, and a grid of
+``step`` seconds in between, so no Euler step is longer than ``step``), with the
+commanded controls held between odometry stamps (zero-order hold).  The
+odometry noise is white with a spectral density (``q = σ² Δt_ref`` for the
+noise table's per-step σ at its step ``Δt_ref``), so the predicted covariance
+does not depend on how the time is cut (:func:`estimation.compiled_kernels.replay_run`).
+
+Start.  The filter and the dead reckoning start from the ground truth at
+``t0`` (the latest first ground-truth stamp of the robots), with covariance
+``diag(σ_p², σ_p², σ_θ²)`` per robot (default 0.01 m, 0.01 rad: the motion
+capture's accuracy, not knowledge a robot would have).
+
+Gate.  An observation is dropped when its innovation's squared Mahalanobis
+distance ``yᵀ (H P Hᵀ + R)⁻¹ y`` exceeds the χ² quantile ``gate`` (default
+0.999, 2 dof): a few per cent of the camera's ranges are off by more than 0.5 m.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from estimation import compiled, filters, models
+from estimation.datasets.mrclam import MrclamLog
+from estimation.sensors import BeaconBearing, BeaconRange, Bearing, Range, SensorSuite
+
+#: Which measurements a replay uses.
+MEASUREMENTS = ("robots", "landmarks", "both")
+
+
+@dataclass(frozen=True)
+class ReplayNoise:
+    """The replay's noise table: a scenario-style ``[noise]`` table plus its step.
+
+    Attributes
+    ----------
+    sigma_speed, sigma_turn_rate : float
+        Odometry σ per step of ``dt`` [m/s, rad/s]: the control noise's spectral
+        density is ``σ² dt``.
+    sigma_range : float
+        Camera range σ [m].
+    sigma_bearing : float
+        Camera bearing σ [rad].
+    dt : float
+        The step the odometry σ refer to [s].
+    """
+
+    sigma_speed: float = 0.1
+    sigma_turn_rate: float = 0.5
+    sigma_range: float = 0.12
+    sigma_bearing: float = 0.03
+    dt: float = 0.02
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < np.inf):
+                raise ValueError(f"noise {f.name}: expected a positive finite number, got {v!r}")
+
+    def density(self, robots: int) -> np.ndarray:
+        """Spectral density of each control, ``σ² dt``, shape (2N,)."""
+        return np.array([self.sigma_speed**2, self.sigma_turn_rate**2] * robots) * self.dt
+
+    def to_toml(self, comment: str = "") -> str:
+        """The table as TOML (``dt`` at the top, ``[noise]`` below)."""
+        lines = [f"# {c}" for c in comment.splitlines()]
+        lines += [f"dt = {self.dt!r}  # [s] the step the odometry sigmas refer to", "", "[noise]"]
+        units = {"sigma_speed": "m/s", "sigma_turn_rate": "rad/s", "sigma_range": "m",
+                 "sigma_bearing": "rad"}  # fmt: skip
+        for k, unit in units.items():
+            lines.append(f"{k} = {getattr(self, k)!r}  # [{unit}]")
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def read(cls, path: str | Path) -> ReplayNoise:
+        """Read a noise table written by :meth:`to_toml` (``ValueError`` naming the file)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+            raise ValueError(f"{path}: cannot read the noise table ({e})") from e
+        table = dict(data.get("noise", {}))
+        if "dt" in data:
+            table["dt"] = data["dt"]
+        unknown = set(table) - {f.name for f in fields(cls)}
+        extra = set(data) - {"noise", "dt"}
+        if unknown or extra:
+            raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown | extra))}")
+        try:
+            return cls(**table)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from e
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Every camera detection used, in time order.
+
+    ``t`` (O,) [s], ``observer`` (O,) robot index, ``target`` (O,) robot index or
+    −1, ``landmark`` (O,) subject or −1, ``z`` (O, 2) range [m] and bearing [rad],
+    ``rows`` (O, 2) the suite rows they are.
+    """
+
+    t: np.ndarray
+    observer: np.ndarray
+    target: np.ndarray
+    landmark: np.ndarray
+    z: np.ndarray
+    rows: np.ndarray
+
+
+def suite_for(log: MrclamLog, noise: ReplayNoise) -> tuple[SensorSuite, dict]:
+    """The sensor suite of a log and the rows of each ``(observer, subject)``.
+
+    Returns the suite and ``{(i, subject): (range row, bearing row)}`` (``i`` 0-based,
+    ``subject`` a robot's or a landmark's number).
+    """
+    N = log.size
+    pairs = tuple(itertools.combinations(range(N), 2))
+    comps, lookup, row = [], {}, 0
+    if pairs:
+        comps += [Range(noise.sigma_range, pairs), Range(noise.sigma_range, tuple((j, i) for i, j in pairs))]  # fmt: skip
+        comps.append(Bearing(noise.sigma_bearing, pairs))
+        P = len(pairs)
+        for p, (i, j) in enumerate(pairs):
+            lookup[(i, j + 1)] = (p, 2 * P + 2 * p)
+            lookup[(j, i + 1)] = (P + p, 2 * P + 2 * p + 1)
+        row = 4 * P
+    robots = tuple(range(N))
+    for s, pos in sorted(log.landmarks.items()):
+        comps.append(BeaconRange(noise.sigma_range, pos, robots))
+        comps.append(BeaconBearing(noise.sigma_bearing, pos, robots))
+        for i in robots:
+            lookup[(i, s)] = (row + i, row + N + i)
+        row += 2 * N
+    return SensorSuite(tuple(comps)), lookup
+
+
+def observations(
+    log: MrclamLog, lookup: dict, measurements: str, t0: float, t1: float
+) -> Observations:
+    """The detections in ``(t0, t1]`` of the kind ``measurements`` (robots, landmarks, both)."""
+    if measurements not in MEASUREMENTS:
+        raise ValueError(
+            f"expected measurements in {', '.join(MEASUREMENTS)}, got {measurements!r}"
+        )
+    parts = []
+    for i, r in enumerate(log.robots):
+        m = r.measurements
+        m = m[(m[:, 0] > t0) & (m[:, 0] <= t1)]
+        is_robot = m[:, 1] <= log.size
+        if measurements == "robots":
+            m = m[is_robot]
+        elif measurements == "landmarks":
+            m = m[~is_robot]
+        parts.append(np.column_stack([m, np.full(len(m), i)]))
+    a = np.concatenate(parts) if parts else np.zeros((0, 5))
+    a = a[np.argsort(a[:, 0], kind="stable")]
+    obs, subj = a[:, 4].astype(np.int64), a[:, 1].astype(np.int64)
+    rows = np.array([lookup[(o, s)] for o, s in zip(obs, subj, strict=True)], np.int64)
+    robot = subj <= log.size
+    return Observations(
+        t=a[:, 0],
+        observer=obs,
+        target=np.where(robot, subj - 1, -1),
+        landmark=np.where(robot, -1, subj),
+        z=a[:, 2:4].copy(),
+        rows=rows.reshape(-1, 2),
+    )
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """A replay's record.
+
+    ``t`` (T,) record times [s] (the grid of ``step``), ``truth`` (T, 3N)
+    interpolated ground truth (NaN in its gaps), ``est`` (T, 3N), ``cov`` (T, 3N,
+    3N), ``dead_reckoning`` (T, 3N); ``observations`` and their ``status`` (0 used,
+    1 gated by χ², 2 on top of its target); the settings.
+    """
+
+    t: np.ndarray
+    truth: np.ndarray
+    est: np.ndarray
+    cov: np.ndarray
+    dead_reckoning: np.ndarray
+    observations: Observations
+    status: np.ndarray
+    filter: str
+    measurements: str
+    step: float
+    gate: float
+    noise: ReplayNoise
+    steps: int
+
+    @property
+    def robots(self) -> int:
+        """Number of robots N."""
+        return self.est.shape[1] // 3
+
+
+def initial_covariance(robots: int, sigma_position: float, sigma_heading: float) -> np.ndarray:
+    """``diag(σp², σp², σθ², …)`` for N robots, shape (3N, 3N)."""
+    return np.diag([sigma_position**2, sigma_position**2, sigma_heading**2] * robots)
+
+
+def replay(
+    log: MrclamLog,
+    measurements: str = "both",
+    filter_name: str = filters.DEFAULT,
+    noise: ReplayNoise | None = None,
+    step: float = 0.02,
+    seconds: float | None = None,
+    gate: float = 0.999,
+    sigma_position0: float = 0.01,
+    sigma_heading0: float = 0.01,
+    truth_gap: float = 0.5,
+) -> ReplayResult:
+    """Run the filter ``filter_name`` over ``log`` (module docstring: time, start, gate).
+
+    Parameters
+    ----------
+    step : float
+        Longest prediction step and the record grid [s].
+    seconds : float, optional
+        Only the first ``seconds`` from ``t0``; default the whole common span.
+    gate : float
+        χ² probability of the gate (2 dof per detection); 1 turns it off.
+    truth_gap : float
+        Ground truth interpolated over gaps up to this long, NaN in longer ones [s].
+
+    Raises
+    ------
+    ValueError
+        A bad setting or unknown filter (the message says which).
+    """
+    noise = ReplayNoise() if noise is None else noise
+    filters.get(filter_name)
+    if not (0 < step < np.inf) or (seconds is not None and not (0 < seconds < np.inf)):
+        raise ValueError(f"expected a positive step and seconds, got {step!r}, {seconds!r}")
+    if not (0 < gate <= 1):
+        raise ValueError(f"expected the gate's probability in (0, 1], got {gate!r}")
+    t0, t1 = log.span()
+    if seconds is not None:
+        t1 = min(t1, t0 + seconds)
+    N = log.size
+    team = models.Team.uniform(N)
+    suite, lookup = suite_for(log, noise)
+    obs = observations(log, lookup, measurements, t0, t1)
+    grid = t0 + step * np.arange(int(np.floor((t1 - t0) / step + 1e-9)) + 1)
+    stamps = [grid, obs.t] + [r.odometry[:, 0] for r in log.robots]
+    T = np.unique(np.concatenate(stamps))
+    T = T[(T >= t0) & (T <= grid[-1])]
+    U = np.concatenate([r.command_at(T[:-1]) for r in log.robots], axis=1)
+    keep = obs.t <= grid[-1]
+    obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
+    k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]
+    ptr = np.searchsorted(k_of, np.arange(len(T) + 1), side="left").astype(np.int64)
+    rec = np.isin(T, grid)
+    truth = np.concatenate([r.pose_at(grid, truth_gap) for r in log.robots], axis=1)
+    x0 = np.concatenate([r.pose_at(np.array([t0]))[0] for r in log.robots])
+    P0 = initial_covariance(N, sigma_position0, sigma_heading0)
+    c = compiled.contiguous
+    rows = compiled.pack_rows(suite, step, team, filter_name)
+    n = 3 * N
+    out = (np.empty((len(grid), n)), np.empty((len(grid), n, n)), np.empty((len(grid), n)),
+           np.full(len(obs.t), -1, np.int64))  # fmt: skip
+    threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
+    R_view = suite.covariance()
+    assert R_view.shape[0] == suite.dim
+    compiled.kernels().replay_run(
+        c(T, np.float64), c(U, np.float64), ptr, c(obs.rows, np.int64), c(obs.z, np.float64),
+        c(rec, np.bool_), c(noise.density(N), np.float64), c(x0, np.float64), c(P0, np.float64),
+        threshold, rows, compiled.pack_team(team), out,
+    )  # fmt: skip
+    est, cov, dr, status = out
+    return ReplayResult(grid, truth, est, cov, dr, obs, status, filter_name, measurements, step,
+                        gate, noise, len(T) - 1)  # fmt: skip
+
+
+def pose_errors(result: ReplayResult, est: np.ndarray | None = None) -> np.ndarray:
+    """``(x̂ − x, ŷ − y, wrap(θ̂ − θ))`` per robot, shape (T, N, 3) (NaN where no truth)."""
+    est = result.est if est is None else est
+    e = (est - result.truth).reshape(len(result.t), result.robots, 3)
+    e[..., 2] = models.wrap_angle(e[..., 2])
+    return e
+
+
+def metrics(result: ReplayResult) -> dict:
+    """The replay's numbers: RMSE, dead reckoning, ANEES (pose, 3 dof), measurements used.
+
+    ``team_rmse = sqrt(mean_{t,i} ‖p̂_i − p_i‖²)`` over the record grid where the
+    ground truth is defined [m]; per robot the same over t and the final error
+    ``‖p̂_i − p_i‖`` at the last record time with truth; ``anees = mean_{t,i}
+    e_iᵀ P_ii⁻¹ e_i`` with ``e_i`` the pose error (x, y, θ wrapped) and ``P_ii`` the
+    robot's 3×3 block.
+    """
+    e = pose_errors(result)
+    d = pose_errors(result, result.dead_reckoning)
+    ok = np.isfinite(e).all(axis=2)  # (T, N)
+    sq = np.where(ok, (e[..., :2] ** 2).sum(-1), np.nan)
+    dsq = np.where(ok, (d[..., :2] ** 2).sum(-1), np.nan)
+    N = result.robots
+    blocks = np.stack([result.cov[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(N)], 1)
+    ee = np.where(ok[..., None], e, 0.0)
+    nees = np.einsum("tni,tni->tn", ee, np.linalg.solve(blocks, ee[..., None])[..., 0])
+    nees = np.where(ok, nees, np.nan)
+    robots = []
+    for i in range(N):
+        last = np.flatnonzero(ok[:, i])[-1]
+        robots.append({
+            "robot": i + 1,
+            "rmse": float(np.sqrt(np.nanmean(sq[:, i]))),
+            "final_error": float(np.sqrt(sq[last, i])),
+            "dead_reckoning_rmse": float(np.sqrt(np.nanmean(dsq[:, i]))),
+            "anees": float(np.nanmean(nees[:, i])),
+        })  # fmt: skip
+    st = result.status
+    kinds = {
+        "robots": result.observations.target >= 0,
+        "landmarks": result.observations.landmark >= 0,
+    }
+    return {
+        "team_rmse": float(np.sqrt(np.nanmean(sq))),
+        "dead_reckoning_team_rmse": float(np.sqrt(np.nanmean(dsq))),
+        "anees": float(np.nanmean(nees)),
+        "anees_dof": 3,
+        "measurements_used": int((st == 0).sum()),
+        "gated": int((st == 1).sum()),
+        "gated_on_target": int((st == 2).sum()),
+        "used_by_kind": {k: int(((st == 0) & v).sum()) for k, v in kinds.items()},
+        "robots": robots,
+        "filter": result.filter,
+        "measurements": result.measurements,
+        "seconds": float(result.t[-1] - result.t[0]),
+        "step": result.step,
+        "prediction_steps": result.steps,
+        "gate_probability": result.gate,
+        "noise": asdict(result.noise),
+    }
