@@ -290,11 +290,12 @@ def _mahalanobis(P, t, sel, cols, ncols, hval, R, y, S, v):
 
 
 @numba.njit(cache=True)
-def replay_run(T, U, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team, out):
+def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team, out):
     """One recorded log through the filter: predict to every time ``T``, update with its rows.
 
     ``T`` (S+1,) increasing times [s]; ``U`` (S, 2N) the controls held over
-    ``[T[k], T[k+1]]``; the observations ``obs_ptr[k]:obs_ptr[k+1]`` are measured at
+    ``[T[k], T[k+1]]``, ``moving`` (S, N) 0/1 (no odometry noise on a robot commanded
+    to stand still); the observations ``obs_ptr[k]:obs_ptr[k+1]`` are measured at
     ``T[k+1]``, each a group of ``obs_rows.shape[1]`` rows (suite row indices) with
     values ``obs_z``.  The odometry noise is white with spectral density ``qc``
     (2N,) [(m/s)² s, (rad/s)² s]: over a step Δt the control variance is ``qc/Δt``,
@@ -313,7 +314,6 @@ def replay_run(T, U, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team
     x = x0.copy()
     dr = x0.copy()
     P = P0.copy()
-    moving = np.ones((1, vmod.shape[0]))
     um = np.empty(U.shape[1])
     q = np.empty(U.shape[1])
     sig = np.empty(U.shape[1])
@@ -344,7 +344,7 @@ def replay_run(T, U, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team
         for c in range(um.shape[0]):
             um[c] = U[k, c]
             sig[c] = np.sqrt(qc[c] / dt)
-        _predict(fid, P, x, um, moving, 0, sig, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
+        _predict(fid, P, x, um, moving, k, sig, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
                  fv1, gv1, fv, gv, q)  # fmt: skip
         _step(x, um, dt, vmod, soff, coff)
         _step(dr, um, dt, vmod, soff, coff)

@@ -268,6 +268,7 @@ def replay(
     T = np.unique(np.concatenate(stamps))
     T = T[(T >= t0) & (T <= grid[-1])]
     U = np.concatenate([r.command_at(T[:-1]) for r in log.robots], axis=1)
+    moving = (U.reshape(len(U), N, 2) != 0).any(axis=2)  # commanded to stand still: no noise
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
     k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]
@@ -285,7 +286,7 @@ def replay(
     R_view = suite.covariance()
     assert R_view.shape[0] == suite.dim
     compiled.kernels().replay_run(
-        c(T, np.float64), c(U, np.float64), ptr, c(obs.rows, np.int64), c(obs.z, np.float64),
+        c(T, np.float64), c(U, np.float64), c(moving, np.float64), ptr, c(obs.rows, np.int64), c(obs.z, np.float64),
         c(rec, np.bool_), c(noise.density(N), np.float64), c(x0, np.float64), c(P0, np.float64),
         threshold, rows, compiled.pack_team(team), out,
     )  # fmt: skip

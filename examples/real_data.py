@@ -1,0 +1,217 @@
+"""Real robots through coopnav's filters: the UTIAS MRCLAM datasets.
+
+Three commands::
+
+    python examples/real_data.py DIR [--measurements robots|landmarks|both] [--filter NAME]
+                                 [--seconds S] [--noise FILE] [--step DT] --out OUT
+    python examples/real_data.py calibrate DIR [--window W] --out noise.toml
+    python examples/real_data.py table DIR [--noise FILE] [--smoother] --out PAGE.md
+
+``DIR`` is a dataset folder, its ``.zip`` as the authors distribute it, or a
+``.tar.xz``.  The first writes ``OUT/real_data.json`` (team RMSE, dead
+reckoning, per-robot RMSE and final error, pose ANEES with its dof, the
+measurements used and gated) and ``OUT/real_data.png`` (each robot's path
+against the ground truth, its errors and ±3σ against time).  ``calibrate``
+measures the noise against the ground truth (:mod:`estimation.datasets.calibrate`)
+and writes a noise table that ``--noise`` reads.  ``table`` runs every
+measurement set × every registered filter (and the GTSAM smoother with
+``--smoother``) and writes the results page.  Bad input: one ``error:`` line,
+exit code 2, nothing written.
+
+Dataset: K. Y. K. Leung, Y. Halpern, T. D. Barfoot, H. H. T. Liu, "The UTIAS
+multi-robot cooperative localization and mapping dataset", IJRR 30(8), 2011.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from estimation import filters
+from estimation.datasets import calibrate, mrclam, replay
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        raise SystemExit(_fail(message))
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _replay_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--noise", type=Path, help="noise table (from `calibrate`); default the issue's")
+    p.add_argument("--step", type=float, default=0.02, help="longest prediction step [s]")
+    p.add_argument("--seconds", type=float, default=None, help="only the first S seconds")
+    p.add_argument("--gate", type=float, default=0.999, help="χ² gate probability (2 dof)")
+
+
+def _parser(command: str) -> argparse.ArgumentParser:
+    p = _Parser(prog=f"real_data.py{'' if command == 'run' else ' ' + command}")
+    p.add_argument("dataset", type=Path, help="MRCLAM folder, .zip or .tar.xz")
+    if command == "calibrate":
+        p.add_argument("--window", type=float, default=1.0, help="odometry window [s]")
+        p.add_argument("--dt", type=float, default=0.02, help="step the odometry σ refer to [s]")
+        p.add_argument("--out", type=Path, required=True, help="noise table to write (TOML)")
+        return p
+    _replay_args(p)
+    if command == "table":
+        p.add_argument("--smoother", action="store_true", help="add the GTSAM batch smoother")
+        p.add_argument("--out", type=Path, required=True, help="results page to write (.md)")
+        return p
+    p.add_argument("--measurements", choices=replay.MEASUREMENTS, default="both")
+    p.add_argument("--filter", default=filters.DEFAULT, help=f"one of {filters.filter_names()}")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    return p
+
+
+def _write_atomic(target: Path, write) -> None:
+    """``write(tmp)`` into a temporary sibling, then move it onto ``target`` (file or folder)."""
+    target = target.resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    try:
+        write(tmp)
+        produced = tmp / target.name if (tmp / target.name).exists() else tmp
+        if target.is_dir() and produced is tmp:
+            for f in tmp.iterdir():
+                os.replace(f, target / f.name)
+        else:
+            os.replace(produced, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _noise(args) -> replay.ReplayNoise:
+    return replay.ReplayNoise.read(args.noise) if args.noise else replay.ReplayNoise()
+
+
+def figure(result: replay.ReplayResult, path: Path) -> None:
+    """Each robot: path vs ground truth; x, y errors with ±3σ; heading error with ±3σ."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    N = result.robots
+    t = result.t - result.t[0]
+    e = replay.pose_errors(result)
+    fig, ax = plt.subplots(N, 3, figsize=(14, 2.6 * N), squeeze=False)
+    for i in range(N):
+        s = 3 * i
+        a = ax[i, 0]
+        a.plot(result.truth[:, s], result.truth[:, s + 1], "k-", lw=0.8, label="ground truth")
+        a.plot(result.est[:, s], result.est[:, s + 1], "C0-", lw=0.8, label=result.filter)
+        a.plot(result.dead_reckoning[:, s], result.dead_reckoning[:, s + 1], "C3:", lw=0.8,
+               label="dead reckoning")  # fmt: skip
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_ylabel(f"robot {i + 1}\ny [m]")
+        for k, (c, name) in enumerate(((0, "x"), (1, "y"))):
+            sd = 3 * np.sqrt(result.cov[:, s + c, s + c])
+            ax[i, 1].plot(t, e[:, i, c], f"C{k}-", lw=0.7, label=f"{name} error")
+            ax[i, 1].fill_between(t, -sd, sd, color=f"C{k}", alpha=0.15, label=f"±3σ {name}")
+        ax[i, 1].set_ylabel("error [m]")
+        sd = 3 * np.sqrt(result.cov[:, s + 2, s + 2])
+        ax[i, 2].plot(t, e[:, i, 2], "C2-", lw=0.7, label="heading error")
+        ax[i, 2].fill_between(t, -sd, sd, color="C2", alpha=0.15, label="±3σ")
+        ax[i, 2].set_ylabel("error [rad]")
+    ax[0, 0].legend(fontsize=7)
+    ax[0, 1].legend(fontsize=7, ncol=2)
+    ax[0, 2].legend(fontsize=7)
+    ax[-1, 0].set_xlabel("x [m]")
+    ax[-1, 1].set_xlabel("time [s]")
+    ax[-1, 2].set_xlabel("time [s]")
+    fig.suptitle(f"{result.filter}, measurements: {result.measurements}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    log = mrclam.load(args.dataset)
+    t = time.perf_counter()
+    result = replay.replay(log, args.measurements, args.filter, _noise(args), args.step,
+                           args.seconds, args.gate)  # fmt: skip
+    seconds = time.perf_counter() - t
+    out = replay.metrics(result)
+    out.update(dataset=log.name, unknown_barcodes=log.unknown_barcodes, replay_seconds=seconds)
+
+    def write(tmp: Path) -> None:
+        (tmp / "real_data.json").write_text(json.dumps(out, indent=2) + "\n")
+        figure(result, tmp / "real_data.png")
+
+    _write_atomic(args.out, write)
+    print(f"{log.name} {args.measurements} {args.filter}: team RMSE {out['team_rmse']:.3f} m, "
+          f"dead reckoning {out['dead_reckoning_team_rmse']:.3f} m, ANEES {out['anees']:.2f} "
+          f"(3 dof), {out['measurements_used']} used, {out['gated']} gated -> {args.out}")  # fmt: skip
+    return 0
+
+
+def run_calibrate(args) -> int:
+    log = mrclam.load(args.dataset)
+    noise, report = calibrate.calibrate(log, args.window, args.dt)
+    lines = [f"Noise of {log.name} measured against its ground truth by", "examples/real_data.py "
+             f"calibrate (odometry window {args.window} s; camera: 1.4826 MAD).", "",
+             "odometry spectral density q = σ²/window [(m/s)² s, (rad/s)² s] by window:"]  # fmt: skip
+    for w in report["odometry_windows"]:
+        lines.append(f"  {w['window']:>4} s: q_speed {w['q_speed']:.3g}, q_turn_rate "
+                     f"{w['q_turn_rate']:.3g} ({w['samples']} windows)")  # fmt: skip
+    for kind, c in report["camera"].items():
+        lines.append(f"camera, {kind}: σ range {c['sigma_range']:.4f} m, σ bearing "
+                     f"{c['sigma_bearing']:.4f} rad, {c['detections']} detections, "
+                     f"{100 * c['outliers_over_0.5m']:.1f} % off by > 0.5 m")  # fmt: skip
+    text = noise.to_toml("\n".join(lines))
+
+    def write(tmp: Path) -> None:
+        (tmp / args.out.name).write_text(text)
+
+    _write_atomic(args.out, write)
+    print(text, end="")
+    return 0
+
+
+def run_table(args) -> int:
+    from estimation.datasets import table
+
+    log = mrclam.load(args.dataset)
+    page = table.page(log, _noise(args), args, smoother=args.smoother, noise_file=args.noise)
+
+    def write(tmp: Path) -> None:
+        (tmp / args.out.name).write_text(page)
+
+    _write_atomic(args.out, write)
+    print(page)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    command = argv[0] if argv and argv[0] in ("calibrate", "table") else "run"
+    try:
+        args = _parser(command).parse_args(argv[1:] if command != "run" else argv)
+        if command != "run" or args.filter in filters.filter_names():
+            pass
+        else:
+            return _fail(f"unknown filter {args.filter!r}; expected one of "
+                         f"{', '.join(filters.filter_names())}")  # fmt: skip
+        return {"run": run, "calibrate": run_calibrate, "table": run_table}[command](args)
+    except SystemExit as e:
+        return int(e.code or 0)
+    except (mrclam.FormatError, ValueError, OSError) as e:
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        return _fail("interrupted")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
