@@ -100,7 +100,9 @@ def camera_residuals(log: MrclamLog, truth_gap: float = 0.5) -> dict[str, np.nda
                 target[sel] = log.landmarks[s]
         d = target - me[:, :2]
         out["range"].append(m[:, 2] - np.hypot(d[:, 0], d[:, 1]))
-        out["bearing"].append(models.wrap_angle(m[:, 3] - (np.arctan2(d[:, 1], d[:, 0]) - me[:, 2])))
+        out["bearing"].append(
+            models.wrap_angle(m[:, 3] - (np.arctan2(d[:, 1], d[:, 0]) - me[:, 2]))
+        )
         out["robot"].append(is_robot)
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
 

@@ -192,7 +192,7 @@ class ReplayResult:
     ``t`` (T,) record times [s] (the grid of ``step``), ``truth`` (T, 3N)
     interpolated ground truth (NaN in its gaps), ``est`` (T, 3N), ``cov`` (T, 3N,
     3N), ``dead_reckoning`` (T, 3N); ``observations`` and their ``status`` (0 used,
-    1 gated by χ², 2 on top of its target); the settings.
+    1 gated by χ², 2 on top of its target); the settings; the start ``x0``, ``P0``.
     """
 
     t: np.ndarray
@@ -208,11 +208,29 @@ class ReplayResult:
     gate: float
     noise: ReplayNoise
     steps: int
+    x0: np.ndarray
+    P0: np.ndarray
 
     @property
     def robots(self) -> int:
         """Number of robots N."""
         return self.est.shape[1] // 3
+
+
+def timeline(log: MrclamLog, stamps: np.ndarray, t0: float, t1: float, step: float):
+    """The prediction times ``T``, held controls ``U`` (S, 2N), ``moving`` (S, N) and the grid.
+
+    ``T`` is every grid time ``t0 + k step ≤ t1``, every odometry stamp and every
+    ``stamps`` between; ``U[k]`` the commands in force at ``T[k]`` (zero-order
+    hold); ``moving[k, i]``: robot i is commanded to move (no odometry noise otherwise).
+    """
+    N = log.size
+    grid = t0 + step * np.arange(int(np.floor((t1 - t0) / step + 1e-9)) + 1)
+    T = np.unique(np.concatenate([grid, stamps] + [r.odometry[:, 0] for r in log.robots]))
+    T = T[(T >= t0) & (T <= grid[-1])]
+    U = np.concatenate([r.command_at(T[:-1]) for r in log.robots], axis=1)
+    moving = (U.reshape(len(U), N, 2) != 0).any(axis=2)
+    return T, U, moving, grid
 
 
 def initial_covariance(robots: int, sigma_position: float, sigma_heading: float) -> np.ndarray:
@@ -263,12 +281,7 @@ def replay(
     team = models.Team.uniform(N)
     suite, lookup = suite_for(log, noise)
     obs = observations(log, lookup, measurements, t0, t1)
-    grid = t0 + step * np.arange(int(np.floor((t1 - t0) / step + 1e-9)) + 1)
-    stamps = [grid, obs.t] + [r.odometry[:, 0] for r in log.robots]
-    T = np.unique(np.concatenate(stamps))
-    T = T[(T >= t0) & (T <= grid[-1])]
-    U = np.concatenate([r.command_at(T[:-1]) for r in log.robots], axis=1)
-    moving = (U.reshape(len(U), N, 2) != 0).any(axis=2)  # commanded to stand still: no noise
+    T, U, moving, grid = timeline(log, obs.t, t0, t1, step)
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
     k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]
@@ -283,8 +296,6 @@ def replay(
     out = (np.empty((len(grid), n)), np.empty((len(grid), n, n)), np.empty((len(grid), n)),
            np.full(len(obs.t), -1, np.int64))  # fmt: skip
     threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
-    R_view = suite.covariance()
-    assert R_view.shape[0] == suite.dim
     compiled.kernels().replay_run(
         c(T, np.float64), c(U, np.float64), c(moving, np.float64), ptr, c(obs.rows, np.int64), c(obs.z, np.float64),
         c(rec, np.bool_), c(noise.density(N), np.float64), c(x0, np.float64), c(P0, np.float64),
@@ -292,7 +303,7 @@ def replay(
     )  # fmt: skip
     est, cov, dr, status = out
     return ReplayResult(grid, truth, est, cov, dr, obs, status, filter_name, measurements, step,
-                        gate, noise, len(T) - 1)  # fmt: skip
+                        gate, noise, len(T) - 1, x0, P0)  # fmt: skip
 
 
 def pose_errors(result: ReplayResult, est: np.ndarray | None = None) -> np.ndarray:

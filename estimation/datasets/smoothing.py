@@ -1,0 +1,109 @@
+"""The GTSAM batch smoother (:mod:`estimation.smoother`) over a recorded MRCLAM log.
+
+Keyframes: robot i has a pose every ``keyframe`` seconds on the replay's grid
+and at the stamp of every detection it makes or is the target of, so every
+measurement is taken at its own time.  Between keyframes the relative motion
+and its covariance integrate the same prediction times and held commands as the
+filter's replay (:func:`estimation.datasets.replay.timeline`), with the same
+spectral density.  Every detection of the replay's set (robots, landmarks or
+both) is a range and a bearing row, *all* of them (the filter's χ² gate is not
+used): a Huber kernel at ``huber`` σ takes the outliers.  Initial guess: the
+filter's estimate, interpolated to the keyframes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import models, smoother
+from estimation.datasets.mrclam import MrclamLog
+from estimation.datasets.replay import ReplayResult, timeline
+
+
+def _interp(t: np.ndarray, tq: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    th = np.unwrap(pose[:, 2])
+    out = np.stack([np.interp(tq, t, c) for c in (pose[:, 0], pose[:, 1], th)], axis=-1)
+    out[:, 2] = models.wrap_angle(out[:, 2])
+    return out
+
+
+def problem_from_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 0.5):
+    """The smoothing problem of the replay's log and detections, its keyframe times, an initial guess."""
+    N = log.size
+    step = result.step
+    t0, t1 = result.t[0], result.t[-1]
+    obs = result.observations
+    T, U, moving, grid = timeline(log, obs.t, t0, t1, step)
+    every = max(1, int(round(keyframe / step)))
+    base = grid[::every]
+    dts = np.diff(T)
+    qc = result.noise.density(N)
+    keys, deltas, covs, init = [], [], [], []
+    for i in range(N):
+        mine = obs.t[(obs.observer == i) | (obs.target == i)]
+        kt = np.unique(np.concatenate([base, mine, [grid[-1]]]))
+        ptr = np.searchsorted(T, kt)
+        q = moving[:, i, None] * qc[2 * i : 2 * i + 2] * dts[:, None]
+        d, c = smoother.motions(dts, U[:, 2 * i : 2 * i + 2], q, ptr)
+        keys.append(kt)
+        deltas.append(d)
+        covs.append(c)
+        init.append(_interp(result.t, kt, result.est[:, 3 * i : 3 * i + 3]))
+    sr, sb = result.noise.sigma_range, result.noise.sigma_bearing
+    rows = []
+    for o in range(len(obs.t)):
+        i, j, lm = int(obs.observer[o]), int(obs.target[o]), int(obs.landmark[o])
+        ki = int(np.searchsorted(keys[i], obs.t[o]))
+        if j >= 0:
+            kj = int(np.searchsorted(keys[j], obs.t[o]))
+            rows.append(smoother.Row("range", i, ki, j, kj, (0.0, 0.0), float(obs.z[o, 0]), sr))
+            rows.append(smoother.Row("bearing", i, ki, j, kj, (0.0, 0.0), float(obs.z[o, 1]), sb))
+        else:
+            b = tuple(map(float, log.landmarks[lm]))
+            rows.append(smoother.Row("beacon range", i, ki, -1, ki, b, float(obs.z[o, 0]), sr))
+            rows.append(smoother.Row("beacon bearing", i, ki, -1, ki, b, float(obs.z[o, 1]), sb))
+    problem = smoother.Problem(tuple(deltas), tuple(covs), result.x0, result.P0, tuple(rows))
+    return problem, tuple(keys), tuple(init)
+
+
+def smooth_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 0.5,
+                  huber: float = 3.0) -> dict:  # fmt: skip
+    """Smooth a replay's log; team RMSE over the keyframe grid, the filter's on the same times.
+
+    ``team_rmse = sqrt(mean_{t,i} ‖p̂_i − p_i‖²)`` over the grid keyframes (every
+    ``keyframe`` s) where the ground truth is defined [m]; ``final_nees`` the
+    joint NEES of the last poses (3N dof, Pose2 tangent coordinates).
+    """
+    import time
+
+    start = time.perf_counter()
+    problem, keys, init = problem_from_replay(log, result, keyframe)
+    sol = smoother.solve(problem, init, robust=huber)
+    seconds = time.perf_counter() - start
+    every = max(1, int(round(keyframe / result.step)))
+    grid = result.t[::every]
+    truth = result.truth[::every].reshape(len(grid), -1, 3)
+    est = np.stack([p[np.searchsorted(k, grid)] for p, k in zip(sol.poses, keys, strict=True)], 1)
+    filt = result.est[::every].reshape(len(grid), -1, 3)
+    ok = np.isfinite(truth).all(axis=2)
+
+    def rmse(e):
+        return float(np.sqrt(np.mean(((e - truth)[..., :2] ** 2).sum(-1)[ok])))
+
+    last = np.array([p[-1] for p in sol.poses])
+    joint, per = smoother.final_nees(sol, result.truth[-1], last)
+    return {
+        "team_rmse": rmse(est),
+        "filter_team_rmse_same_times": rmse(filt),
+        "final_error": [
+            float(np.hypot(*(last[i, :2] - result.truth[-1, 3 * i : 3 * i + 2])))
+            for i in range(len(keys))
+        ],  # fmt: skip
+        "final_nees": joint,
+        "final_nees_dof": 3 * len(keys),
+        "final_nees_robot": per.tolist(),
+        "keyframes": int(sum(len(k) for k in keys)),
+        "factors": len(problem.rows) + int(sum(len(d) for d in problem.deltas)),
+        "iterations": sol.iterations,
+        "seconds": seconds,
+    }

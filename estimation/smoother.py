@@ -1,0 +1,366 @@
+"""A batch smoother for a team of unicycles on GTSAM: the best estimate the measurements allow.
+
+One factor graph per log (F. Dellaert, M. Kaess, "Factor graphs for robot
+perception", 2017; GTSAM 4.3):
+
+* a ``Pose2`` variable per robot per keyframe time; a prior on each robot's
+  first pose (``x0``, ``P0``'s block);
+* between consecutive keyframes of a robot, a ``BetweenFactorPose2`` with the
+  relative motion ``Δ`` of the unicycle's Euler steps
+  (:func:`estimation.models.unicycle.step`) under the measured controls, and its
+  covariance ``Σ`` propagated along the steps as the filter does
+  (``Σ ← Φ Σ Φᵀ + Γ diag(q) Γᵀ`` in the frame of the first pose, eq. 3.16–3.18),
+  turned into the tangent coordinates of ``Δ`` (``Σ_Δ = E Σ Eᵀ``,
+  ``E = blockdiag(R(−θ_Δ), 1)``: GTSAM's between error is ``Log(Δ⁻¹ a⁻¹ b)``).
+  A single Euler step has no lateral noise, so ``Σ_Δ`` gets a floor of
+  :data:`VARIANCE_FLOOR` on its diagonal;
+* every range row a ``RangeFactorPose2`` (robot–robot) or ``RangeFactor2D``
+  (robot–beacon), every bearing row a ``BearingFactorPose2`` or
+  ``BearingFactor2D``; a beacon is a ``Point2`` variable held by a prior of
+  σ :data:`BEACON_SIGMA`;
+* optionally a Huber kernel on the measurement rows (real data: outliers).
+
+Solved by Levenberg–Marquardt from an initial guess (the filter's estimate when
+given, else dead reckoning); the final poses' marginal covariance by
+``gtsam.Marginals``.  That covariance is in GTSAM's ``Pose2`` tangent
+coordinates at the estimate, ``x = x̂ · Exp(ξ)``, and the NEES here is
+``ξᵀ Σ⁻¹ ξ`` with ``ξ = Log(x̂⁻¹ x)``: the smoother says its coordinates.
+
+:func:`smooth_montecarlo` smooths runs of a Monte Carlo (the same draws as
+:func:`estimation.montecarlo.simulate`, so the same noisy odometry and
+measurements); :func:`problem_from_replay` builds the graph of a real log.
+Needs the optional extra ``coopnav[smoother]`` (``gtsam``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from estimation import models
+from estimation.models import unicycle
+
+#: Diagonal floor of a between factor's covariance (a single Euler step has no
+#: lateral noise) [m², rad²].
+VARIANCE_FLOOR = 1e-8
+#: σ of the prior holding a beacon at its known position [m].
+BEACON_SIGMA = 1e-4
+#: Measurement kinds a graph takes (rows of other kinds are refused).
+KINDS = ("range", "bearing", "beacon range", "beacon bearing")
+
+
+def _gtsam():
+    try:
+        import gtsam
+    except ImportError as e:  # pragma: no cover - the extra is installed in CI
+        raise ImportError("the smoother needs gtsam: pip install 'coopnav[smoother]'") from e
+    return gtsam
+
+
+@dataclass(frozen=True)
+class Row:
+    """One scalar measurement: ``kind`` of :data:`KINDS`, observer robot ``i`` at its keyframe
+    ``ki``, target robot ``j`` at ``kj`` (−1: a beacon at ``beacon``), value ``z``, σ ``sigma``."""
+
+    kind: str
+    i: int
+    ki: int
+    j: int
+    kj: int
+    beacon: tuple[float, float]
+    z: float
+    sigma: float
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A smoothing problem of N robots.
+
+    ``deltas[i]`` (K_i, 3) and ``covs[i]`` (K_i, 3, 3): robot i's relative motions
+    between its keyframes (in the tangent coordinates of ``Δ``); ``x0`` (3N,)
+    and ``P0`` (3N, 3N): the prior of the first poses; ``rows``: the measurements.
+    """
+
+    deltas: tuple[np.ndarray, ...]
+    covs: tuple[np.ndarray, ...]
+    x0: np.ndarray
+    P0: np.ndarray
+    rows: tuple[Row, ...]
+
+    @property
+    def robots(self) -> int:
+        """N."""
+        return len(self.deltas)
+
+
+@numba.njit(cache=True)
+def _integrate(dts, U, q, ptr):  # pragma: no cover - numba
+    """Relative motions and covariances of consecutive segments ``ptr[s]:ptr[s+1]`` of steps.
+
+    Each segment starts at the origin pose with zero covariance; step k moves by
+    the unicycle's Euler step with controls ``U[k]`` over ``dts[k]`` and adds
+    ``Γ diag(q[k]) Γᵀ`` (``q[k]`` the controls' variance times Δt², i.e. the
+    variance of the control increments).
+    """
+    S = ptr.shape[0] - 1
+    deltas = np.zeros((S, 3))
+    covs = np.zeros((S, 3, 3))
+    x = np.zeros(3)
+    fv = np.zeros(2)
+    gv = np.zeros(3)
+    F = np.eye(3)
+    G = np.zeros((3, 2))
+    for s in range(S):
+        x[:] = 0.0
+        P = np.zeros((3, 3))
+        for k in range(ptr[s], ptr[s + 1]):
+            u = U[k]
+            unicycle.jacobian(x, 0, u, 0, dts[k], fv, gv)
+            F[0, 2] = fv[0]
+            F[1, 2] = fv[1]
+            G[0, 0] = gv[0]
+            G[1, 0] = gv[1]
+            G[2, 1] = gv[2]
+            Q = G @ np.diag(q[k]) @ G.T
+            P = F @ P @ F.T + Q
+            unicycle.step(x, 0, u, 0, dts[k], x)
+        deltas[s] = x
+        c = np.cos(x[2])
+        si = np.sin(x[2])
+        E = np.array([[c, si, 0.0], [-si, c, 0.0], [0.0, 0.0, 1.0]])
+        covs[s] = E @ P @ E.T
+    return deltas, covs
+
+
+def motions(dts: np.ndarray, U: np.ndarray, q: np.ndarray, ptr: np.ndarray):
+    """``(deltas, covs)`` of the segments of one robot's steps (see :func:`_integrate`).
+
+    ``dts`` (S,) [s], ``U`` (S, 2) controls [m/s, rad/s], ``q`` (S, 2) control
+    increment variances [m², rad²] (``(σ Δt)²``), ``ptr`` (K+1,) segment bounds.
+    """
+    d, c = _integrate(np.ascontiguousarray(dts, float), np.ascontiguousarray(U, float),
+                      np.ascontiguousarray(q, float), np.ascontiguousarray(ptr, np.int64))  # fmt: skip
+    c = c + VARIANCE_FLOOR * np.eye(3)
+    return d, c
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The smoothed poses ``poses[i]`` (K_i+1, 3), the final poses' joint covariance
+    ``final_cov`` (3N, 3N) in Pose2 tangent coordinates, LM's iterations and errors.
+    """
+
+    poses: tuple[np.ndarray, ...]
+    final_cov: np.ndarray
+    iterations: int
+    initial_error: float
+    final_error: float
+
+
+def _key(i: int, k: int) -> int:
+    return (i << 32) | k
+
+
+def solve(
+    problem: Problem,
+    initial: tuple[np.ndarray, ...] | None = None,
+    robust: float | None = None,
+    max_iterations: int = 100,
+    marginals: bool = True,
+    final: tuple[int, ...] | None = None,
+) -> Solution:
+    """Levenberg–Marquardt on the problem's factor graph (module docstring).
+
+    ``initial[i]`` (K_i+1, 3): robot i's initial guess at its keyframes (default
+    dead reckoning from ``x0``); ``robust``: the Huber threshold of the
+    measurement rows in σ (``None``: Gaussian); ``final[i]``: the keyframe whose
+    marginal is robot i's final pose (default its last).
+    """
+    gtsam = _gtsam()
+    N = problem.robots
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    if initial is None:
+        initial = tuple(dead_reckoning(problem.x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas))  # fmt: skip
+    for i in range(N):
+        P0 = problem.P0[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] + VARIANCE_FLOOR * np.eye(3)
+        x0 = problem.x0[3 * i : 3 * i + 3]
+        graph.add(gtsam.PriorFactorPose2(_key(i, 0), gtsam.Pose2(*x0), gtsam.noiseModel.Gaussian.Covariance(P0)))  # fmt: skip
+        for k, (d, c) in enumerate(zip(problem.deltas[i], problem.covs[i], strict=True)):
+            graph.add(gtsam.BetweenFactorPose2(_key(i, k), _key(i, k + 1), gtsam.Pose2(*d),
+                                               gtsam.noiseModel.Gaussian.Covariance(c)))  # fmt: skip
+        for k, p in enumerate(initial[i]):
+            values.insert(_key(i, k), gtsam.Pose2(*p))
+    beacons: dict[tuple[float, float], int] = {}
+    for r in problem.rows:
+        if r.kind not in KINDS:
+            raise ValueError(f"the smoother takes rows of {', '.join(KINDS)}; got {r.kind!r}")
+        noise = gtsam.noiseModel.Isotropic.Sigma(1, r.sigma)
+        if robust is not None:
+            noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), noise)  # fmt: skip
+        a = _key(i=r.i, k=r.ki)
+        if r.j >= 0:
+            b = _key(r.j, r.kj)
+            if r.kind == "range":
+                graph.add(gtsam.RangeFactorPose2(a, b, r.z, noise))
+            else:
+                graph.add(gtsam.BearingFactorPose2(a, b, gtsam.Rot2(r.z), noise))
+            continue
+        if r.beacon not in beacons:
+            key = beacons[r.beacon] = gtsam.symbol("l", len(beacons))
+            values.insert(key, gtsam.Point2(*r.beacon))
+            graph.add(gtsam.PriorFactorPoint2(key, gtsam.Point2(*r.beacon),
+                                              gtsam.noiseModel.Isotropic.Sigma(2, BEACON_SIGMA)))  # fmt: skip
+        b = beacons[r.beacon]
+        if r.kind == "beacon range":
+            graph.add(gtsam.RangeFactor2D(a, b, r.z, noise))
+        else:
+            graph.add(gtsam.BearingFactor2D(a, b, gtsam.Rot2(r.z), noise))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(1e-12)
+    params.setAbsoluteErrorTol(1e-12)
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    e0 = graph.error(values)
+    result = opt.optimize()
+    poses = tuple(
+        np.array([[(p := result.atPose2(_key(i, k))).x(), p.y(), p.theta()]
+                  for k in range(len(problem.deltas[i]) + 1)])
+        for i in range(N)
+    )  # fmt: skip
+    cov = np.full((3 * N, 3 * N), np.nan)
+    if marginals:
+        m = gtsam.Marginals(graph, result)
+        last = [len(d) for d in problem.deltas] if final is None else final
+        keys = gtsam.KeyVector([_key(i, int(last[i])) for i in range(N)])
+        joint = m.jointMarginalCovariance(keys)
+        for a_ in range(N):
+            for b_ in range(N):
+                cov[3 * a_ : 3 * a_ + 3, 3 * b_ : 3 * b_ + 3] = joint.at(keys[a_], keys[b_])
+    return Solution(poses, cov, opt.iterations(), e0, graph.error(result))
+
+
+def dead_reckoning(x0: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """Poses from ``x0`` composed with the relative motions, shape (K+1, 3)."""
+    out = np.empty((len(deltas) + 1, 3))
+    out[0] = x0
+    for k, (dx, dy, dth) in enumerate(deltas):
+        x, y, th = out[k]
+        c, s = np.cos(th), np.sin(th)
+        out[k + 1] = (x + c * dx - s * dy, y + s * dx + c * dy, th + dth)
+    out[:, 2] = models.wrap_angle(out[:, 2])
+    return out
+
+
+def tangent_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``ξ = Log(x̂⁻¹ x)`` of Pose2s (..., 3): the error in the smoother's coordinates."""
+    gtsam = _gtsam()
+    est, truth = np.atleast_2d(est), np.atleast_2d(truth)
+    return np.array([gtsam.Pose2.Logmap(gtsam.Pose2(*a).between(gtsam.Pose2(*b)))
+                     for a, b in zip(est, truth, strict=True)])  # fmt: skip
+
+
+def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[float, np.ndarray]:
+    """Joint NEES (3N dof) and per-robot NEES (3 dof) of the final poses, tangent coordinates.
+
+    ``est_final`` (N, 3): the poses ``sol.final_cov`` belongs to (default the last ones).
+    """
+    N = len(sol.poses)
+    est = np.array([p[-1] for p in sol.poses]) if est_final is None else est_final
+    xi = tangent_error(est, truth_final.reshape(N, 3)).reshape(-1)
+    joint = float(xi @ np.linalg.solve(sol.final_cov, xi))
+    per = np.array([xi[3 * i : 3 * i + 3] @ np.linalg.solve(sol.final_cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3], xi[3 * i : 3 * i + 3]) for i in range(N)])  # fmt: skip
+    return joint, per
+
+
+# --------------------------------------------------------------------------- Monte Carlo
+def montecarlo_problem(
+    states, controls, moving, config, draws, P0, r: int
+) -> tuple[Problem, np.ndarray]:
+    """Run ``r`` of a Monte Carlo as a smoothing problem, and its initial estimate ``x0``.
+
+    The noisy odometry and measurements are the engine's
+    (:func:`estimation.testing.scaled_inputs` is the same arithmetic:
+    ``ũ = u + σu · moving · n``, ``z = h(X_{k+1}) + σz · n``, ``x̂0 = X0 + P0^½ n``);
+    a keyframe per step for every vehicle.
+    """
+    from estimation.montecarlo.engine import _square_root
+
+    X, U = np.asarray(states, float), np.asarray(controls, float)
+    K, N = U.shape[0], X.shape[1] // 3
+    suite = config.sensors
+    mov = np.repeat(np.asarray(moving, float), 2, axis=1)
+    sig_u = np.sqrt(np.diag(config.control_cov))
+    um = U + sig_u * mov * draws.odometry[r]
+    z = suite.h(X[1:]) + np.sqrt(suite.variances()) * draws.measurement[r]
+    measured = suite.in_range(X[1:])
+    P0 = np.zeros((3 * N, 3 * N)) if P0 is None else np.asarray(P0, float)
+    x0 = X[0] + _square_root(P0, 3 * N) @ draws.initial[r]
+    deltas, covs = [], []
+    ptr = np.arange(K + 1)
+    dts = np.full(K, config.dt)
+    for i in range(N):
+        q = (mov[:, 2 * i : 2 * i + 2] * sig_u[2 * i : 2 * i + 2] * config.dt) ** 2
+        d, c = motions(dts, um[:, 2 * i : 2 * i + 2], q, ptr)
+        deltas.append(d)
+        covs.append(c)
+    table, anchors, sig = suite.row_table(), suite.anchors(), np.sqrt(suite.variances())
+    kinds = list(__import__("estimation.sensors", fromlist=["x"]).sensor_kinds())
+    rows = []
+    for k, j in zip(*np.nonzero(measured), strict=True):
+        kind = kinds[table[j, 0]]
+        i, t = int(table[j, 1]), int(table[j, 2])
+        beacon = kind.startswith("beacon")
+        rows.append(Row(kind, i, k + 1, -1 if beacon else t, k + 1, tuple(map(float, anchors[j])),
+                        float(z[k, j]), float(sig[j])))  # fmt: skip
+    return Problem(tuple(deltas), tuple(covs), x0, P0, tuple(rows)), x0
+
+
+def smooth_montecarlo(
+    states, controls, moving, arrival_step, config, draws, P0=None, runs: int = 50
+) -> dict:
+    """Smooth the first ``runs`` runs of a Monte Carlo; final errors and NEES, and the EKF's.
+
+    Arguments as :func:`estimation.montecarlo.simulate` (the same draws give the
+    same noisy odometry and measurements).  Each run is initialised from the
+    scenario filter's estimate on that run.  A vehicle's final pose is its pose at
+    its arrival step given *all* the run's measurements (it holds still after
+    arriving, with no odometry noise).  Returns a dict of arrays:
+    ``final_error`` (runs, N) [m] at each vehicle's arrival step, ``nees``
+    (runs,) joint over the arrival poses (3N dof) and ``nees_vehicle`` (runs, N)
+    (3 dof), both in Pose2 tangent coordinates; ``filter_final_error`` (runs, N)
+    the filter's on the same runs; ``anees`` and ``mean_final_error``.
+    """
+    from estimation.montecarlo import simulate
+    from estimation.montecarlo.noise import NoiseDraws
+
+    runs = int(min(runs, draws.runs))
+    sub = NoiseDraws(draws.odometry[:runs], draws.measurement[:runs], draws.initial[:runs])
+    mc = simulate(states, controls, moving, arrival_step, config, sub, P0, keep=runs)
+    X = np.asarray(states, float)
+    N = X.shape[1] // 3
+    arrival = np.asarray(arrival_step, int)
+    err, nees, per, ferr = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N)), np.zeros((runs, N))  # fmt: skip
+    for r in range(runs):
+        problem, _ = montecarlo_problem(states, controls, moving, config, sub, P0, r)
+        init = tuple(mc.est_history[r][:, 3 * i : 3 * i + 3] for i in range(N))
+        sol = solve(problem, init, final=tuple(arrival))
+        truth = np.concatenate([X[arrival[i], 3 * i : 3 * i + 3] for i in range(N)])
+        fin = np.array([p[arrival[i]] for i, p in enumerate(sol.poses)])
+        err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+        nees[r], per[r] = final_nees(sol, truth, fin)
+        ferr[r] = [np.linalg.norm(mc.est_arrival[r, i, 3 * i : 3 * i + 2] - X[arrival[i], 3 * i : 3 * i + 2]) for i in range(N)]  # fmt: skip
+    return {
+        "runs": runs,
+        "final_error": err,
+        "nees": nees,
+        "nees_dof": 3 * N,
+        "nees_vehicle": per,
+        "filter_final_error": ferr,
+        "mean_final_error": float(err.mean()),
+        "filter_mean_final_error": float(ferr.mean()),
+        "anees": float(nees.mean()),
+        "coordinates": "Pose2 tangent (x = x̂ Exp(ξ))",
+    }
