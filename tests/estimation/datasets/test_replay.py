@@ -1,0 +1,114 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimation.datasets import calibrate, mrclam, replay
+
+from .conftest import synthetic_log
+
+ROOT = Path(__file__).resolve().parents[3]
+NOISE = replay.ReplayNoise(
+    sigma_speed=0.05, sigma_turn_rate=0.1, sigma_range=0.03, sigma_bearing=0.03, dt=0.02
+)
+
+
+@pytest.fixture(scope="module")
+def log():
+    return synthetic_log()
+
+
+def test_the_replay_beats_dead_reckoning_and_uses_every_measurement(log):
+    m = replay.metrics(replay.replay(log, "both", noise=NOISE))
+    assert m["team_rmse"] < 0.5 * m["dead_reckoning_team_rmse"]
+    assert m["team_rmse"] < 0.1
+    assert m["gated"] == 0 and m["measurements_used"] == sum(
+        len(r.measurements) for r in log.robots
+    )
+    assert m["used_by_kind"]["robots"] > 0 and m["used_by_kind"]["landmarks"] > 0
+    only = replay.metrics(replay.replay(log, "robots", noise=NOISE))
+    assert only["used_by_kind"]["landmarks"] == 0
+
+
+def test_the_grid_step_does_not_matter(log):
+    # each measurement at its own stamp; the grid only bounds the Euler steps
+    a = replay.replay(log, "both", noise=NOISE, step=0.02)
+    b = replay.replay(log, "both", noise=NOISE, step=0.01)
+    ea, eb = a.est, b.est[::2]
+    assert len(ea) == len(eb)
+    assert np.abs(ea - eb).max() < 5e-3
+    np.testing.assert_allclose(a.cov[-1], b.cov[::2][-1], rtol=0.05, atol=1e-6)
+
+
+def test_an_outlier_is_gated_and_counted():
+    bad = synthetic_log(outlier=True)
+    m = replay.metrics(replay.replay(bad, "both", noise=NOISE))
+    assert m["gated"] >= 1
+    off = replay.metrics(replay.replay(bad, "both", noise=NOISE, gate=1.0))
+    assert off["gated"] == 0 and off["measurements_used"] == m["measurements_used"] + m["gated"]
+
+
+def test_calibration_recovers_the_camera_noise(log):
+    noise, report = calibrate.calibrate(log)
+    # the synthetic camera noise is 0.02 m and 0.02 rad
+    assert noise.sigma_range == pytest.approx(0.02, rel=0.2)
+    assert noise.sigma_bearing == pytest.approx(0.02, rel=0.2)
+    assert noise.sigma_speed > 0 and noise.sigma_turn_rate > 0
+    assert set(report["camera"]) == {"robots", "landmarks"}
+
+
+def test_a_noise_table_round_trips_and_bad_ones_are_refused(tmp_path):
+    p = tmp_path / "noise.toml"
+    p.write_text(NOISE.to_toml("measured"))
+    assert replay.ReplayNoise.read(p) == NOISE
+    p.write_text(NOISE.to_toml().replace("[noise]", "[noise]\nsigma_foo = 1"))
+    with pytest.raises(ValueError, match="unknown key"):
+        replay.ReplayNoise.read(p)
+    with pytest.raises(ValueError, match="sigma_range"):
+        replay.ReplayNoise(sigma_range=-1.0)
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "examples/real_data.py"), *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+
+
+@pytest.mark.slow
+def test_the_command_writes_its_outputs_and_refuses_bad_input(tmp_path, synthetic_dir):
+    noise = tmp_path / "noise.toml"
+    r = _cli("calibrate", synthetic_dir, "--out", noise)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    r = _cli(synthetic_dir, "--noise", noise, "--seconds", 20, "--out", out)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((out / "real_data.json").read_text())
+    for key in (
+        "team_rmse",
+        "dead_reckoning_team_rmse",
+        "anees",
+        "anees_dof",
+        "gated",
+        "measurements_used",
+    ):
+        assert key in data
+    assert len(data["robots"]) == 3 and (out / "real_data.png").stat().st_size > 0
+    for bad in (
+        [tmp_path / "none", "--out", tmp_path / "o2"],
+        [synthetic_dir, "--filter", "nope", "--out", tmp_path / "o3"],
+        [synthetic_dir, "--noise", tmp_path / "none.toml", "--out", tmp_path / "o4"],
+    ):
+        r = _cli(*bad)
+        assert r.returncode == 2 and r.stderr.startswith("error: ") and "Traceback" not in r.stderr
+        assert not Path(bad[-1]).exists()
+
+
+def test_the_mrclam6_excerpt_replays(mrclam6_excerpt):
+    m = replay.metrics(replay.replay(mrclam.load(mrclam6_excerpt), "both"))
+    assert m["team_rmse"] < m["dead_reckoning_team_rmse"]
