@@ -61,8 +61,11 @@ def _gtsam():
 
 @dataclass(frozen=True)
 class Row:
-    """One scalar measurement: ``kind`` of :data:`KINDS`, observer robot ``i`` at its keyframe
-    ``ki``, target robot ``j`` at ``kj`` (−1: a beacon at ``beacon``), value ``z``, σ ``sigma``."""
+    """One scalar measurement row of the graph.
+
+    ``kind`` of :data:`KINDS`, observer robot ``i`` at its keyframe ``ki``, target
+    robot ``j`` at ``kj`` (−1: a beacon at ``beacon``), value ``z``, σ ``sigma``.
+    """
 
     kind: str
     i: int
@@ -140,16 +143,22 @@ def motions(dts: np.ndarray, U: np.ndarray, q: np.ndarray, ptr: np.ndarray):
     ``dts`` (S,) [s], ``U`` (S, 2) controls [m/s, rad/s], ``q`` (S, 2) control
     increment variances [m², rad²] (``(σ Δt)²``), ``ptr`` (K+1,) segment bounds.
     """
-    d, c = _integrate(np.ascontiguousarray(dts, float), np.ascontiguousarray(U, float),
-                      np.ascontiguousarray(q, float), np.ascontiguousarray(ptr, np.int64))  # fmt: skip
+    d, c = _integrate(
+        np.ascontiguousarray(dts, float),
+        np.ascontiguousarray(U, float),
+        np.ascontiguousarray(q, float),
+        np.ascontiguousarray(ptr, np.int64),
+    )
     c = c + VARIANCE_FLOOR * np.eye(3)
     return d, c
 
 
 @dataclass(frozen=True)
 class Solution:
-    """The smoothed poses ``poses[i]`` (K_i+1, 3), the final poses' joint covariance
-    ``final_cov`` (3N, 3N) in Pose2 tangent coordinates, LM's iterations and errors.
+    """The smoothed poses and the final poses' covariance.
+
+    ``poses[i]`` (K_i+1, 3); ``final_cov`` (3N, 3N) in Pose2 tangent coordinates;
+    LM's iterations and its cost before and after.
     """
 
     poses: tuple[np.ndarray, ...]
@@ -183,14 +192,26 @@ def solve(
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     if initial is None:
-        initial = tuple(dead_reckoning(problem.x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas))  # fmt: skip
+        initial = tuple(
+            dead_reckoning(problem.x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas)
+        )
     for i in range(N):
         P0 = problem.P0[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] + VARIANCE_FLOOR * np.eye(3)
         x0 = problem.x0[3 * i : 3 * i + 3]
-        graph.add(gtsam.PriorFactorPose2(_key(i, 0), gtsam.Pose2(*x0), gtsam.noiseModel.Gaussian.Covariance(P0)))  # fmt: skip
+        graph.add(
+            gtsam.PriorFactorPose2(
+                _key(i, 0), gtsam.Pose2(*x0), gtsam.noiseModel.Gaussian.Covariance(P0)
+            )
+        )
         for k, (d, c) in enumerate(zip(problem.deltas[i], problem.covs[i], strict=True)):
-            graph.add(gtsam.BetweenFactorPose2(_key(i, k), _key(i, k + 1), gtsam.Pose2(*d),
-                                               gtsam.noiseModel.Gaussian.Covariance(c)))  # fmt: skip
+            graph.add(
+                gtsam.BetweenFactorPose2(
+                    _key(i, k),
+                    _key(i, k + 1),
+                    gtsam.Pose2(*d),
+                    gtsam.noiseModel.Gaussian.Covariance(c),
+                )
+            )
         for k, p in enumerate(initial[i]):
             values.insert(_key(i, k), gtsam.Pose2(*p))
     beacons: dict[tuple[float, float], int] = {}
@@ -199,7 +220,9 @@ def solve(
             raise ValueError(f"the smoother takes rows of {', '.join(KINDS)}; got {r.kind!r}")
         noise = gtsam.noiseModel.Isotropic.Sigma(1, r.sigma)
         if robust is not None:
-            noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), noise)  # fmt: skip
+            noise = gtsam.noiseModel.Robust.Create(
+                gtsam.noiseModel.mEstimator.Huber.Create(robust), noise
+            )
         a = _key(i=r.i, k=r.ki)
         if r.j >= 0:
             b = _key(r.j, r.kj)
@@ -211,8 +234,11 @@ def solve(
         if r.beacon not in beacons:
             key = beacons[r.beacon] = gtsam.symbol("l", len(beacons))
             values.insert(key, gtsam.Point2(*r.beacon))
-            graph.add(gtsam.PriorFactorPoint2(key, gtsam.Point2(*r.beacon),
-                                              gtsam.noiseModel.Isotropic.Sigma(2, BEACON_SIGMA)))  # fmt: skip
+            graph.add(
+                gtsam.PriorFactorPoint2(
+                    key, gtsam.Point2(*r.beacon), gtsam.noiseModel.Isotropic.Sigma(2, BEACON_SIGMA)
+                )
+            )
         b = beacons[r.beacon]
         if r.kind == "beacon range":
             graph.add(gtsam.RangeFactor2D(a, b, r.z, noise))
@@ -226,10 +252,14 @@ def solve(
     e0 = graph.error(values)
     result = opt.optimize()
     poses = tuple(
-        np.array([[(p := result.atPose2(_key(i, k))).x(), p.y(), p.theta()]
-                  for k in range(len(problem.deltas[i]) + 1)])
+        np.array(
+            [
+                [(p := result.atPose2(_key(i, k))).x(), p.y(), p.theta()]
+                for k in range(len(problem.deltas[i]) + 1)
+            ]
+        )
         for i in range(N)
-    )  # fmt: skip
+    )
     cov = np.full((3 * N, 3 * N), np.nan)
     if marginals:
         m = gtsam.Marginals(graph, result)
@@ -258,8 +288,12 @@ def tangent_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """``ξ = Log(x̂⁻¹ x)`` of Pose2s (..., 3): the error in the smoother's coordinates."""
     gtsam = _gtsam()
     est, truth = np.atleast_2d(est), np.atleast_2d(truth)
-    return np.array([gtsam.Pose2.Logmap(gtsam.Pose2(*a).between(gtsam.Pose2(*b)))
-                     for a, b in zip(est, truth, strict=True)])  # fmt: skip
+    return np.array(
+        [
+            gtsam.Pose2.Logmap(gtsam.Pose2(*a).between(gtsam.Pose2(*b)))
+            for a, b in zip(est, truth, strict=True)
+        ]
+    )
 
 
 def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[float, np.ndarray]:
@@ -271,7 +305,15 @@ def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[
     est = np.array([p[-1] for p in sol.poses]) if est_final is None else est_final
     xi = tangent_error(est, truth_final.reshape(N, 3)).reshape(-1)
     joint = float(xi @ np.linalg.solve(sol.final_cov, xi))
-    per = np.array([xi[3 * i : 3 * i + 3] @ np.linalg.solve(sol.final_cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3], xi[3 * i : 3 * i + 3]) for i in range(N)])  # fmt: skip
+    per = np.array(
+        [
+            xi[3 * i : 3 * i + 3]
+            @ np.linalg.solve(
+                sol.final_cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3], xi[3 * i : 3 * i + 3]
+            )
+            for i in range(N)
+        ]
+    )
     return joint, per
 
 
@@ -313,8 +355,18 @@ def montecarlo_problem(
         kind = kinds[table[j, 0]]
         i, t = int(table[j, 1]), int(table[j, 2])
         beacon = kind.startswith("beacon")
-        rows.append(Row(kind, i, k + 1, -1 if beacon else t, k + 1, tuple(map(float, anchors[j])),
-                        float(z[k, j]), float(sig[j])))  # fmt: skip
+        rows.append(
+            Row(
+                kind,
+                i,
+                k + 1,
+                -1 if beacon else t,
+                k + 1,
+                tuple(map(float, anchors[j])),
+                float(z[k, j]),
+                float(sig[j]),
+            )
+        )
     return Problem(tuple(deltas), tuple(covs), x0, P0, tuple(rows)), x0
 
 
@@ -342,7 +394,12 @@ def smooth_montecarlo(
     X = np.asarray(states, float)
     N = X.shape[1] // 3
     arrival = np.asarray(arrival_step, int)
-    err, nees, per, ferr = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N)), np.zeros((runs, N))  # fmt: skip
+    err, nees, per, ferr = (
+        np.zeros((runs, N)),
+        np.zeros(runs),
+        np.zeros((runs, N)),
+        np.zeros((runs, N)),
+    )
     for r in range(runs):
         problem, _ = montecarlo_problem(states, controls, moving, config, sub, P0, r)
         init = tuple(mc.est_history[r][:, 3 * i : 3 * i + 3] for i in range(N))
@@ -351,7 +408,12 @@ def smooth_montecarlo(
         fin = np.array([p[arrival[i]] for i, p in enumerate(sol.poses)])
         err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
         nees[r], per[r] = final_nees(sol, truth, fin)
-        ferr[r] = [np.linalg.norm(mc.est_arrival[r, i, 3 * i : 3 * i + 2] - X[arrival[i], 3 * i : 3 * i + 2]) for i in range(N)]  # fmt: skip
+        ferr[r] = [
+            np.linalg.norm(
+                mc.est_arrival[r, i, 3 * i : 3 * i + 2] - X[arrival[i], 3 * i : 3 * i + 2]
+            )
+            for i in range(N)
+        ]
     return {
         "runs": runs,
         "final_error": err,

@@ -112,8 +112,13 @@ def figure(result: replay.ReplayResult, path: Path) -> None:
         a = ax[i, 0]
         a.plot(result.truth[:, s], result.truth[:, s + 1], "k-", lw=0.8, label="ground truth")
         a.plot(result.est[:, s], result.est[:, s + 1], "C0-", lw=0.8, label=result.filter)
-        a.plot(result.dead_reckoning[:, s], result.dead_reckoning[:, s + 1], "C3:", lw=0.8,
-               label="dead reckoning")  # fmt: skip
+        a.plot(
+            result.dead_reckoning[:, s],
+            result.dead_reckoning[:, s + 1],
+            "C3:",
+            lw=0.8,
+            label="dead reckoning",
+        )
         a.set_aspect("equal", adjustable="datalim")
         a.set_ylabel(f"robot {i + 1}\ny [m]")
         for k, (c, name) in enumerate(((0, "x"), (1, "y"))):
@@ -140,8 +145,9 @@ def figure(result: replay.ReplayResult, path: Path) -> None:
 def run(args) -> int:
     log = mrclam.load(args.dataset)
     t = time.perf_counter()
-    result = replay.replay(log, args.measurements, args.filter, _noise(args), args.step,
-                           args.seconds, args.gate)  # fmt: skip
+    result = replay.replay(
+        log, args.measurements, args.filter, _noise(args), args.step, args.seconds, args.gate
+    )
     seconds = time.perf_counter() - t
     out = replay.metrics(result)
     out.update(dataset=log.name, unknown_barcodes=log.unknown_barcodes, replay_seconds=seconds)
@@ -151,25 +157,34 @@ def run(args) -> int:
         figure(result, tmp / "real_data.png")
 
     _write_atomic(args.out, write)
-    print(f"{log.name} {args.measurements} {args.filter}: team RMSE {out['team_rmse']:.3f} m, "
-          f"dead reckoning {out['dead_reckoning_team_rmse']:.3f} m, ANEES {out['anees']:.2f} "
-          f"(3 dof), {out['measurements_used']} used, {out['gated']} gated -> {args.out}")  # fmt: skip
+    print(
+        f"{log.name} {args.measurements} {args.filter}: team RMSE {out['team_rmse']:.3f} m, "
+        f"dead reckoning {out['dead_reckoning_team_rmse']:.3f} m, ANEES {out['anees']:.2f} "
+        f"(3 dof), {out['measurements_used']} used, {out['gated']} gated -> {args.out}"
+    )
     return 0
 
 
 def run_calibrate(args) -> int:
     log = mrclam.load(args.dataset)
     noise, report = calibrate.calibrate(log, args.window, args.dt)
-    lines = [f"Noise of {log.name} measured against its ground truth by", "examples/real_data.py "
-             f"calibrate (odometry window {args.window} s; camera: 1.4826 MAD).", "",
-             "odometry spectral density q = σ²/window [(m/s)² s, (rad/s)² s] by window:"]  # fmt: skip
+    lines = [
+        f"Noise of {log.name} measured against its ground truth by",
+        f"examples/real_data.py calibrate (odometry window {args.window} s; camera: 1.4826 MAD).",
+        "",
+        "odometry spectral density q = σ²/window [(m/s)² s, (rad/s)² s] by window:",
+    ]
     for w in report["odometry_windows"]:
-        lines.append(f"  {w['window']:>4} s: q_speed {w['q_speed']:.3g}, q_turn_rate "
-                     f"{w['q_turn_rate']:.3g} ({w['samples']} windows)")  # fmt: skip
+        lines.append(
+            f"  {w['window']:>4} s: q_speed {w['q_speed']:.3g}, q_turn_rate "
+            f"{w['q_turn_rate']:.3g} ({w['samples']} windows)"
+        )
     for kind, c in report["camera"].items():
-        lines.append(f"camera, {kind}: σ range {c['sigma_range']:.4f} m, σ bearing "
-                     f"{c['sigma_bearing']:.4f} rad, {c['detections']} detections, "
-                     f"{100 * c['outliers_over_0.5m']:.1f} % off by > 0.5 m")  # fmt: skip
+        lines.append(
+            f"camera, {kind}: σ range {c['sigma_range']:.4f} m, σ bearing "
+            f"{c['sigma_bearing']:.4f} rad, {c['detections']} detections, "
+            f"{100 * c['outliers_over_0.5m']:.1f} % off by > 0.5 m"
+        )
     text = noise.to_toml("\n".join(lines))
 
     def write(tmp: Path) -> None:
@@ -202,8 +217,10 @@ def main(argv: list[str] | None = None) -> int:
         if command != "run" or args.filter in filters.filter_names():
             pass
         else:
-            return _fail(f"unknown filter {args.filter!r}; expected one of "
-                         f"{', '.join(filters.filter_names())}")  # fmt: skip
+            return _fail(
+                f"unknown filter {args.filter!r}; expected one of "
+                f"{', '.join(filters.filter_names())}"
+            )
         return {"run": run, "calibrate": run_calibrate, "table": run_table}[command](args)
     except SystemExit as e:
         return int(e.code or 0)

@@ -73,12 +73,14 @@ def odometry_windows(log: MrclamLog, windows=(0.2, 0.5, 1.0, 2.0, 5.0)) -> list[
     rows = []
     for w in windows:
         res = odometry_residuals(log, w)
-        rows.append({
-            "window": float(w),
-            "q_speed": robust_sigma(res[:, 0]) ** 2 / w,
-            "q_turn_rate": robust_sigma(res[:, 1]) ** 2 / w,
-            "samples": int(len(res)),
-        })  # fmt: skip
+        rows.append(
+            {
+                "window": float(w),
+                "q_speed": robust_sigma(res[:, 0]) ** 2 / w,
+                "q_turn_rate": robust_sigma(res[:, 1]) ** 2 / w,
+                "samples": int(len(res)),
+            }
+        )
     return rows
 
 

@@ -132,8 +132,9 @@ class MrclamLog:
         return len(self.robots)
 
     def span(self) -> tuple[float, float]:
-        """``(t0, t1)`` [s]: where every robot has ground truth (before its first
-        odometry stamp a robot is commanded to stand still).
+        """``(t0, t1)`` [s]: where every robot has ground truth.
+
+        Before its first odometry stamp a robot is commanded to stand still.
         """
         t0 = max(r.groundtruth[0, 0] for r in self.robots)
         t1 = min(r.groundtruth[-1, 0] for r in self.robots)
@@ -267,7 +268,10 @@ def write(log: MrclamLog, folder: str | Path, crlf: bool = True) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     end = "\r\n" if crlf else "\n"
-    head = "# UTIAS Multi-Robot Cooperative Localization and Mapping Dataset{0}# written by coopnav{0}# {1}{0}# columns{0}"
+    head = (
+        "# UTIAS Multi-Robot Cooperative Localization and Mapping Dataset{0}"
+        "# written by coopnav{0}# {1}{0}# columns{0}"
+    )
     code = {s: b for b, s in log.barcodes.items()}
 
     def put(name: str, rows: np.ndarray, fmt: str) -> None:

@@ -81,8 +81,12 @@ class ReplayNoise:
         """The table as TOML (``dt`` at the top, ``[noise]`` below)."""
         lines = [f"# {c}" for c in comment.splitlines()]
         lines += [f"dt = {self.dt!r}  # [s] the step the odometry sigmas refer to", "", "[noise]"]
-        units = {"sigma_speed": "m/s", "sigma_turn_rate": "rad/s", "sigma_range": "m",
-                 "sigma_bearing": "rad"}  # fmt: skip
+        units = {
+            "sigma_speed": "m/s",
+            "sigma_turn_rate": "rad/s",
+            "sigma_range": "m",
+            "sigma_bearing": "rad",
+        }
         for k, unit in units.items():
             lines.append(f"{k} = {getattr(self, k)!r}  # [{unit}]")
         return "\n".join(lines) + "\n"
@@ -135,7 +139,10 @@ def suite_for(log: MrclamLog, noise: ReplayNoise) -> tuple[SensorSuite, dict]:
     pairs = tuple(itertools.combinations(range(N), 2))
     comps, lookup, row = [], {}, 0
     if pairs:
-        comps += [Range(noise.sigma_range, pairs), Range(noise.sigma_range, tuple((j, i) for i, j in pairs))]  # fmt: skip
+        comps += [
+            Range(noise.sigma_range, pairs),
+            Range(noise.sigma_range, tuple((j, i) for i, j in pairs)),
+        ]
         comps.append(Bearing(noise.sigma_bearing, pairs))
         P = len(pairs)
         for p, (i, j) in enumerate(pairs):
@@ -293,17 +300,47 @@ def replay(
     c = compiled.contiguous
     rows = compiled.pack_rows(suite, step, team, filter_name)
     n = 3 * N
-    out = (np.empty((len(grid), n)), np.empty((len(grid), n, n)), np.empty((len(grid), n)),
-           np.full(len(obs.t), -1, np.int64))  # fmt: skip
+    out = (
+        np.empty((len(grid), n)),
+        np.empty((len(grid), n, n)),
+        np.empty((len(grid), n)),
+        np.full(len(obs.t), -1, np.int64),
+    )
     threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
     compiled.kernels().replay_run(
-        c(T, np.float64), c(U, np.float64), c(moving, np.float64), ptr, c(obs.rows, np.int64), c(obs.z, np.float64),
-        c(rec, np.bool_), c(noise.density(N), np.float64), c(x0, np.float64), c(P0, np.float64),
-        threshold, rows, compiled.pack_team(team), out,
-    )  # fmt: skip
+        c(T, np.float64),
+        c(U, np.float64),
+        c(moving, np.float64),
+        ptr,
+        c(obs.rows, np.int64),
+        c(obs.z, np.float64),
+        c(rec, np.bool_),
+        c(noise.density(N), np.float64),
+        c(x0, np.float64),
+        c(P0, np.float64),
+        threshold,
+        rows,
+        compiled.pack_team(team),
+        out,
+    )
     est, cov, dr, status = out
-    return ReplayResult(grid, truth, est, cov, dr, obs, status, filter_name, measurements, step,
-                        gate, noise, len(T) - 1, x0, P0)  # fmt: skip
+    return ReplayResult(
+        grid,
+        truth,
+        est,
+        cov,
+        dr,
+        obs,
+        status,
+        filter_name,
+        measurements,
+        step,
+        gate,
+        noise,
+        len(T) - 1,
+        x0,
+        P0,
+    )
 
 
 def pose_errors(result: ReplayResult, est: np.ndarray | None = None) -> np.ndarray:
@@ -336,13 +373,15 @@ def metrics(result: ReplayResult) -> dict:
     robots = []
     for i in range(N):
         last = np.flatnonzero(ok[:, i])[-1]
-        robots.append({
-            "robot": i + 1,
-            "rmse": float(np.sqrt(np.nanmean(sq[:, i]))),
-            "final_error": float(np.sqrt(sq[last, i])),
-            "dead_reckoning_rmse": float(np.sqrt(np.nanmean(dsq[:, i]))),
-            "anees": float(np.nanmean(nees[:, i])),
-        })  # fmt: skip
+        robots.append(
+            {
+                "robot": i + 1,
+                "rmse": float(np.sqrt(np.nanmean(sq[:, i]))),
+                "final_error": float(np.sqrt(sq[last, i])),
+                "dead_reckoning_rmse": float(np.sqrt(np.nanmean(dsq[:, i]))),
+                "anees": float(np.nanmean(nees[:, i])),
+            }
+        )
     st = result.status
     kinds = {
         "robots": result.observations.target >= 0,

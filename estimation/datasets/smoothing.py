@@ -28,7 +28,7 @@ def _interp(t: np.ndarray, tq: np.ndarray, pose: np.ndarray) -> np.ndarray:
 
 
 def problem_from_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 0.5):
-    """The smoothing problem of the replay's log and detections, its keyframe times, an initial guess."""
+    """The smoothing problem of a replay's log and detections, keyframe times, initial guess."""
     N = log.size
     step = result.step
     t0, t1 = result.t[0], result.t[-1]
@@ -66,8 +66,9 @@ def problem_from_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 
     return problem, tuple(keys), tuple(init)
 
 
-def smooth_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 0.5,
-                  huber: float = 3.0) -> dict:  # fmt: skip
+def smooth_replay(
+    log: MrclamLog, result: ReplayResult, keyframe: float = 0.5, huber: float = 3.0
+) -> dict:
     """Smooth a replay's log; team RMSE over the keyframe grid, the filter's on the same times.
 
     ``team_rmse = sqrt(mean_{t,i} ‖p̂_i − p_i‖²)`` over the grid keyframes (every
@@ -98,7 +99,7 @@ def smooth_replay(log: MrclamLog, result: ReplayResult, keyframe: float = 0.5,
         "final_error": [
             float(np.hypot(*(last[i, :2] - result.truth[-1, 3 * i : 3 * i + 2])))
             for i in range(len(keys))
-        ],  # fmt: skip
+        ],
         "final_nees": joint,
         "final_nees_dof": 3 * len(keys),
         "final_nees_robot": per.tolist(),
