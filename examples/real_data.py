@@ -60,7 +60,7 @@ def _parser(command: str) -> argparse.ArgumentParser:
     p = _Parser(prog=f"real_data.py{'' if command == 'run' else ' ' + command}")
     p.add_argument("dataset", type=Path, help="MRCLAM folder, .zip or .tar.xz")
     if command == "calibrate":
-        p.add_argument("--window", type=float, default=1.0, help="odometry window [s]")
+        p.add_argument("--window", type=float, default=10.0, help="odometry window [s]")
         p.add_argument("--dt", type=float, default=0.02, help="step the odometry σ refer to [s]")
         p.add_argument("--out", type=Path, required=True, help="noise table to write (TOML)")
         return p

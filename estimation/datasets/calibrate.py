@@ -2,8 +2,11 @@
 
 Odometry.  Over windows of ``window`` seconds the ground truth's motion is
 compared with the integral of the commanded controls (zero-order hold):
-``δs = (Δx cos θ̄ + Δy sin θ̄) − ∫ v dt`` and ``δθ = Δθ − ∫ ω dt`` (``θ̄`` the
-heading at the window's middle, ``Δθ`` unwrapped).  For white control noise of
+``Δs = Δx cos θ̄ + Δy sin θ̄`` and ``Δθ`` against ``∫ v dt`` and ``∫ ω dt``
+(``θ̄`` the heading at the window's middle).  The robots do not do what they are
+told: on mrclam6 they drive and turn about 7 % less than commanded, so first
+the scales ``k_v = Σ Δs ∫v / Σ (∫v)²`` (and ``k_ω``) are fitted, then the
+residuals ``δs = Δs − k_v ∫ v dt`` and ``δθ = Δθ − k_ω ∫ ω dt`` measured.  For white control noise of
 spectral density ``q`` the variance of either is ``q · window``, so
 ``q = σ̂² / window`` and the per-step σ at the noise table's step ``dt`` is
 ``sqrt(q / dt)``.  The commanded controls are not what the wheels did, and their
@@ -49,30 +52,61 @@ def _integral(robot: RobotLog, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def odometry_residuals(log: MrclamLog, window: float, truth_gap: float = 0.5) -> np.ndarray:
-    """``(δs, δθ)`` of every robot's consecutive windows of ``window`` s, shape (W, 2)."""
+#: The short windows whose increments are summed into longer ones [s].
+BASE_WINDOW = 0.2
+
+
+def odometry_increments(log: MrclamLog, window: float, truth_gap: float = 0.5) -> np.ndarray:
+    """Truth and commanded increments of every robot's consecutive windows, shape (W, 4).
+
+    Columns ``Δs`` [m], ``Δθ`` [rad] (the ground truth's) and ``∫ v dt`` [m],
+    ``∫ ω dt`` [rad] (the commands', zero-order hold).  ``Δs`` sums over
+    :data:`BASE_WINDOW` pieces ``Δx cos θ̄ + Δy sin θ̄`` (``θ̄`` each piece's
+    middle heading): the distance along the path, not the chord of a long arc.
+    """
     if not (0 < window < np.inf):
         raise ValueError(f"expected a positive window [s], got {window!r}")
     t0, t1 = log.span()
+    base = min(BASE_WINDOW, window)
+    n = max(1, int(round(window / base)))
     out = []
     for r in log.robots:
-        t = np.arange(t0, t1, window / 2.0)
+        t = np.arange(t0, t1, base / 2.0)
         pose = r.pose_at(t, truth_gap)
         cmd = _integral(r, t)
         a, mid, b = pose[:-2:2], pose[1:-1:2], pose[2::2]
         ca, cb = cmd[:-2:2], cmd[2::2]
         dth = models.wrap_angle(b[:, 2] - a[:, 2])
         ds = (b[:, 0] - a[:, 0]) * np.cos(mid[:, 2]) + (b[:, 1] - a[:, 1]) * np.sin(mid[:, 2])
-        res = np.column_stack([ds - (cb[:, 0] - ca[:, 0]), dth - (cb[:, 1] - ca[:, 1])])
-        out.append(res[np.isfinite(res).all(axis=1)])
+        inc = np.column_stack([ds, dth, cb - ca])
+        blocks = len(inc) // n
+        inc = inc[: blocks * n].reshape(blocks, n, 4).sum(axis=1)  # NaN pieces spoil a block
+        out.append(inc[np.isfinite(inc).all(axis=1)])
     return np.concatenate(out)
 
 
-def odometry_windows(log: MrclamLog, windows=(0.2, 0.5, 1.0, 2.0, 5.0)) -> list[dict]:
+def scales(inc: np.ndarray) -> tuple[float, float]:
+    """Least-squares ``k_v = Σ Δs ∫v / Σ (∫v)²`` and ``k_ω`` likewise (one pair for the team)."""
+    kv = float(inc[:, 0] @ inc[:, 2] / (inc[:, 2] @ inc[:, 2]))
+    kw = float(inc[:, 1] @ inc[:, 3] / (inc[:, 3] @ inc[:, 3]))
+    return kv, kw
+
+
+def odometry_residuals(
+    log: MrclamLog, window: float, scale: tuple[float, float] = (1.0, 1.0)
+) -> np.ndarray:
+    """``(δs, δθ) = (Δs − k_v ∫v, Δθ − k_ω ∫ω)`` of every window, shape (W, 2)."""
+    inc = odometry_increments(log, window)
+    return inc[:, :2] - inc[:, 2:] * np.asarray(scale)
+
+
+def odometry_windows(
+    log: MrclamLog, windows=(0.2, 0.5, 1.0, 2.0, 5.0, 10.0), scale=(1.0, 1.0)
+) -> list[dict]:
     """Spectral densities ``q = σ̂²/window`` of speed and turn rate for several windows."""
     rows = []
     for w in windows:
-        res = odometry_residuals(log, w)
+        res = odometry_residuals(log, w, scale)
         rows.append(
             {
                 "window": float(w),
@@ -109,13 +143,18 @@ def camera_residuals(log: MrclamLog, truth_gap: float = 0.5) -> dict[str, np.nda
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
 
 
-def calibrate(log: MrclamLog, window: float = 1.0, dt: float = 0.02) -> tuple[ReplayNoise, dict]:
+def calibrate(
+    log: MrclamLog, window: float = 10.0, dt: float = 0.02, fit_scale: bool = True
+) -> tuple[ReplayNoise, dict]:
     """The noise table measured on ``log`` and a report of how it was measured.
 
-    Odometry σ at the step ``dt`` from windows of ``window`` s; camera σ from every
-    detection (robots and landmarks together, as the filter uses one σ for both).
+    Odometry: the scales ``k_v``, ``k_ω`` (:func:`scales`, when ``fit_scale``),
+    then σ at the step ``dt`` from the residuals over windows of ``window`` s;
+    camera σ from every detection (robots and landmarks together, as the filter
+    uses one σ for both).
     """
-    res = odometry_residuals(log, window)
+    scale = scales(odometry_increments(log, window)) if fit_scale else (1.0, 1.0)
+    res = odometry_residuals(log, window, scale)
     q = np.array([robust_sigma(res[:, 0]), robust_sigma(res[:, 1])]) ** 2 / window
     cam = camera_residuals(log)
     noise = ReplayNoise(
@@ -124,11 +163,13 @@ def calibrate(log: MrclamLog, window: float = 1.0, dt: float = 0.02) -> tuple[Re
         sigma_range=robust_sigma(cam["range"]),
         sigma_bearing=robust_sigma(cam["bearing"]),
         dt=float(dt),
+        speed_scale=scale[0],
+        turn_rate_scale=scale[1],
     )
     robot = cam["robot"].astype(bool)
     report = {
         "window": float(window),
-        "odometry_windows": odometry_windows(log),
+        "odometry_windows": odometry_windows(log, scale=scale),
         "camera": {
             kind: {
                 "sigma_range": robust_sigma(cam["range"][sel]),

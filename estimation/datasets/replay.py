@@ -59,6 +59,9 @@ class ReplayNoise:
         Camera bearing σ [rad].
     dt : float
         The step the odometry σ refer to [s].
+    speed_scale, turn_rate_scale : float
+        The robots' motion per commanded motion: the replay feeds the filter
+        ``(k_v v, k_ω ω)`` (1: the commands as logged).
     """
 
     sigma_speed: float = 0.1
@@ -66,12 +69,19 @@ class ReplayNoise:
     sigma_range: float = 0.12
     sigma_bearing: float = 0.03
     dt: float = 0.02
+    speed_scale: float = 1.0
+    turn_rate_scale: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < np.inf):
                 raise ValueError(f"noise {f.name}: expected a positive finite number, got {v!r}")
+
+    @property
+    def scale(self) -> tuple[float, float]:
+        """``(k_v, k_ω)``."""
+        return (self.speed_scale, self.turn_rate_scale)
 
     def density(self, robots: int) -> np.ndarray:
         """Spectral density of each control, ``σ² dt``, shape (2N,)."""
@@ -86,6 +96,8 @@ class ReplayNoise:
             "sigma_turn_rate": "rad/s",
             "sigma_range": "m",
             "sigma_bearing": "rad",
+            "speed_scale": "1",
+            "turn_rate_scale": "1",
         }
         for k, unit in units.items():
             lines.append(f"{k} = {getattr(self, k)!r}  # [{unit}]")
@@ -224,18 +236,21 @@ class ReplayResult:
         return self.est.shape[1] // 3
 
 
-def timeline(log: MrclamLog, stamps: np.ndarray, t0: float, t1: float, step: float):
+def timeline(
+    log: MrclamLog, stamps: np.ndarray, t0: float, t1: float, step: float, scale=(1.0, 1.0)
+):
     """The prediction times ``T``, held controls ``U`` (S, 2N), ``moving`` (S, N) and the grid.
 
     ``T`` is every grid time ``t0 + k step ≤ t1``, every odometry stamp and every
     ``stamps`` between; ``U[k]`` the commands in force at ``T[k]`` (zero-order
-    hold); ``moving[k, i]``: robot i is commanded to move (no odometry noise otherwise).
+    hold) times ``scale`` (speed, turn rate); ``moving[k, i]``: robot i is
+    commanded to move (no odometry noise otherwise).
     """
     N = log.size
     grid = t0 + step * np.arange(int(np.floor((t1 - t0) / step + 1e-9)) + 1)
     T = np.unique(np.concatenate([grid, stamps] + [r.odometry[:, 0] for r in log.robots]))
     T = T[(T >= t0) & (T <= grid[-1])]
-    U = np.concatenate([r.command_at(T[:-1]) for r in log.robots], axis=1)
+    U = np.concatenate([r.command_at(T[:-1]) * scale for r in log.robots], axis=1)
     moving = (U.reshape(len(U), N, 2) != 0).any(axis=2)
     return T, U, moving, grid
 
@@ -288,7 +303,7 @@ def replay(
     team = models.Team.uniform(N)
     suite, lookup = suite_for(log, noise)
     obs = observations(log, lookup, measurements, t0, t1)
-    T, U, moving, grid = timeline(log, obs.t, t0, t1, step)
+    T, U, moving, grid = timeline(log, obs.t, t0, t1, step, noise.scale)
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
     k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]

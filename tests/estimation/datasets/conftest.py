@@ -13,7 +13,7 @@ SHARED = Path("/work/shared/data/mrclam6.tar.xz")
 def synthetic_log(seconds=40.0, seed=0, outlier=False) -> mrclam.MrclamLog:
     """Three robots driving arcs, two landmarks; camera noise 0.02 m and 0.02 rad.
 
-    The truth integrates (finely) not the commands but 1.05 v and ω + 0.02 rad/s:
+    The truth integrates (finely) not the commands but 1.05 v and 0.95 ω:
     dead reckoning drifts.
     """
     rng = np.random.default_rng(seed)
@@ -42,7 +42,7 @@ def synthetic_log(seconds=40.0, seed=0, outlier=False) -> mrclam.MrclamLog:
                 [
                     1.05 * u[k, 0] * np.cos(x[k, 2]),
                     1.05 * u[k, 0] * np.sin(x[k, 2]),
-                    u[k, 1] + 0.02 * (u[k, 0] != 0),
+                    0.95 * u[k, 1],
                 ]
             )
         poses.append(x)

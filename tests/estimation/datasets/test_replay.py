@@ -57,6 +57,9 @@ def test_calibration_recovers_the_camera_noise(log):
     assert noise.sigma_range == pytest.approx(0.02, rel=0.2)
     assert noise.sigma_bearing == pytest.approx(0.02, rel=0.2)
     assert noise.sigma_speed > 0 and noise.sigma_turn_rate > 0
+    # the synthetic robots drive 1.05 and turn 0.95 times what they are told
+    assert noise.speed_scale == pytest.approx(1.05, abs=0.01)
+    assert noise.turn_rate_scale == pytest.approx(0.95, abs=0.01)
     assert set(report["camera"]) == {"robots", "landmarks"}
 
 
