@@ -6,7 +6,8 @@ compared with the integral of the commanded controls (zero-order hold):
 (``θ̄`` the heading at the window's middle).  The robots do not do what they are
 told: on mrclam6 they drive and turn about 7 % less than commanded, so first
 the scales ``k_v = Σ Δs ∫v / Σ (∫v)²`` (and ``k_ω``) are fitted, then the
-residuals ``δs = Δs − k_v ∫ v dt`` and ``δθ = Δθ − k_ω ∫ ω dt`` measured.  For white control noise of
+residuals ``δs = Δs − k_v ∫ v dt`` and ``δθ = Δθ − k_ω ∫ ω dt`` measured.
+For white control noise of
 spectral density ``q`` the variance of either is ``q · window``, so
 ``q = σ̂² / window`` and the per-step σ at the noise table's step ``dt`` is
 ``sqrt(q / dt)``.  The commanded controls are not what the wheels did, and their
