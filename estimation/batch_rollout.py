@@ -89,7 +89,7 @@ def arrival_variance(
     rows = compiled.pack_rows(config.sensors, config.dt, config.team, config.filter)
     measured = _c(config.sensors.in_range(X[:, 1:]), np.bool_)
     out, prev = np.empty((b, N)), np.empty((b, N))
-    compiled.kernels().rollout_run(
+    compiled.kernels(config.filter).rollout_run(
         X, U, _c(moving, np.float64), measured, arr, P, _c(np.sqrt(np.diag(Q)), np.float64),
         rows, compiled.pack_team(config.team), out, prev, np.empty((0, n, n)),
         np.empty((0, 1, n, n)),

@@ -3,17 +3,19 @@
 This file is not imported as it stands: :func:`estimation.compiled.kernels`
 appends it to the dispatch it generates from the registered parts (the names
 ``model_step``, ``model_jacobian``, ``row_value``, ``row_gradient``,
-``row_sight``, ``filter_predict_rows``, ``filter_predict_columns``,
-``filter_update`` and ``filter_symmetrize`` below), writes the whole as one
-module into the cache directory under a name that hashes every source it
-contains, and imports that.  So numba's on-disk cache, which sees only
+``row_sight`` below) and to the scenario's filter (``filter_begin``,
+``filter_predict``, ``filter_update``, ``filter_export``, ``filter_symmetrize``:
+that one filter's functions, so a kernel compiles no other filter's code),
+writes the whole as one module into the cache directory under a name that
+hashes every source it contains, and imports that.  So numba's on-disk cache, which sees only
 the file a function is defined in, is never stale: a change to any part or to
 this file gives a new module.
 
 The loops never name a vehicle model, a sensor kind or a filter: per vehicle
 they call the model by its id (its step, its sparse Jacobian entries), per row
 the sensor kind by its id (value, gradient over its own columns, line of sight),
-and the filter by its id.  Every helper takes plain arrays and indices, never
+and the filter's per-step entries (:mod:`estimation.filters`), handing it the
+model and sensor dispatch as arguments.  Every helper takes plain arrays and indices, never
 tuples or slices (numba reference-counts those, which made the kernel two to
 three times slower).
 """
@@ -22,12 +24,6 @@ three times slower).
 
 import numba
 import numpy as np
-
-
-@numba.njit(cache=True, inline="always")
-def _wrap(a):
-    """Wrap to [-π, π) (:func:`estimation.models.wrap_angle`, compiled)."""
-    return wrap_angle(a)
 
 
 @numba.njit(cache=True, inline="always")
@@ -49,47 +45,13 @@ def _odometry(um, U, moving, sig_u, odometry, r, k, cveh):
 
 
 @numba.njit(cache=True, inline="always")
-def _predict(
-    fid,
-    P,
-    x,
-    um,
-    moving,
-    k,
-    sig_u,
-    dt,
-    vmod,
-    soff,
-    coff,
-    fe,
-    nfe,
-    gp,
-    ngp,
-    cveh,
-    fv1,
-    gv1,
-    fv,
-    gv,
-    q,
-):
-    """The filter's covariance prediction at the prior ``x`` for every vehicle.
+def _noise(q, moving, k, sig_u, dt, cveh):
+    """``q[c] = moving · (σ_c Δt)²``: the odometry variance of control c over step k.
 
-    Each model's Jacobian entries at the prior (``fv1``/``gv1`` one vehicle's,
-    gathered into ``fv``/``gv`` per vehicle), then the filter's rows of every
-    vehicle, then its columns and noise; ``q[c] = moving · (σ_c Δt)²``
-    (``Γ Σu Γᵀ = B diag(q) Bᵀ``): no odometry noise on a vehicle that holds.
+    ``Γ Σu Γᵀ = B diag(q) Bᵀ``; no odometry noise on a vehicle that holds.
     """
     for c in range(q.shape[0]):
         q[c] = moving[k, cveh[c]] * (sig_u[c] * dt) ** 2
-    for i in range(vmod.shape[0]):  # vehicle i's rows need only its own Jacobian
-        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
-        for e in range(nfe[i]):
-            fv[i, e] = fv1[e]
-        for e in range(gv1.shape[0]):
-            gv[i, e] = gv1[e]
-        filter_predict_rows(fid, P, fv, fe, nfe, i)
-    for i in range(vmod.shape[0]):
-        filter_predict_columns(fid, P, fv, gv, fe, nfe, gp, ngp, i, q)
 
 
 @numba.njit(cache=True, inline="always")
@@ -123,15 +85,16 @@ def _select(sel, x, measured, k, kinds, idx, par, gate, min_range):
 def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
     """Fill ``out`` for every run of ``noise`` along ``truth``, runs in parallel.
 
-    Per run: record, odometry, predict (filter, at the prior), step the mean and
-    the dead reckoning (model), select the rows, measure, update (filter).
+    Per run: record (the filter's covariance in state coordinates), odometry,
+    predict (filter, at the prior, stepping the mean), the dead reckoning
+    (model), select the rows, measure, update (filter).
     """
     # Unpacked before the parallel loop: numba loses writes to arrays reached
     # through a tuple inside a prange body, and re-counts references on each access.
     X, U, moving, z_true, measured, arrival = truth
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
-    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
-    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos = team
+    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fpar = rows
+    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos, hidx, amask = team
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], kinds.shape[0]
     C = cols.shape[1]
@@ -139,6 +102,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         x = x0[r].copy()
         dr = x0[r].copy()
         P = P0.copy()
+        filter_begin(P, x, ppos, hidx)  # P0 is given in state coordinates
         um = np.empty(U.shape[1])
         q = np.empty(U.shape[1])
         fv1 = np.zeros(fe.shape[1])
@@ -146,6 +110,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         fv = np.zeros((fe.shape[0], fe.shape[1]))
         gv = np.zeros((fe.shape[0], gp.shape[1]))
         y = np.empty(m)
+        zt = np.empty(m)  # measurements of the rows taken, by row
         sel = np.empty(m, dtype=np.int64)  # rows taken this step
         hval = np.empty((m, C))  # their nonzero H entries
         B = np.empty((m, n))  # (P Hᵀ)ᵀ, one row per row taken
@@ -154,62 +119,64 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         S = np.empty((m, m))  # H P Hᵀ + R, then its Cholesky factor
         SR = np.empty((m, m))  # H P Hᵀ + R
         scale = np.empty(m)  # |h| |P⁻| |h|ᵀ of each row taken (round-off scale)
+        sig = np.empty((2 * n + 1, n + m))  # a filter's sigma points and their measurements
+        xv = np.empty(n)
+        Pw = np.empty((n, n))  # a filter's scratch covariance (e.g. exported)
         for k in range(K + 1):
             # ---- record step k
             _squared_errors(sq, r, k, x, X, ppos, npos)
             _squared_errors(dr_sq, r, k, dr, X, ppos, npos)
+            Pe = filter_export(P, x, Pw, ppos, hidx)
             for i in range(arrival.shape[0]):
                 if k == arrival[i]:
                     est_arr[r, i, :] = x
-                    cov_arr[r, i, :, :] = P
+                    cov_arr[r, i, :, :] = Pe
                     dr_arr[r, i, :] = dr
             if r < hx.shape[0]:
                 hx[r, k, :] = x
-                hP[r, k, :, :] = P
+                hP[r, k, :, :] = Pe
             if k == K:
                 break
-            # ---- odometry, then predict covariance (at the prior) and state
+            # ---- odometry, then predict (at the prior): covariance and state
             _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
-            _predict(fid, P, x, um, moving, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
-                     fv1, gv1, fv, gv, q)  # fmt: skip
-            _step(x, um, dt, vmod, soff, coff)
+            _noise(q, moving, k, sig_u, dt, cveh)
+            filter_predict(model_step, model_jacobian, P, x, True, um, q, dt, vmod, soff, coff,
+                           fe, nfe, gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw,
+                           fpar)  # fmt: skip
             _step(dr, um, dt, vmod, soff, coff)
             # ---- update with the rows measured at the true state k+1, not gated
             t, skipped = _select(sel, x, measured, k, kinds, idx, par, gate, min_range)
             if skipped:
                 gated[r] += 1
             if t == 0:
-                filter_symmetrize(fid, P)
+                filter_symmetrize(P)
                 continue
             for u in range(t):
                 j = sel[u]
-                zj = z_true[k, j] + sig_z[j] * measurement[r, k, j]
-                yj = zj - row_value(kinds[j], x, idx, par, j)
-                if wrap[j]:
-                    yj = _wrap(yj)  # angle residuals wrapped (h and z both unwrapped)
-                y[j] = yj
-                row_gradient(kinds[j], x, idx, par, j, hval, u)
-            filter_update(fid, P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, Kg, D, scale,
-                          psd_rtol)  # fmt: skip
+                zt[j] = z_true[k, j] + sig_z[j] * measurement[r, k, j]
+            filter_update(row_value, row_gradient, P, x, True, t, sel, zt, kinds, idx, par, cols,
+                          ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
+                          hidx, psd_rtol, fpar)  # fmt: skip
         est_fin[r, :] = x
-        cov_fin[r, :, :] = P
+        cov_fin[r, :, :] = filter_export(P, x, Pw, ppos, hidx)
 
 
 @numba.njit(cache=True, parallel=True)
 def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final, hist):
     """Covariance-only rollout of b plans along their nominal states (no noise), in parallel.
 
-    For k = 0..K−1: the filter's prediction with the model's Jacobians at
-    ``(X[k], U[k])`` (no odometry noise while holding), then its update with the
-    rows in range at ``X[k+1]`` and not gated there.  Fills, per plan and vehicle,
-    the position variance ``Σ_d P[p_d, p_d]`` at the arrival step (``out``) and
-    one step before it (``before``, step 0 for an arrival at 0), and the final
-    covariance of each plan (``final``, shape (b, n, n), or (0, n, n) to skip) and
-    every covariance (``hist``, shape (b, K+1, n, n), or (0, 1, n, n) to skip).
-    ``P0`` has shape (b, n, n) or (1, n, n) (shared).
+    For k = 0..K−1: the filter's prediction at ``(X[k], U[k])`` (no odometry
+    noise while holding), then its update with the rows in range at ``X[k+1]``
+    and not gated there.  Fills, per plan and vehicle, the position variance
+    ``Σ_d P[p_d, p_d]`` at the arrival step (``out``) and one step before it
+    (``before``, step 0 for an arrival at 0), and the final covariance of each
+    plan (``final``, shape (b, n, n), or (0, n, n) to skip) and every covariance
+    (``hist``, shape (b, K+1, n, n), or (0, 1, n, n) to skip).  ``P0`` has shape
+    (b, n, n) or (1, n, n) (shared).  Every covariance in and out is in state
+    coordinates (``filter_export``), whatever the filter's own.
     """  # pragma: no cover - numba
-    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fid = rows
-    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos = team
+    kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fpar = rows
+    vmod, soff, coff, fe, nfe, gp, ngp, cveh, ppos, npos, hidx, amask = team
     n, m = X.shape[2], kinds.shape[0]
     K = U.shape[1]
     C = cols.shape[1]
@@ -218,14 +185,17 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         if P0.shape[0] > 1:
             P[:, :] = P0[b]
         x = np.empty(n)
+        for a in range(n):
+            x[a] = X[b, 0, a]
+        filter_begin(P, x, ppos, hidx)
         um = np.empty(U.shape[2])
         q = np.empty(U.shape[2])
         fv1 = np.zeros(fe.shape[1])
         gv1 = np.zeros(gp.shape[1])
         fv = np.zeros((fe.shape[0], fe.shape[1]))
         gv = np.zeros((fe.shape[0], gp.shape[1]))
-        y = np.empty(0)
-        nox = np.empty(0)
+        y = np.empty(m)
+        zt = np.empty(m)
         sel = np.empty(m, dtype=np.int64)
         hval = np.empty((m, C))
         B = np.empty((m, n))
@@ -234,37 +204,42 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         S = np.empty((m, m))
         SR = np.empty((m, m))
         scale = np.empty(m)
+        sig = np.empty((2 * n + 1, n + m))
+        xv = np.empty(n)
+        Pw = np.empty((n, n))
         mv = moving[b]
         ms = measured[b]
         for k in range(K + 1):
+            for a in range(n):
+                x[a] = X[b, k, a]
+            Pe = filter_export(P, x, Pw, ppos, hidx)
             if hist.shape[0] > 0:
-                hist[b, k, :, :] = P
+                hist[b, k, :, :] = Pe
             for i in range(arrival.shape[1]):
                 if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
                     v = 0.0
                     for d in range(npos[i]):
-                        v += P[ppos[i, d], ppos[i, d]]
+                        v += Pe[ppos[i, d], ppos[i, d]]
                     if k == arrival[b, i]:
                         out[b, i] = v
                     if k == max(arrival[b, i] - 1, 0):
                         before[b, i] = v
             if k == K:
                 break
-            for a in range(n):
-                x[a] = X[b, k, a]
             for a in range(um.shape[0]):
                 um[a] = U[b, k, a]
-            _predict(fid, P, x, um, mv, k, sig_u, dt, vmod, soff, coff, fe, nfe, gp, ngp, cveh,
-                     fv1, gv1, fv, gv, q)  # fmt: skip
+            _noise(q, mv, k, sig_u, dt, cveh)
+            filter_predict(model_step, model_jacobian, P, x, False, um, q, dt, vmod, soff, coff,
+                           fe, nfe, gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw,
+                           fpar)  # fmt: skip
             for a in range(n):
                 x[a] = X[b, k + 1, a]
             t, _ = _select(sel, x, ms, k, kinds, idx, par, gate, min_range)
             if t == 0:
-                filter_symmetrize(fid, P)
+                filter_symmetrize(P)
                 continue
-            for u in range(t):
-                row_gradient(kinds[sel[u]], x, idx, par, sel[u], hval, u)
-            filter_update(fid, P, nox, t, sel, cols, ncols, hval, R, y, B, S, SR, Kg, D, scale,
-                          psd_rtol)  # fmt: skip
+            filter_update(row_value, row_gradient, P, x, False, t, sel, zt, kinds, idx, par, cols,
+                          ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
+                          hidx, psd_rtol, fpar)  # fmt: skip
         if final.shape[0] > 0:
-            final[b, :, :] = P
+            final[b, :, :] = filter_export(P, x, Pw, ppos, hidx)

@@ -69,7 +69,7 @@ class FilterConfig:
                 f"expected a team whose controls match control_cov {Q.shape}, got {self.team!r}"
             )
         object.__setattr__(self, "team", team)
-        filters.get(self.filter)  # a ValueError naming the choices
+        filters.get(self.filter).check_team(team)  # a ValueError naming the choices
 
     @property
     def vehicles(self) -> int:
@@ -188,7 +188,7 @@ def covariance_rollout(
     final = np.empty((b, n, n))
     hist = np.empty((b, K + 1, n, n)) if history else np.empty((0, 1, n, n))
     scratch = np.zeros((b, N))
-    compiled.kernels().rollout_run(
+    compiled.kernels(config.filter).rollout_run(
         Xb, Ub, Mb, measured, np.zeros((b, N), np.int64), Pb,
         c_(np.sqrt(np.diag(Q)), np.float64),
         compiled.pack_rows(config.sensors, config.dt, config.team, config.filter),

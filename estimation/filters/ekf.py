@@ -29,6 +29,9 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
+from estimation.filters.common import team_step
+from estimation.models import wrap_angle
+
 
 @register_jitable(inline="always")
 def predict_rows(P, fv, fe, nfe, i: int) -> None:
@@ -72,32 +75,13 @@ def predict_columns(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
 
 
 @register_jitable(inline="always")
-def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
-    """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
+def solve_gain(t: int, n: int, S, B, K) -> None:
+    """``K = B S⁻¹`` on ``t`` rows, ``S`` (t × t, positive definite) by its Cholesky factor.
 
-    ``B`` and ``K`` are stored transposed, one row per measurement row (``B[u]``
-    is column u of ``P Hᵀ``), so the loops over the state run along contiguous
-    memory.  Row ``u`` of ``H`` has ``ncols[sel[u]]`` nonzero entries ``hval[u, q]``
-    at the columns ``cols[sel[u], q]``; ``S`` is solved by its Cholesky factor
-    (it is symmetric positive definite), never inverted; a copy ``SR = S`` is
-    kept for the Joseph form.
+    ``B`` and ``K`` are stored transposed (one row per measurement row); ``S`` is
+    overwritten by its lower Cholesky factor.  Never an inverse.  The EKF's and
+    the UKF's gains both solve here.
     """
-    n = P.shape[0]
-    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
-        j = sel[u]
-        for a in range(n):
-            acc = 0.0
-            for q in range(ncols[j]):
-                acc += P[a, cols[j, q]] * hval[u, q]
-            B[u, a] = acc
-    for u in range(t):  # S = H B + R
-        j = sel[u]
-        for v in range(t):
-            acc = R[j, sel[v]]
-            for q in range(ncols[j]):
-                acc += hval[u, q] * B[v, cols[j, q]]
-            S[u, v] = acc
-            SR[u, v] = acc
     if t == 1:
         for a in range(n):
             K[0, a] = B[0, a] / S[0, 0]
@@ -127,6 +111,36 @@ def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
         d = S[u, u]
         for a in range(n):
             K[u, a] /= d
+
+
+@register_jitable(inline="always")
+def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
+    """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
+
+    ``B`` and ``K`` are stored transposed, one row per measurement row (``B[u]``
+    is column u of ``P Hᵀ``), so the loops over the state run along contiguous
+    memory.  Row ``u`` of ``H`` has ``ncols[sel[u]]`` nonzero entries ``hval[u, q]``
+    at the columns ``cols[sel[u], q]``; ``S`` is solved by its Cholesky factor
+    (it is symmetric positive definite), never inverted; a copy ``SR = S`` is
+    kept for the Joseph form.
+    """
+    n = P.shape[0]
+    for u in range(t):  # B[u] = (P Hᵀ)[:, u]
+        j = sel[u]
+        for a in range(n):
+            acc = 0.0
+            for q in range(ncols[j]):
+                acc += P[a, cols[j, q]] * hval[u, q]
+            B[u, a] = acc
+    for u in range(t):  # S = H B + R
+        j = sel[u]
+        for v in range(t):
+            acc = R[j, sel[v]]
+            for q in range(ncols[j]):
+                acc += hval[u, q] * B[v, cols[j, q]]
+            S[u, v] = acc
+            SR[u, v] = acc
+    solve_gain(t, n, S, B, K)
 
 
 @register_jitable(inline="always")
@@ -218,15 +232,72 @@ def symmetrize(P) -> None:
 
 
 @register_jitable(inline="always")
-def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol) -> None:
-    """The EKF update on the ``t`` rows taken (``y`` innovations; ``x`` may be a dummy).
+def begin(P, x, ppos, hidx) -> None:
+    """The initial covariance, given in state coordinates, is already the EKF's (nothing to do)."""
+    return
 
-    Gain, correction, Joseph form; then the PSD floor when a row's posterior
-    variance ``h P⁺ hᵀ`` fell below ``psd_rtol`` times its round-off scale
-    ``|h| |P⁻| |h|ᵀ``.  ``update_mean = x.shape[0] > 0``.
+
+@register_jitable(inline="always")
+def export(P, x, Pw, ppos, hidx):
+    """The covariance in state coordinates ``x̂ − x``: the EKF's own ``P`` (no copy)."""
+    return P
+
+
+@register_jitable(inline="always")
+def predict(
+    model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
+    ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
+) -> None:  # fmt: skip
+    """The EKF prediction at the prior ``x`` with the odometry ``um`` (eq. 3.11, 3.16–3.18).
+
+    Each model's Jacobian entries at the prior (``fv1``/``gv1`` one vehicle's,
+    gathered into ``fv``/``gv`` per vehicle), then every vehicle's rows
+    (:func:`predict_rows`), then every vehicle's columns and noise
+    (:func:`predict_columns`), ``q[c] = moving · (σ_c Δt)²``: ``P⁻ = F P Fᵀ + G Σu Gᵀ``.
+    With ``mean`` the estimate is stepped too, ``x⁻ = f(x, ũ)``; without it
+    (the covariance rollout along nominal states) ``x`` is left as it is.
+    """
+    for i in range(vmod.shape[0]):  # vehicle i's rows need only its own Jacobian
+        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
+        for e in range(nfe[i]):
+            fv[i, e] = fv1[e]
+        for e in range(gv1.shape[0]):
+            gv[i, e] = gv1[e]
+        predict_rows(P, fv, fe, nfe, i)
+    for i in range(vmod.shape[0]):
+        predict_columns(P, fv, gv, fe, nfe, gp, ngp, i, q)
+    if mean:
+        team_step(model_step, x, um, dt, vmod, soff, coff)
+
+
+@register_jitable(inline="always")
+def innovations(
+    row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y
+) -> None:
+    """Each taken row's innovation ``y_j = z_j − h_j(x)`` (angle rows wrapped) and its gradient.
+
+    ``z`` is indexed by row (``z[sel[u]]``), ``y`` likewise; ``hval[u]`` gets row
+    ``u``'s nonzero ``H`` entries at ``x``.  Without ``mean`` only the gradients.
+    """
+    for u in range(t):
+        j = sel[u]
+        if mean:
+            yj = z[j] - row_value(kinds[j], x, idx, par, j)
+            if wrap[j]:
+                yj = wrap_angle(yj)  # angle residuals wrapped (h and z both unwrapped)
+            y[j] = yj
+        row_gradient(kinds[j], x, idx, par, j, hval, u)
+
+
+@register_jitable(inline="always")
+def joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol):
+    """Gain, correction ``x⁺ = x⁻ + K y`` (with ``mean``), Joseph form, PSD floor.
+
+    The floor acts when a row's posterior variance ``h P⁺ hᵀ`` fell below
+    ``psd_rtol`` times its round-off scale ``|h| |P⁻| |h|ᵀ``.
     """
     gain(P, t, sel, cols, ncols, hval, R, B, S, SR, K)
-    if x.shape[0] > 0:
+    if mean:
         correct(x, t, sel, K, y)
     for u in range(t):
         scale[u] = row_scale(P, u, sel[u], cols, ncols, hval)
@@ -236,3 +307,18 @@ def update(P, x, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rto
         if row_variance(P, u, sel[u], cols, ncols, hval) < psd_rtol * scale[u] < np.inf:
             eigen_floor(P, psd_rtol)
             break
+
+
+@register_jitable(inline="always")
+def update(
+    row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
+    hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,
+) -> None:  # fmt: skip
+    """The EKF update with the ``t`` rows taken, ``z`` their measurements (eq. 3.20–3.22).
+
+    Innovations and gradients at the prediction ``x`` (:func:`innovations`), then
+    :func:`joseph_update`.  Without ``mean`` (the covariance rollout) ``z`` is
+    not read and ``x`` is the nominal state, where ``H`` is taken.
+    """
+    innovations(row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y)
+    joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol)

@@ -64,7 +64,7 @@ def simulate(
     P0: np.ndarray | None = None,
     keep: int = 1,
 ) -> MonteCarloResult:
-    """Run the EKF and dead reckoning for every run in ``draws`` along one trajectory.
+    """Run the scenario's filter and dead reckoning for every run in ``draws`` along one trajectory.
 
     Parameters
     ----------
@@ -151,9 +151,12 @@ def simulate(
     out = kernel.allocate(draws.runs, K, kept, n)
     per_call = workload.runs_per_call(nx, m, K)
     for start in range(0, draws.runs, per_call):  # Ctrl-C lands between calls
-        _run_slice(truth, noise, rows, team, out, start, min(start + per_call, draws.runs), kept)
+        stop = min(start + per_call, draws.runs)
+        _run_slice(truth, noise, rows, team, out, start, stop, kept, config.filter)
     # Out's fields are MonteCarloResult's per-run fields, in the same names.
-    return MonteCarloResult(truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict())
+    return MonteCarloResult(
+        truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict(), filter=config.filter
+    )
 
 
 def _run_slice(
@@ -165,6 +168,7 @@ def _run_slice(
     start: int,
     stop: int,
     kept: int,
+    filter_name: str,
 ) -> None:
     """The kernel on runs ``start:stop`` (views: C-contiguous slices of the first axis).
 
@@ -181,7 +185,7 @@ def _run_slice(
         name: a[first:kept] if name in _HISTORIES else a[start:stop]
         for name, a in out._asdict().items()
     }
-    kernel.run(truth, part, rows, team, kernel.Out(**views))
+    kernel.run(truth, part, rows, team, kernel.Out(**views), filter_name)
 
 
 #: The fields of the kernel's output that hold the full histories of the kept runs.

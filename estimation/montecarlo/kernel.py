@@ -95,9 +95,12 @@ def allocate(runs: int, steps: int, keep: int, vehicles: int) -> Out:
     )
 
 
-def run(truth: Truth, noise: Noise, rows: tuple, team: tuple, out: Out) -> None:
+def run(
+    truth: Truth, noise: Noise, rows: tuple, team: tuple, out: Out, filter_name: str = "ekf"
+) -> None:
     """Fill ``out`` for every run of ``noise`` along ``truth`` (the compiled ``mc_run``).
 
-    ``rows`` from :func:`pack_rows`, ``team`` from :func:`pack_team`.
+    ``rows`` from :func:`pack_rows` (for the same ``filter_name``), ``team`` from
+    :func:`pack_team`; the kernels of the filter ``filter_name``.
     """
-    compiled.kernels().mc_run(tuple(truth), tuple(noise), rows, team, tuple(out))
+    compiled.kernels(filter_name).mc_run(tuple(truth), tuple(noise), rows, team, tuple(out))

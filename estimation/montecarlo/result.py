@@ -18,7 +18,6 @@ import numpy as np
 from scipy import stats
 
 from estimation import layout
-from estimation.models import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -47,6 +46,9 @@ class MonteCarloResult:
         Updates in which a row was skipped because its pair's predicted distance was < 1e-6 m.
     est_history, cov_history : ndarray, shapes (keep, K+1, 3N), (keep, K+1, 3N, 3N)
         Full estimate and covariance history of the first ``keep`` runs.
+    filter : str
+        The filter that ran (:mod:`estimation.filters`); its NEES is taken in its
+        own error coordinates.  Every covariance above is in state coordinates.
     """
 
     truth: np.ndarray
@@ -61,6 +63,7 @@ class MonteCarloResult:
     gated: np.ndarray
     est_history: np.ndarray
     cov_history: np.ndarray
+    filter: str = "ekf"
 
     @property
     def runs(self) -> int:
@@ -107,9 +110,10 @@ class MonteCarloResult:
     def nees(self) -> tuple[np.ndarray, np.ndarray]:
         """NEES of the full state at step K (R,) and of each vehicle's pose at arrival (R, N).
 
-        ``ε = eᵀ P⁺ e`` with ``e = x̂ − x`` (headings wrapped) over the support of
-        ``P`` (:func:`nees_on_support`): ``eᵀ P⁻¹ e``, solved, wherever ``P`` is
-        regular.
+        ``ε = eᵀ P⁺ e`` over the support of ``P`` (:func:`nees_on_support`):
+        ``eᵀ P⁻¹ e``, solved, wherever ``P`` is regular; ``e`` and ``P`` in the
+        filter's own error coordinates (:attr:`estimation.filters.Filter.coordinates`:
+        ``e = x̂ − x`` with headings wrapped for the EKF and the UKF).
         """
         return self._nees()[:2]
 
@@ -123,17 +127,16 @@ class MonteCarloResult:
         return self._nees()[2:]
 
     def _nees(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        heading = layout.heading_idx(self.vehicles)
-        e = self.est_final - self.truth[-1]
-        e[:, heading] = wrap_angle(e[:, heading])
-        full, full_dof = nees_on_support(e, self.cov_final)
+        from estimation import filters
+
+        own = filters.get(self.filter).nees_inputs
+        full, full_dof = nees_on_support(*own(self.est_final, self.truth[-1], self.cov_final))
         per = np.empty((self.runs, self.vehicles))
         per_dof = np.empty((self.runs, self.vehicles), dtype=np.int64)
         for i, a in enumerate(self.arrival_step):
-            sl = layout.pose_slice(i)
-            ei = self.est_arrival[:, i, sl] - self.truth[a, sl]
-            ei[:, layout.THETA] = wrap_angle(ei[:, layout.THETA])
-            per[:, i], per_dof[:, i] = nees_on_support(ei, self.cov_arrival[:, i, sl, sl])
+            sl = layout.pose_slice(i)  # the filters' coordinates are per vehicle pose
+            e, P = own(self.est_arrival[:, i], self.truth[a], self.cov_arrival[:, i])
+            per[:, i], per_dof[:, i] = nees_on_support(e[:, sl], P[:, sl, sl])
         return full, per, full_dof, per_dof
 
     def summary(self) -> MonteCarloSummary:

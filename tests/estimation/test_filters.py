@@ -8,9 +8,8 @@ errors, and the update on a covariance that is no longer finite.
 import numpy as np
 import pytest
 
-from estimation import compiled, filters
-from estimation.models import Team
-from estimation.rollout import FilterConfig
+from estimation import filters
+from estimation.rollout import FilterConfig, covariance_rollout
 from estimation.sensors import Range, SensorSuite
 from planner import load_scenario
 from planner.problem.filtering import filter_config
@@ -24,10 +23,10 @@ def test_the_ekf_is_registered_and_the_default():
 
 
 def test_an_unknown_filter_is_refused_by_the_config_and_the_scenario():
-    with pytest.raises(ValueError, match="unknown filter 'ukf'; expected one of ekf"):
-        FilterConfig(0.1, np.eye(4), SensorSuite((Range(1.0),)), filter="ukf")
-    with pytest.raises(ScenarioError, match=r"filter.*kind.*expected one of 'ekf', got 'ukf'"):
-        scenario_from_dict({"filter": {"kind": "ukf"}}, "x.toml")
+    with pytest.raises(ValueError, match="unknown filter 'pf'; expected one of ekf, ukf, inekf"):
+        FilterConfig(0.1, np.eye(4), SensorSuite((Range(1.0),)), filter="pf")
+    with pytest.raises(ScenarioError, match=r"filter.*kind.*expected one of 'ekf', .*got 'pf'"):
+        scenario_from_dict({"filter": {"kind": "pf"}}, "x.toml")
     with pytest.raises(ScenarioError, match="filter"):
         scenario_from_dict({"filter": {"kind": "ekf", "extra": 1}}, "x.toml")
 
@@ -40,19 +39,8 @@ def test_the_scenario_filter_is_recorded():
 def test_update_leaves_an_infinite_covariance_alone_instead_of_raising():
     # The PSD floor's eigh raises on inf inside the parallel loop; a covariance that
     # is no longer finite is left as it is (the evaluator reports it as not finite).
-    suite = SensorSuite((Range(1.0),))
-    kinds, idx, par, cols, ncols, gate, wrap, R, dt, mr, rtol, fid = compiled.pack_rows(
-        suite, 0.1, Team.uniform(2)
-    )
-    x = np.array([0.0, 0.0, 0.0, 300.0, 0.0, 0.0])
-    P = np.diag([np.inf, 1.0, 1e-4, 1.0, 1.0, 1e-4])
-    hval = np.zeros((1, cols.shape[1]))
-    k = compiled.kernels()
-    k.row_gradient(kinds[0], x, idx, par, 0, hval, 0)
-    m, n = 1, 6
-    args = [np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty((m, n))]
-    k.filter_update(
-        fid, P, x, 1, np.zeros(1, np.int64), cols, ncols, hval, R, np.zeros(1),
-        args[0], args[1], args[2], args[3], np.empty((m, n)), np.empty(m), rtol,
-    )  # fmt: skip
+    cfg = FilterConfig(0.1, np.eye(4) * 1e-2, SensorSuite((Range(1.0),)))
+    X = np.array([[0.0, 0.0, 0.0, 300.0, 0.0, 0.0]] * 2)
+    P0 = np.diag([np.inf, 1.0, 1e-4, 1.0, 1.0, 1e-4])
+    P = covariance_rollout(X, np.zeros((1, 4)), P0, cfg)
     assert not np.isfinite(P).all()
