@@ -322,7 +322,7 @@ def replay(
         np.full(len(obs.t), -1, np.int64),
     )
     threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
-    compiled.kernels().replay_run(
+    compiled.kernels(filter_name).replay_run(
         c(T, np.float64),
         c(U, np.float64),
         c(moving, np.float64),
@@ -372,8 +372,10 @@ def metrics(result: ReplayResult) -> dict:
     ``team_rmse = sqrt(mean_{t,i} ‖p̂_i − p_i‖²)`` over the record grid where the
     ground truth is defined [m]; per robot the same over t and the final error
     ``‖p̂_i − p_i‖`` at the last record time with truth; ``anees = mean_{t,i}
-    e_iᵀ P_ii⁻¹ e_i`` with ``e_i`` the pose error (x, y, θ wrapped) and ``P_ii`` the
-    robot's 3×3 block.
+    e_iᵀ P_ii⁻¹ e_i`` with ``e_i`` the pose error and ``P_ii`` the robot's 3×3
+    block, both in the filter's own error coordinates (:attr:`Filter.coordinates`,
+    e.g. the InEKF's invariant ones); ``anees_state_coordinates`` the same with
+    ``(x̂ − x, ŷ − y, θ̂ − θ wrapped)``.
     """
     e = pose_errors(result)
     d = pose_errors(result, result.dead_reckoning)
@@ -381,10 +383,18 @@ def metrics(result: ReplayResult) -> dict:
     sq = np.where(ok, (e[..., :2] ** 2).sum(-1), np.nan)
     dsq = np.where(ok, (d[..., :2] ** 2).sum(-1), np.nan)
     N = result.robots
-    blocks = np.stack([result.cov[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(N)], 1)
-    ee = np.where(ok[..., None], e, 0.0)
-    nees = np.einsum("tni,tni->tn", ee, np.linalg.solve(blocks, ee[..., None])[..., 0])
-    nees = np.where(ok, nees, np.nan)
+
+    def nees_of(e, P):
+        blocks = np.stack([P[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(N)], 1)
+        ee = np.where(ok[..., None], e.reshape(len(e), N, 3), 0.0)
+        out = np.einsum("tni,tni->tn", ee, np.linalg.solve(blocks, ee[..., None])[..., 0])
+        return np.where(ok, out, np.nan)
+
+    f = filters.get(result.filter)
+    truth = np.where(np.isfinite(result.truth), result.truth, result.est)
+    e_own, P_own = f.nees_inputs(result.est, truth, result.cov)
+    nees = nees_of(np.asarray(e_own), np.asarray(P_own))
+    nees_state = nees_of(e.reshape(len(e), -1), result.cov)
     robots = []
     for i in range(N):
         last = np.flatnonzero(ok[:, i])[-1]
@@ -407,6 +417,8 @@ def metrics(result: ReplayResult) -> dict:
         "dead_reckoning_team_rmse": float(np.sqrt(np.nanmean(dsq))),
         "anees": float(np.nanmean(nees)),
         "anees_dof": 3,
+        "anees_coordinates": f.coordinates,
+        "anees_state_coordinates": float(np.nanmean(nees_state)),
         "measurements_used": int((st == 0).sum()),
         "gated": int((st == 1).sum()),
         "gated_on_target": int((st == 2).sum()),
