@@ -199,7 +199,12 @@ def run_table(args) -> int:
     from estimation.datasets import table
 
     log = mrclam.load(args.dataset)
-    page = table.page(log, _noise(args), args, smoother=args.smoother, noise_file=args.noise)
+    sections = []
+    if args.noise:
+        sections.append((f"Noise calibrated from the ground truth (`{args.noise}`)", _noise(args)))
+    sections.append(("The issue's reference noise (uncalibrated)", replay.ReplayNoise()))
+    command = "python examples/real_data.py table " + " ".join(sys.argv[2:])
+    page = table.page(log, sections, args.step, args.seconds, args.gate, args.smoother, command)
 
     def write(tmp: Path) -> None:
         (tmp / args.out.name).write_text(page)
