@@ -214,8 +214,9 @@ def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
     * ``team_jacobians`` equal central differences of ``team_step`` (rtol 1e-6);
     * the compiled ``model_step`` / ``model_jacobian`` of the generated kernels
       equal the numpy front at 1e-9;
-    * flying a full-rate turn with the step stays within one Euler step
-      (``v Δt``) of the model's OMPL space's interpolation of the same arc.
+    * flying a full-rate level turn with the step stays within 5 % of the radius
+      of the model's OMPL space's interpolation of the same arc, and the model's
+      ``ompl_write`` / ``ompl_read`` round-trip its state block.
     """
     from estimation import compiled
 
@@ -265,13 +266,13 @@ def _check_ompl_arc(model, dt: float) -> None:
         xs.append(models.team_step(xs[-1], u, dt, one))
     a, b = space.allocState(), space.allocState()
     for st, x in ((a, xs[0]), (b, xs[-1])):
-        st.setX(float(x[model.position[0]]))
-        st.setY(float(x[model.position[1]]))
-        st.setYaw(float(x[model.heading]))
+        model.ompl_write(st, x)
+        np.testing.assert_allclose(model.ompl_read(st), x, rtol=0, atol=1e-12)
     mid = space.allocState()
     space.interpolate(a, b, 0.5, mid)
     half = xs[len(xs) // 2]
-    gap = np.hypot(mid.getX() - half[model.position[0]], mid.getY() - half[model.position[1]])
+    pos = list(model.position)
+    gap = float(np.linalg.norm(np.asarray(model.ompl_read(mid))[pos] - half[pos]))
     assert gap <= 0.05 * radius, f"{model.name}: the step is {gap:.3g} m off OMPL's path"
 
 

@@ -80,6 +80,9 @@ class VehicleModel:
         step ``x_k = x_{k−1} + B(x_{k−1}) u Δt + …``: ``Γ = ∂x_k/∂u_{k−1} = B Δt``.
     noise_keys : tuple of str
         The scenario's ``[noise]`` key of each control's odometry sigma, in control order.
+    limit_keys : dict of str to float
+        Extra keyword arguments of :meth:`ompl_space` (e.g. the airplane's
+        ``max_pitch`` [rad]) with their defaults; a scenario sets them by name.
 
     Static functions (written once, compiled as they stand)
     -------------------------------------------------------
@@ -102,6 +105,7 @@ class VehicleModel:
     state_entries: ClassVar[tuple[tuple[int, int], ...]]
     control_entries: ClassVar[tuple[tuple[int, int], ...]]
     noise_keys: ClassVar[tuple[str, ...]]
+    limit_keys: ClassVar[dict[str, float]] = {}
 
     @staticmethod
     def step(x, a, u, c, dt, out) -> None:  # pragma: no cover - interface
@@ -140,9 +144,27 @@ class VehicleModel:
                 raise ValueError(f"{cls.name}: control entry {(r, c)} outside Γ ({s}×{q})")
 
     @classmethod
-    def ompl_space(cls, turning_radius: float):  # pragma: no cover - interface
-        """The OMPL state space one vehicle flies on (OMPL imported lazily)."""
+    def ompl_space(cls, turning_radius: float, **limits: float):  # pragma: no cover - interface
+        """The OMPL state space one vehicle flies on (OMPL imported lazily).
+
+        ``limits`` are the model's :attr:`limit_keys`.
+        """
         raise NotImplementedError
+
+    @classmethod
+    def ompl_write(cls, state, pose) -> None:
+        """Write the vehicle's state block ``pose`` into a state of its OMPL space.
+
+        Default: a planar pose ``(x, y, θ)`` (``setX``, ``setY``, ``setYaw``).
+        """
+        state.setX(float(pose[cls.position[0]]))
+        state.setY(float(pose[cls.position[1]]))
+        state.setYaw(float(pose[cls.heading]))
+
+    @classmethod
+    def ompl_read(cls, state) -> tuple[float, ...]:
+        """The vehicle's state block from a state of its OMPL space (default ``(x, y, θ)``)."""
+        return (state.getX(), state.getY(), state.getYaw())
 
 
 #: Built-in vehicle models by name (plug-ins: entry-point group ``coopnav.models``).
@@ -372,7 +394,8 @@ def linear_1d_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C
 
 
-from estimation.models import unicycle as _unicycle  # noqa: E402,F401  (registers the built-in)
+from estimation.models import unicycle as _unicycle  # noqa: E402,F401  (registers the built-ins)
+from estimation.models import airplane as _airplane  # noqa: E402,F401  (after: ids stay)
 
 #: The built-in models' names: a plug-in may not take one.
 _BUILT_IN = tuple(MODELS)

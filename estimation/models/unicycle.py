@@ -73,7 +73,7 @@ class Unicycle(VehicleModel):
     jacobian = staticmethod(jacobian)
 
     @classmethod
-    def ompl_space(cls, turning_radius: float):
+    def ompl_space(cls, turning_radius: float, **limits: float):
         """OMPL's ``DubinsStateSpace(turning_radius)`` [m] (forward-only Dubins curves)."""
         from ompl import base as ob
 
