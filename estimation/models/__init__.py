@@ -394,8 +394,11 @@ def linear_1d_model() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C
 
 
-from estimation.models import unicycle as _unicycle  # noqa: E402,F401  (registers the built-ins)
-from estimation.models import airplane as _airplane  # noqa: E402,F401  (after: ids stay)
+# The built-ins register in this order (their kernel ids): the unicycle first.
+# isort: off
+from estimation.models import unicycle as _unicycle  # noqa: E402,F401
+from estimation.models import airplane as _airplane  # noqa: E402,F401
+# isort: on
 
 #: The built-in models' names: a plug-in may not take one.
 _BUILT_IN = tuple(MODELS)
