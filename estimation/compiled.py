@@ -215,7 +215,7 @@ def pack_rows(
     return (
         contiguous(suite.row_table()[:, 0], np.int64),
         contiguous(suite.row_index(team), np.int64),
-        contiguous(suite.anchors(), np.float64),
+        contiguous(suite.row_params(team), np.float64),
         cols,
         np.array([len(c) for c in columns], np.int64),
         contiguous(suite.gated_rows(), np.bool_),

@@ -276,35 +276,61 @@ def _check_ompl_arc(model, dt: float) -> None:
     assert gap <= 0.05 * radius, f"{model.name}: the step is {gap:.3g} m off OMPL's path"
 
 
-def check_sensor(sensor, seed: int = 0, n: int | None = None) -> None:
+def mixed_team(n: int, altitude: float = 35.0) -> models.Team:
+    """``n`` vehicles alternating airplane, ground vehicle, airplane, … (ground at ``altitude``)."""
+    from estimation.models.airplane import DubinsAirplane
+    from estimation.models.unicycle import Unicycle
+
+    ms = tuple(DubinsAirplane if i % 2 == 0 else Unicycle for i in range(n))
+    return models.Team(ms, tuple(altitude if m is Unicycle else 0.0 for m in ms))
+
+
+def random_team_state(rng: np.random.Generator, team, min_range: float = 1.0) -> np.ndarray:
+    """A joint state of ``team``: positions in a few km (altitudes to 1 km), all ≥ ``min_range``."""
+    pairs = tuple(itertools.combinations(range(team.size), 2))
+    far = SensorSuite((Range(1.0, pairs),)) if pairs else None
+    while True:
+        x = _team_state(rng, team)
+        for i in range(team.size):
+            if team.has_altitude(i):
+                x[team.position_idx(i)[2]] = rng.uniform(0.0, 1000.0)
+        if far is None or far.row_distance(x, team).min() >= min_range:
+            return x
+
+
+def check_sensor(sensor, seed: int = 0, n: int | None = None, team=None) -> None:
     """A sensor component conforms: Jacobian equals dual numbers and differences; compiled.
 
     * ``jacobian`` equals exact derivatives of ``evaluate`` by the dual numbers of
       :mod:`estimation.observability.dual` (rtol 1e-9) and central differences of
       ``h`` (rtol 1e-5);
     * the compiled ``row_value`` / ``row_gradient`` equal ``h`` / ``jacobian`` at 1e-9.
+
+    On ``team`` (default: ``n`` unicycles, at least two; :func:`mixed_team` for
+    airplanes and ground vehicles together).
     """
     from estimation import compiled
     from estimation.observability import dual
     from estimation.sensors import SensorSuite
 
     n = sensor.vehicles_needed if n is None else n
-    team = models.Team.uniform(max(n, 2))
-    x = random_state(np.random.default_rng(seed), team.size, min_range=50.0)
-    H = sensor.jacobian(x)
+    team = models.Team.uniform(max(n, 2)) if team is None else team
+    x = random_team_state(np.random.default_rng(seed), team, min_range=50.0)
+    H = sensor.jacobian(x, team)
     assert H.shape == (sensor.rows, x.size)
     exact = np.zeros_like(H)
     for k in range(x.size):
         z = [dual.Dual(float(v), 1.0 if i == k else 0.0, 1) for i, v in enumerate(x)]
-        for r, val in enumerate(sensor.evaluate(z)):
+        for r, val in enumerate(sensor.evaluate(z, team)):
             exact[r, k] = dual.split(val, 1)[1] if isinstance(val, dual.Dual) else 0.0
     np.testing.assert_allclose(H, exact, rtol=1e-9, atol=1e-12)
-    check_component_jacobian(sensor, x)
+    fd = central_diff(lambda y: sensor.h(y, team), x, np.full(sensor.rows, sensor.wrapped))
+    np.testing.assert_allclose(H, fd, rtol=1e-5, atol=1e-7)
     suite = SensorSuite((sensor,))
     kern = compiled.kernels()
     kinds, idx, par, cols, ncols = compiled.pack_rows(suite, 0.1, team)[:5]
     g = np.zeros((1, cols.shape[1]))
-    h = sensor.h(x)
+    h = sensor.h(x, team)
     for j in range(suite.dim):
         v = kern.row_value(kinds[j], x, idx, par, j)
         if sensor.wrapped:

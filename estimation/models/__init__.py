@@ -212,9 +212,14 @@ class Team:
     ----------
     models : tuple of VehicleModel subclasses
         One per vehicle.
+    altitudes : tuple of float, optional
+        The known, fixed altitude z of each vehicle [m], used where a vehicle's
+        model has a planar position (a ground vehicle); a vehicle whose model has
+        ``z`` in its state ignores its entry.  Default 0 for every vehicle.
     """
 
     models: tuple[type[VehicleModel], ...]
+    altitudes: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if not self.models or not all(
@@ -222,6 +227,25 @@ class Team:
         ):
             raise ValueError(f"expected a non-empty tuple of vehicle models, got {self.models!r}")
         object.__setattr__(self, "models", tuple(self.models))
+        alt = (0.0,) * len(self.models) if self.altitudes is None else self.altitudes
+        if (
+            isinstance(alt, str)
+            or not hasattr(alt, "__len__")
+            or len(alt) != len(self.models)
+            or not all(isinstance(a, int | float | np.number) and np.isfinite(a) for a in alt)
+        ):
+            raise ValueError(
+                f"expected altitudes as {len(self.models)} finite numbers [m], got {alt!r}"
+            )
+        object.__setattr__(self, "altitudes", tuple(float(a) for a in alt))
+
+    def has_altitude(self, i: int) -> bool:
+        """Vehicle ``i``'s altitude is a state entry (its position is 3-D)."""
+        return len(self.models[i].position) >= 3
+
+    def known_altitude(self, i: int) -> float:
+        """Vehicle ``i``'s fixed altitude [m]; NaN when its altitude is a state entry."""
+        return np.nan if self.has_altitude(i) else self.altitudes[i]
 
     @classmethod
     def uniform(cls, n: int, model: type[VehicleModel] | None = None) -> Team:

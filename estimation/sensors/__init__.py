@@ -48,12 +48,20 @@ from typing import ClassVar
 
 import numpy as np
 
-from estimation import layout
+from numba.extending import register_jitable
+
 from estimation.models import Team, _Entries, wrap_angle
 
 #: Updates of a row whose predicted line of sight is shorter than this are skipped
 #: (H undefined) [m].
 MIN_PREDICTED_RANGE = 1e-6
+
+#: Width of a row's fixed numbers ``par[j]``: the kind's own (up to three, e.g. a
+#: beacon's ``(x, y, z)``), then the observer's and the target's known altitude.
+PAR_WIDTH = 5
+#: Columns of ``par[j]`` with the observer's / the target's fixed altitude [m]:
+#: NaN where that vehicle's altitude is its state entry ``p + 2`` (a 3-D position).
+OBSERVER_ALTITUDE, TARGET_ALTITUDE = 3, 4
 
 Pair = tuple[int, int]
 #: A row's state indices ``(pa, ha, pb, hb)``: observer position and heading,
@@ -136,14 +144,27 @@ def _per_row_ranges(name: str, r: object, count: int, what: str) -> tuple[float,
     return (_positive_range(name, r),) * count
 
 
-def _state(x: object, needed: int) -> np.ndarray:
+def _state(x: object, needed: int, team: Team | None) -> tuple[np.ndarray, Team]:
+    """``x`` as floats and its team (default all unicycles); a ValueError if they differ."""
     x = np.asarray(x, dtype=float)
-    n = layout.vehicles_of(x) if x.ndim else 0
-    if n < needed:
+    if team is None:
+        dim = x.shape[-1] if x.ndim else 0
+        team = Team.of_state(dim) if dim >= 3 and dim % 3 == 0 else None
+    if team is None or team.size < needed:
         raise ValueError(
             f"expected states of at least {needed} vehicles (..., {3 * needed}), got {x.shape}"
         )
-    return x
+    if x.shape[-1:] != (team.state_dim,):
+        raise ValueError(f"expected states (..., {team.state_dim}) of the team, got {x.shape}")
+    return x, team
+
+
+@register_jitable(inline="always")
+def altitude(x, p, par, j, col):
+    """A vehicle's altitude: its state entry ``x[p + 2]``, or ``par[j, col]`` when fixed [m]."""
+    if np.isnan(par[j, col]):
+        return x[p + 2]
+    return par[j, col]
 
 
 # --------------------------------------------------------------------------- interface
@@ -191,8 +212,31 @@ class Sensor:
         return np.full(self.rows, np.inf)
 
     def params(self) -> np.ndarray:
-        """Fixed numbers of each row (a beacon's position), shape (rows, 2)."""
+        """Fixed numbers of each row (a beacon's position), shape (rows, ≤ 3)."""
         return np.zeros((self.rows, 2))
+
+    def row_params(self, team: Team) -> np.ndarray:
+        """``par`` of the row functions in ``team``, shape (rows, :data:`PAR_WIDTH`).
+
+        The kind's :meth:`params`, then each row's observer's and target's known
+        altitude (:meth:`estimation.models.Team.known_altitude`; NaN where the
+        altitude is a state entry; 0 for a fixed-point target).
+        """
+        own = np.asarray(self.params(), dtype=float)
+        out = np.zeros((self.rows, PAR_WIDTH))
+        out[:, : own.shape[1]] = own
+        for r, (i, j) in enumerate(self.row_vehicles()):
+            if i >= team.size or j >= team.size:
+                raise ValueError(
+                    f"{self.name}: row of vehicles {(i, j)} outside a team of {team.size}"
+                )
+            out[r, OBSERVER_ALTITUDE] = team.known_altitude(i)
+            out[r, TARGET_ALTITUDE] = team.known_altitude(j) if j >= 0 else 0.0
+        return out
+
+    def row_columns(self, team: Team) -> tuple[tuple[int, ...], ...]:
+        """The state indices each row's gradient fills in ``team`` (default :meth:`columns`)."""
+        return tuple(self.columns(*map(int, r)) for r in self.row_index(team))
 
     @classmethod
     def columns(cls, pa: int, ha: int, pb: int, hb: int) -> tuple[int, ...]:
@@ -228,19 +272,18 @@ class Sensor:
         return np.full(self.rows, self.sigma**2)
 
     def _rows(self, x: object, team: Team | None):
-        x = _state(x, self.vehicles_needed)
-        team = Team.of_state(x.shape[-1]) if team is None else team
-        return x, self.row_index(team), self.params()
+        x, team = _state(x, self.vehicles_needed, team)
+        return x, self.row_index(team), self.row_params(team), team
 
     def evaluate(self, z: Sequence, team: Team | None = None) -> list:
         """Unwrapped rows at coordinates ``z`` (``z[k]``: state entry k, any number type)."""
         team = Team.of_state(len(z)) if team is None else team
-        idx, par = self.row_index(team), self.params()
+        idx, par = self.row_index(team), self.row_params(team)
         return [type(self).value(z, *map(int, idx[r]), par, r) for r in range(self.rows)]
 
     def _each_row(self, fn: Callable, x: object, team: Team | None) -> np.ndarray:
         """``fn`` (``value`` or ``sight``) of every row at states ``x``, shape (..., rows)."""
-        x, idx, par = self._rows(x, team)
+        x, idx, par, _ = self._rows(x, team)
         z = _Entries(x)
         out = np.empty(x.shape[:-1] + (self.rows,))
         for r in range(self.rows):
@@ -258,12 +301,13 @@ class Sensor:
 
     def jacobian(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """``∂h/∂x``, shape (..., rows, n); inf/NaN rows where a gated row's sight is 0."""
-        x, idx, par = self._rows(x, team)
+        x, idx, par, team = self._rows(x, team)
         z = _Entries(x)
         H = np.zeros(x.shape[:-1] + (self.rows, x.shape[-1]))
+        columns = self.row_columns(team)
         with np.errstate(divide="ignore", invalid="ignore"):
             for r in range(self.rows):
-                cols = self.columns(*map(int, idx[r]))
+                cols = columns[r]
                 g = np.zeros(x.shape[:-1] + (1, len(cols)))
                 type(self).gradient(z, *map(int, idx[r]), par, r, _Entries(g), 0)
                 for q, col in enumerate(cols):
@@ -371,6 +415,14 @@ def scenario_kinds() -> dict[str, type[Sensor]]:
 
 
 # --------------------------------------------------------------------------- suite
+def _three(params: np.ndarray) -> np.ndarray:
+    """A kind's fixed numbers padded (or cut) to three columns, floats."""
+    p = np.asarray(params, dtype=float)
+    out = np.zeros((p.shape[0], 3))
+    out[:, : min(3, p.shape[1])] = p[:, :3]
+    return out
+
+
 @dataclass(frozen=True)
 class SensorSuite:
     """Sensor components stacked into one measurement vector, in component order.
@@ -423,7 +475,7 @@ class SensorSuite:
         reach = np.minimum(np.concatenate([c.row_max_range() for c in comps]), self.max_range)
         for name, arr in (
             ("table", table),
-            ("params", np.concatenate([c.params() for c in comps]).astype(float)),
+            ("params", np.concatenate([_three(c.params()) for c in comps])),
             ("reach", reach),
             ("wrapped", wrapped),
             ("gate", gate),
@@ -502,11 +554,12 @@ class SensorSuite:
         return np.concatenate([c.row_index(team) for c in self.components])
 
     def row_columns(self, team: Team) -> tuple[tuple[int, ...], ...]:
-        """The state indices each row's gradient fills (:meth:`Sensor.columns`), per row."""
-        idx = self.row_index(team)
-        kinds = list(sensor_kinds().values())
-        pairs = zip(self._table[:, 0], idx, strict=True)
-        return tuple(kinds[k].columns(*map(int, r)) for k, r in pairs)
+        """The state indices each row's gradient fills (:meth:`Sensor.row_columns`), per row."""
+        return tuple(c for comp in self.components for c in comp.row_columns(team))
+
+    def row_params(self, team: Team) -> np.ndarray:
+        """``par`` of every row in ``team`` (:meth:`Sensor.row_params`), shape (m, PAR_WIDTH)."""
+        return np.concatenate([c.row_params(team) for c in self.components])
 
     def kind_rows(self, name: str) -> np.ndarray:
         """Which rows belong to components of the kind ``name``, shape (m,), bool."""
@@ -521,7 +574,7 @@ class SensorSuite:
         return self.row_table()[:, 1:]
 
     def anchors(self) -> np.ndarray:
-        """Fixed numbers of every row (a beacon's position), zeros elsewhere, shape (m, 2) [m]."""
+        """Fixed numbers of every row (a beacon's ``(x, y, z)``), zeros elsewhere, (m, 3) [m]."""
         return self._params
 
     def row_max_range(self) -> np.ndarray:
@@ -589,29 +642,35 @@ class SensorSuite:
             return self.components[0].row_distance(x, team)
         return np.concatenate([c.row_distance(x, team) for c in self.components], axis=-1)
 
-    def in_range(self, x: np.ndarray) -> np.ndarray:
+    def in_range(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """Rows measured at true (or nominal) states ``x``: distance ≤ :meth:`row_max_range`."""
-        return self.row_distance(x) <= self._reach
+        return self.row_distance(x, team) <= self._reach
 
-    def gated(self, x: np.ndarray) -> np.ndarray:
+    def gated(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """Rows gated at predicted states ``x``: line of sight below :data:`MIN_PREDICTED_RANGE`.
 
         A pair row: the two vehicles nearly coincide; a beacon row: the vehicle is
         nearly on the beacon.  ``H`` is undefined there.
         """
-        return (self.row_distance(x) < MIN_PREDICTED_RANGE) & self._gate
+        return (self.row_distance(x, team) < MIN_PREDICTED_RANGE) & self._gate
 
-    def usable(self, x: np.ndarray) -> np.ndarray:
+    def usable(self, x: np.ndarray, team: Team | None = None) -> np.ndarray:
         """Rows taken at nominal states ``x`` (in range and not gated), shape (..., m)."""
-        d = self.row_distance(x)
+        d = self.row_distance(x, team)
         return (d <= self._reach) & ((d >= MIN_PREDICTED_RANGE) | ~self._gate)
 
 
-# The built-in kinds, in the order a suite built from names stacks them.
+# The built-in kinds, in the order a suite built from names stacks them (their
+# kernel ids): the altimeter, added last, after the thesis's kinds.
+# isort: off
 from estimation.sensors import bearing as _bearing  # noqa: E402,F401
 from estimation.sensors import compass as _compass  # noqa: E402,F401
 from estimation.sensors import ranging as _ranging  # noqa: E402,F401
 from estimation.sensors import relative_heading as _relative_heading  # noqa: E402,F401
+from estimation.sensors import altimeter as _altimeter  # noqa: E402,F401
+
+# isort: on
+from estimation.sensors.altimeter import Altimeter  # noqa: E402
 from estimation.sensors.bearing import Bearing  # noqa: E402
 from estimation.sensors.compass import Compass  # noqa: E402
 from estimation.sensors.ranging import BeaconRange, Range, range_gradient, range_value  # noqa: E402
@@ -625,6 +684,8 @@ COMPONENTS = scenario_kinds()
 __all__ = [
     "COMPONENTS",
     "KINDS",
+    "PAR_WIDTH",
+    "Altimeter",
     "MIN_PREDICTED_RANGE",
     "BeaconRange",
     "Bearing",

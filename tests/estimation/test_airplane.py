@@ -64,3 +64,35 @@ def test_a_climbing_turn_follows_the_vana_owen_helix(climb):
     assert gap <= 0.02 * radius
     length = np.linalg.norm(np.diff(np.array(xs)[:, :3], axis=0), axis=1).sum()
     assert space.distance(a, b) == pytest.approx(length, rel=0.02)
+
+
+def test_rows_in_3d_on_a_mixed_team():
+    """Range is 3-D distance, a ground vehicle at its known altitude; beacons have a z."""
+    from estimation.sensors import Altimeter, BeaconRange, Bearing, Range, SensorSuite
+
+    team = models.Team((DubinsAirplane, Unicycle, DubinsAirplane), altitudes=(0.0, 20.0, 0.0))
+    x = np.array([0.0, 0.0, 120.0, 0.3, 30.0, 40.0, 0.0, 300.0, 0.0, 80.0, -1.0])
+    ranges = Range(1.0, ((0, 1), (0, 2))).h(x, team)
+    np.testing.assert_allclose(ranges, [np.sqrt(30**2 + 40**2 + 100**2), np.hypot(300.0, 40.0)])
+    beacon = BeaconRange(1.0, (0.0, 0.0, 50.0), (0, 1))
+    np.testing.assert_allclose(beacon.h(x, team), [70.0, np.sqrt(30**2 + 40**2 + 30**2)])
+    np.testing.assert_array_equal(Altimeter(2.0, (0, 2)).h(x, team), [120.0, 80.0])
+    # the bearing stays azimuth only: atan2(Δy, Δx) − ψ, whatever the heights
+    np.testing.assert_allclose(Bearing(0.01, ((0, 1),)).h(x, team)[0], np.arctan2(40, 30) - 0.3)
+    suite = SensorSuite((Range(1.0, ((0, 1), (0, 2))), beacon, Altimeter(2.0, (0, 2))))
+    cols = ((0, 1, 4, 5, 2), (0, 1, 7, 8, 2, 9), (0, 1, 2), (4, 5), (2,), (9,))
+    assert suite.row_columns(team) == cols
+
+
+def test_an_altimeter_on_a_ground_vehicle_is_refused():
+    from estimation.sensors import Altimeter
+
+    team = models.Team((DubinsAirplane, Unicycle))
+    with pytest.raises(ValueError, match="altimeter on vehicle 2: its model \\(unicycle\\)"):
+        Altimeter(1.0, (0, 1)).h(np.zeros(7), team)
+
+
+def test_bad_team_altitudes_are_refused():
+    for bad in ((0.0,), (0.0, np.nan), "ab", (0.0, "1")):
+        with pytest.raises(ValueError, match="expected altitudes as 2 finite numbers"):
+            models.Team((DubinsAirplane, Unicycle), altitudes=bad)

@@ -17,7 +17,7 @@ def test_vehicle_model_conforms(name):
 
 def _component(cls):
     if cls is BeaconRange:
-        return BeaconRange(0.5, (400.0, -150.0), (0, 2))
+        return BeaconRange(0.5, (400.0, -150.0, 120.0), (0, 2))
     if issubclass(cls, PairSensor):
         return cls(cls.default_sigma, ((0, 1), (2, 0)))
     if issubclass(cls, VehicleSensor):
@@ -28,7 +28,18 @@ def _component(cls):
 @pytest.mark.parametrize("name", list(sensors.sensor_kinds()))
 @pytest.mark.parametrize("seed", [0, 1])
 def test_sensor_kind_conforms(name, seed):
-    testing.check_sensor(_component(sensors.sensor_kinds()[name]), seed=seed, n=3)
+    component = _component(sensors.sensor_kinds()[name])
+    if name == "altimeter":  # only a vehicle with a state altitude carries one
+        with pytest.raises(ValueError, match="altimeter on vehicle 1: its model .* no altitude"):
+            testing.check_sensor(component, seed=seed, n=3)
+        return
+    testing.check_sensor(component, seed=seed, n=3)
+
+
+@pytest.mark.parametrize("name", list(sensors.sensor_kinds()))
+def test_sensor_kind_conforms_on_a_mixed_team(name):
+    """Airplanes 1 and 3, a ground vehicle 2 at a known altitude: rows in 3-D."""
+    testing.check_sensor(_component(sensors.sensor_kinds()[name]), team=testing.mixed_team(3))
 
 
 @pytest.mark.parametrize("name", filters.filter_names())

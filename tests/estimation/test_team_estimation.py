@@ -108,7 +108,9 @@ def test_suite_rows_with_per_pair_ranges_and_a_beacon():
     )
     np.testing.assert_array_equal(suite.row_max_range(), [100.0, 250.0, 250.0, 250.0])
     np.testing.assert_array_equal(suite.row_pairs(), [[0, 1], [1, 2], [0, 0], [2, 2]])
-    np.testing.assert_array_equal(suite.anchors(), [[0, 0], [0, 0], [400, -150], [400, -150]])
+    np.testing.assert_array_equal(
+        suite.anchors(), [[0, 0, 0], [0, 0, 0], [400, -150, 0], [400, -150, 0]]
+    )
     assert suite.beacons == (BEACON,) and suite.vehicles_needed == 3
     x = np.array([400.0, 0.0, 0.0, 400.0, 150.0, 0.0, 400.0, -150.0 + 5e-7, 0.0])
     # ρ01 = 150 > 100; ρ12 = 300 > 250; vehicle 0 150 m from the beacon; vehicle 2 on it
@@ -121,7 +123,8 @@ def test_suite_rows_with_per_pair_ranges_and_a_beacon():
     assert [ids[k].name for k in kinds] == ["range", "range", "beacon range", "beacon range"]
     np.testing.assert_array_equal(idx[:, 0], [0, 3, 0, 6])  # observers' positions
     np.testing.assert_array_equal(idx[:, 2], [3, 6, -1, -1])  # targets': none for a beacon
-    np.testing.assert_array_equal(par, suite.anchors())
+    np.testing.assert_array_equal(par[:, :3], suite.anchors())
+    np.testing.assert_array_equal(par[:, 3:], 0.0)  # ground vehicles at altitude 0
     # a bearing pair's two rows share its max_range; from_names keeps today's "no limit"
     both = Bearing(0.01, ((0, 1), (1, 2)), max_range=(10.0, 20.0))
     np.testing.assert_array_equal(both.row_max_range(), [10.0, 10.0, 20.0, 20.0])
@@ -221,9 +224,14 @@ def test_eigen_floor_and_keep_psd():
         (lambda: BeaconRange(np.inf, (0, 0)), "expected sigma as a positive finite number"),
         (lambda: BeaconRange(1e200, (0, 0)), "sigma whose square is a positive finite float64"),
         (lambda: Range(1e-170), "range: expected sigma whose square is a positive finite"),
-        (lambda: BeaconRange(1.0, (0.0,)), r"position as two finite numbers \(x, y\)"),
-        (lambda: BeaconRange(1.0, (0.0, np.nan)), "position as two finite numbers"),
-        (lambda: BeaconRange(1.0, "ab"), "position as two finite numbers"),
+        (
+            lambda: BeaconRange(1.0, (0.0,)),
+            r"position as two or three finite numbers \(x, y\[, z\]\)",
+        ),
+        (lambda: BeaconRange(1.0, (0.0, 1.0, 2.0, 3.0)), "position as two or three finite"),
+        (lambda: BeaconRange(1.0, (0.0, np.nan)), "position as two or three finite numbers"),
+        (lambda: BeaconRange(1.0, (0.0, 0.0, np.inf)), "position as two or three finite numbers"),
+        (lambda: BeaconRange(1.0, "ab"), "position as two or three finite numbers"),
         (lambda: BeaconRange(1.0, (0, 0), ()), "vehicles as a non-empty sequence"),
         (lambda: BeaconRange(1.0, (0, 0), (0, -1)), "vehicles as a non-empty sequence"),
         (lambda: BeaconRange(1.0, (0, 0), (1, 1)), r"each vehicle once, got \(1, 1\)"),
