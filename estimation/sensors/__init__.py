@@ -47,7 +47,6 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
-
 from numba.extending import register_jitable
 
 from estimation.models import Team, _Entries, wrap_angle

@@ -57,12 +57,21 @@ class Altimeter(VehicleSensor):
         """``(z_i,)``: the entry after the observer's ``(x, y)``."""
         return (pa + 2,)
 
-    def row_columns(self, team) -> tuple[tuple[int, ...], ...]:
-        """``(z_i,)`` per row; a ``ValueError`` for a carrier without a state altitude."""
+    def _check_carriers(self, team) -> None:
+        """A ``ValueError`` for a carrier whose model has no altitude in its state."""
         for i in self.vehicles:
             if i < team.size and not team.has_altitude(i):
                 raise ValueError(
                     f"altimeter on vehicle {i + 1}: its model ({team.models[i].name}) has no "
                     "altitude in its state"
                 )
+
+    def row_params(self, team):
+        """:meth:`Sensor.row_params`, for carriers with a state altitude only."""
+        self._check_carriers(team)
+        return super().row_params(team)
+
+    def row_columns(self, team) -> tuple[tuple[int, ...], ...]:
+        """``(z_i,)`` per row, for carriers with a state altitude only."""
+        self._check_carriers(team)
         return super().row_columns(team)
