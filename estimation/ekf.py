@@ -17,12 +17,19 @@ from estimation.sensors import MIN_PREDICTED_RANGE, SensorSuite
 __all__ = ["MIN_PREDICTED_RANGE", "gain_and_joseph", "predict", "propagate_cov", "update"]
 
 
-def _checked(x: object, P: object) -> tuple[np.ndarray, np.ndarray, int]:
-    """``x`` (..., 3N) and ``P`` (..., 3N, 3N) as float arrays, and N; else a ValueError."""
+def _checked(
+    x: object, P: object, team: models.Team | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``x`` (..., n) and ``P`` (..., n, n) as float arrays, and N; else a ValueError.
+
+    ``team`` default: all unicycles (n = 3N).
+    """
     x = np.asarray(x, dtype=float)
     P = np.asarray(P, dtype=float)
-    n = layout.vehicles_of(x)
-    d = layout.state_dim(n)
+    n = layout.vehicles_of(x) if team is None else team.size
+    d = layout.state_dim(n) if team is None else team.state_dim
+    if x.shape[-1:] != (d,):
+        raise ValueError(f"expected states (..., {d}) of the team, got {x.shape}")
     if P.ndim < 2 or P.shape[-2:] != (d, d):
         raise ValueError(f"expected a covariance (..., {d}, {d}) for x (..., {d}), got {P.shape}")
     return x, P, n
@@ -34,7 +41,12 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 
 
 def predict(
-    x: np.ndarray, P: np.ndarray, u: np.ndarray, dt: float, control_cov: np.ndarray
+    x: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    control_cov: np.ndarray,
+    team: models.Team | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """EKF prediction with odometry as the input, thesis eq. 3.11 and 3.16–3.19.
 
@@ -53,19 +65,21 @@ def predict(
         Step [s].
     control_cov : ndarray, shape (..., 2N, 2N)
         Odometry noise covariance Σu for this step.
+    team : Team, optional
+        The vehicles (default all unicycles; a mixed team has per-vehicle sizes).
 
     Raises
     ------
     ValueError
         Shapes that do not fit one team of N vehicles ("expected …, got …").
     """
-    x, P, n = _checked(x, P)
+    x, P, n = _checked(x, P, team)
     Q = np.asarray(control_cov, dtype=float)
-    c = layout.control_dim(n)
+    c = layout.control_dim(n) if team is None else team.control_dim
     if Q.ndim < 2 or Q.shape[-2:] != (c, c):
         raise ValueError(f"expected control_cov (..., {c}, {c}) for {n} vehicles, got {Q.shape}")
-    F, G = models.team_jacobians(x, u, dt)
-    return models.team_step(x, u, dt), propagate_cov(P, F, G, control_cov)
+    F, G = models.team_jacobians(x, u, dt, team)
+    return models.team_step(x, u, dt, team), propagate_cov(P, F, G, control_cov)
 
 
 def update(
@@ -74,6 +88,7 @@ def update(
     z: np.ndarray,
     sensors: SensorSuite,
     active: np.ndarray | bool = True,
+    team: models.Team | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """EKF measurement update with a sensor suite, Joseph form.
 
@@ -110,7 +125,7 @@ def update(
     ValueError
         Shapes that do not fit the state, the covariance and the suite's m rows.
     """
-    x, P, n = _checked(x, P)
+    x, P, n = _checked(x, P, team)
     if sensors.vehicles_needed > n:
         raise ValueError(
             f"expected a state of at least {sensors.vehicles_needed} vehicles for the sensors, "
@@ -120,7 +135,7 @@ def update(
     m = sensors.dim
     if z.ndim < 1 or z.shape[-1] != m:
         raise ValueError(f"expected a measurement (..., {m}) for the suite's rows, got {z.shape}")
-    h = sensors.h(x)
+    h = sensors.h(x, team)
     mask = np.asarray(active, dtype=bool)
     try:
         on = np.broadcast_to(mask, h.shape)
@@ -128,9 +143,9 @@ def update(
         raise ValueError(
             f"expected active rows broadcastable to {h.shape}, got {mask.shape}"
         ) from None
-    close = sensors.gated(x)
+    close = sensors.gated(x, team)
     use = on & ~close
-    H = np.where(use[..., None], sensors.jacobian(x), 0.0)
+    H = np.where(use[..., None], sensors.jacobian(x, team), 0.0)
     y = np.where(use, sensors.residual(z, h), 0.0)
     K, P_new = gain_and_joseph(P, H, sensors.covariance())
     P_new = psd.keep_psd(P_new, P, H)  # floor when a row exhausted float64 (estimation.psd)

@@ -52,7 +52,10 @@ class FilterConfig:
         Q = np.asarray(self.control_cov, dtype=float)
         if Q.ndim != 2 or Q.shape[0] != Q.shape[1]:
             raise ValueError(f"expected control_cov with shape (2N, 2N), got {Q.shape}")
-        n = layout.vehicles_in_control(Q.shape[0])
+        if self.team is None:
+            n = layout.vehicles_in_control(Q.shape[0])
+        else:
+            n = self.team.size if isinstance(self.team, Team) else 0
         if not isinstance(self.sensors, SensorSuite):
             raise ValueError(
                 f"expected sensors as a SensorSuite, got {type(self.sensors).__name__}"
@@ -74,7 +77,7 @@ class FilterConfig:
     @property
     def vehicles(self) -> int:
         """Team size N."""
-        return layout.vehicles_in_control(self.control_cov.shape[0])
+        return self.team.size
 
     @property
     def meas_cov(self) -> np.ndarray:
@@ -113,9 +116,10 @@ class FilterConfig:
     def step_control_cov(self, moving: np.ndarray) -> np.ndarray:
         """Σu for one step with odometry noise only on moving vehicles.
 
-        ``moving`` has shape (..., N) (bool); the result (..., 2N, 2N).
+        ``moving`` has shape (..., N) (bool); the result (..., q, q) (q = 2N for unicycles).
         """
-        scale = np.repeat(np.asarray(moving, dtype=float), layout.CONTROL_PER_VEHICLE, axis=-1)
+        per = [m.control_dim() for m in self.team.models]
+        scale = np.repeat(np.asarray(moving, dtype=float), per, axis=-1)
         return self.control_cov * (scale[..., :, None] * scale[..., None, :])
 
 

@@ -17,7 +17,7 @@ import itertools
 
 import numpy as np
 
-from estimation import ekf, layout, models, montecarlo
+from estimation import ekf, models, montecarlo
 from estimation.sensors import Range, SensorSuite
 
 #: Central-difference step: balances round-off (coordinates up to 3 km) against
@@ -56,14 +56,15 @@ def check_component_jacobian(sensor, x: np.ndarray) -> None:
 
 def scaled_inputs(states, controls, moving, cfg, draws, P0):
     """The initial estimates, measured controls and measurements the draws stand for."""
-    mov = np.repeat(moving.astype(float), 2, axis=-1)  # (K, 2N)
+    per = [m.control_dim() for m in cfg.team.models]
+    mov = np.repeat(moving.astype(float), per, axis=-1)  # (K, q)
     sig_u = np.sqrt(np.diag(cfg.control_cov))
-    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, 2N)
+    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, q)
     sig_z = np.sqrt(cfg.sensors.variances())
-    z = cfg.sensors.h(states[1:]) + sig_z * draws.measurement
+    z = cfg.sensors.h(states[1:], cfg.team) + sig_z * draws.measurement
     L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros_like(P0)
     x0 = states[0] + draws.initial @ L0.T
-    active = cfg.sensors.in_range(states[1:])  # (K, m)
+    active = cfg.sensors.in_range(states[1:], cfg.team)  # (K, m)
     return x0, u_meas, z, active
 
 
@@ -74,8 +75,8 @@ def numpy_ekf(states, controls, moving, cfg, draws, P0):
     P = np.broadcast_to(P0, (draws.runs,) + P0.shape).copy()
     xs, Ps, gated = [x], [P], np.zeros(draws.runs, dtype=int)
     for k in range(len(controls)):
-        x, P = ekf.predict(x, P, u_meas[:, k], cfg.dt, cfg.step_control_cov(moving[k]))
-        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k])
+        x, P = ekf.predict(x, P, u_meas[:, k], cfg.dt, cfg.step_control_cov(moving[k]), cfg.team)
+        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k], team=cfg.team)
         gated += g
         xs.append(x)
         Ps.append(P)
@@ -94,26 +95,26 @@ def filterpy_run(controls, moving, cfg, x0, u_meas, z, active, P0):
     """One run with filterpy's EKF on the active rows; histories (K+1, 3N), (K+1, 3N, 3N)."""
     from filterpy.kalman import ExtendedKalmanFilter
 
-    dt = cfg.dt
+    dt, team = cfg.dt, cfg.team
 
     class TeamEKF(ExtendedKalmanFilter):
         def predict_x(self, u=0):
-            self.x = models.team_step(self.x, u, dt)
+            self.x = models.team_step(self.x, u, dt, team)
 
     suite, R = cfg.sensors, cfg.meas_cov
     f = TeamEKF(dim_x=x0.size, dim_z=suite.dim)
     f.x, f.P = x0.copy(), P0.copy()
     xs, Ps = [f.x.copy()], [f.P.copy()]
     for k in range(len(controls)):
-        F, G = models.team_jacobians(f.x, u_meas[k], dt)
+        F, G = models.team_jacobians(f.x, u_meas[k], dt, team)
         f.F, f.Q = F, G @ cfg.step_control_cov(moving[k]) @ G.T
         f.predict(u=u_meas[k])
         rows = np.flatnonzero(active[k])
         if rows.size:
             f.update(
                 z[k, rows],
-                HJacobian=lambda x, rows=rows: suite.jacobian(x)[rows],
-                Hx=lambda x, rows=rows: suite.h(x)[rows],
+                HJacobian=lambda x, rows=rows: suite.jacobian(x, team)[rows],
+                Hx=lambda x, rows=rows: suite.h(x, team)[rows],
                 R=R[np.ix_(rows, rows)],
                 residual=lambda a, b, rows=rows: wrapped_difference(suite, rows, a, b),
             )
@@ -146,9 +147,9 @@ def check_engine(states, controls, moving, arrival, cfg, draws, P0):
         np.testing.assert_allclose(res.cov_history[r], fP, rtol=1e-9, atol=1e-12)
 
     # Squared errors and final errors follow from the estimates.
-    pos = layout.position_idx(len(arrival))
     for i, a in enumerate(arrival):
-        e2 = ((res.est_history[..., pos[i]] - states[:, pos[i]]) ** 2).sum(-1)
+        p = list(cfg.team.position_idx(i))
+        e2 = ((res.est_history[..., p] - states[:, p]) ** 2).sum(-1)
         np.testing.assert_allclose(res.sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(res.final_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
     return res, z, u_meas, xs, active

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import layout, sensors, workload
+from estimation import sensors, workload
 from estimation.montecarlo import kernel
 from estimation.montecarlo.noise import NoiseDraws, draw_noise
 from estimation.montecarlo.result import MonteCarloResult
@@ -99,18 +99,20 @@ def simulate(
             f"expected states (K+1, 3N) and controls (K, 2N), got {X.shape}, {U.shape}"
         )
     K = U.shape[0]
-    n = layout.vehicles_in_state(X.shape[1])
+    team_ = config.team
+    n = team_.size
     suite = config.sensors
     m = suite.dim
-    nx, nu = layout.state_dim(n), layout.control_dim(n)
+    nx, nu = team_.state_dim, team_.control_dim
+    if X.shape[1] != nx:
+        raise ValueError(
+            f"the filter is configured for {n} vehicles ({nx} state entries), "
+            f"states have {X.shape[1]} entries"
+        )
     if X.shape[0] != K + 1 or U.shape[1] != nu or np.shape(moving) != (K, n):
         raise ValueError(
             f"expected states (K+1, {nx}), controls (K, {nu}) and moving (K, {n}) "
             f"for K = {K}; got {X.shape}, {U.shape} and {np.shape(moving)}"
-        )
-    if config.vehicles != n:
-        raise ValueError(
-            f"the filter is configured for {config.vehicles} vehicles, states have {n}"
         )
     arrival = _c(arrival_step, np.int64)
     if arrival.shape != (n,) or arrival.min() < 0 or arrival.max() > K:
@@ -131,8 +133,8 @@ def simulate(
         X=X,
         U=U,
         moving=_c(moving, np.float64),
-        z=_c(suite.h(X[1:]), np.float64),
-        measured=_c(suite.in_range(X[1:]), np.bool_),
+        z=_c(suite.h(X[1:], team_), np.float64),
+        measured=_c(suite.in_range(X[1:], team_), np.bool_),
         arrival=arrival,
     )
     noise = kernel.Noise(
@@ -148,12 +150,14 @@ def simulate(
     rows = kernel.pack_rows(suite, config.dt, config.team, config.filter)
     team = kernel.pack_team(config.team)
     kept = int(min(max(keep, 0), draws.runs))
-    out = kernel.allocate(draws.runs, K, kept, n)
+    out = kernel.allocate(draws.runs, K, kept, n, nx)
     per_call = workload.runs_per_call(nx, m, K)
     for start in range(0, draws.runs, per_call):  # Ctrl-C lands between calls
         _run_slice(truth, noise, rows, team, out, start, min(start + per_call, draws.runs), kept)
     # Out's fields are MonteCarloResult's per-run fields, in the same names.
-    return MonteCarloResult(truth=X, arrival_step=tuple(int(a) for a in arrival), **out._asdict())
+    return MonteCarloResult(
+        truth=X, arrival_step=tuple(int(a) for a in arrival), team=team_, **out._asdict()
+    )
 
 
 def _run_slice(

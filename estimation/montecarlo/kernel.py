@@ -78,9 +78,12 @@ class Out(NamedTuple):
     cov_history: np.ndarray
 
 
-def allocate(runs: int, steps: int, keep: int, vehicles: int) -> Out:
-    """Output arrays for ``runs`` runs of ``steps`` steps, ``keep`` full histories."""
-    n = layout.state_dim(vehicles)
+def allocate(runs: int, steps: int, keep: int, vehicles: int, n: int | None = None) -> Out:
+    """Output arrays for ``runs`` runs of ``steps`` steps, ``keep`` full histories.
+
+    ``n`` is the joint state dimension (default ``3 · vehicles``, all unicycles).
+    """
+    n = layout.state_dim(vehicles) if n is None else n
     return Out(
         np.empty((runs, vehicles, n)),
         np.empty((runs, vehicles, n, n)),

@@ -34,13 +34,16 @@ class NoiseDraws:
 
 
 def draw_noise(
-    rng: np.random.Generator, runs: int, steps: int, m: int, vehicles: int = 2
+    rng: np.random.Generator, runs: int, steps: int, m: int, vehicles: int = 2, team=None
 ) -> NoiseDraws:
     """Draw all the noise of ``runs`` runs of ``steps`` steps with ``m`` measurement rows.
 
     The draws come in a fixed order (odometry, measurements, initial errors), so
-    a seed fixes every run.  ``vehicles`` is the team size N.
+    a seed fixes every run.  ``vehicles`` is the team size N of unicycles, or
+    ``team`` (an :class:`estimation.models.Team`) gives the per-vehicle sizes.
     """
+    if team is not None:
+        vehicles = team.size
     counts = (runs, steps, m, vehicles)
     if not all(isinstance(c, int | np.integer) and not isinstance(c, bool) for c in counts) or (
         min(counts) < 1
@@ -50,7 +53,11 @@ def draw_noise(
             f"got {runs!r}, {steps!r}, {m!r}, {vehicles!r}"
         )
     return NoiseDraws(
-        odometry=rng.standard_normal((runs, steps, layout.control_dim(vehicles))),
+        odometry=rng.standard_normal(
+            (runs, steps, layout.control_dim(vehicles) if team is None else team.control_dim)
+        ),
         measurement=rng.standard_normal((runs, steps, m)),
-        initial=rng.standard_normal((runs, layout.state_dim(vehicles))),
+        initial=rng.standard_normal(
+            (runs, layout.state_dim(vehicles) if team is None else team.state_dim)
+        ),
     )

@@ -17,8 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from estimation import layout
-from estimation.models import wrap_angle
+from estimation.models import Team, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -47,6 +46,8 @@ class MonteCarloResult:
         Updates in which a row was skipped because its pair's predicted distance was < 1e-6 m.
     est_history, cov_history : ndarray, shapes (keep, K+1, 3N), (keep, K+1, 3N, 3N)
         Full estimate and covariance history of the first ``keep`` runs.
+    team : Team, optional
+        The vehicles (default all unicycles); a position is 2-D or 3-D per vehicle.
     """
 
     truth: np.ndarray
@@ -61,6 +62,10 @@ class MonteCarloResult:
     gated: np.ndarray
     est_history: np.ndarray
     cov_history: np.ndarray
+    team: Team | None = None
+
+    def _team(self) -> Team:
+        return Team.uniform(self.vehicles) if self.team is None else self.team
 
     @property
     def runs(self) -> int:
@@ -73,15 +78,19 @@ class MonteCarloResult:
         return self.est_arrival.shape[1]
 
     def _arrival_errors(self, est: np.ndarray) -> np.ndarray:
-        """Position error vectors ``p̂i − pi`` at each vehicle's arrival, shape (R, N, 2) [m]."""
-        pos = layout.position_idx(self.vehicles)
-        return np.stack(
-            [
-                est[:, i, p] - self.truth[a, p]
-                for i, (p, a) in enumerate(zip(pos, self.arrival_step, strict=True))
-            ],
-            axis=1,
-        )
+        """Position error vectors ``p̂i − pi`` at each vehicle's arrival, shape (R, N, d) [m].
+
+        ``d`` is the largest position dimension of the team (2, or 3 with an
+        airplane); a vehicle with a planar position has a zero z error (its
+        altitude is known).
+        """
+        team = self._team()
+        pos = [list(team.position_idx(i)) for i in range(team.size)]
+        d = max(len(p) for p in pos)
+        out = np.zeros((est.shape[0], team.size, d))
+        for i, (p, a) in enumerate(zip(pos, self.arrival_step, strict=True)):
+            out[:, i, : len(p)] = est[:, i, p] - self.truth[a, p]
+        return out
 
     def final_error(self) -> np.ndarray:
         """‖p̂i − pi‖ at each vehicle's arrival, shape (R, N) [m]."""
@@ -123,16 +132,18 @@ class MonteCarloResult:
         return self._nees()[2:]
 
     def _nees(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        heading = layout.heading_idx(self.vehicles)
+        team = self._team()
+        angles = team.angle_mask()
         e = self.est_final - self.truth[-1]
-        e[:, heading] = wrap_angle(e[:, heading])
+        e[:, angles] = wrap_angle(e[:, angles])
         full, full_dof = nees_on_support(e, self.cov_final)
         per = np.empty((self.runs, self.vehicles))
         per_dof = np.empty((self.runs, self.vehicles), dtype=np.int64)
         for i, a in enumerate(self.arrival_step):
-            sl = layout.pose_slice(i)
+            start = int(team.state_offsets[i])
+            sl = slice(start, start + team.models[i].state_dim())
             ei = self.est_arrival[:, i, sl] - self.truth[a, sl]
-            ei[:, layout.THETA] = wrap_angle(ei[:, layout.THETA])
+            ei[:, angles[sl]] = wrap_angle(ei[:, angles[sl]])
             per[:, i], per_dof[:, i] = nees_on_support(ei, self.cov_arrival[:, i, sl, sl])
         return full, per, full_dof, per_dof
 

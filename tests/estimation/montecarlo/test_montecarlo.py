@@ -264,7 +264,9 @@ def test_rejects_mismatched_draws():
             traj.states, traj.controls, traj.moving()[:, :1], (50, 50), config(False), good
         )
     cfg3 = FilterConfig(dt=DT, control_cov=np.eye(6), sensors=config(False).sensors)
-    with pytest.raises(ValueError, match="configured for 3 vehicles, states have 2"):
+    with pytest.raises(
+        ValueError, match=r"configured for 3 vehicles \(9 state entries\), states have 6 entries"
+    ):
         montecarlo.simulate(traj.states, traj.controls, traj.moving(), (50, 50), cfg3, good)
 
 
@@ -299,3 +301,58 @@ def test_initial_estimates_follow_a_singular_initial_covariance():
     # errors never leave the span of P0
     null = np.linalg.svd(P0_singular)[2][2:]
     np.testing.assert_allclose(e0 @ null.T, 0.0, atol=1e-6)  # sqrt of eigh round-off
+
+
+def mixed_team_flight(steps: int = 200, dt: float = DT):
+    """Airplanes 1 and 3 weave, climb and descend around ground vehicle 2 (altitude 20 m)."""
+    from estimation.models import Team
+    from estimation.models.airplane import DubinsAirplane
+    from estimation.models.unicycle import Unicycle
+
+    team = Team((DubinsAirplane, Unicycle, DubinsAirplane), altitudes=(0.0, 20.0, 0.0))
+    t = np.arange(steps) * dt
+    U = np.zeros((steps, team.control_dim))
+    U[:, [0, 3, 5]] = [25.0, 10.0, 25.0]  # speeds
+    U[:, 1] = 0.1 * np.cos(2 * np.pi * 0.05 * t)  # turn rates
+    U[:, 4] = -0.02
+    U[:, 6] = -0.08 * np.sin(2 * np.pi * 0.03 * t)
+    U[:, 2] = 3.0 * np.sin(2 * np.pi * 0.04 * t)  # climb rates
+    U[:, 7] = -2.0
+    moving = np.ones((steps, 3), dtype=bool)
+    moving[steps - 40 :, 1] = False  # the ground vehicle stops early
+    U[steps - 40 :, [3, 4]] = 0.0
+    X = [np.array([0.0, 0.0, 150.0, 0.0, 100.0, -200.0, 0.4, 50.0, 300.0, 400.0, -0.2])]
+    for u in U:
+        X.append(models.team_step(X[-1], u, dt, team))
+    return team, np.array(X), U, moving, (steps, steps - 40, steps)
+
+
+@pytest.mark.parametrize("altimeter", [False, True], ids=["no-altimeter", "altimeter"])
+def test_mixed_team_engine_equals_numpy_ekf_and_filterpy(altimeter):
+    """Air, ground, air (4 + 3 + 4 states): the compiled Monte Carlo equals both oracles."""
+    from estimation.sensors import Altimeter, BeaconRange
+
+    team, X, U, moving, arrival = mixed_team_flight()
+    comps = (
+        Range(1.0, ((0, 1), (0, 2), (1, 2))),
+        Bearing(0.01, ((0, 1),)),
+        BeaconRange(2.0, (300.0, 100.0, 30.0), (1, 2), max_range=400.0),
+    ) + ((Altimeter(3.0, (0, 2)),) if altimeter else ())
+    cfg = FilterConfig(
+        dt=DT,
+        control_cov=np.diag([0.25, 9e-6, 0.04, 0.25, 9e-6, 0.25, 9e-6, 0.04]),
+        sensors=SensorSuite(comps),
+        team=team,
+    )
+    P0 = np.diag([4.0, 4.0, 9.0, 1e-4, 1.0, 1.0, 1e-4, 9.0, 9.0, 4.0, 4e-4])
+    draws = montecarlo.draw_noise(
+        np.random.default_rng(5), 3, len(U), cfg.measurement_dim, team=team
+    )
+    assert draws.odometry.shape == (3, len(U), 8) and draws.initial.shape == (3, 11)
+    res, _, _, _, active = check_engine(X, U, moving, arrival, cfg, draws, P0)
+    assert res.est_arrival.shape == (3, 3, 11)
+    beacon = cfg.sensors.kind_rows("beacon range")
+    assert active[:, beacon].any() and not active[:, beacon].all()  # the beacon's reach bites
+    # a ground vehicle has no z error: its final error is planar
+    e = res.est_arrival[:, 1, [4, 5]] - X[arrival[1], [4, 5]]
+    np.testing.assert_allclose(res.final_error()[:, 1], np.linalg.norm(e, axis=-1), rtol=1e-12)
