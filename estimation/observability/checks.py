@@ -50,9 +50,13 @@ def finite_array(a: object, name: str) -> np.ndarray:
     return arr
 
 
-def check_state(x: object, name: str = "x") -> np.ndarray:
-    """Joint states ``(..., 3N)``."""
+def check_state(x: object, name: str = "x", team=None) -> np.ndarray:
+    """Joint states ``(..., 3N)``, or ``(..., team.state_dim)`` of a given team."""
     x = finite_array(x, name)
+    if team is not None:
+        if x.ndim < 1 or x.shape[-1] != team.state_dim:
+            raise ValueError(f"expected {name} with shape (..., {team.state_dim}), got {x.shape}")
+        return x
     if x.ndim < 1 or x.shape[-1] % layout.STATE_PER_VEHICLE or x.shape[-1] == 0:
         raise ValueError(f"expected {name} with shape (..., 3N), got {x.shape}")
     return x
@@ -86,9 +90,9 @@ def meas_cov_inverse(meas_cov: object, m: int) -> np.ndarray:
     return np.linalg.inv(R)
 
 
-def check_separation(x: np.ndarray, suite: SensorSuite) -> np.ndarray:
+def check_separation(x: np.ndarray, suite: SensorSuite, team=None) -> np.ndarray:
     """Distances of the measured pairs (..., m); refuses states where a pair coincides."""
-    d = suite.row_distance(x)
+    d = suite.row_distance(x, team)
     if ((d < MIN_RANGE) & suite.gated_rows()).any():
         raise ValueError(
             f"the vehicles coincide (range < {MIN_RANGE:g} m) at some state; "

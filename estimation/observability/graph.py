@@ -20,7 +20,23 @@ remains.  Hence the predicted rank of the observability codistribution
     rank = 3N − Σ_c u(c),   u(c) = 3, 1, 0 for 0, 1, ≥ 2 beacon positions heard in c,
 
 i.e. **3N − 3 for a connected range graph with no beacon**, 3N − 1 once one
-beacon is heard, 3N with two.  It is an upper bound that the Lie derivatives
+beacon is heard, 3N with two.
+
+**In 3-D** (a team with airplanes, whose altitude is a state entry; ranges are
+3-D distances, bearings azimuths, a ground vehicle sits at its known altitude):
+the rigid motions that the dynamics and every row leave invariant are the
+horizontal ones above (translations along x and y, the rotation about the
+vertical axis: the beacons' *horizontal* positions count) and, in addition, the
+vertical translation of every state altitude of the component.  That one is
+broken by any row that reads an absolute height: an altimeter, a beacon range
+of an airplane, or a range between an airplane and a ground vehicle (whose
+altitude is known).  So
+
+    rank = n − Σ_c [u(c) + w(c)],   w(c) = 1 if c has an airplane and none of those rows, else 0,
+
+with ``n`` the team's state dimension (3 per ground vehicle, 4 per airplane):
+two airplanes ranging to each other have rank 8 − 4 = 4, with an altimeter on
+one 5; an airplane ranging to a ground vehicle 7 − 3 = 4.  It is an upper bound that the Lie derivatives
 reach at generic states (:func:`~estimation.observability.lie.lie_observability_rank`
 computes the rank itself; the tests hold the two equal), and what "heard" means is
 structural: a beacon row that exists in the suite, whatever its ``max_range``.
@@ -30,7 +46,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation.sensors import BeaconRange, SensorSuite
+from estimation.models import Team
+from estimation.sensors import Altimeter, BeaconRange, SensorSuite
 
 
 def components(suite: SensorSuite, vehicles: int) -> list[tuple[int, ...]]:
@@ -56,22 +73,51 @@ def _beacon_rows(suite: SensorSuite) -> np.ndarray:
     return np.concatenate([np.full(c.rows, isinstance(c, BeaconRange)) for c in suite.components])
 
 
-def unobservable_per_component(suite: SensorSuite, vehicles: int) -> list[int]:
-    """``u(c)`` of each component of :func:`components`: 3, 1 or 0 (module docstring)."""
+def _reads_height(suite: SensorSuite, team: Team) -> np.ndarray:
+    """Rows that change under a common vertical shift of the state altitudes, (m,) bool."""
+    alt = np.concatenate([np.full(c.rows, isinstance(c, Altimeter)) for c in suite.components])
     beacon = _beacon_rows(suite)
-    owner = suite.row_pairs()[:, 0]
-    points = suite.anchors()
-    out = []
-    for comp in components(suite, vehicles):
-        heard = {tuple(points[r]) for r in np.flatnonzero(beacon) if owner[r] in comp}
-        out.append({0: 3, 1: 1}.get(len(heard), 0))
+    out = np.zeros(suite.dim, dtype=bool)
+    for r, (i, j) in enumerate(suite.row_pairs()):
+        air_i, air_j = team.has_altitude(int(i)), team.has_altitude(int(j))
+        if alt[r] or (beacon[r] and air_i):
+            out[r] = air_i
+        elif not beacon[r] and i != j and suite.kind_rows("range")[r]:
+            out[r] = air_i != air_j  # an airplane against a known altitude
     return out
 
 
-def predicted_lie_rank(suite: SensorSuite, vehicles: int) -> int:
-    """``3N − Σ_c u(c)``: the rank the rigid-motion symmetries leave (module docstring)."""
+def unobservable_per_component(
+    suite: SensorSuite, vehicles: int, team: Team | None = None
+) -> list[int]:
+    """``u(c) + w(c)`` of each component of :func:`components` (module docstring).
+
+    ``u(c)`` = 3, 1 or 0 for 0, 1, ≥ 2 beacon *horizontal* positions heard in ``c``;
+    ``w(c)`` = 1 for a component with an airplane whose heights nothing reads.
+    """
+    team = Team.uniform(vehicles) if team is None else team
+    beacon = _beacon_rows(suite)
+    owner = suite.row_pairs()[:, 0]
+    points = suite.anchors()[:, :2]
+    height = _reads_height(suite, team)
+    out = []
+    for comp in components(suite, vehicles):
+        rows = np.isin(owner, comp)
+        heard = {tuple(points[r]) for r in np.flatnonzero(beacon & rows)}
+        u = {0: 3, 1: 1}.get(len(heard), 0)
+        w = int(any(team.has_altitude(i) for i in comp) and not (height & rows).any())
+        out.append(u + w)
+    return out
+
+
+def predicted_lie_rank(suite: SensorSuite, vehicles: int, team: Team | None = None) -> int:
+    """``n − Σ_c (u(c) + w(c))``: the rank the rigid-motion symmetries leave (module docstring).
+
+    ``n`` is the team's state dimension (3N for unicycles, the default team).
+    """
     if vehicles < suite.vehicles_needed:
         raise ValueError(
             f"the suite measures {suite.vehicles_needed} vehicles, got vehicles = {vehicles}"
         )
-    return 3 * vehicles - sum(unobservable_per_component(suite, vehicles))
+    team = Team.uniform(vehicles) if team is None else team
+    return team.state_dim - sum(unobservable_per_component(suite, vehicles, team))

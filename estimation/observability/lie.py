@@ -34,28 +34,34 @@ from estimation.sensors import SensorSuite
 Field = Callable[[Sequence[object]], list[object]]
 
 
-def input_fields(vehicles: int = 2) -> tuple[str, ...]:
-    """Names of the input vector fields in control order: ``v1, omega1, v2, omega2, …``."""
-    return tuple(f"{q}{i + 1}" for i in range(vehicles) for q in ("v", "omega"))
+def input_fields(vehicles: int = 2, team: Team | None = None) -> tuple[str, ...]:
+    """Names of the input vector fields in control order: ``v1, omega1, v2, omega2, …``.
+
+    For a ``team``, each vehicle's model's control names (the airplane adds ``climb_rate``).
+    """
+    if team is None:
+        return tuple(f"{q}{i + 1}" for i in range(vehicles) for q in ("v", "omega"))
+    return tuple(f"{q}{i + 1}" for i, m in enumerate(team.models) for q in m.control_names)
 
 
 #: Names of the two-vehicle input fields, in control order ``[v1, ω1, v2, ω2]``.
 INPUT_FIELDS = input_fields(2)
 
 
-def _fields(vehicles: int) -> dict[str, Field]:
+def _fields(vehicles: int, team: Team | None = None) -> dict[str, Field]:
     """The vector fields ``g_j`` of ``ẋ = Σ_j g_j(x) u_j`` (eq. 3.29), keyed by input name.
 
     Each is the vehicle model's own step (:func:`estimation.models.input_field`),
     so the analysis holds no copy of the kinematics.
     """
-    team = Team.uniform(vehicles)
+    names = input_fields(vehicles, team)
+    team = Team.uniform(vehicles) if team is None else team
 
     def field(j: int) -> Field:
         return lambda z: input_field(team, j, z)
 
     made = [field(j) for j in range(team.control_dim)]
-    return dict(zip(input_fields(vehicles), made, strict=True))
+    return dict(zip(names, made, strict=True))
 
 
 def _lie(phi: Callable, field: Field) -> Callable:
@@ -69,19 +75,19 @@ def _lie(phi: Callable, field: Field) -> Callable:
     return lie_phi
 
 
-def lie_words(order: int, vehicles: int = 2) -> list[tuple[str, ...]]:
+def lie_words(order: int, vehicles: int = 2, team: Team | None = None) -> list[tuple[str, ...]]:
     """Every word of input fields of length 0..``order``, shortest first.
 
     A word ``(a, b)`` stands for ``L_{g_b} L_{g_a} h`` (``g_a`` applied first).
     """
     if not (isinstance(order, int | np.integer) and not isinstance(order, bool) and order >= 0):
         raise ValueError(f"expected order as a non-negative integer, got {order!r}")
-    names = input_fields(vehicles)
+    names = input_fields(vehicles, team)
     return [w for n in range(order + 1) for w in itertools.product(names, repeat=n)]
 
 
 def lie_observability_matrix(
-    x: np.ndarray, measurement: Measurement = "range", order: int = 2
+    x: np.ndarray, measurement: Measurement = "range", order: int = 2, team: Team | None = None
 ) -> np.ndarray:
     """Gradients of the measurement and its Lie derivatives along the input fields.
 
@@ -99,22 +105,24 @@ def lie_observability_matrix(
     order : int
         Longest word of Lie derivatives; 2 reaches the maximal rank 3 at every
         two-vehicle state with ρ > 0.  The number of rows grows as (2N)^order.
+    team : Team, optional
+        The vehicles (default all unicycles); a mixed team has per-vehicle sizes.
 
     Returns
     -------
     ndarray, shape (..., m · len(lie_words(order, N)), 3N)
         Row ``i · n_words + j`` is ``∇ L_{w_j} h_i``.
     """
-    x = check_state(x)
+    x = check_state(x, team=team)
     suite = sensor_suite(measurement)
-    n = layout.vehicles_of(x)
-    words = lie_words(order, n)
-    check_separation(x, suite)
+    n = layout.vehicles_of(x) if team is None else team.size
+    words = lie_words(order, n, team)
+    check_separation(x, suite, team)
     batch, dim = x.shape[:-1], x.shape[-1]
-    fields = _fields(n)
+    fields = _fields(n, team)
     rows: list[np.ndarray] = []
     for word in words:
-        phi = suite.evaluate
+        phi = (lambda z: suite.evaluate(z, team)) if team is not None else suite.evaluate
         for name in word:
             phi = _lie(phi, fields[name])
         grad = []
@@ -127,7 +135,9 @@ def lie_observability_matrix(
     return stacked.reshape(batch + (-1, dim))
 
 
-def _balanced(obs: np.ndarray, x: np.ndarray, suite: SensorSuite) -> tuple[np.ndarray, np.ndarray]:
+def _balanced(
+    obs: np.ndarray, x: np.ndarray, suite: SensorSuite, team: Team | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``O D`` with ``D`` = ρ on position columns and 1 on headings, rows then scaled to unit max.
 
     ρ is the largest distance of a measured pair.  Scaling columns and rows by
@@ -137,9 +147,10 @@ def _balanced(obs: np.ndarray, x: np.ndarray, suite: SensorSuite) -> tuple[np.nd
     relative tolerance means the same at 3 m and at 30 km.  Returns the balanced
     matrix and the diagonal of ``D`` (..., 3N).
     """
-    rho = suite.row_distance(x).max(axis=-1)[..., None]
-    heading = np.isin(np.arange(x.shape[-1]), layout.heading_idx(layout.vehicles_of(x)))
-    d = np.where(heading, 1.0, rho)  # (..., 3N)
+    rho = suite.row_distance(x, team).max(axis=-1)[..., None]
+    rho = np.where(rho > 0, rho, 1.0)  # rows without a line of sight only (an altimeter)
+    team = Team.of_state(x.shape[-1]) if team is None else team
+    d = np.where(team.angle_mask(), 1.0, rho)  # (..., n)
     B = obs * d[..., None, :]
     top = np.abs(B).max(axis=-1, keepdims=True)
     return np.divide(B, top, out=np.zeros_like(B), where=top > 0), d
@@ -151,6 +162,7 @@ def lie_observability_rank(
     order: int = 2,
     rtol: float = RANK_RTOL,
     active: np.ndarray | None = None,
+    team: Team | None = None,
 ) -> np.ndarray:
     """Nonlinear observability rank at each state (Hermann–Krener rank condition).
 
@@ -170,6 +182,8 @@ def lie_observability_rank(
         Measurement rows present at each state (e.g. :meth:`SensorSuite.in_range`):
         the gradients of an absent row and of all its Lie derivatives are dropped.
         Default: every row.
+    team : Team, optional
+        The vehicles (default all unicycles).
 
     Returns
     -------
@@ -179,7 +193,7 @@ def lie_observability_rank(
     rtol = check_rtol(rtol)
     x = finite_array(x, "x")
     suite = sensor_suite(measurement)
-    obs = lie_observability_matrix(x, suite, order)
+    obs = lie_observability_matrix(x, suite, order, team)
     if active is not None:
         on = np.asarray(active, dtype=bool)
         if on.shape != x.shape[:-1] + (suite.dim,):
@@ -188,7 +202,7 @@ def lie_observability_rank(
             )
         words = obs.shape[-2] // suite.dim  # rows are measurement-major (i · words + w)
         obs = obs * np.repeat(on, words, axis=-1)[..., None]
-    B, _ = _balanced(obs, x, suite)
+    B, _ = _balanced(obs, x, suite, team)
     s = np.linalg.svd(B, compute_uv=False)
     return (s > rtol * s[..., :1]).sum(axis=-1)
 
