@@ -36,9 +36,11 @@ altitude is known).  So
 
 with ``n`` the team's state dimension (3 per ground vehicle, 4 per airplane):
 two airplanes ranging to each other have rank 8 − 4 = 4, with an altimeter on
-one 5; an airplane ranging to a ground vehicle 7 − 3 = 4.  It is an upper bound that the Lie derivatives
-reach at generic states (:func:`~estimation.observability.lie.lie_observability_rank`
-computes the rank itself; the tests hold the two equal), and what "heard" means is
+one 5; an airplane ranging to a ground vehicle 7 − 3 = 4.
+
+Either rank is an upper bound that the Lie derivatives reach at generic states
+(:func:`~estimation.observability.lie.lie_observability_rank` computes the rank
+itself; the tests hold the two equal), and what "heard" means is
 structural: a beacon row that exists in the suite, whatever its ``max_range``.
 """
 
