@@ -50,6 +50,7 @@ nav:
       - Planners: planners.md
       - Refinement: refinement.md
       - Teams and beacons: teams.md
+      - Air vehicles in 3-D: airplane.md
       - Sweeps: sweeps.md
       - Benchmark and Planner Arena: benchmark.md
       - OMPL messages: ompl-messages.md
