@@ -281,7 +281,10 @@ def entry(name: str) -> Entry:
 
 
 def check_tables(scenario: Scenario) -> None:
-    """Every ``[planners.<name>]`` table names a registered planner and reads with its params.
+    """The planners can plan the team, and every ``[planners.<name>]`` table reads.
+
+    Every vehicle must be a unicycle (the planning layer is planar so far).  Every
+    ``[planners.<name>]`` table names a registered planner and reads with its params.
 
     A table of a planner without parameters (``Entry.params`` is ``None``) must be
     empty.  Call it right after loading a scenario, before planning, so that a
@@ -294,6 +297,13 @@ def check_tables(scenario: Scenario) -> None:
     """
     from planner.problem.scenario import ScenarioError
 
+    for i, v in enumerate(scenario.vehicles):
+        if v.model != "unicycle":  # the planning layer is planar so far (docs/airplane.md)
+            raise ScenarioError(
+                f"{scenario.source}: vehicles[{i}].model: the planners plan unicycle teams only "
+                f"so far, got {v.model!r} (the estimation layer takes it: see the docs page "
+                "'Air vehicles in 3-D')"
+            )
     known = names()
     for name in scenario.planners:
         if name not in _REGISTRY:

@@ -94,7 +94,17 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
         _POSITIVE,
     ),
     KeyDoc(
-        "goal_tolerance", "m", "a vehicle has arrived within this distance of its goal", _POSITIVE
+        "max_pitch",
+        "rad",
+        "pitch limit γ of the airplanes: |climb rate| ≤ speed × sin γ",
+        "a number in (0, π/2)",
+        "0.349 (20°)",
+    ),
+    KeyDoc(
+        "goal_tolerance",
+        "m",
+        "a vehicle has arrived within this distance of its goal (a sphere for an airplane)",
+        _POSITIVE,
     ),
     KeyDoc(
         "min_separation",
@@ -105,8 +115,9 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
     KeyDoc(
         "initial_cov",
         "m², m², rad² per vehicle",
-        "diagonal of the initial estimate covariance P0, 3 values per vehicle",
-        "3N numbers ≥ 0",
+        "diagonal of the initial estimate covariance P0, one value per state entry "
+        "(3 per unicycle; 4 per airplane: m², m², m², rad²)",
+        "numbers ≥ 0, one per state entry",
         "absent: the initial state is known exactly",
     ),
     KeyDoc("noise.sigma_speed", "m/s", "speed odometry noise σv", _SIGMA),
@@ -123,6 +134,13 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
         "noise.sigma_relative_heading",
         "rad",
         'relative heading θj − θi noise of every link, when measurements lists "relative_heading"',
+        _SIGMA,
+    ),
+    KeyDoc("noise.sigma_climb_rate", "m/s", "climb-rate odometry noise of an airplane", _SIGMA),
+    KeyDoc(
+        "noise.sigma_altimeter",
+        "m",
+        'barometric altimeter noise of every airplane, when measurements lists "altimeter"',
         _SIGMA,
     ),
     KeyDoc(
@@ -161,18 +179,33 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
         "the thesis pair",
     ),
     KeyDoc(
+        "vehicles[].model",
+        "",
+        'the vehicle model: "unicycle" or "dubins-airplane" (planning: unicycles only so far)',
+        "a registered model name",
+        '"unicycle"',
+    ),
+    KeyDoc(
         "vehicles[].start",
         "m, m, rad",
-        "start pose [x, y, heading]",
-        "3 finite numbers; in the workspace, outside every obstacle; starts min_separation apart",
+        "start state [x, y, heading] (an airplane: [x, y, z, heading])",
+        "3 (4) finite numbers; in the workspace, outside every obstacle; starts "
+        "min_separation apart",
         "required in each table",
     ),
     KeyDoc(
         "vehicles[].goal",
         "m",
-        "goal position [x, y]",
-        "2 finite numbers; in the workspace, outside every obstacle",
+        "goal position [x, y] (an airplane: [x, y, z], a goal sphere)",
+        "2 (3) finite numbers; in the workspace, outside every obstacle",
         "required in each table",
+    ),
+    KeyDoc(
+        "vehicles[].altitude",
+        "m",
+        "known, fixed altitude of a ground vehicle (the z of its 3-D ranges)",
+        "a finite number; not for an airplane",
+        "0",
     ),
     KeyDoc(
         "links",
@@ -199,8 +232,8 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
     KeyDoc(
         "beacons[].position",
         "m",
-        "beacon position [x, y]",
-        "2 finite numbers; outside every obstacle (may be outside the workspace)",
+        "beacon position [x, y] or [x, y, z] (z default 0)",
+        "2 or 3 finite numbers; outside every obstacle (may be outside the workspace)",
         "required",
     ),
     KeyDoc(
@@ -217,6 +250,13 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
     KeyDoc(
         "workspace.y", "m", "workspace bounds [ymin, ymax] (closed)", "2 finite numbers, min < max"
     ),
+    KeyDoc(
+        "workspace.z",
+        "m",
+        "altitude bounds [zmin, zmax] of the airplanes (closed)",
+        "2 finite numbers, min < max",
+        "`[0, 3000]`",
+    ),
     KeyDoc("obstacles", "", "obstacles; [[obstacles]] tables", "any number", "none"),
     KeyDoc(
         "obstacles[].polygon",
@@ -224,6 +264,13 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
         "vertices [[x, y], ...] of a closed polygon (its boundary is a collision)",
         "≥ 3 vertices; simple, positive area",
         "required",
+    ),
+    KeyDoc(
+        "obstacles[].z",
+        "m",
+        "height range [lo, hi] of a prism over the polygon",
+        "2 finite numbers, lo < hi",
+        "absent: a wall of any height",
     ),
     KeyDoc(
         "planners",

@@ -11,8 +11,7 @@ from dataclasses import asdict
 import numpy as np
 
 from estimation import rollout, workload
-from estimation.layout import state_dim
-from estimation.sensors import COMPONENTS, BeaconRange, PairSensor, SensorSuite
+from estimation.sensors import COMPONENTS, Altimeter, BeaconRange, PairSensor, SensorSuite
 from planner.problem.scenario import Scenario
 from planner.problem.tables import Table
 from planner.problem.trajectory import Trajectory
@@ -29,6 +28,8 @@ def sensor_suite(scenario: Scenario) -> SensorSuite:
       σ = ``noise.sigma_bearing``; likewise ``relative_heading`` (σ =
       ``noise.sigma_relative_heading``), and ``compass`` on every vehicle (σ =
       ``noise.sigma_compass``);
+    * ``altimeter`` on every vehicle with an altitude state (an airplane), σ =
+      ``noise.sigma_altimeter``;
     * one :class:`~estimation.sensors.BeaconRange` per beacon, measured by every
       vehicle up to the beacon's ``max_range`` with its ``sigma_range``.
 
@@ -42,17 +43,25 @@ def sensor_suite(scenario: Scenario) -> SensorSuite:
     pairs = tuple(link.pair for link in links)
     reach = tuple(float(link.max_range) for link in links)  # type: ignore[arg-type]
     sigmas = asdict(n)
-    if not scenario.beacons and all(r == s.max_range for r in reach):
+    team = scenario.team
+    everyone = tuple(range(scenario.n_vehicles))
+    flying = tuple(i for i in everyone if team.has_altitude(i))
+    if Altimeter.name in s.measurements and not flying:
+        raise Table({}, scenario.source).fail(
+            "sensors.measurements", "an altimeter needs a vehicle with an altitude state"
+        )
+    if not scenario.beacons and all(r == s.max_range for r in reach) and scenario.is_planar:
         return SensorSuite.from_names(
             s.measurements, pairs=pairs, max_range=s.max_range, sigmas=sigmas
         )
-    everyone = tuple(range(scenario.n_vehicles))
     pair_rows = []
     for m in s.measurements:
         kind = COMPONENTS[m]
         sigma = sigmas[kind.scenario_sigma]
         if issubclass(kind, PairSensor):
             pair_rows.append(kind(sigma, pairs, max_range=reach))
+        elif kind is Altimeter:  # carried by the vehicles whose altitude is a state
+            pair_rows.append(kind(sigma, flying))
         else:
             pair_rows.append(kind(sigma, everyone))
     beacon_rows = [
@@ -75,7 +84,7 @@ def check_workload(scenario: Scenario) -> None:
         Naming ``beacons`` (with the most beacons that fit) when the scenario has
         beacons, ``horizon`` otherwise.
     """
-    n, steps = state_dim(scenario.n_vehicles), scenario.horizon_steps
+    n, steps = scenario.team.state_dim, scenario.horizon_steps
     rows = sensor_suite(scenario).dim
     cost = workload.run_operations(n, rows, steps)
     if cost <= workload.MAX_RUN_OPERATIONS:
@@ -106,10 +115,12 @@ def check_workload(scenario: Scenario) -> None:
 
 def filter_config(scenario: Scenario) -> rollout.FilterConfig:
     """The filter's clock, odometry noise Σu (2N × 2N) and :func:`sensor_suite` for ``scenario``."""
+    team = scenario.team
     return rollout.FilterConfig(
         dt=scenario.dt,
-        control_cov=scenario.noise.control_cov(scenario.n_vehicles),
+        control_cov=scenario.noise.control_cov(team),
         sensors=sensor_suite(scenario),
+        team=team,
         filter=scenario.filter_kind,
     )
 

@@ -50,6 +50,16 @@ class OverrideError(ScenarioError):
     """A dotted override key that does not name a place in the scenario mapping."""
 
 
+def _vehicle(v) -> dict[str, Any]:
+    """One ``[[vehicles]]`` table: ``model`` and ``altitude`` only where not the default."""
+    out: dict[str, Any] = {"start": list(v.start), "goal": list(v.goal)}
+    if v.model != "unicycle":
+        out["model"] = v.model
+    if v.altitude != 0.0:
+        out["altitude"] = v.altitude
+    return out
+
+
 def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
     """The TOML-shaped mapping of ``scenario``, every field written (defaults included).
 
@@ -76,9 +86,12 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         "min_separation": s.min_separation,
         "noise": asdict(s.noise),
         "sensors": {"measurements": list(s.sensors.measurements), "max_range": s.sensors.max_range},
-        "vehicles": [{"start": list(v.start), "goal": list(v.goal)} for v in s.vehicles],
+        "vehicles": [_vehicle(v) for v in s.vehicles],
         "workspace": {"x": list(s.workspace[0]), "y": list(s.workspace[1])},
     }
+    if not s.is_planar:  # the 3-D keys, written for a team with airplanes
+        out["max_pitch"] = s.max_pitch
+        out["workspace"]["z"] = list(s.altitude_range)
     if s.links:
         out["links"] = [
             {"pair": [i + 1, j + 1]} | ({} if k.max_range is None else {"max_range": k.max_range})
@@ -91,7 +104,11 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
             for b in s.beacons
         ]
     if s.obstacles:
-        out["obstacles"] = [{"polygon": [list(p) for p in poly]} for poly in s.obstacles]
+        heights = s.obstacle_heights or (None,) * len(s.obstacles)
+        out["obstacles"] = [
+            {"polygon": [list(p) for p in poly]} | ({} if z is None else {"z": list(z)})
+            for poly, z in zip(s.obstacles, heights, strict=True)
+        ]
     if s.initial_cov is not None:
         out["initial_cov"] = list(s.initial_cov)
     if s.filter_kind != "ekf":

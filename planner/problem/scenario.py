@@ -39,8 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from estimation import filters
-from estimation.layout import STATE_PER_VEHICLE, join_state, state_dim
+from estimation import filters, models
 from estimation.sensors import COMPONENTS
 from planner.problem.geometry import FreeSpace
 from planner.problem.tables import ScenarioError, Table, read_toml
@@ -93,6 +92,10 @@ class Noise:
         Compass (absolute heading) noise [rad], when ``measurements`` lists ``"compass"``.
     sigma_relative_heading : float
         Relative heading noise [rad], when ``measurements`` lists ``"relative_heading"``.
+    sigma_climb_rate : float
+        Climb-rate odometry noise of an airplane [m/s].
+    sigma_altimeter : float
+        Barometric altimeter noise [m], when ``measurements`` lists ``"altimeter"``.
     """
 
     sigma_speed: float = 0.5
@@ -101,9 +104,18 @@ class Noise:
     sigma_bearing: float = 0.01
     sigma_compass: float = 0.01
     sigma_relative_heading: float = 0.01
+    sigma_climb_rate: float = 0.1
+    sigma_altimeter: float = 2.0
 
-    def control_cov(self, n_vehicles: int) -> np.ndarray:
-        """Odometry covariance Σu = diag(σv², σω², …, σv², σω²), shape (2N, 2N)."""
+    def control_cov(self, n_vehicles: int | models.Team) -> np.ndarray:
+        """Odometry covariance Σu, diagonal, one σ² per control.
+
+        For N unicycles ``diag(σv², σω², …, σv², σω²)``, shape (2N, 2N); for a
+        :class:`~estimation.models.Team`, each control's sigma is the ``[noise]``
+        key its model names (:attr:`~estimation.models.VehicleModel.noise_keys`).
+        """
+        if isinstance(n_vehicles, models.Team):
+            return np.diag([getattr(self, k) ** 2 for k in n_vehicles.noise_keys()])
         return np.diag([self.sigma_speed**2, self.sigma_turn_rate**2] * n_vehicles)
 
 
@@ -130,10 +142,26 @@ class Sensors:
 
 @dataclass(frozen=True)
 class Vehicle:
-    """Start pose ``(x [m], y [m], heading [rad])`` and goal position ``(x [m], y [m])``."""
+    """One vehicle: its model, start state and goal position.
 
-    start: tuple[float, float, float]
-    goal: tuple[float, float]
+    Attributes
+    ----------
+    start : tuple of float
+        Start state in its model's order: ``(x, y, θ)`` [m, m, rad] for the
+        unicycle, ``(x, y, z, ψ)`` [m, m, m, rad] for the ``dubins-airplane``.
+    goal : tuple of float
+        Goal position: ``(x, y)`` [m], or ``(x, y, z)`` for a model with an altitude.
+    model : str
+        Registered vehicle model (``estimation.models``), default ``"unicycle"``.
+    altitude : float
+        Known, fixed altitude of a vehicle whose model has none (a ground
+        vehicle) [m], the z of its 3-D ranges; default 0.
+    """
+
+    start: tuple[float, ...]
+    goal: tuple[float, ...]
+    model: str = "unicycle"
+    altitude: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,21 +192,46 @@ class Beacon:
 
     Attributes
     ----------
-    position : (float, float)
-        ``(x [m], y [m])``.
+    position : (float, float) or (float, float, float)
+        ``(x [m], y [m])`` or ``(x, y, z)`` (z default 0).
     max_range : float
-        A vehicle hears the beacon while within this distance [m].
+        A vehicle hears the beacon while within this (3-D) distance [m].
     sigma_range : float
         Range noise standard deviation [m].
     """
 
-    position: tuple[float, float]
+    position: tuple[float, ...]
     max_range: float
     sigma_range: float
 
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _check_vehicle(t: Table, v: Vehicle) -> None:
+    """A vehicle's model is registered and its start and goal have that model's sizes."""
+    try:
+        model = models.model_class(v.model) if isinstance(v.model, str) else None
+    except ValueError as err:
+        raise t.fail("model", str(err)) from None
+    if model is None:
+        raise t.fail("model", f"expected a vehicle model name, got {v.model!r}")
+    names = ", ".join(model.state_names)
+    if len(v.start) != model.state_dim():
+        raise t.fail(
+            "start",
+            f"expected {model.state_dim()} numbers [{names}] for a {model.name}, "
+            f"got {len(v.start)}",
+        )
+    pos = len(model.position)
+    if len(v.goal) != pos:
+        want = "[x, y, z]" if pos == 3 else "[x, y]"
+        raise t.fail("goal", f"expected {pos} numbers {want} for a {model.name}, got {len(v.goal)}")
+    if pos == 3 and v.altitude != 0.0:
+        raise t.fail(
+            "altitude", f"a {model.name} has its altitude in its state (start z), not a key"
+        )
 
 
 @dataclass(frozen=True)
@@ -217,9 +270,16 @@ class Scenario:
     obstacles : tuple
         Polygons, each a tuple of ``(x, y)`` vertices [m].
     initial_cov : tuple or None
-        Diagonal of the initial estimate covariance (3 values per vehicle,
-        [m², m², rad², ...]);
+        Diagonal of the initial estimate covariance (one value per state entry:
+        3 per unicycle [m², m², rad²], 4 per airplane [m², m², m², rad²]);
         ``None`` means the initial state is known exactly.
+    max_pitch : float
+        Pitch limit γ_max of the airplanes [rad]: ``|ż| ≤ speed · sin γ_max``.
+    altitude_range : (float, float)
+        ``[zmin, zmax]`` of the workspace for the airplanes [m] (``workspace.z``).
+    obstacle_heights : tuple
+        Per obstacle, ``None`` (an infinitely tall wall) or ``(zlo, zhi)`` [m]: a
+        prism over its polygon (``[[obstacles]] z``); ``()``: every obstacle a wall.
     filter_kind : str
         The registered filter every engine runs (``[filter] kind``, default ``"ekf"``).
     planners : dict
@@ -252,11 +312,15 @@ class Scenario:
     source: str = "preset:thesis"
     links: tuple[Link, ...] = ()
     beacons: tuple[Beacon, ...] = ()
+    max_pitch: float = float(np.deg2rad(20.0))
+    altitude_range: tuple[float, float] = (0.0, 3000.0)
+    obstacle_heights: tuple[tuple[float, float] | None, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
         object.__setattr__(self, "links", tuple(self.links))
         object.__setattr__(self, "beacons", tuple(self.beacons))
+        object.__setattr__(self, "obstacle_heights", tuple(self.obstacle_heights))
         where = Table({}, self.source)
         n = len(self.vehicles)
         if not MIN_VEHICLES <= n <= MAX_VEHICLES:
@@ -264,11 +328,21 @@ class Scenario:
                 "vehicles",
                 f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {n}",
             )
+        for i, v in enumerate(self.vehicles):
+            _check_vehicle(Table({}, self.source, f"vehicles[{i}]"), v)
+        if self.obstacle_heights and len(self.obstacle_heights) != len(self.obstacles):
+            raise where.fail(
+                "obstacles",
+                f"expected one height range per obstacle ({len(self.obstacles)}), "
+                f"got {len(self.obstacle_heights)}",
+            )
+        dim = self.team.state_dim
         cov = self.initial_cov
-        if cov is not None and len(cov) != state_dim(n):
+        if cov is not None and len(cov) != dim:
+            sizes = "+".join(str(m.state_dim()) for m in self.team.models)
             raise where.fail(
                 "initial_cov",
-                f"expected {state_dim(n)} variances (3 per vehicle of {n}), got {len(cov)}",
+                f"expected {dim} variances (one per state entry, {sizes}), got {len(cov)}",
             )
         seen: dict[tuple[int, int], int] = {}
         for what, items, cls in (("links", self.links, Link), ("beacons", self.beacons, Beacon)):
@@ -303,7 +377,8 @@ class Scenario:
                 self.source,
                 f"beacons[{k}]",
             )
-            t.vector_value(list(beacon.position), "position", 2)
+            p = list(beacon.position)
+            t.vector_value(p, "position", 3 if len(p) == 3 else 2)
             t.number("max_range", 0.0, positive=True)
             t.sigma("sigma_range", 0.0)
 
@@ -333,19 +408,38 @@ class Scenario:
         return len(self.vehicles)
 
     @property
+    def team(self) -> models.Team:
+        """The vehicles' models and known altitudes, in order (:class:`estimation.models.Team`)."""
+        return models.Team(
+            tuple(models.model_class(v.model) for v in self.vehicles),
+            tuple(v.altitude for v in self.vehicles),
+        )
+
+    @property
+    def is_planar(self) -> bool:
+        """Every vehicle is a unicycle (the team the planners handle today)."""
+        return all(v.model == "unicycle" for v in self.vehicles)
+
+    @property
     def start_state(self) -> np.ndarray:
-        """Joint start state ``[x1, y1, θ1, …, xN, yN, θN]``, shape (3N,)."""
-        return join_state(np.array([v.start for v in self.vehicles], dtype=float))
+        """Joint start state, the vehicles' start blocks in order, shape (n,)."""
+        return np.concatenate([np.asarray(v.start, dtype=float) for v in self.vehicles])
 
     @property
     def goals(self) -> np.ndarray:
-        """Goal positions, shape (N, 2) [m]."""
-        return np.array([v.goal for v in self.vehicles], dtype=float)
+        """Horizontal goal positions ``(x, y)``, shape (N, 2) [m]."""
+        return np.array([v.goal[:2] for v in self.vehicles], dtype=float)
+
+    def goal_points(self) -> np.ndarray:
+        """Goal points in 3-D, shape (N, 3) [m]: a ground vehicle's at its known altitude."""
+        return np.array(
+            [(*v.goal[:2], v.goal[2] if len(v.goal) > 2 else v.altitude) for v in self.vehicles]
+        )
 
     def initial_covariance(self) -> np.ndarray:
-        """Initial estimate covariance P0, shape (3N, 3N); zeros when the start is known."""
+        """Initial estimate covariance P0, shape (n, n); zeros when the start is known."""
         if self.initial_cov is None:
-            n = state_dim(self.n_vehicles)
+            n = self.team.state_dim
             return np.zeros((n, n))
         return np.diag(np.asarray(self.initial_cov, dtype=float))
 
@@ -372,7 +466,7 @@ _TABLES = (
     "planners",
     "filter",
 )
-_TOP_KEYS = ("name", *_SCALARS, *_TABLES)
+_TOP_KEYS = ("name", *_SCALARS, "max_pitch", *_TABLES)
 
 
 def _field_names(cls: type) -> tuple[str, ...]:
@@ -403,6 +497,11 @@ def read_top(top: Table) -> dict[str, Any]:
         )
     if abs(steps - round(steps)) > 1e-6 * steps:
         raise top.fail("horizon", f"expected a whole number of dt steps, got {steps:.6g}")
+    out["max_pitch"] = top.number("max_pitch", default.max_pitch, positive=True)
+    if not out["max_pitch"] < math.pi / 2:
+        raise top.fail(
+            "max_pitch", f"expected a pitch limit in (0, π/2) [rad], got {out['max_pitch']!r}"
+        )
     # One step must not jump across a goal disk: goals are checked at the samples.
     # (speed = 1e6 flew the 4000 m leg in one step, and the covariance of a single
     # step of odometry is singular: the NEES failed with "Singular matrix".)
@@ -458,10 +557,16 @@ def read_vehicles(top: Table) -> tuple[Vehicle, ...]:
         )
     out = []
     for v in top.tables("vehicles", _field_names(Vehicle)):
+        name = v.string("model", "unicycle", models.model_names())
+        model = models.model_class(name)
+        if "altitude" in v and len(model.position) == 3:
+            raise v.fail("altitude", f"a {name} has its altitude in its state (start z), not a key")
         out.append(
             Vehicle(
-                start=v.vector_value(v.require("start"), "start", STATE_PER_VEHICLE),
-                goal=v.vector_value(v.require("goal"), "goal", 2),
+                start=v.vector_value(v.require("start"), "start", model.state_dim()),
+                goal=v.vector_value(v.require("goal"), "goal", len(model.position)),
+                model=name,
+                altitude=v.number("altitude", 0.0) if "altitude" in v else 0.0,
             )
         )
     return tuple(out)
@@ -493,7 +598,7 @@ def read_beacons(top: Table) -> tuple[Beacon, ...]:
             t.require(key)
         out.append(
             Beacon(
-                position=t.vector("position", (), 2),
+                position=t.vector("position", (), _beacon_length(t)),
                 max_range=t.number("max_range", math.nan),
                 sigma_range=t.sigma("sigma_range", math.nan),
             )
@@ -501,15 +606,39 @@ def read_beacons(top: Table) -> tuple[Beacon, ...]:
     return tuple(out)
 
 
-def read_workspace(table: Table) -> tuple[tuple[float, float], tuple[float, float]]:
-    """``[workspace]``: ``x = [min, max]`` and ``y = [min, max]`` [m], min < max."""
+def _beacon_length(t: Table) -> int:
+    """A beacon position has 2 numbers ``[x, y]`` or 3 ``[x, y, z]``."""
+    p = t.data.get("position")
+    return 3 if isinstance(p, list) and len(p) == 3 else 2
+
+
+def read_workspace(table: Table) -> tuple[tuple[float, float], ...]:
+    """``[workspace]``: ``x``, ``y`` and (airplanes) ``z`` as ``[min, max]`` [m], min < max.
+
+    Returns the x and y bounds, then the z bounds.
+    """
     bounds = []
-    for axis, default in zip(("x", "y"), Scenario().workspace, strict=True):
-        lo, hi = table.vector(axis, default, 2)
+    default = Scenario()
+    for axis, d in zip(("x", "y", "z"), (*default.workspace, default.altitude_range), strict=True):
+        lo, hi = table.vector(axis, d, 2)
         if lo >= hi:
             raise table.fail(axis, f"expected [min, max] with min < max, got {[lo, hi]}")
         bounds.append((lo, hi))
-    return bounds[0], bounds[1]
+    return tuple(bounds)
+
+
+def read_obstacle_heights(top: Table) -> tuple[tuple[float, float] | None, ...]:
+    """``[[obstacles]] z = [lo, hi]`` [m] of each obstacle (a prism); ``None``: a wall."""
+    out: list[tuple[float, float] | None] = []
+    for ob in top.tables("obstacles", ("polygon", "z")):
+        if "z" not in ob:
+            out.append(None)
+            continue
+        lo, hi = ob.vector("z", (), 2)
+        if lo >= hi:
+            raise ob.fail("z", f"expected [lo, hi] with lo < hi, got {[lo, hi]}")
+        out.append((lo, hi))
+    return tuple(out) if any(h is not None for h in out) else ()
 
 
 def read_obstacles(top: Table) -> tuple[tuple[tuple[float, float], ...], ...]:
@@ -517,7 +646,7 @@ def read_obstacles(top: Table) -> tuple[tuple[tuple[float, float], ...], ...]:
     from shapely.geometry import Polygon
 
     polygons = []
-    for ob in top.tables("obstacles", ("polygon",)):
+    for ob in top.tables("obstacles", ("polygon", "z")):
         poly = ob.data.get("polygon")
         if not isinstance(poly, list) or len(poly) < 3:
             raise ob.fail("polygon", f"expected at least 3 [x, y] vertices, got {poly!r}")
@@ -529,11 +658,11 @@ def read_obstacles(top: Table) -> tuple[tuple[tuple[float, float], ...], ...]:
     return tuple(polygons)
 
 
-def read_initial_cov(top: Table, n_vehicles: int) -> tuple[float, ...] | None:
-    """``initial_cov``: the diagonal of P0, 3 non-negative variances per vehicle."""
+def read_initial_cov(top: Table, vehicles: tuple[Vehicle, ...]) -> tuple[float, ...] | None:
+    """``initial_cov``: the diagonal of P0, one non-negative variance per state entry."""
     if "initial_cov" not in top:
         return None
-    n = state_dim(n_vehicles)
+    n = sum(models.model_class(v.model).state_dim() for v in vehicles)
     cov = top.vector("initial_cov", (), n)
     if any(c < 0 for c in cov):
         raise top.fail("initial_cov", f"expected {n} non-negative variances, got {list(cov)}")
@@ -561,6 +690,7 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     """
     top = Table.of(data, source, "", _TOP_KEYS)
     vehicles = read_vehicles(top)
+    x, y, z = read_workspace(top.table("workspace", ("x", "y", "z")))
     scenario = Scenario(
         **read_top(top),
         noise=read_noise(top.table("noise", _field_names(Noise))),
@@ -568,9 +698,11 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         vehicles=vehicles,
         links=read_links(top),
         beacons=read_beacons(top),
-        workspace=read_workspace(top.table("workspace", ("x", "y"))),
+        workspace=(x, y),
+        altitude_range=z,
         obstacles=read_obstacles(top),
-        initial_cov=read_initial_cov(top, len(vehicles)),
+        obstacle_heights=read_obstacle_heights(top),
+        initial_cov=read_initial_cov(top, vehicles),
         planners=read_planners(top),
         filter_kind=read_filter(top.table("filter", ("kind",))),
         source=source,
@@ -603,12 +735,16 @@ def check_geometry(scenario: Scenario) -> None:
     """
     r = Table({}, scenario.source)
     free = FreeSpace(scenario)
+    zlo, zhi = scenario.altitude_range
     for i, v in enumerate(scenario.vehicles):
-        for what, xy in (("start", v.start[:2]), ("goal", v.goal)):
+        for what, p in (("start", v.start), ("goal", v.goal)):
             key = f"vehicles[{i}].{what}"
+            xy = p[:2]
             where = f"({xy[0]:g}, {xy[1]:g})"
             if not free.in_workspace(np.asarray(xy)):
                 raise r.fail(key, f"{where} is outside the workspace")
+            if len(models.model_class(v.model).position) == 3 and not zlo <= p[2] <= zhi:
+                raise r.fail(key, f"z = {p[2]:g} m is outside workspace.z [{zlo:g}, {zhi:g}]")
             hits = np.flatnonzero(free.obstacle_contacts(np.asarray(xy)))
             if len(hits):
                 raise r.fail(key, f"{where} is inside obstacles[{hits[0]}]")
@@ -667,13 +803,22 @@ def noise_limits(scenario: Scenario) -> list[tuple[str, float, float, str]]:
         ("noise.sigma_bearing", noise.sigma_bearing, math.pi,
          "a bearing noise beyond π rad measures nothing"),
     ]  # fmt: skip
+    if not scenario.is_planar:
+        height = scenario.altitude_range[1] - scenario.altitude_range[0]
+        out += [
+            ("noise.sigma_climb_rate", noise.sigma_climb_rate, height / root,
+             f"{drift} stays within the workspace height {height:.4g} m"),
+            ("noise.sigma_altimeter", noise.sigma_altimeter, height,
+             f"an altimeter noise beyond the workspace height {height:.4g} m measures nothing"),
+        ]  # fmt: skip
     out += [
         (f"beacons[{k}].sigma_range", b.sigma_range, span,
          f"a range noise beyond the workspace diagonal {span:.4g} m measures nothing")
         for k, b in enumerate(scenario.beacons)
     ]  # fmt: skip
+    angles = scenario.team.angle_mask()
     for i, var in enumerate(scenario.initial_cov or ()):
-        heading = i % STATE_PER_VEHICLE == 2
+        heading = bool(angles[i])
         out.append(
             (f"initial_cov[{i}]", var, math.pi**2 if heading else span**2,
              "a heading variance within π² rad²" if heading
@@ -713,7 +858,7 @@ def check_deadline(scenario: Scenario) -> None:
         Naming ``horizon`` and the first vehicle that cannot make it.
     """
     starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
-    gaps = np.hypot(*(scenario.goals - starts).T)
+    gaps = np.hypot(*(scenario.goals - starts).T)  # horizontal: speed is the horizontal speed
     for i, gap in enumerate(gaps):
         need = max(gap - scenario.goal_tolerance, 0.0) / scenario.speed
         if need > scenario.horizon:

@@ -161,7 +161,7 @@ BAD = {
     "unknown-top": ("colour = 'red'", "colour", "unknown key"),
     "unknown-noise": ("[noise]\nsigma_spd = 1.0", "noise.sigma_spd", "unknown key"),
     "unknown-sensors": ("[sensors]\nrange = 3.0", "sensors.range", "unknown key"),
-    "unknown-workspace": ("[workspace]\nz = [0.0, 1.0]", "workspace.z", "unknown key"),
+    "unknown-workspace": ("[workspace]\nw = [0.0, 1.0]", "workspace.w", "unknown key"),
     "unknown-vehicle": (
         VEHICLES.replace("goal = [4000.0, 300.0]", "goal = [4000.0, 300.0]\nspeed = 3.0"),
         "vehicles[1].speed",
