@@ -12,7 +12,13 @@ checker.  The rule is:
   ``‖p_j − p_i‖ ≥ min_separation``; exactly ``min_separation`` apart is allowed.
 
 Batched over any leading axes: a position array ``(..., 2)`` gives a bool array
-``(...)``, a joint array ``(..., N, 2)`` of N vehicles gives ``(...)``.  The
+``(...)``, a joint array ``(..., N, 2)`` of N vehicles gives ``(...)``.
+
+In 3-D (positions ``(..., 3)``, a team with airplanes) the same rules hold with
+3-D distance for the separation; an obstacle with a height range
+(``obstacle_heights``, a prism) is touched only by a point whose z lies in its
+closed range, one without (a wall) at any z; and an airplane keeps
+``zmin ≤ z ≤ zmax`` (``workspace.z``; a ground vehicle sits at its known altitude).  The
 queries behind the verdicts (which obstacle, which pair, at which step) are
 public, so that reports name what was broken.
 """
@@ -86,11 +92,16 @@ class FreeSpace:
         (polygons of ``(x, y)`` vertices [m]) and ``min_separation`` [m].
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, team=None) -> None:
         (self.xmin, self.xmax), (self.ymin, self.ymax) = scenario.workspace
+        self.zmin, self.zmax = scenario.altitude_range
         self.min_separation = float(scenario.min_separation)
         self._polygons = np.array([Polygon(p) for p in scenario.obstacles], dtype=object)
         shapely.prepare(self._polygons)
+        heights = scenario.obstacle_heights or (None,) * len(scenario.obstacles)
+        self._heights = tuple(heights)
+        team = scenario.team if team is None else team
+        self._flying = tuple(team.has_altitude(i) for i in range(team.size))
 
     @property
     def n_obstacles(self) -> int:
@@ -110,12 +121,17 @@ class FreeSpace:
         out = np.zeros((*xy.shape[:-1], self.n_obstacles), dtype=bool)
         for j, poly in enumerate(self._polygons):
             out[..., j] = shapely.intersects_xy(poly, xy[..., 0], xy[..., 1])
+            z = self._heights[j]
+            if z is not None and xy.shape[-1] == 3:  # a prism: only within its heights
+                out[..., j] &= (xy[..., 2] >= z[0]) & (xy[..., 2] <= z[1])
         return out
 
     def in_free_space(self, xy: np.ndarray) -> np.ndarray:
         """Points in the workspace touching no obstacle; ``xy`` (..., 2) → bool (...)."""
         xy = np.asarray(xy, dtype=float)
         ok = self.in_workspace(xy)
+        if xy.shape[-1] == 3:
+            return ok & ~self.obstacle_contacts(xy).any(axis=-1)
         for poly in self._polygons:
             ok &= ~shapely.intersects_xy(poly, xy[..., 0], xy[..., 1])
         return ok
@@ -127,7 +143,7 @@ class FreeSpace:
         return tuple((i, j) for i in range(n_vehicles) for j in range(i + 1, n_vehicles))
 
     def separations(self, positions: np.ndarray) -> np.ndarray:
-        """Distances ``‖p_j − p_i‖`` of every pair; ``positions`` (..., N, 2) → (..., P) [m]."""
+        """Distances ``‖p_j − p_i‖`` of every pair; ``positions`` (..., N, 2 or 3) → (..., P) [m]."""
         p = np.asarray(positions, dtype=float)
         n = p.shape[-2]
         if n < 2:
@@ -135,6 +151,8 @@ class FreeSpace:
         # Block i holds p_j − p_i for j > i; the blocks in order are the order of pairs().
         blocks = [p[..., i + 1 :, :] - p[..., i : i + 1, :] for i in range(n - 1)]
         d = blocks[0] if n == 2 else np.concatenate(blocks, axis=-2)
+        if p.shape[-1] == 3:
+            return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2)
         return np.hypot(d[..., 0], d[..., 1])
 
     def valid(self, positions: np.ndarray) -> np.ndarray:
@@ -149,7 +167,7 @@ class FreeSpace:
 
         Parameters
         ----------
-        path : ndarray, shape (K+1, N, 2)
+        path : ndarray, shape (K+1, N, 2) or (K+1, N, 3)
             Positions of N vehicles at K+1 steps [m].
 
         Returns
@@ -162,6 +180,8 @@ class FreeSpace:
         out: list[Violation] = []
         for v in range(p.shape[1]):
             outside = ~self.in_workspace(p[:, v])
+            if p.shape[-1] == 3 and v < len(self._flying) and self._flying[v]:
+                outside |= (p[:, v, 2] < self.zmin) | (p[:, v, 2] > self.zmax)
             if outside.any():
                 out.append(Violation("workspace", (v,), int(np.argmax(outside))))
             hits = self.obstacle_contacts(p[:, v])

@@ -6,6 +6,11 @@ commanded controls ``U`` (K, 2N) ``[v1, ω1, …, vN, ωN]`` held over ``[t_k, t
 (the layout of :mod:`estimation.layout`), such that
 ``X[k+1] = team_step(X[k], U[k], dt)`` exactly (thesis eq. 3.11).  A vehicle that
 arrives first holds still (zero speed and turn rate) until the last arrives.
+
+A team with airplanes (``team``, an :class:`estimation.models.Team`) has its
+per-vehicle blocks instead: an airplane's state ``[x, y, z, ψ]`` and control
+``[v, ω, ż]`` (:mod:`estimation.models.airplane`); its positions are 3-D, and a
+ground vehicle's position is then given at its known altitude.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation import layout
-from estimation.models import team_step
+from estimation.models import Team, team_step
 from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
 
@@ -47,6 +52,8 @@ class Trajectory:
         Step at which each vehicle reaches its end point (≤ K), N values.
     planner : str
         Name of the planner that produced it.
+    team : Team or None
+        The vehicles; ``None``: all unicycles (``states`` (K+1, 3N)).
     """
 
     dt: float
@@ -54,6 +61,7 @@ class Trajectory:
     controls: np.ndarray
     arrival_step: tuple[int, ...]
     planner: str = ""
+    team: Team | None = None
 
     def __post_init__(self) -> None:
         dt = self.dt
@@ -64,14 +72,25 @@ class Trajectory:
         # Copies: freezing below must not make the caller's arrays read-only.
         X = np.array(self.states, dtype=float)
         U = np.array(self.controls, dtype=float)
-        per = layout.STATE_PER_VEHICLE
-        if X.ndim != 2 or X.shape[1] < per or X.shape[1] % per or X.shape[0] < 2:
-            raise TrajectoryError(f"expected states with shape (K+1, 3N), K ≥ 1, got {X.shape}")
-        n = layout.vehicles_of(X)
-        if U.shape != (X.shape[0] - 1, layout.control_dim(n)):
+        team = self.team
+        if team is not None and not isinstance(team, Team):
+            raise TrajectoryError(f"expected team as an estimation.models.Team, got {team!r}")
+        if team is None:
+            per = layout.STATE_PER_VEHICLE
+            if X.ndim != 2 or X.shape[1] < per or X.shape[1] % per or X.shape[0] < 2:
+                raise TrajectoryError(
+                    f"expected states with shape (K+1, 3N), K ≥ 1, got {X.shape}"
+                )
+            n, nu = layout.vehicles_of(X), layout.control_dim(layout.vehicles_of(X))
+        else:
+            if X.ndim != 2 or X.shape[1] != team.state_dim or X.shape[0] < 2:
+                raise TrajectoryError(
+                    f"expected states with shape (K+1, {team.state_dim}), K ≥ 1, got {X.shape}"
+                )
+            n, nu = team.size, team.control_dim
+        if U.shape != (X.shape[0] - 1, nu):
             raise TrajectoryError(
-                f"expected controls with shape {(X.shape[0] - 1, layout.control_dim(n))}, "
-                f"got {U.shape}"
+                f"expected controls with shape {(X.shape[0] - 1, nu)}, got {U.shape}"
             )
         arrival = self.arrival_step
         if isinstance(arrival, str | bytes) or not hasattr(arrival, "__len__"):
@@ -129,13 +148,37 @@ class Trajectory:
         """Every vehicle arrives by the scenario horizon (to within half a step)."""
         return max(self.arrival_time) <= scenario.horizon + 0.5 * self.dt
 
+    @property
+    def vehicles(self) -> Team:
+        """The team (all unicycles when ``team`` is ``None``)."""
+        return Team.uniform(self.n_vehicles) if self.team is None else self.team
+
+    @property
+    def is_planar(self) -> bool:
+        """Every vehicle's position is 2-D (no airplane)."""
+        return not any(self.vehicles.has_altitude(i) for i in range(self.n_vehicles))
+
     def joint_positions(self) -> np.ndarray:
-        """Nominal positions of every vehicle, shape (K+1, N, 2) [m]."""
-        return layout.positions(self.states)
+        """Nominal positions of every vehicle, shape (K+1, N, 2) [m], or (K+1, N, 3) in 3-D.
+
+        In 3-D (a team with an airplane) a ground vehicle's z is its known altitude.
+        """
+        if self.is_planar:
+            return layout.positions(self.states)
+        team = self.vehicles
+        out = np.empty((self.steps + 1, self.n_vehicles, 3))
+        for i in range(self.n_vehicles):
+            out[:, i, :2] = self.states[:, list(team.position_idx(i))[:2]]
+            out[:, i, 2] = (
+                self.states[:, team.position_idx(i)[2]]
+                if team.has_altitude(i)
+                else team.altitudes[i]
+            )
+        return out
 
     def positions(self, vehicle: int) -> np.ndarray:
-        """Nominal positions of one vehicle, shape (K+1, 2) [m]."""
-        return self.states[:, layout.position_idx(self.n_vehicles)[vehicle]]
+        """Nominal positions of one vehicle, shape (K+1, 2) [m] (3 columns for an airplane)."""
+        return self.states[:, list(self.vehicles.position_idx(vehicle))]
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -145,6 +188,7 @@ class Trajectory:
         paths: tuple[np.ndarray, ...],
         planner: str = "",
         headings: tuple[float, ...] | None = None,
+        team: Team | None = None,
     ) -> Trajectory:
         """Build a trajectory from each vehicle's positions at successive steps.
 
@@ -165,6 +209,10 @@ class Trajectory:
         headings : tuple of N float, optional
             Start headings [rad]: the heading of a vehicle that never moves
             (default 0); a moving vehicle's headings are its chords'.
+        team : Team, optional
+            The vehicles (default all unicycles).  An airplane's path has three
+            columns ``(x, y, z)``: its speed and heading are those of the
+            horizontal chord, its climb rate ``Δz / dt``.
         """
         arrival = tuple(len(p) - 1 for p in paths)
         if min(arrival) < 0 or max(arrival) < 1:
@@ -175,13 +223,23 @@ class Trajectory:
         if headings is not None and len(headings) != len(paths):
             raise TrajectoryError(f"expected {len(paths)} start headings, got {len(headings)}")
         K = max(arrival)
-        X = np.zeros((K + 1, layout.state_dim(len(paths))))
-        U = np.zeros((K, layout.control_dim(len(paths))))
-        speed, turn = layout.speed_idx(len(paths)), layout.turn_rate_idx(len(paths))
+        planar = team is None
+        team = Team.uniform(len(paths)) if team is None else team
+        if team.size != len(paths):
+            raise TrajectoryError(f"expected {team.size} paths for the team, got {len(paths)}")
+        X = np.zeros((K + 1, team.state_dim))
+        U = np.zeros((K, team.control_dim))
+        soff, coff = team.state_offsets, team.control_offsets
+        speed, turn = coff, coff + 1  # speed and turn rate: every model's first two controls
         for i, p in enumerate(paths):
             p = np.asarray(p, dtype=float)
+            dims = len(team.position_idx(i))
+            if p.ndim != 2 or p.shape[1] != dims:
+                raise TrajectoryError(
+                    f"expected vehicle {i + 1}'s path with {dims} columns, got shape {p.shape}"
+                )
             n = arrival[i]
-            d = np.diff(p, axis=0)
+            d = np.diff(p[:, :2], axis=0)
             chord = np.hypot(d[:, 0], d[:, 1])
             heading = np.arctan2(d[:, 1], d[:, 0])
             # A zero-length chord has no direction: keep the previous heading (a
@@ -195,16 +253,27 @@ class Trajectory:
             heading = np.unwrap(heading)
             # θ_0..θ_n: the last chord's heading held at arrival; at rest from step 0
             theta = np.concatenate([heading, heading[-1:]]) if n else np.array([rest])
-            pose = layout.pose_slice(i)
-            X[: n + 1, pose] = np.column_stack([p, theta])
+            a = int(soff[i])
+            pose = slice(a, a + team.models[i].state_dim())
+            X[: n + 1, [a + q for q in team.models[i].position]] = p
+            X[: n + 1, team.heading_idx(i)] = theta
             X[n + 1 :, pose] = X[n, pose]
             U[:n, speed[i]] = chord / dt
             U[:n, turn[i]] = np.diff(theta) / dt
+            if dims == 3:  # the climb rate: the model's third control
+                U[:n, coff[i] + 2] = np.diff(p[:, 2]) / dt
         # Re-integrate so X[k+1] = f(X[k], U[k]) holds to round-off exactly.
         Xi = X.copy()
         for k in range(K):
-            Xi[k + 1] = team_step(Xi[k], U[k], dt)
-        return cls(dt=dt, states=Xi, controls=U, arrival_step=arrival, planner=planner)
+            Xi[k + 1] = team_step(Xi[k], U[k], dt, team)
+        return cls(
+            dt=dt,
+            states=Xi,
+            controls=U,
+            arrival_step=arrival,
+            planner=planner,
+            team=None if planar else team,
+        )
 
     # ------------------------------------------------------------------ checks
     def check_fits(self, scenario: Scenario) -> None:
@@ -228,27 +297,39 @@ class Trajectory:
         of ``X[k]`` under ``U[k]``.  Whether it ends in the goal disks is
         :meth:`goal_misses`.
         """
-        out = [str(v) for v in FreeSpace(scenario).violations(self.joint_positions())]
+        free = FreeSpace(scenario, self.vehicles)
+        out = [str(v) for v in free.violations(self.joint_positions())]
         X, U = self.states, self.controls
-        speed, turn = layout.speed_idx(self.n_vehicles), layout.turn_rate_idx(self.n_vehicles)
+        team = self.vehicles
+        coff = team.control_offsets
         for i in range(self.n_vehicles):
-            v = U[:, speed[i]]
+            v = U[:, coff[i]]
             if (v > scenario.speed * (1 + LIMIT_RTOL)).any() or (v < 0).any():
                 out.append(f"vehicle {i + 1} speed outside [0, {scenario.speed}] m/s")
-            w = np.abs(U[:, turn[i]])
+            w = np.abs(U[:, coff[i] + 1])
             if (w > scenario.max_turn_rate * (1 + LIMIT_RTOL)).any():
                 out.append(
                     f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
                     f"{scenario.max_turn_rate} rad/s"
                 )
-        err = np.abs(team_step(X[:-1], U, self.dt) - X[1:]).max()
+            if team.has_altitude(i):  # |ż| ≤ v sin γ_max, sample by sample
+                climb = np.abs(U[:, coff[i] + 2])
+                limit = v * np.sin(scenario.max_pitch)
+                over = climb > limit * (1 + LIMIT_RTOL) + 1e-12
+                if over.any():
+                    k = int(np.argmax(over))
+                    out.append(
+                        f"vehicle {i + 1} climb rate {climb[k]:.4g} m/s at step {k} exceeds "
+                        f"speed × sin(max_pitch) = {limit[k]:.4g} m/s"
+                    )
+        err = np.abs(team_step(X[:-1], U, self.dt, team) - X[1:]).max()
         if err > KINEMATIC_ATOL:
             out.append(f"states inconsistent with the kinematics (max mismatch {err:.3g})")
         return out
 
     def goal_misses(self, scenario: Scenario) -> list[str]:
         """Vehicles that are not within ``goal_tolerance`` of their goal at their arrival step."""
-        goals = np.asarray(scenario.goals, dtype=float)
+        goals = scenario.goals if self.is_planar else scenario.goal_points()
         end = self.joint_positions()[np.asarray(self.arrival_step), np.arange(self.n_vehicles)]
         gap = np.linalg.norm(end - goals, axis=-1)
         return [
@@ -273,12 +354,28 @@ class Trajectory:
             "states": self.states.tolist(),
             "controls": self.controls.tolist(),
             "arrival_step": list(self.arrival_step),
-        }
+        } | (
+            {}
+            if self.team is None
+            else {
+                "models": [m.name for m in self.team.models],
+                "altitudes": list(self.team.altitudes),
+            }
+        )
 
     @classmethod
     def from_dict(cls, data: dict) -> Trajectory:
         """Inverse of :meth:`to_dict`."""
+        team = None
+        if "models" in data:
+            from estimation.models import model_class
+
+            team = Team(
+                tuple(model_class(str(m)) for m in data["models"]),
+                tuple(data.get("altitudes", [0.0] * len(data["models"]))),
+            )
         return cls(
+            team=team,
             dt=float(data["dt"]),
             states=np.asarray(data["states"], dtype=float),
             controls=np.asarray(data["controls"], dtype=float),
