@@ -17,7 +17,7 @@ import itertools
 
 import numpy as np
 
-from estimation import ekf, layout, models, montecarlo
+from estimation import ekf, models, montecarlo
 from estimation.sensors import Range, SensorSuite
 
 #: Central-difference step: balances round-off (coordinates up to 3 km) against
@@ -56,14 +56,15 @@ def check_component_jacobian(sensor, x: np.ndarray) -> None:
 
 def scaled_inputs(states, controls, moving, cfg, draws, P0):
     """The initial estimates, measured controls and measurements the draws stand for."""
-    mov = np.repeat(moving.astype(float), 2, axis=-1)  # (K, 2N)
+    per = [m.control_dim() for m in cfg.team.models]
+    mov = np.repeat(moving.astype(float), per, axis=-1)  # (K, q)
     sig_u = np.sqrt(np.diag(cfg.control_cov))
-    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, 2N)
+    u_meas = controls + sig_u * mov * draws.odometry  # (R, K, q)
     sig_z = np.sqrt(cfg.sensors.variances())
-    z = cfg.sensors.h(states[1:]) + sig_z * draws.measurement
+    z = cfg.sensors.h(states[1:], cfg.team) + sig_z * draws.measurement
     L0 = np.linalg.cholesky(P0) if P0.any() else np.zeros_like(P0)
     x0 = states[0] + draws.initial @ L0.T
-    active = cfg.sensors.in_range(states[1:])  # (K, m)
+    active = cfg.sensors.in_range(states[1:], cfg.team)  # (K, m)
     return x0, u_meas, z, active
 
 
@@ -74,8 +75,8 @@ def numpy_ekf(states, controls, moving, cfg, draws, P0):
     P = np.broadcast_to(P0, (draws.runs,) + P0.shape).copy()
     xs, Ps, gated = [x], [P], np.zeros(draws.runs, dtype=int)
     for k in range(len(controls)):
-        x, P = ekf.predict(x, P, u_meas[:, k], cfg.dt, cfg.step_control_cov(moving[k]))
-        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k])
+        x, P = ekf.predict(x, P, u_meas[:, k], cfg.dt, cfg.step_control_cov(moving[k]), cfg.team)
+        x, P, g = ekf.update(x, P, z[:, k], cfg.sensors, active=active[k], team=cfg.team)
         gated += g
         xs.append(x)
         Ps.append(P)
@@ -94,26 +95,26 @@ def filterpy_run(controls, moving, cfg, x0, u_meas, z, active, P0):
     """One run with filterpy's EKF on the active rows; histories (K+1, 3N), (K+1, 3N, 3N)."""
     from filterpy.kalman import ExtendedKalmanFilter
 
-    dt = cfg.dt
+    dt, team = cfg.dt, cfg.team
 
     class TeamEKF(ExtendedKalmanFilter):
         def predict_x(self, u=0):
-            self.x = models.team_step(self.x, u, dt)
+            self.x = models.team_step(self.x, u, dt, team)
 
     suite, R = cfg.sensors, cfg.meas_cov
     f = TeamEKF(dim_x=x0.size, dim_z=suite.dim)
     f.x, f.P = x0.copy(), P0.copy()
     xs, Ps = [f.x.copy()], [f.P.copy()]
     for k in range(len(controls)):
-        F, G = models.team_jacobians(f.x, u_meas[k], dt)
+        F, G = models.team_jacobians(f.x, u_meas[k], dt, team)
         f.F, f.Q = F, G @ cfg.step_control_cov(moving[k]) @ G.T
         f.predict(u=u_meas[k])
         rows = np.flatnonzero(active[k])
         if rows.size:
             f.update(
                 z[k, rows],
-                HJacobian=lambda x, rows=rows: suite.jacobian(x)[rows],
-                Hx=lambda x, rows=rows: suite.h(x)[rows],
+                HJacobian=lambda x, rows=rows: suite.jacobian(x, team)[rows],
+                Hx=lambda x, rows=rows: suite.h(x, team)[rows],
                 R=R[np.ix_(rows, rows)],
                 residual=lambda a, b, rows=rows: wrapped_difference(suite, rows, a, b),
             )
@@ -146,9 +147,9 @@ def check_engine(states, controls, moving, arrival, cfg, draws, P0):
         np.testing.assert_allclose(res.cov_history[r], fP, rtol=1e-9, atol=1e-12)
 
     # Squared errors and final errors follow from the estimates.
-    pos = layout.position_idx(len(arrival))
     for i, a in enumerate(arrival):
-        e2 = ((res.est_history[..., pos[i]] - states[:, pos[i]]) ** 2).sum(-1)
+        p = list(cfg.team.position_idx(i))
+        e2 = ((res.est_history[..., p] - states[:, p]) ** 2).sum(-1)
         np.testing.assert_allclose(res.sq_error[..., i], e2, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(res.final_error()[:, i], np.sqrt(e2[:, a]), rtol=1e-9)
     return res, z, u_meas, xs, active
@@ -214,8 +215,9 @@ def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
     * ``team_jacobians`` equal central differences of ``team_step`` (rtol 1e-6);
     * the compiled ``model_step`` / ``model_jacobian`` of the generated kernels
       equal the numpy front at 1e-9;
-    * flying a full-rate turn with the step stays within one Euler step
-      (``v Δt``) of the model's OMPL space's interpolation of the same arc.
+    * flying a full-rate level turn with the step stays within 5 % of the radius
+      of the model's OMPL space's interpolation of the same arc, and the model's
+      ``ompl_write`` / ``ompl_read`` round-trip its state block.
     """
     from estimation import compiled
 
@@ -265,45 +267,71 @@ def _check_ompl_arc(model, dt: float) -> None:
         xs.append(models.team_step(xs[-1], u, dt, one))
     a, b = space.allocState(), space.allocState()
     for st, x in ((a, xs[0]), (b, xs[-1])):
-        st.setX(float(x[model.position[0]]))
-        st.setY(float(x[model.position[1]]))
-        st.setYaw(float(x[model.heading]))
+        model.ompl_write(st, x)
+        np.testing.assert_allclose(model.ompl_read(st), x, rtol=0, atol=1e-12)
     mid = space.allocState()
     space.interpolate(a, b, 0.5, mid)
     half = xs[len(xs) // 2]
-    gap = np.hypot(mid.getX() - half[model.position[0]], mid.getY() - half[model.position[1]])
+    pos = list(model.position)
+    gap = float(np.linalg.norm(np.asarray(model.ompl_read(mid))[pos] - half[pos]))
     assert gap <= 0.05 * radius, f"{model.name}: the step is {gap:.3g} m off OMPL's path"
 
 
-def check_sensor(sensor, seed: int = 0, n: int | None = None) -> None:
+def mixed_team(n: int, altitude: float = 35.0) -> models.Team:
+    """``n`` vehicles alternating airplane, ground vehicle, airplane, … (ground at ``altitude``)."""
+    from estimation.models.airplane import DubinsAirplane
+    from estimation.models.unicycle import Unicycle
+
+    ms = tuple(DubinsAirplane if i % 2 == 0 else Unicycle for i in range(n))
+    return models.Team(ms, tuple(altitude if m is Unicycle else 0.0 for m in ms))
+
+
+def random_team_state(rng: np.random.Generator, team, min_range: float = 1.0) -> np.ndarray:
+    """A joint state of ``team``: positions in a few km (altitudes to 1 km), all ≥ ``min_range``."""
+    pairs = tuple(itertools.combinations(range(team.size), 2))
+    far = SensorSuite((Range(1.0, pairs),)) if pairs else None
+    while True:
+        x = _team_state(rng, team)
+        for i in range(team.size):
+            if team.has_altitude(i):
+                x[team.position_idx(i)[2]] = rng.uniform(0.0, 1000.0)
+        if far is None or far.row_distance(x, team).min() >= min_range:
+            return x
+
+
+def check_sensor(sensor, seed: int = 0, n: int | None = None, team=None) -> None:
     """A sensor component conforms: Jacobian equals dual numbers and differences; compiled.
 
     * ``jacobian`` equals exact derivatives of ``evaluate`` by the dual numbers of
       :mod:`estimation.observability.dual` (rtol 1e-9) and central differences of
       ``h`` (rtol 1e-5);
     * the compiled ``row_value`` / ``row_gradient`` equal ``h`` / ``jacobian`` at 1e-9.
+
+    On ``team`` (default: ``n`` unicycles, at least two; :func:`mixed_team` for
+    airplanes and ground vehicles together).
     """
     from estimation import compiled
     from estimation.observability import dual
     from estimation.sensors import SensorSuite
 
     n = sensor.vehicles_needed if n is None else n
-    team = models.Team.uniform(max(n, 2))
-    x = random_state(np.random.default_rng(seed), team.size, min_range=50.0)
-    H = sensor.jacobian(x)
+    team = models.Team.uniform(max(n, 2)) if team is None else team
+    x = random_team_state(np.random.default_rng(seed), team, min_range=50.0)
+    H = sensor.jacobian(x, team)
     assert H.shape == (sensor.rows, x.size)
     exact = np.zeros_like(H)
     for k in range(x.size):
         z = [dual.Dual(float(v), 1.0 if i == k else 0.0, 1) for i, v in enumerate(x)]
-        for r, val in enumerate(sensor.evaluate(z)):
+        for r, val in enumerate(sensor.evaluate(z, team)):
             exact[r, k] = dual.split(val, 1)[1] if isinstance(val, dual.Dual) else 0.0
     np.testing.assert_allclose(H, exact, rtol=1e-9, atol=1e-12)
-    check_component_jacobian(sensor, x)
+    fd = central_diff(lambda y: sensor.h(y, team), x, np.full(sensor.rows, sensor.wrapped))
+    np.testing.assert_allclose(H, fd, rtol=1e-5, atol=1e-7)
     suite = SensorSuite((sensor,))
     kern = compiled.kernels()
     kinds, idx, par, cols, ncols = compiled.pack_rows(suite, 0.1, team)[:5]
     g = np.zeros((1, cols.shape[1]))
-    h = sensor.h(x)
+    h = sensor.h(x, team)
     for j in range(suite.dim):
         v = kern.row_value(kinds[j], x, idx, par, j)
         if sensor.wrapped:

@@ -66,22 +66,25 @@ from types import ModuleType
 
 import numpy as np
 
-from estimation import layout
 from estimation.filters import ekf as _ekf
 from estimation.filters import inekf as _inekf
 from estimation.filters import ukf as _ukf
-from estimation.models import wrap_angle
+from estimation.models import Team, wrap_angle
 
 
-def state_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """``x̂ − x`` with the headings wrapped, over the last axis (N unicycle poses) [m, m, rad]."""
+def state_error(est: np.ndarray, truth: np.ndarray, team: Team | None = None) -> np.ndarray:
+    """``x̂ − x`` with every angle wrapped, over the last axis [the states' units].
+
+    ``team`` gives the layout (per-vehicle sizes and angles); default all unicycles.
+    """
     e = np.asarray(est, dtype=float) - truth
-    heading = layout.heading_idx(layout.vehicles_in_state(e.shape[-1]))
-    e[..., heading] = wrap_angle(e[..., heading])
+    team = Team.of_state(e.shape[-1]) if team is None else team
+    angles = team.angle_mask()
+    e[..., angles] = wrap_angle(e[..., angles])
     return e
 
 
-def same_coordinates(P: np.ndarray, est: np.ndarray) -> np.ndarray:
+def same_coordinates(P: np.ndarray, est: np.ndarray, team: Team | None = None) -> np.ndarray:
     """The covariance as it is: the filter's error coordinates are the state's."""
     return P
 
@@ -106,9 +109,9 @@ class Filter:
         The filter's fixed numbers, packed for the kernels as ``fpar``.
     coordinates : str
         The error coordinates its covariance and NEES live in (reported in ``metrics.json``).
-    error : callable ``(est, truth) -> e``
+    error : callable ``(est, truth, team) -> e``
         The error in those coordinates, batched over leading axes.
-    covariance : callable ``(P, est) -> P_own``
+    covariance : callable ``(P, est, team) -> P_own``
         A state-coordinate covariance (what the engines return) in those
         coordinates, at the estimate ``est``.
     check_team : callable ``(team) -> None``
@@ -147,9 +150,14 @@ class Filter:
                     todo.append(owner)
         return sorted(seen)
 
-    def nees_inputs(self, est: np.ndarray, truth: np.ndarray, P: np.ndarray) -> tuple:
-        """``(e, P_own)``: the error and the covariance in the filter's own coordinates."""
-        return self.error(est, truth), self.covariance(P, est)
+    def nees_inputs(
+        self, est: np.ndarray, truth: np.ndarray, P: np.ndarray, team: Team | None = None
+    ) -> tuple:
+        """``(e, P_own)``: the error and the covariance in the filter's own coordinates.
+
+        ``team`` gives the state layout (default all unicycles).
+        """
+        return self.error(est, truth, team), self.covariance(P, est, team)
 
 
 #: Built-in filters by name (plug-ins: entry-point group ``coopnav.filters``, each

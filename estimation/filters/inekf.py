@@ -181,7 +181,7 @@ def _indices(n_state: int) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def log_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
+def log_error(est: np.ndarray, truth: np.ndarray, team: object = None) -> np.ndarray:
     """``ξ = log(X̂ X⁻¹)`` per vehicle, ``(ρx, ρy, φ)`` in the state's order, batched [m, m, rad].
 
     ``φ = wrap(θ̂ − θ)``, ``t = p̂ − R(φ) p`` and ``ρ = V(φ)⁻¹ t``.
@@ -206,7 +206,7 @@ def log_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return out
 
 
-def invariant_covariance(P: np.ndarray, est: np.ndarray) -> np.ndarray:
+def invariant_covariance(P: np.ndarray, est: np.ndarray, team: object = None) -> np.ndarray:
     """A state-coordinate covariance in the invariant coordinates at ``est``: ``A⁻¹ P A⁻ᵀ``."""
     out = np.array(P, dtype=float, copy=True)
     ppos, hidx = _indices(out.shape[-1])

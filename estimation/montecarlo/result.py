@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from estimation import layout
+from estimation.models import Team
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,8 @@ class MonteCarloResult:
     filter : str
         The filter that ran (:mod:`estimation.filters`); its NEES is taken in its
         own error coordinates.  Every covariance above is in state coordinates.
+    team : Team, optional
+        The vehicles (default all unicycles); a position is 2-D or 3-D per vehicle.
     """
 
     truth: np.ndarray
@@ -64,6 +66,10 @@ class MonteCarloResult:
     est_history: np.ndarray
     cov_history: np.ndarray
     filter: str = "ekf"
+    team: Team | None = None
+
+    def _team(self) -> Team:
+        return Team.uniform(self.vehicles) if self.team is None else self.team
 
     @property
     def runs(self) -> int:
@@ -76,15 +82,19 @@ class MonteCarloResult:
         return self.est_arrival.shape[1]
 
     def _arrival_errors(self, est: np.ndarray) -> np.ndarray:
-        """Position error vectors ``p̂i − pi`` at each vehicle's arrival, shape (R, N, 2) [m]."""
-        pos = layout.position_idx(self.vehicles)
-        return np.stack(
-            [
-                est[:, i, p] - self.truth[a, p]
-                for i, (p, a) in enumerate(zip(pos, self.arrival_step, strict=True))
-            ],
-            axis=1,
-        )
+        """Position error vectors ``p̂i − pi`` at each vehicle's arrival, shape (R, N, d) [m].
+
+        ``d`` is the largest position dimension of the team (2, or 3 with an
+        airplane); a vehicle with a planar position has a zero z error (its
+        altitude is known).
+        """
+        team = self._team()
+        pos = [list(team.position_idx(i)) for i in range(team.size)]
+        d = max(len(p) for p in pos)
+        out = np.zeros((est.shape[0], team.size, d))
+        for i, (p, a) in enumerate(zip(pos, self.arrival_step, strict=True)):
+            out[:, i, : len(p)] = est[:, i, p] - self.truth[a, p]
+        return out
 
     def final_error(self) -> np.ndarray:
         """‖p̂i − pi‖ at each vehicle's arrival, shape (R, N) [m]."""
@@ -129,13 +139,16 @@ class MonteCarloResult:
     def _nees(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         from estimation import filters
 
+        team = self._team()
         own = filters.get(self.filter).nees_inputs
-        full, full_dof = nees_on_support(*own(self.est_final, self.truth[-1], self.cov_final))
+        e, P = own(self.est_final, self.truth[-1], self.cov_final, team)
+        full, full_dof = nees_on_support(e, P)
         per = np.empty((self.runs, self.vehicles))
         per_dof = np.empty((self.runs, self.vehicles), dtype=np.int64)
         for i, a in enumerate(self.arrival_step):
-            sl = layout.pose_slice(i)  # the filters' coordinates are per vehicle pose
-            e, P = own(self.est_arrival[:, i], self.truth[a], self.cov_arrival[:, i])
+            start = int(team.state_offsets[i])  # the filters' coordinates are per vehicle
+            sl = slice(start, start + team.models[i].state_dim())
+            e, P = own(self.est_arrival[:, i], self.truth[a], self.cov_arrival[:, i], team)
             per[:, i], per_dof[:, i] = nees_on_support(e[:, sl], P[:, sl, sl])
         return full, per, full_dof, per_dof
 
