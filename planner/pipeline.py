@@ -1,20 +1,31 @@
 """Plan, then refine: one call on one clock, the default pipeline of ``plan.py``.
 
-``plan(name, scenario, seed=…, time_limit=…, refine=True)`` runs the registered
-planner ``name`` for :data:`SEARCH_SHARE` of ``time_limit`` (searching on with the
-rest if that finds no plan), then refines
-its plan, for the anytime tree planners its next-best goal branches
-(``PlanResult.candidates``), and the :data:`EXTRA_STARTS` families, with
-:func:`planner.refine.refine_many` for the rest of the budget, so the whole call
-stays within ``time_limit``; ``info["refine"]["start_planner"]`` says which plan
-the best refinement started from.  A planner that
-returns early (a family, ``rrt`` at its first solution) leaves the refiner more.
-The refined plan is never worse than the planner's by the predicted final error.
+``plan(name, scenario, seed=…, time_limit=…, refine=True)`` runs
+
+1. the :data:`EXTRA_STARTS` families, keeping those that are valid plans;
+2. the registered planner ``name``: for its share of ``time_limit``
+   (:func:`search_share`: :data:`SEARCH_SHARE` for two vehicles, growing with the
+   team), or until its first plan if that comes later, but never into the last
+   :data:`MIN_REFINE_SHARE` of the budget while a family is there to refine
+   (a tree planner grows the same tree on, ``until_first``; another planner is
+   called again with the time left);
+3. :func:`planner.refine.refine_many` on the planner's plan, for the anytime tree
+   planners its next-best goal branches (``PlanResult.candidates``), and the valid
+   families, for the rest of the budget, so that the whole call stays within
+   ``time_limit``.
+
+The result is labelled ``<planner>+refine`` only if a refinement ran; its
+``info["refine"]["start_planner"]`` says which plan the best refinement started
+from (a family when the search found nothing).  When nothing was refined, the
+planner's own result comes back under its own name with
+``info["refine"] = {"skipped": <why>}``.  The refined plan is never worse than the
+planner's by the predicted final error.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import time
 from collections.abc import Callable
 
@@ -32,15 +43,39 @@ from planner.refine import (
 )
 from planner.registry import PlanResult, checked_result
 
-#: Share of the time limit the search takes before refinement [fraction] (measured on the
-#: thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m at 0.4).
+#: Share of the time limit the search takes before refinement, two vehicles [fraction]
+#: (measured on the thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m
+#: at 0.4).
 SEARCH_SHARE = 0.2
+#: Largest search share of a large team [fraction] (:func:`search_share`).
+MAX_SEARCH_SHARE = 0.5
+#: Share of the time limit the search never takes while a family is there to refine
+#: [fraction]: a late first plan still leaves the refiner this much.
+MIN_REFINE_SHARE = 0.3
 #: Families refined besides the planner's plans: the straight lines are the shortest
 #: plan, the one with the most slack for the refiner to bend (measured: refined from
 #: straight lines, the thesis preset reaches 10.2-10.3 m in 5 s on every seed).
 EXTRA_STARTS = ("straight",)
 #: Time kept back at the end for building the result [s] (at most 5% of the limit).
 RESERVE = 0.05
+
+
+def search_share(scenario: Scenario) -> float:
+    """The search's share of the budget: ``SEARCH_SHARE × N / 2``, at most ``MAX_SEARCH_SHARE``.
+
+    The joint tree of ``N`` vehicles grows in ``3N`` dimensions and each of its
+    candidate edges rolls out a ``3N × 3N`` covariance, so its first plan and its
+    improvements come later the larger the team (on ``team_beacon``, three
+    vehicles, rrt-cost's first plan came after 1.6 s where the thesis pair has one
+    within its 1 s share).
+    """
+    return min(SEARCH_SHARE * scenario.n_vehicles / 2, MAX_SEARCH_SHARE)
+
+
+def refined(result: PlanResult) -> bool:
+    """``result`` is a refined plan of :func:`plan` (not the planner's own, not skipped)."""
+    info = result.info.get("refine")
+    return result.solved and isinstance(info, dict) and "skipped" not in info
 
 
 def plan(
@@ -55,13 +90,15 @@ def plan(
 ) -> PlanResult:
     """Plan with ``name`` and, with ``refine``, refine within the same ``time_limit`` [s].
 
-    Returns the planner's :class:`PlanResult` when ``refine`` is off or it found no
-    plan; otherwise a result whose trajectory is the refined plan (named
+    Returns the planner's :class:`PlanResult` when ``refine`` is off; otherwise, if a
+    refinement ran, a result whose trajectory is the refined plan (named
     ``<planner>+refine``), ``planning_time_s`` the whole call, and ``info`` the
     planner's extras plus ``refine`` (costs before and after [m], iterations,
-    rollouts, seconds, plans refined) and the refined ``predicted_cost`` and
-    ``predicted_final_rmse``.  ``params`` tunes the refinement (e.g. ``max_iterations``
-    bounds its work whatever the clock).
+    rollouts, seconds, plans refined, the start it grew from, whether the search
+    found a plan) and the refined ``predicted_cost`` and ``predicted_final_rmse``;
+    if none could run, the planner's result with ``info["refine"]["skipped"]``.
+    ``params`` tunes the refinement (e.g. ``max_iterations`` bounds its work
+    whatever the clock).
 
     Raises
     ------
@@ -76,60 +113,84 @@ def plan(
     reduce = planner_reduce(name, scenario)
     prepare()
     t0 = time.perf_counter()
+    families = _extra_starts(name, scenario, seed)
+    share = search_share(scenario)
+    reserve = min(RESERVE, 0.05 * time_limit)
+    # the search may run past its share for a first plan, up to `cap` seconds from t0
+    cap = (1 - MIN_REFINE_SHARE) * time_limit if families else time_limit - reserve
 
     def search_progress(fraction: float, message: str) -> None:
         if progress is not None:
-            progress(SEARCH_SHARE * fraction, message)
+            progress(share * fraction, message)
 
-    result = entry.plan(
-        scenario, seed=seed, time_limit=SEARCH_SHARE * time_limit, progress=search_progress
-    )
-    left = time_limit - (time.perf_counter() - t0)
-    if not result.solved and left > 0:
-        # No plan in the search's share: search again, same seed, with all that is left
-        # (the tree replays its first iterations and goes on, as one longer search would;
-        # an anytime planner then uses it all, and the plan is returned unrefined).
-        result = entry.plan(scenario, seed=seed, time_limit=left, progress=search_progress)
-    if not result.solved or result.trajectory is None:
-        result.planning_time_s = time.perf_counter() - t0
-        return result
-    remaining = time_limit - (time.perf_counter() - t0) - min(RESERVE, 0.05 * time_limit)
-    if remaining <= 0:
-        result.planning_time_s = time.perf_counter() - t0  # the whole call, retry included
-        return result
-    plans = [result.trajectory, *result.candidates, *_extra_starts(name, scenario, seed)]
+    result = _search(entry, scenario, seed, share * time_limit, cap, t0, search_progress)
+    found = result.solved and result.trajectory is not None
+    plans = ([result.trajectory, *result.candidates] if found else []) + families
     plans = [p for p in plans if not plan_problems(p, scenario)]  # refine takes valid plans
-    if not plans:
-        result.planning_time_s = time.perf_counter() - t0
+    remaining = time_limit - (time.perf_counter() - t0) - reserve
+    if not plans or remaining <= 0:
+        why = (
+            "no valid plan to refine (the search found none and no family is valid)"
+            if not plans
+            else f"no time left after the search ({time.perf_counter() - t0:.2f} s of "
+            f"{time_limit:g} s)"
+        )
+        result.info["refine"] = {"skipped": why}
+        result.planning_time_s = time.perf_counter() - t0  # the whole call
         return result
     started = time.perf_counter()
 
     def refine_progress(message: str) -> None:
         if progress is not None:
             done = (time.perf_counter() - started) / remaining
-            progress(SEARCH_SHARE + (1 - SEARCH_SHARE) * min(done, 1.0), message)
+            progress(share + (1 - share) * min(done, 1.0), message)
 
-    refined = refine_many(plans, scenario, remaining, params, reduce, refine_progress, seed)
-    start = next(i for i, p in enumerate(plans) if refined.start is p)
-    rmse = np.sqrt(plan_variance(refined.trajectory, scenario))
+    ref = refine_many(plans, scenario, remaining, params, reduce, refine_progress, seed)
+    start = next(i for i, p in enumerate(plans) if ref.start is p)
+    rmse = np.sqrt(plan_variance(ref.trajectory, scenario))
     info = {k: v for k, v in result.info.items() if k != "path"}
     info["refine"] = {
-        "initial_cost": refined.initial_cost,
-        "cost": refined.cost,
-        "iterations": refined.iterations,
-        "rollouts": refined.rollouts,
-        "time_s": refined.time_s,
+        "initial_cost": ref.initial_cost,
+        "cost": ref.cost,
+        "iterations": ref.iterations,
+        "rollouts": ref.rollouts,
+        "time_s": ref.time_s,
         "plans": len(plans),
         # which plan the best refinement started from: 0 the planner's, then its
         # next-best branches, then the extra starts (EXTRA_STARTS), the valid ones
         "start": start,
         "start_planner": plans[start].planner,
+        "search_solved": found,
+        "search_time_s": started - t0,
     }
-    info["predicted_cost"] = refined.cost
+    info["predicted_cost"] = ref.cost
     info["predicted_final_rmse"] = rmse.tolist()
     # named for the pipeline, whichever start it grew from
-    out = dataclasses.replace(refined.trajectory, planner=f"{name}+refine")
+    out = dataclasses.replace(ref.trajectory, planner=f"{name}+refine")
     return checked_result(out, scenario, time.perf_counter() - t0, info)
+
+
+def _search(
+    entry: registry.Entry,
+    scenario: Scenario,
+    seed: int,
+    share: float,
+    cap: float,
+    t0: float,
+    progress: Callable[[float, str], None],
+) -> PlanResult:
+    """The planner for ``share`` [s], or on until its first plan, ``cap`` s after ``t0`` at most."""
+    left = max(share, cap - (time.perf_counter() - t0))
+    if "until_first" in inspect.signature(entry.plan).parameters:  # one tree, grown on
+        return entry.plan(
+            scenario, seed=seed, time_limit=min(share, left), progress=progress, until_first=left
+        )
+    result = entry.plan(scenario, seed=seed, time_limit=min(share, left), progress=progress)
+    left = cap - (time.perf_counter() - t0)
+    if not result.solved and left > 0:
+        # no plan in the share: search again, same seed, with what the cap leaves
+        result = entry.plan(scenario, seed=seed, time_limit=left, progress=progress)
+    return result
 
 
 def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:

@@ -124,15 +124,15 @@ def plan_params(cls: type, scenario: Scenario, name: str) -> Any:
 EXTRACTION_RESERVE = 0.1
 
 
-def search_budget(time_limit: float, started: float) -> float:
+def search_budget(time_limit: float, started: float, reserve: float = EXTRACTION_RESERVE) -> float:
     """Seconds the search may take so that the whole ``plan`` call fits in ``time_limit``.
 
     The setup already spent since ``started`` (a ``time.perf_counter()`` value) and
-    a reserve of ``min(EXTRACTION_RESERVE, 0.2 × time_limit)`` for extracting and
-    checking the path are taken off; at least 1 ms is left for the search.
+    a reserve of ``min(reserve, 0.3 × time_limit)`` [s] for extracting and checking the
+    path are taken off; at least 1 ms is left for the search.
     """
     used = time.perf_counter() - started
-    return max(time_limit - used - min(EXTRACTION_RESERVE, 0.2 * time_limit), 1e-3)
+    return max(time_limit - used - min(reserve, 0.3 * time_limit), 1e-3)
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,13 @@ from planner.costs import CostSpec, cost_field
 from planner.problem.scenario import Scenario
 from planner.refine import planner_reduce, prepare, rating, refine_many
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
+from planner.tree.base import extraction_time
 
 #: Most of the budget the rrt-cost searches for starts may take [fraction].
 SEARCH_SHARE = 0.25
+#: Most of the time left a search may take for the first start when no family is one
+#: [fraction] (the rest is for refining it).
+FIRST_PLAN_SHARE = 0.7
 #: Families tried as starts, in order.
 FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 
@@ -87,6 +91,7 @@ def plan_trajopt(
     prepare()
     if params.cost is not None:
         params.cost.prepare()
+    overhead = extraction_time(scenario)  # a search's extraction beyond its budget, measured
     t0 = time.perf_counter()
     end = t0 + time_limit
 
@@ -95,20 +100,33 @@ def plan_trajopt(
             progress(min((time.perf_counter() - t0) / time_limit, 1.0), message)
 
     starts = []
+    slowest = 0.0  # the longest a family took to build [s]
     for name in FAMILY_STARTS:
+        if time.perf_counter() + slowest > end:
+            break  # a short budget: the families built so far are the starts
+        t = time.perf_counter()
         try:
             r = registry.get(name)(scenario, seed=seed, time_limit=time_limit)
         except PlanningError:
             continue
+        finally:
+            slowest = max(slowest, time.perf_counter() - t)
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
     # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.
     per_search = min(params.rrt_time, SEARCH_SHARE * time_limit / max(params.rrt_seeds, 1))
     for s in range(params.rrt_seeds):
-        budget = min(per_search, end - time.perf_counter())
-        if budget <= 0:
-            break
-        r = registry.get("rrt-cost")(scenario, seed=seed + s, time_limit=budget)
+        left = end - time.perf_counter() - overhead
+        budget = min(per_search, left)
+        # no start yet (every family invalid): the search goes on until its first plan
+        first = 0.0 if starts else FIRST_PLAN_SHARE * left
+        if max(budget, first) <= overhead:
+            break  # too short a search to end in a plan within the budget
+        t = time.perf_counter()
+        r = registry.get("rrt-cost")(
+            scenario, seed=seed + s, time_limit=max(budget, 1e-3), until_first=first
+        )
+        overhead = max(overhead, time.perf_counter() - t - budget)
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
         report(f"trajopt: {len(starts)} starts")

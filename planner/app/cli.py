@@ -289,7 +289,9 @@ def _run(args: argparse.Namespace) -> int:
             return EXIT_NO_PLAN
         traj = result.trajectory
         evaluation = _monte_carlo(args, traj, scenario)
-        name = f"{args.planner}+refine" if args.refine else args.planner
+        from planner.pipeline import refined
+
+        name = f"{args.planner}+refine" if refined(result) else args.planner
         metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
         write_new(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
         write_new(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))

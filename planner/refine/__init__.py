@@ -30,7 +30,7 @@ from planner.costs import Cost, cost_class, make_cost
 from planner.costs.rollout import plan_variance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.refine.controls import TurnRatePerturbation
+from planner.refine.controls import TurnRatePerturbation, check_knot_times
 from planner.refine.optimize import (
     Descent,
     MultiScale,
@@ -138,7 +138,8 @@ def refine(
     TrajectoryError
         ``trajectory`` breaks the scenario (one line listing how).
     ValueError
-        A non-positive ``time_limit``, bad ``params`` or an unknown cost.
+        A non-positive ``time_limit``, bad ``params`` (e.g. knots finer than
+        :data:`~planner.refine.controls.MIN_KNOT_STEPS` steps) or an unknown cost.
     """
     return refine_many(
         [trajectory], scenario, time_limit, params, reduce, progress, seed, cost=cost
@@ -199,6 +200,7 @@ def refine_many(
     if not trajectories:
         raise ValueError("expected at least one trajectory to refine")
     params = params or RefineParams()
+    check_knot_times(params.knot_times, scenario.dt)
     rng = np.random.default_rng(seed)
     if not 0 < first_share <= 1:
         raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
@@ -214,11 +216,13 @@ def refine_many(
     for i, j in enumerate(order):
         if runs and time.perf_counter() >= end:
             break
+        deadline = min(end, start + share * (i + 1))
         run = MultiScale(
-            trajectories[j], scenario, params, reduce, work=work, cost=costs[j], rating=rated
-        )
+            trajectories[j], scenario, params, reduce, work=work, cost=costs[j], rating=rated,
+            deadline=deadline,
+        )  # fmt: skip
         runs.append(run)
-        run.run(min(end, start + share * (i + 1)), progress)
+        run.run(deadline, progress)
     # The best after the first round continues alone until it converges: weaker plans
     # continued gained little (thesis, seed 1: 13.62 -> 13.35 m in 1.2 s, the best 10.61 m).
     best = min(runs, key=lambda r: r.cost)
@@ -234,7 +238,7 @@ def refine_many(
             break
         kick = MultiScale(
             result.trajectory, scenario, params, reduce, initial=c0, work=work,
-            cost=result.cost, rating=rated,
+            cost=result.cost, rating=rated, deadline=end,
         )  # fmt: skip
         kick.run(end, progress)
         iterations += kick.result.iterations

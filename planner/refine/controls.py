@@ -42,6 +42,21 @@ from estimation.models.unicycle import step as unicycle_step
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
+#: Finest knot spacing, in steps of the scenario's clock: a bump spans four spacings, so
+#: at 5 steps it is 20 samples wide, and the gradient already needs 2 N K / 5
+#: rollouts (1120 for the thesis preset); finer knots are refused.
+MIN_KNOT_STEPS = 5
+
+
+def check_knot_times(knot_times: tuple[float, ...], dt: float) -> None:
+    """A ValueError unless every knot spacing [s] is at least :data:`MIN_KNOT_STEPS` steps."""
+    for T in knot_times:
+        if not T >= MIN_KNOT_STEPS * dt * (1 - 1e-9):
+            raise ValueError(
+                f"expected knot_times of at least {MIN_KNOT_STEPS} steps "
+                f"({MIN_KNOT_STEPS * dt:g} s at dt {dt:g} s), got {T:g} s"
+            )
+
 
 @dataclass(frozen=True)
 class Motion:
@@ -191,6 +206,7 @@ class TurnRatePerturbation:
         dt = trajectory.dt
         if not np.isclose(dt, scenario.dt, rtol=1e-9, atol=0.0):
             raise ValueError(f"expected a trajectory on the scenario's dt {scenario.dt}, got {dt}")
+        check_knot_times(spacings, dt)
         self.dt = dt
         self.n_vehicles = n
         self.max_turn_rate = float(scenario.max_turn_rate)

@@ -42,6 +42,10 @@ from planner.refine.objective import Objective
 
 #: Step-size ladder of the batched line search, relative to the trial step.
 LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
+#: Perturbed plans rolled out per call while building a gradient: the clock is read
+#: between calls, so a gradient of many coefficients stops at its deadline (the thesis
+#: preset's 116 differences at the default knots are two calls).
+GRADIENT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -212,11 +216,16 @@ class Descent:
     rating : Cost, optional
         The cost minimised (:class:`~planner.refine.objective.Objective`); default:
         the rollout cost with ``reduce``.
+    deadline : float, optional
+        A ``time.perf_counter()`` time: the first gradient stops there (the descent
+        is then done, its result the input).
 
     Raises
     ------
     TrajectoryError
         When ``trajectory`` breaks the scenario (the message lists how).
+    ValueError
+        A knot spacing finer than :data:`~planner.refine.controls.MIN_KNOT_STEPS` steps.
     """
 
     def __init__(
@@ -230,8 +239,10 @@ class Descent:
         work: Work | None = None,
         cost: float | None = None,
         rating: Cost | None = None,
+        deadline: float = np.inf,
     ) -> None:
         self.work = Work(params.max_iterations) if work is None else work
+        self.deadline = deadline
         problems = plan_problems(trajectory, scenario)
         if problems:
             raise TrajectoryError(
@@ -261,9 +272,10 @@ class Descent:
         merit, exact = self.objective.merit(motion)
         self.f = float(merit[0])
         self._offer(motion, exact, self.objective.feasible(motion), 0)
+        #: The gradient at ``c``; ``None`` while one stopped at the deadline is owed.
+        self.g: np.ndarray | None = np.zeros_like(self.c)
         if not np.isfinite(self.f) or self.c.size == 0 or self.work.exhausted:
-            self.done = True
-            self.g = np.zeros_like(self.c)
+            self.done = True  # nothing to descend
         else:
             self.g = self._gradient(self.c)
         #: Seconds of one iteration (updated as it runs).
@@ -275,14 +287,20 @@ class Descent:
         return self.result.cost
 
     # ------------------------------------------------------------------ pieces
-    def _gradient(self, c: np.ndarray) -> np.ndarray:
+    def _gradient(self, c: np.ndarray) -> np.ndarray | None:
+        """Central differences of the merit at ``c``; ``None`` if ``self.deadline`` came first."""
         h = self.params.fd_step
         p = c.size
         trial = np.repeat(c[None], 2 * p, axis=0)
         trial[np.arange(p), np.arange(p)] += h
         trial[p + np.arange(p), np.arange(p)] -= h
-        M, _ = self.objective.merit(self.space.motion(trial))
-        self.result.rollouts += 2 * p
+        M = np.empty(2 * p)
+        for lo in range(0, 2 * p, GRADIENT_CHUNK):
+            if lo and time.perf_counter() >= self.deadline:
+                return None
+            part = trial[lo : lo + GRADIENT_CHUNK]
+            M[lo : lo + len(part)] = self.objective.merit(self.space.motion(part))[0]
+            self.result.rollouts += len(part)
         self.result.iterations += 1
         self.work.spent += 1
         # A late side (M = inf) gives a one-sided difference towards the inside.
@@ -327,6 +345,10 @@ class Descent:
         if self.done or self.work.exhausted:
             self.done = True
             return False
+        if self.g is None:  # the gradient that ran out of time: again, whole
+            self.g = self._gradient(self.c)
+            if self.g is None:
+                return False  # out of time again (not converged)
         d = self._direction()
         if float(d @ self.g) >= 0:
             self.s_list.clear(), self.y_list.clear()
@@ -359,6 +381,10 @@ class Descent:
             self._offer(motion, exact, feasible, int(i))
         c_new, f_new = trial[j], float(M[j])
         g_new = self._gradient(c_new)
+        if g_new is None:  # out of time: the step is taken, its gradient owed (step())
+            self.s_list.clear(), self.y_list.clear()
+            self.c, self.f, self.g = c_new, f_new, None
+            return True
         s, y = c_new - self.c, g_new - self.g
         if float(s @ y) > 1e-12 * float(s @ s):
             self.s_list.append(s), self.y_list.append(y)
@@ -377,8 +403,10 @@ class Descent:
 
         An iteration starts only if it is expected to end by ``deadline`` (from the
         measured duration of the slowest recent one), so the call overruns it by
-        at most the error of that estimate.
+        at most the error of that estimate; a gradient of many coefficients also
+        stops at ``deadline`` (:data:`GRADIENT_CHUNK`).
         """
+        self.deadline = deadline
         while time.perf_counter() + self.step_s < deadline:
             t = time.perf_counter()
             if not self.step():
@@ -408,6 +436,8 @@ class MultiScale:
         The rating of ``trajectory`` if the caller has it.
     rating : Cost, optional
         The cost minimised (default: the rollout cost with ``reduce``).
+    deadline : float, optional
+        A ``time.perf_counter()`` time the first descent's gradient stops at.
     """
 
     def __init__(
@@ -420,6 +450,7 @@ class MultiScale:
         work: Work | None = None,
         cost: float | None = None,
         rating: Cost | None = None,
+        deadline: float = np.inf,
     ) -> None:
         self.scenario, self.params, self.reduce = scenario, params, reduce
         self.rating = rating
@@ -430,7 +461,7 @@ class MultiScale:
         self.done = False
         self.descent = Descent(
             trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost,
-            rating,
+            rating, deadline,
         )  # fmt: skip
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
@@ -477,7 +508,7 @@ class MultiScale:
             kt = times[self._stage % len(times)]
             self.descent = Descent(
                 self.result.trajectory, self.scenario, self.params, kt, self.reduce,
-                work=self.work, cost=self.result.cost, rating=self.rating,
+                work=self.work, cost=self.result.cost, rating=self.rating, deadline=deadline,
             )  # fmt: skip
             self._mark = (0, 0, 0)
             self._absorb()

@@ -46,6 +46,8 @@ from planner.tree.tree import Tree
 #: 4e6 (32 MB) is 552 candidates of 20 s for two vehicles and 34 for eight, a few
 #: tens of milliseconds of work each, so a time limit is overrun by that at most.
 BATCH_FLOATS = 4_000_000
+#: Slice of search [s] between checks for a first plan past the time limit (``until_first``).
+FIRST_PLAN_SLICE = 0.05
 #: Next-best goal branches an anytime planner's ``plan`` returns as ``PlanResult.candidates``.
 CANDIDATES = 3
 
@@ -169,6 +171,7 @@ class TreePlanner(ob.Planner):
         """Grow the tree until ``ptc`` (or ``max_iterations``, or for ``rrt`` a new goal node)."""
         t0 = time.perf_counter()
         if self.tree.n == 0:
+            self._searched_from = t0  # the first solution's time counts from here
             status = self._start()
             if status is not None:
                 return ob.PlannerStatus(status)
@@ -185,7 +188,7 @@ class TreePlanner(ob.Planner):
             self._iterate(ptc)
             if len(self.tree.goal_nodes) > found:
                 if self.first_solution_s is None:
-                    self.first_solution_s = time.perf_counter() - t0
+                    self.first_solution_s = time.perf_counter() - self._searched_from
                 if not self.anytime:
                     self._first_goal_index = found
                     break
@@ -294,11 +297,12 @@ class TreePlanner(ob.Planner):
         best = self.best_goal()
         return None if best is None else self.tree.trajectory(best, self.getName())
 
-    def candidate_trajectories(self, count: int) -> list[Trajectory]:
+    def candidate_trajectories(self, count: int, deadline: float = np.inf) -> list[Trajectory]:
         """Up to ``count`` goal branches after :meth:`best_goal`, best first, one per parent.
 
         Only anytime planners keep several; branches that end on the same parent
-        node differ only in their last edge, so one of them stands for all.
+        node differ only in their last edge, so one of them stands for all.  None is
+        built after ``deadline`` (a ``time.perf_counter()`` value).
         """
         best = self.best_goal()
         if best is None or not self.anytime or count <= 0:
@@ -308,6 +312,8 @@ class TreePlanner(ob.Planner):
         seen = {int(self.tree.parent[best])}
         out: list[Trajectory] = []
         for node in order:
+            if time.perf_counter() > deadline:  # a ``perf_counter`` time: no more extractions
+                break
             parent = int(self.tree.parent[node])
             if node == best or parent in seen:
                 continue
@@ -341,6 +347,28 @@ class TreePlanner(ob.Planner):
 
 
 # ---------------------------------------------------------------------- registry glue
+def extraction_time(scenario: Scenario) -> float:
+    """Seconds [s] to build one plan of ``scenario``'s horizon and team, measured once.
+
+    A tree's plan is built by :meth:`Trajectory.from_positions`, which re-integrates
+    the controls step by step (about 0.15 s for the thesis preset's 1400 steps): the
+    search keeps this much back so that the ``plan`` call ends within its limit.
+    """
+    key = (scenario.horizon_steps, scenario.n_vehicles)
+    if key not in _EXTRACTION:
+        K, n = key
+        paths = tuple(
+            np.column_stack([np.arange(K + 1.0), np.full(K + 1, 10.0 * i)]) for i in range(n)
+        )
+        t = time.perf_counter()
+        Trajectory.from_positions(1.0, paths)
+        _EXTRACTION[key] = time.perf_counter() - t
+    return _EXTRACTION[key]
+
+
+_EXTRACTION: dict[tuple[int, int], float] = {}
+
+
 def tree_factory(
     cls: type[TreePlanner], name: str
 ) -> Callable[[JointProblem, int, TreeParams], TreePlanner]:
@@ -354,7 +382,12 @@ def tree_factory(
 
 
 def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
-    """The registry's ``plan(scenario, *, seed, time_limit, progress)`` for ``cls``."""
+    """The registry's ``plan(scenario, *, seed, time_limit, progress, until_first)`` for ``cls``.
+
+    ``until_first`` [s], if longer than ``time_limit``: with no plan by ``time_limit``,
+    the search goes on until its first plan or ``until_first`` seconds in all,
+    whichever comes first (:func:`planner.pipeline.plan`'s search).
+    """
 
     def plan(
         scenario: Scenario,
@@ -362,17 +395,31 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         seed: int,
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
+        until_first: float = 0.0,
     ) -> PlanResult:
         params = plan_params(cls.Params, scenario, name)
         params.cost_spec().prepare()  # e.g. numba compiling: before the clock
+        reserve = extraction_time(scenario)  # measured before the clock
         t0 = time.perf_counter()
         problem = make_problem(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
         problem.setup.setPlanner(planner)
-        problem.setup.solve(search_budget(time_limit, t0))
+        problem.setup.solve(search_budget(time_limit, t0, reserve))
         exact = problem.setup.haveExactSolutionPath()
+        # No plan within time_limit: grow the same tree on, a slice at a time, until its
+        # first plan or until_first seconds in all (the pipeline's search rule), within
+        # max_iterations in all.
+        cap = params.max_iterations
+        while not exact and time.perf_counter() - t0 < until_first - FIRST_PLAN_SLICE - reserve:
+            if cap and planner.iterations >= cap:
+                break
+            problem.setup.solve(min(FIRST_PLAN_SLICE, search_budget(until_first, t0, reserve)))
+            exact = problem.setup.haveExactSolutionPath()
+        # the limit the search ended on: time_limit, or until_first if it went on
+        limit = time_limit if time.perf_counter() - t0 <= time_limit else until_first
         trajectory = planner.result_trajectory() if exact else None
-        others = planner.candidate_trajectories(CANDIDATES) if exact else []
+        # the next-best branches only while each extraction still fits in the limit
+        others = planner.candidate_trajectories(CANDIDATES, t0 + limit - reserve) if exact else []
         info = planner.result_info()
         elapsed = time.perf_counter() - t0
         del planner

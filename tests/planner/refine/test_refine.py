@@ -18,6 +18,7 @@ import dataclasses
 import functools
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -43,8 +44,9 @@ from planner.refine import (
     refine,
     refine_many,
 )
-from planner.refine.controls import TurnRatePerturbation
+from planner.refine.controls import MIN_KNOT_STEPS, TurnRatePerturbation
 from planner.refine.objective import Objective
+from planner.refine.optimize import GRADIENT_CHUNK
 
 pytestmark = pytest.mark.slow
 
@@ -312,6 +314,35 @@ def test_bad_refine_params_raise(case):
         RefineParams(**kwargs)
 
 
+def test_knots_finer_than_a_few_steps_are_refused_before_any_work():
+    sc, traj = thesis()
+    fine = MIN_KNOT_STEPS * sc.dt * 0.99
+    with pytest.raises(ValueError, match=f"expected knot_times of at least {MIN_KNOT_STEPS} steps"):
+        refine(traj, sc, BACKSTOP, RefineParams(knot_times=(10.0, fine)))
+    with pytest.raises(ValueError, match="at least"):
+        TurnRatePerturbation(traj, sc, 0.01)
+    TurnRatePerturbation(traj, sc, MIN_KNOT_STEPS * sc.dt)  # the finest allowed
+
+
+def test_a_gradient_stops_at_its_deadline_and_is_finished_by_the_next_step():
+    # 5-step knots: about 2 N K / 5 = 1100 differences, many chunks.  A deadline already
+    # past lets one chunk run; the owed gradient is built whole by the next step.
+    sc, traj = thesis()
+    params = RefineParams(knot_times=(MIN_KNOT_STEPS * sc.dt,), max_iterations=2)
+    late = Descent(traj, sc, params, params.knot_times[0], deadline=time.perf_counter())
+    assert late.g is None and not late.done
+    assert late.result.rollouts == 1 + GRADIENT_CHUNK  # the plan, then one chunk
+    assert late.result.iterations == 0
+    late.deadline = math.inf
+    late.step()
+    assert late.result.iterations >= 1 and late.g is not None
+    whole = Descent(traj, sc, params, params.knot_times[0])
+    assert whole.result.rollouts == 1 + 2 * whole.space.size
+    np.testing.assert_array_equal(
+        Descent(traj, sc, params, params.knot_times[0], deadline=math.inf).g, whole.g
+    )
+
+
 @pytest.mark.parametrize("direction", ["3 on a 2-vehicle scenario", "2 on a 3-vehicle scenario"])
 def test_wrong_number_of_vehicles_raises_a_clear_error(direction):
     sc, traj = thesis()
@@ -354,6 +385,48 @@ def test_pipeline_without_refine_is_the_planners_plain_result():
     np.testing.assert_array_equal(plain.trajectory.states, direct.trajectory.states)
 
 
+def _capped(scenario, iterations):
+    """``scenario`` with rrt-cost capped at ``iterations`` (1: never a plan on these presets)."""
+    tables = {**scenario.planners, "rrt-cost": {"max_iterations": iterations}}
+    return dataclasses.replace(scenario, planners=tables)
+
+
+def test_pipeline_refines_the_valid_families_when_the_search_finds_nothing():
+    sc, _ = thesis()
+    result = pipeline.plan(
+        "rrt-cost", _capped(sc, 1), seed=1, time_limit=BACKSTOP,
+        params=RefineParams(max_iterations=3),
+    )  # fmt: skip
+    assert pipeline.refined(result) and result.trajectory.planner == "rrt-cost+refine"
+    ref = result.info["refine"]
+    assert ref["search_solved"] is False and ref["start_planner"] == "straight"
+    assert ref["iterations"] >= 1 and ref["cost"] <= ref["initial_cost"]
+    assert plan_problems(result.trajectory, sc) == []
+
+
+def test_pipeline_says_why_it_skipped_refining():
+    # no plan at all: the search fails and no family is valid (straight lines hit an obstacle)
+    sc, _ = obstacles()
+    none = pipeline.plan("rrt-cost", _capped(sc, 1), seed=1, time_limit=BACKSTOP)
+    assert not none.solved and not pipeline.refined(none)
+    assert none.info["refine"]["skipped"].startswith("no valid plan to refine")
+    # no time left: building the straight start alone outlasts a 0.1 ms budget
+    th, _ = thesis()
+    late = pipeline.plan("sine-diff", th, seed=1, time_limit=1e-4)
+    assert late.solved and not pipeline.refined(late)
+    assert late.trajectory.planner == "sine-diff"
+    assert late.info["refine"]["skipped"].startswith("no time left after the search")
+
+
+def test_a_tree_search_goes_on_until_its_first_plan_with_until_first():
+    sc, _ = thesis()
+    plan = registry.get("rrt-cost")
+    assert not plan(sc, seed=1, time_limit=1e-3).solved  # ~15 iterations are needed
+    on = plan(sc, seed=1, time_limit=1e-3, until_first=BACKSTOP)
+    assert on.solved and on.info["time_to_first_solution_s"] <= on.planning_time_s
+    assert on.planning_time_s < BACKSTOP / 2  # it stopped at its first plan, not the cap
+
+
 def _cli(tmp_path, name, *extra, limit="2"):
     out = tmp_path / name
     code = cli.main(
@@ -381,6 +454,12 @@ def test_cli_refines_a_named_planner_only_with_refine(tmp_path):
     refined = _cli(tmp_path, "refined", "--planner", "sine-diff", "--refine")
     assert refined["planner"] == "sine-diff+refine" and "refine" in refined["plan_info"]
     assert refined["planning_time_s"] <= 2.0 + OVERRUN
+
+
+def test_cli_labels_an_unrefined_plan_by_its_planner(tmp_path):
+    m = _cli(tmp_path, "late", "--planner", "sine-diff", "--refine", limit="0.0001")
+    assert m["planner"] == "sine-diff"
+    assert m["plan_info"]["refine"]["skipped"].startswith("no time left")
 
 
 def test_trajopt_beats_every_family():
