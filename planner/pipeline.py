@@ -41,6 +41,7 @@ from planner.refine import (
     prepare,
     refine_many,
 )
+from planner.refine.starts import pass_starts
 from planner.registry import PlanResult, checked_result
 
 #: Share of the time limit the search takes before refinement, two vehicles [fraction]
@@ -56,6 +57,12 @@ MIN_REFINE_SHARE = 0.3
 #: plan, the one with the most slack for the refiner to bend (measured: refined from
 #: straight lines, the thesis preset reaches 10.2-10.3 m in 5 s on every seed).
 EXTRA_STARTS = ("straight",)
+#: Spread-converge-pass plans refined besides them, the best of a grid of shapes
+#: (:func:`planner.refine.starts.pass_starts`; measured in docs/results/refinement.md).
+PASS_STARTS = 1
+#: Share of the time limit after which the pass starts' pattern search takes no new
+#: round [fraction].
+PASS_SHARE = 0.3
 #: Time kept back at the end for building the result [s] (at most 5% of the limit).
 RESERVE = 0.05
 
@@ -113,7 +120,7 @@ def plan(
     reduce = planner_reduce(name, scenario)
     prepare()
     t0 = time.perf_counter()
-    families = _extra_starts(name, scenario, seed)
+    families = _extra_starts(name, scenario, seed, t0 + PASS_SHARE * time_limit)
     share = search_share(scenario)
     reserve = min(RESERVE, 0.05 * time_limit)
     # the search may run past its share for a first plan, up to `cap` seconds from t0
@@ -193,8 +200,13 @@ def _search(
     return result
 
 
-def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:
-    """The :data:`EXTRA_STARTS` families' plans (other than ``name``) that are valid plans."""
+def _extra_starts(name: str, scenario: Scenario, seed: int, deadline: float) -> list:
+    """The valid :data:`EXTRA_STARTS` plans and the best spread-converge-pass plans.
+
+    The families other than ``name``, then :data:`PASS_STARTS` plans of
+    :func:`planner.refine.starts.pass_starts`, whose pattern search stops at
+    ``deadline`` (a ``time.perf_counter()`` time).
+    """
     out = []
     for family in EXTRA_STARTS:
         if family == name:
@@ -205,4 +217,4 @@ def _extra_starts(name: str, scenario: Scenario, seed: int) -> list:
             continue
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
-    return out
+    return out + pass_starts(scenario, PASS_STARTS, deadline)

@@ -6,10 +6,12 @@ the best result is the plan.  The starts are
 
 1. every trajectory family that is a valid plan of the scenario (``straight``,
    ``sine-inphase``, ``sine-outphase``, ``sine-diff``),
-2. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
+2. the best :data:`PASS_STARTS` spread-converge-pass plans
+   (:mod:`planner.refine.starts`),
+3. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
    searched for ``rrt_time`` seconds (all of them within :data:`SEARCH_SHARE` of
    the budget), and
-3. random perturbations of the best so far (kicks, basin hopping) for the rest of
+4. random perturbations of the best so far (kicks, basin hopping) for the rest of
    the budget.
 
 Half the budget goes to refining the starts (in equal parts, all of them first
@@ -31,6 +33,7 @@ from planner import registry
 from planner.costs import CostSpec, cost_field
 from planner.problem.scenario import Scenario
 from planner.refine import planner_reduce, prepare, rating, refine_many
+from planner.refine.starts import pass_starts
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
 from planner.tree.base import extraction_time
 
@@ -39,6 +42,12 @@ SEARCH_SHARE = 0.25
 #: Most of the time left a search may take for the first start when no family is one
 #: [fraction] (the rest is for refining it).
 FIRST_PLAN_SHARE = 0.7
+#: Spread-converge-pass starts (:mod:`planner.refine.starts`) and the share of the budget
+#: after which their pattern search takes no new round [fraction].
+PASS_STARTS = 3
+PASS_SHARE = 0.1
+#: Most pattern-search rounds of the pass starts (the steps halve on each failed round).
+PASS_ROUNDS = 40
 #: Families tried as starts, in order.
 FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 
@@ -113,6 +122,8 @@ def plan_trajopt(
             slowest = max(slowest, time.perf_counter() - t)
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
+    # The best spread-converge-pass plans (pattern search within PASS_SHARE of the budget).
+    starts += pass_starts(scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS)
     # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.
     per_search = min(params.rrt_time, SEARCH_SHARE * time_limit / max(params.rrt_seeds, 1))
     for s in range(params.rrt_seeds):

@@ -247,29 +247,49 @@ class TurnRatePerturbation:
 
     def motion(self, coefficients: np.ndarray) -> Motion:
         """The perturbed plans of a batch of coefficient vectors (b, N·J) [m] on the fine clock."""
-        dt, K = self.dt, self.horizon_steps
-        # C-contiguous and writable, the one specialisation warm_up compiles
-        w = np.require(self.turn_rates(coefficients), float, ("C", "A", "W"))  # (b, K, N)
-        b = w.shape[0]
-        v = np.require(np.broadcast_to(self.base_speed, w.shape), float, ("C", "A", "W"))
-        pos = np.empty((b, K + 1, self.n_vehicles, 2))
-        theta = np.empty((b, K + 1, self.n_vehicles))
-        arrival = np.empty((b, self.n_vehicles), dtype=np.int64)
-        arrival_time = np.empty((b, self.n_vehicles))
-        _fly(w, v, self.start, self.goals, self.tolerance, dt, pos, theta, arrival, arrival_time)
-        reached = arrival <= K
-        arrival = np.minimum(arrival, K)
-        k = np.arange(K)[None, :, None]
-        moving = k < arrival[:, None, :]
-        return Motion(
-            positions=pos,
-            theta=theta,
-            speed=np.where(moving, v, 0.0),
-            turn_rate=np.where(moving, w, 0.0),
-            arrival=arrival,
-            arrival_time=arrival_time,
-            reached=reached,
-        )
+        w = self.turn_rates(coefficients)  # (b, K, N)
+        v = np.broadcast_to(self.base_speed, w.shape)
+        return fly(w, v, self.start, self.goals, self.tolerance, self.dt)
+
+
+def fly(
+    turn_rate: np.ndarray,
+    speed: np.ndarray,
+    start: np.ndarray,
+    goals: np.ndarray,
+    tolerance: float,
+    dt: float,
+) -> Motion:
+    """The :class:`Motion` of a batch of control histories (b, K, N) [rad/s], [m/s].
+
+    From the poses ``start`` (N, 3) [m, m, rad], by the unicycle's Euler step, each
+    vehicle arriving at its first sample within ``tolerance`` [m] of its goal
+    (``goals`` (N, 2) [m]) and holding still from then on (module docstring).
+    """
+    # C-contiguous and writable, the one specialisation warm_up compiles
+    w = np.require(turn_rate, float, ("C", "A", "W"))
+    v = np.require(np.broadcast_to(speed, w.shape), float, ("C", "A", "W"))
+    b, K, n = w.shape
+    pos = np.empty((b, K + 1, n, 2))
+    theta = np.empty((b, K + 1, n))
+    arrival = np.empty((b, n), dtype=np.int64)
+    arrival_time = np.empty((b, n))
+    start = np.require(start, float, ("C", "A", "W"))
+    goals = np.require(goals, float, ("C", "A", "W"))
+    _fly(w, v, start, goals, float(tolerance), float(dt), pos, theta, arrival, arrival_time)
+    reached = arrival <= K
+    arrival = np.minimum(arrival, K)
+    k = np.arange(K)[None, :, None]
+    moving = k < arrival[:, None, :]
+    return Motion(
+        positions=pos,
+        theta=theta,
+        speed=np.where(moving, v, 0.0),
+        turn_rate=np.where(moving, w, 0.0),
+        arrival=arrival,
+        arrival_time=arrival_time,
+        reached=reached,
+    )
 
 
 def warm_up() -> None:

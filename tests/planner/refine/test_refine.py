@@ -399,15 +399,18 @@ def test_pipeline_refines_the_valid_families_when_the_search_finds_nothing():
     )  # fmt: skip
     assert pipeline.refined(result) and result.trajectory.planner == "rrt-cost+refine"
     ref = result.info["refine"]
-    assert ref["search_solved"] is False and ref["start_planner"] == "straight"
+    assert ref["search_solved"] is False and ref["start_planner"] in ("straight", "spread-pass")
     assert ref["iterations"] >= 1 and ref["cost"] <= ref["initial_cost"]
     assert plan_problems(result.trajectory, sc) == []
 
 
 def test_pipeline_says_why_it_skipped_refining():
-    # no plan at all: the search fails and no family is valid (straight lines hit an obstacle)
+    # no plan at all: the search fails, straight lines hit an obstacle and every
+    # spread-pass shape a wall between the lanes
     sc, _ = obstacles()
-    none = pipeline.plan("rrt-cost", _capped(sc, 1), seed=1, time_limit=BACKSTOP)
+    wall = ((200.0, 60.0), (3800.0, 60.0), (3800.0, 240.0), (200.0, 240.0))
+    blocked = dataclasses.replace(_capped(sc, 1), obstacles=(*sc.obstacles, wall))
+    none = pipeline.plan("rrt-cost", blocked, seed=1, time_limit=BACKSTOP)
     assert not none.solved and not pipeline.refined(none)
     assert none.info["refine"]["skipped"].startswith("no valid plan to refine")
     # no time left: building the straight start alone outlasts a 0.1 ms budget

@@ -1,0 +1,255 @@
+"""Spread-converge-pass starts: the shape of the best plans known, as a grid of starts.
+
+The best plans of the thesis preset and its obstacle and limited-range variants
+share one shape (issue 19, found by exact-derivative optimisation from many
+starts): the vehicles turn away from each other at once, spread far apart, fly
+nearly straight converging legs, pass each other once, close, late in the leg,
+and reach their disks at the deadline.  A local refiner started from straight
+lines does not find it (the straight start is a saddle of the predicted error).
+This module builds such plans for any team, over a small grid of the shape's
+parameters (:class:`PassShape`), rates them all in one batch with the
+refiner's own cost and constraints, and returns the best valid ones as starts for
+:func:`planner.refine.refine_many` (:func:`pass_starts`).
+
+**Geometry.**  With ``ê`` the unit direction of the team's mean start→goal
+vector, ``n̂`` its left normal and ``c`` the mean start, each vehicle's *lane*
+is its start's lateral offset ``l_i = (s_i − c)·n̂`` and ``σ_i`` the sign of
+``l_i − mean l`` (0 for a middle vehicle).  The leg's along-track span is
+``[A₀, A₁]`` (mean start and goal along ``ê``), ``D = A₁ − A₀``.  Vehicle i
+steers through two waypoints and then its goal:
+
+* apex at along-track ``A₀ + apex·D``, lateral ``l_i + σ_i spread (1 + skew ρ_i)``;
+* pass at along-track ``A₀ + pass_at·D``, lateral ``mean l + gap ρ_i`` (``−gap ρ_i``
+  with ``swap``: the neighbours' order across the pass is reversed, their tracks
+  cross),
+
+where ``ρ_i = r_i − (N − 1)/2`` is vehicle i's centred rank by lane.
+
+**Motion.**  Each vehicle flies at the scenario speed, steering by pursuit of its
+current waypoint, ``ω = clip((ψ − θ)/τ, ±ω_max)`` with ``ψ`` the bearing of the
+waypoint and ``τ`` = :data:`PURSUIT_TIME`, switching to the next waypoint once
+its along-track coordinate passes the current one's; the turn rates are then
+flown by the refiner's kinematics (:func:`planner.refine.controls.fly`: the
+unicycle's Euler step, arrival at the first sample in the goal disk, then hold),
+so the start is exactly what the refiner would see.  Shapes that arrive late,
+leave the workspace, hit an obstacle or come closer than the minimum separation
+are dropped (every sample checked, then :func:`~planner.refine.plan_problems`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.problem.scenario import Scenario
+from planner.problem.trajectory import Trajectory
+from planner.refine.controls import Motion, fly
+from planner.refine.objective import Objective
+
+#: Name recorded in the starts' trajectories (``plan_info.refine.start_planner``).
+NAME = "spread-pass"
+#: Time constant ``τ`` of the pursuit steering [s].
+PURSUIT_TIME = 1.0
+#: Rounds of the pattern search after the grid (each rolls out up to 80 shapes).
+PATTERN_ROUNDS = 8
+#: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
+PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
+
+
+@dataclass(frozen=True)
+class PassShape:
+    """One spread-converge-pass plan of a team.
+
+    Attributes
+    ----------
+    spread : float
+        How far each outer vehicle leaves its lane at the apex [m].
+    apex : float
+        Along-track position of the apex, as a fraction of the leg.
+    pass_at : float
+        Along-track position of the pass, as a fraction of the leg.
+    gap : float
+        Lateral distance between neighbours at the pass [m].
+    swap : bool
+        The neighbours' lateral order reversed at the pass (their tracks cross).
+    skew : float
+        Relative extra spread of the higher-ranked half of the team (unequal legs,
+        so that the vehicles reach the pass at different times).
+    """
+
+    spread: float
+    apex: float
+    pass_at: float
+    gap: float
+    swap: bool
+    skew: float = 0.0
+
+
+def shape_grid(scenario: Scenario) -> tuple[PassShape, ...]:
+    """The shapes tried: spreads up to about a quarter of the leg, apex, pass, side, skew.
+
+    The pass gap is ``max(2.5 × min_separation, 50 m)``; the spreads are 0 to
+    0.15 of the leg length in five steps (the best thesis plans spread their
+    vehicles about 400 m each from their lanes on a 4000 m leg, 0.1).
+    """
+    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
+    leg = float(np.linalg.norm(np.mean(np.asarray(scenario.goals) - starts, axis=0)))
+    gap = max(2.5 * float(scenario.min_separation), 50.0)
+    spreads = leg * np.linspace(0.0, 0.15, 5)
+    return tuple(
+        PassShape(float(s), a, p, gap, w, k)
+        for s, a, p, w, k in itertools.product(
+            spreads, (0.3, 0.5), (0.8, 0.9), (False, True), (0.0, 0.4)
+        )
+    )
+
+
+def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
+    """The plans of ``shapes`` (module docstring) as one batch on the scenario's clock."""
+    starts = np.array([v.start for v in scenario.vehicles], dtype=float)  # (N, 3)
+    goals = np.asarray(scenario.goals, dtype=float)  # (N, 2)
+    n, K, dt = scenario.n_vehicles, scenario.horizon_steps, float(scenario.dt)
+    centre = starts[:, :2].mean(axis=0)
+    axis = (goals - starts[:, :2]).mean(axis=0)
+    e = axis / np.linalg.norm(axis)
+    normal = np.array([-e[1], e[0]])
+    lane = (starts[:, :2] - centre) @ normal  # (N,)
+    a0, a1 = 0.0, float((goals.mean(axis=0) - centre) @ e)
+    sign = np.sign(np.round(lane - lane.mean(), 6))
+    rank = np.argsort(np.argsort(lane, kind="stable"), kind="stable") - (n - 1) / 2
+    high = (rank > 0).astype(float)
+
+    def point(along: np.ndarray, lateral: np.ndarray) -> np.ndarray:
+        return centre + along[..., None] * e + lateral[..., None] * normal
+
+    spread = np.array([s.spread for s in shapes])[:, None]
+    skew = np.array([s.skew for s in shapes])[:, None]
+    apex_a = np.array([a0 + s.apex * (a1 - a0) for s in shapes])[:, None] * np.ones(n)
+    pass_a = np.array([a0 + s.pass_at * (a1 - a0) for s in shapes])[:, None] * np.ones(n)
+    side = np.array([-1.0 if s.swap else 1.0 for s in shapes])[:, None]
+    gap = np.array([s.gap for s in shapes])[:, None]
+    apex = point(apex_a, lane + sign * spread * (1 + skew * high))  # (b, N, 2)
+    meet = point(pass_a, lane.mean() + side * gap * rank)  # (b, N, 2)
+    targets = np.stack([apex, meet, np.broadcast_to(goals, apex.shape)], axis=2)  # (b,N,3,2)
+    target_along = np.stack([apex_a, pass_a, np.full_like(apex_a, np.inf)], axis=2)
+
+    b = len(shapes)
+    x = np.broadcast_to(starts[:, :2], (b, n, 2)).copy()
+    th = np.broadcast_to(starts[:, 2], (b, n)).copy()
+    leg = np.zeros((b, n), dtype=np.int64)
+    w = np.empty((b, K, n))
+    v, limit = float(scenario.speed), float(scenario.max_turn_rate)
+    rows, cols = np.indices((b, n))
+    for k in range(K):
+        along = (x - centre) @ e
+        passed = along >= target_along[rows, cols, leg]
+        leg = np.minimum(leg + passed, 2)
+        d = targets[rows, cols, leg] - x
+        err = np.angle(np.exp(1j * (np.arctan2(d[..., 1], d[..., 0]) - th)))
+        w[:, k] = np.clip(err / PURSUIT_TIME, -limit, limit)
+        # the Euler step of the unicycle, only to steer by (the plan is flown by fly())
+        x += v * dt * np.stack([np.cos(th), np.sin(th)], axis=-1)
+        th += w[:, k] * dt
+    tol = float(scenario.goal_tolerance)
+    return fly(w, np.full((b, K, n), v), starts, goals, tol, dt)
+
+
+def pass_starts(
+    scenario: Scenario,
+    count: int = 1,
+    deadline: float = np.inf,
+    rounds: int = PATTERN_ROUNDS,
+    objective: Objective | None = None,
+) -> list[Trajectory]:
+    """The ``count`` best valid spread-converge-pass plans of ``scenario``, best first.
+
+    Rates every shape of :func:`shape_grid` in one batch by ``objective``'s exact
+    cost (default: the predicted final error,
+    :class:`~planner.refine.objective.Objective`), then moves the best by a
+    batched pattern search (:func:`_pattern_round`) for up to ``rounds`` rounds,
+    while ``deadline`` (a ``time.perf_counter()`` time) has not passed.  May
+    return fewer (none when every shape breaks the scenario or the team is not
+    all unicycles).
+    """
+    from planner.refine.optimize import plan_problems
+
+    if any(len(v.start) != 3 for v in scenario.vehicles):
+        return []  # the steering is the unicycle's
+    objective = Objective(scenario) if objective is None else objective
+    shapes = shape_grid(scenario)
+    motion, costs = _rate(scenario, shapes, objective)
+    if not np.isfinite(costs).any():
+        return []
+    step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
+    for _ in range(rounds):
+        if time.perf_counter() >= deadline:
+            break
+        best = shapes[int(np.argmin(costs))]
+        trial = _pattern_round(best, step)
+        m, c = _rate(scenario, trial, objective)
+        if c.min() < costs.min():
+            shapes, motion, costs = shapes + trial, _join(motion, m), np.concatenate([costs, c])
+        else:
+            step = step / 2
+    out: list[Trajectory] = []
+    for j in np.argsort(costs, kind="stable"):
+        if len(out) == count or not np.isfinite(costs[j]):
+            break
+        traj = motion.trajectory(int(j), float(scenario.dt), NAME)
+        if not plan_problems(traj, scenario):
+            out.append(traj)
+    return out
+
+
+def _leg(scenario: Scenario) -> float:
+    """Length of the team's mean start→goal vector [m]."""
+    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
+    return float(np.linalg.norm(np.mean(np.asarray(scenario.goals) - starts, axis=0)))
+
+
+def _rate(
+    scenario: Scenario, shapes: tuple[PassShape, ...], objective: Objective
+) -> tuple[Motion, np.ndarray]:
+    """The shapes' motion and exact costs [m] (inf where a shape breaks the scenario)."""
+    motion = pass_motion(scenario, shapes)
+    ok = objective.feasible(motion)
+    costs = np.full(len(shapes), np.inf)
+    if ok.any():
+        costs[ok] = objective.merit(_select(motion, np.flatnonzero(ok)))[1]
+    return motion, costs
+
+
+def _pattern_round(best: PassShape, step: np.ndarray) -> tuple[PassShape, ...]:
+    """The shapes one step from ``best`` in (spread, apex, pass_at, skew), every sign mix.
+
+    ``3⁴ − 1 = 80`` neighbours, kept to ``spread ≥ 0``, ``0.05 ≤ apex``,
+    ``apex + 0.1 ≤ pass_at ≤ 0.97`` and ``skew ≥ 0``; gap and side as ``best``.
+    """
+    q = np.array([best.spread, best.apex, best.pass_at, best.skew])
+    out = []
+    for signs in itertools.product((-1, 0, 1), repeat=4):
+        if not any(signs):
+            continue
+        s, a, p, k = q + step * np.array(signs)
+        if s < 0 or a < 0.05 or not a + 0.1 <= p <= 0.97 or k < 0:
+            continue
+        out.append(PassShape(float(s), float(a), float(p), best.gap, best.swap, float(k)))
+    return tuple(out)
+
+
+def _join(a: Motion, b: Motion) -> Motion:
+    """Two batches as one."""
+    return Motion(
+        **{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in Motion.__dataclass_fields__}
+    )
+
+
+def _select(motion: Motion, index: np.ndarray) -> Motion:
+    """The plans ``index`` of a batch."""
+    return Motion(**{f: getattr(motion, f)[index] for f in Motion.__dataclass_fields__})
+
+
+__all__ = ["NAME", "PassShape", "pass_motion", "pass_starts", "shape_grid"]
