@@ -318,6 +318,32 @@ def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[
 
 
 # --------------------------------------------------------------------------- Monte Carlo
+def planar_team(team, suite) -> None:
+    """``ValueError`` unless the smoother's planar graph is the problem.
+
+    Every vehicle a unicycle (a Pose2), and every beacon at its observers'
+    altitude, so that a 3-D range is the planar one.
+    """
+    for i, m in enumerate(team.models):
+        if m.state_dim() != 3 or tuple(m.position) != (0, 1) or m.heading != 2:
+            raise ValueError(
+                f"the smoother is planar (Pose2): vehicle {i} is a {m.name!r} "
+                f"with state {m.state_names}"
+            )
+    from estimation.sensors import sensor_kinds
+
+    kinds = list(sensor_kinds())
+    table, anchors = suite.row_table(), np.asarray(suite.anchors(), float)
+    for j in range(anchors.shape[0]):
+        if kinds[table[j, 0]].startswith("beacon") and anchors.shape[1] > 2:
+            alt = team.known_altitude(int(table[j, 1]))
+            if anchors[j, 2] != alt:
+                raise ValueError(
+                    f"the smoother is planar (Pose2): a beacon at z = {anchors[j, 2]:g} m "
+                    f"is not at vehicle {int(table[j, 1])}'s altitude {alt:g} m"
+                )
+
+
 def montecarlo_problem(
     states, controls, moving, config, draws, P0, r: int
 ) -> tuple[Problem, np.ndarray]:
@@ -333,6 +359,7 @@ def montecarlo_problem(
     X, U = np.asarray(states, float), np.asarray(controls, float)
     K, N = U.shape[0], X.shape[1] // 3
     suite = config.sensors
+    planar_team(config.team, suite)
     mov = np.repeat(np.asarray(moving, float), 2, axis=1)
     sig_u = np.sqrt(np.diag(config.control_cov))
     um = U + sig_u * mov * draws.odometry[r]
@@ -362,7 +389,7 @@ def montecarlo_problem(
                 k + 1,
                 -1 if beacon else t,
                 k + 1,
-                tuple(map(float, anchors[j])),
+                tuple(map(float, anchors[j][:2])),  # planar_team: z is the altitude
                 float(z[k, j]),
                 float(sig[j]),
             )
