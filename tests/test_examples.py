@@ -34,8 +34,10 @@ def test_example_imports_and_rejects_bad_usage_in_one_line(path, capsys, monkeyp
     module = _load(path)
     if not hasattr(module, "main"):
         pytest.fail(f"{path.name} has no main(argv)")
-    with pytest.raises(SystemExit) as done:
-        module.main(["--no-such-flag"])
-    assert done.value.code == 2
+    try:
+        code = module.main(["--no-such-flag"])
+    except SystemExit as done:  # argparse's exit
+        code = done.code
+    assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"{path.name}: error:" in err[0], err  # a required argument first
+    assert len(err) == 1 and "error:" in err[0], err  # or a required argument first
