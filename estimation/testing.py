@@ -122,6 +122,123 @@ def filterpy_run(controls, moving, cfg, x0, u_meas, z, active, P0):
     return np.stack(xs), np.stack(Ps)
 
 
+def filterpy_ukf_run(controls, moving, cfg, x0, u_meas, z, active, P0, params=(1.0, 2.0, 0.0)):
+    """One run with filterpy's ``UnscentedKalmanFilter``: the oracle of the ``ukf`` part.
+
+    ``MerweScaledSigmaPoints(n, *params)`` with a Cholesky square root, the
+    state's angles averaged by the circular mean about the central sigma point
+    and their residuals wrapped, the angle rows likewise; odometry noise additive,
+    ``Q = G Σu Gᵀ`` with ``G`` at the prior (as the EKF's).  Histories
+    (K+1, 3N), (K+1, 3N, 3N).  Written here with numpy, independently of
+    :mod:`estimation.filters.ukf`.
+    """
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    dt, suite, R = cfg.dt, cfg.sensors, cfg.meas_cov
+    n = x0.size
+    angles = np.flatnonzero(cfg.team.angle_mask())
+
+    def circular(sig, W, cols):
+        m = W @ sig
+        for a in cols:
+            d = sig[:, a] - sig[0, a]
+            m[a] = sig[0, a] + np.arctan2(W @ np.sin(d), W @ np.cos(d))
+        return m
+
+    def wrapped(d, cols):
+        d = np.array(d, dtype=float)
+        d[cols] = models.wrap_angle(d[cols])
+        return d
+
+    points = MerweScaledSigmaPoints(
+        n, *params, sqrt_method=lambda M: np.linalg.cholesky(M).T
+    )  # fmt: skip
+    f = UnscentedKalmanFilter(
+        dim_x=n, dim_z=suite.dim, dt=dt, hx=None, fx=lambda x, dt, u: models.team_step(x, u, dt),
+        points=points, x_mean_fn=lambda sig, W: circular(sig, W, angles),
+        residual_x=lambda a, b: wrapped(a - b, angles),
+    )  # fmt: skip
+    f.x, f.P = x0.copy(), P0.copy()
+    xs, Ps = [f.x.copy()], [f.P.copy()]
+    for k in range(len(controls)):
+        _, G = models.team_jacobians(f.x, u_meas[k], dt)
+        f.Q = G @ cfg.step_control_cov(moving[k]) @ G.T
+        f.predict(u=u_meas[k])
+        rows = np.flatnonzero(active[k])
+        if rows.size:
+            wr = np.flatnonzero(suite.wrapped()[rows])
+            f.z_mean = lambda sig, W, wr=wr: circular(sig, W, wr)
+            f.residual_z = lambda a, b, wr=wr: wrapped(a - b, wr)
+            f.update(z[k, rows], R=R[np.ix_(rows, rows)], hx=lambda x, rows=rows: suite.h(x)[rows])
+        xs.append(f.x.copy())
+        Ps.append(f.P.copy())
+    return np.stack(xs), np.stack(Ps)
+
+
+def _se2_frame(x: np.ndarray) -> np.ndarray:
+    """``A(x̂)`` of the invariant coordinates, dense: ``x̂ − x ≈ A ξ`` (one block per pose)."""
+    A = np.eye(x.size)
+    for i in range(x.size // 3):
+        A[3 * i, 3 * i + 2] = -x[3 * i + 1]
+        A[3 * i + 1, 3 * i + 2] = x[3 * i]
+    return A
+
+
+def _se2_exp_left(xi: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``exp(ξ) X`` per pose by the matrix exponential of the twist (scipy), an oracle."""
+    from scipy.linalg import expm
+
+    out = x.copy()
+    for i in range(x.size // 3):
+        rx, ry, phi = xi[3 * i : 3 * i + 3]
+        T = expm(np.array([[0.0, -phi, rx], [phi, 0.0, ry], [0.0, 0.0, 0.0]]))
+        c, s = np.cos(x[3 * i + 2]), np.sin(x[3 * i + 2])
+        X = np.array([[c, -s, x[3 * i]], [s, c, x[3 * i + 1]], [0.0, 0.0, 1.0]])
+        Y = T @ X
+        out[3 * i : 3 * i + 2] = Y[:2, 2]
+        out[3 * i + 2] = x[3 * i + 2] + phi
+    return out
+
+
+def numpy_inekf_run(controls, moving, cfg, x0, u_meas, z, active, P0):
+    """One run of the right-invariant EKF in dense numpy: the oracle of the ``inekf`` part.
+
+    ``P_ξ = A⁻¹ P0 A⁻ᵀ``; predict ``P ← A'⁻¹ (F A P Aᵀ Fᵀ + G Σu Gᵀ) A'⁻ᵀ``;
+    update with ``H_ξ = H A`` (Joseph form), ``X̂ ← exp(K y) X̂`` by scipy's
+    ``expm``.  Histories of the estimate and of ``A P_ξ Aᵀ`` (state coordinates).
+    """
+    dt, suite, R = cfg.dt, cfg.sensors, cfg.meas_cov
+    x = x0.copy()
+    A = _se2_frame(x)
+    P = np.linalg.solve(A, np.linalg.solve(A, P0).T).T
+    xs, Ps = [x.copy()], [A @ P @ A.T]
+    for k in range(len(controls)):
+        F, G = models.team_jacobians(x, u_meas[k], dt)
+        x1 = models.team_step(x, u_meas[k], dt)
+        M = (
+            F @ _se2_frame(x) @ P @ _se2_frame(x).T @ F.T
+            + G @ cfg.step_control_cov(moving[k]) @ G.T
+        )
+        A1 = _se2_frame(x1)
+        P = np.linalg.solve(A1, np.linalg.solve(A1, M).T).T
+        x = x1
+        rows = np.flatnonzero(active[k])
+        if rows.size:
+            A = _se2_frame(x)
+            H = suite.jacobian(x)[rows] @ A
+            y = wrapped_difference(suite, rows, z[k, rows], suite.h(x)[rows])
+            Rr = R[np.ix_(rows, rows)]
+            S = H @ P @ H.T + Rr
+            K = np.linalg.solve(S, H @ P).T
+            IKH = np.eye(x.size) - K @ H
+            P = IKH @ P @ IKH.T + K @ Rr @ K.T  # Joseph
+            x = _se2_exp_left(K @ y, x)
+        A = _se2_frame(x)
+        xs.append(x.copy())
+        Ps.append(A @ P @ A.T)
+    return np.stack(xs), np.stack(Ps)
+
+
 def check_engine(states, controls, moving, arrival, cfg, draws, P0):
     """The kernel equals the batched numpy EKF and a filterpy loop on the same draws."""
     res = montecarlo.simulate(states, controls, moving, arrival, cfg, draws, P0=P0, keep=draws.runs)
