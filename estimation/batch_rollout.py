@@ -97,12 +97,12 @@ def arrival_variance(
     return (out, prev) if before else out
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`arrival_variance` on a two-step problem."""
+def warm_up(filter_name: str = "ekf") -> None:
+    """Compile (or load from numba's cache) :func:`arrival_variance` for a filter, two steps."""
     from estimation.sensors import SensorSuite
 
     config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=SensorSuite.from_names(
-        ("range",)))  # fmt: skip
+        ("range",)), filter=filter_name)  # fmt: skip
     X = np.zeros((1, 3, 6))
     X[0, :, 0] = [0.0, 3.0, 6.0]
     X[0, :, 4] = 300.0

@@ -199,13 +199,13 @@ def covariance_rollout(
     return final.reshape(lead + (n, n))
 
 
-def warm_up() -> None:
-    """Compile (first run after install) or load the rollout kernel, on a two-step problem.
+def warm_up(filter_name: str = filters.DEFAULT) -> None:
+    """Compile (first run after install) or load a filter's rollout kernel, on a two-step problem.
 
     Call before a planning clock starts: every cost rolls out the covariance.
     """
     config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=SensorSuite.from_names(
-        ("range",)))  # fmt: skip
+        ("range",)), filter=filter_name)  # fmt: skip
     X = np.zeros((3, 6))
     X[:, 0] = [0.0, 3.0, 6.0]
     X[:, 4] = 300.0

@@ -126,7 +126,8 @@ def filterpy_ukf_run(controls, moving, cfg, x0, u_meas, z, active, P0, params=(1
     """One run with filterpy's ``UnscentedKalmanFilter``: the oracle of the ``ukf`` part.
 
     ``MerweScaledSigmaPoints(n, *params)`` with a Cholesky square root, the
-    state's angles averaged by the circular mean about the central sigma point
+    state's angles averaged by the circular mean in the tangent space at the
+    central sigma point
     and their residuals wrapped, the angle rows likewise; odometry noise additive,
     ``Q = G Σu Gᵀ`` with ``G`` at the prior (as the EKF's).  Histories
     (K+1, 3N), (K+1, 3N, 3N).  Written here with numpy, independently of
@@ -140,9 +141,8 @@ def filterpy_ukf_run(controls, moving, cfg, x0, u_meas, z, active, P0, params=(1
 
     def circular(sig, W, cols):
         m = W @ sig
-        for a in cols:
-            d = sig[:, a] - sig[0, a]
-            m[a] = sig[0, a] + np.arctan2(W @ np.sin(d), W @ np.cos(d))
+        for a in cols:  # about the central point, in its tangent space
+            m[a] = sig[0, a] + W @ models.wrap_angle(sig[:, a] - sig[0, a])
         return m
 
     def wrapped(d, cols):

@@ -23,10 +23,12 @@ does after its prediction)::
     S = Σ W^c_s d_s d_sᵀ + R,   C = Σ W^c_s (χ_s − x⁻) d_sᵀ,   K = C S⁻¹ (Cholesky solve)
     x⁺ = x⁻ + K wrap(z − ẑ),    P⁺ = P⁻ − K S Kᵀ
 
-The circular mean of angles a_s about the central point a_0 is
-``a_0 + atan2(Σ W_s sin(a_s − a_0), Σ W_s cos(a_s − a_0))``: it never wraps the
-estimate (headings stay continuous, as the EKF's) and equals the weighted mean
-for small spreads.  The UKF's error coordinates are the state's, ``x̂ − x``.
+The circular mean of angles a_s is taken about the central point a_0, in the
+tangent space there: ``a_0 + Σ_{s≥1} W_s wrap(a_s − a_0)`` (the first
+Gauss–Newton step of the intrinsic mean on the circle; ``a_0``'s own
+difference is 0).  It never wraps the estimate (headings stay continuous, as
+the EKF's), is exact for a symmetric spread, and needs no trigonometric call.
+The UKF's error coordinates are the state's, ``x̂ − x``.
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 """
@@ -94,18 +96,29 @@ def sigma_points(P, x, sig, L, fpar) -> None:
 
 
 @register_jitable(inline="always")
+def angle_difference(d: float) -> float:
+    """``d`` wrapped to [−π, π), left bit for bit as it is when already inside."""
+    if d < -np.pi or d >= np.pi:
+        return wrap_angle(d)
+    return d
+
+
+@register_jitable(inline="always")
 def weighted_mean(sig, col: int, angle: bool, n: int, fpar) -> float:
-    """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``."""
+    """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``.
+
+    The circular mean is taken in the tangent space at the central point,
+    ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
+    intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
+    free of the trigonometric calls that would dominate the filter's cost.
+    """
     _, wm0, _, wi = weights(n, fpar)
     if angle:
         ref = sig[0, col]
-        ss = 0.0
-        cc = wm0
+        acc = 0.0
         for s in range(1, 2 * n + 1):
-            d = sig[s, col] - ref
-            ss += wi * np.sin(d)
-            cc += wi * np.cos(d)
-        return ref + np.arctan2(ss, cc)
+            acc += wi * angle_difference(sig[s, col] - ref)
+        return ref + acc
     acc = wm0 * sig[0, col]
     for s in range(1, 2 * n + 1):
         acc += wi * sig[s, col]
@@ -141,7 +154,7 @@ def predict(
     for s in range(2 * n + 1):  # residuals, in place: r_s = χ'_s − x⁻
         for a in range(n):
             d = sig[s, a] - xv[a]
-            sig[s, a] = wrap_angle(d) if amask[a] else d
+            sig[s, a] = angle_difference(d) if amask[a] else d
     for a in range(n):  # P⁻ = Σ W^c r rᵀ (upper triangle, mirrored)
         for b in range(a, n):
             acc = wc0 * sig[0, a] * sig[0, b]
@@ -181,7 +194,7 @@ def update(
         scale[u] = zu
         for s in range(2 * n + 1):
             d = sig[s, n + u] - zu
-            sig[s, n + u] = wrap_angle(d) if wrap[sel[u]] else d
+            sig[s, n + u] = angle_difference(d) if wrap[sel[u]] else d
     for u in range(t):  # S = Σ W^c d dᵀ + R
         for v in range(t):
             acc = R[sel[u], sel[v]] + wc0 * sig[0, n + u] * sig[0, n + v]

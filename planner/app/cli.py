@@ -40,9 +40,11 @@ import json
 import math
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from estimation.filters import filter_names
 from estimation.plugins import PluginError
 from planner import registry
 from planner.app import logs
@@ -157,6 +159,14 @@ def build_parser(prog: str = "plan.py") -> argparse.ArgumentParser:
     p.add_argument(
         "--time-limit", type=positive_float, default=5.0,
         help="planning time [s], search and refinement together",
+    )  # fmt: skip
+    p.add_argument(
+        "--filter", default=None, choices=filter_names(), metavar="NAME",
+        help=f"one of: {', '.join(filter_names())}; default: the scenario's [filter] kind",
+    )  # fmt: skip
+    p.add_argument(
+        "--bound", action="store_true",
+        help="also the posterior Cramér–Rao bound of the final positions (metrics.json filters)",
     )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -273,6 +283,8 @@ def _arguments(parser: argparse.ArgumentParser, argv: list[str] | None) -> argpa
 def _run(args: argparse.Namespace) -> int:
     """Load, check ``--out``, plan, evaluate, write the set; the known errors propagate."""
     scenario = load_scenario(args.scenario)
+    if args.filter is not None:
+        scenario = with_filter(scenario, args.filter)
     registry.check_tables(scenario)
     logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
                      scenario.n_vehicles)  # fmt: skip
@@ -308,11 +320,28 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def with_filter(scenario: Scenario, name: str) -> Scenario:
+    """``scenario`` with ``[filter] kind = name`` (``--filter``); ScenarioError if it cannot."""
+    from planner.problem.filtering import filter_config
+
+    out = replace(scenario, filter_kind=name)
+    try:
+        filter_config(out)  # the filter's own check of the team
+    except ValueError as e:
+        raise ScenarioError(f"--filter {name}: {e}") from None
+    return out
+
+
 def _plan(args: argparse.Namespace, scenario: Scenario) -> PlanResult:
     """The planner's result, with a progress bar on stderr."""
     from tqdm import tqdm
 
+    from estimation import batch_rollout, rollout
     from planner import pipeline
+
+    # the scenario's filter's kernels, compiled (or loaded) before the planning clock
+    rollout.warm_up(scenario.filter_kind)
+    batch_rollout.warm_up(scenario.filter_kind)
 
     what = f"{args.planner} + refine" if args.refine else args.planner
     with tqdm(total=1.0, desc=f"planning ({what})", disable=args.quiet, file=sys.stderr,
@@ -338,7 +367,8 @@ def _monte_carlo(args: argparse.Namespace, traj: Trajectory, scenario: Scenario)
 
     with tqdm(total=args.runs, desc="Monte Carlo", unit="run", disable=args.quiet,
               file=sys.stderr) as bar:  # fmt: skip
-        return evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update)
+        return evaluate(traj, scenario, runs=args.runs, seed=args.seed, progress=bar.update,
+                        bound=args.bound)  # fmt: skip
 
 
 def _write_arrays(path: Path, arrays: dict) -> None:

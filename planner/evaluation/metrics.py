@@ -8,6 +8,10 @@ The keys are public (the output contract, docs/outputs.md: add keys, never renam
 - the Monte Carlo: ``final_error`` and ``dead_reckoning_final_error`` [per vehicle:
   ``mean``, ``var``, ``rmse``, ``p50``, ``p95``, m], ``anees``, ``gated_updates``,
   ``formation_error``;
+- per estimator: ``filters`` — ``{NAME: {coordinates, final_error_mean, final_error_rmse,
+  anees, bound_final_rmse?}, "smoother": null}`` (the scenario's filter; the
+  posterior Cramér–Rao bound when asked, :mod:`estimation.bound`; ``smoother``
+  is filled by the batch smoother when it is run, ``null`` otherwise);
 - the setting: ``noise``, ``measurements``, ``plan_info`` (the planner's JSON-able extras).
 
 A plan that was not accepted still gets the run and plan keys, plus
@@ -110,6 +114,7 @@ def evaluation_metrics(
     *,
     runs: int,
     seed: int,
+    bound: bool = False,
 ) -> dict[str, Any]:
     """The evaluator's part of metrics.json: plan timing, predicted and Monte Carlo errors.
 
@@ -124,6 +129,9 @@ def evaluation_metrics(
         Predicted covariance along the plan.
     runs, seed : int
         As passed to the evaluation.
+    bound : bool
+        Add the posterior Cramér–Rao bound of each vehicle's final position
+        (``filters.NAME.bound_final_rmse``).
 
     Raises
     ------
@@ -146,6 +154,10 @@ def evaluation_metrics(
         "gated_updates": int(result.gated),
         "formation_error": _formation(result),
     }
+    metrics["filters"] = {
+        scenario.filter_kind: filter_entry(result, trajectory, scenario, metrics["anees"], bound),
+        "smoother": None,
+    }
     bad = list(non_finite(metrics))
     if bad:
         shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
@@ -154,6 +166,39 @@ def evaluation_metrics(
             "the noise or initial_cov values are outside the numerically safe range"
         )
     return metrics
+
+
+def filter_entry(
+    result: MonteCarloSummary,
+    trajectory: Trajectory,
+    scenario: Scenario,
+    anees: dict[str, Any],
+    bound: bool,
+) -> dict[str, Any]:
+    """One filter's block: its error coordinates, final errors [m], ANEES, and the bound.
+
+    ``anees`` is the :func:`_anees` entry of the same runs (taken in the filter's
+    own coordinates); ``bound_final_rmse`` is ``√(tr B_pp)`` of the posterior
+    Cramér–Rao bound at each arrival [m] (:mod:`estimation.bound`).
+    """
+    from estimation import filters
+
+    err = result.final_error()
+    out: dict[str, Any] = {
+        "coordinates": filters.get(scenario.filter_kind).coordinates,
+        "final_error_mean": [float(v) for v in err.mean(axis=0)],
+        "final_error_rmse": [float(v) for v in np.sqrt((err**2).mean(axis=0))],
+        "anees": anees,
+    }
+    if bound:
+        from estimation.bound import final_position_bound, posterior_crb
+        from planner.problem.filtering import filter_config
+
+        config = filter_config(scenario)
+        B = posterior_crb(trajectory.states, trajectory.controls,
+                          scenario.initial_covariance(), config, trajectory.moving())  # fmt: skip
+        out["bound_final_rmse"] = final_position_bound(B, trajectory.arrival_step, config.team)
+    return out
 
 
 def jsonable_info(info: dict[str, Any]) -> dict[str, Any]:

@@ -171,6 +171,7 @@ def evaluate(
     seed: int = 1,
     keep: int = 1,
     progress: Callable[[int], None] | None = None,
+    bound: bool = False,
 ) -> Evaluation:
     """Monte Carlo evaluation of ``trajectory`` on ``scenario``.
 
@@ -188,6 +189,8 @@ def evaluate(
         Runs whose full history is kept for figures (at most :data:`BLOCK`).
     progress : callable, optional
         Called with the number of runs just completed, after each block.
+    bound : bool
+        Also the posterior Cramér–Rao bound (``metrics["filters"]``).
 
     Returns
     -------
@@ -219,7 +222,9 @@ def evaluate(
     blocks = _blocks(trajectory, scenario, config, runs, int(seed), keep, progress)
     result = MonteCarloSummary.merge(blocks, runs=runs)
     P_pred = predicted_covariance(trajectory, scenario)
-    metrics = evaluation_metrics(result, trajectory, scenario, P_pred, runs=runs, seed=seed)
+    metrics = evaluation_metrics(
+        result, trajectory, scenario, P_pred, runs=runs, seed=seed, bound=bound
+    )
     return Evaluation(
         metrics=metrics,
         result=result,

@@ -279,3 +279,22 @@ def test_ctrl_c_while_the_arguments_are_parsed_is_one_line_and_130(monkeypatch, 
     monkeypatch.setattr(registry, "names", interrupted)  # the parser's planner choices
     assert main(["--planner", "straight"]) == 130
     assert capsys.readouterr().err == "interrupted\n"
+
+
+def test_the_filter_option_runs_that_filter_and_reports_its_block(tmp_path):
+    code, out = run(tmp_path, "--planner", "straight", "--filter", "inekf", "--bound")
+    assert code == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["filter"] == "inekf" and set(m["filters"]) == {"inekf", "smoother"}
+    block = m["filters"]["inekf"]
+    assert block["coordinates"].startswith("right-invariant") and block["anees"] == m["anees"]
+    assert m["filters"]["smoother"] is None
+    assert len(block["bound_final_rmse"]) == 2 and min(block["bound_final_rmse"]) > 0
+
+
+def test_an_unknown_filter_option_is_one_line_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--filter", "pf", "--out", str(tmp_path / "o"), "--quiet"])
+    assert e.value.code == 2
+    assert "invalid choice: 'pf'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -273,3 +273,17 @@ def test_the_rollout_cost_of_a_plan_is_the_numpy_rollouts_predicted_final_error(
     assert make_cost("sampled", SC, {"reduce": reduce}).evaluate(traj) == got
     with pytest.raises(ValueError, match=r"scenario's 3 vehicles, got 2"):
         make_cost("rollout", load_scenario(TEAM)).evaluate(traj)
+
+
+def test_the_rollout_cost_plans_with_the_scenarios_filter():
+    # With an uncertain initial heading the UKF's sigma points predict another covariance
+    # than the EKF's linearisation; the InEKF linearised at the nominal states is the EKF
+    # in other coordinates (A(x_{k+1})⁻¹ F A(x_k) = I along the model's own steps).
+    sc = dataclasses.replace(SC, initial_cov=(1.0, 1.0, 0.01, 1.0, 1.0, 0.01))
+    traj, _ = make_family("sine-diff", sc)
+    cost = {
+        name: make_cost("rollout", dataclasses.replace(sc, filter_kind=name)).evaluate(traj)
+        for name in ("ekf", "ukf", "inekf")
+    }
+    assert cost["ukf"] != pytest.approx(cost["ekf"], rel=1e-5)  # 4e-4 apart at σθ0 = 0.1 rad
+    assert cost["inekf"] == pytest.approx(cost["ekf"], rel=1e-6)

@@ -1,0 +1,65 @@
+"""The posterior Cramér–Rao bound (estimation.bound) against a Kalman filter and the Monte Carlo."""
+
+import numpy as np
+import pytest
+
+from estimation import montecarlo
+from estimation.bound import final_position_bound, posterior_crb
+from estimation.rollout import FilterConfig
+from estimation.sensors import Compass, SensorSuite
+from estimation.testing import numpy_rollout
+from planner.testing import weaving_pair
+
+P0 = np.diag([4.0, 4.0, 2e-3, 9.0, 9.0, 4e-3])
+
+
+def config(name="ekf"):
+    return FilterConfig(
+        0.1, np.diag([0.5**2, 0.003**2] * 2), SensorSuite.from_names(("range", "bearing"), 1.0, 0.01),
+        filter=name,
+    )  # fmt: skip
+
+
+def test_the_bound_is_the_kalman_filter_linearised_at_the_truth():
+    traj = weaving_pair()
+    B = posterior_crb(traj.states, traj.controls, P0, config(), traj.moving())
+    ref = numpy_rollout(traj.states, traj.controls, P0, config(), traj.moving(), history=True)
+    np.testing.assert_allclose(B, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_on_a_linear_model_the_bound_is_the_scalar_kalman_filter():
+    # vehicles at rest, headings θ_k = θ_{k−1} + ω Δt, a compass z = θ: linear and Gaussian
+    K, dt, sw, sc = 50, 0.1, 0.01, 0.02
+    cfg = FilterConfig(dt, np.diag([0.0, sw**2] * 2), SensorSuite((Compass(sc, (0, 1)),)))
+    X = np.zeros((K + 1, 6))
+    X[:, 3] = 500.0
+    B = posterior_crb(X, np.zeros((K, 4)), np.diag([0, 0, 0.04, 0, 0, 0.09]), cfg)
+    for th, p in ((2, 0.04), (5, 0.09)):
+        for k in range(K):
+            p += (sw * dt) ** 2
+            p = p * sc**2 / (p + sc**2)
+            np.testing.assert_allclose(B[k + 1, th, th], p, rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "inekf"])
+def test_no_filter_beats_the_bound(name):
+    traj = weaving_pair()
+    cfg = config(name)
+    runs = 400
+    draws = montecarlo.draw_noise(np.random.default_rng(9), runs, traj.steps, cfg.measurement_dim)
+    res = montecarlo.simulate(
+        traj.states, traj.controls, traj.moving(), traj.arrival_step, cfg, draws, P0=P0, keep=0
+    )
+    mse = (res.final_error() ** 2).mean(axis=0)
+    B = posterior_crb(traj.states, traj.controls, P0, cfg, traj.moving())
+    bound = np.square(final_position_bound(B, traj.arrival_step, cfg.team))
+    # the MSE of 400 runs of a 2-dof error is within ±20 % of its mean (≈ 3 σ)
+    assert np.all(mse >= 0.8 * bound), (mse, bound)
+
+
+def test_bad_shapes_are_refused():
+    traj = weaving_pair()
+    with pytest.raises(ValueError, match="expected states"):
+        posterior_crb(traj.states[:-1], traj.controls, P0, config())
+    with pytest.raises(ValueError, match="expected P0"):
+        posterior_crb(traj.states, traj.controls, np.eye(3), config())
