@@ -14,10 +14,8 @@ P0 = np.diag([4.0, 4.0, 2e-3, 9.0, 9.0, 4e-3])
 
 
 def config(name="ekf"):
-    return FilterConfig(
-        0.1, np.diag([0.5**2, 0.003**2] * 2), SensorSuite.from_names(("range", "bearing"), 1.0, 0.01),
-        filter=name,
-    )  # fmt: skip
+    suite = SensorSuite.from_names(("range", "bearing"), 1.0, 0.01)
+    return FilterConfig(0.1, np.diag([0.5**2, 0.003**2] * 2), suite, filter=name)
 
 
 def test_the_bound_is_the_kalman_filter_linearised_at_the_truth():
