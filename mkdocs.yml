@@ -49,6 +49,7 @@ nav:
       - The model: model.md
       - Planners: planners.md
       - Refinement: refinement.md
+      - Filters: filters.md
       - Teams and beacons: teams.md
       - Sweeps: sweeps.md
       - Benchmark and Planner Arena: benchmark.md
@@ -57,6 +58,7 @@ nav:
       - results/index.md
       - The thesis, re-measured: results/thesis.md
       - Observability and consistency: results/observability.md
+      - Filters and the initial heading: results/filters.md
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
       - Teams, beacons and sweeps: results/teams.md
