@@ -33,6 +33,11 @@ Kalman filter linearised at the truth: for a linear model the bound is the
 Kalman filter's covariance, and any filter's Monte Carlo error covariance lies
 above it (up to Monte Carlo error).  The bound is in state coordinates; its
 position part is coordinate-free.
+
+Limit: the expectations are taken at the one true trajectory, not over the
+initial state's spread, so the bound holds for estimators unbiased to first
+order; with a large initial heading error (σθ₀ ≥ 0.1 rad on the thesis
+preset, ``examples/filter_sweep.py``) the filters' RMS error falls below it.
 """
 
 from __future__ import annotations

@@ -80,7 +80,7 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
                 f"{aliases[key]} = importlib.import_module({obj!r})"
                 + "".join(f".{p}" for p in owner)
             )
-            files.append(inspect.getfile(fn))
+            files.append(inspect.getfile(getattr(fn, "py_func", fn)))  # njit: its function
         return aliases[key]
 
     ms = list(models._all_models().values())

@@ -7,6 +7,8 @@ suites the built-in parts pass.  Nothing here is used by the product.
 * :func:`numpy_ekf` — the batched numpy EKF loop (:mod:`estimation.ekf`) on the
   standard-normal draws of a Monte Carlo, the reference of the compiled kernel;
 * :func:`filterpy_run` — one run of filterpy's ``ExtendedKalmanFilter`` on the same draws;
+* :func:`filterpy_ukf_run` — one run of filterpy's ``UnscentedKalmanFilter`` (the ``ukf``'s oracle);
+* :func:`numpy_inekf_run` — one run of a dense numpy right-invariant EKF (the ``inekf``'s oracle);
 * :func:`check_engine` — the compiled Monte Carlo equals both, at 1e-9;
 * :func:`random_state`, :func:`central_diff`, :func:`check_component_jacobian`.
 """
@@ -439,9 +441,10 @@ def check_filter(name: str, seed: int = 0, runs: int = 200) -> None:
       ``θ_k = θ_{k−1} + ω Δt``, ``z = θ``) — its heading estimates and variances equal
       the scalar Kalman filter's on the same draws (1e-9);
     * its covariance rollout stays symmetric positive semi-definite;
-    * its ANEES on a small Monte Carlo of the weaving pair lies within the 99.9 %
-      chi-square bounds.  For ``"ekf"`` the rollout also equals
-      :func:`numpy_rollout` at 1e-9.
+    * its ANEES on a small Monte Carlo of the weaving pair, taken in the filter's
+      own error coordinates, lies within the 99.9 % chi-square bounds.  For
+      ``"ekf"`` the rollout also equals :func:`numpy_rollout` at 1e-9 (the other
+      filters have their own oracles: :func:`filterpy_ukf_run`, :func:`numpy_inekf_run`).
     """
     from estimation.montecarlo.result import anees_bounds
     from estimation.rollout import FilterConfig, covariance_rollout

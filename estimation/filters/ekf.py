@@ -26,6 +26,7 @@ the inner loops made the kernel two to three times slower.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba.extending import register_jitable
 
@@ -243,7 +244,7 @@ def export(P, x, Pw, ppos, hidx):
     return P
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -270,7 +271,7 @@ def predict(
         team_step(model_step, x, um, dt, vmod, soff, coff)
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
 def innovations(
     row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y
 ) -> None:
@@ -309,7 +310,7 @@ def joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, s
             break
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

@@ -50,12 +50,17 @@ A⁻¹ P_s⁺ A⁻ᵀ`` — the same numbers as the Joseph form with ``H_ξ``, s
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba.extending import register_jitable
 
 from estimation import layout
-from estimation.filters import ekf
-from estimation.filters.ekf import symmetrize  # noqa: F401
+from estimation.filters.ekf import (
+    innovations,
+    joseph_update,
+    symmetrize,  # noqa: F401
+)
+from estimation.filters.ekf import predict as ekf_predict
 from estimation.models import _Entries, wrap_angle
 
 #: Below this |φ| [rad] ``V(φ)`` is taken by its series (``1 − φ²/6``, ``φ/2 − φ³/24``).
@@ -127,7 +132,7 @@ def export(P, x, Pw, ppos, hidx):
     return Pw
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -141,7 +146,7 @@ def predict(
     frame(P, x, ppos, hidx, 1.0, n)
     for a in range(n):
         xv[a] = x[a]
-    ekf.predict(model_step, model_jacobian, P, xv, True, um, q, dt, vmod, soff, coff, fe, nfe,
+    ekf_predict(model_step, model_jacobian, P, xv, True, um, q, dt, vmod, soff, coff, fe, nfe,
                 gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar)  # fmt: skip
     frame(P, xv, ppos, hidx, -1.0, n)
     if mean:
@@ -149,7 +154,7 @@ def predict(
             x[a] = xv[a]
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,
@@ -161,10 +166,10 @@ def update(
     """
     n = P.shape[0]
     frame(P, x, ppos, hidx, 1.0, n)
-    ekf.innovations(row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y)
+    innovations(row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y)
     for a in range(n):
         xv[a] = 0.0
-    ekf.joseph_update(P, xv, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale,
+    joseph_update(P, xv, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale,
                       psd_rtol)  # fmt: skip
     frame(P, x, ppos, hidx, -1.0, n)
     if mean:
