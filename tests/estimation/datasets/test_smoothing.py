@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+
+from estimation import filters
+from estimation.datasets import replay, smoothing
+
+from .conftest import synthetic_log
+
+pytest.importorskip("gtsam")
+
+NOISE = replay.ReplayNoise(
+    sigma_speed=0.05,
+    sigma_turn_rate=0.1,
+    sigma_range=0.03,
+    sigma_bearing=0.03,
+    dt=0.02,
+    speed_scale=1.05,
+    turn_rate_scale=0.95,
+)
+
+
+def test_the_smoother_on_a_log_uses_every_detection_and_beats_the_filter():
+    log = synthetic_log(seconds=25.0)
+    res = replay.replay(log, "both", noise=NOISE)
+    problem, keys, init = smoothing.problem_from_replay(log, res)
+    assert len(problem.rows) == 2 * len(res.observations.t)
+    for i, k in enumerate(keys):  # every detection of robot i has its own keyframe
+        mine = res.observations.t[(res.observations.observer == i) | (res.observations.target == i)]
+        assert np.isin(mine, k).all()
+    s = smoothing.smooth_replay(log, res)
+    assert s["team_rmse"] <= s["filter_team_rmse_same_times"]
+    assert np.isfinite(s["final_nees"]) and s["final_nees_dof"] == 9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", filters.filter_names())
+def test_every_filter_replays_a_log(name):
+    log = synthetic_log(seconds=15.0)
+    m = replay.metrics(replay.replay(log, "both", name, noise=NOISE))
+    assert m["team_rmse"] < 0.1 and m["filter"] == name
+    assert m["anees_coordinates"] == filters.get(name).coordinates
