@@ -50,6 +50,7 @@ nav:
       - Planners: planners.md
       - Refinement: refinement.md
       - Teams and beacons: teams.md
+      - Real robots and the smoother: real-data.md
       - Sweeps: sweeps.md
       - Benchmark and Planner Arena: benchmark.md
       - OMPL messages: ompl-messages.md
@@ -60,6 +61,7 @@ nav:
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
       - Teams, beacons and sweeps: results/teams.md
+      - Real robots (MRCLAM): results/real_data.md
       - Speed and memory: results/speed.md
   - Developer guide:
       - developer/index.md

@@ -203,7 +203,8 @@ def run_table(args) -> int:
     if args.noise:
         sections.append((f"Noise calibrated from the ground truth (`{args.noise}`)", _noise(args)))
     sections.append(("The issue's reference noise (uncalibrated)", replay.ReplayNoise()))
-    command = "python examples/real_data.py table " + " ".join(sys.argv[2:])
+    rest = [a if a != str(args.dataset) else args.dataset.name for a in sys.argv[2:]]
+    command = "python examples/real_data.py table " + " ".join(rest)
     page = table.page(log, sections, args.step, args.seconds, args.gate, args.smoother, command)
 
     def write(tmp: Path) -> None:
