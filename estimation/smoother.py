@@ -185,7 +185,10 @@ def solve(
     ``initial[i]`` (K_i+1, 3): robot i's initial guess at its keyframes (default
     dead reckoning from ``x0``); ``robust``: the Huber threshold of the
     measurement rows in σ (``None``: Gaussian); ``final[i]``: the keyframe whose
-    marginal is robot i's final pose (default its last).
+    marginal is robot i's final pose (default its last).  Where GTSAM's
+    ``Marginals`` refuses the system as too badly conditioned (it happens on the
+    thesis preset: 4 km of range-only flight from exactly known starts),
+    ``final_cov`` is NaN.
     """
     gtsam = _gtsam()
     N = problem.robots
@@ -262,13 +265,17 @@ def solve(
     )
     cov = np.full((3 * N, 3 * N), np.nan)
     if marginals:
-        m = gtsam.Marginals(graph, result)
-        last = [len(d) for d in problem.deltas] if final is None else final
-        keys = gtsam.KeyVector([_key(i, int(last[i])) for i in range(N)])
-        joint = m.jointMarginalCovariance(keys)
-        for a_ in range(N):
-            for b_ in range(N):
-                cov[3 * a_ : 3 * a_ + 3, 3 * b_ : 3 * b_ + 3] = joint.at(keys[a_], keys[b_])
+        try:
+            m = gtsam.Marginals(graph, result)
+        except RuntimeError:  # GTSAM's Cholesky refuses a badly conditioned system: NaN
+            m = None
+        if m is not None:
+            last = [len(d) for d in problem.deltas] if final is None else final
+            keys = gtsam.KeyVector([_key(i, int(last[i])) for i in range(N)])
+            joint = m.jointMarginalCovariance(keys)
+            for a_ in range(N):
+                for b_ in range(N):
+                    cov[3 * a_ : 3 * a_ + 3, 3 * b_ : 3 * b_ + 3] = joint.at(keys[a_], keys[b_])
     return Solution(poses, cov, opt.iterations(), e0, graph.error(result))
 
 
@@ -302,6 +309,8 @@ def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[
     ``est_final`` (N, 3): the poses ``sol.final_cov`` belongs to (default the last ones).
     """
     N = len(sol.poses)
+    if not np.isfinite(sol.final_cov).all():  # the marginals could not be computed
+        return float("nan"), np.full(N, np.nan)
     est = np.array([p[-1] for p in sol.poses]) if est_final is None else est_final
     xi = tangent_error(est, truth_final.reshape(N, 3)).reshape(-1)
     joint = float(xi @ np.linalg.solve(sol.final_cov, xi))
@@ -320,13 +329,15 @@ def final_nees(sol: Solution, truth_final: np.ndarray, est_final=None) -> tuple[
 # --------------------------------------------------------------------------- Monte Carlo
 def montecarlo_problem(
     states, controls, moving, config, draws, P0, r: int
-) -> tuple[Problem, np.ndarray]:
+) -> tuple[Problem, np.ndarray, np.ndarray]:
     """Run ``r`` of a Monte Carlo as a smoothing problem, and its initial estimate ``x0``.
 
     The noisy odometry and measurements are the engine's
     (:func:`estimation.testing.scaled_inputs` is the same arithmetic:
     ``ũ = u + σu · moving · n``, ``z = h(X_{k+1}) + σz · n``, ``x̂0 = X0 + P0^½ n``);
-    a keyframe per step for every vehicle.
+    a keyframe after every step a vehicle moves (a vehicle that holds does not
+    move and gets no odometry noise: its poses are one).  Returns the problem,
+    ``x̂0`` and ``kmap`` (K+1, N): the keyframe of each vehicle at each step.
     """
     from estimation.montecarlo.engine import _square_root
 
@@ -341,11 +352,13 @@ def montecarlo_problem(
     P0 = np.zeros((3 * N, 3 * N)) if P0 is None else np.asarray(P0, float)
     x0 = X[0] + _square_root(P0, 3 * N) @ draws.initial[r]
     deltas, covs = [], []
-    ptr = np.arange(K + 1)
-    dts = np.full(K, config.dt)
+    mv = np.asarray(moving, bool)
+    kmap = np.vstack([np.zeros((1, N), np.int64), np.cumsum(mv, axis=0)])
     for i in range(N):
-        q = (mov[:, 2 * i : 2 * i + 2] * sig_u[2 * i : 2 * i + 2] * config.dt) ** 2
-        d, c = motions(dts, um[:, 2 * i : 2 * i + 2], q, ptr)
+        go = mv[:, i]
+        q = (sig_u[2 * i : 2 * i + 2] * config.dt) ** 2 * np.ones((int(go.sum()), 2))
+        ptr = np.arange(int(go.sum()) + 1)
+        d, c = motions(np.full(int(go.sum()), config.dt), um[go, 2 * i : 2 * i + 2], q, ptr)
         deltas.append(d)
         covs.append(c)
     table, anchors, sig = suite.row_table(), suite.anchors(), np.sqrt(suite.variances())
@@ -359,15 +372,15 @@ def montecarlo_problem(
             Row(
                 kind,
                 i,
-                k + 1,
+                int(kmap[k + 1, i]),
                 -1 if beacon else t,
-                k + 1,
+                int(kmap[k + 1, t]),
                 tuple(map(float, anchors[j])),
                 float(z[k, j]),
                 float(sig[j]),
             )
         )
-    return Problem(tuple(deltas), tuple(covs), x0, P0, tuple(rows)), x0
+    return Problem(tuple(deltas), tuple(covs), x0, P0, tuple(rows)), x0, kmap
 
 
 def smooth_montecarlo(
@@ -401,11 +414,17 @@ def smooth_montecarlo(
         np.zeros((runs, N)),
     )
     for r in range(runs):
-        problem, _ = montecarlo_problem(states, controls, moving, config, sub, P0, r)
-        init = tuple(mc.est_history[r][:, 3 * i : 3 * i + 3] for i in range(N))
-        sol = solve(problem, init, final=tuple(arrival))
+        problem, _, kmap = montecarlo_problem(states, controls, moving, config, sub, P0, r)
+        hist = mc.est_history[r]
+        init = tuple(
+            hist[np.concatenate([[0], 1 + np.flatnonzero(np.asarray(moving, bool)[:, i])]),
+                 3 * i : 3 * i + 3]
+            for i in range(N)
+        )  # fmt: skip
+        final = tuple(int(kmap[arrival[i], i]) for i in range(N))
+        sol = solve(problem, init, final=final)
         truth = np.concatenate([X[arrival[i], 3 * i : 3 * i + 3] for i in range(N)])
-        fin = np.array([p[arrival[i]] for i, p in enumerate(sol.poses)])
+        fin = np.array([p[final[i]] for i, p in enumerate(sol.poses)])
         err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
         nees[r], per[r] = final_nees(sol, truth, fin)
         ferr[r] = [
@@ -423,6 +442,6 @@ def smooth_montecarlo(
         "filter_final_error": ferr,
         "mean_final_error": float(err.mean()),
         "filter_mean_final_error": float(ferr.mean()),
-        "anees": float(nees.mean()),
+        "anees": float(nees.mean()) if np.isfinite(nees).all() else None,
         "coordinates": "Pose2 tangent (x = x̂ Exp(ξ))",
     }

@@ -41,9 +41,10 @@ SIGMAS = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
 def _smoother():
-    """``estimation.smoother.sweep_final_error`` if that optional part is installed, else None."""
+    """``planner.evaluation.smoothing.sweep_final_error`` if gtsam is installed, else None."""
     try:
-        mod = importlib.import_module("estimation.smoother")
+        importlib.import_module("gtsam")
+        mod = importlib.import_module("planner.evaluation.smoothing")
     except ImportError:
         return None
     return getattr(mod, "sweep_final_error", None)

@@ -102,7 +102,7 @@ def _residuals(problem):
 
 def test_the_smoother_equals_an_independent_least_squares_solution():
     X, U, moving, cfg, draws, P0 = _case(K=25, runs=1)
-    problem, x0 = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    problem, x0, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
     init = tuple(
         smoother.dead_reckoning(x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas)
     )

@@ -1,0 +1,62 @@
+"""The batch smoother on a plan's Monte Carlo runs: the ``filters.smoother`` block of metrics.json.
+
+The smoother (:func:`estimation.smoother.smooth_montecarlo`, GTSAM) sees the
+same noisy odometry and measurements as the first runs of
+:func:`planner.evaluation.montecarlo.evaluate` with the same ``runs`` and
+``seed``: block 0 of that evaluation draws its noise from child 0 of
+``SeedSequence(seed)``, ``min(BLOCK, runs)`` runs at once, and the smoother takes
+the first ``smoother_runs`` of those draws.  It is slower than the filters, so
+it runs on a subset (about 50 runs).  Needs ``coopnav[smoother]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimation import montecarlo
+from planner.evaluation.metrics import error_stats
+from planner.evaluation.montecarlo import BLOCK
+from planner.problem.filtering import filter_config
+
+
+def smooth_runs(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
+    """:func:`~estimation.smoother.smooth_montecarlo` on the first runs of the evaluation.
+
+    ``runs`` and ``seed`` are the evaluation's (they fix its draws).
+    """
+    from estimation.smoother import smooth_montecarlo
+
+    config = filter_config(scenario)
+    (child,) = np.random.SeedSequence(int(seed)).spawn(1)
+    draws = montecarlo.draw_noise(np.random.default_rng(child), min(BLOCK, int(runs)),
+                                  trajectory.steps, config.measurement_dim,
+                                  vehicles=trajectory.n_vehicles)  # fmt: skip
+    return smooth_montecarlo(trajectory.states, trajectory.controls, trajectory.moving(),
+                             trajectory.arrival_step, config, draws,
+                             scenario.initial_covariance(), runs=smoother_runs)  # fmt: skip
+
+
+def smoother_entry(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
+    """The ``filters.smoother`` block of metrics.json.
+
+    The smoother's final errors [m] and ANEES (Pose2 tangent coordinates, 3N
+    dof), and the scenario filter's final errors on the same runs.
+    """
+    out = smooth_runs(trajectory, scenario, runs, seed, smoother_runs)
+    return {
+        "runs": out["runs"],
+        "coordinates": out["coordinates"],
+        "final_error": error_stats(out["final_error"]),
+        "filter_final_error_same_runs": error_stats(out["filter_final_error"]),
+        "anees": out["anees"],
+        "anees_dof": out["nees_dof"],
+    }
+
+
+def sweep_final_error(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> float:
+    """The smoother's mean final error [m] on the first ``smoother_runs`` runs of an evaluation.
+
+    ``runs`` and ``seed`` are the evaluation's (:mod:`examples.filter_sweep` calls it).
+    """
+    out = smooth_runs(trajectory, scenario, runs, seed, smoother_runs)
+    return float(out["mean_final_error"])
