@@ -342,7 +342,7 @@ def montecarlo_problem(
     from estimation.montecarlo.engine import _square_root
 
     X, U = np.asarray(states, float), np.asarray(controls, float)
-    K, N = U.shape[0], X.shape[1] // 3
+    N = X.shape[1] // 3
     suite = config.sensors
     mov = np.repeat(np.asarray(moving, float), 2, axis=1)
     sig_u = np.sqrt(np.diag(config.control_cov))

@@ -8,9 +8,9 @@ per filter, the full-state ANEES at the last step (in the filter's own error
 coordinates, 6 dof, with its 95 % bounds), the team's mean final error [m],
 and beside them the posterior Cramér–Rao bound of the final position
 (:mod:`estimation.bound`, ``√(tr B_pp)`` averaged over the vehicles [m]) and,
-when ``estimation.smoother`` is installed and offers
-``sweep_final_error(trajectory, scenario, runs, seed) -> float``, the batch
-smoother's mean final error.
+when gtsam is installed, the batch smoother's mean final error on the first 50
+runs (``planner.evaluation.smoothing.sweep_final_error(trajectory, scenario,
+runs, seed)``).
 
 Usage::
 
