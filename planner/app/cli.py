@@ -168,6 +168,11 @@ def build_parser(prog: str = "plan.py") -> argparse.ArgumentParser:
         "--bound", action="store_true",
         help="also the posterior Cramér–Rao bound of the final positions (metrics.json filters)",
     )  # fmt: skip
+    p.add_argument(
+        "--smoother-runs", type=positive_int, default=None, metavar="N",
+        help="also the GTSAM batch smoother on the first N Monte Carlo runs (metrics.json "
+        "filters.smoother; needs coopnav[smoother])",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument(
@@ -293,6 +298,13 @@ def _run(args: argparse.Namespace) -> int:
     from planner.evaluation.montecarlo import check_runs
 
     check_runs(args.runs, "--runs")
+    if args.smoother_runs:
+        try:
+            import gtsam  # noqa: F401
+        except ImportError:
+            print("error: --smoother-runs needs gtsam: pip install 'coopnav[smoother]'",
+                  file=sys.stderr)  # fmt: skip
+            return EXIT_BAD_INPUT
     with OutputSet.open(args.out) as out:  # before any work: --out checked and locked
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
@@ -301,6 +313,12 @@ def _run(args: argparse.Namespace) -> int:
             return EXIT_NO_PLAN
         traj = result.trajectory
         evaluation = _monte_carlo(args, traj, scenario)
+        if args.smoother_runs:
+            from planner.evaluation.smoothing import smoother_entry
+
+            evaluation.metrics["filters"]["smoother"] = smoother_entry(
+                traj, scenario, args.runs, args.seed, args.smoother_runs
+            )
         name = f"{args.planner}+refine" if args.refine else args.planner
         metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
         write_new(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))

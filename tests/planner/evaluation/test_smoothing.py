@@ -1,0 +1,24 @@
+"""The smoother block of metrics.json sees the evaluation's own noise."""
+
+import numpy as np
+import pytest
+
+from planner import load_scenario
+from planner.evaluation.montecarlo import evaluate
+from planner.evaluation.smoothing import smooth_runs, smoother_entry
+from planner.families import make_family
+
+pytest.importorskip("gtsam")
+
+
+@pytest.mark.slow
+def test_the_smoother_runs_on_the_evaluations_draws():
+    sc = load_scenario("thesis")
+    traj, _ = make_family("straight", sc)
+    ev = evaluate(traj, sc, runs=20, seed=3)
+    out = smooth_runs(traj, sc, runs=20, seed=3, smoother_runs=1)
+    # the filter's final errors on the smoothed run are the evaluation's run 0, bit for bit
+    np.testing.assert_array_equal(out["filter_final_error"][0], ev.result.final_error()[0])
+    assert out["final_error"].shape == (1, 2) and np.isfinite(out["final_error"]).all()
+    block = smoother_entry(traj, sc, runs=20, seed=3, smoother_runs=1)
+    assert block["runs"] == 1 and len(block["final_error"]) == 2
