@@ -62,14 +62,14 @@ def odometry_increments(log: MrclamLog, window: float, truth_gap: float = 0.5) -
 
     Columns ``Δs`` [m], ``Δθ`` [rad] (the ground truth's) and ``∫ v dt`` [m],
     ``∫ ω dt`` [rad] (the commands', zero-order hold).  ``Δs`` sums over
-    :data:`BASE_WINDOW` pieces ``Δx cos θ̄ + Δy sin θ̄`` (``θ̄`` each piece's
+    pieces of at most :data:`BASE_WINDOW` ``Δx cos θ̄ + Δy sin θ̄`` (``θ̄`` each piece's
     middle heading): the distance along the path, not the chord of a long arc.
     """
     if not (0 < window < np.inf):
         raise ValueError(f"expected a positive window [s], got {window!r}")
     t0, t1 = log.span()
-    base = min(BASE_WINDOW, window)
-    n = max(1, int(round(window / base)))
+    n = max(1, int(np.ceil(window / BASE_WINDOW - 1e-9)))  # n pieces of ≤ BASE_WINDOW
+    base = window / n
     out = []
     for r in log.robots:
         t = np.arange(t0, t1, base / 2.0)
