@@ -52,6 +52,7 @@ nav:
       - Filters: filters.md
       - Teams and beacons: teams.md
       - Air vehicles in 3-D: airplane.md
+      - Real robots and the smoother: real-data.md
       - Sweeps: sweeps.md
       - Benchmark and Planner Arena: benchmark.md
       - OMPL messages: ompl-messages.md
@@ -63,6 +64,7 @@ nav:
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
       - Teams, beacons and sweeps: results/teams.md
+      - Real robots (MRCLAM): results/real_data.md
       - Speed and memory: results/speed.md
   - Developer guide:
       - developer/index.md

@@ -8,9 +8,9 @@ per filter, the full-state ANEES at the last step (in the filter's own error
 coordinates, 6 dof, with its 95 % bounds), the team's mean final error [m],
 and beside them the posterior Cramér–Rao bound of the final position
 (:mod:`estimation.bound`, ``√(tr B_pp)`` averaged over the vehicles [m]) and,
-when ``estimation.smoother`` is installed and offers
-``sweep_final_error(trajectory, scenario, runs, seed) -> float``, the batch
-smoother's mean final error.
+when gtsam is installed, the batch smoother's mean final error on the first 50
+runs (``planner.evaluation.smoothing.sweep_final_error(trajectory, scenario,
+runs, seed)``).
 
 Usage::
 
@@ -41,9 +41,10 @@ SIGMAS = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
 def _smoother():
-    """``estimation.smoother.sweep_final_error`` if that optional part is installed, else None."""
+    """``planner.evaluation.smoothing.sweep_final_error`` if gtsam is installed, else None."""
     try:
-        mod = importlib.import_module("estimation.smoother")
+        importlib.import_module("gtsam")
+        mod = importlib.import_module("planner.evaluation.smoothing")
     except ImportError:
         return None
     return getattr(mod, "sweep_final_error", None)
