@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import compiled, layout
+from estimation import compiled
 from estimation.rollout import FilterConfig
 
 _c = compiled.contiguous
@@ -68,7 +68,7 @@ def arrival_variance(
     X = _c(states, np.float64)
     U = _c(controls, np.float64)
     N = config.vehicles
-    n, c = layout.state_dim(N), layout.control_dim(N)
+    n, c = config.team.state_dim, config.team.control_dim
     if X.ndim != 3 or U.ndim != 3 or X.shape[2] != n or U.shape[2] != c:
         raise ValueError(
             f"expected states (b, K+1, {n}) and controls (b, K, {c}), got {X.shape}, {U.shape}"
@@ -87,7 +87,7 @@ def arrival_variance(
         raise ValueError("expected a diagonal control_cov (independent odometry noise)")
     P = _c(np.broadcast_to(P0, (n, n))[None], np.float64)
     rows = compiled.pack_rows(config.sensors, config.dt, config.team, config.filter)
-    measured = _c(config.sensors.in_range(X[:, 1:]), np.bool_)
+    measured = _c(config.sensors.in_range(X[:, 1:], config.team), np.bool_)
     out, prev = np.empty((b, N)), np.empty((b, N))
     compiled.kernels().rollout_run(
         X, U, _c(moving, np.float64), measured, arr, P, _c(np.sqrt(np.diag(Q)), np.float64),

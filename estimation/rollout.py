@@ -162,7 +162,7 @@ def covariance_rollout(
     X = np.asarray(states, dtype=float)
     U = np.asarray(controls, dtype=float)
     N = config.vehicles
-    n, c = layout.state_dim(N), layout.control_dim(N)
+    n, c = config.team.state_dim, config.team.control_dim
     if X.ndim < 2 or U.ndim < 2 or X.shape[-1] != n or U.shape[-1] != c:
         raise ValueError(
             f"expected states (..., K+1, {n}) and controls (..., K, {c}) for the "
@@ -188,7 +188,7 @@ def covariance_rollout(
     Q = config.control_cov
     if np.any(Q != np.diag(np.diag(Q))):
         raise ValueError("expected a diagonal control_cov (independent odometry noise)")
-    measured = c_(config.sensors.in_range(Xb[:, 1:]), np.bool_)
+    measured = c_(config.sensors.in_range(Xb[:, 1:], config.team), np.bool_)
     final = np.empty((b, n, n))
     hist = np.empty((b, K + 1, n, n)) if history else np.empty((0, 1, n, n))
     scratch = np.zeros((b, N))

@@ -29,6 +29,19 @@
 
 Sinusoid families start with the heading of their curve (``atan(A k)`` off the
 start→goal line), not the scenario's start heading, as in the thesis.
+
+**Airplanes** (:func:`make_family` on a team with ``dubins-airplane`` vehicles).
+Every family flies its horizontal track as above, and each airplane's altitude
+follows its profile along the horizontal arc length ``s`` of that track (total
+``S``)::
+
+    z(s) = z_start + (z_goal − z_start) s / S + A_z sin(2π s / λ_z + φ_z)
+
+with ``A_z = 0`` (a steady climb or descent to the goal height) unless
+:class:`VerticalParams` asks for vertical sinusoids (``vertical_amplitudes``,
+``vertical_wavelengths``; every second airplane out of phase, ``φ_z = π``).  Its
+climb rate is ``v dz/ds``; a profile steeper than ``sin(max_pitch)`` is refused
+by the trajectory check (:meth:`~planner.problem.trajectory.Trajectory.violations`).
 """
 
 from __future__ import annotations
@@ -74,7 +87,7 @@ def _frame(
     scenario: Scenario, i: int, family: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     start = np.asarray(scenario.vehicles[i].start[:2], dtype=float)
-    goal = np.asarray(scenario.vehicles[i].goal, dtype=float)
+    goal = np.asarray(scenario.vehicles[i].goal[:2], dtype=float)
     d = goal - start
     D = float(np.hypot(*d))
     if D == 0.0:
@@ -119,7 +132,7 @@ def straight_positions(scenario: Scenario, i: int) -> np.ndarray:
         sampling it: a slow vehicle's line can be millions of steps).
     """
     start, e, n, D = _frame(scenario, i, "straight")
-    heading = scenario.vehicles[i].start[2]
+    heading = scenario.vehicles[i].start[scenario.team.models[i].heading]
     off = math.remainder(heading - math.atan2(e[1], e[0]), 2 * math.pi)
     if abs(off) > 1e-6:
         raise _fail(
@@ -304,6 +317,66 @@ class SineDiffParams(FamilyParams):
     defaults: ClassVar[tuple[float, ...]] = (DEFAULT_WAVELENGTH, DEFAULT_WAVELENGTH_2)
 
 
+@dataclass(frozen=True)
+class VerticalParams:
+    """The airplanes' vertical sinusoid over any family's track (module docstring).
+
+    Attributes
+    ----------
+    vertical_amplitudes : tuple of float
+        ``A_z`` of each vehicle [m] (a ground vehicle's entry is ignored); empty: 0.
+    vertical_wavelengths : tuple of float
+        ``λ_z`` of each vehicle along the horizontal arc [m]; empty: 1000 m each.
+    """
+
+    vertical_amplitudes: tuple[float, ...] = ()
+    vertical_wavelengths: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("vertical_amplitudes", "vertical_wavelengths"):
+            values = tuple(getattr(self, name))
+            low = 0.0 if name == "vertical_amplitudes" else 1e-9
+            if not all(math.isfinite(x) and x >= low for x in values):
+                raise ValueError(f"expected {name} ≥ {low:g} [m], got {list(values)}")
+            object.__setattr__(self, name, values)
+
+
+#: λ_z when :class:`VerticalParams` gives none [m].
+DEFAULT_VERTICAL_WAVELENGTH = 1000.0
+
+
+def altitude_profile(
+    path: np.ndarray, z0: float, z1: float, amplitude: float, wavelength: float, phase: float
+) -> np.ndarray:
+    """``z`` at each point of a horizontal ``path`` (n+1, 2) (module docstring) [m]."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    S = s[-1] if s[-1] > 0 else 1.0
+    return z0 + (z1 - z0) * s / S + amplitude * np.sin(2 * np.pi * s / wavelength + phase)
+
+
+def _lift(
+    scenario: Scenario, paths: tuple[np.ndarray, ...], vertical: VerticalParams | None
+) -> tuple[np.ndarray, ...]:
+    """Each airplane's horizontal path with its altitude profile as a third column."""
+    vertical = vertical or VerticalParams()
+    team, out = scenario.team, []
+    for i, p in enumerate(paths):
+        if not team.has_altitude(i):
+            out.append(p)
+            continue
+        v = scenario.vehicles[i]
+        amp = vertical.vertical_amplitudes[i] if vertical.vertical_amplitudes else 0.0
+        wl = (
+            vertical.vertical_wavelengths[i]
+            if vertical.vertical_wavelengths
+            else DEFAULT_VERTICAL_WAVELENGTH
+        )
+        z0 = v.start[team.models[i].position[2]]
+        z = altitude_profile(p, z0, v.goal[2], amp, wl, math.pi * (i % 2))
+        out.append(np.column_stack([p, z]))
+    return tuple(out)
+
+
 #: Family → its parameters (``None``: the family has none).
 PARAMS: dict[str, type[FamilyParams] | None] = {
     "straight": None,
@@ -315,7 +388,10 @@ FAMILIES = tuple(PARAMS)
 
 
 def make_family(
-    name: str, scenario: Scenario, params: FamilyParams | None = None
+    name: str,
+    scenario: Scenario,
+    params: FamilyParams | None = None,
+    vertical: VerticalParams | None = None,
 ) -> tuple[Trajectory, dict]:
     """Build the trajectory of family ``name`` for ``scenario``.
 
@@ -326,6 +402,8 @@ def make_family(
     scenario : Scenario
     params : FamilyParams, optional
         Default: read from the scenario's ``[planners.<name>]`` table.
+    vertical : VerticalParams, optional
+        The airplanes' vertical sinusoids (default none: steady climbs).
 
     Returns
     -------
@@ -373,8 +451,16 @@ def make_family(
         ]
         paths = tuple(p for p, _ in sines)
         info = {"wavelengths": list(wl), "amplitudes": [a for _, a in sines]}
-    traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
-    rate = float(np.abs(traj.controls[:, layout.turn_rate_idx(traj.n_vehicles)]).max())
+    if scenario.is_planar:
+        traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
+        turn = layout.turn_rate_idx(traj.n_vehicles)
+    else:
+        team = scenario.team
+        paths = _lift(scenario, paths, vertical)
+        traj = Trajectory.from_positions(scenario.dt, paths, planner=name, team=team)
+        turn = team.control_offsets + 1  # every model's second control
+        info["vertical"] = {"amplitudes": list((vertical or VerticalParams()).vertical_amplitudes)}
+    rate = float(np.abs(traj.controls[:, turn]).max())
     if rate > scenario.max_turn_rate * (1 + 1e-6):
         raise _fail(
             scenario,

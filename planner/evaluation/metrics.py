@@ -77,8 +77,14 @@ def predicted_final_rmse(
         The rollout, if already computed (:func:`~planner.problem.filtering.predicted_covariance`).
     """
     P = predicted_covariance(trajectory, scenario) if covariance is None else covariance
-    rmse = layout.position_rmse(P[np.asarray(trajectory.arrival_step)])  # (N, N)
-    return [float(rmse[i, i]) for i in range(len(trajectory.arrival_step))]
+    if trajectory.team is None:
+        rmse = layout.position_rmse(P[np.asarray(trajectory.arrival_step)])  # (N, N)
+        return [float(rmse[i, i]) for i in range(len(trajectory.arrival_step))]
+    team = trajectory.team  # per vehicle: √ of the sum of its position variances (2-D or 3-D)
+    return [
+        float(np.sqrt(sum(P[a, p, p] for p in team.position_idx(i))))
+        for i, a in enumerate(trajectory.arrival_step)
+    ]
 
 
 def error_stats(err: np.ndarray) -> list[dict[str, float]]:

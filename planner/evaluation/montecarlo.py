@@ -257,6 +257,7 @@ def _blocks(
             trajectory.steps,
             config.measurement_dim,
             vehicles=trajectory.n_vehicles,
+            team=None if scenario.is_planar else config.team,
         )
         block = montecarlo.simulate(
             trajectory.states,

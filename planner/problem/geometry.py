@@ -143,7 +143,7 @@ class FreeSpace:
         return tuple((i, j) for i in range(n_vehicles) for j in range(i + 1, n_vehicles))
 
     def separations(self, positions: np.ndarray) -> np.ndarray:
-        """Distances ``‖p_j − p_i‖`` of every pair; ``positions`` (..., N, 2 or 3) → (..., P) [m]."""
+        """Distances ``‖p_j − p_i‖`` of every pair; (..., N, 2 or 3) → (..., P) [m]."""
         p = np.asarray(positions, dtype=float)
         n = p.shape[-2]
         if n < 2:

@@ -78,9 +78,7 @@ class Trajectory:
         if team is None:
             per = layout.STATE_PER_VEHICLE
             if X.ndim != 2 or X.shape[1] < per or X.shape[1] % per or X.shape[0] < 2:
-                raise TrajectoryError(
-                    f"expected states with shape (K+1, 3N), K ≥ 1, got {X.shape}"
-                )
+                raise TrajectoryError(f"expected states with shape (K+1, 3N), K ≥ 1, got {X.shape}")
             n, nu = layout.vehicles_of(X), layout.control_dim(layout.vehicles_of(X))
         else:
             if X.ndim != 2 or X.shape[1] != team.state_dim or X.shape[0] < 2:
