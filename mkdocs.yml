@@ -61,6 +61,7 @@ nav:
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
       - Teams, beacons and sweeps: results/teams.md
+      - Airplanes, altimeter, vertical manoeuvres: results/air.md
       - Speed and memory: results/speed.md
   - Developer guide:
       - developer/index.md

@@ -1,0 +1,264 @@
+"""Airplanes in 3-D: final error with or without an altimeter, with or without vertical manoeuvres.
+
+On ``examples/scenarios/air_pair.toml`` (the thesis pair at altitude, goals at
+500 m and 200 m), each plan of the families is flown level (a steady climb or
+descent to the goal height) and with vertical sinusoids (amplitude ``--amp``,
+wavelength 1000 m along the track, the two airplanes out of phase).  Each plan
+is scored by the Monte Carlo evaluator of ``plan.py`` under two sensor sets:
+inter-vehicle range only, and range plus a barometric altimeter on each airplane
+(``sigma_altimeter``), and from two starts: the file's (every start known
+exactly) and one whose altitudes are uncertain by ``--sigma-z0`` (a barometric
+offset at take-off: ``initial_cov`` with σz0² on each z, 0 elsewhere).  The table
+reports each vehicle's mean final 3-D error,
+the predicted vertical standard deviation at arrival (``√P_zz`` of the
+covariance rollout), and the ANEES.  Every plan is checked sample by sample
+first (turn rate, climb rate ≤ speed · sin(max_pitch), 3-D separation, altitude
+band).
+
+``rrt-cost`` (+ refine) is not in the table: the tree planners and the refiner do
+not plan airplanes yet (the page says so).
+
+Usage::
+
+    python examples/air_study.py [--runs 1000] [--seed 1] [--amp 40] [--sigma-z0 30]
+        [--out DIR] [--docs]
+
+Writes ``DIR/air_study.json``, ``DIR/air_study.md`` and ``DIR/air_study.png``;
+with ``--docs`` also ``docs/results/air.md`` and ``docs/figures/air_study.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from planner.evaluation.montecarlo import evaluate
+from planner.families import VerticalParams, make_family
+from planner.problem.filtering import predicted_covariance
+from planner.problem.scenario import Sensors, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "examples" / "scenarios" / "air_pair.toml"
+FAMILIES = ("straight", "sine-outphase", "sine-diff")
+SENSORS = {"range": ("range",), "range + altimeter": ("range", "altimeter")}
+
+
+def plans(scenario, amp: float) -> dict[str, tuple]:
+    """``label -> (trajectory, family, vertical amplitude)``, every plan checked."""
+    out = {}
+    for family in FAMILIES:
+        for vertical in (0.0, amp):
+            vp = VerticalParams((vertical,) * scenario.n_vehicles) if vertical else None
+            traj, _ = make_family(family, scenario, vertical=vp)
+            problems = traj.violations(scenario) + traj.goal_misses(scenario)
+            if problems:
+                raise SystemExit(f"error: {family} (A_z = {vertical:g} m): {'; '.join(problems)}")
+            label = family + (f" + vertical sine {vertical:g} m" if vertical else " (level)")
+            out[label] = (traj, family, vertical)
+    return out
+
+
+def initial_cov(scenario, sigma_z0: float) -> tuple[float, ...] | None:
+    """σz0² on every airplane's z, 0 elsewhere (``None`` for σz0 = 0: a known start)."""
+    if sigma_z0 == 0:
+        return None
+    team = scenario.team
+    cov = np.zeros(team.state_dim)
+    for i in range(team.size):
+        if team.has_altitude(i):
+            cov[team.position_idx(i)[2]] = sigma_z0**2
+    return tuple(cov.tolist())
+
+
+def measure(base, runs: int, seed: int, amp: float, sigma_z0: float) -> list[dict]:
+    """Every plan under every sensor set and start: final errors, predicted σz, ANEES."""
+    rows = []
+    cases = [(sensors, names, z0) for z0 in (0.0, sigma_z0) for sensors, names in SENSORS.items()]
+    for label, (traj, family, vertical) in plans(base, amp).items():
+        for sensors, names, z0 in cases:
+            s = dataclasses.replace(
+                base,
+                sensors=Sensors(names, base.sensors.max_range),
+                initial_cov=initial_cov(base, z0),
+            )
+            t0 = time.perf_counter()
+            ev = evaluate(traj, s, runs=runs, seed=seed)
+            P = predicted_covariance(traj, s)
+            team = s.team
+            sigma_z = [
+                float(np.sqrt(P[a, team.position_idx(i)[2], team.position_idx(i)[2]]))
+                for i, a in enumerate(traj.arrival_step)
+            ]
+            rows.append(
+                {
+                    "plan": label,
+                    "family": family,
+                    "vertical_amplitude_m": vertical,
+                    "sensors": sensors,
+                    "sigma_z0_m": z0,
+                    "final_error_mean_m": [e["mean"] for e in ev.metrics["final_error"]],
+                    "predicted_rmse_m": ev.metrics["predicted_final_rmse"],
+                    "predicted_sigma_z_m": sigma_z,
+                    "anees": ev.metrics["anees"]["full"],
+                    "evaluation_s": time.perf_counter() - t0,
+                }
+            )
+            print(f"{label:38s} {sensors:18s} σz0 {z0:4g} m  " + " / ".join(
+                f"{e:.2f}" for e in rows[-1]["final_error_mean_m"]) + " m", flush=True)  # fmt: skip
+    return rows
+
+
+def lie_ranks(base, trajectory, states: int = 5) -> dict[str, dict]:
+    """Lie rank (order 2) at ``states`` samples of the plan, and the graph rule, per sensor set."""
+    from estimation import observability as ob
+    from planner.problem.filtering import sensor_suite
+
+    X = trajectory.states[np.linspace(1, trajectory.steps, states).astype(int)]
+    out = {}
+    for sensors, names in SENSORS.items():
+        s = dataclasses.replace(base, sensors=Sensors(names, base.sensors.max_range))
+        suite = sensor_suite(s)
+        rank = ob.lie_observability_rank(X, suite, order=2, team=s.team)
+        out[sensors] = {
+            "lie_rank": sorted(set(int(r) for r in rank)),
+            "rule": ob.predicted_lie_rank(suite, s.n_vehicles, s.team),
+            "state_dim": s.team.state_dim,
+        }
+    return out
+
+
+def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = None) -> str:
+    """The results page."""
+    lines = [
+        "# Airplanes: altimeter and vertical manoeuvres",
+        "",
+        "Written by `python examples/air_study.py "
+        f"--runs {args.runs} --seed {args.seed} --amp {args.amp:g} "
+        f"--sigma-z0 {args.sigma_z0:g} --docs` on "
+        "`examples/scenarios/air_pair.toml`. Two Dubins airplanes fly the thesis leg at",
+        "altitude; see [Air vehicles in 3-D](../airplane.md). Every plan passed the",
+        "sample-by-sample check first: turn rate, climb rate ≤ speed · sin(max_pitch), 3-D",
+        "separation and the",
+        "altitude band. Final error is the 3-D position error at arrival, as a mean over runs",
+        "for vehicle 1 / vehicle 2. σz is the predicted vertical standard deviation at arrival",
+        "(√P_zz of the covariance rollout).",
+        "",
+        "| plan | sensors | start σz0 [m] | final error mean [m] | predicted σz [m] | ANEES |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        err = " / ".join(f"{e:.2f}" for e in r["final_error_mean_m"])
+        sz = " / ".join(f"{e:.2f}" for e in r["predicted_sigma_z_m"])
+        lines.append(
+            f"| {r['plan']} | {r['sensors']} | {r['sigma_z0_m']:g} | {err} | {sz} | "
+            f"{r['anees']:.2f} |"
+        )
+    best = {
+        (s, z0): min(
+            (r for r in rows if r["sensors"] == s and r["sigma_z0_m"] == z0),
+            key=lambda r: np.mean(r["final_error_mean_m"]),
+        )
+        for s in SENSORS
+        for z0 in dict.fromkeys(r["sigma_z0_m"] for r in rows)
+    }
+    lines += [
+        "",
+        "![Final errors and the plans](../figures/air_study.png)",
+        "",
+        "Best family by the team's mean final error: "
+        + "; ".join(
+            f"{s}, σz0 {z0:g} m: {r['plan']} ({np.mean(r['final_error_mean_m']):.2f} m)"
+            for (s, z0), r in best.items()
+        )
+        + ".",
+        "",
+        *(
+            [
+                "Lie rank of the team along the straight plan (order 2, at 5 samples), and the",
+                "graph-and-beacons rule extended to 3-D ([Air vehicles in 3-D](../airplane.md)):",
+                "",
+                "| sensors | Lie rank | rule | state entries |",
+                "|---|---|---|---|",
+                *(
+                    f"| {k} | {', '.join(map(str, v['lie_rank']))} | {v['rule']} | "
+                    f"{v['state_dim']} |"
+                    for k, v in (ranks or {}).items()
+                ),
+                "",
+            ]
+            if ranks
+            else []
+        ),
+        "**Not measured: `rrt-cost` (+ refine).** The tree planners, the OMPL baselines and the",
+        "refiner do not plan airplanes yet (their joint space and steering are planar), so the",
+        "issue's comparison of rrt-cost against the best family, and its time to the first plan,",
+        "are not here.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def figure(rows: list[dict], trajectories: dict, path: Path) -> None:
+    """Bars of the team's mean final error per plan and sensor set; plan and side views."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    labels = list(dict.fromkeys(r["plan"] for r in rows))
+    x = np.arange(len(labels))
+    cases = list(dict.fromkeys((r["sensors"], r["sigma_z0_m"]) for r in rows))
+    w = 0.8 / len(cases)
+    for k, (s, z0) in enumerate(cases):
+        vals = [np.mean(next(r for r in rows if r["plan"] == p and r["sensors"] == s
+                             and r["sigma_z0_m"] == z0)["final_error_mean_m"])
+                for p in labels]  # fmt: skip
+        axes[0].bar(x + w * k, vals, width=w, label=f"{s}, σz0 {z0:g} m")
+    axes[0].set_xticks(x + 0.4 - w / 2, labels, rotation=30, ha="right", fontsize=7)
+    axes[0].set_ylabel("team mean final error [m]")
+    axes[0].legend()
+    for label in (labels[1], labels[3]):
+        traj = trajectories[label][0]
+        for i in range(traj.n_vehicles):
+            p = traj.positions(i)
+            axes[1].plot(p[:, 0], p[:, 1], lw=0.8, label=f"{label[:14]}, v{i + 1}")
+            axes[2].plot(p[:, 0], p[:, 2], lw=0.8, label=f"{label[:14]}, v{i + 1}")
+    axes[1].set(xlabel="x [m]", ylabel="y [m]", title="plan view")
+    axes[2].set(xlabel="x [m]", ylabel="z [m]", title="side view")
+    axes[2].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--amp", type=float, default=40.0, help="vertical amplitude A_z [m]")
+    parser.add_argument("--sigma-z0", type=float, default=30.0, help="start altitude σ [m]")
+    parser.add_argument("--out", type=Path, default=Path("air_study"))
+    parser.add_argument("--docs", action="store_true", help="also write the docs results page")
+    args = parser.parse_args()
+    base = load_scenario(SCENARIO)
+    rows = measure(base, args.runs, args.seed, args.amp, args.sigma_z0)
+    args.out.mkdir(parents=True, exist_ok=True)
+    trajectories = plans(base, args.amp)
+    ranks = lie_ranks(base, trajectories["straight (level)"][0])
+    (args.out / "air_study.json").write_text(json.dumps({"rows": rows, "lie": ranks}, indent=2))
+    page = markdown(rows, args, ranks)
+    (args.out / "air_study.md").write_text(page)
+    figure(rows, trajectories, args.out / "air_study.png")
+    if args.docs:
+        (ROOT / "docs" / "results" / "air.md").write_text(page)
+        figure(rows, trajectories, ROOT / "docs" / "figures" / "air_study.png")
+
+
+if __name__ == "__main__":
+    main()
