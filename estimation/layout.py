@@ -10,6 +10,10 @@ joint vectors concatenate the vehicles in order::
 The team size N is never stored: every function reads it from an array's last
 dimension (:func:`vehicles_in_state`, :func:`vehicles_in_control`), so the same
 code serves two vehicles or ten.
+
+This is the layout of a team of unicycles.  A team whose vehicles differ (an
+airplane has 4 states and 3 controls) takes its per-vehicle sizes from
+:class:`estimation.models.Team` (``state_offsets``, ``position_idx``, …) instead.
 """
 
 from __future__ import annotations

@@ -166,6 +166,38 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         for s in SENSORS
         for z0 in dict.fromkeys(r["sigma_z0_m"] for r in rows)
     }
+
+    def team(r):
+        return float(np.mean(r["final_error_mean_m"]))
+
+    def pick(sensors, z0):
+        return [r for r in rows if r["sensors"] == sensors and r["sigma_z0_m"] == z0]
+
+    z0 = max(r["sigma_z0_m"] for r in rows)
+    bare, alt = pick("range", z0), pick("range + altimeter", z0)
+    known = max(
+        abs(team(a) - team(b))
+        for a, b in zip(pick("range", 0.0), pick("range + altimeter", 0.0), strict=True)
+    )
+    gain = [team(a) - team(b) for a, b in zip(bare, alt, strict=True)]
+    worst = max(bare, key=lambda r: r["anees"])
+    lines += [
+        "",
+        "What the table shows:",
+        "",
+        f"- From a known start, the altimeter changes the final error by at most {known:.2f} m:",
+        "the climb-rate odometry drifts the height by only the predicted σz above, and the",
+        "error is the horizontal drift that inter-vehicle ranges cannot see.",
+        f"- From a start altitude uncertain by σz0 = {z0:g} m, range alone leaves the common "
+        "height unobservable (Lie rank below), and the altimeter removes "
+        f"{min(gain):.1f} to {max(gain):.1f} m of the team's mean final error.",
+        f"- Without the altimeter and from the uncertain start the EKF is inconsistent "
+        f"(ANEES up to {worst['anees']:.1f} of 8, {worst['plan']}): it is linearised "
+        "about an estimated height difference that the ranges barely see. "
+        "Vertical manoeuvres change that ANEES, but they do not make the common height "
+        "observable. Only an absolute reference (the altimeter, a beacon, or a ground "
+        "vehicle at a known altitude) does.",
+    ]
     lines += [
         "",
         "![Final errors and the plans](../figures/air_study.png)",
@@ -227,8 +259,9 @@ def figure(rows: list[dict], trajectories: dict, path: Path) -> None:
         traj = trajectories[label][0]
         for i in range(traj.n_vehicles):
             p = traj.positions(i)
-            axes[1].plot(p[:, 0], p[:, 1], lw=0.8, label=f"{label[:14]}, v{i + 1}")
-            axes[2].plot(p[:, 0], p[:, 2], lw=0.8, label=f"{label[:14]}, v{i + 1}")
+            name = label.replace(" + vertical sine", ", A_z")
+            axes[1].plot(p[:, 0], p[:, 1], lw=0.8, label=f"{name}, v{i + 1}")
+            axes[2].plot(p[:, 0], p[:, 2], lw=0.8, label=f"{name}, v{i + 1}")
     axes[1].set(xlabel="x [m]", ylabel="y [m]", title="plan view")
     axes[2].set(xlabel="x [m]", ylabel="z [m]", title="side view")
     axes[2].legend(fontsize=6)

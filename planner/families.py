@@ -37,6 +37,9 @@ follows its profile along the horizontal arc length ``s`` of that track (total
 
     z(s) = z_start + (z_goal − z_start) s / S + A_z sin(2π s / λ_z + φ_z)
 
+(``λ_z`` rounded so that a whole number of waves fits ``S``: every path ends
+at its goal height)
+
 with ``A_z = 0`` (a steady climb or descent to the goal height) unless
 :class:`VerticalParams` asks for vertical sinusoids (``vertical_amplitudes``,
 ``vertical_wavelengths``; every second airplane out of phase, ``φ_z = π``).  Its
@@ -348,10 +351,16 @@ DEFAULT_VERTICAL_WAVELENGTH = 1000.0
 def altitude_profile(
     path: np.ndarray, z0: float, z1: float, amplitude: float, wavelength: float, phase: float
 ) -> np.ndarray:
-    """``z`` at each point of a horizontal ``path`` (n+1, 2) (module docstring) [m]."""
+    """``z`` at each point of a horizontal ``path`` (n+1, 2) (module docstring) [m].
+
+    The wavelength is rounded to ``S / m`` with ``m = max(1, round(S / λ_z))`` whole
+    waves, so that the sine is back at its phase at the end and the path ends at
+    the goal height ``z1`` (for ``φ_z`` = 0 or π).
+    """
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
     S = s[-1] if s[-1] > 0 else 1.0
-    return z0 + (z1 - z0) * s / S + amplitude * np.sin(2 * np.pi * s / wavelength + phase)
+    waves = max(1, round(S / wavelength))
+    return z0 + (z1 - z0) * s / S + amplitude * np.sin(2 * np.pi * waves * s / S + phase)
 
 
 def _lift(

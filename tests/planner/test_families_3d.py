@@ -34,6 +34,8 @@ def test_every_sample_keeps_turn_climb_separation_and_band(scenario, family, ver
             z = traj.positions(i)[:, 2]
             lo, hi = s.altitude_range
             assert lo <= z.min() and z.max() <= hi
+            goal_z = s.vehicles[i].goal[2]  # a whole number of vertical waves: ends at its height
+            assert z[traj.arrival_step[i]] == pytest.approx(goal_z, abs=1e-6)
             if vertical is not None:  # it does weave: up and down by about A_z
                 detrended = z - np.linspace(z[0], z[traj.arrival_step[i]], len(z))
                 assert np.ptp(detrended[: traj.arrival_step[i]]) > 1.5 * vertical
