@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation import observability as ob
-from estimation.sensors import BeaconRange, SensorSuite
+from estimation.sensors import Altimeter, BeaconRange, SensorSuite
 from planner.app.cli import exit_code
 from planner.evaluation.montecarlo import evaluate
 from planner.families import FAMILIES, make_family
@@ -209,6 +209,9 @@ def team_summary(scenario: Scenario, trajs: dict, stride: int = 50) -> dict:
     """Graph, Lie ranks and Gramians of the scenario's own links and beacons (module docstring)."""
     suite = filter_config(scenario).sensors
     n = scenario.n_vehicles
+    team, planar = scenario.team, scenario.is_planar
+    if not planar:  # Lie ranks in 3-D cost seconds a state: a few samples per family
+        stride = max(1, scenario.horizon_steps // 4)
     beacon_rows = np.concatenate(
         [np.full(c.rows, isinstance(c, BeaconRange)) for c in suite.components]
     )
@@ -229,34 +232,50 @@ def team_summary(scenario: Scenario, trajs: dict, stride: int = 50) -> dict:
             for b in suite.beacons
         ],
         "components": [[i + 1 for i in c] for c in ob.graph.components(suite, n)],
-        "unobservable_per_component": ob.unobservable_per_component(suite, n),
-        "predicted_rank": ob.predicted_lie_rank(suite, n),
-        "rank_at_start": int(ob.lie_observability_rank(start, suite)),
-        "state_dim": 3 * n,
+        "unobservable_per_component": ob.unobservable_per_component(suite, n, team),
+        "predicted_rank": ob.predicted_lie_rank(suite, n, team),
+        "rank_at_start": int(ob.lie_observability_rank(start, suite, team=team)),
+        "state_dim": team.state_dim,
     }
     if suite.beacons and pairs_only:
         bare = SensorSuite(pairs_only)
-        out["predicted_rank_without_beacons"] = ob.predicted_lie_rank(bare, n)
-        out["rank_at_start_without_beacons"] = int(ob.lie_observability_rank(start, bare))
+        out["predicted_rank_without_beacons"] = ob.predicted_lie_rank(bare, n, team)
+        out["rank_at_start_without_beacons"] = int(
+            ob.lie_observability_rank(start, bare, team=team)
+        )
+    flying = tuple(i for i in range(n) if team.has_altitude(i))
+    if flying:  # the altimeter's share: the ranks with it (or without, if it is listed)
+        has = "altimeter" in suite.names
+        other = SensorSuite(
+            tuple(c for c in suite.components if c.name != "altimeter")
+            if has
+            else (*suite.components, Altimeter(scenario.noise.sigma_altimeter, flying))
+        )
+        key = "without_altimeter" if has else "with_altimeter"
+        out[f"predicted_rank_{key}"] = ob.predicted_lie_rank(other, n, team)
+        out[f"rank_at_start_{key}"] = int(ob.lie_observability_rank(start, other, team=team))
     families = {}
     for f, traj in trajs.items():
         X = traj.states[::stride]
-        active = suite.usable(X)
-        rank = ob.lie_observability_rank(X, suite, active=active)
-        W = ob.observability_gramian(traj.states, suite, meas_cov=suite.covariance())
-        spec = ob.gramian_spectrum(W)
-        heard = suite.usable(traj.states)[:, beacon_rows]
+        active = suite.usable(X, team)
+        rank = ob.lie_observability_rank(X, suite, active=active, team=team)
+        heard = suite.usable(traj.states, team)[:, beacon_rows]
         families[f] = {
             "lie_rank_min": int(rank.min()),
             "lie_rank_max": int(rank.max()),
             "samples": int(rank.size),
             "beacon_heard_fraction": float(heard.any(axis=1).mean()) if heard.size else 0.0,
-            "gramian_rank": spec.rank,
-            "gramian_null_dim": spec.null_dim,
-            "smallest_nonzero_eigenvalue": spec.smallest_nonzero,
-            "condition_number": float(spec.eigenvalues.max() / spec.smallest_nonzero),
-            "eigenvalues": spec.eigenvalues.tolist(),
         }
+        if planar:  # the position Gramian is planar so far
+            W = ob.observability_gramian(traj.states, suite, meas_cov=suite.covariance())
+            spec = ob.gramian_spectrum(W)
+            families[f] |= {
+                "gramian_rank": spec.rank,
+                "gramian_null_dim": spec.null_dim,
+                "smallest_nonzero_eigenvalue": spec.smallest_nonzero,
+                "condition_number": float(spec.eigenvalues.max() / spec.smallest_nonzero),
+                "eigenvalues": spec.eigenvalues.tolist(),
+            }
     out["families"] = families
     return out
 
@@ -270,16 +289,25 @@ def print_team(team: dict) -> None:
         f"({team['rows']} measurement rows); components of the range graph: {comps}, "
         f"unobservable rigid motions per component {team['unobservable_per_component']}"
     )
+    rule = "3N − Σu" if d == 3 * n else "n − Σ(u + w)"
     line = (
         f"  Lie rank with every row: {team['rank_at_start']} of {d} at the start "
-        f"(predicted 3N − Σu = {team['predicted_rank']})"
+        f"(predicted {rule} = {team['predicted_rank']})"
     )
-    if "rank_at_start_without_beacons" in team:
-        line += (
-            f"; without the beacons {team['rank_at_start_without_beacons']} "
-            f"(predicted {team['predicted_rank_without_beacons']})"
-        )
+    for what in ("without_beacons", "with_altimeter", "without_altimeter"):
+        if f"rank_at_start_{what}" in team:
+            line += (
+                f"; {what.replace('_', ' ')} {team[f'rank_at_start_{what}']} "
+                f"(predicted {team[f'predicted_rank_{what}']})"
+            )
     print(line)
+    if any("gramian_rank" not in e for e in team["families"].values()):
+        for f, e in team["families"].items():
+            ranks = f"{e['lie_rank_min']}–{e['lie_rank_max']} of {d} at {e['samples']} samples"
+            heard = f"{e['beacon_heard_fraction']:.0%}"
+            print(f"  {f:<14} Lie rank (rows in range) {ranks}; beacon heard {heard}")
+        print("  (the position Gramian is planar so far: not computed for airplanes)\n")
+        return
     print(
         f"  {'family':<14}{'Lie rank (rows in range)':>26}{'beacon heard':>14}"
         f"{'W rank':>8}{'null':>6}{'smallest ≠ 0':>14}{'cond':>10}"
@@ -580,7 +608,7 @@ def report_on(args: argparse.Namespace) -> int:
         "skipped": skipped,
     }
     # the thesis comparison (§3.3) needs the pair and all four families
-    pair = scenario.n_vehicles == 2 and not scenario.beacons and not skipped
+    pair = scenario.n_vehicles == 2 and not scenario.beacons and not skipped and scenario.is_planar
     if pair:
         report["lie"] = lie_summary(trajs, np.random.default_rng(args.seed), args.random_states)
         report["gramian"] = {
