@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.app.scripts import OneLineParser, exit_code, positive_int
 from planner.evaluation.montecarlo import evaluate
 from planner.families import VerticalParams, make_family
 from planner.problem.filtering import predicted_covariance
@@ -270,15 +271,22 @@ def figure(rows: list[dict], trajectories: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--amp", type=float, default=40.0, help="vertical amplitude A_z [m]")
-    parser.add_argument("--sigma-z0", type=float, default=30.0, help="start altitude σ [m]")
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number ≥ 0, got {text!r}")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=positive_int, default=1000)
+    parser.add_argument("--seed", type=positive_int, default=1)
+    parser.add_argument("--amp", type=_non_negative, default=40.0, help="vertical A_z [m]")
+    parser.add_argument("--sigma-z0", type=_non_negative, default=30.0, help="start σz [m]")
     parser.add_argument("--out", type=Path, default=Path("air_study"))
     parser.add_argument("--docs", action="store_true", help="also write the docs results page")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     base = load_scenario(SCENARIO)
     rows = measure(base, args.runs, args.seed, args.amp, args.sigma_z0)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -291,7 +299,9 @@ def main() -> None:
     if args.docs:
         (ROOT / "docs" / "results" / "air.md").write_text(page)
         figure(rows, trajectories, ROOT / "docs" / "figures" / "air_study.png")
+    print(f"wrote {args.out / 'air_study.md'}, air_study.json, air_study.png")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main))
