@@ -508,4 +508,4 @@ _DESCRIPTIONS = {
     "sine-diff": "sinusoids with different wavelengths (thesis §4.6)",
 }
 for _name in FAMILIES:
-    register(_name, _DESCRIPTIONS[_name], params=PARAMS[_name])(_planner(_name))
+    register(_name, _DESCRIPTIONS[_name], params=PARAMS[_name], spatial=True)(_planner(_name))

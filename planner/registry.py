@@ -152,6 +152,8 @@ class Entry:
     factory : callable or None
         ``factory(problem, seed, params) -> ob.Planner`` for planners that are OMPL
         planners (tree planners and OMPL baselines); ``None`` for the families.
+    spatial : bool
+        It plans teams with airplanes (3-D positions), not only unicycle teams.
     """
 
     name: str
@@ -159,6 +161,7 @@ class Entry:
     plan: PlanFunction
     params: type | None = None
     factory: Callable[..., Any] | None = None
+    spatial: bool = False
 
     def read_params(self, scenario: Scenario) -> Any:
         """The planner's parameters from ``[planners.<name>]`` (``None`` if it has none).
@@ -187,11 +190,12 @@ def register(
     *,
     params: type | None = None,
     factory: Callable[..., Any] | None = None,
+    spatial: bool = False,
 ) -> Callable[[PlanFunction], PlanFunction]:
     """Decorator adding a planning function under ``name`` (see :class:`Entry`)."""
 
     def deco(fn: PlanFunction) -> PlanFunction:
-        _add(Entry(name, description, fn, params, factory))
+        _add(Entry(name, description, fn, params, factory, spatial))
         return fn
 
     return deco
@@ -280,11 +284,13 @@ def entry(name: str) -> Entry:
     return _REGISTRY[name]
 
 
-def check_tables(scenario: Scenario) -> None:
+def check_tables(scenario: Scenario, planner: str | None = None) -> None:
     """The planners can plan the team, and every ``[planners.<name>]`` table reads.
 
-    Every vehicle must be a unicycle (the planning layer is planar so far).  Every
-    ``[planners.<name>]`` table names a registered planner and reads with its params.
+    A team with an airplane needs a planner that plans in 3-D (``Entry.spatial``:
+    the families): ``planner`` when given, otherwise every planner (a benchmark
+    or a sweep runs several).  Every ``[planners.<name>]`` table names a
+    registered planner and reads with its params.
 
     A table of a planner without parameters (``Entry.params`` is ``None``) must be
     empty.  Call it right after loading a scenario, before planning, so that a
@@ -297,14 +303,17 @@ def check_tables(scenario: Scenario) -> None:
     """
     from planner.problem.scenario import ScenarioError
 
+    known = names()
+    entry_ = _REGISTRY.get(planner) if planner is not None else None
     for i, v in enumerate(scenario.vehicles):
-        if v.model != "unicycle":  # the planning layer is planar so far (docs/airplane.md)
+        if v.model != "unicycle" and (entry_ is None or not entry_.spatial):
+            spatial = ", ".join(n for n in known if _REGISTRY[n].spatial)
+            who = f"planner {planner!r} plans" if entry_ is not None else "the planners plan"
             raise ScenarioError(
-                f"{scenario.source}: vehicles[{i}].model: the planners plan unicycle teams only "
-                f"so far, got {v.model!r} (the estimation layer takes it: see the docs page "
+                f"{scenario.source}: vehicles[{i}].model: {who} unicycle teams only so far, "
+                f"got {v.model!r}; these plan airplanes: {spatial} (see the docs page "
                 "'Air vehicles in 3-D')"
             )
-    known = names()
     for name in scenario.planners:
         if name not in _REGISTRY:
             raise ScenarioError(

@@ -273,7 +273,16 @@ def _arguments(parser: argparse.ArgumentParser, argv: list[str] | None) -> argpa
 def _run(args: argparse.Namespace) -> int:
     """Load, check ``--out``, plan, evaluate, write the set; the known errors propagate."""
     scenario = load_scenario(args.scenario)
-    registry.check_tables(scenario)
+    registry.check_tables(scenario, args.planner)
+    if not scenario.is_planar:  # the refiner and the figures are planar so far
+        for part, on in (("the refiner (--refine)", args.refine),
+                         ("plotting (the figures)", not args.no_plots),
+                         ("the animation (--animation)", args.animation)):  # fmt: skip
+            if on:
+                raise ScenarioError(
+                    f"{scenario.source}: vehicles: {part} is planar so far and the team has "
+                    "an airplane; use --no-refine --no-plots"
+                )
     logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
                      scenario.n_vehicles)  # fmt: skip
 

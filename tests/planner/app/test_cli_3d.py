@@ -1,0 +1,41 @@
+"""plan.py on a team with airplanes: the families plan it; the planar parts refuse in one line."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from planner.app.cli import main
+from planner.problem.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[3]
+AIR_GROUND = str(ROOT / "examples" / "scenarios" / "air_ground.toml")
+
+
+def test_a_family_plans_and_evaluates_a_mixed_team(tmp_path):
+    out = tmp_path / "out"
+    args = ["--scenario", AIR_GROUND, "--planner", "straight", "--runs", "20", "--no-plots"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["solved"] and len(m["final_error"]) == 3 and m["anees"]["dof"]["full"] == 11.0
+    traj = Trajectory.load(out / "trajectory.json")
+    assert traj.team.state_dim == 11 and traj.positions(0).shape[1] == 3
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        ([], "planner 'rrt-cost' plans unicycle teams only so far"),  # the default pipeline
+        (["--planner", "rrt", "--no-plots"], "planner 'rrt' plans unicycle teams only"),
+        (["--planner", "straight"], r"plotting \(the figures\) is planar so far"),
+        (["--planner", "straight", "--refine", "--no-plots"], r"the refiner \(--refine\)"),
+    ],
+)
+def test_the_planar_parts_refuse_airplanes_in_one_line(tmp_path, capsys, extra, match):
+    import re
+
+    code = main(["--scenario", AIR_GROUND, *extra, "--out", str(tmp_path / "o"), "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(match, err[0]) and err[0].startswith("error: ")
+    assert not (tmp_path / "o").exists()
