@@ -65,6 +65,7 @@ nav:
       - Refinement and convergence: results/refinement.md
       - Teams, beacons and sweeps: results/teams.md
       - Real robots (MRCLAM): results/real_data.md
+      - Airplanes, altimeter, vertical manoeuvres: results/air.md
       - Speed and memory: results/speed.md
   - Developer guide:
       - developer/index.md
