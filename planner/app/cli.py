@@ -282,6 +282,10 @@ def _run(args: argparse.Namespace) -> int:
 
     check_runs(args.runs, "--runs")
     with OutputSet.open(args.out) as out:  # before any work: --out checked and locked
+        from planner.app.warm import prepare_kernels
+
+        # every kernel compiled or loaded before the planning clock (saying so if compiling)
+        prepare_kernels(None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True))
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
             message = no_plan_message(args.planner, result, args.time_limit)

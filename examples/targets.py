@@ -1,0 +1,204 @@
+"""The near-optimal-plan targets: the default pipeline per scenario and budget, 10 seeds.
+
+For each row of :data:`ROWS` (scenario, budget), plans the scenario with the
+default pipeline, ``planner.pipeline.plan("rrt-cost", …, time_limit=budget,
+refine=True)`` (what ``python plan.py --scenario S --time-limit T`` runs), for
+each seed of ``--seeds`` (default 1 … 10), and scores every plan by
+
+- its predicted final error J [m], :func:`planner.refine.plan_cost`: the mean over
+  the vehicles of the EKF-rollout position RMSE at arrival,
+  ``J = (1/N) Σ_i √var_i(arrival_i)``;
+- its Monte Carlo final error: :func:`planner.evaluate` with ``--runs`` runs and
+  noise seed = plan seed, the team mean of ``final_error[i]["mean"]`` [m].
+
+Each row's reference is the best plan known: for the thesis, obstacle and
+limited-range scenarios the predicted errors an exact-derivative optimiser found
+(issue 19: 9.23, 8.70 and 9.28 m, the plans themselves not in this repository);
+for a team scenario the ``trajopt`` plan given by ``--team-reference FILE`` (a
+``trajectory.json``; without one the row has no reference).  The targets are the
+issue's: the median J within ``median`` × the reference, the worst within
+``worst`` ×.
+
+Usage::
+
+    python examples/targets.py [--seeds 1 … 10] [--runs 1000]
+        [--team-reference out/trajopt_team_beacon/trajectory.json]
+        [--rows thesis-2 thesis-5 obstacles-10 limited_range-10 team_beacon-10]
+        [--out out/targets] [--results docs/results/targets.md] [--quiet]
+
+About 8 minutes with the defaults (every call uses its whole budget).  Writes
+``targets.json`` and ``targets.md`` to ``--out`` as one set
+(:class:`planner.app.output.OutputSet`) and the table to ``--results`` (the docs
+page).  Bad input is one ``error:`` line and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import planner
+from planner import pipeline
+from planner.app.output import OutputSet
+from planner.app.scripts import EXIT_OK, OneLineParser, exit_code, positive_int
+from planner.app.studies import json_safe, load_reference, write_new
+from planner.refine import plan_cost
+
+
+@dataclass(frozen=True)
+class Row:
+    """One target: scenario, budget [s], reference J [m] (None: from a file), bounds."""
+
+    key: str
+    scenario: str
+    budget: float
+    reference: float | None
+    median: float
+    worst: float
+
+
+#: The issue's targets table (reference: predicted final error of the best plan known [m]).
+ROWS = (
+    Row("thesis-2", "thesis", 2.0, 9.23, 1.05, 1.10),
+    Row("thesis-5", "thesis", 5.0, 9.23, 1.03, 1.06),
+    Row("obstacles-10", "examples/scenarios/obstacles.toml", 10.0, 8.70, 1.05, 1.15),
+    Row("limited_range-10", "examples/scenarios/limited_range.toml", 10.0, 9.28, 1.05, 1.15),
+    Row("team_beacon-10", "examples/scenarios/team_beacon.toml", 10.0, None, 1.05, 1.15),
+)
+
+
+def build_parser() -> OneLineParser:
+    """The command line (module docstring)."""
+    p = OneLineParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", nargs="+", type=positive_int, default=list(range(1, 11)))
+    p.add_argument("--runs", type=positive_int, default=1000, help="Monte Carlo runs per plan")
+    p.add_argument("--rows", nargs="+", choices=[r.key for r in ROWS],
+                   default=[r.key for r in ROWS])  # fmt: skip
+    p.add_argument("--team-reference", type=Path, default=None, metavar="FILE",
+                   help="trajectory.json of team_beacon's trajopt plan")  # fmt: skip
+    p.add_argument("--out", type=Path, default=Path("out/targets"))
+    p.add_argument("--results", type=Path, default=Path("docs/results/targets.md"))
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def mc_mean(traj, scenario, runs: int, seed: int) -> float:
+    """Team mean of the Monte Carlo final-error mean [m]."""
+    final = planner.evaluate(traj, scenario, runs=runs, seed=seed).metrics["final_error"]
+    return float(np.mean([e["mean"] for e in final]))
+
+
+def measure(row: Row, args: argparse.Namespace) -> dict:
+    """Every seed's plan of ``row`` and the row's summary."""
+    scenario = planner.load_scenario(row.scenario)
+    reference, source = row.reference, "exact-derivative optimum (issue 19)"
+    ref_mc = None
+    if reference is None and args.team_reference is not None:
+        traj = load_reference(args.team_reference, scenario)
+        reference, source = plan_cost(traj, scenario), str(args.team_reference)
+        ref_mc = mc_mean(traj, scenario, args.runs, 1)
+    plans = []
+    for seed in args.seeds:
+        t0 = time.perf_counter()
+        result = pipeline.plan("rrt-cost", scenario, seed=seed, time_limit=row.budget)
+        wall = time.perf_counter() - t0
+        p = {"seed": seed, "wall_s": wall, "solved": bool(result.solved)}
+        if result.solved:
+            p["predicted_m"] = plan_cost(result.trajectory, scenario)
+            p["mc_mean_m"] = mc_mean(result.trajectory, scenario, args.runs, seed)
+            p["start_planner"] = result.info["refine"].get("start_planner")
+        plans.append(p)
+        if not args.quiet:
+            print(f"{row.key} seed {seed}: {p.get('predicted_m', math.inf):.3f} m "
+                  f"({wall:.2f} s)", file=sys.stderr, flush=True)  # fmt: skip
+    costs = [p.get("predicted_m", math.inf) for p in plans]
+    median, worst = float(np.median(costs)), max(costs)
+    out = {
+        "row": row.key, "scenario": scenario.name, "budget_s": row.budget,
+        "reference_m": reference, "reference_source": source, "reference_mc_mean_m": ref_mc,
+        "median_predicted_m": median, "worst_predicted_m": worst,
+        "median_mc_mean_m": float(np.median([p.get("mc_mean_m", math.inf) for p in plans])),
+        "max_wall_s": max(p["wall_s"] for p in plans), "plans": plans,
+        "median_bound": row.median, "worst_bound": row.worst,
+    }  # fmt: skip
+    if reference is not None:
+        out["median_ratio"], out["worst_ratio"] = median / reference, worst / reference
+        out["median_met"] = out["median_ratio"] <= row.median
+        out["worst_met"] = out["worst_ratio"] <= row.worst
+    return out
+
+
+def markdown(results: list[dict], args: argparse.Namespace) -> str:
+    """The targets table."""
+    lines = [
+        "# Near-optimal plans: the targets",
+        "",
+        "Written by `python examples/targets.py` "
+        f"(seeds {args.seeds[0]}–{args.seeds[-1]}, {args.runs} Monte Carlo runs per plan, "
+        "noise seed = plan seed).  Each plan is the default pipeline, "
+        "`python plan.py --scenario S --time-limit T` (rrt-cost, spread-pass and straight "
+        "starts, refined); predicted: `plan_cost` [m], the mean over vehicles of the "
+        "predicted RMSE at arrival; MC: team mean of the Monte Carlo final-error mean [m].",
+        "",
+        "| scenario | budget | reference [m] | median predicted [m] (× ref, target) | "
+        "worst of seeds [m] (× ref, target) | median MC mean [m] | longest call [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(value: float, ratio: float | None, bound: float, met: bool | None) -> str:
+        if ratio is None:
+            return f"{value:.2f}"
+        return f"{value:.2f} ({ratio:.3f}, ≤ {bound:g}: {'met' if met else 'NOT met'})"
+
+    for r in results:
+        ref = "–" if r["reference_m"] is None else f"{r['reference_m']:.2f}"
+        lines.append(
+            f"| {r['scenario']} | {r['budget_s']:g} s | {ref} | "
+            f"{cell(r['median_predicted_m'], r.get('median_ratio'), r['median_bound'], r.get('median_met'))} | "  # noqa: E501
+            f"{cell(r['worst_predicted_m'], r.get('worst_ratio'), r['worst_bound'], r.get('worst_met'))} | "  # noqa: E501
+            f"{r['median_mc_mean_m']:.2f} | {r['max_wall_s']:.2f} |"
+        )
+    lines += ["", "References:", ""]
+    for r in results:
+        mc = (
+            ""
+            if r["reference_mc_mean_m"] is None
+            else f", MC mean {r['reference_mc_mean_m']:.2f} m"
+        )
+        ref = "none" if r["reference_m"] is None else f"{r['reference_m']:.2f} m{mc}"
+        lines.append(f"- {r['scenario']}: {ref} ({r['reference_source']})")
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Every row, then the files."""
+    from planner.app.warm import prepare_kernels
+
+    rows = [r for r in ROWS if r.key in args.rows]
+    with OutputSet.open(args.out) as out:
+        prepare_kernels()
+        results = [measure(r, args) for r in rows]
+        table = markdown(results, args)
+        write_new(out.staging / "targets.json", json.dumps(json_safe(results), indent=1))
+        write_new(out.staging / "targets.md", table)
+        out.commit()
+    args.results.write_text(table)
+    print(table)
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the study; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    return exit_code(lambda: run(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
