@@ -14,19 +14,20 @@ each seed of ``--seeds`` (default 1 … 10), and scores every plan by
 Each row's reference is the best plan known: for the thesis, obstacle and
 limited-range scenarios the predicted errors an exact-derivative optimiser found
 (issue 19: 9.23, 8.70 and 9.28 m, the plans themselves not in this repository);
-for a team scenario the ``trajopt`` plan given by ``--team-reference FILE`` (a
-``trajectory.json``; without one the row has no reference).  The targets are the
+for a team scenario its ``trajopt`` plan, a ``trajectory.json`` (``--team-reference``,
+``--chain-reference``; default :data:`TEAM_REFERENCES`; without one the row has
+no reference).  The targets are the
 issue's: the median J within ``median`` × the reference, the worst within
 ``worst`` ×.
 
 Usage::
 
     python examples/targets.py [--seeds 1 … 10] [--runs 1000]
-        [--team-reference out/trajopt_team_beacon/trajectory.json]
-        [--rows thesis-2 thesis-5 obstacles-10 limited_range-10 team_beacon-10]
+        [--team-reference FILE] [--chain-reference FILE]
+        [--rows thesis-2 thesis-5 obstacles-10 limited_range-10 team_beacon-10 team_chain-10]
         [--out out/targets] [--results docs/results/targets.md] [--quiet]
 
-About 8 minutes with the defaults (every call uses its whole budget).  Writes
+About 10 minutes with the defaults (every call uses its whole budget).  Writes
 ``targets.json`` and ``targets.md`` to ``--out`` as one set
 (:class:`planner.app.output.OutputSet`) and the table to ``--results`` (the docs
 page).  Bad input is one ``error:`` line and exit status 2.
@@ -71,7 +72,14 @@ ROWS = (
     Row("obstacles-10", "examples/scenarios/obstacles.toml", 10.0, 8.70, 1.05, 1.15),
     Row("limited_range-10", "examples/scenarios/limited_range.toml", 10.0, 9.28, 1.05, 1.15),
     Row("team_beacon-10", "examples/scenarios/team_beacon.toml", 10.0, None, 1.05, 1.15),
+    Row("team_chain-10", "examples/scenarios/team_chain.toml", 10.0, None, 1.05, 1.15),
 )
+#: Where each team row's trajopt reference is read from by default (if it exists): the
+#: output of ``python plan.py --scenario S --planner trajopt --time-limit 300 --out DIR``.
+TEAM_REFERENCES = {
+    "team_beacon-10": Path("out/trajopt_team_beacon/trajectory.json"),
+    "team_chain-10": Path("out/trajopt_team_chain/trajectory.json"),
+}
 
 
 def build_parser() -> OneLineParser:
@@ -81,8 +89,13 @@ def build_parser() -> OneLineParser:
     p.add_argument("--runs", type=positive_int, default=1000, help="Monte Carlo runs per plan")
     p.add_argument("--rows", nargs="+", choices=[r.key for r in ROWS],
                    default=[r.key for r in ROWS])  # fmt: skip
-    p.add_argument("--team-reference", type=Path, default=None, metavar="FILE",
-                   help="trajectory.json of team_beacon's trajopt plan")  # fmt: skip
+    for key, flag in (
+        ("team_beacon-10", "--team-reference"),
+        ("team_chain-10", "--chain-reference"),
+    ):
+        p.add_argument(flag, type=Path, default=TEAM_REFERENCES[key], metavar="FILE",
+                       help=f"trajectory.json of {key}'s trajopt plan "
+                            f"(default {TEAM_REFERENCES[key]}, if it exists)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/targets"))
     p.add_argument("--results", type=Path, default=Path("docs/results/targets.md"))
     p.add_argument("--quiet", action="store_true")
@@ -98,11 +111,15 @@ def mc_mean(traj, scenario, runs: int, seed: int) -> float:
 def measure(row: Row, args: argparse.Namespace) -> dict:
     """Every seed's plan of ``row`` and the row's summary."""
     scenario = planner.load_scenario(row.scenario)
-    reference, source = row.reference, "exact-derivative optimum (issue 19)"
+    reference = row.reference
+    source = "exact-derivative optimum (issue 19)" if reference is not None else "none given"
     ref_mc = None
-    if reference is None and args.team_reference is not None:
-        traj = load_reference(args.team_reference, scenario)
-        reference, source = plan_cost(traj, scenario), str(args.team_reference)
+    file = {"team_beacon-10": args.team_reference, "team_chain-10": args.chain_reference}.get(
+        row.key
+    )
+    if reference is None and file is not None and file.exists():
+        traj = load_reference(file, scenario)
+        reference, source = plan_cost(traj, scenario), f"trajopt, {file}"
         ref_mc = mc_mean(traj, scenario, args.runs, 1)
     plans = []
     for seed in args.seeds:
@@ -194,11 +211,5 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the study; returns the exit code."""
-    args = build_parser().parse_args(argv)
-    return exit_code(lambda: run(args))
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(lambda: run(build_parser().parse_args())))

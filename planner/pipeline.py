@@ -35,6 +35,7 @@ from planner import registry
 from planner.problem.scenario import Scenario
 from planner.refine import (
     RefineParams,
+    plan_cost,
     plan_problems,
     plan_variance,
     planner_reduce,
@@ -63,6 +64,9 @@ PASS_STARTS = 1
 #: Share of the time limit after which the pass starts' pattern search takes no new
 #: round [fraction].
 PASS_SHARE = 0.3
+#: Shortest time limit [s] with pass starts: their grid takes 0.2-0.35 s (2-3 vehicles,
+#: a loaded 2-core machine), which a shorter budget cannot spare.
+PASS_MIN_BUDGET = 1.0
 #: Time kept back at the end for building the result [s] (at most 5% of the limit).
 RESERVE = 0.05
 
@@ -103,7 +107,9 @@ def plan(
     planner's extras plus ``refine`` (costs before and after [m], iterations,
     rollouts, seconds, plans refined, the start it grew from, whether the search
     found a plan) and the refined ``predicted_cost`` and ``predicted_final_rmse``;
-    if none could run, the planner's result with ``info["refine"]["skipped"]``.
+    if none could run, the planner's result with ``info["refine"]["skipped"]`` (or,
+    if the search found no plan but a start is valid, the start of least predicted
+    error, under its own name).
     ``params`` tunes the refinement (e.g. ``max_iterations`` bounds its work
     whatever the clock).
 
@@ -120,7 +126,7 @@ def plan(
     reduce = planner_reduce(name, scenario)
     prepare()
     t0 = time.perf_counter()
-    families = _extra_starts(name, scenario, seed, t0 + PASS_SHARE * time_limit)
+    families = _extra_starts(name, scenario, seed, time_limit, t0 + PASS_SHARE * time_limit)
     share = search_share(scenario)
     reserve = min(RESERVE, 0.05 * time_limit)
     # the search may run past its share for a first plan, up to `cap` seconds from t0
@@ -142,6 +148,9 @@ def plan(
             else f"no time left after the search ({time.perf_counter() - t0:.2f} s of "
             f"{time_limit:g} s)"
         )
+        if plans and not found:  # no time to refine, no plan searched: the best start
+            best = min(plans, key=lambda p: plan_cost(p, scenario, reduce))
+            result = checked_result(best, scenario, 0.0, dict(result.info))
         result.info["refine"] = {"skipped": why}
         result.planning_time_s = time.perf_counter() - t0  # the whole call
         return result
@@ -187,7 +196,7 @@ def _search(
     progress: Callable[[float, str], None],
 ) -> PlanResult:
     """The planner for ``share`` [s], or on until its first plan, ``cap`` s after ``t0`` at most."""
-    left = max(share, cap - (time.perf_counter() - t0))
+    left = max(share, cap - (time.perf_counter() - t0))  # the search gets its share at least
     if "until_first" in inspect.signature(entry.plan).parameters:  # one tree, grown on
         return entry.plan(
             scenario, seed=seed, time_limit=min(share, left), progress=progress, until_first=left
@@ -200,12 +209,14 @@ def _search(
     return result
 
 
-def _extra_starts(name: str, scenario: Scenario, seed: int, deadline: float) -> list:
+def _extra_starts(
+    name: str, scenario: Scenario, seed: int, time_limit: float, deadline: float
+) -> list:
     """The valid :data:`EXTRA_STARTS` plans and the best spread-converge-pass plans.
 
     The families other than ``name``, then :data:`PASS_STARTS` plans of
     :func:`planner.refine.starts.pass_starts`, whose pattern search stops at
-    ``deadline`` (a ``time.perf_counter()`` time).
+    ``deadline`` (a ``time.perf_counter()`` time); none below :data:`PASS_MIN_BUDGET`.
     """
     out = []
     for family in EXTRA_STARTS:
@@ -217,4 +228,6 @@ def _extra_starts(name: str, scenario: Scenario, seed: int, deadline: float) -> 
             continue
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
+    if time_limit < PASS_MIN_BUDGET:
+        return out
     return out + pass_starts(scenario, PASS_STARTS, deadline)

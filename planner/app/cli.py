@@ -295,7 +295,8 @@ def _run(args: argparse.Namespace) -> int:
         evaluation = _monte_carlo(args, traj, scenario)
         from planner.pipeline import refined
 
-        name = f"{args.planner}+refine" if refined(result) else args.planner
+        # refined, or the plan as it came (a pipeline short of time may give a start)
+        name = f"{args.planner}+refine" if refined(result) else traj.planner or args.planner
         metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
         write_new(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
         write_new(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))

@@ -169,8 +169,9 @@ def pass_starts(
     Rates every shape of :func:`shape_grid` in one batch by ``objective``'s exact
     cost (default: the predicted final error,
     :class:`~planner.refine.objective.Objective`), then moves the best by a
-    batched pattern search (:func:`_pattern_round`) for up to ``rounds`` rounds,
-    while ``deadline`` (a ``time.perf_counter()`` time) has not passed.  May
+    batched pattern search (:func:`_pattern_round`) for up to ``rounds`` rounds;
+    no grid and no round starts after ``deadline`` (a ``time.perf_counter()``
+    time).  May
     return fewer (none when every shape breaks the scenario or the team is not
     all unicycles).
     """
@@ -178,6 +179,8 @@ def pass_starts(
 
     if any(len(v.start) != 3 for v in scenario.vehicles):
         return []  # the steering is the unicycle's
+    if time.perf_counter() >= deadline:
+        return []  # no time for the grid
     objective = Objective(scenario) if objective is None else objective
     shapes = shape_grid(scenario)
     motion, costs = _rate(scenario, shapes, objective)

@@ -419,6 +419,10 @@ def test_pipeline_says_why_it_skipped_refining():
     assert late.solved and not pipeline.refined(late)
     assert late.trajectory.planner == "sine-diff"
     assert late.info["refine"]["skipped"].startswith("no time left after the search")
+    # no time and no searched plan: the valid start comes back, under its own name
+    start = pipeline.plan("rrt-cost", _capped(th, 1), seed=1, time_limit=1e-4)
+    assert start.solved and not pipeline.refined(start)
+    assert start.trajectory.planner == "straight" and "skipped" in start.info["refine"]
 
 
 def test_a_tree_search_goes_on_until_its_first_plan_with_until_first():
