@@ -59,6 +59,7 @@ nav:
       - Observability and consistency: results/observability.md
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
+      - "Near-optimal plans: the targets": results/targets.md
       - Teams, beacons and sweeps: results/teams.md
       - Speed and memory: results/speed.md
   - Developer guide:
