@@ -63,6 +63,7 @@ nav:
       - Filters and the initial heading: results/filters.md
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
+      - "Near-optimal plans: the targets": results/targets.md
       - Teams, beacons and sweeps: results/teams.md
       - Real robots (MRCLAM): results/real_data.md
       - Airplanes, altimeter, vertical manoeuvres: results/air.md

@@ -315,6 +315,10 @@ def _run(args: argparse.Namespace) -> int:
                   file=sys.stderr)  # fmt: skip
             return EXIT_BAD_INPUT
     with OutputSet.open(args.out) as out:  # before any work: --out checked and locked
+        from planner.app.warm import prepare_kernels
+
+        # every kernel compiled or loaded before the planning clock (saying so if compiling)
+        prepare_kernels(None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True))
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
             message = no_plan_message(args.planner, result, args.time_limit)
@@ -330,7 +334,8 @@ def _run(args: argparse.Namespace) -> int:
             )
         from planner.pipeline import refined
 
-        name = f"{args.planner}+refine" if refined(result) else args.planner
+        # refined, or the plan as it came (a pipeline short of time may give a start)
+        name = f"{args.planner}+refine" if refined(result) else traj.planner or args.planner
         metrics = plan_metrics(name, scenario, args.seed, result, evaluation)
         write_new(out.staging / "trajectory.json", json.dumps(traj.to_dict(), allow_nan=False))
         write_new(out.staging / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False))
