@@ -20,6 +20,7 @@ SCRIPTS = sorted(p for p in EXAMPLES.glob("*.py"))
 def _load(path: Path):
     spec = importlib.util.spec_from_file_location(f"_example_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while it runs
     sys.path.insert(0, str(EXAMPLES))
     try:
         spec.loader.exec_module(module)
