@@ -26,7 +26,6 @@ the inner loops made the kernel two to three times slower.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba.extending import register_jitable
 
@@ -244,7 +243,7 @@ def export(P, x, Pw, ppos, hidx):
     return P
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -271,7 +270,7 @@ def predict(
         team_step(model_step, x, um, dt, vmod, soff, coff)
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def innovations(
     row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y
 ) -> None:
@@ -310,7 +309,7 @@ def joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, s
             break
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

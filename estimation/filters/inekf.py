@@ -50,17 +50,12 @@ A⁻¹ P_s⁺ A⁻ᵀ`` — the same numbers as the Joseph form with ``H_ξ``, s
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba.extending import register_jitable
 
 from estimation import layout
-from estimation.filters.ekf import (
-    innovations,
-    joseph_update,
-    symmetrize,  # noqa: F401
-)
-from estimation.filters.ekf import predict as ekf_predict
+from estimation.filters import ekf
+from estimation.filters.ekf import symmetrize  # noqa: F401
 from estimation.models import _Entries, wrap_angle
 
 #: Below this |φ| [rad] ``V(φ)`` is taken by its series (``1 − φ²/6``, ``φ/2 − φ³/24``).
@@ -132,7 +127,7 @@ def export(P, x, Pw, ppos, hidx):
     return Pw
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -146,7 +141,7 @@ def predict(
     frame(P, x, ppos, hidx, 1.0, n)
     for a in range(n):
         xv[a] = x[a]
-    ekf_predict(model_step, model_jacobian, P, xv, True, um, q, dt, vmod, soff, coff, fe, nfe,
+    ekf.predict(model_step, model_jacobian, P, xv, True, um, q, dt, vmod, soff, coff, fe, nfe,
                 gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar)  # fmt: skip
     frame(P, xv, ppos, hidx, -1.0, n)
     if mean:
@@ -154,7 +149,7 @@ def predict(
             x[a] = xv[a]
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,
@@ -166,10 +161,10 @@ def update(
     """
     n = P.shape[0]
     frame(P, x, ppos, hidx, 1.0, n)
-    innovations(row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y)
+    ekf.innovations(row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y)
     for a in range(n):
         xv[a] = 0.0
-    joseph_update(P, xv, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale,
+    ekf.joseph_update(P, xv, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale,
                       psd_rtol)  # fmt: skip
     frame(P, x, ppos, hidx, -1.0, n)
     if mean:

@@ -35,7 +35,6 @@ points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba.extending import register_jitable
 
@@ -126,7 +125,7 @@ def weighted_mean(sig, col: int, angle: bool, n: int, fpar) -> float:
     return acc
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -171,7 +170,7 @@ def predict(
             x[a] = xv[a]
 
 
-@numba.njit(inline="always")  # by name: the dispatch it is handed inlines too
+@register_jitable(inline="always")
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,
