@@ -35,10 +35,9 @@ points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba.extending import register_jitable
 
-from estimation.filters.common import team_step
 from estimation.filters.ekf import begin, export, solve_gain, symmetrize  # noqa: F401
 from estimation.models import wrap_angle
 
@@ -49,7 +48,7 @@ PARAMS = (1.0, 2.0, 0.0)
 PIVOT_RTOL = 1e-10
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def weights(n: int, fpar):
     """``(λ, W^m_0, W^c_0, W_i)`` of the scaled sigma points for ``n`` states."""
     alpha, beta, kappa = fpar[0], fpar[1], fpar[2]
@@ -58,7 +57,7 @@ def weights(n: int, fpar):
     return lam, wm0, wm0 + 1.0 - alpha * alpha + beta, 0.5 / (n + lam)
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def cholesky_semidefinite(P, c: float, L) -> None:
     """``L Lᵀ = c P``, ``L`` lower; a pivot ≤ :data:`PIVOT_RTOL` of its diagonal: a zero column."""
     n = P.shape[0]
@@ -81,7 +80,7 @@ def cholesky_semidefinite(P, c: float, L) -> None:
             L[i, j] = s / d
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def sigma_points(P, x, sig, L, fpar) -> None:
     """``sig[s, :n]``: the 2n+1 sigma points of ``(x, P)`` (``L`` scratch, n × n)."""
     n = x.shape[0]
@@ -95,15 +94,13 @@ def sigma_points(P, x, sig, L, fpar) -> None:
             sig[1 + n + j, a] = x[a] - L[a, j]
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def angle_difference(d: float) -> float:
     """``d`` wrapped to [−π, π), left bit for bit as it is when already inside."""
-    if d < -np.pi or d >= np.pi:
-        return wrap_angle(d)
-    return d
+    return wrap_angle(d) if (d < -np.pi or d >= np.pi) else d
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def weighted_mean(sig, col: int, angle: bool, n: int, fpar) -> float:
     """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``.
 
@@ -125,7 +122,7 @@ def weighted_mean(sig, col: int, angle: bool, n: int, fpar) -> float:
     return acc
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -146,7 +143,8 @@ def predict(
     for s in range(2 * n + 1):  # χ' = f(χ, ũ)
         for a in range(n):
             xv[a] = sig[s, a]
-        team_step(model_step, xv, um, dt, vmod, soff, coff)
+        for i in range(vmod.shape[0]):  # the team's step, by name (njit: it inlines)
+            model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
         for a in range(n):
             sig[s, a] = xv[a]
     for a in range(n):
@@ -170,7 +168,7 @@ def predict(
             x[a] = xv[a]
 
 
-@register_jitable(inline="always")
+@numba.njit(inline="always")
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,
