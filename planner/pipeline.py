@@ -44,6 +44,7 @@ from planner.refine import (
 )
 from planner.refine.starts import pass_starts
 from planner.registry import PlanResult, checked_result
+from planner.tree.base import extraction_time
 
 #: Share of the time limit the search takes before refinement, two vehicles [fraction]
 #: (measured on the thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m
@@ -125,6 +126,7 @@ def plan(
         return entry.plan(scenario, seed=seed, time_limit=time_limit, progress=progress)
     reduce = planner_reduce(name, scenario)
     prepare()
+    extraction_time(scenario)  # measured once, before the clock (a tree search keeps it back)
     t0 = time.perf_counter()
     families = _extra_starts(name, scenario, seed, time_limit, t0 + PASS_SHARE * time_limit)
     share = search_share(scenario)
