@@ -114,14 +114,19 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
     return "\n".join(lines) + "\n\n\n", sorted(set(files))
 
 
-@cache
 def kernels(filter_name: str = filters.DEFAULT) -> ModuleType:
     """The generated kernel module for the registered parts and the filter ``filter_name``.
 
     Built and imported once per filter and process; a scenario compiles only its
     own filter's kernels.
     """
-    header, files = _header(filters.get(filter_name).name)
+    return _kernels(filters.get(filter_name).name)  # one cache key per filter
+
+
+@cache
+def _kernels(filter_name: str) -> ModuleType:
+    """:func:`kernels` for a registered name."""
+    header, files = _header(filter_name)
     body = Path(__file__).with_name("compiled_kernels.py").read_text()
     source = header + body
     digest = hashlib.sha256(source.encode())
