@@ -176,7 +176,8 @@ def test_non_finite_metrics_are_an_error_naming_the_keys(thesis):
     ev = evaluation.evaluate(trajectory, scenario, runs=2, seed=1)
     bad = dataclasses.replace(ev.result, nees_full=np.full(2, np.nan))
     with pytest.raises(
-        EvaluationError, match=r"not finite \(anees\.full\); the noise or initial_cov"
+        EvaluationError,
+        match=r"not finite \(anees\.full, filters\.ekf\.anees\.full\); the noise or initial_cov",
     ):
         evaluation_metrics(bad, trajectory, scenario, ev.predicted_cov, runs=2, seed=1)
     assert list(non_finite({"a": [1.0, {"b": float("inf")}], "c": 2})) == ["a[1].b"]
