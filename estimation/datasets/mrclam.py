@@ -144,7 +144,9 @@ class MrclamLog:
 
 
 # --------------------------------------------------------------------------- reading
-def read_table(path: Path, columns: int, sort: bool = False) -> np.ndarray:
+def read_table(
+    path: Path, columns: int, sort: bool = False, allow_empty: bool = False
+) -> np.ndarray:
     """A numeric table: ``columns`` numbers per line, ``#`` lines and blank lines skipped.
 
     ``sort``: rows sorted by the first column (time), stably.
@@ -172,6 +174,8 @@ def read_table(path: Path, columns: int, sort: bool = False) -> np.ndarray:
             raise FormatError(f"{path}:{number}: expected {columns} finite numbers, got {s[:80]!r}")
         rows.append(values)
     if not rows:
+        if allow_empty:  # a robot that saw nothing
+            return np.zeros((0, columns))
         raise FormatError(f"{path}: no data lines")
     out = np.array(rows, dtype=float)
     return out[np.argsort(out[:, 0], kind="stable")] if sort else out
@@ -245,7 +249,9 @@ def _load_folder(folder: Path, name: str | None = None) -> MrclamLog:
     robots, unknown = [], 0
     for s in subjects:
         tables = {
-            k: read_table(folder / f"Robot{s}_{k}.dat", c, sort=True)
+            k: read_table(
+                folder / f"Robot{s}_{k}.dat", c, sort=True, allow_empty=k == "Measurement"
+            )
             for k, c in ROBOT_FILES.items()
         }
         meas = tables["Measurement"]

@@ -59,6 +59,16 @@ def test_a_malformed_line_names_the_file_and_the_line(tmp_path, synthetic_dir):
         mrclam.load(tmp_path / "nothing")
 
 
+def test_a_robot_that_saw_nothing_is_read(tmp_path, synthetic_dir):
+    folder = tmp_path / "blind"
+    shutil.copytree(synthetic_dir, folder)
+    (folder / "Robot3_Measurement.dat").write_text("# header only\r\n")
+    assert mrclam.load(folder).robots[2].measurements.shape == (0, 4)
+    (folder / "Robot3_Odometry.dat").write_text("# header only\r\n")
+    with pytest.raises(mrclam.FormatError, match="Robot3_Odometry.dat: no data lines"):
+        mrclam.load(folder)
+
+
 def test_a_missing_robot_file_is_named(tmp_path, synthetic_dir):
     folder = tmp_path / "miss"
     shutil.copytree(synthetic_dir, folder)
