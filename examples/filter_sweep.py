@@ -24,7 +24,6 @@ written by this command: re-running it re-measures the page).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import datetime
 import importlib
@@ -36,6 +35,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from planner.app.scripts import OneLineParser, positive_int
 
 SIGMAS = (0.0, 0.01, 0.03, 0.1, 0.3)
 
@@ -170,11 +171,11 @@ The raw numbers, with each cell's ANEES bounds and RMS errors, are in
 
 def main(argv: list[str] | None = None) -> int:
     """Run the sweep; bad input is one ``error:`` line and exit 2."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = OneLineParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=500)
     p.add_argument("--sigmas", type=float, nargs="+", default=list(SIGMAS))
     p.add_argument("--filters", nargs="+", default=["ekf", "ukf", "inekf"])
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=positive_int, default=1)
     p.add_argument("--out", type=Path, default=Path("examples/output/filter_sweep"))
     p.add_argument("--docs", type=Path, default=Path("docs/results/filters.md"))
     args = p.parse_args(argv)

@@ -211,5 +211,11 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` and run; bad input is one ``error:`` line and exit 2."""
+    args = build_parser().parse_args(argv)
+    return exit_code(lambda: run(args))
+
+
 if __name__ == "__main__":
-    raise SystemExit(exit_code(lambda: run(build_parser().parse_args())))
+    raise SystemExit(main())
