@@ -295,6 +295,17 @@ class Team:
         """Joint state index of vehicle ``i``'s heading."""
         return int(self.state_offsets[i]) + self.models[i].heading
 
+    def position_var(self, P: np.ndarray) -> np.ndarray:
+        """Each vehicle's position variance, ``(..., n, n)`` → ``(..., N)`` [m²].
+
+        The trace of its position block: ``Pxx + Pyy`` for a ground vehicle,
+        ``Pxx + Pyy + Pzz`` for an airplane (its 3-D position error).
+        """
+        d = np.diagonal(np.asarray(P), axis1=-2, axis2=-1)
+        return np.stack(
+            [d[..., list(self.position_idx(i))].sum(axis=-1) for i in range(self.size)], -1
+        )
+
     def angle_mask(self) -> np.ndarray:
         """Which joint state entries are angles, shape (state_dim,), bool."""
         out = np.zeros(self.state_dim, dtype=bool)

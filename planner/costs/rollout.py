@@ -172,7 +172,7 @@ class RolloutCost:
         ----------
         P0 : ndarray, shape (c, 3N, 3N)
             Covariance at each edge's first sample (the parent node).
-        positions : ndarray, shape (c, m+1, N, 2)
+        positions : ndarray, shape (c, m+1, N, 2), or (c, m+1, N, 3) in 3-D
             Sampled positions; edges shorter than ``m`` are padded with holds.
         moving : ndarray of bool, shape (c, m, N)
 
@@ -180,7 +180,7 @@ class RolloutCost:
         -------
         ndarray, shape (c, m+1, 3N, 3N)
         """
-        states, controls = chord_states(positions, moving, self.scenario.dt)
+        states, controls = chord_states(positions, moving, self.scenario.dt, self.scenario.team)
         return covariance_rollout(states, controls, P0, self.config, moving, history=True)
 
     def root_state(self, positions: np.ndarray) -> None:
@@ -216,9 +216,12 @@ class RolloutCost:
 
         Returns ``path`` (c, n+1, N, 2) [m], ``moving`` (c, n, N) and the coarse
         step of each vehicle's arrival (c, N), or ``None`` when all have arrived.
+        In 3-D (positions and goals ``(…, N, 3)``) the vehicles fly the straight
+        line to the goal point at the horizontal speed, ``remaining`` being the
+        horizontal way into the goal disk (the climb rate is not bounded here).
         """
-        delta = self.goals[None] - positions  # (c, N, 2)
-        dist = np.linalg.norm(delta, axis=-1)
+        delta = self.goals[None] - positions  # (c, N, 2 or 3)
+        dist = np.linalg.norm(delta[..., :2], axis=-1)  # horizontal
         remaining = np.where(arrived, 0.0, np.maximum(dist - self.tolerance, 0.0))
         direction = delta / np.maximum(dist, 1e-9)[..., None]
         travel = self.scenario.speed * self.to_go_step
@@ -226,7 +229,7 @@ class RolloutCost:
         if n == 0:
             return None
         s = np.minimum(np.arange(n + 1)[None, :, None] * travel, remaining[:, None, :])
-        path = positions[:, None] + s[..., None] * direction[:, None]  # (c, n+1, N, 2)
+        path = positions[:, None] + s[..., None] * direction[:, None]  # (c, n+1, N, 2 or 3)
         moving = np.arange(n)[None, :, None] * travel < remaining[:, None, :]
         k = np.ceil(remaining / travel - 1e-9).astype(int)  # (c, N): step of arrival
         return path, moving, k
@@ -236,7 +239,7 @@ class RolloutCost:
 
         Parameters
         ----------
-        positions : ndarray, shape (c, N, 2)
+        positions : ndarray, shape (c, N, 2), or (c, N, 3) in 3-D
             Current positions [m].
         P : ndarray, shape (c, 3N, 3N)
             Current covariance.
@@ -246,17 +249,20 @@ class RolloutCost:
         Returns
         -------
         ndarray, shape (c, N)
-            ``Pxx + Pyy`` at each vehicle's arrival [m²]; NaN where ``arrived``.
+            ``Pxx + Pyy`` (``+ Pzz`` for an airplane) at each vehicle's arrival [m²];
+            NaN where ``arrived``.
         """
+        team = self.scenario.team
+        var_of = position_var if positions.shape[-1] == 2 else team.position_var
         straight = self.straight_on(positions, arrived)
         if straight is None:
-            return np.where(arrived, np.nan, position_var(P))
+            return np.where(arrived, np.nan, var_of(P))
         path, moving, k = straight
-        states, controls = chord_states(path, moving, self.to_go_step)
+        states, controls = chord_states(path, moving, self.to_go_step, team)
         hist = covariance_rollout(
             states, controls, P, self.config.on_clock(self.to_go_step), moving, history=True
         )
-        var = position_var(hist)  # (c, n+1, N)
+        var = var_of(hist)  # (c, n+1, N)
         out = np.take_along_axis(var, k[:, None, :], axis=1)[:, 0, :]
         return np.where(arrived, np.nan, out)
 

@@ -156,9 +156,16 @@ class FreeSpace:
         return np.hypot(d[..., 0], d[..., 1])
 
     def valid(self, positions: np.ndarray) -> np.ndarray:
-        """Every vehicle in free space and every pair far enough apart; (..., N, 2) → (...)."""
+        """Every vehicle in free space and every pair far enough apart; (..., N, 2) → (...).
+
+        In 3-D, ``(..., N, 3)``, every flying vehicle is also within the altitude band
+        ``[zmin, zmax]`` (the rule of :meth:`violations`).
+        """
         p = np.asarray(positions, dtype=float)
         ok = self.in_free_space(p).all(axis=-1)
+        if p.shape[-1] == 3:
+            for v in np.flatnonzero(self._flying[: p.shape[-2]]):
+                ok &= (p[..., v, 2] >= self.zmin) & (p[..., v, 2] <= self.zmax)
         return ok & (self.separations(p) >= self.min_separation).all(axis=-1)
 
     # ------------------------------------------------------------------ reports

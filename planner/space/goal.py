@@ -1,5 +1,9 @@
 """The joint goal: every vehicle within ``goal_tolerance`` of its goal position, any heading.
 
+The goal is a disk about ``(x, y)`` for a planar team, and a sphere about
+``(x, y, z)`` for a team with an airplane (a ground vehicle's goal at its known
+altitude): the rule of :meth:`planner.problem.trajectory.Trajectory.goal_misses`.
+
 :class:`JointGoal` is the problem's ``ob.GoalSampleableRegion`` and, for our
 tree planners, the same disks in numpy (:meth:`JointGoal.reached`,
 :meth:`JointGoal.distance_left`, :meth:`JointGoal.sample`).  Goal states are
@@ -13,9 +17,15 @@ from __future__ import annotations
 import numpy as np
 from ompl import base as ob
 
-from estimation import layout
 from planner.problem.scenario import Scenario
-from planner.space.state_space import array_to_state
+from planner.space.state_space import (
+    array_to_state,
+    joint_row,
+    pose_positions,
+    pose_width,
+    state_to_array,
+    tree_poses,
+)
 
 #: Goal samples lie within this share of the tolerance of each goal position, so
 #: that a path ending at one is inside the goal disk with room to spare.
@@ -31,7 +41,10 @@ MAX_GOAL_SAMPLES = 100
 
 
 def goal_distance(positions: np.ndarray, goals: np.ndarray, tolerance: float) -> np.ndarray:
-    """Metres by which the worse vehicle is outside its goal disk (0 inside), ``(..., N, 2)``."""
+    """Metres by which the worse vehicle is outside its goal disk or sphere (0 inside).
+
+    ``positions`` (..., N, 2) against ``goals`` (N, 2), or (..., N, 3) against (N, 3).
+    """
     d = np.linalg.norm(np.asarray(positions) - goals, axis=-1)
     return np.maximum(d.max(axis=-1) - tolerance, 0.0)
 
@@ -39,22 +52,26 @@ def goal_distance(positions: np.ndarray, goals: np.ndarray, tolerance: float) ->
 def sample_goal_poses(
     rng: np.random.Generator, n: int, goals: np.ndarray, headings: np.ndarray, tolerance: float
 ) -> np.ndarray:
-    """``n`` joint goal poses, shape (n, N, 3): uniform in the inner disks, given headings.
+    """``n`` joint goal tree poses, shape (n, N, 3): uniform in the inner disks, given headings.
 
     Each position is uniform over the disk of radius ``GOAL_SAMPLE_SHARE ×
     tolerance`` about its goal (radius ``ρ √u``, angle uniform); draws: the radii
-    ``(n, N)``, then the angles ``(n, N)``.
+    ``(n, N)``, then the angles ``(n, N)``.  With 3-D ``goals`` (N, 3) the poses
+    are ``[x, y, θ, z]`` (n, N, 4) at the goal's height: inside the goal sphere.
     """
+    goals = np.asarray(goals, dtype=float)
     r = GOAL_SAMPLE_SHARE * tolerance * np.sqrt(rng.uniform(size=(n, len(goals))))
     a = rng.uniform(0.0, 2.0 * np.pi, size=(n, len(goals)))
-    out = np.empty((n, len(goals), 3))
-    out[..., :2] = goals + np.stack([r * np.cos(a), r * np.sin(a)], -1)
+    out = np.empty((n, len(goals), 1 + goals.shape[-1]))
+    out[..., :2] = goals[:, :2] + np.stack([r * np.cos(a), r * np.sin(a)], -1)
     out[..., 2] = headings
+    if goals.shape[-1] == 3:
+        out[..., 3] = goals[:, 2]
     return out
 
 
 class JointGoal(ob.GoalSampleableRegion):
-    """Every vehicle within ``tolerance`` of its goal position, at any heading.
+    """Every vehicle within ``tolerance`` of its goal position (a disk, in 3-D a sphere).
 
     Goal samples (:func:`sample_goal_poses`) head along each vehicle's start→goal
     line; ``sampleGoal`` draws them from a numpy generator seeded at construction
@@ -71,9 +88,12 @@ class JointGoal(ob.GoalSampleableRegion):
 
     def __init__(self, si: ob.SpaceInformation, scenario: Scenario, seed: int) -> None:
         super().__init__(si)
-        self.goals = np.asarray(scenario.goals, dtype=float)
+        self.team = scenario.team
+        spatial = pose_width(self.team) == 4
+        goals = scenario.goal_points() if spatial else scenario.goals
+        self.goals = np.asarray(goals, dtype=float)
         self.tolerance = float(scenario.goal_tolerance)
-        d = self.goals - layout.positions(scenario.start_state)
+        d = self.goals[:, :2] - tree_poses(scenario.start_state, self.team)[:, :2]
         self.headings = np.arctan2(d[:, 1], d[:, 0])
         self.rng = np.random.default_rng(seed)
         # distanceGoal is 0 inside; a tiny threshold absorbs round-off.
@@ -86,30 +106,32 @@ class JointGoal(ob.GoalSampleableRegion):
 
     # ------------------------------------------------------------------ numpy, batched
     def reached(self, positions: np.ndarray) -> np.ndarray:
-        """Each vehicle inside its goal disk, ``(..., N, 2)`` → bool ``(..., N)``."""
+        """Each vehicle inside its goal disk (sphere), ``(..., N, 2 or 3)`` → bool ``(..., N)``."""
         return np.linalg.norm(positions - self.goals, axis=-1) <= self.tolerance
 
     def distance_left(self, positions: np.ndarray, arrived: np.ndarray) -> np.ndarray:
-        """Straight-line metres the worse vehicle still has to its disk, ``(..., N, 2)`` → (...).
+        """Horizontal metres the worse vehicle still has, ``(..., N, 2 or 3)`` → (...).
 
-        ``max_i (‖g_i − p_i‖ − tol)⁺`` over the vehicles not yet ``arrived`` (..., N).
+        ``max_i (‖g_i − p_i‖_xy − tol)⁺`` over the vehicles not yet ``arrived`` (..., N):
+        the way to the disk; in 3-D a lower bound on the horizontal way into the sphere
+        (the planners fly at a horizontal speed).
         """
-        d = np.linalg.norm(positions - self.goals, axis=-1) - self.tolerance
+        d = np.linalg.norm(positions[..., :2] - self.goals[:, :2], axis=-1) - self.tolerance
         return np.where(arrived, 0.0, np.maximum(d, 0.0)).max(axis=-1)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """``n`` goal poses ``(n, N, 3)`` drawn from ``rng``."""
+        """``n`` goal tree poses ``(n, N, 3 or 4)`` drawn from ``rng``."""
         return sample_goal_poses(rng, n, self.goals, self.headings, self.tolerance)
 
     # ------------------------------------------------------------------ OMPL
     def distanceGoal(self, state: ob.State) -> float:  # noqa: N802 - OMPL's name
-        """Distance of the worse vehicle outside its goal disk [m]."""
-        p = [(s.getX(), s.getY()) for s in (state[i] for i in range(self.n_vehicles))]
-        return float(goal_distance(np.array(p), self.goals, self.tolerance))
+        """Distance of the worse vehicle outside its goal disk (sphere) [m]."""
+        p = pose_positions(tree_poses(state_to_array(state, self.team), self.team))
+        return float(goal_distance(p, self.goals, self.tolerance))
 
     def sampleGoal(self, state: ob.State) -> None:  # noqa: N802 - OMPL's name
         """Write a random goal state into ``state``."""
-        array_to_state(layout.join_state(self.sample(self.rng, 1)[0]), state)
+        array_to_state(joint_row(self.sample(self.rng, 1)[0], self.team), state, self.team)
 
     def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
         """:data:`MAX_GOAL_SAMPLES`: finite, so that BIT* stops asking."""

@@ -74,7 +74,7 @@ class JointProblem:
     ----------
     scenario : Scenario
     space : ob.CompoundStateSpace
-        One Dubins subspace per vehicle.
+        One subspace per vehicle, its model's (:func:`~planner.space.state_space.make_space`).
     setup : og.SimpleSetup
         With :attr:`checker`, the start, :attr:`goal` and the joint path-length
         objective set; replace any of them and every planner uses the replacement.
@@ -106,12 +106,12 @@ class JointProblem:
         return vehicle_count(self.space)
 
     def to_array(self, state: ob.State) -> np.ndarray:
-        """An OMPL joint state as a row ``[x1, y1, θ1, …]`` (3N,)."""
-        return state_to_array(state, self.n_vehicles)
+        """An OMPL joint state as the team's joint row (``[x1, y1, θ1, …]`` for unicycles)."""
+        return state_to_array(state, self.scenario.team)
 
     def path_array(self, path: og.PathGeometric) -> np.ndarray:
-        """An OMPL path's states as rows, shape (n, 3N)."""
-        return path_to_array(path, self.n_vehicles)
+        """An OMPL path's states as rows, shape (n, state_dim)."""
+        return path_to_array(path, self.scenario.team)
 
     def release(self) -> None:
         """Drop the OMPL objects (Python-derived ones must not outlive ``main``)."""
@@ -145,10 +145,10 @@ def make_problem(scenario: Scenario, seed: int = 1) -> JointProblem:
     space = make_space(scenario)
     setup = og.SimpleSetup(space)
     si = setup.getSpaceInformation()
-    checker = FreeSpaceChecker(si, FreeSpace(scenario), vehicle_count(space))
+    checker = FreeSpaceChecker(si, FreeSpace(scenario), scenario.team)
     setup.setStateValidityChecker(checker)
     start = space.allocState()
-    array_to_state(scenario.start_state, start)
+    array_to_state(scenario.start_state, start, scenario.team)
     setup.setStartState(start)
     si.setStateValidityCheckingResolution(min(0.01, MOTION_CHECK_STEP / space.getMaximumExtent()))
     goal = JointGoal(si, scenario, seed)

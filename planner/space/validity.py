@@ -21,10 +21,18 @@ from collections.abc import Callable
 import numpy as np
 from ompl import base as ob
 
+from estimation.models import Team
 from planner.problem.geometry import FreeSpace
-from planner.space.state_space import array_to_state
+from planner.space.state_space import (
+    array_to_state,
+    joint_row,
+    pose_positions,
+    state_to_array,
+    tree_poses,
+)
 
-#: ``invalid(poses, mask) -> bad``: poses ``(c, M+1, N, 3)``, mask and result ``(c, M+1)``.
+#: ``invalid(poses, mask) -> bad``: tree poses ``(c, M+1, N, 3 or 4)``
+#: (:mod:`planner.space.state_space`), mask and result ``(c, M+1)``.
 SampleChecker = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -34,40 +42,43 @@ class FreeSpaceChecker(ob.StateValidityChecker):
     Parameters
     ----------
     si : ob.SpaceInformation
-        The joint space's information (its states have one Dubins part per vehicle).
+        The joint space's information (one part per vehicle, in its model's space).
     free_space : FreeSpace
         Workspace, obstacles and separation of the scenario.
-    n_vehicles : int
-        Vehicles N in a joint state.
+    team : Team or int
+        The vehicles (an ``int`` N: N unicycles).
     """
 
-    def __init__(self, si: ob.SpaceInformation, free_space: FreeSpace, n_vehicles: int) -> None:
+    def __init__(self, si: ob.SpaceInformation, free_space: FreeSpace, team: Team | int) -> None:
         super().__init__(si)
         self.free_space = free_space
-        self.n_vehicles = n_vehicles
+        self.team = Team.uniform(team) if isinstance(team, int | np.integer) else team
+        self.n_vehicles = self.team.size
 
     def isValid(self, state: ob.State) -> bool:  # noqa: N802 - OMPL's name
         """Whether ``state`` is in free space (a Python ``bool``, as OMPL requires)."""
-        p = [(s.getX(), s.getY()) for s in (state[i] for i in range(self.n_vehicles))]
-        return bool(self.free_space.valid(np.array(p)))
+        p = pose_positions(tree_poses(state_to_array(state, self.team), self.team))
+        return bool(self.free_space.valid(p))
 
 
-def sample_checker(si: ob.SpaceInformation) -> SampleChecker:
+def sample_checker(si: ob.SpaceInformation, team: Team | None = None) -> SampleChecker:
     """The validity of edge samples under ``si``'s checker, batched when it is ours.
 
-    The returned ``invalid(poses, mask)`` takes joint poses ``(c, M+1, N, 3)``
-    ``[x, y, θ]`` and the samples that matter ``mask`` ``(c, M+1)``, and marks
+    The returned ``invalid(poses, mask)`` takes joint tree poses ``(c, M+1, N, 3)``
+    ``[x, y, θ]`` (``(…, 4)`` ``[x, y, θ, z]`` in 3-D) and the samples that matter
+    ``mask`` ``(c, M+1)``, and marks
     invalid samples ``(c, M+1)``.  For a :class:`FreeSpaceChecker` every masked
     invalid sample is marked; for any other checker each row is checked in order
     up to and including its first invalid sample (the later ones are left
-    unmarked: the edge is cut there anyway).
+    unmarked: the edge is cut there anyway).  ``team`` gives the joint rows the
+    other checker is asked (default: unicycles).
     """
     checker = si.getStateValidityChecker()
     if isinstance(checker, FreeSpaceChecker):
         free = checker.free_space
 
         def batched(poses: np.ndarray, mask: np.ndarray) -> np.ndarray:
-            return ~free.valid(poses[..., :2]) & mask
+            return ~free.valid(pose_positions(poses)) & mask
 
         return batched
 
@@ -76,10 +87,12 @@ def sample_checker(si: ob.SpaceInformation) -> SampleChecker:
     def one_by_one(poses: np.ndarray, mask: np.ndarray) -> np.ndarray:
         bad = np.zeros(mask.shape, dtype=bool)
         cut = np.zeros(mask.shape[0], dtype=bool)  # row already has its first invalid sample
-        rows = poses.reshape(poses.shape[:2] + (-1,))
+        rows = (
+            joint_row(poses, team) if team is not None else poses.reshape(poses.shape[:2] + (-1,))
+        )
         for c, j in zip(*np.nonzero(mask), strict=True):  # row by row, samples in order
             if not cut[c]:
-                bad[c, j] = cut[c] = not si.isValid(array_to_state(rows[c, j], state))
+                bad[c, j] = cut[c] = not si.isValid(array_to_state(rows[c, j], state, team))
         return bad
 
     return one_by_one

@@ -30,8 +30,8 @@ _VARIANTS = {
 }
 
 for _name, (_cls, _description) in _VARIANTS.items():
-    register(_name, _description, params=_cls.Params, factory=tree_factory(_cls, _name))(
-        tree_plan(_cls, _name)
-    )
+    register(
+        _name, _description, params=_cls.Params, factory=tree_factory(_cls, _name), spatial=True
+    )(tree_plan(_cls, _name))
 
 __all__ = ["RRT", "CostRRT", "CostRRTParams", "IterativeRRT", "IterativeParams", "TreeParams"]

@@ -27,14 +27,13 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from estimation import layout
 from planner.costs import Incremental
 from planner.costs.base import team_rmse
 from planner.problem.scenario import Scenario, ScenarioError
 from planner.problem.trajectory import Trajectory
 from planner.registry import PlanResult, checked_result, plan_params, search_budget
 from planner.space.setup import JointProblem, make_problem
-from planner.space.state_space import array_to_state, state_to_array
+from planner.space.state_space import array_to_state, joint_row, pose_positions, state_to_array
 from planner.space.validity import sample_checker
 from planner.tree.goals import GoalError, tree_goal
 from planner.tree.params import TreeParams
@@ -110,6 +109,11 @@ class TreePlanner(ob.Planner):
                 "candidate_scores, goal_scores), which a tree planner grows with"
             )
         self.tree = Tree(problem.scenario, cost, self.tree_params)
+        if self.tree.spatial and spec.mode != "rollout":
+            raise ScenarioError(
+                f"{problem.scenario.source}: planners.{name}.cost: a team with an airplane "
+                f"plans with the 'rollout' cost only so far, got {spec.mode!r}"
+            )
         self.rng = np.random.default_rng(seed)
         self.progress = progress
         self.time_limit = time_limit
@@ -204,35 +208,39 @@ class TreePlanner(ob.Planner):
     def _start(self) -> int | None:
         """Root the tree at the start, with the problem's goal and checker; a status if not."""
         si = self.getSpaceInformation()
-        n = self.tree.n_vehicles
         start = self.getPlannerInputStates().nextStart()
         if start is None:
             return ob.PlannerStatus.INVALID_START
-        x0 = state_to_array(start, n)
+        team = self.problem.scenario.team
+        x0 = state_to_array(start, team)
         if not (np.isfinite(x0).all() and si.isValid(start)):
             return ob.PlannerStatus.INVALID_START
         try:
-            goal = tree_goal(self.getProblemDefinition(), si, n)
+            goal = tree_goal(self.getProblemDefinition(), si, team)
         except GoalError as exc:
             ou.OMPL_ERROR(f"{self.getName()}: {exc}")
             return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
         sc = self.problem.scenario
-        self.tree.reset(x0, sc.initial_covariance(), goal, sample_checker(si))
+        self.tree.reset(x0, sc.initial_covariance(), goal, sample_checker(si, team))
         self._informed = InformedSampler(
-            layout.positions(x0),
+            pose_positions(self.tree.pose[0]),
             goal.goals,
             goal.tolerance,
             sc.speed * sc.horizon,
             self.problem.checker.free_space,
+            tuple(self.tree.flying),
+            float(np.sin(sc.max_pitch)),
+            sc.altitude_range,
         )
         return None
 
     def candidate_batch(self) -> int:
         """Candidates steered and scored at once: about :data:`BATCH_FLOATS` floats of history.
 
-        One candidate's covariance history holds ``(max_steps + 1) (3N)²`` floats.
+        One candidate's covariance history holds ``(max_steps + 1) n²`` floats (``n``
+        the team's state dimension, 3N for unicycles).
         """
-        per = (self.tree.max_steps + 1) * layout.state_dim(self.tree.n_vehicles) ** 2
+        per = (self.tree.max_steps + 1) * self.tree.team.state_dim**2
         return max(1, BATCH_FLOATS // per)
 
     def _iterate(self, ptc: ob.PlannerTerminationCondition) -> None:
@@ -278,7 +286,7 @@ class TreePlanner(ob.Planner):
         path = og.PathGeometric(si)
         state = si.allocState()
         for i in self.tree.branch(node):
-            array_to_state(layout.join_state(self.tree.pose[i]), state)
+            array_to_state(joint_row(self.tree.pose[i], self.tree.team), state, self.tree.team)
             path.append(state)
         self.getProblemDefinition().addSolutionPath(path, False, 0.0, self.getName())
 

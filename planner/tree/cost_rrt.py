@@ -77,11 +77,17 @@ class CostRRT(TreePlanner):
         ``r (1 − cos a)`` may use at most a share ``slack_share × r / remaining``
         of the metres it can still lose before the deadline: the slack is spread
         along the way, and every target stays reachable in time.
+
+        In 3-D a flying vehicle's target height is its height on the straight line
+        to its goal's, ``r / remaining`` of the way along, plus a uniform offset of
+        up to ``± r sin γ_max / 2`` (half the climb the edge allows), within the
+        sampler's heights (:class:`~planner.tree.sampling.InformedSampler`); these
+        draws come after the horizontal ones.  A ground vehicle keeps its altitude.
         """
         sc = self.problem.scenario
         tree, p = self.tree, self.tree_params
         pos = tree.pose[node, :, :2]
-        d = tree.goal.goals - pos
+        d = tree.goal.goals[:, :2] - pos
         toward = np.arctan2(d[:, 1], d[:, 0])
         left = np.maximum(np.linalg.norm(d, axis=-1) - tree.goal.tolerance, 0.0)
         slack = sc.speed * (sc.horizon - tree.k[node] * sc.dt) - left  # (N,) [m]
@@ -91,7 +97,14 @@ class CostRRT(TreePlanner):
         widest = np.arccos(np.clip(1.0 - share * np.maximum(slack, 0.0) / r, -1.0, 1.0))
         a = toward + np.minimum(widest, p.spread) * self.rng.uniform(-1, 1, size=r.shape)
         q = pos + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
-        out = np.empty(r.shape + (3,))
+        out = np.empty(r.shape + (tree.width,))
         out[..., :2] = q
         out[..., 2] = self._informed.headings(q)
+        if tree.spatial:
+            z = tree.pose[node, :, 3]
+            along = np.minimum(1.0, r / np.maximum(left, 1.0))
+            wobble = 0.5 * r * np.sin(sc.max_pitch) * self.rng.uniform(-1, 1, size=r.shape)
+            lo, hi = self._informed.heights[:, 0], self._informed.heights[:, 1]
+            zt = z + (tree.goal.goals[:, 2] - z) * along + wobble
+            out[..., 3] = np.where(tree.flying, np.clip(zt, lo, hi), z)
         return out

@@ -22,9 +22,15 @@ from typing import Protocol
 import numpy as np
 from ompl import base as ob
 
-from estimation import layout
+from estimation.models import Team
 from planner.space.goal import JointGoal
-from planner.space.state_space import array_to_state, state_to_array
+from planner.space.state_space import (
+    array_to_state,
+    joint_row,
+    pose_positions,
+    state_to_array,
+    tree_poses,
+)
 
 
 class GoalError(ValueError):
@@ -36,7 +42,7 @@ class TreeGoal(Protocol):
 
     Attributes
     ----------
-    goals : ndarray, shape (N, 2)
+    goals : ndarray, shape (N, 2), or (N, 3) in 3-D
         A point per vehicle the cost's continuation and the samplers aim at [m].
     tolerance : float
         Radius about :attr:`goals` that counts as arrived for the continuation [m].
@@ -46,15 +52,15 @@ class TreeGoal(Protocol):
     tolerance: float
 
     def reached(self, poses: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Vehicles arrived at poses ``(..., N, 3)``, asked only where ``mask`` ``(..., N)``."""
+        """Vehicles arrived at tree poses ``(..., N, 3 or 4)``, asked only where ``mask``."""
         ...
 
     def distance_left(self, positions: np.ndarray, arrived: np.ndarray) -> np.ndarray:
-        """Lower bound on the straight-line way the worse vehicle has left [m], (...)."""
+        """Lower bound on the horizontal way the worse vehicle has left [m], (...)."""
         ...
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """``n`` goal poses ``(n, N, 3)``."""
+        """``n`` goal tree poses ``(n, N, 3 or 4)``."""
         ...
 
 
@@ -67,8 +73,8 @@ class DiskGoal:
         self.tolerance = goal.tolerance
 
     def reached(self, poses: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Vehicles inside their disks, where ``mask``."""
-        return self.joint.reached(poses[..., :2]) & mask
+        """Vehicles inside their disks (spheres), where ``mask``."""
+        return self.joint.reached(pose_positions(poses)) & mask
 
     def distance_left(self, positions: np.ndarray, arrived: np.ndarray) -> np.ndarray:
         """:meth:`JointGoal.distance_left`."""
@@ -86,33 +92,35 @@ class RegionGoal:
     ----------
     goal : ob.GoalSampleableRegion
     si : ob.SpaceInformation
-    n_vehicles : int
+    team : Team or int
+        The vehicles (an ``int`` N: N unicycles).
     """
 
     tolerance = 0.0
 
     def __init__(
-        self, goal: ob.GoalSampleableRegion, si: ob.SpaceInformation, n_vehicles: int
+        self, goal: ob.GoalSampleableRegion, si: ob.SpaceInformation, team: Team | int
     ) -> None:
         self.goal = goal
-        self.n_vehicles = n_vehicles
+        self.team = Team.uniform(team) if isinstance(team, int | np.integer) else team
+        self.n_vehicles = self.team.size
         self._state = si.allocState()
-        self.goals = self._draw(1)[0, :, :2].copy()
+        self.goals = pose_positions(self._draw(1)[0]).copy()
 
     def _draw(self, n: int) -> np.ndarray:
-        out = np.empty((n, self.n_vehicles, 3))
+        rows = np.empty((n, self.team.state_dim))
         for i in range(n):
             self.goal.sampleGoal(self._state)
-            out[i] = layout.split_state(state_to_array(self._state, self.n_vehicles))
-        return out
+            rows[i] = state_to_array(self._state, self.team)
+        return tree_poses(rows, self.team)
 
     def reached(self, poses: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """All vehicles at once where the joint sample satisfies the goal (only under ``mask``)."""
         ask = mask.any(axis=-1)
         joint = np.zeros(ask.shape, dtype=bool)
-        rows = layout.join_state(poses)
+        rows = joint_row(poses, self.team)
         for idx in zip(*np.nonzero(ask), strict=True):
-            joint[idx] = self.goal.isSatisfied(array_to_state(rows[idx], self._state))
+            joint[idx] = self.goal.isSatisfied(array_to_state(rows[idx], self._state, self.team))
         return joint[..., None] & mask
 
     def distance_left(self, positions: np.ndarray, arrived: np.ndarray) -> np.ndarray:
@@ -124,7 +132,7 @@ class RegionGoal:
         return self._draw(n)
 
 
-def tree_goal(pdef: ob.ProblemDefinition, si: ob.SpaceInformation, n_vehicles: int) -> TreeGoal:
+def tree_goal(pdef: ob.ProblemDefinition, si: ob.SpaceInformation, team: Team | int) -> TreeGoal:
     """The tree's view of ``pdef``'s goal.
 
     Raises
@@ -137,7 +145,7 @@ def tree_goal(pdef: ob.ProblemDefinition, si: ob.SpaceInformation, n_vehicles: i
         return DiskGoal(goal)
     if isinstance(goal, ob.GoalSampleableRegion):
         if goal.maxSampleCount() > 0:  # canSample()
-            return RegionGoal(goal, si, n_vehicles)
+            return RegionGoal(goal, si, team)
         kind = f"a {type(goal).__name__} that gives no samples (maxSampleCount() is 0)"
     else:
         kind = "no goal" if goal is None else f"{type(goal).__name__}, which cannot be sampled"

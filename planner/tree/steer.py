@@ -5,7 +5,11 @@ vehicle for the same number of steps at the scenario speed:
 
 1. :func:`_sample_curves` — each vehicle follows the first ``speed × steps × dt``
    metres of its shortest Dubins curve toward its target (straight on past the
-   target), sampled every ``dt``;
+   target), sampled every ``dt``; in 3-D an airplane also climbs or descends
+   toward its target's height at its largest climb per step,
+   ``z_j = z_0 + sign(Δz) min(|Δz|, j h)`` with ``h = speed dt sin γ_max (1 − CLIMB_MARGIN)``,
+   then holds that height (the horizontal curve is the planar one: the airplane
+   flies it at the horizontal speed; a ground vehicle keeps its altitude);
 2. :func:`_arrive_and_hold` — a vehicle arrives at the first sample the goal says
    it has reached, and holds still from then on;
 3. :func:`_cut_before_first_invalid` — every sample is checked with the
@@ -17,7 +21,9 @@ vehicle for the same number of steps at the scenario speed:
 5. :func:`_rollout` — the EKF covariance (and the cost's statistic) along the
    edges that are kept.
 
-All of it is numpy over candidates ``c`` and samples ``M + 1``.
+All of it is numpy over candidates ``c`` and samples ``M + 1``.  Poses are tree
+poses (:mod:`planner.space.state_space`): ``[x, y, θ]``, or ``[x, y, θ, z]`` for
+a team with an airplane.
 """
 
 from __future__ import annotations
@@ -27,9 +33,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from estimation.layout import position_var
 from planner.costs.base import Candidates
 from planner.space import dubins
+from planner.space.state_space import pose_positions
 
 if TYPE_CHECKING:
     from planner.tree.tree import Tree
@@ -43,8 +49,8 @@ class Edges(Candidates):
     ----------
     parent : ndarray of int, shape (c,)
         Node each edge starts from.
-    pose : ndarray, shape (c, N, 3)
-        Pose of each vehicle at the edge's end.
+    pose : ndarray, shape (c, N, 3 or 4)
+        Tree pose of each vehicle at the edge's end.
     """
 
     parent: np.ndarray
@@ -56,12 +62,12 @@ class _Curves:
     """Samples of candidate edges while :func:`steer` works on them (``c`` candidates)."""
 
     parents: np.ndarray  # (c,) parent nodes
-    pose0: np.ndarray  # (c, N, 3) parent poses
+    pose0: np.ndarray  # (c, N, 3|4) parent poses
     arr0: np.ndarray  # (c, N) arrived at the parent
     m: np.ndarray  # (c,) steps wanted
     j: np.ndarray  # (M+1,) sample index
-    poses: np.ndarray  # (c, N, M+1, 3) Dubins samples (held only where arrived at the parent)
-    samples: np.ndarray | None = None  # (c, M+1, N, 3) with every arrival held
+    poses: np.ndarray  # (c, N, M+1, 3|4) Dubins samples (held only where arrived at the parent)
+    samples: np.ndarray | None = None  # (c, M+1, N, 3|4) with every arrival held
     first: np.ndarray | None = None  # (c, N) sample of arrival on the edge (M+1: none)
     has: np.ndarray | None = None  # (c, N) arrives on the edge
 
@@ -72,7 +78,7 @@ class _Curves:
 
 
 def steer(tree: Tree, parents: np.ndarray, targets: np.ndarray) -> Edges | None:
-    """Edges from ``parents`` toward joint ``targets`` ``(c, N, 3)``; only the valid ones.
+    """Edges from ``parents`` toward joint ``targets`` ``(c, N, 3 or 4)``; only the valid ones.
 
     ``parents`` −1 are skipped.  Returns ``None`` when no edge is kept.
     """
@@ -94,15 +100,23 @@ def _sample_curves(tree: Tree, parents: np.ndarray, targets: np.ndarray) -> _Cur
     c = len(parents)
     pose0 = tree.pose[parents]
     arr0 = tree.arrived[parents]
-    word, seg = dubins.shortest_paths(pose0, targets, tree.radius)
-    length = np.where(arr0, 0.0, seg.sum(axis=-1)).max(axis=-1)
+    word, seg = dubins.shortest_paths(pose0[..., :3], targets[..., :3], tree.radius)
+    length = seg.sum(axis=-1)
+    if tree.spatial:  # the climb needs |Δz| / h steps: as long as that many steps' flight
+        dz = np.where(tree.flying, targets[..., 3] - pose0[..., 3], 0.0)
+        length = np.maximum(length, np.abs(dz) / tree.climb_step * tree.step_len)
+    length = np.where(arr0, 0.0, length).max(axis=-1)
     # steps m = ⌈length / (v dt)⌉ within [min_steps, max_steps] and the horizon
     m = np.clip(np.ceil(length / tree.step_len - 1e-9), tree.min_steps, tree.max_steps)
     m = np.minimum(m.astype(int), tree.horizon_steps - tree.k[parents])
     M = int(max(m.max(), 1))
     j = np.arange(M + 1)
     s = np.broadcast_to(j * tree.step_len, (c, tree.n_vehicles, M + 1))
-    poses = dubins.sample(pose0, word, seg, tree.radius, s)  # (c, N, M+1, 3)
+    poses = dubins.sample(pose0[..., :3], word, seg, tree.radius, s)  # (c, N, M+1, 3)
+    if tree.spatial:
+        rise = np.minimum(np.abs(dz)[..., None], j * tree.climb_step)  # (c, N, M+1)
+        z = pose0[..., 3, None] + np.sign(dz)[..., None] * rise
+        poses = np.concatenate([poses, z[..., None]], axis=-1)  # (c, N, M+1, 4)
     poses = np.where(arr0[:, :, None, None], pose0[:, :, None, :], poses)
     return _Curves(parents, pose0, arr0, m, j, poses)
 
@@ -143,7 +157,7 @@ def _cut_before_first_invalid(
 
 def _meets_deadline(tree: Tree, curves: _Curves, end: np.ndarray, done: np.ndarray) -> np.ndarray:
     """Step 4: the straight-line time to the goals still fits before the horizon, (c,)."""
-    end_pos = curves.samples[np.arange(len(end)), end, :, :2]
+    end_pos = pose_positions(curves.samples[np.arange(len(end)), end])
     k_end = tree.k[curves.parents] + end
     return k_end + tree.remaining_steps(end_pos, done) <= tree.horizon_steps + 1e-9
 
@@ -156,7 +170,7 @@ def _rollout(
     parents, pose0, arr0 = curves.parents[sel], curves.pose0[sel], curves.arr0[sel]
     first, has, poses = curves.first[sel], curves.has[sel], curves.poses[sel]
     end, done = end[sel], done[sel]
-    pos = curves.samples[sel][..., :2]
+    pos = pose_positions(curves.samples[sel])
     rows = np.arange(len(sel))
     # Past its end an edge repeats its last sample (no motion, no noise).
     pos = np.where((j[None, :] > end[:, None])[..., None, None], pos[rows, end][:, None], pos)
@@ -165,7 +179,7 @@ def _rollout(
     parent_cov = tree.cov[parents]
     hist = tree.cost.edge_rollout(parent_cov, pos, moving)
     at = np.minimum(np.where(has, first, end[:, None]), M)  # (c, N): sample of the end pose
-    var_at = np.take_along_axis(position_var(hist), at[:, None, :], axis=1)[:, 0]
+    var_at = np.take_along_axis(tree.position_var(hist), at[:, None, :], axis=1)[:, 0]
     arrival_var = np.where(arr0, tree.arrival_var[parents], np.where(has, var_at, np.nan))
     end_pose = np.take_along_axis(poses, at[:, :, None, None], axis=2)[:, :, 0]
     end_pose = np.where(arr0[..., None], pose0, end_pose)

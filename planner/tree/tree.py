@@ -11,7 +11,10 @@ it picks, by Dubins length, one that can reach the target and then the goals by
 the deadline (``k dt + max_i (‖g_i − p_i‖ − tol) / v ≤ horizon``).
 
 All of it is numpy over arrays of nodes; OMPL sees only the final path and, on
-request, the tree as ``ob.PlannerData`` (:meth:`Tree.planner_data`).
+request, the tree as ``ob.PlannerData`` (:meth:`Tree.planner_data`).  Node
+poses are tree poses (:mod:`planner.space.state_space`): ``[x, y, θ]``, or
+``[x, y, θ, z]`` for every vehicle of a team with an airplane; nearest-node
+search then stays horizontal (the climb is part of the steering's step count).
 """
 
 from __future__ import annotations
@@ -22,16 +25,28 @@ import numpy as np
 from ompl import base as ob
 
 from estimation import layout
-from estimation.layout import position_var
 from planner.costs.base import Incremental
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.space import dubins
-from planner.space.state_space import array_to_state, steering_radius
+from planner.space.state_space import (
+    array_to_state,
+    joint_row,
+    pose_positions,
+    pose_width,
+    steering_radius,
+    tree_poses,
+)
 from planner.space.validity import SampleChecker
 from planner.tree import steer as steering
 from planner.tree.goals import TreeGoal
 from planner.tree.params import TreeParams
+
+#: The largest climb per step sits this fraction below ``speed dt sin γ_max``: the
+#: trajectory's speed is the horizontal chord, a little shorter than the arc on a
+#: turn (by ``(speed dt / r)² / 24``, 6e-6 for ``air_pair``), so without a margin
+#: the climb rate could exceed ``v sin γ_max`` on a climbing turn.
+CLIMB_MARGIN = 1e-3
 
 
 class Tree:
@@ -60,8 +75,17 @@ class Tree:
         self.cost = cost
         self.params = params
         self.n_vehicles = len(sc.vehicles)
+        self.team = sc.team
+        self.width = pose_width(self.team)
+        #: The team has an airplane: tree poses carry z (see :mod:`planner.tree.steer`).
+        self.spatial = self.width == 4
+        self.flying = np.array([self.team.has_altitude(i) for i in range(self.n_vehicles)])
         self.radius = steering_radius(sc)
         self.step_len = sc.speed * sc.dt
+        #: Largest climb per step [m]: ``speed dt sin γ_max (1 − CLIMB_MARGIN)``.
+        self.climb_step = self.step_len * np.sin(sc.max_pitch) * (1.0 - CLIMB_MARGIN)
+        #: Each vehicle's position variance ``(..., n, n)`` → ``(..., N)`` [m²].
+        self.position_var = self.team.position_var if self.spatial else layout.position_var
         self.min_steps = max(1, int(round(params.min_edge_time / sc.dt)))
         self.max_steps = max(self.min_steps, int(round(params.edge_time / sc.dt)))
         self.horizon_steps = sc.horizon_steps
@@ -71,7 +95,7 @@ class Tree:
     def reset(
         self, start: np.ndarray, P0: np.ndarray, goal: TreeGoal, invalid: SampleChecker
     ) -> None:
-        """Empty the tree and add the root at joint state ``start`` (3N,) with covariance ``P0``.
+        """Empty the tree and add the root at joint state ``start`` (the team's row) with ``P0``.
 
         The cost's continuation is aimed at ``goal``; edges are checked by ``invalid``.
         """
@@ -79,7 +103,7 @@ class Tree:
         self.goal = goal
         self.invalid = invalid
         self.cost = self.cost.with_goals(goal.goals, goal.tolerance)
-        self.pose = np.zeros((cap, V, 3))
+        self.pose = np.zeros((cap, V, self.width))
         self.k = np.zeros(cap, dtype=int)
         self.parent = np.full(cap, -1, dtype=int)
         self.cov = np.zeros((cap,) + np.shape(P0))
@@ -88,15 +112,15 @@ class Tree:
         self.arrival_k = np.full((cap, V), -1, dtype=int)
         self.samples: list[np.ndarray] = []
         self.goal_nodes: list[int] = []
-        self.pose[0] = layout.split_state(np.asarray(start, dtype=float))
+        self.pose[0] = tree_poses(start, self.team)
         self.cov[0] = P0
         self.arrived[0] = goal.reached(self.pose[:1], np.ones((1, V), dtype=bool))[0]
-        self.arrival_var[0] = np.where(self.arrived[0], position_var(P0), np.nan)
+        self.arrival_var[0] = np.where(self.arrived[0], self.position_var(P0), np.nan)
         self.arrival_k[0] = np.where(self.arrived[0], 0, -1)
         if self.arrived[0].all():  # every vehicle starts in its disk: the root is the plan
             self.goal_nodes.append(0)
-        self.samples.append(self.pose[0][None, :, :2].copy())
-        root = self.cost.root_state(self.pose[0, :, :2])
+        self.samples.append(pose_positions(self.pose[0])[None].copy())
+        root = self.cost.root_state(pose_positions(self.pose[0]))
         self.cost_state = None if root is None else np.zeros((cap,) + root.shape)
         if root is not None:
             self.cost_state[0] = root
@@ -137,7 +161,7 @@ class Tree:
         return self.goal.distance_left(positions, arrived) / self.step_len
 
     def nearest(self, targets: np.ndarray) -> np.ndarray:
-        """Time-aware nearest node to each joint target ``(c, N, 3)``; −1 where none fits.
+        """Time-aware nearest node to each joint target ``(c, N, 3 or 4)``; −1 where none fits.
 
         Of the ``nearest_pool`` nodes closest in the plane (the worse vehicle's
         distance), the one with the least Dubins length (again the worse
@@ -152,7 +176,9 @@ class Tree:
         planar[:, arrived.all(axis=-1)] = np.inf
         pool = min(self.params.nearest_pool, n)
         idx = np.argpartition(planar, pool - 1, axis=1)[:, :pool]  # (c, pool)
-        _, seg = dubins.shortest_paths(self.pose[idx], targets[:, None], self.radius)
+        _, seg = dubins.shortest_paths(
+            self.pose[idx][..., :3], targets[:, None, :, :3], self.radius
+        )
         length = np.where(self.arrived[idx], 0.0, seg.sum(axis=-1)).max(axis=-1)
         arrive_k = self.k[idx] + length / self.step_len
         left = self.remaining_steps(targets[:, None, :, :2], self.arrived[idx])
@@ -182,7 +208,7 @@ class Tree:
         return out[::-1]
 
     def branch_positions(self, node: int) -> np.ndarray:
-        """Positions at every step from the root to ``node``, shape (k+1, N, 2)."""
+        """Positions at every step from the root to ``node``, shape (k+1, N, 2) (3 in 3-D)."""
         nodes = self.branch(node)
         parts = [self.samples[nodes[0]]] + [self.samples[i][1:] for i in nodes[1:]]
         return np.concatenate(parts, axis=0)
@@ -196,15 +222,15 @@ class Tree:
         """
         pos = self.branch_positions(node)
         arrival = tuple(int(a) for a in self.arrival_k[node])
-        headings = tuple(
-            float(h) for h in self.scenario.start_state[layout.heading_idx(len(arrival))]
-        )
+        headings = tuple(float(h) for h in tree_poses(self.scenario.start_state, self.team)[:, 2])
+        team = self.team if self.spatial else None
+        cols = [3 if f else 2 for f in self.flying]  # a ground vehicle's path is planar
         if len(pos) < 2:  # the root itself: every vehicle started in its disk
-            paths = tuple(np.concatenate([pos, pos])[:, i] for i in range(len(arrival)))
-            traj = Trajectory.from_positions(self.scenario.dt, paths, planner, headings)
+            paths = tuple(np.concatenate([pos, pos])[:, i, : cols[i]] for i in range(len(arrival)))
+            traj = Trajectory.from_positions(self.scenario.dt, paths, planner, headings, team)
             return replace(traj, arrival_step=arrival)
-        paths = tuple(pos[: a + 1, i] for i, a in enumerate(arrival))
-        return Trajectory.from_positions(self.scenario.dt, paths, planner, headings)
+        paths = tuple(pos[: a + 1, i, : cols[i]] for i, a in enumerate(arrival))
+        return Trajectory.from_positions(self.scenario.dt, paths, planner, headings, team)
 
     def goal_scores(self) -> np.ndarray:
         """Cost of every goal node (in :attr:`goal_nodes` order), as :meth:`scores` rates it."""
@@ -231,7 +257,7 @@ class Tree:
         goals = set(self.goal_nodes)
         states = []  # alive until decoupled: PlannerData keeps pointers until then
         for i in range(self.n):
-            state = array_to_state(layout.join_state(self.pose[i]), si.allocState())
+            state = array_to_state(joint_row(self.pose[i], self.team), si.allocState(), self.team)
             states.append(state)
             vertex = ob.PlannerDataVertex(state, 0)
             if i == 0:
