@@ -25,8 +25,8 @@ def test_a_family_plans_and_evaluates_a_mixed_team(tmp_path):
 @pytest.mark.parametrize(
     "extra, match",
     [
-        ([], "planner 'rrt-cost' plans unicycle teams only so far"),  # the default pipeline
-        (["--planner", "rrt", "--no-plots"], "planner 'rrt' plans unicycle teams only"),
+        ([], r"the refiner \(--refine\) is planar so far"),  # the default pipeline
+        (["--planner", "ompl-rrt", "--no-plots"], "planner 'ompl-rrt' plans unicycle teams only"),
         (["--planner", "straight"], r"plotting \(the figures\) is planar so far"),
         (["--planner", "straight", "--refine", "--no-plots"], r"the refiner \(--refine\)"),
     ],
