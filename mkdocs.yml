@@ -67,6 +67,7 @@ nav:
       - Teams, beacons and sweeps: results/teams.md
       - Real robots (MRCLAM): results/real_data.md
       - Airplanes, altimeter, vertical manoeuvres: results/air.md
+      - rrt-cost on the airplane pair: results/air_tree.md
       - Speed and memory: results/speed.md
   - Developer guide:
       - developer/index.md

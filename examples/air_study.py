@@ -15,8 +15,8 @@ covariance rollout), and the ANEES.  Every plan is checked sample by sample
 first (turn rate, climb rate ≤ speed · sin(max_pitch), 3-D separation, altitude
 band).
 
-``rrt-cost`` (+ refine) is not in the table: the tree planners and the refiner do
-not plan airplanes yet (the page says so).
+``rrt-cost`` is not in this table: ``examples/air_tree_study.py`` scores it
+against the families (without refinement: the refiner is planar so far).
 
 Usage::
 
@@ -227,10 +227,10 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
             if ranks
             else []
         ),
-        "**Not measured: `rrt-cost` (+ refine).** The tree planners, the OMPL baselines and the",
-        "refiner do not plan airplanes yet (their joint space and steering are planar), so the",
-        "issue's comparison of rrt-cost against the best family, and its time to the first plan,",
-        "are not here.",
+        "**`rrt-cost` is on its own page.** `examples/air_tree_study.py` scores `rrt-cost`",
+        "against these families and measures its time to a first plan",
+        "([rrt-cost on the airplane pair](air_tree.md)); without refinement, as the refiner",
+        "is planar so far.",
         "",
     ]
     return "\n".join(lines)
