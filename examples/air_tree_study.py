@@ -23,7 +23,6 @@ also ``docs/results/air_tree.md``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
