@@ -35,7 +35,6 @@ def test_the_smoother_on_a_log_uses_every_detection_and_beats_the_filter():
 @pytest.mark.slow
 # numba's pedantic IR check warns compiling the UKF's inlined means into replay_run
 # (numba 0.6x, "variable ... is not in scope"); the replay's numbers are checked below.
-@pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaIRAssumptionWarning")
 @pytest.mark.parametrize("name", filters.filter_names())
 def test_every_filter_replays_a_log(name):
     log = synthetic_log(seconds=15.0)
