@@ -50,7 +50,12 @@ def _fail(message: str) -> int:
 
 
 def _replay_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--noise", type=Path, help="noise table (from `calibrate`); default the issue's")
+    p.add_argument(
+        "--noise",
+        type=Path,
+        help="noise table (from `calibrate`); default: uncalibrated, odometry 0.1 m/s and "
+        "0.5 rad/s, camera 0.12 m and 0.03 rad",
+    )
     p.add_argument("--step", type=float, default=0.02, help="longest prediction step [s]")
     p.add_argument("--seconds", type=float, default=None, help="only the first S seconds")
     p.add_argument("--gate", type=float, default=0.999, help="χ² gate probability (2 dof)")
@@ -202,7 +207,7 @@ def run_table(args) -> int:
     sections = []
     if args.noise:
         sections.append((f"Noise calibrated from the ground truth (`{args.noise}`)", _noise(args)))
-    sections.append(("The issue's reference noise (uncalibrated)", replay.ReplayNoise()))
+    sections.append(("The uncalibrated reference noise", replay.ReplayNoise()))
     rest = [a if a != str(args.dataset) else args.dataset.name for a in sys.argv[2:]]
     command = "python examples/real_data.py table " + " ".join(rest)
     page = table.page(log, sections, args.step, args.seconds, args.gate, args.smoother, command)
