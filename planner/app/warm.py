@@ -28,9 +28,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-#: CPU seconds of a cold compile of every kernel, measured on the development machine
-#: (rollout 37-40 s, Monte Carlo 40 s, kinematics 2 s): the basis of the estimate shown.
-COMPILE_CPU_S = 80.0
+#: CPU seconds of a cold compile of every kernel: a fresh clone's first ``python plan.py``
+#: on an idle 2-core machine took 161 s of CPU and 99 s of wall time, of which about
+#: 7 s planning, Monte Carlo and figures (2026-12-23).  The basis of the estimate shown.
+COMPILE_CPU_S = 150.0
+#: Cores the compile keeps busy on a 2-core machine (the same run: 161 s CPU / 99 s wall).
+COMPILE_PARALLELISM = 1.6
 #: What the child process runs: compile (or load) the Monte Carlo kernel.
 _CHILD = "from estimation.montecarlo.engine import warm_up; warm_up()"
 
@@ -47,8 +50,8 @@ def marker() -> Path:
 
 
 def estimate_s() -> float:
-    """Expected wall time [s] of a cold compile here: the CPU cost over at most two cores."""
-    return COMPILE_CPU_S / min(2, os.cpu_count() or 1)
+    """Expected wall time [s] of a cold compile here: its CPU cost over the cores it keeps busy."""
+    return COMPILE_CPU_S / min(COMPILE_PARALLELISM, os.cpu_count() or 1)
 
 
 def prepare_kernels(say: Callable[[str], None] | None = None) -> float:
