@@ -37,6 +37,9 @@ import numpy as np
 
 from estimation import filters
 from estimation.datasets import calibrate, mrclam, replay
+from planner.app.cli import EXIT_INTERRUPTED
+from planner.app.output import OutputError, OutputSet
+from planner.app.studies import write_new
 
 
 class _Parser(argparse.ArgumentParser):
@@ -81,18 +84,13 @@ def _parser(command: str) -> argparse.ArgumentParser:
 
 
 def _write_atomic(target: Path, write) -> None:
-    """``write(tmp)`` into a temporary sibling, then move it onto ``target`` (file or folder)."""
+    """``write(tmp)`` in a temporary sibling folder, then ``tmp / target.name`` moved onto it."""
     target = target.resolve()
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
     try:
         write(tmp)
-        produced = tmp / target.name if (tmp / target.name).exists() else tmp
-        if target.is_dir() and produced is tmp:
-            for f in tmp.iterdir():
-                os.replace(f, target / f.name)
-        else:
-            os.replace(produced, target)
+        os.replace(tmp / target.name, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -157,11 +155,10 @@ def run(args) -> int:
     out = replay.metrics(result)
     out.update(dataset=log.name, unknown_barcodes=log.unknown_barcodes, replay_seconds=seconds)
 
-    def write(tmp: Path) -> None:
-        (tmp / "real_data.json").write_text(json.dumps(out, indent=2) + "\n")
-        figure(result, tmp / "real_data.png")
-
-    _write_atomic(args.out, write)
+    with OutputSet.open(args.out) as written:  # locked, written aside, swapped in whole
+        write_new(written.staging / "real_data.json", json.dumps(out, indent=2) + "\n")
+        figure(result, written.staging / "real_data.png")
+        written.commit()
     print(
         f"{log.name} {args.measurements} {args.filter}: team RMSE {out['team_rmse']:.3f} m, "
         f"dead reckoning {out['dead_reckoning_team_rmse']:.3f} m, ANEES {out['anees']:.2f} "
@@ -235,10 +232,11 @@ def main(argv: list[str] | None = None) -> int:
         return {"run": run, "calibrate": run_calibrate, "table": run_table}[command](args)
     except SystemExit as e:
         return int(e.code or 0)
-    except (mrclam.FormatError, ValueError, OSError) as e:
+    except (mrclam.FormatError, ValueError, OSError, OutputError) as e:
         return _fail(str(e))
     except KeyboardInterrupt:
-        return _fail("interrupted")
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":
