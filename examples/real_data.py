@@ -37,8 +37,8 @@ import numpy as np
 
 from estimation import filters
 from estimation.datasets import calibrate, mrclam, replay
-from planner.app.cli import EXIT_INTERRUPTED
 from planner.app.output import OutputError, OutputSet
+from planner.app.scripts import EXIT_INTERRUPTED
 from planner.app.studies import write_new
 
 
