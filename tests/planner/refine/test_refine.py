@@ -428,8 +428,8 @@ def test_pipeline_says_why_it_skipped_refining():
 def test_a_tree_search_goes_on_until_its_first_plan_with_until_first():
     sc, _ = thesis()
     plan = registry.get("rrt-cost")
-    assert not plan(sc, seed=1, time_limit=1e-3).solved  # ~15 iterations are needed
-    on = plan(sc, seed=1, time_limit=1e-3, until_first=BACKSTOP)
+    assert not plan(sc, seed=1, time_limit=1e-5).solved  # ~15 iterations are needed
+    on = plan(sc, seed=1, time_limit=1e-5, until_first=BACKSTOP)
     assert on.solved and on.info["time_to_first_solution_s"] <= on.planning_time_s
     assert on.planning_time_s < BACKSTOP / 2  # it stopped at its first plan, not the cap
 
