@@ -147,19 +147,22 @@ class MrclamLog:
 def read_table(
     path: Path, columns: int, sort: bool = False, allow_empty: bool = False
 ) -> np.ndarray:
-    """A numeric table: ``columns`` numbers per line, ``#`` lines and blank lines skipped.
+    """A numeric table: ``columns`` numbers per line, tab or space separated.
 
-    ``sort``: rows sorted by the first column (time), stably.
+    Skipped: ``#`` lines, blank lines, and header lines above the first data
+    line (text that does not start with a number, e.g. ``Time [s]  x [m]``).  LF,
+    CRLF or CR line ends; a UTF-8 byte-order mark is ignored.  ``sort``: rows
+    sorted by the first column (time), stably.
 
     Raises
     ------
     FormatError
-        The file is missing, or a line does not hold ``columns`` finite numbers
-        (the message names the file and the line number).
+        The file is missing, or a data line does not hold ``columns`` finite
+        numbers (the message names the file and the line number).
     """
     if not path.is_file():
         raise FormatError(f"{path}: missing file")
-    text = path.read_bytes().decode("utf-8", errors="replace")
+    text = path.read_bytes().decode("utf-8-sig", errors="replace")
     rows: list[list[float]] = []
     for number, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
@@ -170,8 +173,12 @@ def read_table(
             values = [float(p) for p in parts]
         except ValueError:
             values = []
+        if not rows and not values and not _number(parts[0]):
+            continue  # a header line above the data
         if len(values) != columns or not all(np.isfinite(values)):
-            raise FormatError(f"{path}:{number}: expected {columns} finite numbers, got {s[:80]!r}")
+            raise FormatError(
+                f"{path}:{number}: expected {columns} finite numbers, got {s[:80]!r}"
+            )
         rows.append(values)
     if not rows:
         if allow_empty:  # a robot that saw nothing
@@ -179,6 +186,14 @@ def read_table(
         raise FormatError(f"{path}: no data lines")
     out = np.array(rows, dtype=float)
     return out[np.argsort(out[:, 0], kind="stable")] if sort else out
+
+
+def _number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def _integers(path: Path, table: np.ndarray, cols: tuple[int, ...]) -> None:
@@ -233,18 +248,34 @@ def load(path: str | Path) -> MrclamLog:
 
 def _load_folder(folder: Path, name: str | None = None) -> MrclamLog:
     subjects = sorted(int(m.group(1)) for p in folder.iterdir() if (m := _ROBOT_RE.match(p.name)))
-    if not subjects:
-        raise FormatError(f"{folder}: missing file Robot1_Odometry.dat (no robot logs)")
-    if subjects != list(range(1, len(subjects) + 1)):
-        raise FormatError(f"{folder}: expected robots numbered 1..N, got {subjects}")
     bar_path = folder / "Barcodes.dat"
     bars = read_table(bar_path, 2)
     _integers(bar_path, bars, (0, 1))
     barcodes = {int(b): int(s) for s, b in bars}
+    if len(barcodes) < len(bars):
+        codes, counts = np.unique(bars[:, 1], return_counts=True)
+        raise FormatError(f"{bar_path}: barcode {int(codes[counts > 1][0])} names two subjects")
     lm_path = folder / "Landmark_Groundtruth.dat"
     lms = read_table(lm_path, 5)
     _integers(lm_path, lms, (0,))
     landmarks = {int(r[0]): (float(r[1]), float(r[2])) for r in lms}
+    if len(landmarks) < len(lms):
+        raise FormatError(f"{lm_path}: a landmark subject is listed twice")
+    # The robots: subjects of Barcodes.dat that are not landmarks, and the Robot{i} file sets.
+    listed = sorted(set(barcodes.values()) - set(landmarks))
+    for s in listed:
+        if s not in subjects:
+            raise FormatError(
+                f"{folder / f'Robot{s}_Odometry.dat'}: missing file (Barcodes.dat lists subject "
+                f"{s}, which is not a landmark)"
+            )
+    if not subjects:
+        raise FormatError(f"{folder}: missing file Robot1_Odometry.dat (no robot logs)")
+    if subjects != list(range(1, len(subjects) + 1)):
+        raise FormatError(f"{folder}: expected robots numbered 1..N, got {subjects}")
+    both = sorted(set(subjects) & set(landmarks))
+    if both:
+        raise FormatError(f"{lm_path}: subject {both[0]} is a robot (Robot{both[0]}_*.dat)")
     known = set(subjects) | set(landmarks)
     robots, unknown = [], 0
     for s in subjects:
@@ -260,7 +291,9 @@ def _load_folder(folder: Path, name: str | None = None) -> MrclamLog:
         keep = np.isin(subject, list(known)) & (subject != s)
         unknown += int((~keep).sum())
         meas = np.column_stack([meas[keep, 0], subject[keep], meas[keep, 2:]])
-        robots.append(RobotLog(s, tables["Odometry"], meas, tables["Groundtruth"]))
+        gt = tables["Groundtruth"]
+        gt = gt[np.unique(gt[:, 0], return_index=True)[1]]  # one pose per stamp (the first)
+        robots.append(RobotLog(s, tables["Odometry"], meas, gt))
     return MrclamLog(name or folder.name, tuple(robots), landmarks, barcodes, unknown)
 
 
