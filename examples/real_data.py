@@ -70,6 +70,11 @@ def _parser(command: str) -> argparse.ArgumentParser:
     if command == "calibrate":
         p.add_argument("--window", type=float, default=10.0, help="odometry window [s]")
         p.add_argument("--dt", type=float, default=0.02, help="step the odometry σ refer to [s]")
+        p.add_argument(
+            "--no-search",
+            action="store_true",
+            help="skip the consistency search (detection interval, σ inflations)",
+        )
         p.add_argument("--out", type=Path, required=True, help="noise table to write (TOML)")
         return p
     _replay_args(p)
@@ -169,7 +174,7 @@ def run(args) -> int:
 
 def run_calibrate(args) -> int:
     log = mrclam.load(args.dataset)
-    noise, report = calibrate.calibrate(log, args.window, args.dt)
+    noise, report = calibrate.calibrate(log, args.window, args.dt, search=not args.no_search)
     lines = [
         f"Noise of {log.name} measured against its ground truth by",
         f"examples/real_data.py calibrate (odometry window {args.window} s; camera: 1.4826 MAD).",
@@ -187,6 +192,30 @@ def run_calibrate(args) -> int:
             f"{c['sigma_bearing']:.4f} rad, {c['detections']} detections, "
             f"{100 * c['outliers_over_0.5m']:.1f} % off by > 0.5 m"
         )
+    rho = report["detection_correlation"]
+    measured = report["measured"]
+    lines += [
+        f"consecutive detections of one target < 0.5 s apart: residuals correlate at "
+        f"{rho['range']:.2f} (range), {rho['bearing']:.2f} (bearing) over {rho['pairs']} pairs",
+        f"as measured: odometry σ {measured.sigma_speed:.4g} m/s, {measured.sigma_turn_rate:.4g} "
+        f"rad/s per {measured.dt} s; camera σ {measured.sigma_range:.4g} m, "
+        f"{measured.sigma_bearing:.4g} rad",
+    ]
+    if "consistency" in report:
+        rows = sorted(report["consistency"], key=lambda r: r["score"])
+        lines += [
+            f"consistency search ({len(rows)} settings, {filters.DEFAULT}, pose ANEES of 3 dof "
+            f"per measurement set; best first): interval τ [s], odometry σ ×, camera σ ×",
+        ]
+        for r in rows[:5]:
+            sets = ", ".join(
+                f"{k} ANEES {r[k]['anees']:.2f} RMSE {r[k]['team_rmse']:.3f} m"
+                for k in calibrate.SCORED
+            )
+            lines.append(
+                f"  τ {r['interval']:g}, ×{r['k_odometry']:g}, ×{r['k_camera']:g}: {sets} "
+                f"(score {r['score']:.3f})"
+            )
     text = noise.to_toml("\n".join(lines))
 
     def write(tmp: Path) -> None:

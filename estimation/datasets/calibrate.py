@@ -18,13 +18,27 @@ Camera.  Each detection's range and bearing against the ones the ground truth
 gives at its stamp (the target robot's interpolated pose, or the landmark's
 known position): ``σ̂ = 1.4826 · median |r − median r|`` of the residuals ``r``,
 which ignores the few per cent of outliers.
+
+Consistency.  Neither error is white: the odometry's spectral density grows
+with the window (heavy tails and slow drifts), and the camera's errors on one
+target persist from frame to frame (:func:`detection_correlation`).  A filter fed
+the σ above takes every detection as new information and is overconfident.  So
+:func:`consistency` replays the log over a small grid of settings (the detection
+interval τ of :class:`~estimation.datasets.replay.ReplayNoise`, the odometry σ
+times ``k_o``, the camera σ times ``k_c``) and keeps the one whose pose ANEES is
+nearest its 3 dof (least ``mean ln²(ANEES/3)`` over the measurement sets): a
+fit of the filter's consistency to the ground truth, on this log only.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+
 import numpy as np
 
-from estimation import models
+from estimation import filters, models
+from estimation.datasets import replay
 from estimation.datasets.mrclam import MrclamLog, RobotLog
 from estimation.datasets.replay import ReplayNoise
 
@@ -144,15 +158,98 @@ def camera_residuals(log: MrclamLog, truth_gap: float = 0.5) -> dict[str, np.nda
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
 
 
+def detection_correlation(log: MrclamLog, within: float = 0.5) -> dict[str, float]:
+    """Correlation of the residuals of consecutive detections of one target by one robot.
+
+    Pairs less than ``within`` [s] apart, both inside ``|range residual| < 0.5 m``
+    and ``|bearing residual| < 0.05 rad``; ``{"range": ρ, "bearing": ρ, "pairs": n}``.
+    """
+    pairs: dict[str, list] = {"range": [], "bearing": []}
+    cam = camera_residuals(log)
+    start = 0
+    for r in log.robots:
+        m = r.measurements
+        rr = cam["range"][start : start + len(m)]
+        bb = cam["bearing"][start : start + len(m)]
+        start += len(m)
+        for s in np.unique(m[:, 1]):
+            i = np.flatnonzero(m[:, 1] == s)
+            a, b = i[:-1], i[1:]
+            ok = (m[b, 0] - m[a, 0] < within) & (np.abs(rr[a]) < 0.5) & (np.abs(rr[b]) < 0.5)
+            ok &= (np.abs(bb[a]) < 0.05) & (np.abs(bb[b]) < 0.05)
+            pairs["range"].append(np.column_stack([rr[a[ok]], rr[b[ok]]]))
+            pairs["bearing"].append(np.column_stack([bb[a[ok]], bb[b[ok]]]))
+    out: dict[str, float] = {}
+    for k, v in pairs.items():
+        p = np.concatenate(v) if v else np.zeros((0, 2))
+        out[k] = float(np.corrcoef(p.T)[0, 1]) if len(p) > 2 else float("nan")
+        out["pairs"] = int(len(p))
+    return out
+
+
+#: The consistency search's grid: detection intervals [s] and σ inflations.
+INTERVALS = (0.0, 0.5, 1.0, 2.0)
+INFLATIONS = (1.0, 1.5, 2.0, 3.0)
+#: The measurement sets it scores.
+SCORED = ("robots", "both")
+
+
+def inflated(noise: ReplayNoise, interval: float, k_odometry: float, k_camera: float):
+    """``noise`` with that detection interval and its odometry and camera σ inflated."""
+    return dataclasses.replace(
+        noise,
+        sigma_speed=noise.sigma_speed * k_odometry,
+        sigma_turn_rate=noise.sigma_turn_rate * k_odometry,
+        sigma_range=noise.sigma_range * k_camera,
+        sigma_bearing=noise.sigma_bearing * k_camera,
+        detection_interval=float(interval),
+    )
+
+
+def consistency(
+    log: MrclamLog,
+    noise: ReplayNoise,
+    filter_name: str = filters.DEFAULT,
+    intervals=INTERVALS,
+    inflations=INFLATIONS,
+    sets=SCORED,
+    step: float = 0.02,
+    gate: float = 0.999,
+) -> tuple[ReplayNoise, list[dict]]:
+    """The grid setting whose replays' pose ANEES is nearest 3 (module docstring).
+
+    Returns the chosen noise table and one row per setting: ``interval``,
+    ``k_odometry``, ``k_camera``, per set ``anees`` and ``team_rmse``, ``score``.
+    """
+    rows = []
+    for tau, ko, kc in itertools.product(intervals, inflations, inflations):
+        trial = inflated(noise, tau, ko, kc)
+        row: dict = {"interval": tau, "k_odometry": ko, "k_camera": kc}
+        score = 0.0
+        for ms in sets:
+            m = replay.metrics(replay.replay(log, ms, filter_name, trial, step, None, gate))
+            row[ms] = {"anees": m["anees"], "team_rmse": m["team_rmse"]}
+            score += np.log(m["anees"] / m["anees_dof"]) ** 2 / len(sets)
+        row["score"] = float(score)
+        rows.append(row)
+    best = min(rows, key=lambda r: r["score"])
+    return inflated(noise, best["interval"], best["k_odometry"], best["k_camera"]), rows
+
+
 def calibrate(
-    log: MrclamLog, window: float = 10.0, dt: float = 0.02, fit_scale: bool = True
+    log: MrclamLog,
+    window: float = 10.0,
+    dt: float = 0.02,
+    fit_scale: bool = True,
+    search: bool = True,
 ) -> tuple[ReplayNoise, dict]:
     """The noise table measured on ``log`` and a report of how it was measured.
 
     Odometry: the scales ``k_v``, ``k_ω`` (:func:`scales`, when ``fit_scale``),
     then σ at the step ``dt`` from the residuals over windows of ``window`` s;
     camera σ from every detection (robots and landmarks together, as the filter
-    uses one σ for both).
+    uses one σ for both).  With ``search``, then the detection interval and the
+    σ inflations of :func:`consistency`.
     """
     scale = scales(odometry_increments(log, window)) if fit_scale else (1.0, 1.0)
     res = odometry_residuals(log, window, scale)
@@ -182,5 +279,9 @@ def calibrate(
             for kind, sel in (("robots", robot), ("landmarks", ~robot))
             if sel.any()
         },
+        "detection_correlation": detection_correlation(log),
+        "measured": noise,
     }
+    if search:
+        noise, report["consistency"] = consistency(log, noise)
     return noise, report

@@ -145,20 +145,26 @@ class MrclamLog:
 
 # --------------------------------------------------------------------------- reading
 def read_table(
-    path: Path, columns: int, sort: bool = False, allow_empty: bool = False
+    path: Path,
+    columns: int,
+    sort: bool = False,
+    allow_empty: bool = False,
+    integers: tuple[int, ...] = (),
 ) -> np.ndarray:
     """A numeric table: ``columns`` numbers per line, tab or space separated.
 
     Skipped: ``#`` lines, blank lines, and header lines above the first data
     line (text that does not start with a number, e.g. ``Time [s]  x [m]``).  LF,
     CRLF or CR line ends; a UTF-8 byte-order mark is ignored.  ``sort``: rows
-    sorted by the first column (time), stably.
+    sorted by the first column (time), stably.  ``integers``: the (0-based)
+    columns that must hold whole numbers (subjects, barcodes).
 
     Raises
     ------
     FormatError
         The file is missing, or a data line does not hold ``columns`` finite
-        numbers (the message names the file and the line number).
+        numbers, or not a whole number where ``integers`` says (the message names
+        the file and the line number).
     """
     if not path.is_file():
         raise FormatError(f"{path}: missing file")
@@ -176,9 +182,12 @@ def read_table(
         if not rows and not values and not _number(parts[0]):
             continue  # a header line above the data
         if len(values) != columns or not all(np.isfinite(values)):
-            raise FormatError(
-                f"{path}:{number}: expected {columns} finite numbers, got {s[:80]!r}"
-            )
+            raise FormatError(f"{path}:{number}: expected {columns} finite numbers, got {s[:80]!r}")
+        for c in integers:
+            if values[c] != round(values[c]):
+                raise FormatError(
+                    f"{path}:{number}: expected an integer in column {c + 1}, got {parts[c]!r}"
+                )
         rows.append(values)
     if not rows:
         if allow_empty:  # a robot that saw nothing
@@ -194,15 +203,6 @@ def _number(token: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-def _integers(path: Path, table: np.ndarray, cols: tuple[int, ...]) -> None:
-    for c in cols:
-        bad = np.flatnonzero(table[:, c] != np.round(table[:, c]))
-        if bad.size:
-            raise FormatError(
-                f"{path}: expected an integer in column {c + 1}, got {table[bad[0], c]}"
-            )
 
 
 def _dataset_folder(root: Path) -> Path:
@@ -249,15 +249,13 @@ def load(path: str | Path) -> MrclamLog:
 def _load_folder(folder: Path, name: str | None = None) -> MrclamLog:
     subjects = sorted(int(m.group(1)) for p in folder.iterdir() if (m := _ROBOT_RE.match(p.name)))
     bar_path = folder / "Barcodes.dat"
-    bars = read_table(bar_path, 2)
-    _integers(bar_path, bars, (0, 1))
+    bars = read_table(bar_path, 2, integers=(0, 1))
     barcodes = {int(b): int(s) for s, b in bars}
     if len(barcodes) < len(bars):
         codes, counts = np.unique(bars[:, 1], return_counts=True)
         raise FormatError(f"{bar_path}: barcode {int(codes[counts > 1][0])} names two subjects")
     lm_path = folder / "Landmark_Groundtruth.dat"
-    lms = read_table(lm_path, 5)
-    _integers(lm_path, lms, (0,))
+    lms = read_table(lm_path, 5, integers=(0,))
     landmarks = {int(r[0]): (float(r[1]), float(r[2])) for r in lms}
     if len(landmarks) < len(lms):
         raise FormatError(f"{lm_path}: a landmark subject is listed twice")
@@ -281,12 +279,15 @@ def _load_folder(folder: Path, name: str | None = None) -> MrclamLog:
     for s in subjects:
         tables = {
             k: read_table(
-                folder / f"Robot{s}_{k}.dat", c, sort=True, allow_empty=k == "Measurement"
+                folder / f"Robot{s}_{k}.dat",
+                c,
+                sort=True,
+                allow_empty=k == "Measurement",
+                integers=(1,) if k == "Measurement" else (),
             )
             for k, c in ROBOT_FILES.items()
         }
         meas = tables["Measurement"]
-        _integers(folder / f"Robot{s}_Measurement.dat", meas, (1,))
         subject = np.array([barcodes.get(int(b), -1) for b in meas[:, 1]], dtype=float)
         keep = np.isin(subject, list(known)) & (subject != s)
         unknown += int((~keep).sum())

@@ -62,6 +62,12 @@ class ReplayNoise:
     speed_scale, turn_rate_scale : float
         The robots' motion per commanded motion: the replay feeds the filter
         ``(k_v v, k_ω ω)`` (1: the commands as logged).
+    detection_interval : float
+        At most one detection of the same target by the same robot per this many
+        seconds [s] (0: every detection).  The camera's errors on one target are
+        correlated from one frame to the next (on mrclam6 the range residuals of
+        consecutive detections less than 0.5 s apart correlate at 0.96), and a
+        filter that takes them as independent believes itself far better than it is.
     """
 
     sigma_speed: float = 0.1
@@ -71,12 +77,15 @@ class ReplayNoise:
     dt: float = 0.02
     speed_scale: float = 1.0
     turn_rate_scale: float = 1.0
+    detection_interval: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < np.inf):
-                raise ValueError(f"noise {f.name}: expected a positive finite number, got {v!r}")
+            low = 0 if f.name == "detection_interval" else np.nextafter(0, 1)
+            what = "non-negative" if low == 0 else "positive"
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (low <= v < np.inf):
+                raise ValueError(f"noise {f.name}: expected a {what} finite number, got {v!r}")
 
     @property
     def scale(self) -> tuple[float, float]:
@@ -98,6 +107,7 @@ class ReplayNoise:
             "sigma_bearing": "rad",
             "speed_scale": "1",
             "turn_rate_scale": "1",
+            "detection_interval": "s",
         }
         for k, unit in units.items():
             lines.append(f"{k} = {getattr(self, k)!r}  # [{unit}]")
@@ -171,15 +181,41 @@ def suite_for(log: MrclamLog, noise: ReplayNoise) -> tuple[SensorSuite, dict]:
     return SensorSuite(tuple(comps)), lookup
 
 
+def thin(m: np.ndarray, interval: float) -> np.ndarray:
+    """Rows of one robot's detections ``m`` (time-sorted ``t, subject, …``) kept, a bool mask.
+
+    The first detection of each subject is kept, then each one at least
+    ``interval`` [s] after the last kept of that subject (0: all kept).
+    """
+    keep = np.ones(len(m), dtype=bool)
+    if interval > 0:
+        last: dict[float, float] = {}
+        for k in range(len(m)):
+            t, s = m[k, 0], m[k, 1]
+            keep[k] = t - last.get(s, -np.inf) >= interval
+            if keep[k]:
+                last[s] = t
+    return keep
+
+
 def observations(
-    log: MrclamLog, lookup: dict, measurements: str, t0: float, t1: float
-) -> Observations:
-    """The detections in ``(t0, t1]`` of the kind ``measurements`` (robots, landmarks, both)."""
+    log: MrclamLog,
+    lookup: dict,
+    measurements: str,
+    t0: float,
+    t1: float,
+    interval: float = 0.0,
+) -> tuple[Observations, int]:
+    """The detections in ``(t0, t1]`` of the kind ``measurements`` (robots, landmarks, both).
+
+    Thinned to one per robot and target per ``interval`` seconds (:func:`thin`);
+    returns them and the number thinned out.
+    """
     if measurements not in MEASUREMENTS:
         raise ValueError(
             f"expected measurements in {', '.join(MEASUREMENTS)}, got {measurements!r}"
         )
-    parts = []
+    parts, thinned = [], 0
     for i, r in enumerate(log.robots):
         m = r.measurements
         m = m[(m[:, 0] > t0) & (m[:, 0] <= t1)]
@@ -188,13 +224,16 @@ def observations(
             m = m[is_robot]
         elif measurements == "landmarks":
             m = m[~is_robot]
+        keep = thin(m, interval)
+        thinned += int((~keep).sum())
+        m = m[keep]
         parts.append(np.column_stack([m, np.full(len(m), i)]))
     a = np.concatenate(parts) if parts else np.zeros((0, 5))
     a = a[np.argsort(a[:, 0], kind="stable")]
     obs, subj = a[:, 4].astype(np.int64), a[:, 1].astype(np.int64)
     rows = np.array([lookup[(o, s)] for o, s in zip(obs, subj, strict=True)], np.int64)
     robot = subj <= log.size
-    return Observations(
+    out = Observations(
         t=a[:, 0],
         observer=obs,
         target=np.where(robot, subj - 1, -1),
@@ -202,6 +241,7 @@ def observations(
         z=a[:, 2:4].copy(),
         rows=rows.reshape(-1, 2),
     )
+    return out, thinned
 
 
 @dataclass(frozen=True)
@@ -211,7 +251,8 @@ class ReplayResult:
     ``t`` (T,) record times [s] (the grid of ``step``), ``truth`` (T, 3N)
     interpolated ground truth (NaN in its gaps), ``est`` (T, 3N), ``cov`` (T, 3N,
     3N), ``dead_reckoning`` (T, 3N); ``observations`` and their ``status`` (0 used,
-    1 gated by χ², 2 on top of its target); the settings; the start ``x0``, ``P0``.
+    1 gated by χ², 2 on top of its target); the settings; the start ``x0``, ``P0``;
+    ``thinned`` the detections left out by the noise table's ``detection_interval``.
     """
 
     t: np.ndarray
@@ -229,6 +270,7 @@ class ReplayResult:
     steps: int
     x0: np.ndarray
     P0: np.ndarray
+    thinned: int = 0
 
     @property
     def robots(self) -> int:
@@ -302,7 +344,7 @@ def replay(
     N = log.size
     team = models.Team.uniform(N)
     suite, lookup = suite_for(log, noise)
-    obs = observations(log, lookup, measurements, t0, t1)
+    obs, thinned = observations(log, lookup, measurements, t0, t1, noise.detection_interval)
     T, U, moving, grid = timeline(log, obs.t, t0, t1, step, noise.scale)
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
@@ -355,6 +397,7 @@ def replay(
         len(T) - 1,
         x0,
         P0,
+        thinned,
     )
 
 
@@ -422,6 +465,7 @@ def metrics(result: ReplayResult) -> dict:
         "measurements_used": int((st == 0).sum()),
         "gated": int((st == 1).sum()),
         "gated_on_target": int((st == 2).sum()),
+        "thinned": result.thinned,
         "used_by_kind": {k: int(((st == 0) & v).sum()) for k, v in kinds.items()},
         "robots": robots,
         "filter": result.filter,

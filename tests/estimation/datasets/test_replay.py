@@ -52,7 +52,7 @@ def test_an_outlier_is_gated_and_counted():
 
 
 def test_calibration_recovers_the_camera_noise(log):
-    noise, report = calibrate.calibrate(log)
+    noise, report = calibrate.calibrate(log, search=False)
     # the synthetic camera noise is 0.02 m and 0.02 rad
     assert noise.sigma_range == pytest.approx(0.02, rel=0.2)
     assert noise.sigma_bearing == pytest.approx(0.02, rel=0.2)

@@ -1,0 +1,164 @@
+"""The MRCLAM format as the authors distribute it, and its variations, on synthetic logs.
+
+The UTIAS distribution is ``MRCLAM_Dataset1.zip`` … ``MRCLAM_Dataset9.zip``, each
+holding one top folder ``MRCLAM_DatasetN/`` with ``Barcodes.dat``,
+``Landmark_Groundtruth.dat`` and ``Robot{i}_{Odometry,Measurement,Groundtruth}.dat``
+(four ``#`` header lines, tab separated, CRLF).
+"""
+
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+
+from estimation.datasets import calibrate, mrclam, replay
+
+from .conftest import synthetic_log
+from .test_mrclam import _same
+
+NOISE = replay.ReplayNoise(
+    sigma_speed=0.05, sigma_turn_rate=0.1, sigma_range=0.03, sigma_bearing=0.03, dt=0.02
+)
+
+
+@pytest.fixture(scope="module")
+def log():
+    return synthetic_log(seconds=20.0)
+
+
+def _authors_zip(folder, path, top):
+    """``folder`` zipped as the authors do (one top folder), plus files a loader must ignore."""
+    with zipfile.ZipFile(path, "w") as z:
+        for p in sorted(folder.iterdir()):
+            z.write(p, f"{top}/{p.name}")
+        z.writestr(f"{top}/Robot1_Measurement_x.dat", "not the original data\n1 2\n")
+        z.writestr(f"{top}/loadMRCLAMdataSet.m", "% a script\n")
+        z.writestr(f"__MACOSX/{top}/._Barcodes.dat", b"\x00\x05\x16\x07")
+    return path
+
+
+def test_the_authors_zip_with_its_top_folder_and_extra_files(tmp_path, log):
+    folder = mrclam.write(log, tmp_path / "src")
+    out = mrclam.load(_authors_zip(folder, tmp_path / "MRCLAM_Dataset3.zip", "MRCLAM_Dataset3"))
+    _same(out, log)
+    assert out.name == "MRCLAM_Dataset3"
+
+
+@pytest.mark.parametrize("end", ["\r\n", "\n", "\r"])
+@pytest.mark.parametrize("sep", ["\t", " ", "  \t "])
+def test_line_ends_separators_and_header_lines(tmp_path, log, end, sep):
+    folder = mrclam.write(log, tmp_path / "src")
+    for p in folder.iterdir():
+        lines = p.read_bytes().decode().splitlines()
+        data = [sep.join(line.split()) + " " for line in lines if not line.startswith("#")]
+        # a BOM, '#' lines, a plain-text column header above the data, a blank line
+        head = ["\ufeff# UTIAS Multi-Robot Cooperative Localization and Mapping Dataset", "#"]
+        head += ["Time [s]    x [m]    y [m]", ""]
+        p.write_bytes(end.join(head + data + [""]).encode())
+    _same(mrclam.load(folder), log)
+
+
+def _drop_robot(log, subject):
+    """``log`` without robot ``subject`` (the last) and its barcode."""
+    robots = tuple(r for r in log.robots if r.subject != subject)
+    robots = tuple(
+        mrclam.RobotLog(
+            r.subject, r.odometry, r.measurements[r.measurements[:, 1] != subject], r.groundtruth
+        )  # fmt: skip
+        for r in robots
+    )
+    bars = {b: s for b, s in log.barcodes.items() if s != subject}
+    return mrclam.MrclamLog(log.name, robots, log.landmarks, bars, 0)
+
+
+def test_robots_and_landmarks_are_counted_from_the_tables(tmp_path, log):
+    two = _drop_robot(log, 3)
+    two = mrclam.MrclamLog(two.name, two.robots, {**two.landmarks, 9: (5.0, 5.0)},
+                           {**two.barcodes, 19: 9}, 0)  # fmt: skip
+    out = mrclam.load(mrclam.write(two, tmp_path / "two"))
+    assert out.size == 2 and sorted(out.landmarks) == [4, 5, 9]
+    suite, lookup = replay.suite_for(out, NOISE)
+    # 2 robots: one pair (2 ranges, 2 bearings); 3 landmarks × 2 robots × (range, bearing)
+    assert sum(c.rows for c in suite.components) == 4 + 3 * 2 * 2 and len(lookup) == 2 + 3 * 2
+    m = replay.metrics(replay.replay(out, "both", noise=NOISE))
+    assert len(m["robots"]) == 2 and m["measurements_used"] > 0
+
+
+def test_barcodes_and_the_robot_files_must_agree(tmp_path, log):
+    folder = mrclam.write(log, tmp_path / "src")
+    for k in ("Odometry", "Measurement", "Groundtruth"):
+        (folder / f"Robot3_{k}.dat").unlink()
+    with pytest.raises(mrclam.FormatError, match=r"Robot3_Odometry.dat: missing file \(Barcodes"):
+        mrclam.load(folder)
+    folder = mrclam.write(log, tmp_path / "dup")
+    p = folder / "Barcodes.dat"
+    p.write_text(p.read_text() + "  6 \t  12 \n")
+    with pytest.raises(mrclam.FormatError, match="barcode 12 names two subjects"):
+        mrclam.load(folder)
+    folder = mrclam.write(log, tmp_path / "clash")
+    p = folder / "Landmark_Groundtruth.dat"
+    p.write_text(p.read_text() + "  2 \t 1.0 \t 1.0 \t 0.0 \t 0.0\n")
+    with pytest.raises(mrclam.FormatError, match="subject 2 is a robot"):
+        mrclam.load(folder)
+
+
+@pytest.mark.parametrize(
+    ("name", "line", "match"),
+    [
+        ("Robot1_Measurement.dat", "1000000003.0 \t 12 \t 1.0", "expected 4 finite numbers"),
+        ("Robot2_Odometry.dat", "1000000003.0 \t 0.1 \t nan", "expected 3 finite numbers"),
+        ("Landmark_Groundtruth.dat", "  7 \t 1.0 \t 1.0", "expected 5 finite numbers"),
+        (
+            "Robot1_Measurement.dat",
+            "1000000003.0 \t 12.5 \t 1.0 \t 0.1",
+            "expected an integer in column 2",
+        ),
+    ],
+)
+def test_a_bad_data_line_is_one_clear_error(tmp_path, log, name, line, match):
+    folder = mrclam.write(log, tmp_path / "bad")
+    p = folder / name
+    p.write_text(p.read_text() + line + "\n")
+    with pytest.raises(mrclam.FormatError, match=f"{name}:\\d+: {match}|{name}: {match}"):
+        mrclam.load(folder)
+
+
+def test_measurements_outside_the_truth_odometry_gaps_and_an_empty_file(tmp_path, log):
+    t0, t1 = log.span()
+    r1 = log.robots[0]
+    odo = r1.odometry[(r1.odometry[:, 0] < t0 + 5.0) | (r1.odometry[:, 0] > t0 + 6.0)]  # 1 s gap
+    outside = np.array([[t0 - 30.0, 2.0, 1.0, 0.1], [t1 + 30.0, 4.0, 2.0, 0.2]])
+    meas = np.vstack([outside[:1], r1.measurements, outside[1:]])
+    robots = (mrclam.RobotLog(1, odo, meas, r1.groundtruth), log.robots[1],
+              mrclam.RobotLog(3, log.robots[2].odometry, np.zeros((0, 4)),
+                              log.robots[2].groundtruth))  # fmt: skip
+    odd = mrclam.MrclamLog(log.name, robots, log.landmarks, log.barcodes, 0)
+    out = mrclam.load(mrclam.write(odd, tmp_path / "odd"))
+    assert out.robots[2].measurements.shape == (0, 4)
+    # the gap: the command before it is held through it
+    np.testing.assert_array_equal(out.robots[0].command_at([t0 + 5.5]), r1.command_at([t0 + 5.0]))
+    m = replay.metrics(replay.replay(out, "both", noise=NOISE))
+    inside = sum(
+        int(((r.measurements[:, 0] > t0) & (r.measurements[:, 0] <= t1)).sum()) for r in out.robots
+    )
+    assert m["measurements_used"] + m["gated"] + m["gated_on_target"] == inside
+    assert m["team_rmse"] < m["dead_reckoning_team_rmse"]
+    noise, _ = calibrate.calibrate(out, search=False)  # residuals outside the truth ignored
+    assert noise.sigma_range == pytest.approx(0.02, rel=0.3)
+
+
+def test_an_excerpt_of_the_authors_zip_runs_through_the_command(tmp_path, log):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "real_data", shutil.os.path.join(shutil.os.path.dirname(__file__),
+                                         "../../../examples/real_data.py"))  # fmt: skip
+    real_data = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(real_data)
+    z = _authors_zip(mrclam.write(log, tmp_path / "src"), tmp_path / "MRCLAM_Dataset7.zip",
+                     "MRCLAM_Dataset7")  # fmt: skip
+    noise = tmp_path / "noise.toml"
+    assert real_data.main(["calibrate", str(z), "--no-search", "--out", str(noise)]) == 0
+    assert real_data.main([str(z), "--noise", str(noise), "--out", str(tmp_path / "o")]) == 0
+    assert (tmp_path / "o" / "real_data.json").is_file()
