@@ -202,20 +202,19 @@ def run_calibrate(args) -> int:
         f"{measured.sigma_bearing:.4g} rad",
     ]
     if "consistency" in report:
-        rows = sorted(report["consistency"], key=lambda r: r["score"])
+        rows = report["consistency"]
+        good = sorted((r for r in rows if r["consistent"]), key=lambda r: r["rmse"])
         lines += [
-            f"consistency search ({len(rows)} settings, {filters.DEFAULT}, pose ANEES of 3 dof "
-            f"per measurement set; best first): interval τ [s], odometry σ ×, camera σ ×",
+            f"consistency search ({len(rows)} settings, {filters.DEFAULT}; consistent: pose "
+            f"ANEES within ×{calibrate.CONSISTENT} of its 3 dof on every set, "
+            f"{len(good)} settings): interval τ [s], odometry σ ×, camera σ ×, the most "
+            "accurate first (geometric mean of the team RMSE):",
         ]
-        for r in rows[:5]:
+        for r in (good or sorted(rows, key=lambda r: r["score"]))[:8]:
             sets = ", ".join(
-                f"{k} ANEES {r[k]['anees']:.2f} RMSE {r[k]['team_rmse']:.3f} m"
-                for k in calibrate.SCORED
+                f"{k} {r[k]['team_rmse']:.3f} m ANEES {r[k]['anees']:.2f}" for k in calibrate.SCORED
             )
-            lines.append(
-                f"  τ {r['interval']:g}, ×{r['k_odometry']:g}, ×{r['k_camera']:g}: {sets} "
-                f"(score {r['score']:.3f})"
-            )
+            lines.append(f"  τ {r['interval']:g}, ×{r['k_odometry']:g}, ×{r['k_camera']:g}: {sets}")
     text = noise.to_toml("\n".join(lines))
 
     def write(tmp: Path) -> None:

@@ -25,9 +25,11 @@ target persist from frame to frame (:func:`detection_correlation`).  A filter fe
 the σ above takes every detection as new information and is overconfident.  So
 :func:`consistency` replays the log over a small grid of settings (the detection
 interval τ of :class:`~estimation.datasets.replay.ReplayNoise`, the odometry σ
-times ``k_o``, the camera σ times ``k_c``) and keeps the one whose pose ANEES is
-nearest its 3 dof (least ``mean ln²(ANEES/3)`` over the measurement sets): a
-fit of the filter's consistency to the ground truth, on this log only.
+times ``k_o``, the camera σ times ``k_c``).  Of the settings whose pose ANEES
+is within a factor :data:`CONSISTENT` of its 3 dof on every measurement set, it
+keeps the most accurate (least geometric mean of the sets' team RMSE); if none
+is, the one nearest consistency (least ``mean ln²(ANEES/3)``).  A fit of the
+filter's consistency to the ground truth, on this log only.
 """
 
 from __future__ import annotations
@@ -191,7 +193,9 @@ def detection_correlation(log: MrclamLog, within: float = 0.5) -> dict[str, floa
 INTERVALS = (0.0, 0.5, 1.0, 2.0)
 INFLATIONS = (1.0, 1.5, 2.0, 3.0)
 #: The measurement sets it scores.
-SCORED = ("robots", "both")
+SCORED = ("robots", "landmarks", "both")
+#: Consistent: ANEES within this factor of its dof (both ways).
+CONSISTENT = 1.5
 
 
 def inflated(noise: ReplayNoise, interval: float, k_odometry: float, k_camera: float):
@@ -216,23 +220,28 @@ def consistency(
     step: float = 0.02,
     gate: float = 0.999,
 ) -> tuple[ReplayNoise, list[dict]]:
-    """The grid setting whose replays' pose ANEES is nearest 3 (module docstring).
+    """The most accurate consistent grid setting (module docstring).
 
     Returns the chosen noise table and one row per setting: ``interval``,
-    ``k_odometry``, ``k_camera``, per set ``anees`` and ``team_rmse``, ``score``.
+    ``k_odometry``, ``k_camera``, per set ``anees`` and ``team_rmse``, ``score``
+    (``mean ln²(ANEES/3)``), ``consistent``, ``rmse`` (geometric mean over sets).
     """
     rows = []
     for tau, ko, kc in itertools.product(intervals, inflations, inflations):
         trial = inflated(noise, tau, ko, kc)
         row: dict = {"interval": tau, "k_odometry": ko, "k_camera": kc}
-        score = 0.0
+        ratio, rmse = [], []
         for ms in sets:
             m = replay.metrics(replay.replay(log, ms, filter_name, trial, step, None, gate))
             row[ms] = {"anees": m["anees"], "team_rmse": m["team_rmse"]}
-            score += np.log(m["anees"] / m["anees_dof"]) ** 2 / len(sets)
-        row["score"] = float(score)
+            ratio.append(np.log(m["anees"] / m["anees_dof"]))
+            rmse.append(np.log(m["team_rmse"]))
+        row["score"] = float(np.mean(np.square(ratio)))
+        row["consistent"] = bool(np.all(np.abs(ratio) <= np.log(CONSISTENT)))
+        row["rmse"] = float(np.exp(np.mean(rmse)))
         rows.append(row)
-    best = min(rows, key=lambda r: r["score"])
+    good = [r for r in rows if r["consistent"]]
+    best = min(good, key=lambda r: r["rmse"]) if good else min(rows, key=lambda r: r["score"])
     return inflated(noise, best["interval"], best["k_odometry"], best["k_camera"]), rows
 
 

@@ -29,7 +29,6 @@ distance ``yᵀ (H P Hᵀ + R)⁻¹ y`` exceeds the χ² quantile ``gate`` (defa
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -38,7 +37,15 @@ from scipy import stats
 
 from estimation import compiled, filters, models
 from estimation.datasets.mrclam import MrclamLog
-from estimation.sensors import BeaconBearing, BeaconRange, Bearing, Range, SensorSuite
+from estimation.sensors import (
+    BeaconBearing,
+    BeaconRange,
+    Bearing,
+    Range,
+    SensorSuite,
+    sigma_problem,
+)
+from estimation.tables import Table, read_toml
 
 #: Which measurements a replay uses.
 MEASUREMENTS = ("robots", "landmarks", "both")
@@ -82,6 +89,8 @@ class ReplayNoise:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name.startswith("sigma_") and (problem := sigma_problem(v)) is not None:
+                raise ValueError(f"noise {f.name}: {problem}")  # a scenario σ's rule
             low = 0 if f.name == "detection_interval" else np.nextafter(0, 1)
             what = "non-negative" if low == 0 else "positive"
             if isinstance(v, bool) or not isinstance(v, int | float) or not (low <= v < np.inf):
@@ -115,23 +124,33 @@ class ReplayNoise:
 
     @classmethod
     def read(cls, path: str | Path) -> ReplayNoise:
-        """Read a noise table written by :meth:`to_toml` (``ValueError`` naming the file)."""
+        """Read a noise table written by :meth:`to_toml`, by the scenario's rules.
+
+        The same reader as a scenario's ``[noise]`` (:class:`estimation.tables.Table`):
+        a missing key takes its default, every σ is checked as a scenario's σ.
+
+        Raises
+        ------
+        ValueError
+            (:class:`~estimation.tables.ScenarioError`) naming the file and the key.
+        """
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-            raise ValueError(f"{path}: cannot read the noise table ({e})") from e
-        table = dict(data.get("noise", {}))
-        if "dt" in data:
-            table["dt"] = data["dt"]
-        unknown = set(table) - {f.name for f in fields(cls)}
-        extra = set(data) - {"noise", "dt"}
-        if unknown or extra:
-            raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown | extra))}")
-        try:
-            return cls(**table)
-        except ValueError as e:
-            raise ValueError(f"{path}: {e}") from e
+        top = Table.of(read_toml(path, str(path)), str(path), "", ("dt", "noise"))
+        names = [f.name for f in fields(cls)]
+        table = top.table("noise", [k for k in names if k != "dt"])
+        default = cls()
+        values = {"dt": top.number("dt", default.dt, positive=True)}
+        for k in names:
+            if k == "dt":
+                continue
+            if k.startswith("sigma_"):
+                values[k] = table.sigma(k, getattr(default, k))
+            else:
+                nonneg = k == "detection_interval"
+                values[k] = table.number(
+                    k, getattr(default, k), positive=not nonneg, nonnegative=nonneg
+                )
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -302,6 +321,62 @@ def initial_covariance(robots: int, sigma_position: float, sigma_heading: float)
     return np.diag([sigma_position**2, sigma_position**2, sigma_heading**2] * robots)
 
 
+def run_filter(
+    filter_name: str,
+    suite: SensorSuite,
+    team: models.Team,
+    step: float,
+    T: np.ndarray,
+    U: np.ndarray,
+    moving: np.ndarray,
+    t_obs: np.ndarray,
+    obs_rows: np.ndarray,
+    obs_z: np.ndarray,
+    rec: np.ndarray,
+    density: np.ndarray,
+    x0: np.ndarray,
+    P0: np.ndarray,
+    threshold: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled replay kernel (``replay_run``) of ``filter_name`` over prepared arrays.
+
+    ``T`` (S+1,) prediction times [s], ``U`` (S, 2N) the controls held over each
+    interval, ``moving`` (S, N); observation o measured at its time ``t_obs[o]``
+    (one of ``T``, increasing) with suite rows ``obs_rows[o]`` and values
+    ``obs_z[o]``; the records at ``T[rec]``; control spectral density ``density``
+    (2N,); the start ``x0``, ``P0``; the χ² ``threshold`` of one observation.
+    Returns the estimates, covariances (state coordinates) and dead reckoning at
+    the records, and each observation's status (0 used, 1 gated, 2 on its target).
+    """
+    k_of = np.searchsorted(T, t_obs) - 1  # observation o is measured at T[k + 1]
+    ptr = np.searchsorted(k_of, np.arange(len(T) + 1), side="left").astype(np.int64)
+    c = compiled.contiguous
+    n, r = len(x0), int(np.count_nonzero(rec))
+    out = (
+        np.empty((r, n)),
+        np.empty((r, n, n)),
+        np.empty((r, n)),
+        np.full(len(t_obs), -1, np.int64),
+    )
+    compiled.kernels(filter_name).replay_run(
+        c(T, np.float64),
+        c(U, np.float64),
+        c(moving, np.float64),
+        ptr,
+        c(obs_rows, np.int64),
+        c(obs_z, np.float64),
+        c(rec, np.bool_),
+        c(density, np.float64),
+        c(x0, np.float64),
+        c(P0, np.float64),
+        float(threshold),
+        compiled.pack_rows(suite, step, team, filter_name),
+        compiled.pack_team(team),
+        out,
+    )
+    return out
+
+
 def replay(
     log: MrclamLog,
     measurements: str = "both",
@@ -348,38 +423,15 @@ def replay(
     T, U, moving, grid = timeline(log, obs.t, t0, t1, step, noise.scale)
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
-    k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]
-    ptr = np.searchsorted(k_of, np.arange(len(T) + 1), side="left").astype(np.int64)
     rec = np.isin(T, grid)
     truth = np.concatenate([r.pose_at(grid, truth_gap) for r in log.robots], axis=1)
     x0 = np.concatenate([r.pose_at(np.array([t0]))[0] for r in log.robots])
     P0 = initial_covariance(N, sigma_position0, sigma_heading0)
-    c = compiled.contiguous
-    rows = compiled.pack_rows(suite, step, team, filter_name)
-    n = 3 * N
-    out = (
-        np.empty((len(grid), n)),
-        np.empty((len(grid), n, n)),
-        np.empty((len(grid), n)),
-        np.full(len(obs.t), -1, np.int64),
-    )
     threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
-    compiled.kernels(filter_name).replay_run(
-        c(T, np.float64),
-        c(U, np.float64),
-        c(moving, np.float64),
-        ptr,
-        c(obs.rows, np.int64),
-        c(obs.z, np.float64),
-        c(rec, np.bool_),
-        c(noise.density(N), np.float64),
-        c(x0, np.float64),
-        c(P0, np.float64),
-        threshold,
-        rows,
-        compiled.pack_team(team),
-        out,
-    )
+    out = run_filter(
+        filter_name, suite, team, step, T, U, moving, obs.t, obs.rows, obs.z, rec,
+        noise.density(N), x0, P0, threshold,
+    )  # fmt: skip
     est, cov, dr, status = out
     return ReplayResult(
         grid,

@@ -72,6 +72,15 @@ def test_a_noise_table_round_trips_and_bad_ones_are_refused(tmp_path):
         replay.ReplayNoise.read(p)
     with pytest.raises(ValueError, match="sigma_range"):
         replay.ReplayNoise(sigma_range=-1.0)
+    # read by the scenario's table reader: the scenario's σ rule and message style
+    p.write_text(NOISE.to_toml().replace("sigma_range = 0.03", "sigma_range = 1e-200"))
+    with pytest.raises(ValueError, match=r"noise.toml: noise.sigma_range: expected sigma whose"):
+        replay.ReplayNoise.read(p)
+    p.write_text(NOISE.to_toml().replace("detection_interval = 0.0", "detection_interval = -1"))
+    with pytest.raises(ValueError, match=r"noise.detection_interval: expected a non-negative"):
+        replay.ReplayNoise.read(p)
+    p.write_text("dt = 0.05\n[noise]\ndetection_interval = 1.5\n")  # the rest: defaults
+    assert replay.ReplayNoise.read(p) == replay.ReplayNoise(dt=0.05, detection_interval=1.5)
 
 
 def _cli(*args):
