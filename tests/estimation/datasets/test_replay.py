@@ -124,3 +124,47 @@ def test_the_command_writes_its_outputs_and_refuses_bad_input(tmp_path, syntheti
 def test_the_mrclam6_excerpt_replays(mrclam6_excerpt):
     m = replay.metrics(replay.replay(mrclam.load(mrclam6_excerpt), "both"))
     assert m["team_rmse"] < m["dead_reckoning_team_rmse"]
+
+
+def test_the_detection_correlation_tells_white_from_persistent_camera_errors(log):
+    white = calibrate.detection_correlation(log)
+    assert abs(white["range"]) < 0.2 and abs(white["bearing"]) < 0.2 and white["pairs"] > 100
+    rng = np.random.default_rng(5)
+    robots = []
+    for r in log.robots:  # a constant range error per target (σ 0.1 m) on top of the white one
+        m = r.measurements.copy()
+        for s in np.unique(m[:, 1]):
+            m[m[:, 1] == s, 2] += 0.1 * rng.standard_normal()
+        robots.append(mrclam.RobotLog(r.subject, r.odometry, m, r.groundtruth))
+    held = mrclam.MrclamLog(log.name, tuple(robots), log.landmarks, log.barcodes, 0)
+    rho = calibrate.detection_correlation(held)
+    assert rho["range"] > 0.8 and abs(rho["bearing"]) < 0.2
+
+
+def test_the_consistency_search_keeps_what_it_measured(log):
+    measured, _ = calibrate.calibrate(log, search=False)
+    chosen, rows = calibrate.consistency(
+        log, measured, intervals=(0.0, 1.0), inflations=(1.0, 3.0), sets=("robots", "both")
+    )
+    assert len(rows) == 8
+    good = [r for r in rows if r["consistent"]]
+    best = min(good, key=lambda r: r["rmse"]) if good else min(rows, key=lambda r: r["score"])
+    assert chosen == calibrate.inflated(
+        measured, best["interval"], best["k_odometry"], best["k_camera"]
+    )
+    # a row's numbers are the replay's with that setting
+    m = replay.metrics(replay.replay(log, "both", noise=chosen))
+    assert m["anees"] == best["both"]["anees"] and m["team_rmse"] == best["both"]["team_rmse"]
+    assert m["thinned"] > 0 if chosen.detection_interval > 0 else m["thinned"] == 0
+    assert best["consistent"] == all(
+        abs(np.log(best[k]["anees"] / 3)) <= np.log(calibrate.CONSISTENT)
+        for k in ("robots", "both")
+    )
+
+
+def test_thinning_keeps_one_detection_of_a_target_per_interval():
+    t = [0.0, 0.1, 0.2, 0.3, 0.6, 1.1, 1.2]
+    s = [7, 8, 8, 7, 7, 7, 7]
+    m = np.column_stack([t, s, np.ones(7), np.zeros(7)])
+    np.testing.assert_array_equal(replay.thin(m, 0.5), [1, 1, 0, 0, 1, 1, 0])
+    assert replay.thin(m, 0.0).all()
