@@ -41,3 +41,25 @@ def test_every_filter_replays_a_log(name):
     m = replay.metrics(replay.replay(log, "both", name, noise=NOISE))
     assert m["team_rmse"] < 0.1 and m["filter"] == name
     assert m["anees_coordinates"] == filters.get(name).coordinates
+
+
+def test_the_room_table_compares_each_filter_with_the_smoother_on_the_same_times():
+    from estimation.datasets import table
+
+    log = synthetic_log(seconds=15.0)
+    rs = []
+    for name in ("ekf",):
+        res = replay.replay(log, "both", name, noise=NOISE)
+        s = smoothing.smooth_replay(log, res)
+        same = smoothing.rmse_on_keyframes(res)
+        assert same == s["filter_team_rmse_same_times"]
+        rs.append({"measurements": "both", "estimator": name, "anees": 1.0, "same_times": same,
+                   "final_error": 0.5})  # fmt: skip
+        fin = float(np.mean(s["final_error"]))
+        rs.append({"measurements": "both", "estimator": smoothing.NAME, "anees": None,
+                   "team_rmse": s["team_rmse"], "final_error": fin})  # fmt: skip
+    line = table._gaps(rs)[2]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[:2] == ["both", "ekf"]
+    assert float(cells[4]) == pytest.approx(float(cells[2]) - float(cells[3]), abs=1.5e-3)
+    assert float(cells[3]) <= float(cells[2])  # on this white-noise log the smoother is better
