@@ -6,8 +6,8 @@ holding one top folder ``MRCLAM_DatasetN/`` with ``Barcodes.dat``,
 (four ``#`` header lines, tab separated, CRLF).
 """
 
-import shutil
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,17 +148,39 @@ def test_measurements_outside_the_truth_odometry_gaps_and_an_empty_file(tmp_path
     assert noise.sigma_range == pytest.approx(0.02, rel=0.3)
 
 
-def test_an_excerpt_of_the_authors_zip_runs_through_the_command(tmp_path, log):
+def _command():
+    """``examples/real_data.py`` as a module (its ``main(argv)``)."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location(
-        "real_data", shutil.os.path.join(shutil.os.path.dirname(__file__),
-                                         "../../../examples/real_data.py"))  # fmt: skip
-    real_data = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(real_data)
+    path = Path(__file__).parents[3] / "examples" / "real_data.py"
+    spec = importlib.util.spec_from_file_location("real_data", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_an_excerpt_of_the_authors_zip_runs_through_the_command(tmp_path, log):
+    real_data = _command()
     z = _authors_zip(mrclam.write(log, tmp_path / "src"), tmp_path / "MRCLAM_Dataset7.zip",
                      "MRCLAM_Dataset7")  # fmt: skip
     noise = tmp_path / "noise.toml"
     assert real_data.main(["calibrate", str(z), "--no-search", "--out", str(noise)]) == 0
     assert real_data.main([str(z), "--noise", str(noise), "--out", str(tmp_path / "o")]) == 0
     assert (tmp_path / "o" / "real_data.json").is_file()
+
+
+def test_a_bad_zip_is_one_error_line_and_nothing_written(tmp_path, log, capsys):
+    real_data = _command()
+    folder = mrclam.write(log, tmp_path / "src")
+    p = folder / "Robot2_Odometry.dat"
+    p.write_text(p.read_text() + "1000000003.0 \t 0.1\n")
+    z = _authors_zip(folder, tmp_path / "MRCLAM_Dataset4.zip", "MRCLAM_Dataset4")
+    (tmp_path / "junk.zip").write_bytes(b"PK\x03\x04 not a zip")
+    for args in ([str(z)], [str(tmp_path / "junk.zip")], ["calibrate", str(z)]):
+        out = tmp_path / "out"
+        capsys.readouterr()
+        assert real_data.main([*args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+        assert not out.exists()
+    assert "Robot2_Odometry.dat:" in err and "expected 3 finite numbers" in err
