@@ -3,7 +3,8 @@
 K. Y. K. Leung, Y. Halpern, T. D. Barfoot, H. H. T. Liu, "The UTIAS multi-robot
 cooperative localization and mapping dataset", International Journal of Robotics
 Research 30(8), 2011.  A dataset is one folder of tab- or space-separated text
-files (``#`` header lines, CRLF or LF line ends, times in Unix seconds):
+files (``#`` header lines, CRLF, LF or CR line ends, times in Unix seconds; the
+authors' files have four ``#`` lines, tabs and CRLF):
 
 =============================  ====================================================
 ``Robot{i}_Odometry.dat``      t [s], commanded forward speed [m/s], turn rate [rad/s]
@@ -14,12 +15,14 @@ files (``#`` header lines, CRLF or LF line ends, times in Unix seconds):
 =============================  ====================================================
 
 Nothing about one dataset is assumed: the robots are the ``Robot{i}_*`` file
-sets present (``i`` = their subject numbers, consecutive from 1), the barcodes
-come from ``Barcodes.dat``, the landmarks from ``Landmark_Groundtruth.dat``.
-A measurement whose barcode is in no table, or names a subject that is neither
-a robot present nor a landmark, is dropped and counted
-(:attr:`MrclamLog.unknown_barcodes`).  ``Robot*_Measurement_x.dat`` (a third
-party's preprocessing) is ignored.  :func:`load` reads a folder, a ``.zip`` as
+sets present (``i`` = their subject numbers, consecutive from 1), and every
+subject of ``Barcodes.dat`` that is not a landmark must be one of them; the
+barcodes come from ``Barcodes.dat``, the landmarks from
+``Landmark_Groundtruth.dat``.  A measurement whose barcode is in no table, or
+names a subject that is neither a robot present nor a landmark (or the observer
+itself), is dropped and counted (:attr:`MrclamLog.unknown_barcodes`).  Other
+files (``Robot*_Measurement_x.dat``, a third party's preprocessing; scripts;
+a zip's ``__MACOSX/``) are ignored.  :func:`load` reads a folder, a ``.zip`` as
 the authors distribute it (``MRCLAM_Dataset6.zip`` holding one folder) or a
 ``.tar.xz`` / ``.tar.gz`` / ``.tar``.
 
