@@ -207,14 +207,15 @@ def run_calibrate(args) -> int:
         lines += [
             f"consistency search ({len(rows)} settings, {filters.DEFAULT}; consistent: pose "
             f"ANEES within ×{calibrate.CONSISTENT} of its 3 dof on every set, "
-            f"{len(good)} settings): interval τ [s], odometry σ ×, camera σ ×, the most "
-            "accurate first (geometric mean of the team RMSE):",
+            f"{len(good)} settings): interval τ [s], speed σ ×, turn-rate σ ×, camera σ ×, "
+            "the most accurate first (geometric mean of the team RMSE):",
         ]
         for r in (good or sorted(rows, key=lambda r: r["score"]))[:8]:
             sets = ", ".join(
                 f"{k} {r[k]['team_rmse']:.3f} m ANEES {r[k]['anees']:.2f}" for k in calibrate.SCORED
             )
-            lines.append(f"  τ {r['interval']:g}, ×{r['k_odometry']:g}, ×{r['k_camera']:g}: {sets}")
+            k = f"×{r['k_speed']:g}, ×{r['k_turn']:g}, ×{r['k_camera']:g}"
+            lines.append(f"  τ {r['interval']:g}, {k}: {sets}")
     text = noise.to_toml("\n".join(lines))
 
     def write(tmp: Path) -> None:

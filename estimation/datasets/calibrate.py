@@ -24,9 +24,10 @@ with the window (heavy tails and slow drifts), and the camera's errors on one
 target persist from frame to frame (:func:`detection_correlation`).  A filter fed
 the σ above takes every detection as new information and is overconfident.  So
 :func:`consistency` replays the log over a small grid of settings (the detection
-interval τ of :class:`~estimation.datasets.replay.ReplayNoise`, the odometry σ
-times ``k_o``, the camera σ times ``k_c``).  Of the settings whose pose ANEES
-is within a factor :data:`CONSISTENT` of its 3 dof on every measurement set, it
+interval τ of :class:`~estimation.datasets.replay.ReplayNoise`, the speed σ
+times ``k_v``, the turn-rate σ times ``k_ω``, the camera σ times ``k_c``).  Of
+the settings whose pose ANEES is within a factor :data:`CONSISTENT` of its
+3 dof on every measurement set, it
 keeps the most accurate (least geometric mean of the sets' team RMSE); if none
 is, the one nearest consistency (least ``mean ln²(ANEES/3)``).  A fit of the
 filter's consistency to the ground truth, on this log only.
@@ -189,21 +190,24 @@ def detection_correlation(log: MrclamLog, within: float = 0.5) -> dict[str, floa
     return out
 
 
-#: The consistency search's grid: detection intervals [s] and σ inflations.
-INTERVALS = (0.0, 0.5, 1.0, 2.0)
-INFLATIONS = (1.0, 1.5, 2.0, 3.0)
+#: The consistency search's grid: detection intervals [s] and σ inflations of the
+#: speed, the turn rate and the camera (the turn rate's error is the heaviest-tailed).
+INTERVALS = (0.0, 1.0, 2.0)
+SPEED_INFLATIONS = (1.0, 1.5, 2.0)
+TURN_INFLATIONS = (1.0, 1.5, 2.0, 3.0)
+CAMERA_INFLATIONS = (1.0, 2.0, 3.0)
 #: The measurement sets it scores.
 SCORED = ("robots", "landmarks", "both")
 #: Consistent: ANEES within this factor of its dof (both ways).
 CONSISTENT = 1.5
 
 
-def inflated(noise: ReplayNoise, interval: float, k_odometry: float, k_camera: float):
-    """``noise`` with that detection interval and its odometry and camera σ inflated."""
+def inflated(noise: ReplayNoise, interval: float, k_speed: float, k_turn: float, k_camera: float):
+    """``noise`` with that detection interval and its speed, turn-rate and camera σ inflated."""
     return dataclasses.replace(
         noise,
-        sigma_speed=noise.sigma_speed * k_odometry,
-        sigma_turn_rate=noise.sigma_turn_rate * k_odometry,
+        sigma_speed=noise.sigma_speed * k_speed,
+        sigma_turn_rate=noise.sigma_turn_rate * k_turn,
         sigma_range=noise.sigma_range * k_camera,
         sigma_bearing=noise.sigma_bearing * k_camera,
         detection_interval=float(interval),
@@ -215,7 +219,9 @@ def consistency(
     noise: ReplayNoise,
     filter_name: str = filters.DEFAULT,
     intervals=INTERVALS,
-    inflations=INFLATIONS,
+    speed=SPEED_INFLATIONS,
+    turn=TURN_INFLATIONS,
+    camera=CAMERA_INFLATIONS,
     sets=SCORED,
     step: float = 0.02,
     gate: float = 0.999,
@@ -223,13 +229,13 @@ def consistency(
     """The most accurate consistent grid setting (module docstring).
 
     Returns the chosen noise table and one row per setting: ``interval``,
-    ``k_odometry``, ``k_camera``, per set ``anees`` and ``team_rmse``, ``score``
+    ``k_speed``, ``k_turn``, ``k_camera``, per set ``anees`` and ``team_rmse``, ``score``
     (``mean ln²(ANEES/3)``), ``consistent``, ``rmse`` (geometric mean over sets).
     """
     rows = []
-    for tau, ko, kc in itertools.product(intervals, inflations, inflations):
-        trial = inflated(noise, tau, ko, kc)
-        row: dict = {"interval": tau, "k_odometry": ko, "k_camera": kc}
+    for tau, kv, kw, kc in itertools.product(intervals, speed, turn, camera):
+        trial = inflated(noise, tau, kv, kw, kc)
+        row: dict = {"interval": tau, "k_speed": kv, "k_turn": kw, "k_camera": kc}
         ratio, rmse = [], []
         for ms in sets:
             m = replay.metrics(replay.replay(log, ms, filter_name, trial, step, None, gate))
@@ -242,7 +248,8 @@ def consistency(
         rows.append(row)
     good = [r for r in rows if r["consistent"]]
     best = min(good, key=lambda r: r["rmse"]) if good else min(rows, key=lambda r: r["score"])
-    return inflated(noise, best["interval"], best["k_odometry"], best["k_camera"]), rows
+    keys = ("interval", "k_speed", "k_turn", "k_camera")
+    return inflated(noise, *(best[k] for k in keys)), rows
 
 
 def calibrate(

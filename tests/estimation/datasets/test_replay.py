@@ -144,14 +144,14 @@ def test_the_detection_correlation_tells_white_from_persistent_camera_errors(log
 def test_the_consistency_search_keeps_what_it_measured(log):
     measured, _ = calibrate.calibrate(log, search=False)
     chosen, rows = calibrate.consistency(
-        log, measured, intervals=(0.0, 1.0), inflations=(1.0, 3.0), sets=("robots", "both")
-    )
+        log, measured, intervals=(0.0, 1.0), speed=(1.0,), turn=(1.0, 3.0), camera=(1.0, 3.0),
+        sets=("robots", "both"),
+    )  # fmt: skip
     assert len(rows) == 8
     good = [r for r in rows if r["consistent"]]
     best = min(good, key=lambda r: r["rmse"]) if good else min(rows, key=lambda r: r["score"])
-    assert chosen == calibrate.inflated(
-        measured, best["interval"], best["k_odometry"], best["k_camera"]
-    )
+    keys = ("interval", "k_speed", "k_turn", "k_camera")
+    assert chosen == calibrate.inflated(measured, *(best[k] for k in keys))
     # a row's numbers are the replay's with that setting
     m = replay.metrics(replay.replay(log, "both", noise=chosen))
     assert m["anees"] == best["both"]["anees"] and m["team_rmse"] == best["both"]["team_rmse"]
