@@ -4,7 +4,7 @@ Three commands::
 
     python examples/real_data.py DIR [--measurements robots|landmarks|both] [--filter NAME]
                                  [--seconds S] [--noise FILE] [--step DT] --out OUT
-    python examples/real_data.py calibrate DIR [--window W] --out noise.toml
+    python examples/real_data.py calibrate DIR [--window W] [--no-search] --out noise.toml
     python examples/real_data.py table DIR [--noise FILE] [--smoother] --out PAGE.md
 
 ``DIR`` is a dataset folder, its ``.zip`` as the authors distribute it, or a
@@ -12,8 +12,10 @@ Three commands::
 reckoning, per-robot RMSE and final error, pose ANEES with its dof, the
 measurements used and gated) and ``OUT/real_data.png`` (each robot's path
 against the ground truth, its errors and ±3σ against time).  ``calibrate``
-measures the noise against the ground truth (:mod:`estimation.datasets.calibrate`)
-and writes a noise table that ``--noise`` reads.  ``table`` runs every
+measures the noise against the ground truth (:mod:`estimation.datasets.calibrate`),
+then searches the detection interval and σ inflations that make the filter
+consistent on this log (``--no-search``: the σ as measured), and writes a noise
+table that ``--noise`` reads.  ``table`` runs every
 measurement set × every registered filter (and the GTSAM smoother with
 ``--smoother``) and writes the results page.  Bad input: one ``error:`` line,
 exit code 2, nothing written.
