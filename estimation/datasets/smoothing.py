@@ -11,12 +11,13 @@ row, under a Huber kernel at ``huber`` σ for what outliers passed the gate;
 ``detections="all"`` takes every detection of the replay's set instead.
 Initial guess: the filter's estimate, interpolated to the keyframes.
 
-Measured on mrclam6 (robots only, the calibrated table): LM reaches the same
-optimum from the filter's estimate and from the ground truth (cost 335.155 both,
-team RMSE equal to 1e-7), so the smoother's result is the optimum of its model,
-not a local minimum; the Huber kernel changes it by less than 1e-4 m; every
-detection with Huber instead of the filter's used ones gave 0.513 against 0.492 m
-(and 0.080 against 0.068 m with landmarks).
+Measured on mrclam6 (robots only, an earlier noise table: τ 2 s, odometry σ
+× 1.5, camera σ × 3): LM reaches the same optimum from the filter's estimate and
+from the ground truth (cost 335.155 both, team RMSE equal to 1e-7), so the
+smoother's result is the optimum of its model, not a local minimum; the Huber
+kernel changes it by less than 1e-4 m; every detection with Huber instead of
+the filter's used ones gave 0.513 against 0.492 m (and 0.080 against 0.068 m
+with both sets).  The model is what matters (docs/real-data.md).
 """
 
 from __future__ import annotations
