@@ -4,7 +4,7 @@ Three commands::
 
     python examples/real_data.py DIR [--measurements robots|landmarks|both] [--filter NAME]
                                  [--seconds S] [--noise FILE] [--step DT] --out OUT
-    python examples/real_data.py calibrate DIR [--window W] --out noise.toml
+    python examples/real_data.py calibrate DIR [--window W] [--no-search] --out noise.toml
     python examples/real_data.py table DIR [--noise FILE] [--smoother] --out PAGE.md
 
 ``DIR`` is a dataset folder, its ``.zip`` as the authors distribute it, or a
@@ -12,8 +12,10 @@ Three commands::
 reckoning, per-robot RMSE and final error, pose ANEES with its dof, the
 measurements used and gated) and ``OUT/real_data.png`` (each robot's path
 against the ground truth, its errors and ±3σ against time).  ``calibrate``
-measures the noise against the ground truth (:mod:`estimation.datasets.calibrate`)
-and writes a noise table that ``--noise`` reads.  ``table`` runs every
+measures the noise against the ground truth (:mod:`estimation.datasets.calibrate`),
+then searches the detection interval and σ inflations that make the filter
+consistent on this log (``--no-search``: the σ as measured), and writes a noise
+table that ``--noise`` reads.  ``table`` runs every
 measurement set × every registered filter (and the GTSAM smoother with
 ``--smoother``) and writes the results page.  Bad input: one ``error:`` line,
 exit code 2, nothing written.
@@ -70,6 +72,11 @@ def _parser(command: str) -> argparse.ArgumentParser:
     if command == "calibrate":
         p.add_argument("--window", type=float, default=10.0, help="odometry window [s]")
         p.add_argument("--dt", type=float, default=0.02, help="step the odometry σ refer to [s]")
+        p.add_argument(
+            "--no-search",
+            action="store_true",
+            help="skip the consistency search (detection interval, σ inflations)",
+        )
         p.add_argument("--out", type=Path, required=True, help="noise table to write (TOML)")
         return p
     _replay_args(p)
@@ -169,7 +176,7 @@ def run(args) -> int:
 
 def run_calibrate(args) -> int:
     log = mrclam.load(args.dataset)
-    noise, report = calibrate.calibrate(log, args.window, args.dt)
+    noise, report = calibrate.calibrate(log, args.window, args.dt, search=not args.no_search)
     lines = [
         f"Noise of {log.name} measured against its ground truth by",
         f"examples/real_data.py calibrate (odometry window {args.window} s; camera: 1.4826 MAD).",
@@ -187,6 +194,30 @@ def run_calibrate(args) -> int:
             f"{c['sigma_bearing']:.4f} rad, {c['detections']} detections, "
             f"{100 * c['outliers_over_0.5m']:.1f} % off by > 0.5 m"
         )
+    rho = report["detection_correlation"]
+    measured = report["measured"]
+    lines += [
+        f"consecutive detections of one target < 0.5 s apart: residuals correlate at "
+        f"{rho['range']:.2f} (range), {rho['bearing']:.2f} (bearing) over {rho['pairs']} pairs",
+        f"as measured: odometry σ {measured.sigma_speed:.4g} m/s, {measured.sigma_turn_rate:.4g} "
+        f"rad/s per {measured.dt} s; camera σ {measured.sigma_range:.4g} m, "
+        f"{measured.sigma_bearing:.4g} rad",
+    ]
+    if "consistency" in report:
+        rows = report["consistency"]
+        good = sorted((r for r in rows if r["consistent"]), key=lambda r: r["rmse"])
+        lines += [
+            f"consistency search ({len(rows)} settings, {filters.DEFAULT}; consistent: pose "
+            f"ANEES within ×{calibrate.CONSISTENT} of its 3 dof on every set, "
+            f"{len(good)} settings): interval τ [s], speed σ ×, turn-rate σ ×, camera σ ×, "
+            "the most accurate first (geometric mean of the team RMSE):",
+        ]
+        for r in (good or sorted(rows, key=lambda r: r["score"]))[:8]:
+            sets = ", ".join(
+                f"{k} {r[k]['team_rmse']:.3f} m ANEES {r[k]['anees']:.2f}" for k in calibrate.SCORED
+            )
+            k = f"×{r['k_speed']:g}, ×{r['k_turn']:g}, ×{r['k_camera']:g}"
+            lines.append(f"  τ {r['interval']:g}, {k}: {sets}")
     text = noise.to_toml("\n".join(lines))
 
     def write(tmp: Path) -> None:

@@ -29,7 +29,6 @@ distance ``yᵀ (H P Hᵀ + R)⁻¹ y`` exceeds the χ² quantile ``gate`` (defa
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -38,7 +37,15 @@ from scipy import stats
 
 from estimation import compiled, filters, models
 from estimation.datasets.mrclam import MrclamLog
-from estimation.sensors import BeaconBearing, BeaconRange, Bearing, Range, SensorSuite
+from estimation.sensors import (
+    BeaconBearing,
+    BeaconRange,
+    Bearing,
+    Range,
+    SensorSuite,
+    sigma_problem,
+)
+from estimation.tables import Table, read_toml
 
 #: Which measurements a replay uses.
 MEASUREMENTS = ("robots", "landmarks", "both")
@@ -62,6 +69,12 @@ class ReplayNoise:
     speed_scale, turn_rate_scale : float
         The robots' motion per commanded motion: the replay feeds the filter
         ``(k_v v, k_ω ω)`` (1: the commands as logged).
+    detection_interval : float
+        At most one detection of the same target by the same robot per this many
+        seconds [s] (0: every detection).  The camera's errors on one target are
+        correlated from one frame to the next (on mrclam6 the range residuals of
+        consecutive detections less than 0.5 s apart correlate at 0.96), and a
+        filter that takes them as independent believes itself far better than it is.
     """
 
     sigma_speed: float = 0.1
@@ -71,12 +84,17 @@ class ReplayNoise:
     dt: float = 0.02
     speed_scale: float = 1.0
     turn_rate_scale: float = 1.0
+    detection_interval: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < np.inf):
-                raise ValueError(f"noise {f.name}: expected a positive finite number, got {v!r}")
+            if f.name.startswith("sigma_") and (problem := sigma_problem(v)) is not None:
+                raise ValueError(f"noise {f.name}: {problem}")  # a scenario σ's rule
+            low = 0 if f.name == "detection_interval" else np.nextafter(0, 1)
+            what = "non-negative" if low == 0 else "positive"
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (low <= v < np.inf):
+                raise ValueError(f"noise {f.name}: expected a {what} finite number, got {v!r}")
 
     @property
     def scale(self) -> tuple[float, float]:
@@ -98,6 +116,7 @@ class ReplayNoise:
             "sigma_bearing": "rad",
             "speed_scale": "1",
             "turn_rate_scale": "1",
+            "detection_interval": "s",
         }
         for k, unit in units.items():
             lines.append(f"{k} = {getattr(self, k)!r}  # [{unit}]")
@@ -105,23 +124,33 @@ class ReplayNoise:
 
     @classmethod
     def read(cls, path: str | Path) -> ReplayNoise:
-        """Read a noise table written by :meth:`to_toml` (``ValueError`` naming the file)."""
+        """Read a noise table written by :meth:`to_toml`, by the scenario's rules.
+
+        The same reader as a scenario's ``[noise]`` (:class:`estimation.tables.Table`):
+        a missing key takes its default, every σ is checked as a scenario's σ.
+
+        Raises
+        ------
+        ValueError
+            (:class:`~estimation.tables.ScenarioError`) naming the file and the key.
+        """
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-            raise ValueError(f"{path}: cannot read the noise table ({e})") from e
-        table = dict(data.get("noise", {}))
-        if "dt" in data:
-            table["dt"] = data["dt"]
-        unknown = set(table) - {f.name for f in fields(cls)}
-        extra = set(data) - {"noise", "dt"}
-        if unknown or extra:
-            raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown | extra))}")
-        try:
-            return cls(**table)
-        except ValueError as e:
-            raise ValueError(f"{path}: {e}") from e
+        top = Table.of(read_toml(path, str(path)), str(path), "", ("dt", "noise"))
+        names = [f.name for f in fields(cls)]
+        table = top.table("noise", [k for k in names if k != "dt"])
+        default = cls()
+        values = {"dt": top.number("dt", default.dt, positive=True)}
+        for k in names:
+            if k == "dt":
+                continue
+            if k.startswith("sigma_"):
+                values[k] = table.sigma(k, getattr(default, k))
+            else:
+                nonneg = k == "detection_interval"
+                values[k] = table.number(
+                    k, getattr(default, k), positive=not nonneg, nonnegative=nonneg
+                )
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -171,15 +200,41 @@ def suite_for(log: MrclamLog, noise: ReplayNoise) -> tuple[SensorSuite, dict]:
     return SensorSuite(tuple(comps)), lookup
 
 
+def thin(m: np.ndarray, interval: float) -> np.ndarray:
+    """Rows of one robot's detections ``m`` (time-sorted ``t, subject, …``) kept, a bool mask.
+
+    The first detection of each subject is kept, then each one at least
+    ``interval`` [s] after the last kept of that subject (0: all kept).
+    """
+    keep = np.ones(len(m), dtype=bool)
+    if interval > 0:
+        last: dict[float, float] = {}
+        for k in range(len(m)):
+            t, s = m[k, 0], m[k, 1]
+            keep[k] = t - last.get(s, -np.inf) >= interval
+            if keep[k]:
+                last[s] = t
+    return keep
+
+
 def observations(
-    log: MrclamLog, lookup: dict, measurements: str, t0: float, t1: float
-) -> Observations:
-    """The detections in ``(t0, t1]`` of the kind ``measurements`` (robots, landmarks, both)."""
+    log: MrclamLog,
+    lookup: dict,
+    measurements: str,
+    t0: float,
+    t1: float,
+    interval: float = 0.0,
+) -> tuple[Observations, int]:
+    """The detections in ``(t0, t1]`` of the kind ``measurements`` (robots, landmarks, both).
+
+    Thinned to one per robot and target per ``interval`` seconds (:func:`thin`);
+    returns them and the number thinned out.
+    """
     if measurements not in MEASUREMENTS:
         raise ValueError(
             f"expected measurements in {', '.join(MEASUREMENTS)}, got {measurements!r}"
         )
-    parts = []
+    parts, thinned = [], 0
     for i, r in enumerate(log.robots):
         m = r.measurements
         m = m[(m[:, 0] > t0) & (m[:, 0] <= t1)]
@@ -188,13 +243,16 @@ def observations(
             m = m[is_robot]
         elif measurements == "landmarks":
             m = m[~is_robot]
+        keep = thin(m, interval)
+        thinned += int((~keep).sum())
+        m = m[keep]
         parts.append(np.column_stack([m, np.full(len(m), i)]))
     a = np.concatenate(parts) if parts else np.zeros((0, 5))
     a = a[np.argsort(a[:, 0], kind="stable")]
     obs, subj = a[:, 4].astype(np.int64), a[:, 1].astype(np.int64)
     rows = np.array([lookup[(o, s)] for o, s in zip(obs, subj, strict=True)], np.int64)
     robot = subj <= log.size
-    return Observations(
+    out = Observations(
         t=a[:, 0],
         observer=obs,
         target=np.where(robot, subj - 1, -1),
@@ -202,6 +260,7 @@ def observations(
         z=a[:, 2:4].copy(),
         rows=rows.reshape(-1, 2),
     )
+    return out, thinned
 
 
 @dataclass(frozen=True)
@@ -211,7 +270,8 @@ class ReplayResult:
     ``t`` (T,) record times [s] (the grid of ``step``), ``truth`` (T, 3N)
     interpolated ground truth (NaN in its gaps), ``est`` (T, 3N), ``cov`` (T, 3N,
     3N), ``dead_reckoning`` (T, 3N); ``observations`` and their ``status`` (0 used,
-    1 gated by χ², 2 on top of its target); the settings; the start ``x0``, ``P0``.
+    1 gated by χ², 2 on top of its target); the settings; the start ``x0``, ``P0``;
+    ``thinned`` the detections left out by the noise table's ``detection_interval``.
     """
 
     t: np.ndarray
@@ -229,6 +289,7 @@ class ReplayResult:
     steps: int
     x0: np.ndarray
     P0: np.ndarray
+    thinned: int = 0
 
     @property
     def robots(self) -> int:
@@ -258,6 +319,62 @@ def timeline(
 def initial_covariance(robots: int, sigma_position: float, sigma_heading: float) -> np.ndarray:
     """``diag(σp², σp², σθ², …)`` for N robots, shape (3N, 3N)."""
     return np.diag([sigma_position**2, sigma_position**2, sigma_heading**2] * robots)
+
+
+def run_filter(
+    filter_name: str,
+    suite: SensorSuite,
+    team: models.Team,
+    step: float,
+    T: np.ndarray,
+    U: np.ndarray,
+    moving: np.ndarray,
+    t_obs: np.ndarray,
+    obs_rows: np.ndarray,
+    obs_z: np.ndarray,
+    rec: np.ndarray,
+    density: np.ndarray,
+    x0: np.ndarray,
+    P0: np.ndarray,
+    threshold: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled replay kernel (``replay_run``) of ``filter_name`` over prepared arrays.
+
+    ``T`` (S+1,) prediction times [s], ``U`` (S, 2N) the controls held over each
+    interval, ``moving`` (S, N); observation o measured at its time ``t_obs[o]``
+    (one of ``T``, increasing) with suite rows ``obs_rows[o]`` and values
+    ``obs_z[o]``; the records at ``T[rec]``; control spectral density ``density``
+    (2N,); the start ``x0``, ``P0``; the χ² ``threshold`` of one observation.
+    Returns the estimates, covariances (state coordinates) and dead reckoning at
+    the records, and each observation's status (0 used, 1 gated, 2 on its target).
+    """
+    k_of = np.searchsorted(T, t_obs) - 1  # observation o is measured at T[k + 1]
+    ptr = np.searchsorted(k_of, np.arange(len(T) + 1), side="left").astype(np.int64)
+    c = compiled.contiguous
+    n, r = len(x0), int(np.count_nonzero(rec))
+    out = (
+        np.empty((r, n)),
+        np.empty((r, n, n)),
+        np.empty((r, n)),
+        np.full(len(t_obs), -1, np.int64),
+    )
+    compiled.kernels(filter_name).replay_run(
+        c(T, np.float64),
+        c(U, np.float64),
+        c(moving, np.float64),
+        ptr,
+        c(obs_rows, np.int64),
+        c(obs_z, np.float64),
+        c(rec, np.bool_),
+        c(density, np.float64),
+        c(x0, np.float64),
+        c(P0, np.float64),
+        float(threshold),
+        compiled.pack_rows(suite, step, team, filter_name),
+        compiled.pack_team(team),
+        out,
+    )
+    return out
 
 
 def replay(
@@ -302,42 +419,19 @@ def replay(
     N = log.size
     team = models.Team.uniform(N)
     suite, lookup = suite_for(log, noise)
-    obs = observations(log, lookup, measurements, t0, t1)
+    obs, thinned = observations(log, lookup, measurements, t0, t1, noise.detection_interval)
     T, U, moving, grid = timeline(log, obs.t, t0, t1, step, noise.scale)
     keep = obs.t <= grid[-1]
     obs = Observations(**{k: v[keep] for k, v in asdict(obs).items()})
-    k_of = np.searchsorted(T, obs.t) - 1  # observation o is measured at T[k + 1]
-    ptr = np.searchsorted(k_of, np.arange(len(T) + 1), side="left").astype(np.int64)
     rec = np.isin(T, grid)
     truth = np.concatenate([r.pose_at(grid, truth_gap) for r in log.robots], axis=1)
     x0 = np.concatenate([r.pose_at(np.array([t0]))[0] for r in log.robots])
     P0 = initial_covariance(N, sigma_position0, sigma_heading0)
-    c = compiled.contiguous
-    rows = compiled.pack_rows(suite, step, team, filter_name)
-    n = 3 * N
-    out = (
-        np.empty((len(grid), n)),
-        np.empty((len(grid), n, n)),
-        np.empty((len(grid), n)),
-        np.full(len(obs.t), -1, np.int64),
-    )
     threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
-    compiled.kernels(filter_name).replay_run(
-        c(T, np.float64),
-        c(U, np.float64),
-        c(moving, np.float64),
-        ptr,
-        c(obs.rows, np.int64),
-        c(obs.z, np.float64),
-        c(rec, np.bool_),
-        c(noise.density(N), np.float64),
-        c(x0, np.float64),
-        c(P0, np.float64),
-        threshold,
-        rows,
-        compiled.pack_team(team),
-        out,
-    )
+    out = run_filter(
+        filter_name, suite, team, step, T, U, moving, obs.t, obs.rows, obs.z, rec,
+        noise.density(N), x0, P0, threshold,
+    )  # fmt: skip
     est, cov, dr, status = out
     return ReplayResult(
         grid,
@@ -355,6 +449,7 @@ def replay(
         len(T) - 1,
         x0,
         P0,
+        thinned,
     )
 
 
@@ -422,6 +517,7 @@ def metrics(result: ReplayResult) -> dict:
         "measurements_used": int((st == 0).sum()),
         "gated": int((st == 1).sum()),
         "gated_on_target": int((st == 2).sum()),
+        "thinned": result.thinned,
         "used_by_kind": {k: int(((st == 0) & v).sum()) for k, v in kinds.items()},
         "robots": robots,
         "filter": result.filter,

@@ -52,7 +52,7 @@ def test_an_outlier_is_gated_and_counted():
 
 
 def test_calibration_recovers_the_camera_noise(log):
-    noise, report = calibrate.calibrate(log)
+    noise, report = calibrate.calibrate(log, search=False)
     # the synthetic camera noise is 0.02 m and 0.02 rad
     assert noise.sigma_range == pytest.approx(0.02, rel=0.2)
     assert noise.sigma_bearing == pytest.approx(0.02, rel=0.2)
@@ -72,6 +72,15 @@ def test_a_noise_table_round_trips_and_bad_ones_are_refused(tmp_path):
         replay.ReplayNoise.read(p)
     with pytest.raises(ValueError, match="sigma_range"):
         replay.ReplayNoise(sigma_range=-1.0)
+    # read by the scenario's table reader: the scenario's σ rule and message style
+    p.write_text(NOISE.to_toml().replace("sigma_range = 0.03", "sigma_range = 1e-200"))
+    with pytest.raises(ValueError, match=r"noise.toml: noise.sigma_range: expected sigma whose"):
+        replay.ReplayNoise.read(p)
+    p.write_text(NOISE.to_toml().replace("detection_interval = 0.0", "detection_interval = -1"))
+    with pytest.raises(ValueError, match=r"noise.detection_interval: expected a non-negative"):
+        replay.ReplayNoise.read(p)
+    p.write_text("dt = 0.05\n[noise]\ndetection_interval = 1.5\n")  # the rest: defaults
+    assert replay.ReplayNoise.read(p) == replay.ReplayNoise(dt=0.05, detection_interval=1.5)
 
 
 def _cli(*args):
@@ -115,3 +124,47 @@ def test_the_command_writes_its_outputs_and_refuses_bad_input(tmp_path, syntheti
 def test_the_mrclam6_excerpt_replays(mrclam6_excerpt):
     m = replay.metrics(replay.replay(mrclam.load(mrclam6_excerpt), "both"))
     assert m["team_rmse"] < m["dead_reckoning_team_rmse"]
+
+
+def test_the_detection_correlation_tells_white_from_persistent_camera_errors(log):
+    white = calibrate.detection_correlation(log)
+    assert abs(white["range"]) < 0.2 and abs(white["bearing"]) < 0.2 and white["pairs"] > 100
+    rng = np.random.default_rng(5)
+    robots = []
+    for r in log.robots:  # a constant range error per target (σ 0.1 m) on top of the white one
+        m = r.measurements.copy()
+        for s in np.unique(m[:, 1]):
+            m[m[:, 1] == s, 2] += 0.1 * rng.standard_normal()
+        robots.append(mrclam.RobotLog(r.subject, r.odometry, m, r.groundtruth))
+    held = mrclam.MrclamLog(log.name, tuple(robots), log.landmarks, log.barcodes, 0)
+    rho = calibrate.detection_correlation(held)
+    assert rho["range"] > 0.8 and abs(rho["bearing"]) < 0.2
+
+
+def test_the_consistency_search_keeps_what_it_measured(log):
+    measured, _ = calibrate.calibrate(log, search=False)
+    chosen, rows = calibrate.consistency(
+        log, measured, intervals=(0.0, 1.0), speed=(1.0,), turn=(1.0, 3.0), camera=(1.0, 3.0),
+        sets=("robots", "both"),
+    )  # fmt: skip
+    assert len(rows) == 8
+    good = [r for r in rows if r["consistent"]]
+    best = min(good, key=lambda r: r["rmse"]) if good else min(rows, key=lambda r: r["score"])
+    keys = ("interval", "k_speed", "k_turn", "k_camera")
+    assert chosen == calibrate.inflated(measured, *(best[k] for k in keys))
+    # a row's numbers are the replay's with that setting
+    m = replay.metrics(replay.replay(log, "both", noise=chosen))
+    assert m["anees"] == best["both"]["anees"] and m["team_rmse"] == best["both"]["team_rmse"]
+    assert m["thinned"] > 0 if chosen.detection_interval > 0 else m["thinned"] == 0
+    assert best["consistent"] == all(
+        abs(np.log(best[k]["anees"] / 3)) <= np.log(calibrate.CONSISTENT)
+        for k in ("robots", "both")
+    )
+
+
+def test_thinning_keeps_one_detection_of_a_target_per_interval():
+    t = [0.0, 0.1, 0.2, 0.3, 0.6, 1.1, 1.2]
+    s = [7, 8, 8, 7, 7, 7, 7]
+    m = np.column_stack([t, s, np.ones(7), np.zeros(7)])
+    np.testing.assert_array_equal(replay.thin(m, 0.5), [1, 1, 0, 0, 1, 1, 0])
+    assert replay.thin(m, 0.0).all()
