@@ -59,7 +59,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from estimation import layout
-from planner.problem.geometry import FreeSpace
+from planner.problem.derived import derive
 from planner.problem.params import planner_table, scenario_params
 from planner.problem.scenario import (
     MAX_HORIZON_STEPS,
@@ -491,7 +491,7 @@ def _planner(name: str) -> Callable[..., PlanResult]:
         traj, info = make_family(name, scenario)
         problems = traj.violations(scenario)
         if problems:  # a family has one shape: one that breaks the scenario cannot plan it
-            broken = FreeSpace(scenario).violations(traj.joint_positions())
+            broken = derive(scenario).free.violations(traj.joint_positions())
             key = broken[0].key if broken else "vehicles"
             raise _fail(scenario, key, f"{name}: " + "; ".join(problems))
         return checked_result(traj, scenario, time.perf_counter() - t0, info)

@@ -356,11 +356,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def with_filter(scenario: Scenario, name: str) -> Scenario:
     """``scenario`` with ``[filter] kind = name`` (``--filter``); ScenarioError if it cannot."""
-    from planner.problem.filtering import filter_config
+    from planner.problem.derived import derive
 
     out = replace(scenario, filter_kind=name)
     try:
-        filter_config(out)  # the filter's own check of the team
+        _ = derive(out).config  # the filter's own check of the team (kept for every layer)
     except ValueError as e:
         raise ScenarioError(f"--filter {name}: {e}") from None
     return out

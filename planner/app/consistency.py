@@ -18,13 +18,13 @@ import numpy as np
 
 from estimation import layout, models, montecarlo
 from planner.families import make_family
-from planner.problem.filtering import filter_config
+from planner.problem.derived import derive
 from planner.problem.scenario import load_scenario
 
 
 def anees_over_time(traj, scenario, runs: int, seed: int, steps: list[int]) -> list[float]:
     """ANEES of the full state at each of ``steps`` over ``runs`` runs."""
-    config = filter_config(scenario)
+    config = derive(scenario).config
     draws = montecarlo.draw_noise(
         np.random.default_rng(seed), runs, traj.steps, config.measurement_dim, traj.n_vehicles
     )

@@ -41,7 +41,7 @@ from estimation.layout import position_var
 from estimation.rollout import FilterConfig, covariance_rollout
 from planner.costs.base import COST_REDUCTIONS, Candidates, register_cost, team_rmse
 from planner.costs.chord import chord_states
-from planner.problem.filtering import filter_config
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
@@ -66,7 +66,7 @@ def plan_variance(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:
         trajectory.moving()[None],
         np.asarray(trajectory.arrival_step)[None],
         scenario.initial_covariance(),
-        filter_config(scenario),
+        derive(scenario).config,
     )[0]
 
 
@@ -162,7 +162,7 @@ class RolloutCost:
     @property
     def config(self) -> FilterConfig:
         """The fine-clock filter configuration."""
-        return filter_config(self.scenario)
+        return derive(self.scenario).config
 
     # ------------------------------------------------------------------ the tree's protocol
     def edge_rollout(self, P0: np.ndarray, positions: np.ndarray, moving: np.ndarray) -> np.ndarray:

@@ -198,9 +198,9 @@ def filter_entry(
     }
     if bound:
         from estimation.bound import final_position_bound, posterior_crb
-        from planner.problem.filtering import filter_config
+        from planner.problem.derived import derive
 
-        config = filter_config(scenario)
+        config = derive(scenario).config
         B = posterior_crb(trajectory.states, trajectory.controls,
                           scenario.initial_covariance(), config, trajectory.moving())  # fmt: skip
         out["bound_final_rmse"] = final_position_bound(B, trajectory.arrival_step, config.team)

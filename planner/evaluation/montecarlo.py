@@ -59,7 +59,8 @@ from estimation.montecarlo.result import MonteCarloSummary
 from estimation.rollout import FilterConfig
 from planner.evaluation.errors import EvaluationError
 from planner.evaluation.metrics import evaluation_metrics
-from planner.problem.filtering import filter_config, predicted_covariance
+from planner.problem.derived import derive
+from planner.problem.filtering import predicted_covariance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
@@ -218,7 +219,7 @@ def evaluate(
             f"expected a trajectory with the scenario's dt = {scenario.dt:g} s, "
             f"got dt = {trajectory.dt:g} s"
         )
-    config = filter_config(scenario)
+    config = derive(scenario).config
     blocks = _blocks(trajectory, scenario, config, runs, int(seed), keep, progress)
     result = MonteCarloSummary.merge(blocks, runs=runs)
     P_pred = predicted_covariance(trajectory, scenario)

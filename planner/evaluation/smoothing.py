@@ -16,7 +16,7 @@ import numpy as np
 from estimation import montecarlo
 from planner.evaluation.metrics import error_stats
 from planner.evaluation.montecarlo import BLOCK
-from planner.problem.filtering import filter_config
+from planner.problem.derived import derive
 
 
 def smooth_runs(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
@@ -26,7 +26,7 @@ def smooth_runs(trajectory, scenario, runs: int, seed: int, smoother_runs: int =
     """
     from estimation.smoother import smooth_montecarlo
 
-    config = filter_config(scenario)
+    config = derive(scenario).config
     (child,) = np.random.SeedSequence(int(seed)).spawn(1)
     draws = montecarlo.draw_noise(np.random.default_rng(child), min(BLOCK, int(runs)),
                                   trajectory.steps, config.measurement_dim,

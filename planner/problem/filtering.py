@@ -12,6 +12,7 @@ import numpy as np
 
 from estimation import rollout, workload
 from estimation.sensors import COMPONENTS, Altimeter, BeaconRange, PairSensor, SensorSuite
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.problem.tables import Table
 from planner.problem.trajectory import Trajectory
@@ -85,7 +86,7 @@ def check_workload(scenario: Scenario) -> None:
         beacons, ``horizon`` otherwise.
     """
     n, steps = scenario.team.state_dim, scenario.horizon_steps
-    rows = sensor_suite(scenario).dim
+    rows = derive(scenario).sensors.dim
     cost = workload.run_operations(n, rows, steps)
     if cost <= workload.MAX_RUN_OPERATIONS:
         return
@@ -113,13 +114,19 @@ def check_workload(scenario: Scenario) -> None:
     raise where.fail("horizon", f"{what}; use a larger dt, fewer vehicles or fewer links")
 
 
-def filter_config(scenario: Scenario) -> rollout.FilterConfig:
-    """The filter's clock, odometry noise Σu (2N × 2N) and :func:`sensor_suite` for ``scenario``."""
+def filter_config(
+    scenario: Scenario, sensors: SensorSuite | None = None
+) -> rollout.FilterConfig:
+    """The filter's clock, odometry noise Σu (2N × 2N) and :func:`sensor_suite` for ``scenario``.
+
+    Builds a new one (and, without ``sensors``, a new suite); the layers read the
+    scenario's one copy, ``derive(scenario).config`` (:mod:`planner.problem.derived`).
+    """
     team = scenario.team
     return rollout.FilterConfig(
         dt=scenario.dt,
         control_cov=scenario.noise.control_cov(team),
-        sensors=sensor_suite(scenario),
+        sensors=sensor_suite(scenario) if sensors is None else sensors,
         team=team,
         filter=scenario.filter_kind,
     )
@@ -131,7 +138,7 @@ def predicted_covariance(trajectory: Trajectory, scenario: Scenario) -> np.ndarr
         trajectory.states,
         trajectory.controls,
         scenario.initial_covariance(),
-        filter_config(scenario),
+        derive(scenario).config,
         moving=trajectory.moving(),
         history=True,
     )

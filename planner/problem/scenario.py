@@ -41,6 +41,7 @@ import numpy as np
 
 from estimation import filters, models
 from estimation.sensors import COMPONENTS
+from planner.problem.derived import derive
 from planner.problem.geometry import FreeSpace
 from planner.problem.tables import ScenarioError, Table, read_toml
 
@@ -734,7 +735,7 @@ def check_geometry(scenario: Scenario) -> None:
         Naming the first offending key.
     """
     r = Table({}, scenario.source)
-    free = FreeSpace(scenario)
+    free = derive(scenario).free
     zlo, zhi = scenario.altitude_range
     for i, v in enumerate(scenario.vehicles):
         for what, p in (("start", v.start), ("goal", v.goal)):

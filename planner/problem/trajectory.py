@@ -23,6 +23,7 @@ import numpy as np
 
 from estimation import layout
 from estimation.models import Team, team_step
+from planner.problem.derived import derive
 from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
 
@@ -295,7 +296,8 @@ class Trajectory:
         of ``X[k]`` under ``U[k]``.  Whether it ends in the goal disks is
         :meth:`goal_misses`.
         """
-        free = FreeSpace(scenario, self.vehicles)
+        same = self.vehicles == scenario.team
+        free = derive(scenario).free if same else FreeSpace(scenario, self.vehicles)
         out = [str(v) for v in free.violations(self.joint_positions())]
         X, U = self.states, self.controls
         team = self.vehicles

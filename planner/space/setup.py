@@ -16,7 +16,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from planner.problem.geometry import FreeSpace
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario, ScenarioError, check_geometry
 from planner.registry import PlanningError
 from planner.space.goal import JointGoal
@@ -145,7 +145,7 @@ def make_problem(scenario: Scenario, seed: int = 1) -> JointProblem:
     space = make_space(scenario)
     setup = og.SimpleSetup(space)
     si = setup.getSpaceInformation()
-    checker = FreeSpaceChecker(si, FreeSpace(scenario), scenario.team)
+    checker = FreeSpaceChecker(si, derive(scenario).free, scenario.team)
     setup.setStateValidityChecker(checker)
     start = space.allocState()
     array_to_state(scenario.start_state, start, scenario.team)
