@@ -12,17 +12,22 @@ each seed of ``--seeds`` (default 1 … 10), and scores every plan by
   noise seed = plan seed, the team mean of ``final_error[i]["mean"]`` [m].
 
 Each row's reference is the best plan known: for the thesis, obstacle and
-limited-range scenarios the predicted errors an exact-derivative optimiser found
-(issue 19: 9.23, 8.70 and 9.28 m, the plans themselves not in this repository);
-for a team scenario its ``trajopt`` plan, a ``trajectory.json`` (``--team-reference``,
+limited-range scenarios the predicted errors of plans found by an exact-derivative
+optimiser (IPOPT on the covariance rollout's exact derivatives, from many
+starts; 9.23, 8.70 and 9.28 m, valid by coopnav's own checks and rated by its
+``plan_cost``; the plans themselves are not in this repository); for a team
+scenario its ``trajopt`` plan, a ``trajectory.json`` (``--team-reference``,
 ``--chain-reference``; default :data:`TEAM_REFERENCES`; without one the row has
-no reference).  The targets are the
-issue's: the median J within ``median`` × the reference, the worst within
-``worst`` ×.
+no reference).  The targets: the median J within ``median`` × the reference,
+the worst within ``worst`` ×.
+
+**Held-out check.**  The pipeline's constants were tuned on seeds 1–10;
+``--seed-offset K`` runs seeds K+1 … K+10 instead (seeds never used while
+tuning, e.g. ``--seed-offset 100``), against the same references.
 
 Usage::
 
-    python examples/targets.py [--seeds 1 … 10] [--runs 1000]
+    python examples/targets.py [--seeds 1 … 10 | --seed-offset K] [--runs 1000]
         [--team-reference FILE] [--chain-reference FILE]
         [--rows thesis-2 thesis-5 obstacles-10 limited_range-10 team_beacon-10 team_chain-10]
         [--out out/targets] [--results docs/results/targets.md] [--quiet]
@@ -38,6 +43,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -65,7 +71,7 @@ class Row:
     worst: float
 
 
-#: The issue's targets table (reference: predicted final error of the best plan known [m]).
+#: The targets (reference: predicted final error of the best plan known [m]).
 ROWS = (
     Row("thesis-2", "thesis", 2.0, 9.23, 1.05, 1.10),
     Row("thesis-5", "thesis", 5.0, 9.23, 1.03, 1.06),
@@ -85,7 +91,10 @@ TEAM_REFERENCES = {
 def build_parser() -> OneLineParser:
     """The command line (module docstring)."""
     p = OneLineParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", nargs="+", type=positive_int, default=list(range(1, 11)))
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", nargs="+", type=positive_int, default=None)
+    seeds.add_argument("--seed-offset", type=positive_int, default=None, metavar="K",
+                       help="held-out seeds K+1 … K+10 (default seeds 1 … 10)")  # fmt: skip
     p.add_argument("--runs", type=positive_int, default=1000, help="Monte Carlo runs per plan")
     p.add_argument("--rows", nargs="+", choices=[r.key for r in ROWS],
                    default=[r.key for r in ROWS])  # fmt: skip
@@ -112,14 +121,21 @@ def measure(row: Row, args: argparse.Namespace) -> dict:
     """Every seed's plan of ``row`` and the row's summary."""
     scenario = planner.load_scenario(row.scenario)
     reference = row.reference
-    source = "exact-derivative optimum (issue 19)" if reference is not None else "none given"
+    source = (
+        "best plan known: exact-derivative optimiser, many starts (plan not shipped)"
+        if reference is not None
+        else "none given"
+    )
     ref_mc = None
     file = {"team_beacon-10": args.team_reference, "team_chain-10": args.chain_reference}.get(
         row.key
     )
     if reference is None and file is not None and file.exists():
         traj = load_reference(file, scenario)
-        reference, source = plan_cost(traj, scenario), f"trajopt, {file}"
+        reference, source = (
+            plan_cost(traj, scenario),
+            f"trajopt plan {file.parent.name}/{file.name}",
+        )
         ref_mc = mc_mean(traj, scenario, args.runs, 1)
     plans = []
     for seed in args.seeds:
@@ -157,12 +173,18 @@ def markdown(results: list[dict], args: argparse.Namespace) -> str:
     lines = [
         "# Near-optimal plans: the targets",
         "",
-        "Written by `python examples/targets.py` "
-        f"(seeds {args.seeds[0]}–{args.seeds[-1]}, {args.runs} Monte Carlo runs per plan, "
+        "Written by `python examples/targets.py"
+        + ("" if args.seed_offset is None else f" --seed-offset {args.seed_offset}")
+        + f"` (seeds {args.seeds[0]}–{args.seeds[-1]}"
+        + ("" if args.seed_offset is None else ", held out: never used while tuning")
+        + f", {args.runs} Monte Carlo runs per plan, "
         "noise seed = plan seed).  Each plan is the default pipeline, "
         "`python plan.py --scenario S --time-limit T` (rrt-cost, spread-pass and straight "
         "starts, refined); predicted: `plan_cost` [m], the mean over vehicles of the "
-        "predicted RMSE at arrival; MC: team mean of the Monte Carlo final-error mean [m].",
+        "predicted RMSE at arrival; MC: team mean of the Monte Carlo final-error mean [m].  "
+        f"One-minute load average during the run: {args.load[0]:.1f}–{args.load[1]:.1f} on "
+        f"{os.cpu_count()} cores (the budgets are wall-clock: a loaded machine gives each "
+        "call less CPU).",
         "",
         "| scenario | budget | reference [m] | median predicted [m] (× ref, target) | "
         "worst of seeds [m] (× ref, target) | median MC mean [m] | longest call [s] |",
@@ -201,7 +223,12 @@ def run(args: argparse.Namespace) -> int:
     rows = [r for r in ROWS if r.key in args.rows]
     with OutputSet.open(args.out) as out:
         prepare_kernels()
-        results = [measure(r, args) for r in rows]
+        load = [os.getloadavg()[0]]
+        results = []
+        for r in rows:
+            results.append(measure(r, args))
+            load.append(os.getloadavg()[0])
+        args.load = (min(load), max(load))
         table = markdown(results, args)
         write_new(out.staging / "targets.json", json.dumps(json_safe(results), indent=1))
         write_new(out.staging / "targets.md", table)
@@ -214,6 +241,9 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run; bad input is one ``error:`` line and exit 2."""
     args = build_parser().parse_args(argv)
+    if args.seeds is None:
+        first = 1 if args.seed_offset is None else args.seed_offset + 1
+        args.seeds = list(range(first, first + 10))
     return exit_code(lambda: run(args))
 
 

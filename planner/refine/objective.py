@@ -25,7 +25,10 @@ deadline slack::
 which keeps every iterate on time while letting it use the slack (the optimum
 of the cost usually spends the whole deadline: rrt-cost's plans arrive at it).
 Any other cost is evaluated on each perturbed plan as a trajectory, plus the
-same barrier.
+same barrier.  With a :class:`~planner.refine.shaping.Shaping`, the merit also
+takes the search-only terms of :mod:`planner.refine.shaping` (obstacle clearance
+and separation penalties; for the rollout cost, the sensing range smoothed);
+the exact cost the merit returns beside it never does.
 ``μ`` [m] is small (``barrier``): at the barrier's equilibrium the slack left is
 ``μ / (∂cost/∂T)``, a fraction of a second.
 
@@ -44,10 +47,10 @@ from estimation import layout
 from estimation.batch_rollout import arrival_variance
 from planner.costs.base import Cost, team_rmse
 from planner.costs.rollout import RolloutCost
-from planner.problem.filtering import filter_config
-from planner.problem.geometry import FreeSpace
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.refine.controls import Motion
+from planner.refine.shaping import Shaper, Shaping
 
 
 class Objective:
@@ -64,6 +67,9 @@ class Objective:
     rating : Cost, optional
         The cost to minimise, built for ``scenario`` (then ``reduce`` is unused);
         default: the rollout cost with ``reduce``.
+    shaping : Shaping, optional
+        Search-only terms of the merit (:mod:`planner.refine.shaping`); default none.
+        The exact cost never includes them.
     """
 
     def __init__(
@@ -72,6 +78,7 @@ class Objective:
         reduce: str = "mean",
         barrier: float = 1e-3,
         rating: Cost | None = None,
+        shaping: Shaping | None = None,
     ) -> None:
         team_rmse(np.ones(1), reduce)  # the one check of ``reduce``
         if not (np.isfinite(barrier) and barrier >= 0):
@@ -84,14 +91,22 @@ class Objective:
             and type(self.rating).evaluate is RolloutCost.evaluate
         )
         self.barrier = float(barrier)
-        self.config = filter_config(scenario)
+        derived = derive(scenario)  # the scenario's one filter configuration and free space
+        self.config = derived.config
         self.P0 = scenario.initial_covariance()
-        self.free = FreeSpace(scenario)
+        self.free = derived.free
+        self.shaper = Shaper(scenario, shaping) if shaping is not None else None
+        if self.shaper is not None and not self.shaper.active:
+            self.shaper = None
         self.horizon_steps = scenario.horizon_steps
         self.dt = float(scenario.dt)
 
-    def _variances(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-        """Variance at each arrival step and one step before, (b, N) each [m²]."""
+    def _variances(self, motion: Motion, config=None) -> tuple[np.ndarray, np.ndarray]:
+        """Variance at each arrival step and one step before, (b, N) each [m²].
+
+        ``config``: another filter configuration (the range quadrature), default the
+        scenario's.
+        """
         K = max(int(motion.steps.max()), 1)
         poses = np.concatenate(
             [motion.positions[:, : K + 1], motion.theta[:, : K + 1, :, None]], axis=-1
@@ -103,7 +118,7 @@ class Objective:
             motion.moving()[:, :K],
             np.minimum(motion.arrival, K),
             self.P0,
-            self.config,
+            self.config if config is None else config,
             before=True,
         )
 
@@ -118,6 +133,12 @@ class Objective:
             w = np.clip(steps - (motion.arrival - 1), 0.0, 1.0)
             w = np.where(motion.arrival > 0, w, 1.0)
             smooth = self.rating.score_variances((1 - w) * before + w * at)
+            if self.shaper is not None and self.shaper.range_configs:
+                # the expected cost over a logistic range (shaping.py): mean of the nodes
+                for config in self.shaper.range_configs:
+                    a, b = self._variances(motion, config)
+                    smooth = smooth + self.rating.score_variances((1 - w) * b + w * a)
+                smooth = smooth / (1 + len(self.shaper.range_configs))
         else:
             exact = np.array(
                 [
@@ -128,6 +149,8 @@ class Objective:
             smooth = exact
         with np.errstate(divide="ignore", invalid="ignore"):
             bar = -self.barrier * np.log(np.where(slack > 0, slack, 1.0)).sum(axis=-1)
+        if self.shaper is not None:
+            bar = bar + self.shaper.penalty(motion.positions, motion.steps)
         return np.where(late, np.inf, smooth + bar), exact
 
     # ------------------------------------------------------------------ constraints

@@ -39,9 +39,17 @@ from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, TrajectoryError
 from planner.refine.controls import TurnRatePerturbation
 from planner.refine.objective import Objective
+from planner.refine.shaping import Shaping
 
 #: Step-size ladder of the batched line search, relative to the trial step.
 LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
+#: The refiner's default shaping (:mod:`planner.refine.shaping`; measured in
+#: docs/results/refinement.md): a 50 m obstacle clearance at κ = 1 m/s, the sensing
+#: range smoothed at w = 0.5, both over the first four stages of a refinement
+#: (factors 1, 1, 0.5, 0.25), no separation term (the best plans pass at the minimum
+#: separation).  On a scenario without obstacles or finite ranges (the thesis preset)
+#: it changes nothing.
+DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, range_width=0.5, anneal=(1.0, 1.0, 0.5, 0.25))
 #: Perturbed plans rolled out per call while building a gradient: the clock is read
 #: between calls, so a gradient of many coefficients stops at its deadline (the thesis
 #: preset's 116 differences at the default knots are two calls).
@@ -79,6 +87,10 @@ class RefineParams:
     kick : float
         Size [m] of the random bumps (at the coarsest scale) that restart a converged
         search from a perturbed best plan (:func:`planner.refine.refine_many`).
+    shaping : Shaping
+        Search-only terms of the merit (obstacle clearance, separation, smoothed
+        sensing range; :mod:`planner.refine.shaping`), annealed over the stages of
+        each :class:`MultiScale` and off after them.
     """
 
     knot_times: tuple[float, ...] = (15.0, 7.5, 5.0)
@@ -90,6 +102,7 @@ class RefineParams:
     tolerance: float = 1e-6
     cycle_tolerance: float = 1e-3
     kick: float = 30.0
+    shaping: Shaping = DEFAULT_SHAPING
 
     def __post_init__(self) -> None:
         times = self.knot_times
@@ -108,6 +121,8 @@ class RefineParams:
                 raise ValueError(f"expected {name} as a positive number, got {value!r}")
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"expected {name} as a positive number, got {value!r}")
+        if not isinstance(self.shaping, Shaping):
+            raise ValueError(f"expected shaping as a Shaping, got {self.shaping!r}")
         for name in ("memory", "max_iterations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
@@ -219,6 +234,8 @@ class Descent:
     deadline : float, optional
         A ``time.perf_counter()`` time: the first gradient stops there (the descent
         is then done, its result the input).
+    shaping : Shaping, optional
+        The search-only terms of this descent's merit (default none).
 
     Raises
     ------
@@ -240,6 +257,7 @@ class Descent:
         cost: float | None = None,
         rating: Cost | None = None,
         deadline: float = np.inf,
+        shaping: Shaping | None = None,
     ) -> None:
         self.work = Work(params.max_iterations) if work is None else work
         self.deadline = deadline
@@ -253,7 +271,7 @@ class Descent:
         base = trajectory.planner.removesuffix("+refine")
         self.name = f"{base}+refine" if base else "refine"
         self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
-        self.objective = Objective(scenario, reduce, params.barrier, rating)
+        self.objective = Objective(scenario, reduce, params.barrier, rating, shaping)
         self.rating = self.objective.rating
         self.t0 = time.perf_counter()
         if cost is None:
@@ -461,7 +479,7 @@ class MultiScale:
         self.done = False
         self.descent = Descent(
             trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost,
-            rating, deadline,
+            rating, deadline, params.shaping.at_stage(0),
         )  # fmt: skip
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
@@ -509,6 +527,7 @@ class MultiScale:
             self.descent = Descent(
                 self.result.trajectory, self.scenario, self.params, kt, self.reduce,
                 work=self.work, cost=self.result.cost, rating=self.rating, deadline=deadline,
+                shaping=self.params.shaping.at_stage(self._stage),
             )  # fmt: skip
             self._mark = (0, 0, 0)
             self._absorb()
