@@ -64,6 +64,8 @@ nav:
       - Planners: results/planners.md
       - Refinement and convergence: results/refinement.md
       - "Near-optimal plans: the targets": results/targets.md
+      - "Near-optimal plans: held-out seeds": results/targets_heldout.md
+      - Time limits: results/time_limits.md
       - Teams, beacons and sweeps: results/teams.md
       - Real robots (MRCLAM): results/real_data.md
       - Airplanes, altimeter, vertical manoeuvres: results/air.md

@@ -42,7 +42,7 @@ from planner.refine import (
     prepare,
     refine_many,
 )
-from planner.refine.starts import pass_starts
+from planner.refine.starts import pass_plans
 from planner.registry import PlanResult, checked_result
 from planner.tree.base import extraction_time
 
@@ -62,6 +62,10 @@ EXTRA_STARTS = ("straight",)
 #: Spread-converge-pass plans refined besides them, the best of a grid of shapes
 #: (:func:`planner.refine.starts.pass_starts`; measured in docs/results/refinement.md).
 PASS_STARTS = 1
+#: Spread-converge-pass shapes that only touch obstacles, refined besides them with the
+#: shaping's clearance penalty pushing them out (:func:`planner.refine.refine_many`'s
+#: ``broken``): on obstacles.toml 1 of the 80 grid shapes is valid.
+PASS_BROKEN = 2
 #: Share of the time limit after which the pass starts' pattern search takes no new
 #: round [fraction].
 PASS_SHARE = 0.3
@@ -128,7 +132,10 @@ def plan(
     prepare()
     extraction_time(scenario)  # measured once, before the clock (a tree search keeps it back)
     t0 = time.perf_counter()
-    families = _extra_starts(name, scenario, seed, time_limit, t0 + PASS_SHARE * time_limit)
+    params = params or RefineParams()
+    families, broken = _extra_starts(
+        name, scenario, seed, time_limit, t0 + PASS_SHARE * time_limit, params
+    )
     share = search_share(scenario)
     reserve = min(RESERVE, 0.05 * time_limit)
     # the search may run past its share for a first plan, up to `cap` seconds from t0
@@ -163,7 +170,10 @@ def plan(
             done = (time.perf_counter() - started) / remaining
             progress(share + (1 - share) * min(done, 1.0), message)
 
-    ref = refine_many(plans, scenario, remaining, params, reduce, refine_progress, seed)
+    ref = refine_many(
+        plans, scenario, remaining, params, reduce, refine_progress, seed, broken=broken
+    )
+    plans += broken
     start = next(i for i, p in enumerate(plans) if ref.start is p)
     rmse = np.sqrt(plan_variance(ref.trajectory, scenario))
     info = {k: v for k, v in result.info.items() if k != "path"}
@@ -175,7 +185,8 @@ def plan(
         "time_s": ref.time_s,
         "plans": len(plans),
         # which plan the best refinement started from: 0 the planner's, then its
-        # next-best branches, then the extra starts (EXTRA_STARTS), the valid ones
+        # next-best branches, then the extra starts (EXTRA_STARTS), the valid ones,
+        # then the broken pass shapes repaired (PASS_BROKEN)
         "start": start,
         "start_planner": plans[start].planner,
         "search_solved": found,
@@ -212,13 +223,19 @@ def _search(
 
 
 def _extra_starts(
-    name: str, scenario: Scenario, seed: int, time_limit: float, deadline: float
-) -> list:
+    name: str,
+    scenario: Scenario,
+    seed: int,
+    time_limit: float,
+    deadline: float,
+    params: RefineParams,
+) -> tuple[list, list]:
     """The valid :data:`EXTRA_STARTS` plans and the best spread-converge-pass plans.
 
     The families other than ``name``, then :data:`PASS_STARTS` plans of
-    :func:`planner.refine.starts.pass_starts`, whose pattern search stops at
+    :func:`planner.refine.starts.pass_plans`, whose pattern search stops at
     ``deadline`` (a ``time.perf_counter()`` time); none below :data:`PASS_MIN_BUDGET`.
+    Second, up to :data:`PASS_BROKEN` shapes that only touch obstacles, to repair.
     """
     out = []
     for family in EXTRA_STARTS:
@@ -231,5 +248,8 @@ def _extra_starts(
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
     if time_limit < PASS_MIN_BUDGET:
-        return out
-    return out + pass_starts(scenario, PASS_STARTS, deadline)
+        return out, []
+    valid, broken = pass_plans(
+        scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0)
+    )
+    return out + valid, broken

@@ -7,7 +7,8 @@ the best result is the plan.  The starts are
 1. every trajectory family that is a valid plan of the scenario (``straight``,
    ``sine-inphase``, ``sine-outphase``, ``sine-diff``),
 2. the best :data:`PASS_STARTS` spread-converge-pass plans
-   (:mod:`planner.refine.starts`),
+   (:mod:`planner.refine.starts`), and as many shapes that only touch obstacles,
+   which the refiner's clearance penalty pushes out (``refine_many``'s ``broken``),
 3. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
    searched for ``rrt_time`` seconds (all of them within :data:`SEARCH_SHARE` of
    the budget), and
@@ -32,8 +33,8 @@ from dataclasses import dataclass
 from planner import registry
 from planner.costs import CostSpec, cost_field
 from planner.problem.scenario import Scenario
-from planner.refine import planner_reduce, prepare, rating, refine_many
-from planner.refine.starts import pass_starts
+from planner.refine import RefineParams, planner_reduce, prepare, rating, refine_many
+from planner.refine.starts import pass_plans
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
 from planner.tree.base import extraction_time
 
@@ -122,8 +123,13 @@ def plan_trajopt(
             slowest = max(slowest, time.perf_counter() - t)
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
-    # The best spread-converge-pass plans (pattern search within PASS_SHARE of the budget).
-    starts += pass_starts(scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS)
+    # The best spread-converge-pass plans (pattern search within PASS_SHARE of the budget),
+    # and the best shapes that only touch obstacles, for the refiner to push out.
+    valid, broken = pass_plans(
+        scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS,
+        broken=PASS_STARTS, shaping=RefineParams().shaping.at_stage(0),
+    )  # fmt: skip
+    starts += valid
     # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.
     per_search = min(params.rrt_time, SEARCH_SHARE * time_limit / max(params.rrt_seeds, 1))
     for s in range(params.rrt_seeds):
@@ -152,7 +158,7 @@ def plan_trajopt(
         # Starts refined on the start share; kicks take the rest (refine_many's own phases).
         ref = refine_many(
             starts, scenario, remaining, progress=report, seed=seed,
-            first_share=params.start_share, cost=rated,
+            first_share=params.start_share, cost=rated, broken=broken,
         )  # fmt: skip
         traj, cost, best_start = ref.trajectory, ref.cost, ref.initial_cost
         work = {"iterations": ref.iterations, "rollouts": ref.rollouts}

@@ -114,9 +114,7 @@ def check_workload(scenario: Scenario) -> None:
     raise where.fail("horizon", f"{what}; use a larger dt, fewer vehicles or fewer links")
 
 
-def filter_config(
-    scenario: Scenario, sensors: SensorSuite | None = None
-) -> rollout.FilterConfig:
+def filter_config(scenario: Scenario, sensors: SensorSuite | None = None) -> rollout.FilterConfig:
     """The filter's clock, odometry noise Σu (2N × 2N) and :func:`sensor_suite` for ``scenario``.
 
     Builds a new one (and, without ``sensors``, a new suite); the layers read the

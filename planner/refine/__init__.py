@@ -37,6 +37,7 @@ from planner.refine.optimize import (
     Refinement,
     RefineParams,
     Work,
+    only_obstacles,
     plan_cost,
     plan_problems,
 )
@@ -184,6 +185,7 @@ def refine_many(
     kicks: bool = True,
     first_share: float = 1.0,
     cost: str | Cost = "rollout",
+    broken: Sequence[Trajectory] = (),
 ) -> Refinement:
     """Refine several plans on one budget and return the best refinement.
 
@@ -194,11 +196,19 @@ def refine_many(
     from random coarse bumps on the best plan (:func:`kicked_start`), keeping any
     better result (basin hopping).  The result is never worse than the best input
     by ``cost`` (as :func:`refine`); ``history`` holds ``(s, m)`` improvements of the best.
+
+    ``broken`` are plans that break the scenario only by touching obstacles
+    (e.g. spread-pass shapes through an obstacle; :func:`~planner.refine.optimize.only_obstacles`):
+    each is refined in turn with the others, pushed out by the shaping's clearance
+    penalty (``params.shaping``; :class:`~planner.refine.optimize.MultiScale` ``repair``),
+    and competes once it is valid; one that stays broken is never the result.  At
+    least one of ``trajectories`` must be valid.
     """
     if isinstance(time_limit, bool) or not (np.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"expected time_limit as a positive number [s], got {time_limit!r}")
     if not trajectories:
         raise ValueError("expected at least one trajectory to refine")
+    broken = [t for t in broken if only_obstacles(t, scenario)]  # the rest cannot be repaired
     params = params or RefineParams()
     check_knot_times(params.knot_times, scenario.dt)
     rng = np.random.default_rng(seed)
@@ -207,28 +217,37 @@ def refine_many(
     start = time.perf_counter()
     # Best input first (stable): if the budget ends early, the best has been refined.
     rated = rating(cost, scenario, reduce)
-    costs = [rated.evaluate(t) for t in trajectories]
+    plans = [*trajectories, *broken]
+    repair = [False] * len(trajectories) + [True] * len(broken)
+    costs = [rated.evaluate(t) for t in plans]  # a broken plan by the cost it would have
     order = np.argsort(costs, kind="stable")
     work = Work(params.max_iterations)  # one cap over every plan, scale and kick
     end = start + time_limit
     runs: list[MultiScale] = []
-    share = FIRST_ROUND_SHARE * first_share * time_limit / len(trajectories)
+    share = FIRST_ROUND_SHARE * first_share * time_limit / len(plans)
     for i, j in enumerate(order):
-        if runs and time.perf_counter() >= end:
+        if any(np.isfinite(r.cost) for r in runs) and time.perf_counter() >= end:
             break
         deadline = min(end, start + share * (i + 1))
         run = MultiScale(
-            trajectories[j], scenario, params, reduce, work=work, cost=costs[j], rating=rated,
-            deadline=deadline,
+            plans[j], scenario, params, reduce, work=work, cost=costs[j], rating=rated,
+            deadline=deadline, repair=repair[j],
         )  # fmt: skip
         runs.append(run)
         run.run(deadline, progress)
     # The best after the first round continues alone until it converges: weaker plans
     # continued gained little (thesis, seed 1: 13.62 -> 13.35 m in 1.2 s, the best 10.61 m).
-    best = min(runs, key=lambda r: r.cost)
+    valid = [r for r in runs if np.isfinite(r.cost)]
+    if not valid:  # only broken plans got a turn (no time): the best valid input as it is
+        run = MultiScale(
+            trajectories[int(np.argmin(costs[: len(trajectories)]))], scenario, params, reduce,
+            work=Work(1), rating=rated,
+        )  # fmt: skip
+        valid = [run]
+    best = min(valid, key=lambda r: r.cost)
     best.run(min(end, start + first_share * time_limit), progress)
     result = best.result
-    initial = min(r.result.initial_cost for r in runs)
+    initial = min(r.result.initial_cost for r in valid)
     history = [(best.t0 - start + t, c) for t, c in result.history]
     iterations = sum(r.result.iterations for r in runs)
     rollouts = sum(r.result.rollouts for r in runs)

@@ -35,6 +35,7 @@ import numpy as np
 
 from planner.costs.base import Cost
 from planner.costs.rollout import RolloutCost
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, TrajectoryError
 from planner.refine.controls import TurnRatePerturbation
@@ -44,12 +45,15 @@ from planner.refine.shaping import Shaping
 #: Step-size ladder of the batched line search, relative to the trial step.
 LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
 #: The refiner's default shaping (:mod:`planner.refine.shaping`; measured in
-#: docs/results/refinement.md): a 50 m obstacle clearance at κ = 1 m/s, the sensing
-#: range smoothed at w = 0.5, both over the first four stages of a refinement
-#: (factors 1, 1, 0.5, 0.25), no separation term (the best plans pass at the minimum
-#: separation).  On a scenario without obstacles or finite ranges (the thesis preset)
-#: it changes nothing.
-DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, range_width=0.5, anneal=(1.0, 1.0, 0.5, 0.25))
+#: docs/results/refinement.md): a 50 m obstacle clearance at κ = 1 m/s over the first
+#: four stages of a refinement (factors 1, 1, 0.5, 0.25).  No separation term (the best
+#: plans pass at the minimum separation; measured worse), and no range smoothing: from
+#: straight lines on limited_range.toml it halves the gap (100 iterations: 13.70 →
+#: 10.23 m), but the pipeline's spread-pass start is already in range and the
+#: quadrature's three rollouts per plan cost more than it gains (10 s, loaded machine:
+#: limited_range 9.485 → 9.518 m, team_beacon 2.80 → 2.89 m); ``Shaping(range_width=0.5)``
+#: turns it on.  On a scenario without obstacles it changes nothing.
+DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, anneal=(1.0, 1.0, 0.5, 0.25))
 #: Perturbed plans rolled out per call while building a gradient: the clock is read
 #: between calls, so a gradient of many coefficients stops at its deadline (the thesis
 #: preset's 116 differences at the default knots are two calls).
@@ -174,6 +178,17 @@ def plan_cost(trajectory: Trajectory, scenario: Scenario, reduce: str = "mean") 
     return RolloutCost(scenario, reduce=reduce).evaluate(trajectory)
 
 
+def only_obstacles(trajectory: Trajectory, scenario: Scenario) -> bool:
+    """The plan breaks the scenario, and only by touching obstacles (a plan to repair).
+
+    Every other rule holds: workspace, separation, limits, goal disks, deadline.
+    """
+    problems = plan_problems(trajectory, scenario)
+    broken = derive(scenario).free.violations(trajectory.joint_positions())
+    kinds = {v.kind for v in broken}
+    return bool(problems) and kinds == {"obstacle"} and len(problems) == len(broken)
+
+
 def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
     """Why a plan is not acceptable: violations, goal disks missed, a missed deadline.
 
@@ -236,6 +251,12 @@ class Descent:
         is then done, its result the input).
     shaping : Shaping, optional
         The search-only terms of this descent's merit (default none).
+    repair : bool
+        ``trajectory`` may break the scenario by touching obstacles
+        (:func:`only_obstacles`): the descent then takes infeasible steps while its
+        iterate is infeasible, steered by the shaping's clearance penalty (which must
+        be on), and keeps the first feasible plan it reaches and any better; until then
+        its result's cost is ``inf`` (and its trajectory the broken input).
 
     Raises
     ------
@@ -258,11 +279,15 @@ class Descent:
         rating: Cost | None = None,
         deadline: float = np.inf,
         shaping: Shaping | None = None,
+        repair: bool = False,
     ) -> None:
         self.work = Work(params.max_iterations) if work is None else work
         self.deadline = deadline
         problems = plan_problems(trajectory, scenario)
-        if problems:
+        pushes = shaping is not None and shaping.clearance > 0 and shaping.weight > 0
+        #: The iterate breaks the scenario (a repair under way).
+        self.outside = bool(problems) and repair and pushes and only_obstacles(trajectory, scenario)
+        if problems and not self.outside:
             raise TrajectoryError(
                 f"refine needs a valid plan, {trajectory.planner or 'the input'} is not: "
                 + "; ".join(problems)
@@ -274,7 +299,9 @@ class Descent:
         self.objective = Objective(scenario, reduce, params.barrier, rating, shaping)
         self.rating = self.objective.rating
         self.t0 = time.perf_counter()
-        if cost is None:
+        if self.outside:
+            cost = np.inf  # a broken plan is no result: any valid plan is better
+        elif cost is None:
             cost = self.rating.evaluate(trajectory)
         self.result = Refinement(trajectory, cost, cost, rollouts=1, start=trajectory)
         self.c = np.zeros(self.space.size) if initial is None else np.array(initial, dtype=float)
@@ -303,6 +330,10 @@ class Descent:
     def cost(self) -> float:
         """Exact cost of the best plan so far [m]."""
         return self.result.cost
+
+    def current(self) -> Trajectory:
+        """The plan of the current iterate (valid or not)."""
+        return self.space.motion(self.c[None]).trajectory(0, self.space.dt, self.name)
 
     # ------------------------------------------------------------------ pieces
     def _gradient(self, c: np.ndarray) -> np.ndarray | None:
@@ -391,13 +422,14 @@ class Descent:
         M, exact = self.objective.merit(motion)
         feasible = self.objective.feasible(motion)
         self.result.rollouts += len(trial)
-        ok = feasible & (M < self.f)
+        ok = (feasible | self.outside) & (M < self.f)  # a repair may pass through obstacles
         if not ok.any():
             return False
         j = int(np.argmin(np.where(ok, M, np.inf)))
         for i in np.argsort(np.where(feasible, exact, np.inf))[:1]:
             self._offer(motion, exact, feasible, int(i))
         c_new, f_new = trial[j], float(M[j])
+        self.outside = self.outside and not bool(feasible[j])
         g_new = self._gradient(c_new)
         if g_new is None:  # out of time: the step is taken, its gradient owed (step())
             self.s_list.clear(), self.y_list.clear()
@@ -456,6 +488,10 @@ class MultiScale:
         The cost minimised (default: the rollout cost with ``reduce``).
     deadline : float, optional
         A ``time.perf_counter()`` time the first descent's gradient stops at.
+    repair : bool
+        ``trajectory`` may touch obstacles (:class:`Descent`): each stage continues
+        from the last iterate until one is valid; a plan still broken when the
+        shaping's clearance is annealed away is given up (cost ``inf``).
     """
 
     def __init__(
@@ -469,6 +505,7 @@ class MultiScale:
         cost: float | None = None,
         rating: Cost | None = None,
         deadline: float = np.inf,
+        repair: bool = False,
     ) -> None:
         self.scenario, self.params, self.reduce = scenario, params, reduce
         self.rating = rating
@@ -479,7 +516,7 @@ class MultiScale:
         self.done = False
         self.descent = Descent(
             trajectory, scenario, params, params.knot_times[0], reduce, initial, self.work, cost,
-            rating, deadline, params.shaping.at_stage(0),
+            rating, deadline, params.shaping.at_stage(0), repair,
         )  # fmt: skip
         r = self.descent.result
         self.result = Refinement(r.trajectory, r.initial_cost, r.cost, start=trajectory)
@@ -515,7 +552,8 @@ class MultiScale:
             if not self.descent.done:
                 break  # out of time
             self._stage += 1
-            if self._stage % len(times) == 0:  # a cycle ended: did it pay?
+            broken = not np.isfinite(self.result.cost)  # a repair that has not got out
+            if self._stage % len(times) == 0 and not broken:  # a cycle ended: did it pay?
                 gain = self._cycle_start - self.result.cost
                 if gain <= self.params.cycle_tolerance * self._cycle_start:
                     self.done = True
@@ -524,11 +562,17 @@ class MultiScale:
             if time.perf_counter() >= deadline:
                 break
             kt = times[self._stage % len(times)]
-            self.descent = Descent(
-                self.result.trajectory, self.scenario, self.params, kt, self.reduce,
-                work=self.work, cost=self.result.cost, rating=self.rating, deadline=deadline,
-                shaping=self.params.shaping.at_stage(self._stage),
-            )  # fmt: skip
+            base = self.descent.current() if broken else self.result.trajectory
+            try:
+                self.descent = Descent(
+                    base, self.scenario, self.params, kt, self.reduce, work=self.work,
+                    cost=None if broken else self.result.cost, rating=self.rating,
+                    deadline=deadline, shaping=self.params.shaping.at_stage(self._stage),
+                    repair=broken,
+                )  # fmt: skip
+            except TrajectoryError:  # still broken and nothing left to push it out
+                self.done = True
+                break
             self._mark = (0, 0, 0)
             self._absorb()
         self.result.time_s = time.perf_counter() - self.t0

@@ -12,16 +12,21 @@ then :meth:`~planner.problem.trajectory.Trajectory.violations`).
 
 **Clearance.**  With ``d_ik`` the signed distance [m] of vehicle i's sample k to
 the nearest obstacle (positive outside; shapely's distance to the polygon, or
-minus the distance to its boundary inside) and ``m`` the margin, a penalty that
+minus the distance to its boundary inside; the boundary distance is the least
+point-to-edge distance, the inside test shapely's) and ``m`` the margin, a penalty that
 is zero beyond the margin, quadratic inside it and continuous in value and slope::
 
-    B_obs = κ Σ_i Σ_k Δt_s · max(0, 1 − d_ik / m)²            [m]
+    B_obs = κ Σ_i Σ_k Δt_s · [max(0, 1 − d_ik/m)² + β max(0, (δ − d_ik)/m)]     [m]
 
-with ``κ`` [m/s] the weight and the samples taken every ``Δt_s`` =
-:data:`STRIDE_S` seconds.  **Separation** is the same on ``d − d_min`` of every
-pair (``d_min`` the scenario's ``min_separation``), with its own margin.
-Both are finite inside the obstacle, so the same term also pushes an infeasible
-plan out (it is not an interior barrier).
+with ``κ`` [m/s] the weight and ``Δt_s`` the step of the samples summed (every
+sample of the clock by default, :data:`STRIDE_S`).  **Separation** is the same
+on ``d − d_min`` of every pair (``d_min`` the scenario's ``min_separation``), with
+its own margin.
+The second term, β = :data:`INSIDE_WEIGHT` and δ = :data:`INSIDE_OFFSET` = 1 m, is
+zero on every sample more than δ outside: it is an exact penalty that pushes a
+plan found inside an obstacle out (a
+repair, :class:`planner.refine.optimize.Descent` ``repair``); both are finite
+there (this is no interior barrier).
 
 **Sensing range, smoothed.**  A row is measured while the line of sight is at
 most ``R``; the rollout gates it hard.  The merit instead takes the expected
@@ -58,8 +63,18 @@ from estimation.sensors import SensorSuite
 from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 
-#: Spacing of the samples the clearance and separation penalties are summed over [s].
-STRIDE_S = 0.5
+#: Spacing of the samples the clearance and separation penalties are summed over [s]:
+#: every sample of the scenario's clock, as the checks (a coarser sum let a repair settle
+#: with samples between the summed ones inside an obstacle).
+STRIDE_S = 0.0
+#: Weight β of the exact penalty inside an obstacle (or closer than ``min_separation``),
+#: relative to the margin term: the quadratic term alone has a slope of only 2κ/m at
+#: the boundary, where a repair settled a few samples inside (measured: straight lines
+#: through obstacles.toml's blocks stalled 3 samples in).
+INSIDE_WEIGHT = 100.0
+#: Distance outside the boundary [m] from which the exact penalty starts (a sample on
+#: the boundary touches the obstacle: the exact penalty's minimum must lie outside it).
+INSIDE_OFFSET = 1.0
 #: The logistic's sextiles (equal-weight quadrature nodes of ``J_w``).
 RANGE_NODES = (-math.log(5.0), 0.0, math.log(5.0))
 
@@ -150,7 +165,10 @@ class Shaper:
         self.stride = max(1, int(round(STRIDE_S / self.dt)))
         self.min_separation = float(scenario.min_separation)
         self._polygons = [shapely.Polygon(q) for q in scenario.obstacles]
-        self._boundaries = [shapely.boundary(p) for p in self._polygons]
+        for p in self._polygons:
+            shapely.prepare(p)
+        # each obstacle's closed ring of vertices, (E + 1, 2)
+        self._rings = [np.asarray(p.exterior.coords, dtype=float)[:, :2] for p in self._polygons]
         self._boxes = [np.asarray(p.bounds) for p in self._polygons]
         # a range no two points of the workspace are apart (the presets' 1e9 m) is no limit
         (x0, x1), (y0, y1) = scenario.workspace
@@ -193,7 +211,9 @@ class Shaper:
         weight = s.weight * self.stride * self.dt
         if self.obstacles:
             d = self.signed_distance(p)  # (b, S, N)
-            out += weight * (live[..., None] * _hinge(d, s.clearance)).sum(axis=(1, 2))
+            bi, si, _ = np.nonzero(d < s.clearance)  # the samples the penalty sees
+            terms = _hinge(d[bi, si, _], s.clearance) * live[bi, si]
+            out += weight * np.bincount(bi, weights=terms, minlength=b)
         if self.pairs:
             n = p.shape[2]
             gaps = [
@@ -214,8 +234,8 @@ class Shaper:
         m = self.shaping.clearance
         flat = xy.reshape(-1, 2)
         out = np.full(len(flat), m)
-        for poly, edge, (x0, y0, x1, y1) in zip(
-            self._polygons, self._boundaries, self._boxes, strict=True
+        for poly, ring, (x0, y0, x1, y1) in zip(
+            self._polygons, self._rings, self._boxes, strict=True
         ):
             near = (
                 (flat[:, 0] > x0 - m) & (flat[:, 0] < x1 + m)
@@ -224,16 +244,35 @@ class Shaper:
             idx = np.flatnonzero(near)
             if not len(idx):
                 continue
-            pts = shapely.points(flat[idx])
-            d = shapely.distance(edge, pts)
+            d = _ring_distance(flat[idx], ring)
             inside = shapely.intersects_xy(poly, flat[idx, 0], flat[idx, 1])
             out[idx] = np.minimum(out[idx], np.where(inside, -d, d))
         return out.reshape(xy.shape[:-1])
 
 
+def _ring_distance(xy: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """Distance of points ``(M, 2)`` to a polygon's boundary, a closed ring ``(E + 1, 2)`` [m].
+
+    The least point-to-segment distance over the edges ``a → b``:
+    ``‖p − a − t (b − a)‖``, ``t = clip((p − a)·(b − a) / ‖b − a‖², 0, 1)``.
+    """
+    a, ab = ring[:-1], np.diff(ring, axis=0)  # (E, 2)
+    ap = xy[:, None, :] - a[None]  # (M, E, 2)
+    t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
+    gap = ap - t[..., None] * ab
+    return np.sqrt((gap * gap).sum(-1)).min(axis=1)
+
+
 def _hinge(d: np.ndarray, margin: float) -> np.ndarray:
-    """``max(0, 1 − d/margin)²``: zero beyond the margin, C¹ at it, finite inside."""
-    return np.square(np.maximum(0.0, 1.0 - d / margin))
+    """``max(0, 1 − d/m)² + β max(0, (δ − d)/m)``: zero beyond the margin ``m``, C¹ at it.
+
+    The second term (β = :data:`INSIDE_WEIGHT`, δ = :data:`INSIDE_OFFSET`) is an exact (L1)
+    penalty, steep enough to push a repair out; it is zero on every sample more than δ
+    outside, and its minimum lies δ outside (at the boundary a sample still touches).
+    """
+    u = d / margin
+    exact = INSIDE_WEIGHT * np.maximum(0.0, (INSIDE_OFFSET - d) / margin)
+    return np.square(np.maximum(0.0, 1.0 - u)) + exact
 
 
 __all__ = ["RANGE_NODES", "STRIDE_S", "Shaper", "Shaping", "scaled_suite"]

@@ -1,8 +1,8 @@
 """Spread-converge-pass starts: the shape of the best plans known, as a grid of starts.
 
 The best plans of the thesis preset and its obstacle and limited-range variants
-share one shape (issue 19, found by exact-derivative optimisation from many
-starts): the vehicles turn away from each other at once, spread far apart, fly
+share one shape (found by exact-derivative optimisation of the covariance
+rollout from many starts): the vehicles turn away from each other at once, spread far apart, fly
 nearly straight converging legs, pass each other once, close, late in the leg,
 and reach their disks at the deadline.  A local refiner started from straight
 lines does not find it (the straight start is a saddle of the predicted error).
@@ -44,10 +44,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.refine.controls import Motion, fly
 from planner.refine.objective import Objective
+from planner.refine.shaping import Shaper, Shaping
 
 #: Name recorded in the starts' trajectories (``plan_info.refine.start_planner``).
 NAME = "spread-pass"
@@ -166,6 +168,22 @@ def pass_starts(
 ) -> list[Trajectory]:
     """The ``count`` best valid spread-converge-pass plans of ``scenario``, best first.
 
+    :func:`pass_plans` without the broken ones.
+    """
+    return pass_plans(scenario, count, deadline, rounds, objective)[0]
+
+
+def pass_plans(
+    scenario: Scenario,
+    count: int = 1,
+    deadline: float = np.inf,
+    rounds: int = PATTERN_ROUNDS,
+    objective: Objective | None = None,
+    broken: int = 0,
+    shaping: Shaping | None = None,
+) -> tuple[list[Trajectory], list[Trajectory]]:
+    """The ``count`` best valid spread-converge-pass plans, and ``broken`` best broken ones.
+
     Rates every shape of :func:`shape_grid` in one batch by ``objective``'s exact
     cost (default: the predicted final error,
     :class:`~planner.refine.objective.Objective`), then moves the best by a
@@ -174,18 +192,30 @@ def pass_starts(
     time).  May
     return fewer (none when every shape breaks the scenario or the team is not
     all unicycles).
+
+    The broken plans are grid shapes that break the scenario only by touching
+    obstacles (every other rule holds; :func:`~planner.refine.optimize.only_obstacles`),
+    best first by their exact cost plus the clearance penalty of ``shaping``
+    (:class:`~planner.refine.shaping.Shaper`; shallow crossings first): starts for
+    :func:`planner.refine.refine_many`'s ``broken``, which pushes them out.
     """
-    from planner.refine.optimize import plan_problems
+    from planner.refine.optimize import only_obstacles, plan_problems
 
     if any(len(v.start) != 3 for v in scenario.vehicles):
-        return []  # the steering is the unicycle's
+        return [], []  # the steering is the unicycle's
     if time.perf_counter() >= deadline:
-        return []  # no time for the grid
+        return [], []  # no time for the grid
     objective = Objective(scenario) if objective is None else objective
     shapes = shape_grid(scenario)
     motion, costs = _rate(scenario, shapes, objective)
+    repairs = []
+    if broken > 0 and shaping is not None and scenario.obstacles:
+        for j in _broken(scenario, motion, costs, objective, shaping)[: 2 * broken]:
+            traj = motion.trajectory(int(j), float(scenario.dt), NAME + "-repair")
+            if len(repairs) < broken and only_obstacles(traj, scenario):
+                repairs.append(traj)
     if not np.isfinite(costs).any():
-        return []
+        return [], repairs
     step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
     for _ in range(rounds):
         if time.perf_counter() >= deadline:
@@ -204,7 +234,26 @@ def pass_starts(
         traj = motion.trajectory(int(j), float(scenario.dt), NAME)
         if not plan_problems(traj, scenario):
             out.append(traj)
-    return out
+    return out, repairs
+
+
+def _broken(
+    scenario: Scenario, motion: Motion, costs: np.ndarray, objective: Objective, shaping: Shaping
+) -> np.ndarray:
+    """Shapes that only touch obstacles, best first by exact cost + clearance penalty."""
+    free = derive(scenario).free
+    K = scenario.horizon_steps
+    p = motion.positions
+    ok = ~np.isfinite(costs) & motion.reached.all(axis=-1) & (motion.steps <= K)
+    ok &= free.in_workspace(p).all(axis=(1, 2))
+    ok &= (free.separations(p) >= free.min_separation).all(axis=(1, 2))
+    idx = np.flatnonzero(ok)
+    if not len(idx):
+        return idx
+    sub = _select(motion, idx)
+    exact = objective.merit(sub)[1]
+    penalty = Shaper(scenario, shaping).penalty(sub.positions, sub.steps)
+    return idx[np.argsort(exact + penalty, kind="stable")]
 
 
 def _leg(scenario: Scenario) -> float:
@@ -255,4 +304,4 @@ def _select(motion: Motion, index: np.ndarray) -> Motion:
     return Motion(**{f: getattr(motion, f)[index] for f in Motion.__dataclass_fields__})
 
 
-__all__ = ["NAME", "PassShape", "pass_motion", "pass_starts", "shape_grid"]
+__all__ = ["NAME", "PassShape", "pass_motion", "pass_plans", "pass_starts", "shape_grid"]

@@ -6,13 +6,17 @@
 * the smoothed range's middle node is the true suite, the others scale every finite
   range and nothing else;
 * shaping changes the merit only: the exact cost of every plan is the same with it;
-* the default shaping is inactive on the thesis preset (its numbers cannot move) and
-  active on the obstacle and limited-range scenarios;
+* the default shaping is inactive on the thesis preset and without obstacles (their
+  numbers cannot move) and active on the obstacle scenario;
 * a refinement with shaping, bounded by iterations, is never worse and valid;
+* a plan that only touches obstacles is refused unless repaired; a repair pushes a
+  spread-pass shape through a block's edge out to a valid plan, and a broken plan
+  (straight lines through both blocks, too deep for 6 iterations) is never the result;
 * bad parameters, one clear error each.
 """
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -20,11 +24,21 @@ import pytest
 from planner import registry
 from planner.problem.derived import derive
 from planner.problem.scenario import load_scenario
-from planner.refine import RefineParams, plan_cost, plan_problems, refine_many
+from planner.problem.trajectory import TrajectoryError
+from planner.refine import Descent, MultiScale, RefineParams, plan_cost, plan_problems, refine_many
 from planner.refine.controls import TurnRatePerturbation
 from planner.refine.objective import Objective
-from planner.refine.optimize import DEFAULT_SHAPING
-from planner.refine.shaping import RANGE_NODES, Shaper, Shaping, _hinge, scaled_suite
+from planner.refine.optimize import DEFAULT_SHAPING, only_obstacles
+from planner.refine.shaping import (
+    INSIDE_OFFSET,
+    INSIDE_WEIGHT,
+    RANGE_NODES,
+    Shaper,
+    Shaping,
+    _hinge,
+    scaled_suite,
+)
+from planner.refine.starts import pass_plans
 
 OBSTACLES = "examples/scenarios/obstacles.toml"
 LIMITED = "examples/scenarios/limited_range.toml"
@@ -61,7 +75,9 @@ def test_the_hinge_is_zero_beyond_the_margin_and_c1_at_it():
     h = 1e-6
     slope_in = (_hinge(np.array([m]), m) - _hinge(np.array([m - h]), m)) / h
     assert abs(slope_in[0]) < 1e-6  # slope 2(1 − d/m)/m → 0 at the margin
-    assert _hinge(np.array([-m]), m)[0] == pytest.approx(4.0)  # finite inside: (1 + 1)²
+    # finite inside: (1 + 1)² + β (m + δ)/m
+    want = 4.0 + INSIDE_WEIGHT * (m + INSIDE_OFFSET) / m
+    assert _hinge(np.array([-m]), m)[0] == pytest.approx(want)
 
 
 def test_the_penalty_counts_samples_inside_the_margin_only():
@@ -116,12 +132,13 @@ def test_the_range_quadrature_is_the_logistic_sextiles_around_the_true_range():
     np.testing.assert_allclose(ranges, [R * (1 - 0.2 * np.log(5)), R * (1 + 0.2 * np.log(5))])
 
 
-def test_the_default_shaping_leaves_the_thesis_preset_alone_and_shapes_the_others():
+def test_the_default_shaping_shapes_only_a_scenario_with_obstacles():
     assert not Shaper(load_scenario("thesis"), DEFAULT_SHAPING).active  # 1e9 m range, no obstacles
     obstacles = Shaper(load_scenario(OBSTACLES), DEFAULT_SHAPING)
     assert obstacles.obstacles and not obstacles.range_configs
     limited = Shaper(load_scenario(LIMITED), DEFAULT_SHAPING)
-    assert len(limited.range_configs) == 2 and not limited.obstacles
+    assert not limited.active  # range smoothing is an option (off by default)
+    assert len(Shaper(load_scenario(LIMITED), Shaping(range_width=0.5)).range_configs) == 2
     assert DEFAULT_SHAPING.at_stage(len(DEFAULT_SHAPING.anneal)).active is False
 
 
@@ -169,3 +186,50 @@ def test_refine_params_take_only_a_shaping():
     with pytest.raises(ValueError, match="shaping"):
         RefineParams(shaping={"clearance": 50.0})
     assert dataclasses.replace(RefineParams(), shaping=Shaping()).shaping == Shaping()
+
+
+# ------------------------------------------------------------------ repair of broken plans
+
+
+def broken_straight():
+    """The obstacle scenario and straight lines through both of its blocks (only that broken)."""
+    sc = load_scenario(OBSTACLES)
+    same_legs = dataclasses.replace(sc, obstacles=(), obstacle_heights=())
+    return sc, registry.get("straight")(same_legs, seed=1, time_limit=1).trajectory
+
+
+def test_only_obstacles_tells_a_plan_that_only_touches_obstacles():
+    sc, straight = broken_straight()
+    assert only_obstacles(straight, sc)
+    assert not only_obstacles(straight, dataclasses.replace(sc, obstacles=(), obstacle_heights=()))
+    tight = dataclasses.replace(sc, min_separation=400.0)  # 300 m apart: separation broken too
+    assert not only_obstacles(straight, tight)
+
+
+def test_a_broken_plan_is_refused_unless_repaired_with_a_clearance_penalty():
+    sc, straight = broken_straight()
+    params = RefineParams()
+    with pytest.raises(TrajectoryError, match="obstacle"):
+        Descent(straight, sc, params, 15.0)
+    with pytest.raises(TrajectoryError, match="obstacle"):
+        Descent(straight, sc, params, 15.0, shaping=Shaping(), repair=True)  # nothing pushes
+    d = Descent(straight, sc, params, 15.0, shaping=Shaping(clearance=50.0), repair=True)
+    assert d.outside and d.cost == np.inf
+
+
+def test_a_repaired_plan_is_valid_and_a_broken_one_is_never_the_result():
+    sc, straight = broken_straight()
+    params = RefineParams(max_iterations=6, shaping=Shaping(clearance=50.0, weight=1.0))
+    (valid,), (shape,) = pass_plans(sc, 1, broken=1, shaping=params.shaping)
+    assert only_obstacles(shape, sc) and shape.planner == "spread-pass-repair"
+    # straight lines through the middle of both blocks do not get out in 6 iterations
+    out = refine_many([valid], sc, 120.0, params, kicks=False, broken=[straight])
+    assert plan_problems(out.trajectory, sc) == []
+    assert out.cost <= plan_cost(valid, sc) + 1e-12
+    assert out.cost == pytest.approx(plan_cost(out.trajectory, sc), rel=1e-9)
+    # a pass shape through a block's edge: pushed out by the clearance term, then valid
+    run = MultiScale(shape, sc, dataclasses.replace(params, max_iterations=15), repair=True)
+    run.run(time.perf_counter() + 120.0)
+    assert np.isfinite(run.cost)
+    assert plan_problems(run.result.trajectory, sc) == []
+    assert run.cost == pytest.approx(plan_cost(run.result.trajectory, sc), rel=1e-9)
