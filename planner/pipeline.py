@@ -64,8 +64,11 @@ EXTRA_STARTS = ("straight",)
 PASS_STARTS = 1
 #: Spread-converge-pass shapes that only touch obstacles, refined besides them with the
 #: shaping's clearance penalty pushing them out (:func:`planner.refine.refine_many`'s
-#: ``broken``): on obstacles.toml 1 of the 80 grid shapes is valid.
-PASS_BROKEN = 2
+#: ``broken``; ``trajopt`` refines three).  None in the pipeline: on obstacles.toml (1 of
+#: the 80 grid shapes valid) a repaired shape reaches 9.21 m in 40 iterations, but at
+#: 10 s on a loaded machine their shares cost the other starts more than they gave
+#: (median of seeds 1, 3, 4: 10.12 m with two, 9.88 m without).
+PASS_BROKEN = 0
 #: Share of the time limit after which the pass starts' pattern search takes no new
 #: round [fraction].
 PASS_SHARE = 0.3

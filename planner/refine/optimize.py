@@ -27,6 +27,7 @@ deadline, and kept: the result is never worse than the input, and valid.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -296,6 +297,8 @@ class Descent:
         base = trajectory.planner.removesuffix("+refine")
         self.name = f"{base}+refine" if base else "refine"
         self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
+        if self.outside:  # a repair sums its penalty on every sample, as the checks
+            shaping = dataclasses.replace(shaping, stride=0.0)
         self.objective = Objective(scenario, reduce, params.barrier, rating, shaping)
         self.rating = self.objective.rating
         self.t0 = time.perf_counter()

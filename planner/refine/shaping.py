@@ -18,10 +18,10 @@ is zero beyond the margin, quadratic inside it and continuous in value and slope
 
     B_obs = κ Σ_i Σ_k Δt_s · [max(0, 1 − d_ik/m)² + β max(0, (δ − d_ik)/m)]     [m]
 
-with ``κ`` [m/s] the weight and ``Δt_s`` the step of the samples summed (every
-sample of the clock by default, :data:`STRIDE_S`).  **Separation** is the same
-on ``d − d_min`` of every pair (``d_min`` the scenario's ``min_separation``), with
-its own margin.
+with ``κ`` [m/s] the weight and ``Δt_s`` the step of the samples summed
+(:attr:`Shaping.stride`, 0.5 s by default; every sample of the clock in a
+repair).  **Separation** is the same on ``d − d_min`` of every pair (``d_min`` the
+scenario's ``min_separation``), with its own margin.
 The second term, β = :data:`INSIDE_WEIGHT` and δ = :data:`INSIDE_OFFSET` = 1 m, is
 zero on every sample more than δ outside: it is an exact penalty that pushes a
 plan found inside an obstacle out (a
@@ -63,10 +63,10 @@ from estimation.sensors import SensorSuite
 from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 
-#: Spacing of the samples the clearance and separation penalties are summed over [s]:
-#: every sample of the scenario's clock, as the checks (a coarser sum let a repair settle
-#: with samples between the summed ones inside an obstacle).
-STRIDE_S = 0.0
+#: Default spacing of the samples the clearance and separation penalties are summed
+#: over [s] (a repair sums every sample, as the checks: at 0.5 s it settled with
+#: samples between the summed ones inside an obstacle).
+STRIDE_S = 0.5
 #: Weight β of the exact penalty inside an obstacle (or closer than ``min_separation``),
 #: relative to the margin term: the quadratic term alone has a slope of only 2κ/m at
 #: the boundary, where a repair settled a few samples inside (measured: straight lines
@@ -106,6 +106,9 @@ class Shaping:
     anneal : tuple of float
         Factor on ``weight`` and ``range_width`` at each stage of a refinement; later
         stages have none (the true merit).
+    stride : float
+        Spacing of the samples the penalties sum [s] (at most one step apart: every
+        sample); the refiner sums every sample while it repairs a broken plan.
     """
 
     clearance: float = 0.0
@@ -113,9 +116,10 @@ class Shaping:
     weight: float = 1.0
     range_width: float = 0.0
     anneal: tuple[float, ...] = (1.0, 0.5)
+    stride: float = STRIDE_S
 
     def __post_init__(self) -> None:
-        for name in ("clearance", "separation", "weight", "range_width"):
+        for name in ("clearance", "separation", "weight", "range_width", "stride"):
             object.__setattr__(self, name, _check(name, getattr(self, name)))
         a = self.anneal
         if isinstance(a, str) or not hasattr(a, "__len__"):
@@ -162,7 +166,7 @@ class Shaper:
         self.shaping = shaping
         d = derive(scenario)
         self.dt = float(scenario.dt)
-        self.stride = max(1, int(round(STRIDE_S / self.dt)))
+        self.stride = max(1, int(round(shaping.stride / self.dt)))
         self.min_separation = float(scenario.min_separation)
         self._polygons = [shapely.Polygon(q) for q in scenario.obstacles]
         for p in self._polygons:
