@@ -153,11 +153,13 @@ def kicked_start(
     params: RefineParams,
     rng: np.random.Generator,
     size: float | None = None,
+    deadline: float = np.inf,
 ) -> np.ndarray | None:
     """Random coarse-scale bump coefficients [m] that keep ``trajectory`` feasible (or ``None``).
 
     Draws ``N(0, size²)`` per bump at the coarsest knot spacing, halving the size
-    after each infeasible draw, :data:`KICK_TRIES` draws at most.
+    after each infeasible draw, :data:`KICK_TRIES` draws at most, none after
+    ``deadline`` (a ``time.perf_counter()`` time).
     """
     from planner.refine.objective import Objective
 
@@ -167,6 +169,8 @@ def kicked_start(
     objective = Objective(scenario, "mean", params.barrier)
     sigma = params.kick if size is None else size
     for _ in range(KICK_TRIES):
+        if time.perf_counter() >= deadline:
+            return None
         c = rng.normal(0.0, sigma, size=space.size)
         if objective.feasible(space.motion(c[None]))[0]:
             return c
@@ -252,7 +256,10 @@ def refine_many(
     iterations = sum(r.result.iterations for r in runs)
     rollouts = sum(r.result.rollouts for r in runs)
     while kicks and not work.exhausted and time.perf_counter() < end - 2 * best.descent.step_s:
-        c0 = kicked_start(result.trajectory, scenario, params, rng)
+        # a kick's draws and first gradient must fit: no draw after two iterations' time
+        c0 = kicked_start(
+            result.trajectory, scenario, params, rng, deadline=end - 2 * best.descent.step_s
+        )
         if c0 is None:
             break
         kick = MultiScale(
