@@ -365,3 +365,20 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
             updated = True
         if not updated:
             filter_symmetrize(P)
+
+
+@numba.njit(cache=True, parallel=True)
+def fly_run(X, U, dt, team):  # pragma: no cover - numba
+    """Nominal flight of b plans: ``X[r, k+1] = f(X[r, k], U[r, k])``, plans in parallel.
+
+    ``X`` (b, K+1, n) holds each plan's start in ``X[r, 0]`` and receives its
+    states; ``U`` (b, K, q) the commanded controls; every vehicle steps by its
+    model's own ``step`` (the Euler step, e.g. thesis eq. 3.11), no noise.
+    """
+    vmod, soff, coff = team[0], team[1], team[2]
+    K = U.shape[1]
+    for r in numba.prange(X.shape[0]):
+        x = X[r, 0].copy()
+        for k in range(K):
+            _step(x, U[r, k], dt, vmod, soff, coff)
+            X[r, k + 1, :] = x

@@ -83,6 +83,11 @@ class VehicleModel:
     limit_keys : dict of str to float
         Extra keyword arguments of :meth:`ompl_space` (e.g. the airplane's
         ``max_pitch`` [rad]) with their defaults; a scenario sets them by name.
+    steering : tuple of (int, str)
+        The controls a planner may bend, as ``(control offset, kind)``: kind
+        ``"lateral"`` is a heading rate (a sideways offset ``e(t)`` of a path flown at
+        speed ``v`` needs ``e''(t) / v`` of it), ``"vertical"`` a height rate (a
+        vertical offset needs ``e'(t)``).  The first control is always the speed.
 
     Static functions (written once, compiled as they stand)
     -------------------------------------------------------
@@ -106,6 +111,7 @@ class VehicleModel:
     control_entries: ClassVar[tuple[tuple[int, int], ...]]
     noise_keys: ClassVar[tuple[str, ...]]
     limit_keys: ClassVar[dict[str, float]] = {}
+    steering: ClassVar[tuple[tuple[int, str], ...]] = ((1, "lateral"),)
 
     @staticmethod
     def step(x, a, u, c, dt, out) -> None:  # pragma: no cover - interface
@@ -142,6 +148,22 @@ class VehicleModel:
         for r, c in cls.control_entries:
             if not (0 <= r < s and 0 <= c < q):
                 raise ValueError(f"{cls.name}: control entry {(r, c)} outside Γ ({s}×{q})")
+
+    @classmethod
+    def control_limits(
+        cls, v: np.ndarray, max_speed: float, max_turn_rate: float, **limits: float
+    ) -> np.ndarray:
+        """The largest ``|u_j|`` of each control at horizontal speed ``v``: ``v.shape + (q,)``.
+
+        The speed's own bound is ``max_speed`` (it is never negative), the turn
+        rate's ``max_turn_rate`` [rad/s]; a model with more controls overrides this
+        (the airplane's climb rate, ``v sin γ_max``).  ``limits`` are the model's
+        :attr:`limit_keys`.  The one source of the limits every plan is held to.
+        """
+        v = np.asarray(v, dtype=float)
+        return np.stack(
+            [np.full(v.shape, float(max_speed)), np.full(v.shape, float(max_turn_rate))], -1
+        )
 
     @classmethod
     def ompl_space(cls, turning_radius: float, **limits: float):  # pragma: no cover - interface

@@ -84,8 +84,26 @@ class DubinsAirplane(VehicleModel):
     control_entries = ((0, 0), (1, 0), (2, 2), (3, 1))
     noise_keys = ("sigma_speed", "sigma_turn_rate", "sigma_climb_rate")
     limit_keys = {"max_pitch": DEFAULT_MAX_PITCH}
+    steering = ((1, "lateral"), (2, "vertical"))
     step = staticmethod(step)
     jacobian = staticmethod(jacobian)
+
+    @classmethod
+    def control_limits(
+        cls,
+        v: np.ndarray,
+        max_speed: float,
+        max_turn_rate: float,
+        max_pitch: float = DEFAULT_MAX_PITCH,
+    ) -> np.ndarray:
+        """``(max_speed, max_turn_rate, v sin γ_max)`` per sample, shape ``v.shape + (3,)``.
+
+        The climb limit ``|ż| ≤ v sin γ_max`` (module docstring), with ``v`` the
+        horizontal speed [m/s] and ``max_pitch`` γ_max [rad].
+        """
+        v = np.asarray(v, dtype=float)
+        planar = super().control_limits(v, max_speed, max_turn_rate)
+        return np.concatenate([planar, (v * np.sin(max_pitch))[..., None]], axis=-1)
 
     @classmethod
     def ompl_space(cls, turning_radius: float, max_pitch: float = DEFAULT_MAX_PITCH):

@@ -436,6 +436,17 @@ class Scenario:
             [(*v.goal[:2], v.goal[2] if len(v.goal) > 2 else v.altitude) for v in self.vehicles]
         )
 
+    def control_limits(self, i: int, v: np.ndarray) -> np.ndarray:
+        """Vehicle ``i``'s largest ``|u_j|`` per control at horizontal speeds ``v`` [m/s].
+
+        Its model's :meth:`~estimation.models.VehicleModel.control_limits` with the
+        scenario's speed, turn-rate limit and the model's ``limit_keys`` (e.g.
+        ``max_pitch``), shape ``v.shape + (q,)``.
+        """
+        model = models.model_class(self.vehicles[i].model)
+        limits = {k: float(getattr(self, k)) for k in model.limit_keys}
+        return model.control_limits(v, self.speed, self.max_turn_rate, **limits)
+
     def initial_covariance(self) -> np.ndarray:
         """Initial estimate covariance P0, shape (n, n); zeros when the start is known."""
         if self.initial_cov is None:

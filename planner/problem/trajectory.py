@@ -310,9 +310,9 @@ class Trajectory:
                     f"vehicle {i + 1} turn rate {w.max():.4g} rad/s exceeds "
                     f"{scenario.max_turn_rate} rad/s"
                 )
-            if team.has_altitude(i):  # |ż| ≤ v sin γ_max, sample by sample
+            if team.has_altitude(i):  # |ż| ≤ v sin γ_max, sample by sample (the model's limit)
                 climb = np.abs(U[:, coff[i] + 2])
-                limit = v * np.sin(scenario.max_pitch)
+                limit = scenario.control_limits(i, v)[:, 2]
                 over = climb > limit * (1 + LIMIT_RTOL) + 1e-12
                 if over.any():
                     k = int(np.argmax(over))

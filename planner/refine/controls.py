@@ -1,44 +1,53 @@
-"""Turn-rate perturbations of a plan: the refiner's decision variables and their motion.
+"""Control perturbations of a plan: the refiner's decision variables and their motion.
 
-A plan's controls are kept as the *base*: each vehicle's speed ``v_i[k]`` and turn
-rate ``ω̄_i[k]`` on the shared clock, extended past its arrival by flying straight
-on at the scenario speed up to the horizon (so that a perturbed path may take
-longer to reach its goal disk).  The refiner moves the turn rate only, by local
-*lateral bumps*: coefficient ``c_ij`` [m] of vehicle i is the peak sideways offset
-of a cubic B-spline bump ``β_j`` centred at ``(j + 2) T`` with support
-``[jT, (j + 4)T]`` inside the vehicle's planned flight ``[0, t_arrival]``.  A
-sideways offset ``e(t)`` of a path flown at speed ``v`` needs the heading change
-``e'(t)/v`` and the turn rate ``e''(t)/v`` (small angles), so::
+A plan's controls are kept as the *base*: each vehicle's controls on the shared
+clock (its model's, :mod:`estimation.models`: the speed ``v_i[k]``, the turn rate
+``ω̄_i[k]`` and, for an airplane, the climb rate ``ż̄_i[k]``), extended past its
+arrival by flying straight and level on at the scenario speed up to the horizon
+(so that a perturbed path may take longer to reach its goal).  The refiner moves
+each vehicle's *steering* controls (``VehicleModel.steering``), by local bumps:
+coefficient ``c_ij`` [m] of a channel (a vehicle and one steering control) is
+the peak offset of a cubic B-spline bump ``β_j`` centred at ``(j + 2) T`` with
+support ``[jT, (j + 4)T]`` inside the vehicle's planned flight
+``[0, t_arrival]``.  A **lateral** (sideways) offset ``e(t)`` of a path flown at
+speed ``v`` needs the heading change ``e'(t)/v`` and the turn rate ``e''(t)/v``
+(small angles); a **vertical** offset needs the climb rate ``e'(t)``.  So::
 
-    ω_i[k] = clip(ω̄_i[k] + Σ_j c_ij β_j''(t_k) / v, −ω_max, ω_max),   t_k = k dt,
-    β_j(t) = (3/2) B₃((t − jT)/T),   B₃ the uniform cubic B-spline (peak 2/3).
+    ω_i[k] = clip(ω̄_i[k] + Σ_j c_ij β_j''(t_k) / v, −ω_max, ω_max),
+    ż_i[k] = clip(ż̄_i[k] + Σ_j d_ij β_j'(t_k),  −v_i[k] sin γ_max, v_i[k] sin γ_max),
+    β_j(t) = (3/2) B₃((t − jT)/T),   t_k = k dt,   B₃ the uniform cubic B-spline (peak 2/3),
 
-``β_j''`` is piecewise linear, so the turn rate stays continuous.  Because a bump
-starts and ends with zero offset and zero slope, it leaves the heading and the
-end point of a straight segment unchanged to first order: the coefficients are
-well scaled (metres, all alike), and a change of one does not swing the whole
-rest of the path, unlike a perturbation of the turn rate itself, whose effect on
-the end point grows with the time left.  ``c = 0`` is the plan itself (up to the
-arrival rule below); the clip keeps the turn-rate limit at every sample; speeds
-never change, so every speed stays within ``[0, speed]``.
+with the limits from the model (``VehicleModel.control_limits``, through
+:meth:`~planner.problem.scenario.Scenario.control_limits`).  ``β_j''`` is
+piecewise linear, so the turn rate stays continuous; ``β_j'`` piecewise
+quadratic, so the climb rate does too.  Because a bump starts and ends with zero
+offset and zero slope, a lateral bump leaves the heading and the end point of a
+straight segment unchanged to first order, and a vertical one leaves the height
+at its end exactly unchanged (``∫β_j' = 0``, unless clipped): the coefficients
+are well scaled (metres, all alike), and a change of one does not swing the
+whole rest of the path, unlike a perturbation of the control itself, whose
+effect on the end point grows with the time left.  ``c = 0`` is the plan itself
+(up to the arrival rule below); the clip keeps the limits at every sample;
+speeds never change, so every speed stays within ``[0, speed]``.
 
-The motion is the Euler kinematics of thesis eq. 3.11, stepped by the unicycle
-model's own ``step`` (:mod:`estimation.models.unicycle`, compiled into ``_fly``).
-Arrival and hold follow the model (docs/model.md) and the tree planners: vehicle
-i arrives at the first sample inside its goal disk (``‖p_k − g_i‖ ≤ tolerance``)
-and holds still from then on (zero speed and turn rate, no odometry noise); a
-vehicle that is not in its disk by the horizon has not arrived.
+The motion is each vehicle's Euler step, its model's own ``step`` (for the
+unicycle thesis eq. 3.11), compiled (:func:`estimation.compiled.kernels`,
+``fly_run``).  Arrival and hold follow the model (docs/model.md) and the tree
+planners: vehicle i arrives at the first sample inside its goal disk (a sphere
+for a team with an airplane, ``‖p_k − g_i‖ ≤ tolerance``) and holds still from
+then on (zero controls, no odometry noise); a vehicle that is not there by the
+horizon has not arrived.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
-import numba
 import numpy as np
 
-from estimation import layout
-from estimation.models.unicycle import step as unicycle_step
+from estimation import compiled
+from estimation.models import Team
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 
@@ -64,28 +73,56 @@ class Motion:
 
     Attributes
     ----------
-    positions : ndarray, shape (b, K+1, N, 2)
-        Positions [m], held after each vehicle's arrival; ``K`` is the horizon in steps.
-    theta : ndarray, shape (b, K+1, N)
-        Headings [rad], held after arrival.
-    speed, turn_rate : ndarray, shape (b, K, N)
-        Controls [m/s], [rad/s]; zero from the arrival step on.
+    states : ndarray, shape (b, K+1, n)
+        Joint states (the team's blocks), held after each vehicle's arrival; ``K``
+        is the horizon in steps.
+    controls : ndarray, shape (b, K, q)
+        Joint controls; a vehicle's are zero from its arrival step on.
     arrival : ndarray of int, shape (b, N)
         Step of arrival (``K`` where not ``reached``).
     arrival_time : ndarray, shape (b, N)
-        Arrival time [s] with the crossing of the disk's edge interpolated between
+        Arrival time [s] with the crossing of the goal's edge interpolated between
         samples (a smooth stand-in for ``arrival × dt``, used by the coarse cost).
     reached : ndarray of bool, shape (b, N)
-        In the goal disk by the horizon.
+        In the goal disk (sphere) by the horizon.
+    team : Team
+        The vehicles (not an array: :data:`ARRAYS` are the batched fields).
     """
 
-    positions: np.ndarray
-    theta: np.ndarray
-    speed: np.ndarray
-    turn_rate: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
     arrival: np.ndarray
     arrival_time: np.ndarray
     reached: np.ndarray
+    team: Team
+
+    #: The batched fields (leading axis: the plan).
+    ARRAYS = ("states", "controls", "arrival", "arrival_time", "reached")
+
+    @property
+    def planar(self) -> bool:
+        """Every vehicle is planar (positions ``(x, y)``)."""
+        return not any(self.team.has_altitude(i) for i in range(self.team.size))
+
+    @cached_property
+    def positions(self) -> np.ndarray:
+        """Positions (b, K+1, N, 2) [m], or (b, K+1, N, 3) with an airplane (`team_positions`)."""
+        return team_positions(self.states, self.team)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Headings (b, K+1, N) [rad]."""
+        return self.states[..., [self.team.heading_idx(i) for i in range(self.team.size)]]
+
+    @property
+    def speed(self) -> np.ndarray:
+        """Speeds (b, K, N) [m/s] (every model's first control)."""
+        return self.controls[..., self.team.control_offsets]
+
+    @property
+    def turn_rate(self) -> np.ndarray:
+        """Turn rates (b, K, N) [rad/s] (every model's second control)."""
+        return self.controls[..., self.team.control_offsets + 1]
 
     @property
     def steps(self) -> np.ndarray:
@@ -94,23 +131,36 @@ class Motion:
 
     def moving(self) -> np.ndarray:
         """``(b, K, N)`` bool: vehicle under way during step k (before its arrival)."""
-        k = np.arange(self.speed.shape[1])[None, :, None]
+        k = np.arange(self.controls.shape[1])[None, :, None]
         return k < self.arrival[:, None, :]
 
     def trajectory(self, index: int, dt: float, planner: str) -> Trajectory:
         """Plan ``index`` as a :class:`Trajectory`, cut at its last arrival."""
         K = max(int(self.steps[index]), 1)
-        poses = np.concatenate(
-            [self.positions[index, : K + 1], self.theta[index, : K + 1, :, None]], axis=-1
-        )
-        controls = np.stack([self.speed[index, :K], self.turn_rate[index, :K]], axis=-1)
         return Trajectory(
             dt=dt,
-            states=layout.join_state(poses),
-            controls=layout.join_control(controls),
+            states=self.states[index, : K + 1],
+            controls=self.controls[index, :K],
             arrival_step=tuple(int(a) for a in self.arrival[index]),
             planner=planner,
+            team=None if self.planar else self.team,
         )
+
+
+def team_positions(states: np.ndarray, team: Team) -> np.ndarray:
+    """Positions of joint states ``(..., n)``: ``(..., N, 2)``, or ``(..., N, 3)`` with an airplane.
+
+    In 3-D a ground vehicle sits at its known altitude (``Team.altitudes``), as in
+    :meth:`Trajectory.joint_positions`.
+    """
+    if not any(team.has_altitude(i) for i in range(team.size)):
+        return np.stack([states[..., list(team.position_idx(i))] for i in range(team.size)], -2)
+    out = np.empty(states.shape[:-1] + (team.size, 3))
+    for i in range(team.size):
+        p = team.position_idx(i)
+        out[..., i, :2] = states[..., list(p[:2])]
+        out[..., i, 2] = states[..., p[2]] if team.has_altitude(i) else team.altitudes[i]
+    return out
 
 
 def bump_curvature(u: np.ndarray) -> np.ndarray:
@@ -124,72 +174,64 @@ def bump_curvature(u: np.ndarray) -> np.ndarray:
     return np.where((u > 0) & (u < 4), out, 0.0)
 
 
-def _bumps(t: np.ndarray, flight: np.ndarray, T: float, speed: float) -> np.ndarray:
-    """``β_j''(t) / v`` of the bumps of spacing ``T`` in each flight, (N, K, J) [rad/s / m]."""
-    J = max(int(np.floor(flight.max() / T)) - 4, -1) + 1  # bumps that fit the longest flight
-    u = t[None, :, None] / T - np.arange(J)[None, None, :]  # (1, K, J)
-    ends = (np.arange(J) + 4) * T  # (J,)
-    inside = ends[None, :] <= flight[:, None] + 1e-9  # (N, J)
-    curve = bump_curvature(u) * 1.5 / (T**2 * speed)
-    return np.where(inside[:, None, :], curve, 0.0)
+def bump_slope(u: np.ndarray) -> np.ndarray:
+    """First derivative of the uniform cubic B-spline ``B₃(u)`` on ``[0, 4]`` (0 outside).
 
-
-@numba.njit(cache=True, parallel=True)
-def _fly(w, v, start, goals, tol, dt, pos, theta, arrival, arrival_time):  # pragma: no cover
-    """Euler kinematics, first entry into the goal disk, then hold; plans in parallel.
-
-    ``arrival`` is ``K + 1`` where a vehicle is not in its disk by step K (then it
-    flies on to K and ``arrival_time`` is ``K dt``).
+    ``B₃' = u²/2, (−3u² + 8u − 4)/2, (3u² − 16u + 20)/2, −(4 − u)²/2`` on the four
+    unit segments (the integrals of :func:`bump_curvature`, zero at both ends).
     """
-    b, K, n = w.shape
-    for r in numba.prange(b):
-        s = np.empty(3)  # one vehicle's state [x, y, θ]
-        u = np.empty(2)  # its control [v, ω]
-        for i in range(n):
-            s[0], s[1], s[2] = start[i, 0], start[i, 1], start[i, 2]
-            x, y, th = s[0], s[1], s[2]
-            a = K + 1
-            d_prev = 0.0
-            for k in range(K + 1):
-                if k < a:
-                    d = np.hypot(x - goals[i, 0], y - goals[i, 1])
-                    if d <= tol:
-                        a = k
-                        if k == 0:
-                            arrival_time[r, i] = 0.0
-                        else:  # the disk's edge crossed between samples k-1 and k
-                            f = (d_prev - tol) / max(d_prev - d, 1e-12)
-                            arrival_time[r, i] = (k - 1 + min(max(f, 0.0), 1.0)) * dt
-                    d_prev = d
-                pos[r, k, i, 0] = x
-                pos[r, k, i, 1] = y
-                theta[r, k, i] = th
-                if k < K and k < a:  # under way: the model's Euler step (eq. 3.11)
-                    u[0], u[1] = v[r, k, i], w[r, k, i]
-                    unicycle_step(s, 0, u, 0, dt, s)
-                    x, y, th = s[0], s[1], s[2]
-            arrival[r, i] = a
-            if a > K:
-                arrival_time[r, i] = K * dt
+    u = np.asarray(u, dtype=float)
+    pieces = [
+        u**2 / 2,
+        (-3 * u**2 + 8 * u - 4) / 2,
+        (3 * u**2 - 16 * u + 20) / 2,
+        -((4 - u) ** 2) / 2,
+    ]
+    seg = np.clip(np.floor(u), 0, 3).astype(int)
+    out = np.choose(seg, pieces)
+    return np.where((u > 0) & (u < 4), out, 0.0)
+
+
+def _bumps(t: np.ndarray, flight: np.ndarray, T: float, J: int, kind: str, speed: float):
+    """``β_j''(t) / v`` (lateral) or ``β_j'(t)`` (vertical) of ``J`` bumps of spacing ``T``.
+
+    Shape (K, J) [rad/s per m] or [m/s per m], zero for bumps that end after
+    ``flight`` [s].
+    """
+    u = t[:, None] / T - np.arange(J)[None, :]  # (K, J)
+    inside = (np.arange(J) + 4) * T <= flight + 1e-9  # (J,)
+    if kind == "lateral":
+        curve = bump_curvature(u) * 1.5 / (T**2 * speed)
+    elif kind == "vertical":
+        curve = bump_slope(u) * 1.5 / T
+    else:
+        raise ValueError(f"expected a steering kind 'lateral' or 'vertical', got {kind!r}")
+    return np.where(inside[None, :], curve, 0.0)
 
 
 class TurnRatePerturbation:
     """The decision variables of a refinement of ``trajectory`` and the motion they give.
+
+    The channels are each vehicle's steering controls (``VehicleModel.steering``):
+    the turn rate of every vehicle and, for an airplane, its climb rate too
+    (module docstring).
 
     Parameters
     ----------
     trajectory : Trajectory
         The plan to perturb (its controls are the base).
     scenario : Scenario
-        Speed, turn-rate limit, horizon, goals and tolerance.
+        Speed, control limits, horizon, goals and tolerance.
     knot_time : float
         Knot spacing ``T`` of the bumps [s]; each bump spans ``4T``.
 
     Attributes
     ----------
     shape : tuple of int
-        ``(N, J)``: one coefficient [m] per vehicle and bump (bumps that do not fit
-        inside a vehicle's flight have no effect).
+        ``(C, J)``: one coefficient [m] per channel and bump (bumps that do not fit
+        inside a vehicle's flight have no effect); ``C = N`` for a planar team.
+    channels : tuple of (int, int, str)
+        ``(vehicle, joint control column, kind)`` of each channel, vehicle by vehicle.
     """
 
     def __init__(
@@ -207,93 +249,127 @@ class TurnRatePerturbation:
         if not np.isclose(dt, scenario.dt, rtol=1e-9, atol=0.0):
             raise ValueError(f"expected a trajectory on the scenario's dt {scenario.dt}, got {dt}")
         check_knot_times(spacings, dt)
+        team = scenario.team
+        self.team = team
         self.dt = dt
         self.n_vehicles = n
-        self.max_turn_rate = float(scenario.max_turn_rate)
-        self.goals = np.asarray(scenario.goals, dtype=float)  # (N, 2)
+        self.goals = np.asarray(scenario.goals if scenario.is_planar else scenario.goal_points())
         self.tolerance = float(scenario.goal_tolerance)
         K = max(scenario.horizon_steps, trajectory.steps)
         self.horizon_steps = K
-        U = layout.split_control(trajectory.controls)  # (K_in, N, 2)
-        speed = np.full((K, n), float(scenario.speed))
-        turn = np.zeros((K, n))
-        moving = trajectory.moving()
-        speed[: trajectory.steps] = np.where(moving, U[..., 0], speed[: trajectory.steps])
-        turn[: trajectory.steps] = np.where(moving, U[..., 1], 0.0)
-        self.base_speed, self.base_turn = speed, turn  # (K, N)
-        # a writable copy: _fly is compiled for writable arrays only (warm_up), a
-        # read-only view of the frozen trajectory would compile a second specialisation
-        self.start = np.array(layout.split_state(trajectory.states[0]))  # (N, 3)
-        # Bumps inside each vehicle's planned flight: (N, K, J), zero outside; one
+        coff = team.control_offsets
+        # The base: the plan's controls while under way; straight and level on at
+        # the scenario speed after its arrival (and past its end).
+        base = np.zeros((K, team.control_dim))
+        base[:, coff] = float(scenario.speed)
+        cveh = np.repeat(np.arange(n), [m.control_dim() for m in team.models])
+        moving = trajectory.moving()[:, cveh]  # (K_in, q)
+        steps = trajectory.steps
+        base[:steps] = np.where(moving, trajectory.controls, base[:steps])
+        self.base = base  # (K, q)
+        self.start = np.array(trajectory.states[0], dtype=float)  # (n,), writable
+        self.channels = tuple(
+            (i, int(coff[i]) + j, kind) for i, m in enumerate(team.models) for j, kind in m.steering
+        )
+        self.columns = np.array([c for _, c, _ in self.channels], dtype=np.int64)
+        # The limits at every step, from each vehicle's model: (K, C).
+        v = base[:, coff]  # (K, N)
+        limits = [scenario.control_limits(i, v[:, i]) for i in range(n)]
+        self.limit = np.stack([limits[i][:, c - coff[i]] for i, c, _ in self.channels], axis=-1)
+        # Bumps inside each vehicle's planned flight: (C, K, J), zero outside; one
         # block of bumps per knot spacing (several spacings: one multilevel basis).
         t = np.arange(K) * dt
         flight = np.maximum(np.asarray(trajectory.arrival_time), 0.0)  # (N,)
-        blocks = [_bumps(t, flight, T, float(scenario.speed)) for T in spacings]
-        self.basis = np.concatenate(blocks, axis=-1)  # (N, K, J) [rad/s per m]
-        self.shape = (n, self.basis.shape[-1])
+        blocks = []
+        for T in spacings:
+            J = max(int(np.floor(flight.max() / T)) - 4, -1) + 1  # bumps in the longest flight
+            blocks.append(
+                np.stack(
+                    [_bumps(t, flight[i], T, J, kind, float(scenario.speed))
+                     for i, _, kind in self.channels]
+                )
+            )  # fmt: skip
+        self.basis = np.concatenate(blocks, axis=-1)  # (C, K, J)
+        self.shape = (len(self.channels), self.basis.shape[-1])
 
     @property
     def size(self) -> int:
-        """Number of coefficients ``N J``."""
+        """Number of coefficients ``C J``."""
         return int(np.prod(self.shape))
 
-    def turn_rates(self, coefficients: np.ndarray) -> np.ndarray:
-        """``ω`` (b, K, N) [rad/s] for coefficients (b, N·J) [m], clipped to the limit."""
+    def controls(self, coefficients: np.ndarray) -> np.ndarray:
+        """Joint controls (b, K, q) for coefficients (b, C·J) [m], each channel within its limit."""
         c = np.asarray(coefficients, dtype=float)
         c = c.reshape((c.shape[0] if c.ndim else 1,) + self.shape)
-        delta = np.einsum("ikj,bij->bki", self.basis, c)
-        w = self.base_turn[None] + delta
-        return np.clip(w, -self.max_turn_rate, self.max_turn_rate)
+        delta = np.einsum("ikj,bij->bki", self.basis, c)  # (b, K, C)
+        u = np.repeat(self.base[None], c.shape[0], axis=0)
+        u[..., self.columns] = np.clip(
+            self.base[None, :, self.columns] + delta, -self.limit, self.limit
+        )
+        return u
+
+    def turn_rates(self, coefficients: np.ndarray) -> np.ndarray:
+        """``ω`` (b, K, N) [rad/s] for coefficients (b, C·J) [m], clipped to the limit."""
+        return self.controls(coefficients)[..., self.team.control_offsets + 1]
 
     def motion(self, coefficients: np.ndarray) -> Motion:
-        """The perturbed plans of a batch of coefficient vectors (b, N·J) [m] on the fine clock."""
-        w = self.turn_rates(coefficients)  # (b, K, N)
-        v = np.broadcast_to(self.base_speed, w.shape)
-        return fly(w, v, self.start, self.goals, self.tolerance, self.dt)
+        """The perturbed plans of a batch of coefficient vectors (b, C·J) [m] on the fine clock."""
+        u = self.controls(coefficients)
+        return fly(u, self.start, self.team, self.goals, self.tolerance, self.dt)
 
 
 def fly(
-    turn_rate: np.ndarray,
-    speed: np.ndarray,
+    controls: np.ndarray,
     start: np.ndarray,
+    team: Team,
     goals: np.ndarray,
     tolerance: float,
     dt: float,
 ) -> Motion:
-    """The :class:`Motion` of a batch of control histories (b, K, N) [rad/s], [m/s].
+    """The :class:`Motion` of a batch of joint control histories (b, K, q).
 
-    From the poses ``start`` (N, 3) [m, m, rad], by the unicycle's Euler step, each
-    vehicle arriving at its first sample within ``tolerance`` [m] of its goal
-    (``goals`` (N, 2) [m]) and holding still from then on (module docstring).
+    From the joint state ``start`` (n,), by each vehicle's model's Euler step
+    (compiled ``fly_run``), each vehicle arriving at its first sample within
+    ``tolerance`` [m] of its goal (``goals`` (N, 2), or (N, 3) with an airplane
+    [m]) and holding still from then on (module docstring).
     """
-    # C-contiguous and writable, the one specialisation warm_up compiles
-    w = np.require(turn_rate, float, ("C", "A", "W"))
-    v = np.require(np.broadcast_to(speed, w.shape), float, ("C", "A", "W"))
-    b, K, n = w.shape
-    pos = np.empty((b, K + 1, n, 2))
-    theta = np.empty((b, K + 1, n))
-    arrival = np.empty((b, n), dtype=np.int64)
-    arrival_time = np.empty((b, n))
-    start = np.require(start, float, ("C", "A", "W"))
-    goals = np.require(goals, float, ("C", "A", "W"))
-    _fly(w, v, start, goals, float(tolerance), float(dt), pos, theta, arrival, arrival_time)
-    reached = arrival <= K
-    arrival = np.minimum(arrival, K)
-    k = np.arange(K)[None, :, None]
-    moving = k < arrival[:, None, :]
+    u = np.require(controls, float, ("C", "A", "W"))
+    b, K, _ = u.shape
+    X = np.empty((b, K + 1, team.state_dim))
+    X[:, 0] = start
+    compiled.kernels().fly_run(X, u, float(dt), compiled.pack_team(team))
+    # arrival: the first sample in the goal (the edge's crossing interpolated), then hold
+    p = team_positions(X, team)
+    g = np.asarray(goals, dtype=float)
+    if p.shape[-1] == 2:
+        d = np.hypot(p[..., 0] - g[:, 0], p[..., 1] - g[:, 1])  # (b, K+1, N)
+    else:
+        d = np.linalg.norm(p - g, axis=-1)
+    inside = d <= tolerance
+    reached = inside.any(axis=1)
+    arrival = np.where(reached, np.argmax(inside, axis=1), K)  # (b, N)
+    rows, cols = np.indices(arrival.shape)
+    d_at = d[rows, arrival, cols]
+    d_prev = d[rows, np.maximum(arrival - 1, 0), cols]
+    f = (d_prev - tolerance) / np.maximum(d_prev - d_at, 1e-12)
+    arrival_time = np.where(arrival > 0, (arrival - 1 + np.clip(f, 0.0, 1.0)) * dt, 0.0)
+    arrival_time = np.where(reached, arrival_time, K * dt)
+    sveh = np.repeat(np.arange(team.size), [m.state_dim() for m in team.models])
+    cveh = np.repeat(np.arange(team.size), [m.control_dim() for m in team.models])
+    held = np.minimum(np.arange(K + 1)[None, :, None], arrival[:, None, sveh])  # (b, K+1, n)
+    states = np.take_along_axis(X, held, axis=1)
+    moving = np.arange(K)[None, :, None] < arrival[:, None, cveh]  # (b, K, q)
     return Motion(
-        positions=pos,
-        theta=theta,
-        speed=np.where(moving, v, 0.0),
-        turn_rate=np.where(moving, w, 0.0),
+        states=states,
+        controls=np.where(moving, u, 0.0),
         arrival=arrival,
         arrival_time=arrival_time,
         reached=reached,
+        team=team,
     )
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the kinematics kernel on a two-step problem."""
-    w = np.zeros((1, 2, 1))
-    out = np.empty((1, 3, 1, 2)), np.empty((1, 3, 1)), np.empty((1, 1), np.int64), np.empty((1, 1))
-    _fly(w, np.ones((1, 2, 1)), np.zeros((1, 3)), np.ones((1, 2)), 0.5, 0.1, *out)
+    """Compile (or load from numba's cache) the flight kernel on a two-step problem."""
+    team = Team.uniform(1)
+    fly(np.ones((1, 2, 2)), np.zeros(3), team, np.ones((1, 2)), 0.5, 0.1)

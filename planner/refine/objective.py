@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import layout
 from estimation.batch_rollout import arrival_variance
 from planner.costs.base import Cost, team_rmse
 from planner.costs.rollout import RolloutCost
@@ -93,13 +92,9 @@ class Objective:
     def _variances(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
         """Variance at each arrival step and one step before, (b, N) each [m²]."""
         K = max(int(motion.steps.max()), 1)
-        poses = np.concatenate(
-            [motion.positions[:, : K + 1], motion.theta[:, : K + 1, :, None]], axis=-1
-        )
-        controls = np.stack([motion.speed[:, :K], motion.turn_rate[:, :K]], axis=-1)
         return arrival_variance(
-            layout.join_state(poses),
-            layout.join_control(controls),
+            motion.states[:, : K + 1],
+            motion.controls[:, :K],
             motion.moving()[:, :K],
             np.minimum(motion.arrival, K),
             self.P0,

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimation import layout
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
 from planner.refine.controls import Motion, fly
@@ -154,7 +155,8 @@ def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
         x += v * dt * np.stack([np.cos(th), np.sin(th)], axis=-1)
         th += w[:, k] * dt
     tol = float(scenario.goal_tolerance)
-    return fly(w, np.full((b, K, n), v), starts, goals, tol, dt)
+    controls = layout.join_control(np.stack([np.full((b, K, n), v), w], axis=-1))
+    return fly(controls, layout.join_state(starts), scenario.team, goals, tol, dt)
 
 
 def pass_starts(
@@ -246,13 +248,13 @@ def _pattern_round(best: PassShape, step: np.ndarray) -> tuple[PassShape, ...]:
 def _join(a: Motion, b: Motion) -> Motion:
     """Two batches as one."""
     return Motion(
-        **{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in Motion.__dataclass_fields__}
+        **{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in Motion.ARRAYS}, team=a.team
     )
 
 
 def _select(motion: Motion, index: np.ndarray) -> Motion:
     """The plans ``index`` of a batch."""
-    return Motion(**{f: getattr(motion, f)[index] for f in Motion.__dataclass_fields__})
+    return Motion(**{f: getattr(motion, f)[index] for f in Motion.ARRAYS}, team=motion.team)
 
 
 __all__ = ["NAME", "PassShape", "pass_motion", "pass_starts", "shape_grid"]
