@@ -1,8 +1,12 @@
-"""rrt-cost on the airplane pair against the families, by Monte Carlo, and its time to a first plan.
+"""rrt-cost (and rrt-cost + refine) on the airplane pair against the families, by Monte Carlo.
 
 On ``examples/scenarios/air_pair.toml`` (range only, starts known), ``rrt-cost``
 plans with each seed ``1..--seeds``, bounded by ``--iterations`` (so a plan does
-not depend on the machine's speed; no refinement: the refiner is planar so far).
+not depend on the machine's speed).  ``rrt-cost + refine`` is the default
+pipeline of ``plan.py`` (:func:`planner.pipeline.plan`: the same search, then the
+refiner on its plan, its next-best branches and the straight lines), its
+refinement bounded by ``--refine-iterations`` gradient evaluations (and a
+backstop clock only a hung search reaches), so it too is reproducible.
 Each plan is checked sample by sample (turn rate, climb rate, 3-D separation,
 altitude band, goal spheres) and scored by the Monte Carlo evaluator of
 ``plan.py`` (``--runs`` runs, seed 1).  The families (straight, sine-outphase,
@@ -15,7 +19,7 @@ is reported.  Timings depend on the machine and its load.
 Usage::
 
     python examples/air_tree_study.py [--runs 1000] [--seeds 5] [--iterations 300]
-        [--amp 40] [--out DIR] [--docs]
+        [--refine-iterations 60] [--amp 40] [--out DIR] [--docs]
 
 Writes ``DIR/air_tree_study.json`` and ``DIR/air_tree_study.md``; with ``--docs``
 also ``docs/results/air_tree.md``.
@@ -35,7 +39,9 @@ from planner import registry
 from planner.app.scripts import OneLineParser, exit_code, positive_int
 from planner.evaluation.montecarlo import evaluate
 from planner.families import VerticalParams, make_family
+from planner.pipeline import plan as pipeline_plan
 from planner.problem.scenario import load_scenario
+from planner.refine import RefineParams
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "examples" / "scenarios" / "air_pair.toml"
@@ -89,9 +95,36 @@ def tree_rows(sc, runs: int, seeds: int, iterations: int) -> list[dict]:
     return rows
 
 
+def refine_rows(sc, runs: int, seeds: int, iterations: int, refine_iterations: int) -> list[dict]:
+    """``rrt-cost + refine`` (the default pipeline), per seed, bounded by iterations."""
+    sc = dataclasses.replace(sc, planners={"rrt-cost": {"max_iterations": iterations}})
+    params = RefineParams(max_iterations=refine_iterations)
+    rows = []
+    for seed in range(1, seeds + 1):
+        t0 = time.perf_counter()
+        result = pipeline_plan("rrt-cost", sc, seed=seed, time_limit=BACKSTOP, params=params)
+        wall = time.perf_counter() - t0
+        label = f"rrt-cost + refine seed {seed}"
+        if not result.solved or result.trajectory is None:
+            rows.append({"plan": label, "solved": False, "planning_s": wall})
+            continue
+        traj = checked(result.trajectory, sc, label)
+        info = result.info["refine"]
+        rows.append({"plan": label, "solved": True, "planning_s": wall,
+                     "refined": "skipped" not in info,
+                     "start_planner": info.get("start_planner"),
+                     "refine_iterations": info.get("iterations"),
+                     "predicted_before_m": info.get("initial_cost"),
+                     "predicted_after_m": info.get("cost"), **score(traj, sc, runs)})  # fmt: skip
+        print(f"{label:26s} {rows[-1]['team_mean_m']:.3f} m (from {info.get('start_planner')}, "
+              f"{wall:.1f} s)", flush=True)  # fmt: skip
+    return rows
+
+
 def markdown(data: dict) -> str:
     a = data["args"]
     fam, tree = data["families"], [r for r in data["rrt_cost"] if r["solved"]]
+    refined = [r for r in data["rrt_cost_refine"] if r["solved"]]
     best = min(fam, key=lambda r: r["team_mean_m"])
     first = [r["first_plan_s"] for r in tree]
     lines = [
@@ -99,15 +132,20 @@ def markdown(data: dict) -> str:
         "",
         "Written by `python examples/air_tree_study.py "
         f"--runs {a['runs']} --seeds {a['seeds']} --iterations {a['iterations']} "
+        f"--refine-iterations {a['refine_iterations']} "
         f"--amp {a['amp']:g} --docs` on `examples/scenarios/air_pair.toml` (range only, "
         "starts known). Mean final 3-D error of each vehicle over the Monte Carlo runs "
         "(seed 1), and the team's mean over the vehicles. `rrt-cost` is bounded by "
-        "iterations and not refined (the refiner is planar so far).",
+        "iterations; `rrt-cost + refine` is the default pipeline of `plan.py` (the same "
+        "search, then the refiner, lateral and vertical bumps, on its plans and the "
+        f"straight lines), its refinement bounded by {a['refine_iterations']} gradient "
+        "evaluations. Every plan is checked sample by sample (turn rate, climb rate, 3-D "
+        "separation, altitude band, goal spheres) before it is scored.",
         "",
         "| plan | vehicle 1 [m] | vehicle 2 [m] | team [m] |",
         "|---|---|---|---|",
     ]
-    for r in fam + tree:
+    for r in fam + tree + refined:
         e = r["final_error_mean_m"]
         lines.append(f"| {r['plan']} | {e[0]:.3f} | {e[1]:.3f} | {r['team_mean_m']:.3f} |")
     tm = [r["team_mean_m"] for r in tree]
@@ -118,6 +156,19 @@ def markdown(data: dict) -> str:
         f"{np.mean(tm):.3f} m (range {min(tm):.3f}–{max(tm):.3f} m); "
         f"{sum(t < best['team_mean_m'] for t in tm)} of {len(tm)} seeds beat the best family.",
         "",
+    ]
+    if refined:
+        rm = [r["team_mean_m"] for r in refined]
+        starts = sorted({str(r["start_planner"]) for r in refined})
+        lines += [
+            f"rrt-cost + refine: {len(refined)} of {len(data['rrt_cost_refine'])} seeds solved, "
+            f"team mean {np.mean(rm):.3f} m (range {min(rm):.3f}–{max(rm):.3f} m); "
+            f"{sum(t < best['team_mean_m'] for t in rm)} of {len(rm)} seeds beat the best "
+            f"family, by {100 * (1 - np.mean(rm) / best['team_mean_m']):.1f} % on the mean. "
+            f"The best refinement started from: {', '.join(starts)}.",
+            "",
+        ]
+    lines += [
         f"Time to the first plan (the search's own clock): median {np.median(first):.3f} s, "
         f"range {min(first):.3f}–{max(first):.3f} s over {len(first)} seeds, on "
         f"{data['cpus']} cores shared with other jobs (load average {data['load']:.1f} "
@@ -133,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.add_argument("--runs", type=positive_int, default=1000)
         parser.add_argument("--seeds", type=positive_int, default=5)
         parser.add_argument("--iterations", type=positive_int, default=300)
+        parser.add_argument("--refine-iterations", type=positive_int, default=60)
         parser.add_argument("--amp", type=float, default=40.0, help="vertical A_z [m]")
         parser.add_argument("--out", type=Path, default=Path("air_tree_study"))
         parser.add_argument("--docs", action="store_true", help="also write the docs page")
@@ -144,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
             "load": os.getloadavg()[0],
             "families": family_rows(sc, args.runs, args.amp),
             "rrt_cost": tree_rows(sc, args.runs, args.seeds, args.iterations),
+            "rrt_cost_refine": refine_rows(
+                sc, args.runs, args.seeds, args.iterations, args.refine_iterations
+            ),
         }
         text = markdown(data)
         args.out.mkdir(parents=True, exist_ok=True)
