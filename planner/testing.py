@@ -10,6 +10,9 @@ import numpy as np
 
 from planner.problem.trajectory import Trajectory
 
+#: Relative slack of :func:`check_every_sample` on the control limits (round-off).
+LIMIT_SLACK = 1e-9
+
 
 def weaving_pair(
     steps: int = 300, hold1: int = 40, in_line: bool = False, dt: float = 0.1
@@ -82,3 +85,43 @@ def check_planner(name: str, scenario=None, max_iterations: int = 60, backstop: 
         del p
         problem.release()
     return first
+
+
+def check_every_sample(traj: Trajectory, scenario) -> None:
+    """Assert a plan keeps every limit at every sample, from its states and controls.
+
+    Independently of :meth:`Trajectory.violations`: the states follow each model's
+    Euler step; every speed is in ``[0, speed]``, every turn rate within
+    ``max_turn_rate`` and every other control within its model's limit
+    (:meth:`~planner.problem.scenario.Scenario.control_limits`: an airplane's climb
+    rate within ``v sin γ_max``); an airplane stays in the altitude band, a ground
+    vehicle at its known altitude; every pair keeps the 3-D (or planar)
+    ``min_separation``; every sample is in free space (workspace, obstacles, a
+    prism within its heights); every vehicle ends in its goal disk or sphere.
+    """
+    from estimation.models import team_step
+    from planner.problem.geometry import FreeSpace
+
+    team, X, U, dt = traj.vehicles, traj.states, traj.controls, traj.dt
+    np.testing.assert_allclose(team_step(X[:-1], U, dt, team), X[1:], atol=1e-9)
+    P = traj.joint_positions()  # (K+1, N, 2 or 3); a ground vehicle at its known altitude
+    for i, c in enumerate(team.control_offsets):
+        q = team.models[i].control_dim()
+        v = U[:, c]
+        assert np.all(v >= 0.0), f"vehicle {i + 1}: a negative speed"
+        limit = scenario.control_limits(i, v)  # (K, q)
+        over = np.abs(U[:, c : c + q]) > limit * (1 + LIMIT_SLACK)
+        assert not over.any(), f"vehicle {i + 1}: control {np.argwhere(over)[0]} over its limit"
+        if P.shape[-1] == 3 and team.has_altitude(i):
+            assert P[:, i, 2].min() >= scenario.altitude_range[0], f"vehicle {i + 1} too low"
+            assert P[:, i, 2].max() <= scenario.altitude_range[1], f"vehicle {i + 1} too high"
+        elif P.shape[-1] == 3:
+            np.testing.assert_array_equal(P[:, i, 2], team.altitudes[i])
+    for i in range(team.size):
+        for j in range(i + 1, team.size):
+            gap = np.linalg.norm(P[:, i] - P[:, j], axis=-1).min()
+            assert gap >= scenario.min_separation, f"vehicles {i + 1}, {j + 1}: {gap:.3f} m apart"
+    assert FreeSpace(scenario).in_free_space(P).all(), "a sample outside the free space"
+    goals = scenario.goal_points() if P.shape[-1] == 3 else scenario.goals
+    end = P[np.asarray(traj.arrival_step), np.arange(team.size)]
+    assert np.all(np.linalg.norm(end - goals, axis=-1) <= scenario.goal_tolerance * (1 + 1e-6))

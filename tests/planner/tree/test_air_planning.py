@@ -28,6 +28,7 @@ from planner.space.state_space import (
     state_to_array,
     tree_poses,
 )
+from planner.testing import check_every_sample
 from planner.tree import CostRRT
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -44,29 +45,6 @@ def plan(name, path, seed=1):
     sc = load_scenario(str(path))
     sc = replace(sc, planners={name: {"max_iterations": CAPS[name]}})
     return sc, registry.get(name)(sc, seed=seed, time_limit=BACKSTOP)
-
-
-def check_every_sample(traj, sc):
-    """The limits at every sample, from the states (not through ``violations``)."""
-    team, X, U, dt = traj.vehicles, traj.states, traj.controls, traj.dt
-    np.testing.assert_allclose(team_step(X[:-1], U, dt, team), X[1:], atol=1e-9)
-    P = traj.joint_positions()  # (K+1, N, 3); a ground vehicle at its known altitude
-    for i, c in enumerate(team.control_offsets):
-        v, w = U[:, c], U[:, c + 1]
-        assert np.all(np.abs(w) <= sc.max_turn_rate * (1 + 1e-9)), f"turn rate, vehicle {i}"
-        assert np.all(v <= sc.speed * (1 + 1e-9))
-        if team.has_altitude(i):
-            assert np.all(np.abs(U[:, c + 2]) <= v * np.sin(sc.max_pitch) * (1 + 1e-9))
-            assert P[:, i, 2].min() >= sc.altitude_range[0]
-            assert P[:, i, 2].max() <= sc.altitude_range[1]
-        else:
-            np.testing.assert_array_equal(P[:, i, 2], team.altitudes[i])
-    for i in range(team.size):
-        for j in range(i + 1, team.size):
-            assert np.linalg.norm(P[:, i] - P[:, j], axis=-1).min() >= sc.min_separation
-    assert FreeSpace(sc).in_free_space(P).all()
-    end = P[np.asarray(traj.arrival_step), np.arange(team.size)]
-    assert np.all(np.linalg.norm(end - sc.goal_points(), axis=-1) <= sc.goal_tolerance)
 
 
 @pytest.mark.slow
