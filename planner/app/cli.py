@@ -291,14 +291,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.filter is not None:
         scenario = with_filter(scenario, args.filter)
     registry.check_tables(scenario, args.planner)
-    if not scenario.is_planar:  # the figures are planar so far
-        for part, on in (("plotting (the figures)", not args.no_plots),
-                         ("the animation (--animation)", args.animation)):  # fmt: skip
-            if on:
-                raise ScenarioError(
-                    f"{scenario.source}: vehicles: {part} is planar so far and the team has "
-                    "an airplane; use --no-plots"
-                )
+    if not scenario.is_planar and args.animation:  # the animation is planar so far
+        raise ScenarioError(
+            f"{scenario.source}: vehicles: the animation (--animation) is planar so far and "
+            "the team has an airplane; leave out --animation"
+        )
     logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
                      scenario.n_vehicles)  # fmt: skip
 

@@ -52,16 +52,34 @@ def _axes(ax: Any, projection: str | None = None) -> Any:
     return fig.add_subplot(111, projection=projection)
 
 
+def positions_of(states: np.ndarray, team: Any = None) -> np.ndarray:
+    """Positions ``(..., N, 2)`` of joint states, ``(..., N, 3)`` for a ``team`` with an airplane.
+
+    ``team`` ``None``: unicycles (:mod:`estimation.layout`); otherwise
+    :func:`planner.problem.trajectory.team_positions` (a ground vehicle at its
+    known altitude) [m].
+    """
+    if team is None:
+        return layout.positions(states)
+    from planner.problem.trajectory import team_positions
+
+    return team_positions(states, team)
+
+
 def legend_outside(ax: Any, **kwargs: Any) -> Any:
     """The axes' legend beside them, to the right, never over the data."""
     return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", **kwargs)
 
 
-def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
-    """Paths of every vehicle in the plane, true (solid) and estimated (dashed) [m]."""
+def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None, team: Any = None) -> list:
+    """Paths of every vehicle in the plane, true (solid) and estimated (dashed) [m].
+
+    For a ``team`` with an airplane this is the plan view (x, y) of the 3-D paths.
+    """
     ax = _axes(ax)
     artists = []
-    true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
+    true_xy = positions_of(truth, team)[..., :2]
+    est_xy = positions_of(estimate, team)[..., :2]
     for i in range(true_xy.shape[1]):
         c = color(i)
         artists += ax.plot(*true_xy[:, i].T, c, label=f"vehicle {i + 1} true")
@@ -74,13 +92,38 @@ def plot_paths(truth: np.ndarray, estimate: np.ndarray, ax: Any = None) -> list:
     return artists
 
 
-def plot_paths_time(
-    truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, axes: Any = None
-) -> list:
-    """Positions against time, x–t and y–t, of every vehicle: true solid, estimated dashed.
+def plot_paths_3d(truth: np.ndarray, estimate: np.ndarray, team: Any, ax: Any = None) -> list:
+    """Paths of every vehicle in 3-D, true (solid) and estimated (dashed) [m].
 
-    Two panels sharing the time axis, each at its own scale, so that a flight of
+    ``team`` gives the blocks (a ground vehicle at its known altitude); the
+    vertical axis is stretched to its own scale (heights of hundreds of metres
+    under a leg of kilometres).
+    """
+    ax = _axes(ax, projection="3d")
+    artists = []
+    true_p, est_p = positions_of(truth, team), positions_of(estimate, team)
+    for i in range(true_p.shape[1]):
+        c = color(i)
+        artists += ax.plot(*true_p[:, i].T, c, label=f"vehicle {i + 1} true")
+        artists += ax.plot(*est_p[:, i].T, "--", color=c, alpha=0.7,
+                           label=f"vehicle {i + 1} estimate")  # fmt: skip
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_box_aspect((2.5, 1.2, 0.8))
+    legend_outside(ax)
+    return artists
+
+
+def plot_paths_time(
+    truth: np.ndarray, estimate: np.ndarray, t: np.ndarray, axes: Any = None, team: Any = None
+) -> list:
+    """Positions against time, x–t, y–t (and z–t), of every vehicle: true solid, estimated dashed.
+
+    Panels sharing the time axis, each at its own scale, so that a flight of
     kilometres over minutes reads as it is (an x–y–t curve makes it a short line).
+    A ``team`` with an airplane gets a third panel, z–t (a ground vehicle at its
+    known altitude).
 
     Parameters
     ----------
@@ -88,15 +131,18 @@ def plot_paths_time(
         One run's truth and estimate.
     t : ndarray, shape (K+1,)
         Time [s].
-    axes : pair of Axes, optional
-        Where to draw x–t and y–t.
+    axes : sequence of Axes, optional
+        Where to draw x–t, y–t (and z–t).
+    team : Team, optional
+        The vehicles (default unicycles, ``(K+1, 3N)`` states).
     """
+    true_xy, est_xy = positions_of(truth, team), positions_of(estimate, team)
+    names = "xyz"[: true_xy.shape[-1]]
     if axes is None:
         plt = _plt()
-        _, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+        _, axes = plt.subplots(len(names), 1, sharex=True, figsize=(9, 3 * len(names)))
     artists = []
-    true_xy, est_xy = layout.positions(truth), layout.positions(estimate)
-    for j, name in enumerate("xy"):
+    for j, name in enumerate(names):
         ax = axes[j]
         for i in range(true_xy.shape[1]):
             c = color(i)
@@ -117,8 +163,9 @@ def plot_position_errors(
     cov: np.ndarray,
     vehicle: int,
     axes: Any = None,
+    team: Any = None,
 ) -> list:
-    """X and y error of one vehicle against time with the filter's ±3σ bounds.
+    """X and y (and, for an airplane, z) error of one vehicle against time with ±3σ bounds.
 
     Parameters
     ----------
@@ -130,15 +177,20 @@ def plot_position_errors(
         That run's filter covariance.
     vehicle : int
         0-based vehicle index.
-    axes : pair of Axes, optional
-        Where to draw x and y errors.
+    axes : sequence of Axes, optional
+        Where to draw the x, y (and z) errors, one per position entry of the vehicle.
+    team : Team, optional
+        The vehicles (default unicycles, ``(K+1, 3N)`` states).
     """
+    if team is None:
+        position = layout.position_idx(layout.vehicles_of(truth))[vehicle]
+    else:
+        position = team.position_idx(vehicle)
     if axes is None:
         plt = _plt()
-        _, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+        _, axes = plt.subplots(len(position), 1, sharex=True, figsize=(7, 2.5 * len(position)))
     artists = []
-    position = layout.position_idx(layout.vehicles_of(truth))[vehicle]
-    for j, name in enumerate("xy"):
+    for j, name in enumerate("xyz"[: len(position)]):
         idx = position[j]
         sigma = np.sqrt(np.maximum(cov[:, idx, idx], 0.0))
         ax = axes[j]
@@ -218,8 +270,8 @@ def save_error_boxplot(
     return _save(fig, path)
 
 
-def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
-    """A planner's search tree and the chosen paths.
+def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None, team: Any = None) -> list:
+    """A planner's search tree and the chosen paths (for an airplane: the plan view).
 
     ``edges`` has shape (E, N, 2, 2): edge, vehicle, endpoint, (x, y) [m].
     """
@@ -227,7 +279,7 @@ def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
 
     ax = _axes(ax)
     artists = []
-    true_xy = layout.positions(truth)
+    true_xy = positions_of(truth, team)[..., :2]
     for i in range(true_xy.shape[1]):
         lc = LineCollection(edges[:, i], colors=color(i), linewidths=0.3, alpha=0.35)
         artists.append(ax.add_collection(lc))
@@ -239,12 +291,17 @@ def plot_tree(edges: np.ndarray, truth: np.ndarray, ax: Any = None) -> list:
     return artists
 
 
-def plot_obstacles(obstacles: Any, ax: Any) -> list:
-    """Fill the scenario's obstacle polygons."""
+def plot_obstacles(obstacles: Any, ax: Any, heights: Any = None) -> list:
+    """Fill the scenario's obstacle polygons; a prism (``heights[j]`` = (lo, hi) [m]) labelled."""
     artists = []
-    for poly in obstacles:
+    for j, poly in enumerate(obstacles):
         p = np.asarray(poly)
         artists += ax.fill(p[:, 0], p[:, 1], color="0.6", alpha=0.6)
+        z = heights[j] if heights else None
+        if z is not None:
+            cx, cy = p.mean(axis=0)
+            artists.append(ax.text(cx, cy, f"z {z[0]:g}–{z[1]:g} m", ha="center",
+                                   va="center", fontsize="small"))  # fmt: skip
     return artists
 
 
@@ -254,7 +311,7 @@ def plot_beacons(beacons: Any, ax: Any) -> list:
 
     artists = []
     for k, b in enumerate(beacons):
-        x, y = b.position
+        x, y = b.position[:2]  # a beacon's height (3-D) is not drawn in the plane
         label = "beacon (range)" if k == 0 else None
         artists += ax.plot(x, y, "*", color=BEACON_COLOR, ms=12, label=label)
         circle = Circle((x, y), b.max_range, fill=False, ls="--", lw=0.8, color=BEACON_COLOR)
@@ -278,7 +335,7 @@ def plot_links(scenario: Any, ax: Any) -> list:
 def plot_scene(scenario: Any, ax: Any) -> list:
     """What every plan figure shows under the paths: obstacles, beacons, explicit links."""
     return [
-        *plot_obstacles(scenario.obstacles, ax),
+        *plot_obstacles(scenario.obstacles, ax, scenario.obstacle_heights),
         *plot_beacons(scenario.beacons, ax),
         *plot_links(scenario, ax),
     ]
@@ -298,23 +355,36 @@ def figure_set(
     truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
     head = f"{label} on {scenario.name}, run 1 of {res.runs}"
     n = trajectory.n_vehicles
+    team = trajectory.team  # None: unicycles (the planar figures as they always were)
     figures = []
 
     fig, ax = plt.subplots(figsize=(10, 4.5))
     plot_scene(scenario, ax)
-    plot_paths(truth, est, ax)
-    ax.set_title(f"{head}: true and estimated paths")
+    plot_paths(truth, est, ax, team)
+    ax.set_title(f"{head}: true and estimated paths" + (" (plan view)" if team else ""))
     figures.append(("paths.png", fig))
 
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(10, 6))
-    plot_paths_time(truth, est, t, axes)
-    axes[0].set_title(f"{head}: x and y against time")
+    if team is not None:  # a team with an airplane: its paths in 3-D too
+        fig = plt.figure(figsize=(11, 6))
+        ax = fig.add_subplot(111, projection="3d")
+        plot_paths_3d(truth, est, team, ax)
+        ax.set_title(f"{head}: true and estimated paths in 3-D")
+        figures.append(("paths_3d.png", fig))
+
+    dims = 2 if team is None else 3
+    fig, axes = plt.subplots(dims, 1, sharex=True, figsize=(10, 3 * dims))
+    plot_paths_time(truth, est, t, axes, team)
+    axes[0].set_title(f"{head}: {'x and y' if dims == 2 else 'x, y and z'} against time")
     figures.append(("paths_xt.png", fig))
 
     width = min(5.5 * n, 24.0)  # a team of eight stays a printable page wide
-    fig, axes = plt.subplots(2, n, sharex=True, figsize=(width, 6), squeeze=False)
+    fig, axes = plt.subplots(dims, n, sharex=True, figsize=(width, 3 * dims), squeeze=False)
     for i in range(n):
-        plot_position_errors(t, truth, est, cov, i, axes[:, i])
+        rows = 2 if team is None else len(team.position_idx(i))
+        plot_position_errors(t, truth, est, cov, i, axes[:rows, i], team)
+        for ax in axes[rows:, i]:  # a ground vehicle's altitude is known: no z error
+            ax.set_visible(False)
+        axes[rows - 1, i].tick_params(labelbottom=True)
     handles, names = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles[:2], names[:2], loc="lower center", ncol=2, fontsize="small",
                bbox_to_anchor=(0.5, -0.04))  # fmt: skip
@@ -331,7 +401,7 @@ def figure_set(
     if "tree" in info and len(info["tree"]):
         fig, ax = plt.subplots(figsize=(10, 4.5))
         plot_scene(scenario, ax)
-        plot_tree(np.asarray(info["tree"]), truth, ax)
+        plot_tree(np.asarray(info["tree"]), truth, ax, team)
         ax.set_title(f"{label} on {scenario.name}: search tree and chosen paths")
         figures.append(("tree.png", fig))
     return figures
@@ -348,7 +418,9 @@ def save_figures(
 ) -> list[Path]:
     """Write the standard figure set to ``out`` and return the paths written.
 
-    ``paths.png`` (the plane), ``paths_xt.png`` (x and y against time),
+    ``paths.png`` (the plane; the plan view for a team with an airplane),
+    ``paths_3d.png`` (only for a team with an airplane: the paths in 3-D),
+    ``paths_xt.png`` (x and y, and z for such a team, against time),
     ``errors.png``, ``final_error_hist.png`` and, for a tree planner
     (``info["tree"]``), ``tree.png``; each name starts with ``prefix`` (default
     none: ``coopnav plan``'s names) so that several sets can share a directory.

@@ -32,6 +32,22 @@ LIMIT_RTOL = 1e-6
 KINEMATIC_ATOL = 1e-6
 
 
+def team_positions(states: np.ndarray, team: Team) -> np.ndarray:
+    """Positions of joint states ``(..., n)``: ``(..., N, 2)``, or ``(..., N, 3)`` with an airplane.
+
+    In 3-D a ground vehicle sits at its known altitude (``Team.altitudes``) [m].
+    """
+    states = np.asarray(states, dtype=float)
+    if not any(team.has_altitude(i) for i in range(team.size)):
+        return np.stack([states[..., list(team.position_idx(i))] for i in range(team.size)], -2)
+    out = np.empty(states.shape[:-1] + (team.size, 3))
+    for i in range(team.size):
+        p = team.position_idx(i)
+        out[..., i, :2] = states[..., list(p[:2])]
+        out[..., i, 2] = states[..., p[2]] if team.has_altitude(i) else team.altitudes[i]
+    return out
+
+
 class TrajectoryError(ValueError):
     """A trajectory violates the scenario (bounds, obstacles, separation, limits)."""
 
@@ -159,20 +175,12 @@ class Trajectory:
     def joint_positions(self) -> np.ndarray:
         """Nominal positions of every vehicle, shape (K+1, N, 2) [m], or (K+1, N, 3) in 3-D.
 
-        In 3-D (a team with an airplane) a ground vehicle's z is its known altitude.
+        In 3-D (a team with an airplane) a ground vehicle's z is its known altitude
+        (:func:`team_positions`).
         """
         if self.is_planar:
             return layout.positions(self.states)
-        team = self.vehicles
-        out = np.empty((self.steps + 1, self.n_vehicles, 3))
-        for i in range(self.n_vehicles):
-            out[:, i, :2] = self.states[:, list(team.position_idx(i))[:2]]
-            out[:, i, 2] = (
-                self.states[:, team.position_idx(i)[2]]
-                if team.has_altitude(i)
-                else team.altitudes[i]
-            )
-        return out
+        return team_positions(self.states, self.vehicles)
 
     def positions(self, vehicle: int) -> np.ndarray:
         """Nominal positions of one vehicle, shape (K+1, 2) [m] (3 columns for an airplane)."""

@@ -49,7 +49,7 @@ import numpy as np
 from estimation import compiled
 from estimation.models import Team
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory, team_positions
 
 #: Finest knot spacing, in steps of the scenario's clock: a bump spans four spacings, so
 #: at 5 steps it is 20 samples wide, and the gradient already needs 2 N K / 5
@@ -145,22 +145,6 @@ class Motion:
             planner=planner,
             team=None if self.planar else self.team,
         )
-
-
-def team_positions(states: np.ndarray, team: Team) -> np.ndarray:
-    """Positions of joint states ``(..., n)``: ``(..., N, 2)``, or ``(..., N, 3)`` with an airplane.
-
-    In 3-D a ground vehicle sits at its known altitude (``Team.altitudes``), as in
-    :meth:`Trajectory.joint_positions`.
-    """
-    if not any(team.has_altitude(i) for i in range(team.size)):
-        return np.stack([states[..., list(team.position_idx(i))] for i in range(team.size)], -2)
-    out = np.empty(states.shape[:-1] + (team.size, 3))
-    for i in range(team.size):
-        p = team.position_idx(i)
-        out[..., i, :2] = states[..., list(p[:2])]
-        out[..., i, 2] = states[..., p[2]] if team.has_altitude(i) else team.altitudes[i]
-    return out
 
 
 def bump_curvature(u: np.ndarray) -> np.ndarray:
