@@ -36,7 +36,7 @@ from ompl import util as ou
 
 from estimation import layout
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory, team_positions
 from planner.registry import (
     PlanResult,
     checked_result,
@@ -46,7 +46,7 @@ from planner.registry import (
 )
 from planner.space import dubins
 from planner.space.setup import JointProblem, make_problem
-from planner.space.state_space import steering_radius
+from planner.space.state_space import steering_radius, vehicle_space
 
 _SEEDED: list[int] = []
 
@@ -95,30 +95,106 @@ class OmplParams:
             raise ValueError(f"expected max_iterations ≥ 0, got {self.max_iterations}")
 
 
-def path_to_trajectory(states: np.ndarray, scenario: Scenario, planner: str) -> Trajectory:
-    """Fly each vehicle along its Dubins curves through joint ``states`` (n, 3N) at speed.
+def _arc_samples(total: float, step: float) -> np.ndarray:
+    """Arc lengths ``0, step, 2 step, …`` and the end ``total`` (a final partial step) [m]."""
+    s = np.arange(int(np.floor(total / step)) + 1) * step
+    if total - s[-1] > 1e-9 * max(total, 1.0):
+        s = np.append(s, total)
+    return s
 
-    Positions every ``speed × dt`` metres of arc, the last one at the path's end
-    (a final partial step), then :meth:`Trajectory.from_positions`.
+
+def _dubins_path(pose: np.ndarray, radius: float, step: float) -> np.ndarray:
+    """A vehicle's Dubins curves through its poses (n, 3), sampled every ``step`` m: (K+1, 2)."""
+    if len(pose) < 2:
+        pose = np.vstack([pose, pose])
+    word, seg = dubins.shortest_paths(pose[:-1], pose[1:], radius)
+    ends = np.cumsum(seg.sum(axis=-1))
+    s = _arc_samples(ends[-1], step)
+    k = np.minimum(np.searchsorted(ends, s, side="right"), len(ends) - 1)
+    begin = np.concatenate([[0.0], ends[:-1]])[k]
+    u = np.minimum(s - begin, seg[k].sum(axis=-1))
+    return dubins.sample(pose[:-1][k], word[k], seg[k], radius, u[:, None])[:, 0, :2]
+
+
+#: Spacing of the table that maps a VanaOwen curve's parameter to its horizontal arc
+#: length [m of 3-D arc] (:func:`_curve_path`).
+CURVE_TABLE_STEP = 0.5
+#: The flown step is this fraction short of ``speed dt``: the table's inversion puts a
+#: sample up to ~1e-4 m off its arc length, which must not make a chord too fast.
+SPEED_MARGIN = 1e-4
+
+
+def _curve_path(space: ob.StateSpace, states: list, step: float) -> np.ndarray:
+    """A vehicle flown along its space's own curves through ``states``: (K+1, 3) [m].
+
+    Every ``step`` metres of **horizontal** arc (the model's speed is the
+    horizontal speed), the last sample at the path's end.  Each curve's parameter
+    ``t`` of ``space.interpolate`` is tabulated against the horizontal arc length
+    every :data:`CURVE_TABLE_STEP` metres of curve, the sample's ``t`` read off the
+    table, and the sample taken on the curve itself.
+    """
+    if len(states) < 2:  # a vehicle at its goal from the start
+        states = [states[0], states[0]]
+    out = space.allocState()
+    table_u, table_s = [0.0], [0.0]
+    for j in range(len(states) - 1):
+        a, b = states[j], states[j + 1]
+        n = max(int(np.ceil(space.distance(a, b) / CURVE_TABLE_STEP)), 1)
+        ts = np.linspace(0.0, 1.0, n + 1)
+        pts = np.empty((n + 1, 3))
+        for k, t in enumerate(ts):
+            space.interpolate(a, b, float(t), out)
+            pts[k] = out[0], out[1], out[2]
+        h = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+        table_u.extend(j + ts[1:])
+        table_s.extend(table_s[-1] + np.cumsum(h))
+    table_u, table_s = np.asarray(table_u), np.asarray(table_s)
+    s = _arc_samples(float(table_s[-1]), step)
+    u = np.interp(s, table_s, table_u)
+    path = np.empty((len(s), 3))
+    for k, uk in enumerate(u):
+        j = min(int(np.floor(uk)), len(states) - 2)
+        space.interpolate(states[j], states[j + 1], float(min(uk - j, 1.0)), out)
+        path[k] = out[0], out[1], out[2]
+    return path  # ``out`` is freed with its Python object (freeState would free it twice)
+
+
+def path_to_trajectory(
+    states: np.ndarray, scenario: Scenario, planner: str, path: og.PathGeometric | None = None
+) -> Trajectory:
+    """Fly each vehicle along its curves through the joint ``states`` (n, state_dim) at speed.
+
+    A ground vehicle follows its Dubins curves, sampled every ``speed × dt``
+    metres of arc, the last one at the path's end (a final partial step).  An
+    airplane (given the OMPL ``path``: its states keep their pitch) follows its
+    own space's curves (:func:`~planner.space.state_space.vehicle_space`:
+    ``VanaOwenStateSpace``'s), every ``speed × dt`` metres of horizontal arc
+    (:func:`_curve_path`): the curves
+    OMPL's motion validator checked, flown by our model (their pitch within
+    :func:`~planner.space.state_space.flyable_pitch`, their horizontal radius at
+    least the steering radius).  Then :meth:`Trajectory.from_positions`.
     """
     radius = steering_radius(scenario)
-    step = scenario.speed * scenario.dt
+    team = scenario.team
+    if scenario.is_planar:
+        step = scenario.speed * scenario.dt
+        paths = [_dubins_path(pose, radius, step)
+                 for pose in np.swapaxes(layout.split_state(states), 0, 1)]  # fmt: skip
+        return Trajectory.from_positions(scenario.dt, tuple(paths), planner)
+    if path is None:
+        raise ValueError("expected the OMPL path to fly a team with an airplane")
+    step = scenario.speed * scenario.dt * (1.0 - SPEED_MARGIN)
+    joint = path.getStates()
     paths = []
-    for pose in np.swapaxes(layout.split_state(states), 0, 1):  # (n, 3) per vehicle
-        if len(pose) < 2:
-            pose = np.vstack([pose, pose])
-        word, seg = dubins.shortest_paths(pose[:-1], pose[1:], radius)
-        ends = np.cumsum(seg.sum(axis=-1))
-        total = ends[-1]
-        s = np.arange(int(np.floor(total / step)) + 1) * step
-        if total - s[-1] > 1e-9 * max(total, 1.0):
-            s = np.append(s, total)
-        k = np.minimum(np.searchsorted(ends, s, side="right"), len(ends) - 1)
-        begin = np.concatenate([[0.0], ends[:-1]])[k]
-        u = np.minimum(s - begin, seg[k].sum(axis=-1))
-        xy = dubins.sample(pose[:-1][k], word[k], seg[k], radius, u[:, None])[:, 0, :2]
-        paths.append(xy)
-    return Trajectory.from_positions(scenario.dt, tuple(paths), planner)
+    for i in range(team.size):
+        if team.has_altitude(i):
+            space = vehicle_space(scenario, i)
+            paths.append(_curve_path(space, [s[i] for s in joint], step))
+        else:
+            a = int(team.state_offsets[i])
+            pose = states[:, [a + q for q in (*team.models[i].position, team.models[i].heading)]]
+            paths.append(_dubins_path(pose, radius, step))
+    return Trajectory.from_positions(scenario.dt, tuple(paths), planner, team=team)
 
 
 def termination(time_limit: float, max_iterations: int = 0) -> ob.PlannerTerminationCondition:
@@ -207,9 +283,9 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         if exact:
             path = ss.getSolutionPath()
             states = problem.path_array(path)
-            info["path"] = layout.positions(states).tolist()
+            info["path"] = team_positions(states, scenario.team).tolist()
             info["path_length"] = float(path.length())
-            trajectory = path_to_trajectory(states, scenario, name)
+            trajectory = path_to_trajectory(states, scenario, name, path)
         elapsed = time.perf_counter() - t0
         problem.release()
         gc.collect()
@@ -221,4 +297,6 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
 
 
 for _name, (_f, _opt, _desc) in BASELINES.items():
-    register(_name, _desc, params=OmplParams, factory=baseline_factory(_name))(_ompl_plan(_name))
+    register(_name, _desc, params=OmplParams, factory=baseline_factory(_name), spatial=True)(
+        _ompl_plan(_name)
+    )

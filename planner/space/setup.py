@@ -22,6 +22,7 @@ from planner.registry import PlanningError
 from planner.space.goal import JointGoal
 from planner.space.state_space import (
     array_to_state,
+    flyable_pitch,
     make_space,
     path_to_array,
     state_to_array,
@@ -145,7 +146,9 @@ def make_problem(scenario: Scenario, seed: int = 1) -> JointProblem:
     space = make_space(scenario)
     setup = og.SimpleSetup(space)
     si = setup.getSpaceInformation()
-    checker = FreeSpaceChecker(si, FreeSpace(scenario), scenario.team)
+    team = scenario.team
+    pitch = {i: flyable_pitch(scenario, i) for i in range(team.size) if team.has_altitude(i)}
+    checker = FreeSpaceChecker(si, FreeSpace(scenario), team, pitch)
     setup.setStateValidityChecker(checker)
     start = space.allocState()
     array_to_state(scenario.start_state, start, scenario.team)

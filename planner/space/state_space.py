@@ -43,32 +43,68 @@ def steering_radius(scenario: Scenario) -> float:
     return scenario.turning_radius * (1.0 + TURN_MARGIN)
 
 
+#: The steepest path a planner may hand an airplane stays this fraction below the
+#: steepest the model flies (the flown speed is the horizontal chord, a little shorter
+#: than the arc on a turn: the margin of the tree's climb, ``planner.tree.tree``).
+PITCH_MARGIN = 1e-3
+
+
+def flyable_pitch(scenario: Scenario, i: int) -> float:
+    """The steepest path pitch vehicle ``i`` flies, ``atan(ż_max / v)`` [rad], with the margin.
+
+    Its model's climb limit (its ``"vertical"`` steering control,
+    :meth:`~planner.problem.scenario.Scenario.control_limits`) per metre of
+    horizontal flight: for the airplane ``|ż| ≤ v sin γ_max`` gives
+    ``atan(sin γ_max (1 − PITCH_MARGIN))``, a little below ``γ_max`` because ``v`` is
+    the horizontal speed.  0 for a model without a vertical control.
+    """
+    model = scenario.team.models[i]
+    vertical = [j for j, kind in model.steering if kind == "vertical"]
+    if not vertical:
+        return 0.0
+    climb = float(scenario.control_limits(i, np.float64(1.0))[vertical[0]])  # per m/s
+    return float(np.arctan(climb * (1.0 - PITCH_MARGIN)))
+
+
 def make_space(scenario: Scenario) -> ob.CompoundStateSpace:
     """Each vehicle model's own OMPL space, bounded by the workspace.
 
     For the unicycle: ``DubinsStateSpace(steering_radius)``
     (:meth:`estimation.models.unicycle.Unicycle.ompl_space`); for the airplane
-    ``VanaOwenStateSpace(steering_radius, max_pitch)``, its z bounded by the
-    scenario's altitude band ``workspace.z``.
+    ``VanaOwenStateSpace(steering_radius, pitch)``, its z bounded by the
+    scenario's altitude band ``workspace.z``, with ``pitch`` the steepest the model
+    flies (:func:`flyable_pitch`, a little below ``max_pitch``), so that a VanaOwen
+    curve flown at the horizontal speed keeps the climb limit.
     """
     space = ob.CompoundStateSpace()
+    for i in range(scenario.n_vehicles):
+        space.addSubspace(vehicle_space(scenario, i), 1.0)
+    space.lock()
+    return space
+
+
+def vehicle_space(scenario: Scenario, i: int) -> ob.StateSpace:
+    """Vehicle ``i``'s own OMPL space (its model's), bounded as in :func:`make_space`.
+
+    Also what flies an OMPL path's curves afterwards
+    (:func:`planner.ompl_baselines.path_to_trajectory`; a compound space's
+    ``getSubspace`` crashes in the 2.0.1 bindings).
+    """
     (xmin, xmax), (ymin, ymax) = scenario.workspace
     zmin, zmax = scenario.altitude_range
     team = scenario.team
-    for i, model in enumerate(team.models):
-        if team.has_altitude(i):
-            sub = model.ompl_space(steering_radius(scenario), max_pitch=scenario.max_pitch)
-        else:
-            sub = model.ompl_space(steering_radius(scenario))  # the vehicle model's own space
-        dims = len(model.position)
-        bounds = ob.RealVectorBounds(dims)
-        for axis, (lo, hi) in enumerate(((xmin, xmax), (ymin, ymax), (zmin, zmax))[:dims]):
-            bounds.setLow(axis, lo)
-            bounds.setHigh(axis, hi)
-        sub.setBounds(bounds)
-        space.addSubspace(sub, 1.0)
-    space.lock()
-    return space
+    model = team.models[i]
+    if team.has_altitude(i):
+        sub = model.ompl_space(steering_radius(scenario), max_pitch=flyable_pitch(scenario, i))
+    else:
+        sub = model.ompl_space(steering_radius(scenario))  # the vehicle model's own space
+    dims = len(model.position)
+    bounds = ob.RealVectorBounds(dims)
+    for axis, (lo, hi) in enumerate(((xmin, xmax), (ymin, ymax), (zmin, zmax))[:dims]):
+        bounds.setLow(axis, lo)
+        bounds.setHigh(axis, hi)
+    sub.setBounds(bounds)
+    return sub
 
 
 def vehicle_count(space: ob.CompoundStateSpace) -> int:

@@ -47,16 +47,33 @@ class FreeSpaceChecker(ob.StateValidityChecker):
         Workspace, obstacles and separation of the scenario.
     team : Team or int
         The vehicles (an ``int`` N: N unicycles).
+    pitch_limits : dict of int to float, optional
+        Vehicle index → the steepest pitch [rad] it flies
+        (:func:`~planner.space.state_space.flyable_pitch`): a state of a curve-pitched
+        space (``VanaOwenStateSpace``) steeper than that is invalid.  OMPL's own
+        planners reach such states by interpolating (a VanaOwen path between two
+        nearby states can loop in the vertical plane, pitch up to π); our model does
+        not fly them.  Our planners write every state at pitch 0.
     """
 
-    def __init__(self, si: ob.SpaceInformation, free_space: FreeSpace, team: Team | int) -> None:
+    def __init__(
+        self,
+        si: ob.SpaceInformation,
+        free_space: FreeSpace,
+        team: Team | int,
+        pitch_limits: dict[int, float] | None = None,
+    ) -> None:
         super().__init__(si)
         self.free_space = free_space
         self.team = Team.uniform(team) if isinstance(team, int | np.integer) else team
         self.n_vehicles = self.team.size
+        self.pitch_limits = dict(pitch_limits or {})
 
     def isValid(self, state: ob.State) -> bool:  # noqa: N802 - OMPL's name
         """Whether ``state`` is in free space (a Python ``bool``, as OMPL requires)."""
+        for i, limit in self.pitch_limits.items():
+            if abs(state[i].getPitch()) > limit * (1 + 1e-9):
+                return False
         p = pose_positions(tree_poses(state_to_array(state, self.team), self.team))
         return bool(self.free_space.valid(p))
 

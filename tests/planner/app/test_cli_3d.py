@@ -38,7 +38,6 @@ def test_the_default_pipeline_refines_and_draws_a_mixed_team(tmp_path):
 @pytest.mark.parametrize(
     "extra, match",
     [
-        (["--planner", "ompl-rrt", "--no-plots"], "planner 'ompl-rrt' plans unicycle teams only"),
         (["--planner", "straight", "--animation"], r"the animation \(--animation\) is planar"),
     ],
 )
