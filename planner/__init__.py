@@ -165,7 +165,8 @@ def solution_trajectory(problem: JointProblem) -> Trajectory | None:
 
     For our tree planners it is the time-synchronised branch they planned; for
     any other planner the joint path is flown at the scenario speed along each
-    vehicle's Dubins curves (:func:`planner.ompl_baselines.path_to_trajectory`).
+    vehicle's curves (Dubins; an airplane's VanaOwen,
+    :func:`planner.ompl_baselines.path_to_trajectory`).
     The result is not checked: see :meth:`Trajectory.violations` and
     :meth:`Trajectory.deadline_met`.
     """
@@ -178,8 +179,8 @@ def solution_trajectory(problem: JointProblem) -> Trajectory | None:
     if isinstance(solver, TreePlanner):
         return solver.result_trajectory()
     name = solver.getName() if solver is not None else "ompl"
-    states = problem.path_array(problem.setup.getSolutionPath())
-    return path_to_trajectory(states, problem.scenario, name)
+    path = problem.setup.getSolutionPath()
+    return path_to_trajectory(problem.path_array(path), problem.scenario, name, path)
 
 
 def predicted_final_error(trajectory: Trajectory, scenario: Scenario) -> np.ndarray:

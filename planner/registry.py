@@ -284,13 +284,14 @@ def entry(name: str) -> Entry:
     return _REGISTRY[name]
 
 
-def check_tables(scenario: Scenario, planner: str | None = None) -> None:
+def check_tables(scenario: Scenario, planner: str | Sequence[str] | None = None) -> None:
     """The planners can plan the team, and every ``[planners.<name>]`` table reads.
 
     A team with an airplane needs a planner that plans in 3-D (``Entry.spatial``:
-    the families): ``planner`` when given, otherwise every planner (a benchmark
-    or a sweep runs several).  Every ``[planners.<name>]`` table names a
-    registered planner and reads with its params.
+    the families, the tree planners, the OMPL baselines): ``planner`` when given
+    (a name, or the names a benchmark or a sweep runs), otherwise every planner.
+    Every ``[planners.<name>]`` table names a registered planner and reads with
+    its params.
 
     A table of a planner without parameters (``Entry.params`` is ``None``) must be
     empty.  Call it right after loading a scenario, before planning, so that a
@@ -304,16 +305,21 @@ def check_tables(scenario: Scenario, planner: str | None = None) -> None:
     from planner.problem.scenario import ScenarioError
 
     known = names()
-    entry_ = _REGISTRY.get(planner) if planner is not None else None
-    for i, v in enumerate(scenario.vehicles):
-        if v.model != "unicycle" and (entry_ is None or not entry_.spatial):
-            spatial = ", ".join(n for n in known if _REGISTRY[n].spatial)
-            who = f"planner {planner!r} plans" if entry_ is not None else "the planners plan"
-            raise ScenarioError(
-                f"{scenario.source}: vehicles[{i}].model: {who} unicycle teams only so far, "
-                f"got {v.model!r}; these plan airplanes: {spatial} (see the docs page "
-                "'Air vehicles in 3-D')"
-            )
+    if planner is None or isinstance(planner, str):
+        asked = [planner]
+    else:
+        asked = [p for p in planner if p in _REGISTRY]
+    for name in asked:
+        entry_ = _REGISTRY.get(name) if name is not None else None
+        for i, v in enumerate(scenario.vehicles):
+            if v.model != "unicycle" and (entry_ is None or not entry_.spatial):
+                spatial = ", ".join(n for n in known if _REGISTRY[n].spatial)
+                who = f"planner {name!r} plans" if entry_ is not None else "the planners plan"
+                raise ScenarioError(
+                    f"{scenario.source}: vehicles[{i}].model: {who} unicycle teams only so far, "
+                    f"got {v.model!r}; these plan airplanes: {spatial} (see the docs page "
+                    "'Air vehicles in 3-D')"
+                )
     for name in scenario.planners:
         if name not in _REGISTRY:
             raise ScenarioError(

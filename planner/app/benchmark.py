@@ -358,7 +358,7 @@ def run_benchmark(
     resolve(planners)
     if not 2 <= mc_runs <= MAX_RUNS:
         raise BenchmarkError(f"expected 2 to {MAX_RUNS} Monte Carlo runs, got {mc_runs}")
-    registry.check_tables(scenario)
+    registry.check_tables(scenario, planners)
     mc_seed = seed if mc_seed is None else mc_seed
     seed_ompl(seed)
     problem = make_problem(scenario, seed)

@@ -362,7 +362,7 @@ def ompl_main(args, planners: list[str]) -> int:
     """``--ompl-benchmark``: every scenario through ``ompl.tools.Benchmark``."""
     scenarios = [load_scenario(spec) for spec in args.scenarios]
     for scenario in scenarios:
-        registry.check_tables(scenario)
+        registry.check_tables(scenario, planners)
     args.out.mkdir(parents=True, exist_ok=True)
     report = [
         f"ompl.tools.Benchmark: {args.seeds} runs per planner, {args.time_limit:g} s limit, "
@@ -385,7 +385,7 @@ def families_main(args, planners: list[str]) -> int:
     ]
     for spec in args.scenarios:
         scenario = load_scenario(spec)
-        registry.check_tables(scenario)
+        registry.check_tables(scenario, planners)
         summary = {}
         for planner in planners:
             # The families (no OMPL factory) are deterministic: one plan.

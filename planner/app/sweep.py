@@ -325,8 +325,8 @@ def _read(top: Table, path: Path) -> Sweep:
     spec = top.string("scenario", "")
     if not spec:
         raise top.fail("scenario", "missing (a preset or a scenario file)")
-    base = _base_scenario(top, spec, path)
     planners = _planners(top)
+    base = _base_scenario(top, spec, path, planners)
     base = _with_planner_tables(top, base)
     seeds = _seeds(top)
     runs = top.integer("runs", 1000)
@@ -349,11 +349,11 @@ def _read(top: Table, path: Path) -> Sweep:
     return Sweep(top.source, spec, base, planners, seeds, runs, time_limit, axes)
 
 
-def _base_scenario(top: Table, spec: str, path: Path) -> Scenario:
+def _base_scenario(top: Table, spec: str, path: Path, planners: tuple[str, ...]) -> Scenario:
     where = spec if spec in PRESETS else path.parent / spec
     try:
         base = load_scenario(where)
-        registry.check_tables(base)
+        registry.check_tables(base, planners)
     except ScenarioError as exc:
         raise top.fail("scenario", str(exc)) from None
     return base
@@ -518,7 +518,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
                            "seed": cell.seed, "solved": False, "error": ""}  # fmt: skip
     try:
         scenario = cell.scenario()
-        registry.check_tables(scenario)
+        registry.check_tables(scenario, cell.planner)
         result = registry.get(cell.planner)(scenario, seed=cell.seed, time_limit=cell.time_limit)
         row["planning_time_s"] = result.planning_time_s
         if not result.solved or result.trajectory is None:
