@@ -302,3 +302,16 @@ def test_bad_arguments_are_one_line_and_exit_2(load_example, tmp_path, capsys, a
     err = capsys.readouterr().err
     assert code == 2 and len(err.splitlines()) == 1 and says in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_ompl_benchmark_runs_an_airplane_team(example, tmp_path):
+    out = tmp_path / "out"
+    air = str(ROOT / "examples" / "scenarios" / "air_pair.toml")
+    argv = ["--ompl-benchmark", "--planners", "rrt-cost", "RRTConnect", "--seeds", "1",
+            "--runs", "10", "--max-iterations", "60", "--time-limit", "60",
+            "--scenarios", air, "--out", str(out)]  # fmt: skip
+    assert example.main(argv) == 0
+    report = (out / "ompl_benchmark.md").read_text()
+    for name in ("geometric_rrt-cost", "geometric_RRTConnect"):
+        row = next(line for line in report.splitlines() if line.startswith(f"| {name} |"))
+        assert row.split("|")[2].strip() == "1/1" and row.split("|")[3].strip() == "1/1"

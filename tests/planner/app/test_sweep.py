@@ -588,3 +588,29 @@ def test_a_two_thousand_square_grid_is_refused_at_once(tmp_path, capsys):
     path = _write(tmp_path, text)
     with pytest.raises(sw.SweepError, match="= 4000000 cells, more than 10000; split the sweep"):
         sw.load_sweep(path)
+
+
+# --------------------------------------------------------------------------- airplanes
+
+AIR_PAIR = Path(__file__).resolve().parents[3] / "examples" / "scenarios" / "air_pair.toml"
+
+
+def test_a_sweep_runs_an_airplane_team(tmp_path, capsys):
+    text = (f"scenario = '{AIR_PAIR}'\nplanners = ['straight']\nruns = 10\n"
+            "[grid]\n'noise.sigma_climb_rate' = [0.05, 0.2]\n")  # fmt: skip
+    out = tmp_path / "out"
+    assert sw.main([str(_write(tmp_path, text)), "--out", str(out), "--serial", "--quiet"]) == 0
+    with open(out / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["solved"] for r in rows] == ["True", "True"]
+    # the climb-rate noise reaches the airplanes' errors
+    assert float(rows[0]["final_error_mean"]) != float(rows[1]["final_error_mean"])
+
+
+def test_a_sweep_refuses_a_planar_planner_on_an_airplane_team_in_one_line(tmp_path, capsys):
+    text = f"scenario = '{AIR_PAIR}'\nplanners = ['straight', 'trajopt']\nruns = 10\n"
+    out = tmp_path / "out"
+    assert sw.main([str(_write(tmp_path, text)), "--out", str(out), "--serial", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "planner 'trajopt' plans unicycle teams only" in err[0]
+    assert not out.exists()
