@@ -15,8 +15,8 @@ covariance rollout), and the ANEES.  Every plan is checked sample by sample
 first (turn rate, climb rate ≤ speed · sin(max_pitch), 3-D separation, altitude
 band).
 
-``rrt-cost`` is not in this table: ``examples/air_tree_study.py`` scores it
-against the families (without refinement: the refiner is planar so far).
+``rrt-cost`` is not in this table: ``examples/air_tree_study.py`` scores it,
+and ``rrt-cost`` + refine, against the families.
 
 Usage::
 
@@ -229,8 +229,7 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         ),
         "**`rrt-cost` is on its own page.** `examples/air_tree_study.py` scores `rrt-cost`",
         "against these families and measures its time to a first plan",
-        "([rrt-cost on the airplane pair](air_tree.md)); without refinement, as the refiner",
-        "is planar so far.",
+        "([rrt-cost on the airplane pair](air_tree.md)), with and without the refiner.",
         "",
     ]
     return "\n".join(lines)

@@ -181,7 +181,7 @@ SCENARIO_KEYS: tuple[KeyDoc, ...] = (
     KeyDoc(
         "vehicles[].model",
         "",
-        'the vehicle model: "unicycle" or "dubins-airplane" (planning: unicycles only so far)',
+        'the vehicle model: "unicycle" or "dubins-airplane" (trajopt: unicycles only)',
         "a registered model name",
         '"unicycle"',
     ),
