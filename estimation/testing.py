@@ -336,9 +336,15 @@ def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
       equal the numpy front at 1e-9;
     * flying a full-rate level turn with the step stays within 5 % of the radius
       of the model's OMPL space's interpolation of the same arc, and the model's
-      ``ompl_write`` / ``ompl_read`` round-trip its state block.
+      ``ompl_write`` / ``ompl_read`` round-trip its state block;
+    * its ``steering`` names distinct controls after the speed, each ``"lateral"``
+      or ``"vertical"``, the turn rate (control 1) lateral; its ``control_limits``
+      give one positive bound per control and moving sample, the speed's
+      ``max_speed`` and the turn rate's ``max_turn_rate``.
     """
     from estimation import compiled
+
+    _check_steering(model)
 
     team = models.Team((model, model))
     rng = np.random.default_rng(seed)
@@ -365,6 +371,21 @@ def check_vehicle_model(model, seed: int = 0, dt: float = 0.1) -> None:
     for e, (r, s) in enumerate(model.control_entries):
         np.testing.assert_allclose(gv[e] * dt, G[r, s], rtol=1e-9, atol=1e-12)
     _check_ompl_arc(model, dt)
+
+
+def _check_steering(model) -> None:
+    """The model's steering controls and control limits are well formed (see above)."""
+    q = model.control_dim()
+    offsets = [j for j, _ in model.steering]
+    assert len(set(offsets)) == len(offsets) and all(1 <= j < q for j in offsets), offsets
+    assert all(kind in ("lateral", "vertical") for _, kind in model.steering), model.steering
+    assert (1, "lateral") in model.steering
+    v = np.array([0.0, 12.5, 30.0])
+    limits = model.control_limits(v, 30.0, 0.15, **model.limit_keys)
+    assert limits.shape == (3, q)
+    assert np.all(limits[1:] > 0) and np.all(limits >= 0)
+    np.testing.assert_array_equal(limits[:, 0], 30.0)
+    np.testing.assert_array_equal(limits[:, 1], 0.15)
 
 
 def _check_ompl_arc(model, dt: float) -> None:

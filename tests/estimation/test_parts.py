@@ -61,3 +61,14 @@ def test_a_model_whose_jacobian_cannot_be_applied_in_place_is_refused():
 
     with pytest.raises(ValueError, match="reads row 2, which another entry writes|reads row 1"):
         models.register_model(Bad)
+
+
+@pytest.mark.parametrize(
+    "steering", [((0, "lateral"),), ((1, "sideways"),), ((2, "vertical"),), ((1, "vertical"),)]
+)
+def test_check_vehicle_model_refuses_bad_steering(steering):
+    from estimation.models.unicycle import Unicycle
+
+    bad = type("BadSteering", (Unicycle,), {"steering": steering})
+    with pytest.raises(AssertionError):
+        testing.check_vehicle_model(bad)
