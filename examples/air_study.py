@@ -15,13 +15,17 @@ covariance rollout), and the ANEES.  Every plan is checked sample by sample
 first (turn rate, climb rate ≤ speed · sin(max_pitch), 3-D separation, altitude
 band).
 
-``rrt-cost`` is not in this table: ``examples/air_tree_study.py`` scores it,
-and ``rrt-cost`` + refine, against the families.
+With ``--refine-seeds N``, ``rrt-cost`` + refine (the default pipeline of
+``plan.py``, :func:`planner.pipeline.plan`) plans each sensor set and start
+itself, seeds ``1..N``, bounded by iterations (``--iterations`` for the search,
+``--refine-iterations`` gradient evaluations for the refiner), and is scored the
+same way.  ``examples/air_tree_study.py`` scores ``rrt-cost`` and ``rrt-cost`` +
+refine over more seeds, range only.
 
 Usage::
 
     python examples/air_study.py [--runs 1000] [--seed 1] [--amp 40] [--sigma-z0 30]
-        [--out DIR] [--docs]
+        [--refine-seeds 0] [--iterations 300] [--refine-iterations 60] [--out DIR] [--docs]
 
 Writes ``DIR/air_study.json``, ``DIR/air_study.md`` and ``DIR/air_study.png``;
 with ``--docs`` also ``docs/results/air.md`` and ``docs/figures/air_study.png``.
@@ -76,41 +80,78 @@ def initial_cov(scenario, sigma_z0: float) -> tuple[float, ...] | None:
     return tuple(cov.tolist())
 
 
+#: The plan label's prefix of the pipeline's rows.
+REFINED = "rrt-cost + refine"
+BACKSTOP = 600.0  # [s] wall-clock limit that only a hung search reaches
+
+
+def cases(base, sigma_z0: float) -> list[tuple[str, object]]:
+    """``(sensor set, scenario)`` of every sensor set and start (known, then σz0)."""
+    return [
+        (sensors, dataclasses.replace(base, sensors=Sensors(names, base.sensors.max_range),
+                                      initial_cov=initial_cov(base, z0)))
+        for z0 in (0.0, sigma_z0)
+        for sensors, names in SENSORS.items()
+    ]  # fmt: skip
+
+
+def score(traj, s, sensors: str, z0: float, runs: int, seed: int, **plan: object) -> dict:
+    """One row: the plan under one sensor set and start (final errors, predicted σz, ANEES)."""
+    t0 = time.perf_counter()
+    ev = evaluate(traj, s, runs=runs, seed=seed)
+    P = predicted_covariance(traj, s)
+    team = s.team
+    sigma_z = [
+        float(np.sqrt(P[a, team.position_idx(i)[2], team.position_idx(i)[2]]))
+        for i, a in enumerate(traj.arrival_step)
+    ]
+    row = {
+        **plan,
+        "sensors": sensors,
+        "sigma_z0_m": z0,
+        "final_error_mean_m": [e["mean"] for e in ev.metrics["final_error"]],
+        "predicted_rmse_m": ev.metrics["predicted_final_rmse"],
+        "predicted_sigma_z_m": sigma_z,
+        "anees": ev.metrics["anees"]["full"],
+        "evaluation_s": time.perf_counter() - t0,
+    }
+    print(f"{row['plan']:38s} {sensors:18s} σz0 {z0:4g} m  " + " / ".join(
+        f"{e:.2f}" for e in row["final_error_mean_m"]) + " m", flush=True)  # fmt: skip
+    return row
+
+
 def measure(base, runs: int, seed: int, amp: float, sigma_z0: float) -> list[dict]:
-    """Every plan under every sensor set and start: final errors, predicted σz, ANEES."""
+    """Every family plan under every sensor set and start."""
     rows = []
-    cases = [(sensors, names, z0) for z0 in (0.0, sigma_z0) for sensors, names in SENSORS.items()]
     for label, (traj, family, vertical) in plans(base, amp).items():
-        for sensors, names, z0 in cases:
-            s = dataclasses.replace(
-                base,
-                sensors=Sensors(names, base.sensors.max_range),
-                initial_cov=initial_cov(base, z0),
-            )
-            t0 = time.perf_counter()
-            ev = evaluate(traj, s, runs=runs, seed=seed)
-            P = predicted_covariance(traj, s)
-            team = s.team
-            sigma_z = [
-                float(np.sqrt(P[a, team.position_idx(i)[2], team.position_idx(i)[2]]))
-                for i, a in enumerate(traj.arrival_step)
-            ]
-            rows.append(
-                {
-                    "plan": label,
-                    "family": family,
-                    "vertical_amplitude_m": vertical,
-                    "sensors": sensors,
-                    "sigma_z0_m": z0,
-                    "final_error_mean_m": [e["mean"] for e in ev.metrics["final_error"]],
-                    "predicted_rmse_m": ev.metrics["predicted_final_rmse"],
-                    "predicted_sigma_z_m": sigma_z,
-                    "anees": ev.metrics["anees"]["full"],
-                    "evaluation_s": time.perf_counter() - t0,
-                }
-            )
-            print(f"{label:38s} {sensors:18s} σz0 {z0:4g} m  " + " / ".join(
-                f"{e:.2f}" for e in rows[-1]["final_error_mean_m"]) + " m", flush=True)  # fmt: skip
+        for sensors, s in cases(base, sigma_z0):
+            z0 = 0.0 if s.initial_cov is None else sigma_z0
+            rows.append(score(traj, s, sensors, z0, runs, seed, plan=label, family=family,
+                              vertical_amplitude_m=vertical))  # fmt: skip
+    return rows
+
+
+def refine_rows(base, args: argparse.Namespace) -> list[dict]:
+    """``rrt-cost`` + refine planned for every sensor set and start, seeds 1..refine_seeds."""
+    from planner.pipeline import plan
+    from planner.refine import RefineParams
+
+    rows = []
+    params = RefineParams(max_iterations=args.refine_iterations)
+    for sensors, s in cases(base, args.sigma_z0):
+        z0 = 0.0 if s.initial_cov is None else args.sigma_z0
+        s = dataclasses.replace(s, planners={"rrt-cost": {"max_iterations": args.iterations}})
+        for k in range(1, args.refine_seeds + 1):
+            result = plan("rrt-cost", s, seed=k, time_limit=BACKSTOP, params=params)
+            label = f"{REFINED} seed {k}"
+            traj = result.trajectory
+            problems = traj.violations(s) + traj.goal_misses(s) if traj is not None else ["none"]
+            if not result.solved or problems:
+                raise SystemExit(f"error: {label}: {'; '.join(problems)}")
+            start = result.info["refine"].get("start_planner")
+            rows.append(score(traj, s, sensors, z0, args.runs, args.seed, plan=label,
+                              family=REFINED, vertical_amplitude_m=None,
+                              start_planner=start))  # fmt: skip
     return rows
 
 
@@ -140,7 +181,8 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         "",
         "Written by `python examples/air_study.py "
         f"--runs {args.runs} --seed {args.seed} --amp {args.amp:g} "
-        f"--sigma-z0 {args.sigma_z0:g} --docs` on "
+        f"--sigma-z0 {args.sigma_z0:g} --refine-seeds {args.refine_seeds} "
+        f"--iterations {args.iterations} --refine-iterations {args.refine_iterations} --docs` on "
         "`examples/scenarios/air_pair.toml`. Two Dubins airplanes fly the thesis leg at",
         "altitude; see [Air vehicles in 3-D](../airplane.md). Every plan passed the",
         "sample-by-sample check first: turn rate, climb rate ≤ speed · sin(max_pitch), 3-D",
@@ -161,7 +203,11 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         )
     best = {
         (s, z0): min(
-            (r for r in rows if r["sensors"] == s and r["sigma_z0_m"] == z0),
+            (
+                r
+                for r in rows
+                if r["sensors"] == s and r["sigma_z0_m"] == z0 and r["family"] != REFINED
+            ),  # fmt: skip
             key=lambda r: np.mean(r["final_error_mean_m"]),
         )
         for s in SENSORS
@@ -199,6 +245,19 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         "observable. Only an absolute reference (the altimeter, a beacon, or a ground "
         "vehicle at a known altitude) does.",
     ]
+    refined = [r for r in rows if r["family"] == REFINED]
+    if refined:
+        lines += ["", f"`{REFINED}`, planned for each sensor set and start (`--refine-seeds "
+                  f"{args.refine_seeds}`, {args.iterations} search iterations, "
+                  f"{args.refine_iterations} refinement iterations), against the best family:",
+                  ""]  # fmt: skip
+        for (s, z0), b in best.items():
+            mine = [team(r) for r in refined if r["sensors"] == s and r["sigma_z0_m"] == z0]
+            lines.append(
+                f"- {s}, σz0 {z0:g} m: mean {np.mean(mine):.2f} m over {len(mine)} seeds "
+                f"(range {min(mine):.2f}–{max(mine):.2f} m) against {team(b):.2f} m "
+                f"({b['plan']}); {sum(m < team(b) for m in mine)} of {len(mine)} seeds better."
+            )
     lines += [
         "",
         "![Final errors and the plans](../figures/air_study.png)",
@@ -227,9 +286,10 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
             if ranks
             else []
         ),
-        "**`rrt-cost` is on its own page.** `examples/air_tree_study.py` scores `rrt-cost`",
-        "against these families and measures its time to a first plan",
-        "([rrt-cost on the airplane pair](air_tree.md)), with and without the refiner.",
+        "**More seeds of `rrt-cost` are on their own page.** `examples/air_tree_study.py` "
+        "scores `rrt-cost` and `rrt-cost` + refine against these families over ten seeds "
+        "(range only) and measures the time to a first plan "
+        "([rrt-cost on the airplane pair](air_tree.md)).",
         "",
     ]
     return "\n".join(lines)
@@ -283,11 +343,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=positive_int, default=1)
     parser.add_argument("--amp", type=_non_negative, default=40.0, help="vertical A_z [m]")
     parser.add_argument("--sigma-z0", type=_non_negative, default=30.0, help="start σz [m]")
+    parser.add_argument("--refine-seeds", type=int, default=0,
+                        help="rrt-cost + refine seeds per sensor set and start")  # fmt: skip
+    parser.add_argument("--iterations", type=positive_int, default=300)
+    parser.add_argument("--refine-iterations", type=positive_int, default=60)
     parser.add_argument("--out", type=Path, default=Path("air_study"))
     parser.add_argument("--docs", action="store_true", help="also write the docs results page")
     args = parser.parse_args(argv)
+    if args.refine_seeds < 0:
+        parser.error(f"--refine-seeds: expected an integer ≥ 0, got {args.refine_seeds}")
     base = load_scenario(SCENARIO)
     rows = measure(base, args.runs, args.seed, args.amp, args.sigma_z0)
+    rows += refine_rows(base, args)
     args.out.mkdir(parents=True, exist_ok=True)
     trajectories = plans(base, args.amp)
     ranks = lie_ranks(base, trajectories["straight (level)"][0])
