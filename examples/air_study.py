@@ -82,7 +82,9 @@ def initial_cov(scenario, sigma_z0: float) -> tuple[float, ...] | None:
 
 #: The plan label's prefix of the pipeline's rows.
 REFINED = "rrt-cost + refine"
-BACKSTOP = 600.0  # [s] wall-clock limit that only a hung search reaches
+#: [s] the pipeline's budget: only a hung search reaches it, and its shares of it never
+#: bind before the iteration caps do (the results do not depend on the machine's load)
+BACKSTOP = 3600.0
 
 
 def cases(base, sigma_z0: float) -> list[tuple[str, object]]:
@@ -217,8 +219,9 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
     def team(r):
         return float(np.mean(r["final_error_mean_m"]))
 
-    def pick(sensors, z0):
-        return [r for r in rows if r["sensors"] == sensors and r["sigma_z0_m"] == z0]
+    def pick(sensors, z0):  # the families: one plan under every sensor set and start
+        return [r for r in rows if r["sensors"] == sensors and r["sigma_z0_m"] == z0
+                and r["family"] != REFINED]  # fmt: skip
 
     z0 = max(r["sigma_z0_m"] for r in rows)
     bare, alt = pick("range", z0), pick("range + altimeter", z0)
@@ -232,12 +235,13 @@ def markdown(rows: list[dict], args: argparse.Namespace, ranks: dict | None = No
         "",
         "What the table shows:",
         "",
-        f"- From a known start, the altimeter changes the final error by at most {known:.2f} m:",
+        f"- From a known start, the altimeter changes a family's final error by at most "
+        f"{known:.2f} m:",
         "the climb-rate odometry drifts the height by only the predicted σz above, and the",
         "error is the horizontal drift that inter-vehicle ranges cannot see.",
         f"- From a start altitude uncertain by σz0 = {z0:g} m, range alone leaves the common "
         "height unobservable (Lie rank below), and the altimeter removes "
-        f"{min(gain):.1f} to {max(gain):.1f} m of the team's mean final error.",
+        f"{min(gain):.1f} to {max(gain):.1f} m of a family's team mean final error.",
         f"- Without the altimeter and from the uncertain start the EKF is inconsistent "
         f"(ANEES up to {worst['anees']:.1f} of 8, {worst['plan']}): it is linearised "
         "about an estimated height difference that the ranges barely see. "
