@@ -203,12 +203,15 @@ def _se2_exp_left(xi: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def numpy_inekf_run(controls, moving, cfg, x0, u_meas, z, active, P0):
-    """One run of the right-invariant EKF in dense numpy: the oracle of the ``inekf`` part.
+def numpy_inekf_run(controls, moving, cfg, x0, u_meas, z, active, P0, iterations=1):
+    """One run of a right-invariant EKF in dense numpy: the oracle of ``inekf``, ``inekf-iter``.
 
     ``P_ξ = A⁻¹ P0 A⁻ᵀ``; predict ``P ← A'⁻¹ (F A P Aᵀ Fᵀ + G Σu Gᵀ) A'⁻ᵀ``;
-    update with ``H_ξ = H A`` (Joseph form), ``X̂ ← exp(K y) X̂`` by scipy's
-    ``expm``.  Histories of the estimate and of ``A P_ξ Aᵀ`` (state coordinates).
+    update from ``ξ_0 = 0``, ``iterations`` times: ``X_i = exp(ξ_i) X̂`` by
+    scipy's ``expm``, ``H_i = H(X_i) A(X_i)``, ``K_i = P H_iᵀ (H_i P H_iᵀ + R)⁻¹``,
+    ``ξ_{i+1} = K_i (z − h(X_i) + H_i ξ_i)``; then ``X̂ ← exp(ξ) X̂`` and the Joseph
+    form with the last ``H_i``, ``K_i`` (one iteration: the plain InEKF).
+    Histories of the estimate and of ``A P_ξ Aᵀ`` (state coordinates).
     """
     dt, suite, R = cfg.dt, cfg.sensors, cfg.meas_cov
     x = x0.copy()
@@ -227,15 +230,18 @@ def numpy_inekf_run(controls, moving, cfg, x0, u_meas, z, active, P0):
         x = x1
         rows = np.flatnonzero(active[k])
         if rows.size:
-            A = _se2_frame(x)
-            H = suite.jacobian(x)[rows] @ A
-            y = wrapped_difference(suite, rows, z[k, rows], suite.h(x)[rows])
             Rr = R[np.ix_(rows, rows)]
-            S = H @ P @ H.T + Rr
-            K = np.linalg.solve(S, H @ P).T
+            xi = np.zeros(x.size)
+            for it in range(iterations):
+                xi_pt = _se2_exp_left(xi, x) if it else x
+                H = suite.jacobian(xi_pt)[rows] @ _se2_frame(xi_pt)
+                y = wrapped_difference(suite, rows, z[k, rows], suite.h(xi_pt)[rows]) + H @ xi
+                S = H @ P @ H.T + Rr
+                K = np.linalg.solve(S, H @ P).T
+                xi = K @ y
             IKH = np.eye(x.size) - K @ H
             P = IKH @ P @ IKH.T + K @ Rr @ K.T  # Joseph
-            x = _se2_exp_left(K @ y, x)
+            x = _se2_exp_left(xi, x)
         A = _se2_frame(x)
         xs.append(x.copy())
         Ps.append(A @ P @ A.T)

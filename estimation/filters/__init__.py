@@ -52,7 +52,8 @@ in state coordinates; a filter's NEES is taken in its own error coordinates
 (:attr:`Filter.coordinates`, :meth:`Filter.nees_inputs`).
 
 Members: ``ekf`` (Joseph form, PSD floor), ``ukf`` (unscented, circular means),
-``inekf`` (right-invariant on SE(2)ᴺ).  Another installed package adds one
+``inekf`` (right-invariant on SE(2)ᴺ), ``inekf-iter`` (the same, its updates
+iterated by Gauss–Newton).  Another installed package adds one
 through the entry-point group ``coopnav.filters`` (each entry point a :class:`Filter`).
 """
 
@@ -68,6 +69,7 @@ import numpy as np
 
 from estimation.filters import ekf as _ekf
 from estimation.filters import inekf as _inekf
+from estimation.filters import iterated_inekf as _iinekf
 from estimation.filters import ukf as _ukf
 from estimation.models import Team, wrap_angle
 
@@ -174,6 +176,16 @@ FILTERS: dict[str, Filter] = {
         "inekf",
         _inekf,
         "right-invariant EKF on SE(2)^N",
+        coordinates="right-invariant: ξ = log(X̂ X⁻¹) per vehicle, (ρx, ρy, φ)",
+        error=_inekf.log_error,
+        covariance=_inekf.invariant_covariance,
+        check_team=_inekf.check_team,
+    ),
+    "inekf-iter": Filter(
+        "inekf-iter",
+        _iinekf,
+        "right-invariant EKF on SE(2)^N, iterated (Gauss-Newton) updates",
+        params=_iinekf.PARAMS,
         coordinates="right-invariant: ξ = log(X̂ X⁻¹) per vehicle, (ρx, ρy, φ)",
         error=_inekf.log_error,
         covariance=_inekf.invariant_covariance,

@@ -95,19 +95,28 @@ def retract(x, d, ppos, hidx) -> None:
         phi = d[h]
         rx = d[px] + x[py] * phi  # ρ = A⁻¹ d
         ry = d[py] - x[px] * phi
-        if abs(phi) < SMALL_ANGLE:
-            a = 1.0 - phi * phi / 6.0
-            b = phi / 2.0 - phi * phi * phi / 24.0
-        else:
-            a = np.sin(phi) / phi
-            b = (1.0 - np.cos(phi)) / phi
-        co = np.cos(phi)
-        si = np.sin(phi)
-        X = x[px]
-        Y = x[py]
-        x[px] = co * X - si * Y + a * rx - b * ry  # R(φ) p̂ + V(φ) ρ
-        x[py] = si * X + co * Y + b * rx + a * ry
-        x[h] = x[h] + phi
+        exp_left(x, px, py, h, rx, ry, phi)
+
+
+@register_jitable(inline="always")
+def exp_left(x, px: int, py: int, h: int, rx: float, ry: float, phi: float) -> None:
+    """In place, one pose: ``X̂ ← exp(ξ) X̂`` with ``ξ = (ρx, ρy, φ)`` [m, m, rad].
+
+    ``exp(ρ, φ) = (R(φ), V(φ) ρ)``, so ``p̂ ← R(φ) p̂ + V(φ) ρ`` and ``θ̂ ← θ̂ + φ``.
+    """
+    if abs(phi) < SMALL_ANGLE:
+        a = 1.0 - phi * phi / 6.0
+        b = phi / 2.0 - phi * phi * phi / 24.0
+    else:
+        a = np.sin(phi) / phi
+        b = (1.0 - np.cos(phi)) / phi
+    co = np.cos(phi)
+    si = np.sin(phi)
+    X = x[px]
+    Y = x[py]
+    x[px] = co * X - si * Y + a * rx - b * ry  # R(φ) p̂ + V(φ) ρ
+    x[py] = si * X + co * Y + b * rx + a * ry
+    x[h] = x[h] + phi
 
 
 @register_jitable(inline="always")

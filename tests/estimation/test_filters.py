@@ -23,7 +23,9 @@ def test_the_ekf_is_registered_and_the_default():
 
 
 def test_an_unknown_filter_is_refused_by_the_config_and_the_scenario():
-    with pytest.raises(ValueError, match="unknown filter 'pf'; expected one of ekf, ukf, inekf"):
+    with pytest.raises(
+        ValueError, match="unknown filter 'pf'; expected one of ekf, ukf, inekf, inekf-iter"
+    ):
         FilterConfig(0.1, np.eye(4), SensorSuite((Range(1.0),)), filter="pf")
     with pytest.raises(ScenarioError, match=r"filter.*kind.*expected one of 'ekf', .*got 'pf'"):
         scenario_from_dict({"filter": {"kind": "pf"}}, "x.toml")

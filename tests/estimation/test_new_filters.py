@@ -1,12 +1,15 @@
-"""The ``ukf`` and ``inekf`` parts on the compiled engines, held to independent oracles.
+"""The ``ukf``, ``inekf`` and ``inekf-iter`` parts on the compiled engines, held to oracles.
 
 * ``ukf``: filterpy's ``UnscentedKalmanFilter`` (same scaled sigma points, circular
   means, wrapped residuals) run by run, at 1e-9;
 * ``inekf``: a dense numpy right-invariant EKF (``H_ξ = H A``, Joseph form,
   ``exp`` by scipy's ``expm``) run by run, at 1e-9; its logarithmic error
   against scipy's ``logm``; its propagation is group affine (no noise, no
-  measurement: the invariant covariance does not move, the EKF's does).
+  measurement: the invariant covariance does not move, the EKF's does);
+* ``inekf-iter``: the same dense oracle with its Gauss–Newton iterations, at 1e-9.
 """
+
+import functools
 
 import numpy as np
 import pytest
@@ -20,7 +23,12 @@ from estimation.testing import filterpy_ukf_run, numpy_inekf_run, scaled_inputs
 from planner.testing import weaving_pair
 
 P0 = np.diag([4.0, 4.0, 2e-3, 9.0, 9.0, 4e-3])
-ORACLES = {"ukf": filterpy_ukf_run, "inekf": numpy_inekf_run}
+ITERATIONS = int(filters.get("inekf-iter").params[0])
+ORACLES = {
+    "ukf": filterpy_ukf_run,
+    "inekf": numpy_inekf_run,
+    "inekf-iter": functools.partial(numpy_inekf_run, iterations=ITERATIONS),
+}
 
 
 def config(name: str, bearing: bool = True) -> FilterConfig:
@@ -45,6 +53,9 @@ def test_the_compiled_filter_equals_its_oracle_run_by_run(name):
         xs, Ps = ORACLES[name](U, moving, cfg, x0[r], u_meas[r], z[r], active, P0)
         np.testing.assert_allclose(res.est_history[r], xs, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(res.cov_history[r], Ps, rtol=1e-9, atol=1e-9 * np.abs(Ps).max())
+    if name == "inekf-iter":  # the iterations do something: not the plain InEKF's estimates
+        xs1, _ = numpy_inekf_run(U, moving, cfg, x0[0], u_meas[0], z[0], active, P0)
+        assert ITERATIONS > 1 and np.abs(res.est_history[0] - xs1).max() > 1e-6
 
 
 def test_the_invariant_error_is_the_group_logarithm():
@@ -94,6 +105,7 @@ def test_the_unicycle_is_group_affine_for_the_invariant_filter():
 
 def test_each_filter_names_its_error_coordinates():
     assert filters.get("inekf").coordinates.startswith("right-invariant")
+    assert filters.get("inekf-iter").coordinates == filters.get("inekf").coordinates
     assert "x̂ − x" in filters.get("ekf").coordinates == filters.get("ukf").coordinates
 
 
