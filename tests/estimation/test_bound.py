@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from estimation import montecarlo
-from estimation.bound import final_position_bound, posterior_crb
+from estimation.bound import (
+    final_position_bound,
+    posterior_crb,
+    sample_truths,
+    sampled_posterior_crb,
+)
 from estimation.rollout import FilterConfig
 from estimation.sensors import Compass, SensorSuite
 from estimation.testing import numpy_rollout
@@ -61,3 +66,66 @@ def test_bad_shapes_are_refused():
         posterior_crb(traj.states[:-1], traj.controls, P0, config())
     with pytest.raises(ValueError, match="expected P0"):
         posterior_crb(traj.states, traj.controls, np.eye(3), config())
+
+
+def dense_van_trees(truths, flown, P0, cfg, k_end):
+    """``E[G] J⁻¹ E[G]ᵀ`` at step ``k_end`` with θ = (x0, w_0..w_{k_end−1}) built explicitly."""
+    from estimation import models
+
+    M, n, q = truths.shape[0], truths.shape[2], flown.shape[2]
+    dim = n + q * k_end
+    Su = cfg.control_cov
+    J = np.zeros((dim, dim))
+    J[:n, :n] = np.linalg.inv(P0)
+    for k in range(k_end):
+        J[n + q * k : n + q * (k + 1), n + q * k : n + q * (k + 1)] = np.linalg.inv(Su)
+    R = cfg.sensors.covariance()
+    Gbar = np.zeros((n, dim))
+    for r in range(M):
+        G = np.zeros((n, dim))
+        G[:, :n] = np.eye(n)
+        for k in range(k_end):
+            F, Gam = models.team_jacobians(truths[r, k], flown[r, k], cfg.dt)
+            G = F @ G
+            G[:, n + q * k : n + q * (k + 1)] += Gam
+            H = cfg.sensors.jacobian(truths[r, k + 1])
+            J += (H @ G).T @ np.linalg.solve(R, H @ G) / M
+        Gbar += G / M
+    return Gbar @ np.linalg.solve(J, Gbar.T)
+
+
+def test_the_sampled_bound_is_the_van_trees_bound_built_densely():
+    # every row taken (no range limit), all vehicles moving: θ = (x0, w) has a proper prior
+    traj = weaving_pair()
+    cfg = config()
+    K = 25
+    X, U = traj.states[: K + 1], traj.controls[:K]
+    truths = sample_truths(X, U, P0, cfg, np.ones((K, 2), bool), 4, np.random.default_rng(3))
+    B = sampled_posterior_crb(X, U, P0, cfg, truths=truths)
+    for k in (1, 10, K):
+        ref = dense_van_trees(truths[0], truths[1], P0, cfg, k)
+        np.testing.assert_allclose(B[k], ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    # the truths do spread: the sampled bound is not the one at the nominal truth
+    assert not np.allclose(B[K], posterior_crb(X, U, P0, cfg)[K], rtol=1e-3)
+
+
+def test_copies_of_the_nominal_truth_give_the_bound_at_the_truth():
+    traj = weaving_pair()
+    cfg = config()
+    X, U, mv = traj.states, traj.controls, traj.moving()
+    M = 3
+    same = (np.repeat(X[None], M, axis=0), np.repeat(U[None], M, axis=0))
+    B = sampled_posterior_crb(X, U, P0, cfg, mv, truths=same)
+    ref = posterior_crb(X, U, P0, cfg, mv)
+    np.testing.assert_allclose(B, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+def test_the_sampled_bound_refuses_bad_input():
+    traj = weaving_pair()
+    with pytest.raises(ValueError, match="samples: expected at least 1"):
+        sampled_posterior_crb(traj.states, traj.controls, P0, config(), samples=0)
+    with pytest.raises(ValueError, match="truths: expected"):
+        sampled_posterior_crb(traj.states, traj.controls, P0, config(),
+                              truths=(traj.states, traj.controls))  # fmt: skip
+    with pytest.raises(ValueError, match="expected P0"):
+        sampled_posterior_crb(traj.states, traj.controls, np.eye(3), config())
