@@ -1,21 +1,23 @@
 """The initial-heading sweep: every filter's consistency and error against the posterior bound.
 
 For each initial heading σθ₀ in ``--sigmas`` the thesis preset gets
-``initial_cov = [1, 1, σθ₀², 1, 1, σθ₀²]`` (position σ 1 m, as in issue 17's
-table), the ``straight`` plan is flown ``--runs`` times by every filter in
-``--filters`` on the same noise draws (seed ``--seed``), and the table lists,
-per filter, the full-state ANEES at the last step (in the filter's own error
-coordinates, 6 dof, with its 95 % bounds), the team's mean final error [m],
-and beside them the posterior Cramér–Rao bound of the final position
-(:mod:`estimation.bound`, ``√(tr B_pp)`` averaged over the vehicles [m]) and,
-when gtsam is installed, the batch smoother's mean final error on the first 50
-runs (``planner.evaluation.smoothing.sweep_final_error(trajectory, scenario,
-runs, seed)``).
+``initial_cov = [1, 1, σθ₀², 1, 1, σθ₀²]`` (position σ 1 m), the ``straight``
+plan is flown ``--runs`` times by every filter in ``--filters`` on the same
+noise draws (seed ``--seed``), and the table lists, per filter, the
+full-state ANEES at the last step (in the filter's own error coordinates,
+6 dof, with its 95 % bounds) and the team's mean and RMS final error [m];
+beside them the posterior Cramér–Rao bound of the final position
+(:mod:`estimation.bound`, ``√(tr B_pp)`` averaged over the vehicles [m]) at the
+truth and with its expectations over ``--bound-samples`` sampled truths, and,
+when gtsam is installed, the batch smoother's mean final error on the first
+``--smoother-runs`` runs with the ``ekf``'s on the same runs
+(``planner.evaluation.smoothing.smooth_runs``; 0 skips it).
 
 Usage::
 
     python examples/filter_sweep.py [--runs 500] [--sigmas 0 0.01 0.03 0.1 0.3]
-        [--filters ekf ukf inekf] [--seed 1] [--out examples/output/filter_sweep]
+        [--filters ekf ukf inekf inekf-iter] [--seed 1] [--smoother-runs 50]
+        [--bound-samples 50] [--out examples/output/filter_sweep]
         [--docs docs/results/filters.md]
 
 Writes ``OUT/filter_sweep.json`` and the results page ``--docs`` (the page is
@@ -42,28 +44,41 @@ SIGMAS = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
 def _smoother():
-    """``planner.evaluation.smoothing.sweep_final_error`` if gtsam is installed, else None."""
+    """``planner.evaluation.smoothing.smooth_runs`` if gtsam is installed, else None."""
     try:
         importlib.import_module("gtsam")
         mod = importlib.import_module("planner.evaluation.smoothing")
     except ImportError:
         return None
-    return getattr(mod, "sweep_final_error", None)
+    return getattr(mod, "smooth_runs", None)
 
 
-def measure(runs: int, sigmas, names, seed: int) -> list[dict]:
-    """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bound, smoother."""
+def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int) -> list[dict]:
+    """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bounds, smoother."""
+    from estimation.bound import final_position_bound, sampled_posterior_crb
     from planner import load_scenario
     from planner.evaluation.montecarlo import evaluate
     from planner.families import make_family
+    from planner.problem.filtering import filter_config
 
     base = load_scenario("thesis")
-    smoother = _smoother()
+    smoother = _smoother() if smoother_runs > 0 else None
     rows = []
     for s in sigmas:
         sc = dataclasses.replace(base, initial_cov=(1.0, 1.0, s * s, 1.0, 1.0, s * s))
         traj, _ = make_family("straight", sc)
-        smooth = None if smoother is None else float(smoother(traj, sc, runs=runs, seed=seed))
+        config = filter_config(sc)
+        B = sampled_posterior_crb(traj.states, traj.controls, sc.initial_covariance(), config,
+                                  traj.moving(), samples=samples, seed=seed)  # fmt: skip
+        sampled = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
+        smooth = smooth_filter = None
+        if smoother is not None:
+            t0 = time.perf_counter()
+            out = smoother(traj, sc, runs=runs, seed=seed, smoother_runs=smoother_runs)
+            smooth, smooth_filter = out["mean_final_error"], out["filter_mean_final_error"]
+            took = time.perf_counter() - t0
+            print(f"σθ0 {s:<5g} smoother {smooth:.2f} m (ekf {smooth_filter:.2f} m on the same "
+                  f"{out['runs']} runs, {took:.0f} s)", file=sys.stderr)  # fmt: skip
         for name in names:
             t0 = time.perf_counter()
             ev = evaluate(traj, dataclasses.replace(sc, filter_kind=name), runs=runs, seed=seed,
@@ -79,8 +94,12 @@ def measure(runs: int, sigmas, names, seed: int) -> list[dict]:
                 "anees_bounds95": anees["bounds95"]["full"],
                 "final_error_mean": float(np.mean(block["final_error_mean"])),
                 "bound_final_rmse": float(np.mean(block["bound_final_rmse"])),
+                "sampled_bound_final_rmse": sampled,
+                "bound_samples": samples,
                 "final_error_rmse": float(np.mean(block["final_error_rmse"])),
                 "smoother_final_error_mean": smooth,
+                "smoother_runs": smoother_runs if smooth is not None else 0,
+                "ekf_final_error_mean_smoother_runs": smooth_filter,
                 "seconds": time.perf_counter() - t0,
             })  # fmt: skip
             print(f"σθ0 {s:<5g} {name:<6} ANEES {anees['full']:.3g}  "
@@ -94,12 +113,15 @@ def page(rows: list[dict], command: str, runs: int) -> str:
     coords = {r["filter"]: r["coordinates"] for r in rows}
     lo, hi = rows[0]["anees_bounds95"] if rows[0]["anees_bounds95"] else (None, None)
     smooth = any(r["smoother_final_error_mean"] is not None for r in rows)
+    samples = rows[0]["bound_samples"]
     head = (
         ["σθ₀ [rad]"]
         + [f"`{n}` ANEES" for n in names]
         + [f"`{n}` error mean (RMS) [m]" for n in names]
     )
-    head += ["bound (PCRB) [m]"] + (["smoother error [m]"] if smooth else [])
+    head += ["PCRB at the truth [m]", f"PCRB, {samples} truths sampled [m]"]
+    if smooth:
+        head += ["smoother error (`ekf` on the same runs) [m]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in dict.fromkeys(r["sigma_theta0"] for r in rows):
         at = {r["filter"]: r for r in rows if r["sigma_theta0"] == s}
@@ -112,17 +134,23 @@ def page(rows: list[dict], command: str, runs: int) -> str:
         cells += [
             f"{at[n]['final_error_mean']:.1f} ({at[n]['final_error_rmse']:.1f})" for n in names
         ]
-        cells.append(f"{at[names[0]]['bound_final_rmse']:.2f}")
+        first = at[names[0]]
+        cells += [f"{first['bound_final_rmse']:.2f}", f"{first['sampled_bound_final_rmse']:.2f}"]
         if smooth:
-            v = at[names[0]]["smoother_final_error_mean"]
-            cells.append("–" if v is None else f"{v:.2f}")
+            v = first["smoother_final_error_mean"]
+            f = first["ekf_final_error_mean_smoother_runs"]
+            cells.append("–" if v is None else f"{v:.1f} ({f:.1f})")
         lines.append("| " + " | ".join(cells) + " |")
     bounds = f"{lo:.2f}–{hi:.2f}" if lo is not None else "–"
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    smoother_runs = max(r["smoother_runs"] for r in rows)
     smoother_line = (
-        "- **smoother**: the batch smoother's mean final error on the same runs."
+        f"- **smoother**: the GTSAM batch smoother's mean final error on the first "
+        f"{smoother_runs} runs (`estimation.smoother.smooth_montecarlo`), and in brackets "
+        "the `ekf`'s on those same runs."
         if smooth
-        else "- The batch smoother (`estimation.smoother`) was not installed when this ran."
+        else "- The batch smoother (`estimation.smoother`, gtsam) was not run."
     )
     below = sorted(
         {r["sigma_theta0"] for r in rows if r["final_error_rmse"] < r["bound_final_rmse"]}
@@ -130,21 +158,19 @@ def page(rows: list[dict], command: str, runs: int) -> str:
     caveat = (
         ""
         if not below
-        else "\n\nAt σθ₀ = " + ", ".join(f"{s:g}" for s in below) + " rad a filter's RMS final "
-        "error is *below* the bound, so there the bound, as computed, is not one. It is "
-        "linearised at the one true trajectory (the Tichavský terms' expectations taken at "
-        "the truth, not over the initial heading's spread) and, so taken, bounds only "
-        "estimators unbiased to first order; these filters are biased once the heading "
-        "error bends the position error. Which of the two accounts for the gap has not "
-        "been measured."
+        else "\n\nAt σθ₀ = " + ", ".join(f"{s:g}" for s in below) + " rad a filter's RMS "
+        "final error is *below* the PCRB at the truth: that one is linearised at the one "
+        "true trajectory, and so taken it bounds only estimators unbiased to first order, "
+        "which these filters are not once the heading error bends the position error."
     )
     coord_lines = "\n".join(f"- `{n}`: {coords[n]}" for n in names)
     return f"""# Filters against the initial heading error
 
 Written by `{command}` on {stamp} ({platform.machine()}, {os.cpu_count()} cores,
-shared with other work). The thesis preset (two vehicles 300 m apart flying
-4 km, range only, `straight` plan) with `initial_cov = [1, 1, σθ₀², 1, 1, σθ₀²]`;
-{runs} Monte Carlo runs per cell, the same noise draws for every filter.
+shared with other work, load average {load:.1f} at the end). The thesis preset (two
+vehicles 300 m apart flying 4 km, range only, `straight` plan) with
+`initial_cov = [1, 1, σθ₀², 1, 1, σθ₀²]`; {runs} Monte Carlo runs per cell, the
+same noise draws for every filter.
 
 {chr(10).join(lines)}
 
@@ -154,10 +180,17 @@ shared with other work). The thesis preset (two vehicles 300 m apart flying
   is inside them.
 - **error**: the team's final position error, its mean and its RMS over the
   runs (each averaged over the two vehicles).
-- **bound (PCRB)**: the posterior Cramér–Rao bound of the final position along
-  the true trajectory, `√(tr B_pp)` averaged over the vehicles, to be compared
-  with the RMS: in the linear regime no estimator's RMS is below it. See
-  [Filters](../filters.md).
+- **PCRB at the truth**: the posterior Cramér–Rao bound of the final position
+  linearised along the one true trajectory (`estimation.bound.posterior_crb`),
+  `√(tr B_pp)` averaged over the vehicles; compare it with the RMS.
+- **PCRB, truths sampled**: the same bound with its expectations taken over
+  {samples} true trajectories drawn from the initial distribution and the
+  odometry noise (`estimation.bound.sampled_posterior_crb`, a Van Trees bound
+  in the noise parameters). It bounds the experiment in which the truth is
+  random; this Monte Carlo flies the nominal truth every run and draws the
+  initial estimate instead, so the two agree only as far as the problem is
+  invariant under moving the truth. See
+  [Filters](../filters.md#the-posterior-cramerrao-bound-estimationboundpy).
 {smoother_line}{caveat}
 
 Error coordinates:
@@ -174,8 +207,10 @@ def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=500)
     p.add_argument("--sigmas", type=float, nargs="+", default=list(SIGMAS))
-    p.add_argument("--filters", nargs="+", default=["ekf", "ukf", "inekf"])
+    p.add_argument("--filters", nargs="+", default=["ekf", "ukf", "inekf", "inekf-iter"])
     p.add_argument("--seed", type=positive_int, default=1)
+    p.add_argument("--smoother-runs", type=int, default=50)
+    p.add_argument("--bound-samples", type=positive_int, default=50)
     p.add_argument("--out", type=Path, default=Path("examples/output/filter_sweep"))
     p.add_argument("--docs", type=Path, default=Path("docs/results/filters.md"))
     args = p.parse_args(argv)
@@ -184,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.runs < 2:
             raise ValueError(f"--runs: expected at least 2, got {args.runs}")
+        if args.smoother_runs < 0:
+            raise ValueError(f"--smoother-runs: expected ≥ 0, got {args.smoother_runs}")
         if not all(np.isfinite(s) and s >= 0 for s in args.sigmas):
             raise ValueError(f"--sigmas: expected finite values ≥ 0 [rad], got {args.sigmas}")
         for name in args.filters:
@@ -191,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rows = measure(args.runs, args.sigmas, args.filters, args.seed)
+    rows = measure(args.runs, args.sigmas, args.filters, args.seed, args.smoother_runs,
+                   args.bound_samples)  # fmt: skip
     command = "python examples/filter_sweep.py" + (
         ""
         if argv is None and len(sys.argv) == 1
