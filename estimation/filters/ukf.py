@@ -29,6 +29,15 @@ Gauss–Newton step of the intrinsic mean on the circle; ``a_0``'s own
 difference is 0).  It never wraps the estimate (headings stay continuous, as
 the EKF's), is exact for a symmetric spread, and needs no trigonometric call.
 The UKF's error coordinates are the state's, ``x̂ − x``.
+
+Cost, without changing a result (beyond round-off, 1e-16 relative).  ``L`` is
+lower triangular, so ``χ_{1+j}`` and ``χ_{1+n+j}`` leave every state before
+``j`` as it is: a vehicle whose whole block lies before ``j`` gets the
+centre's step ``f(χ_0)`` copied, not recomputed (a vehicle's step reads only
+its own block), which spares about a quarter of the steps of a pair and half
+of a large team's.  The update draws its points from ``L`` without storing
+them and takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``,
+the centre's term is 0), over the lower triangle only.
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 """
@@ -101,15 +110,15 @@ def angle_difference(d: float) -> float:
 
 
 @numba.njit(inline="always")
-def weighted_mean(sig, col: int, angle: bool, n: int, fpar) -> float:
+def weighted_mean(sig, col: int, angle: bool, n: int, wm0: float, wi: float) -> float:
     """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``.
 
-    The circular mean is taken in the tangent space at the central point,
+    ``wm0``, ``wi`` the mean weights (:func:`weights`).  The circular mean is
+    taken in the tangent space at the central point,
     ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
     intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
     free of the trigonometric calls that would dominate the filter's cost.
     """
-    _, wm0, _, wi = weights(n, fpar)
     if angle:
         ref = sig[0, col]
         acc = 0.0
@@ -134,21 +143,28 @@ def predict(
     without it ``x`` is left as given (the covariance rollout).
     """
     n = x.shape[0]
-    _, _, wc0, wi = weights(n, fpar)
-    for i in range(vmod.shape[0]):  # B at the prior, for the noise
+    nv = vmod.shape[0]
+    _, wm0, wc0, wi = weights(n, fpar)
+    for i in range(nv):  # B at the prior, for the noise
         model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
         for e in range(gv1.shape[0]):
             gv[i, e] = gv1[e]
     sigma_points(P, x, sig, Pw, fpar)
-    for s in range(2 * n + 1):  # χ' = f(χ, ũ)
+    for s in range(2 * n + 1):  # χ' = f(χ, ũ), vehicle by vehicle
+        j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
         for a in range(n):
             xv[a] = sig[s, a]
-        for i in range(vmod.shape[0]):  # the team's step, by name (njit: it inlines)
-            model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
+        for i in range(nv):
+            end = soff[i + 1] if i + 1 < nv else n
+            if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
+                for a in range(soff[i], end):
+                    xv[a] = sig[0, a]
+            else:
+                model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
         for a in range(n):
             sig[s, a] = xv[a]
     for a in range(n):
-        xv[a] = weighted_mean(sig, a, amask[a], n, fpar)
+        xv[a] = weighted_mean(sig, a, amask[a], n, wm0, wi)
     for s in range(2 * n + 1):  # residuals, in place: r_s = χ'_s − x⁻
         for a in range(n):
             d = sig[s, a] - xv[a]
@@ -180,15 +196,17 @@ def update(
     Without ``mean`` only ``P`` (``x`` the nominal state).
     """
     n = x.shape[0]
-    _, _, wc0, wi = weights(n, fpar)
-    sigma_points(P, x, sig, Pw, fpar)
+    lam, wm0, wc0, wi = weights(n, fpar)
+    cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     for s in range(2 * n + 1):  # ζ_s = h(χ_s)
+        j = s - 1 if s <= n else s - 1 - n
+        sign = 1.0 if s <= n else -1.0
         for a in range(n):
-            xv[a] = sig[s, a]
+            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
         for u in range(t):
             sig[s, n + u] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
-        zu = weighted_mean(sig, n + u, wrap[sel[u]], n, fpar)
+        zu = weighted_mean(sig, n + u, wrap[sel[u]], n, wm0, wi)
         scale[u] = zu
         for s in range(2 * n + 1):
             d = sig[s, n + u] - zu
@@ -200,12 +218,14 @@ def update(
                 acc += wi * sig[s, n + u] * sig[s, n + v]
             S[u, v] = acc
             SR[u, v] = acc
-    for u in range(t):  # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a
+    for u in range(
+        t
+    ):  # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
         for a in range(n):
-            acc = wc0 * sig[0, n + u] * (sig[0, a] - x[a])
-            for s in range(1, 2 * n + 1):
-                acc += wi * sig[s, n + u] * (sig[s, a] - x[a])
-            B[u, a] = acc
+            acc = 0.0
+            for j in range(a + 1):
+                acc += Pw[a, j] * (sig[1 + j, n + u] - sig[1 + n + j, n + u])
+            B[u, a] = wi * acc
     solve_gain(t, n, S, B, K)  # Kᵀ = S⁻¹ Cᵀ
     if mean:
         for u in range(t):  # x⁺ = x⁻ + K wrap(z − ẑ)
