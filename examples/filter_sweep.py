@@ -53,9 +53,44 @@ def _smoother():
     return getattr(mod, "smooth_runs", None)
 
 
+def on_sampled_truths(traj, scenario, names, truths, seed: int) -> dict[str, float]:
+    """Each filter's RMS final error [m] in the experiment the sampled bound bounds.
+
+    One run per sampled truth ``truths = (states (M, K+1, n), controls (M, K, q))``
+    (:func:`estimation.bound.sample_truths`): the truth flies its controls from
+    its own start, the filter starts at the nominal ``X[0]`` with ``P0`` and is
+    given the nominal controls as odometry, the measurements are the truth's.
+    RMS over the truths, per vehicle, averaged over the vehicles.
+    """
+    from estimation import montecarlo
+    from estimation.montecarlo.engine import _square_root
+    from planner.problem.filtering import filter_config
+
+    X, U, mov = traj.states, traj.controls, traj.moving()
+    P0 = scenario.initial_covariance()
+    configs = {n: filter_config(dataclasses.replace(scenario, filter_kind=n)) for n in names}
+    config = configs[names[0]]
+    S = _square_root(P0, X.shape[1])  # the engine's x̂0 = truth0 + S n
+    per = [m.control_dim() for m in config.team.models]
+    scale = np.repeat(mov.astype(float), per, axis=-1) * np.sqrt(np.diag(config.control_cov))
+    rng = np.random.default_rng(seed)
+    states, flown = truths
+    sq = {n: [] for n in names}
+    for r in range(len(states)):
+        n0 = np.linalg.lstsq(S, X[0] - states[r, 0], rcond=None)[0]
+        nu = np.divide(U - flown[r], scale, out=np.zeros_like(U), where=scale > 0)
+        nz = rng.standard_normal((1, traj.steps, config.measurement_dim))
+        draws = montecarlo.NoiseDraws(nu[None], nz, n0[None])
+        for n in names:
+            res = montecarlo.simulate(states[r], flown[r], mov, traj.arrival_step, configs[n],
+                                      draws, P0=P0, keep=0)  # fmt: skip
+            sq[n].append(res.final_error()[0] ** 2)
+    return {n: float(np.mean(np.sqrt(np.mean(sq[n], axis=0)))) for n in names}
+
+
 def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int) -> list[dict]:
     """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bounds, smoother."""
-    from estimation.bound import final_position_bound, sampled_posterior_crb
+    from estimation.bound import final_position_bound, sample_truths, sampled_posterior_crb
     from planner import load_scenario
     from planner.evaluation.montecarlo import evaluate
     from planner.families import make_family
@@ -68,9 +103,12 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
         sc = dataclasses.replace(base, initial_cov=(1.0, 1.0, s * s, 1.0, 1.0, s * s))
         traj, _ = make_family("straight", sc)
         config = filter_config(sc)
+        truths = sample_truths(traj.states, traj.controls, sc.initial_covariance(), config,
+                               traj.moving(), samples, np.random.default_rng(seed))  # fmt: skip
         B = sampled_posterior_crb(traj.states, traj.controls, sc.initial_covariance(), config,
-                                  traj.moving(), samples=samples, seed=seed)  # fmt: skip
+                                  traj.moving(), truths=truths)  # fmt: skip
         sampled = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
+        on_truths = on_sampled_truths(traj, sc, names, truths, seed)
         smooth = smooth_filter = None
         if smoother is not None:
             t0 = time.perf_counter()
@@ -95,6 +133,7 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
                 "final_error_mean": float(np.mean(block["final_error_mean"])),
                 "bound_final_rmse": float(np.mean(block["bound_final_rmse"])),
                 "sampled_bound_final_rmse": sampled,
+                "final_error_rmse_sampled_truths": on_truths[name],
                 "bound_samples": samples,
                 "final_error_rmse": float(np.mean(block["final_error_rmse"])),
                 "smoother_final_error_mean": smooth,

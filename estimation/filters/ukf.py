@@ -165,17 +165,21 @@ def predict(
             sig[s, a] = xv[a]
     for a in range(n):
         xv[a] = weighted_mean(sig, a, amask[a], n, wm0, wi)
-    for s in range(2 * n + 1):  # residuals, in place: r_s = χ'_s − x⁻
+    for a in range(n):
+        for b in range(a, n):
+            P[a, b] = 0.0
+    for s in range(2 * n + 1):  # r_s = χ'_s − x⁻ in place, P⁻ = Σ W^c r rᵀ (upper triangle)
+        w = wc0 if s == 0 else wi
         for a in range(n):
             d = sig[s, a] - xv[a]
             sig[s, a] = angle_difference(d) if amask[a] else d
-    for a in range(n):  # P⁻ = Σ W^c r rᵀ (upper triangle, mirrored)
-        for b in range(a, n):
-            acc = wc0 * sig[0, a] * sig[0, b]
-            for s in range(1, 2 * n + 1):
-                acc += wi * sig[s, a] * sig[s, b]
-            P[a, b] = acc
-            P[b, a] = acc
+        for a in range(n):  # point by point: 21 independent sums, not one chain per entry
+            ra = w * sig[s, a]
+            for b in range(a, n):
+                P[a, b] += ra * sig[s, b]
+    for a in range(n):  # mirrored
+        for b in range(a + 1, n):
+            P[b, a] = P[a, b]
     for i in range(vmod.shape[0]):  # + B diag(q) Bᵀ
         for p in range(ngp[i]):
             P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
