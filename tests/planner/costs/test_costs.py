@@ -283,7 +283,9 @@ def test_the_rollout_cost_plans_with_the_scenarios_filter():
     traj, _ = make_family("sine-diff", sc)
     cost = {
         name: make_cost("rollout", dataclasses.replace(sc, filter_kind=name)).evaluate(traj)
-        for name in ("ekf", "ukf", "inekf")
+        for name in ("ekf", "ukf", "inekf", "inekf-iter")
     }
     assert cost["ukf"] != pytest.approx(cost["ekf"], rel=1e-5)  # 4e-4 apart at σθ0 = 0.1 rad
     assert cost["inekf"] == pytest.approx(cost["ekf"], rel=1e-6)
+    # along nominal states the iterated InEKF iterates nothing: the InEKF's covariance
+    assert cost["inekf-iter"] == pytest.approx(cost["inekf"], rel=1e-12)
