@@ -180,6 +180,14 @@ def page(rows: list[dict], command: str, runs: int) -> str:
             f = first["ekf_final_error_mean_smoother_runs"]
             cells.append("–" if v is None else f"{v:.1f} ({f:.1f})")
         lines.append("| " + " | ".join(cells) + " |")
+    truth_head = ["σθ₀ [rad]"] + [f"`{n}` RMS [m]" for n in names]
+    truth_head += [f"PCRB, {samples} truths sampled [m]"]
+    truth_lines = ["| " + " | ".join(truth_head) + " |", "|" + "---|" * len(truth_head)]
+    for s in dict.fromkeys(r["sigma_theta0"] for r in rows):
+        at = {r["filter"]: r for r in rows if r["sigma_theta0"] == s}
+        cells = [f"{s:g}"] + [f"{at[n]['final_error_rmse_sampled_truths']:.1f}" for n in names]
+        cells.append(f"{at[names[0]]['sampled_bound_final_rmse']:.2f}")
+        truth_lines.append("| " + " | ".join(cells) + " |")
     bounds = f"{lo:.2f}–{hi:.2f}" if lo is not None else "–"
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -231,6 +239,13 @@ same noise draws for every filter.
   invariant under moving the truth. See
   [Filters](../filters.md#the-posterior-cramerrao-bound-estimationboundpy).
 {smoother_line}{caveat}
+
+Flown on the {samples} sampled truths themselves, one run each (the truth starts
+from its own draw and flies its own controls; the filter starts at the
+nominal start with `P0` and is given the nominal controls as odometry): the
+experiment the sampled bound is a bound for.
+
+{chr(10).join(truth_lines)}
 
 Error coordinates:
 
