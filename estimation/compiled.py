@@ -53,6 +53,14 @@ def _ref(obj: object) -> tuple[str, str]:
 
 #: The filter entries the kernels call, bound to the scenario's filter's functions.
 FILTER_ENTRIES = ("begin", "predict", "update", "export", "symmetrize")
+#: The entries compiled once per process as functions of their own, which every kernel
+#: of the module calls, instead of being inlined into each kernel.  numba compiles an
+#: inlined function in full at each call site, and again for each function it inlines
+#: in turn (an update inlines the innovations, the sensors' rows, the gain, the Joseph
+#: form and the floor), so the inlined prediction and update were most of a kernel's
+#: compile.  The arithmetic is the same function, and the kernels' results are the
+#: same bit for bit (``examples/compare_checkouts.py``); the three small entries stay inlined.
+SEPARATE_ENTRIES = ("predict", "update")
 
 
 def _header(filter_name: str) -> tuple[str, list[str]]:
@@ -110,7 +118,12 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
     chain("row_gradient", "which, x, idx, par, j, g, t", grad, row + ", g, t", False)
     chain("row_sight", "which, x, idx, par, j", sight, row, True)
     lines.extend(["", "", f"# the filter {part.name!r}"])
-    lines.extend(f"filter_{e} = {bound[e]}" for e in FILTER_ENTRIES)
+    for e in FILTER_ENTRIES:
+        if e in SEPARATE_ENTRIES:  # its own compiled function, shared by every kernel below
+            py = ".py_func" if hasattr(getattr(part.module, e), "py_func") else ""
+            lines.append(f"filter_{e} = numba.njit({bound[e]}{py})")
+        else:
+            lines.append(f"filter_{e} = {bound[e]}")
     return "\n".join(lines) + "\n\n\n", sorted(set(files))
 
 

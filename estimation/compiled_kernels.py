@@ -81,6 +81,45 @@ def _select(sel, x, measured, k, kinds, idx, par, gate, min_range):
     return taken, gated
 
 
+@numba.njit(cache=True, inline="always")
+def _scratch(n, m, nu, C, fe, gp):
+    """The scratch arrays of one run, allocated once per run and handed to the filter entries.
+
+    ``(um, q, fv1, gv1, fv, gv, y, zt, sel, hval, B, Kg, D, S, SR, scale, sig, xv, Pw)``
+    for ``n`` state entries, ``m`` rows, ``nu`` controls and ``C`` columns per row
+    (shapes in :mod:`estimation.filters`): the odometry ``um`` and its variances
+    ``q`` of a step; one vehicle's Jacobian entries (``fv1``, ``gv1``) and every
+    vehicle's (``fv``, ``gv``); innovations ``y`` and measurements ``zt`` by row;
+    the rows taken ``sel`` and their nonzero ``H`` entries ``hval``; ``B = (P Hᵀ)ᵀ``,
+    ``Kg = Kᵀ``, ``D = (K S − B)ᵀ``; ``S`` (``H P Hᵀ + R``, then its Cholesky
+    factor) and its copy ``SR``; each row's round-off scale ``|h| |P⁻| |h|ᵀ``; a
+    filter's sigma points and their measurements ``sig``, a state ``xv`` and a
+    covariance ``Pw`` (e.g. exported).  Unpacked at once by the caller: no array is
+    reached through the tuple inside a loop.
+    """
+    return (
+        np.empty(nu),
+        np.empty(nu),
+        np.zeros(fe.shape[1]),
+        np.zeros(gp.shape[1]),
+        np.zeros((fe.shape[0], fe.shape[1])),
+        np.zeros((fe.shape[0], gp.shape[1])),
+        np.zeros(m),
+        np.zeros(m),
+        np.empty(m, dtype=np.int64),
+        np.empty((m, C)),
+        np.empty((m, n)),
+        np.empty((m, n)),
+        np.empty((m, n)),
+        np.empty((m, m)),
+        np.empty((m, m)),
+        np.empty(m),
+        np.empty((2 * n + 1, n + m)),
+        np.empty(n),
+        np.empty((n, n)),
+    )
+
+
 @numba.njit(cache=True, parallel=True)
 def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
     """Fill ``out`` for every run of ``noise`` along ``truth``, runs in parallel.
@@ -103,25 +142,9 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         dr = x0[r].copy()
         P = P0.copy()
         filter_begin(P, x, ppos, hidx)  # P0 is given in state coordinates
-        um = np.empty(U.shape[1])
-        q = np.empty(U.shape[1])
-        fv1 = np.zeros(fe.shape[1])
-        gv1 = np.zeros(gp.shape[1])
-        fv = np.zeros((fe.shape[0], fe.shape[1]))
-        gv = np.zeros((fe.shape[0], gp.shape[1]))
-        y = np.empty(m)
-        zt = np.empty(m)  # measurements of the rows taken, by row
-        sel = np.empty(m, dtype=np.int64)  # rows taken this step
-        hval = np.empty((m, C))  # their nonzero H entries
-        B = np.empty((m, n))  # (P Hᵀ)ᵀ, one row per row taken
-        Kg = np.empty((m, n))  # Kᵀ
-        D = np.empty((m, n))  # (K S − B)ᵀ
-        S = np.empty((m, m))  # H P Hᵀ + R, then its Cholesky factor
-        SR = np.empty((m, m))  # H P Hᵀ + R
-        scale = np.empty(m)  # |h| |P⁻| |h|ᵀ of each row taken (round-off scale)
-        sig = np.empty((2 * n + 1, n + m))  # a filter's sigma points and their measurements
-        xv = np.empty(n)
-        Pw = np.empty((n, n))  # a filter's scratch covariance (e.g. exported)
+        um, q, fv1, gv1, fv, gv, y, zt, sel, hval, B, Kg, D, S, SR, scale, sig, xv, Pw = _scratch(
+            n, m, U.shape[1], C, fe, gp
+        )
         for k in range(K + 1):
             # ---- record step k
             _squared_errors(sq, r, k, x, X, ppos, npos)
@@ -188,25 +211,9 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         for a in range(n):
             x[a] = X[b, 0, a]
         filter_begin(P, x, ppos, hidx)
-        um = np.empty(U.shape[2])
-        q = np.empty(U.shape[2])
-        fv1 = np.zeros(fe.shape[1])
-        gv1 = np.zeros(gp.shape[1])
-        fv = np.zeros((fe.shape[0], fe.shape[1]))
-        gv = np.zeros((fe.shape[0], gp.shape[1]))
-        y = np.empty(m)
-        zt = np.empty(m)
-        sel = np.empty(m, dtype=np.int64)
-        hval = np.empty((m, C))
-        B = np.empty((m, n))
-        Kg = np.empty((m, n))
-        D = np.empty((m, n))
-        S = np.empty((m, m))
-        SR = np.empty((m, m))
-        scale = np.empty(m)
-        sig = np.empty((2 * n + 1, n + m))
-        xv = np.empty(n)
-        Pw = np.empty((n, n))
+        um, q, fv1, gv1, fv, gv, y, zt, sel, hval, B, Kg, D, S, SR, scale, sig, xv, Pw = _scratch(
+            n, m, U.shape[2], C, fe, gp
+        )
         mv = moving[b]
         ms = measured[b]
         for k in range(K + 1):
@@ -297,25 +304,9 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
     dr = x0.copy()
     P = P0.copy()
     filter_begin(P, x, ppos, hidx)  # P0 is given in state coordinates
-    um = np.empty(U.shape[1])
-    q = np.empty(U.shape[1])
-    fv1 = np.zeros(fe.shape[1])
-    gv1 = np.zeros(gp.shape[1])
-    fv = np.zeros((fe.shape[0], fe.shape[1]))
-    gv = np.zeros((fe.shape[0], gp.shape[1]))
-    y = np.zeros(m)
-    zt = np.zeros(m)
-    sel = np.empty(m, dtype=np.int64)
-    hval = np.empty((m, C))
-    B = np.empty((m, n))
-    Kg = np.empty((m, n))
-    D = np.empty((m, n))
-    S = np.empty((m, m))
-    SR = np.empty((m, m))
-    scale = np.empty(m)
-    sig = np.empty((2 * n + 1, n + m))
-    xv = np.empty(n)
-    Pw = np.empty((n, n))
+    um, q, fv1, gv1, fv, gv, y, zt, sel, hval, B, Kg, D, S, SR, scale, sig, xv, Pw = _scratch(
+        n, m, U.shape[1], C, fe, gp
+    )
     G = np.empty((W, W))
     v = np.empty(W)
     r = 0
