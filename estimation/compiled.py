@@ -60,7 +60,33 @@ FILTER_ENTRIES = ("begin", "predict", "update", "export", "symmetrize")
 #: form and the floor), so the inlined prediction and update were most of a kernel's
 #: compile.  The arithmetic is the same function, and the kernels' results are the
 #: same bit for bit (``examples/compare_checkouts.py``); the three small entries stay inlined.
-SEPARATE_ENTRIES = ("predict", "update")
+#: Each with the generated dispatch it is handed, bound here: a function passed as an
+#: argument to a function that is not inlined would keep numba from caching the kernel.
+SEPARATE_ENTRIES = {
+    "predict": ("model_step", "model_jacobian"),
+    "update": ("row_value", "row_gradient"),
+}
+
+
+def _separate(entry: str, fn: object, alias: str, dispatch: tuple[str, ...]) -> list[str]:
+    """Source of ``filter_<entry>``: the filter's ``fn`` with the dispatch ``dispatch`` bound.
+
+    The kernels call it with the remaining arguments of the filter interface
+    (:mod:`estimation.filters`); the filter's function is inlined into it.
+    """
+    names = list(inspect.signature(getattr(fn, "py_func", fn)).parameters)
+    if tuple(names[: len(dispatch)]) != dispatch:
+        raise TypeError(
+            f"the filter's {entry} must take ({', '.join(dispatch)}, ...) first, got {names}"
+        )
+    rest = ", ".join(names[len(dispatch) :])
+    return [
+        "",
+        "",
+        "@numba.njit(cache=True)",
+        f"def filter_{entry}({rest}):",
+        f"    return {alias}({', '.join(dispatch)}, {rest})",
+    ]
 
 
 def _header(filter_name: str) -> tuple[str, list[str]]:
@@ -118,12 +144,9 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
     chain("row_gradient", "which, x, idx, par, j, g, t", grad, row + ", g, t", False)
     chain("row_sight", "which, x, idx, par, j", sight, row, True)
     lines.extend(["", "", f"# the filter {part.name!r}"])
-    for e in FILTER_ENTRIES:
-        if e in SEPARATE_ENTRIES:  # its own compiled function, shared by every kernel below
-            py = ".py_func" if hasattr(getattr(part.module, e), "py_func") else ""
-            lines.append(f"filter_{e} = numba.njit({bound[e]}{py})")
-        else:
-            lines.append(f"filter_{e} = {bound[e]}")
+    lines.extend(f"filter_{e} = {bound[e]}" for e in FILTER_ENTRIES if e not in SEPARATE_ENTRIES)
+    for e, dispatch in SEPARATE_ENTRIES.items():
+        lines.extend(_separate(e, getattr(part.module, e), bound[e], dispatch))
     return "\n".join(lines) + "\n\n\n", sorted(set(files))
 
 

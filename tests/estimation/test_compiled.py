@@ -1,5 +1,7 @@
 """The generated kernel module (:mod:`estimation.compiled`): the filter binding, the scratch."""
 
+from pathlib import Path
+
 import numba
 import numpy as np
 import pytest
@@ -13,15 +15,25 @@ from estimation.montecarlo import warm_up as warm_monte_carlo
 def test_the_prediction_and_update_are_functions_of_their_own_the_rest_inlined(name):
     k = compiled.kernels(name)
     module = filters.get(name).module
+    source = Path(k.__file__).read_text()
     for entry in compiled.FILTER_ENTRIES:
         bound = getattr(k, f"filter_{entry}")
-        own = getattr(module, entry)
         if entry in compiled.SEPARATE_ENTRIES:
-            # a dispatcher compiled once per process (not inlined), of the filter's own source
+            # a cached dispatcher of its own, the generated dispatch bound (not an argument)
             assert isinstance(bound, numba.core.registry.CPUDispatcher)
-            assert bound.py_func is getattr(own, "py_func", own)
+            assert bound._cache.__class__.__name__ == "FunctionCache"  # cache=True
+            dispatch = ", ".join(compiled.SEPARATE_ENTRIES[entry])
+            assert f"({dispatch}, P, x, mean," in source.split(f"def filter_{entry}(")[1]
         else:
-            assert bound is own
+            assert bound is getattr(module, entry)
+
+
+def test_a_filter_entry_that_does_not_take_the_dispatch_first_is_refused():
+    def update(P, x, mean):
+        pass
+
+    with pytest.raises(TypeError, match=r"update must take \(row_value, row_gradient, \.\.\.\)"):
+        compiled._separate("update", update, "_f0", compiled.SEPARATE_ENTRIES["update"])
 
 
 def test_the_monte_carlo_and_the_rollout_share_one_compiled_update():
