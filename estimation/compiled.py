@@ -53,40 +53,6 @@ def _ref(obj: object) -> tuple[str, str]:
 
 #: The filter entries the kernels call, bound to the scenario's filter's functions.
 FILTER_ENTRIES = ("begin", "predict", "update", "export", "symmetrize")
-#: The entries compiled once per process as functions of their own, which every kernel
-#: of the module calls, instead of being inlined into each kernel.  numba compiles an
-#: inlined function in full at each call site, and again for each function it inlines
-#: in turn (an update inlines the innovations, the sensors' rows, the gain, the Joseph
-#: form and the floor), so the inlined prediction and update were most of a kernel's
-#: compile.  The arithmetic is the same function, and the kernels' results are the
-#: same bit for bit (``examples/compare_checkouts.py``); the three small entries stay inlined.
-#: Each with the generated dispatch it is handed, bound here: a function passed as an
-#: argument to a function that is not inlined would keep numba from caching the kernel.
-SEPARATE_ENTRIES = {
-    "predict": ("model_step", "model_jacobian"),
-    "update": ("row_value", "row_gradient"),
-}
-
-
-def _separate(entry: str, fn: object, alias: str, dispatch: tuple[str, ...]) -> list[str]:
-    """Source of ``filter_<entry>``: the filter's ``fn`` with the dispatch ``dispatch`` bound.
-
-    The kernels call it with the remaining arguments of the filter interface
-    (:mod:`estimation.filters`); the filter's function is inlined into it.
-    """
-    names = list(inspect.signature(getattr(fn, "py_func", fn)).parameters)
-    if tuple(names[: len(dispatch)]) != dispatch:
-        raise TypeError(
-            f"the filter's {entry} must take ({', '.join(dispatch)}, ...) first, got {names}"
-        )
-    rest = ", ".join(names[len(dispatch) :])
-    return [
-        "",
-        "",
-        "@numba.njit(cache=True)",
-        f"def filter_{entry}({rest}):",
-        f"    return {alias}({', '.join(dispatch)}, {rest})",
-    ]
 
 
 def _header(filter_name: str) -> tuple[str, list[str]]:
@@ -144,9 +110,7 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
     chain("row_gradient", "which, x, idx, par, j, g, t", grad, row + ", g, t", False)
     chain("row_sight", "which, x, idx, par, j", sight, row, True)
     lines.extend(["", "", f"# the filter {part.name!r}"])
-    lines.extend(f"filter_{e} = {bound[e]}" for e in FILTER_ENTRIES if e not in SEPARATE_ENTRIES)
-    for e, dispatch in SEPARATE_ENTRIES.items():
-        lines.extend(_separate(e, getattr(part.module, e), bound[e], dispatch))
+    lines.extend(f"filter_{e} = {bound[e]}" for e in FILTER_ENTRIES)
     return "\n".join(lines) + "\n\n\n", sorted(set(files))
 
 

@@ -163,7 +163,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
             # ---- odometry, then predict (at the prior): covariance and state
             _odometry(um, U, moving, sig_u, odometry, r, k, cveh)
             _noise(q, moving, k, sig_u, dt, cveh)
-            filter_predict(P, x, True, um, q, dt, vmod, soff, coff,
+            filter_predict(model_step, model_jacobian, P, x, True, um, q, dt, vmod, soff, coff,
                            fe, nfe, gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw,
                            fpar)  # fmt: skip
             _step(dr, um, dt, vmod, soff, coff)
@@ -177,7 +177,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
             for u in range(t):
                 j = sel[u]
                 zt[j] = z_true[k, j] + sig_z[j] * measurement[r, k, j]
-            filter_update(P, x, True, t, sel, zt, kinds, idx, par, cols,
+            filter_update(row_value, row_gradient, P, x, True, t, sel, zt, kinds, idx, par, cols,
                           ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
                           hidx, psd_rtol, fpar)  # fmt: skip
         est_fin[r, :] = x
@@ -236,7 +236,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
             for a in range(um.shape[0]):
                 um[a] = U[b, k, a]
             _noise(q, mv, k, sig_u, dt, cveh)
-            filter_predict(P, x, False, um, q, dt, vmod, soff, coff,
+            filter_predict(model_step, model_jacobian, P, x, False, um, q, dt, vmod, soff, coff,
                            fe, nfe, gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw,
                            fpar)  # fmt: skip
             for a in range(n):
@@ -245,7 +245,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
             if t == 0:
                 filter_symmetrize(P)
                 continue
-            filter_update(P, x, False, t, sel, zt, kinds, idx, par, cols,
+            filter_update(row_value, row_gradient, P, x, False, t, sel, zt, kinds, idx, par, cols,
                           ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
                           hidx, psd_rtol, fpar)  # fmt: skip
         if final.shape[0] > 0:
@@ -322,7 +322,7 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
         for c in range(um.shape[0]):
             um[c] = U[k, c]
             q[c] = moving[k, cveh[c]] * qc[c] * dt
-        filter_predict(P, x, True, um, q, dt, vmod, soff, coff,
+        filter_predict(model_step, model_jacobian, P, x, True, um, q, dt, vmod, soff, coff,
                        fe, nfe, gp, ngp, ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw,
                        fpar)  # fmt: skip
         _step(dr, um, dt, vmod, soff, coff)
@@ -350,7 +350,7 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
                 status[o] = 1
                 continue
             status[o] = 0
-            filter_update(P, x, True, W, sel, zt, kinds, idx, par, cols,
+            filter_update(row_value, row_gradient, P, x, True, W, sel, zt, kinds, idx, par, cols,
                           ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
                           hidx, psd_rtol, fpar)  # fmt: skip
             updated = True

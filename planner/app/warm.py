@@ -28,16 +28,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-#: CPU seconds of a cold compile of every kernel.  A fresh clone's first ``python plan.py``
-#: on an idle 2-core machine took 161 s of CPU and 99 s of wall time, about 7 s of it
-#: planning, Monte Carlo and figures (2026-12-23), so 150 s of compile; binding the
-#: filter's prediction and update as functions of their own (:mod:`estimation.compiled`)
-#: cut the compile to 0.72 of that, measured side by side under load (250.7 → 181.3 s
-#: CPU for the rollout and Monte Carlo kernels).  150 × 0.72 = 108 s: the basis of the
-#: estimate shown, not yet re-measured on an idle machine.
-COMPILE_CPU_S = 108.0
-#: Cores the compile keeps busy on a 2-core machine (the idle run above: 161 s CPU / 99 s
-#: wall; not re-measured since).
+#: CPU seconds of a cold compile of every kernel: a fresh clone's first ``python plan.py``
+#: on an idle 2-core machine took 161 s of CPU and 99 s of wall time, of which about
+#: 7 s planning, Monte Carlo and figures (2026-12-23).  The basis of the estimate shown.
+COMPILE_CPU_S = 150.0
+#: Cores the compile keeps busy on a 2-core machine (the same run: 161 s CPU / 99 s wall).
 COMPILE_PARALLELISM = 1.6
 #: What the child process runs: compile (or load) the Monte Carlo kernel.
 _CHILD = "from estimation.montecarlo.engine import warm_up; warm_up()"
