@@ -198,14 +198,14 @@ def _run_slice(
 _HISTORIES = ("est_history", "cov_history")
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernel once, on a two-step problem.
+def warm_up(filter_name: str = "ekf") -> None:
+    """Compile (or load from numba's cache) filter ``filter_name``'s kernel, on a two-step problem.
 
     Every later :func:`simulate` reuses that one specialisation, whatever the
     team size, the sensors or the flags of the input arrays.
     """
     suite = sensors.SensorSuite.from_names(("range", "bearing"))
-    config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=suite)
+    config = FilterConfig(dt=0.1, control_cov=np.eye(4) * 1e-2, sensors=suite, filter=filter_name)
     X = np.array([[0.0, 0.0, 0.0, 0.0, 300.0, 0.0]] * 3)
     X[:, [0, 3]] = [[0.0], [3.0], [6.0]]
     U = np.tile([30.0, 0.0, 30.0, 0.0], (2, 1))

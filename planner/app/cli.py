@@ -314,7 +314,10 @@ def _run(args: argparse.Namespace) -> int:
         from planner.app.warm import prepare_kernels
 
         # every kernel compiled or loaded before the planning clock (saying so if compiling)
-        prepare_kernels(None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True))
+        prepare_kernels(
+            None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True),
+            scenario.filter_kind,
+        )
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
             message = no_plan_message(args.planner, result, args.time_limit)
@@ -366,12 +369,7 @@ def _plan(args: argparse.Namespace, scenario: Scenario) -> PlanResult:
     """The planner's result, with a progress bar on stderr."""
     from tqdm import tqdm
 
-    from estimation import batch_rollout, rollout
     from planner import pipeline
-
-    # the scenario's filter's kernels, compiled (or loaded) before the planning clock
-    rollout.warm_up(scenario.filter_kind)
-    batch_rollout.warm_up(scenario.filter_kind)
 
     what = f"{args.planner} + refine" if args.refine else args.planner
     with tqdm(total=1.0, desc=f"planning ({what})", disable=args.quiet, file=sys.stderr,

@@ -34,17 +34,17 @@ from pathlib import Path
 COMPILE_CPU_S = 150.0
 #: Cores the compile keeps busy on a 2-core machine (the same run: 161 s CPU / 99 s wall).
 COMPILE_PARALLELISM = 1.6
-#: What the child process runs: compile (or load) the Monte Carlo kernel.
-_CHILD = "from estimation.montecarlo.engine import warm_up; warm_up()"
+#: What the child process runs: compile (or load) the Monte Carlo kernel of filter ``argv[1]``.
+_CHILD = "import sys; from estimation.montecarlo.engine import warm_up; warm_up(sys.argv[1])"
 
 
-def marker() -> Path:
-    """The file that records a completed warm-up of the kernels registered now."""
+def marker(filter_name: str = "ekf") -> Path:
+    """The file that records a completed warm-up of one filter's kernels, as registered now."""
     import numba
 
     from estimation import compiled
 
-    name = compiled.kernels().__name__
+    name = compiled.kernels(filter_name).__name__
     tag = f"{name}.numba-{numba.__version__}.{platform.machine()}.py{sys.version_info[0]}"
     return compiled.cache_dir() / f"{tag}{sys.version_info[1]}.warm"
 
@@ -54,8 +54,8 @@ def estimate_s() -> float:
     return COMPILE_CPU_S / min(COMPILE_PARALLELISM, os.cpu_count() or 1)
 
 
-def prepare_kernels(say: Callable[[str], None] | None = None) -> float:
-    """Compile or load every kernel ``plan.py`` uses; returns the seconds it took.
+def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
+    """Compile or load every kernel ``plan.py`` uses with ``filter_name``; returns the seconds.
 
     ``say(message)`` is told, before a cold compile, what is happening and about
     how long it takes.
@@ -64,34 +64,34 @@ def prepare_kernels(say: Callable[[str], None] | None = None) -> float:
     from planner.refine import prepare
 
     t0 = time.perf_counter()
-    done = marker()
+    done = marker(filter_name)
     if done.exists():
-        prepare()
-        warm_monte_carlo()
+        prepare(filter_name)
+        warm_monte_carlo(filter_name)
         return time.perf_counter() - t0
     if say is not None:
         say(
-            "compiling the estimation kernels once (first run after install or after an "
-            f"update), about {estimate_s():.0f} s"
+            f"compiling the {filter_name} estimation kernels once (first run after install or "
+            f"after an update), about {estimate_s():.0f} s"
         )
     import estimation
 
     root = str(Path(estimation.__file__).resolve().parent.parent)  # a checkout, if not installed
     path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
     child = subprocess.Popen(  # the Monte Carlo kernel, on the other core
-        [sys.executable, "-c", _CHILD],
+        [sys.executable, "-c", _CHILD, filter_name],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env={**os.environ, "PYTHONPATH": path},
     )
     try:
-        prepare()  # the rollout and the kinematics, here
+        prepare(filter_name)  # the rollouts and the kinematics, here
         child.wait()
     except BaseException:  # e.g. Ctrl-C: do not leave the child compiling
         child.kill()
         child.wait()
         raise
-    warm_monte_carlo()  # loaded from the child's cache, or compiled here if it failed
+    warm_monte_carlo(filter_name)  # loaded from the child's cache, or compiled here if it failed
     done.parent.mkdir(parents=True, exist_ok=True)
     done.touch()
     return time.perf_counter() - t0

@@ -64,12 +64,17 @@ FIRST_ROUND_SHARE = 0.5
 KICK_TRIES = 20
 
 
-def prepare() -> None:
-    """Compile (or load) the refiner's kernels: call before any planning clock starts."""
-    from estimation.batch_rollout import warm_up
+def prepare(filter_name: str = "ekf") -> None:
+    """Compile (or load) the refiner's and the planners' kernels for ``filter_name``.
+
+    Call before any planning clock starts: the single and batch covariance rollouts
+    of that filter, and the refiner's kinematics.
+    """
+    from estimation import batch_rollout, rollout
     from planner.refine import controls
 
-    warm_up()
+    rollout.warm_up(filter_name)
+    batch_rollout.warm_up(filter_name)
     controls.warm_up()
 
 
