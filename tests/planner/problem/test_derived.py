@@ -54,11 +54,15 @@ def test_the_memo_is_dropped_with_its_scenario():
 
 def test_one_plan_py_call_builds_each_derived_object_once(constructions, tmp_path):
     # load, search (rrt-cost), starts (straight, spread-pass), refinement, checks, Monte
-    # Carlo, metrics: one call (a valid straight start makes it plan on a loaded machine)
+    # Carlo, metrics: one call.  A sensing range, and rrt-cost capped at 40 iterations (it
+    # solves in 15 or so) so that its plan comes inside the search share on a busy machine
+    # and the refinement runs.
+    scenario = tmp_path / "capped.toml"
+    scenario.write_text("[sensors]\nmax_range = 2000.0\n\n[planners.rrt-cost]\nmax_iterations = 40\n")
     out = tmp_path / "out"
-    argv = ["--scenario", "examples/scenarios/limited_range.toml", "--time-limit", "3",
+    argv = ["--scenario", str(scenario), "--time-limit", "5",
             "--runs", "20", "--no-plots", "--quiet", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0
+    assert constructions == {"sensor_suite": 1, "filter_config": 1, "FreeSpace": 1}
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["planner"].endswith("+refine")  # the whole pipeline ran
-    assert constructions == {"sensor_suite": 1, "filter_config": 1, "FreeSpace": 1}
