@@ -58,7 +58,8 @@ def test_one_plan_py_call_builds_each_derived_object_once(constructions, tmp_pat
     # solves in 15 or so) so that its plan comes inside the search share on a busy machine
     # and the refinement runs.
     scenario = tmp_path / "capped.toml"
-    scenario.write_text("[sensors]\nmax_range = 2000.0\n\n[planners.rrt-cost]\nmax_iterations = 40\n")
+    capped = "[sensors]\nmax_range = 2000.0\n\n[planners.rrt-cost]\nmax_iterations = 40\n"
+    scenario.write_text(capped)
     out = tmp_path / "out"
     argv = ["--scenario", str(scenario), "--time-limit", "5",
             "--runs", "20", "--no-plots", "--quiet", "--out", str(out)]  # fmt: skip
