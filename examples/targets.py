@@ -80,11 +80,12 @@ ROWS = (
     Row("team_beacon-10", "examples/scenarios/team_beacon.toml", 10.0, None, 1.05, 1.15),
     Row("team_chain-10", "examples/scenarios/team_chain.toml", 10.0, None, 1.05, 1.15),
 )
-#: Where each team row's trajopt reference is read from by default (if it exists): the
-#: output of ``python plan.py --scenario S --planner trajopt --time-limit 300 --out DIR``.
+#: Where each team row's trajopt reference is read from by default: the ``trajectory.json``
+#: of ``python plan.py --scenario S --planner trajopt --time-limit 300 --out DIR``, kept
+#: beside this script (``examples/references/``) so that the team rows can be rerun.
 TEAM_REFERENCES = {
-    "team_beacon-10": Path("out/trajopt_team_beacon/trajectory.json"),
-    "team_chain-10": Path("out/trajopt_team_chain/trajectory.json"),
+    "team_beacon-10": Path(__file__).parent / "references" / "trajopt_team_beacon.json",
+    "team_chain-10": Path(__file__).parent / "references" / "trajopt_team_chain.json",
 }
 
 
