@@ -28,11 +28,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-#: CPU seconds of a cold compile of every kernel: a fresh clone's first ``python plan.py``
-#: on an idle 2-core machine took 161 s of CPU and 99 s of wall time, of which about
-#: 7 s planning, Monte Carlo and figures (2026-12-23).  The basis of the estimate shown.
-COMPILE_CPU_S = 150.0
-#: Cores the compile keeps busy on a 2-core machine (the same run: 161 s CPU / 99 s wall).
+#: CPU seconds of a cold compile of every kernel: with an empty kernel cache, ``python
+#: plan.py --scenario examples/scenarios/air_pair.toml --runs 100 --no-plots`` on an idle
+#: 2-core machine took 212 s of CPU and 129 s of wall time, of which about 7 s planning
+#: and Monte Carlo (2026-12-23, after the iterated InEKF and the 3-D refiner landed).
+#: The basis of the estimate shown.
+COMPILE_CPU_S = 205.0
+#: Cores the compile keeps busy on a 2-core machine (the same run: 212 s CPU / 129 s wall).
 COMPILE_PARALLELISM = 1.6
 #: What the child process runs: compile (or load) the Monte Carlo kernel of filter ``argv[1]``.
 _CHILD = "import sys; from estimation.montecarlo.engine import warm_up; warm_up(sys.argv[1])"
