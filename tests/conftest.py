@@ -5,10 +5,14 @@ so it is seeded here, at import, before any test runs: the OMPL planners in the
 tests then draw a fixed stream for a given selection of tests instead of a
 fresh one each session, and an iteration cap that solves once solves every time.
 
-The numba kernel compiles (or loads from its on-disk cache) in the session
+The numba kernels compile (or load from their on-disk cache) in the session
 fixture, before any test starts its clock, so no time-limited test pays for it.
-It has one specialisation, so nothing later compiles again
-(``tests/test_montecarlo.py::test_kernel_compiles_once`` pins that).
+The Monte Carlo kernel has one specialisation, so nothing later compiles again
+(``tests/test_montecarlo.py::test_kernel_compiles_once`` pins that).  A run of
+many tests (:data:`SUITE`, the whole suite) first compiles every filter's
+kernels with ``coopnav warm``'s :func:`planner.app.warm.compile_kernels`, one
+process per core: with an empty cache that is most of the suite's time, and
+the tests would otherwise compile them one after another in this process.
 """
 
 import pytest
@@ -22,8 +26,26 @@ settings.load_profile("coopnav")
 ou.RNG.setSeed(20261212)
 
 
+#: Collected tests from which a run counts as the suite and compiles every filter's kernels first.
+SUITE = 300
+
+
 @pytest.fixture(scope="session", autouse=True)
-def _warm_monte_carlo_kernel() -> None:
+def _warm_kernels(request) -> None:
+    if len(request.session.items) >= SUITE:
+        from estimation import filters
+        from planner.app import warm
+
+        say = None
+        reporter = request.config.pluginmanager.getplugin("terminalreporter")
+        capture = request.config.pluginmanager.getplugin("capturemanager")
+        if reporter is not None and capture is not None:
+
+            def say(line: str) -> None:
+                with capture.global_and_fixture_disabled():
+                    reporter.write_line(f"coopnav warm: {line}")
+
+        warm.compile_kernels(filters.filter_names(), say=say)
     montecarlo.warm_up()
 
 

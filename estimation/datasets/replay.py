@@ -377,6 +377,23 @@ def run_filter(
     return out
 
 
+def warm_up(filter_name: str = filters.DEFAULT) -> None:
+    """Compile (first run after install) or load a filter's replay kernel, on a two-step log.
+
+    One specialisation serves every log: the sensor kinds are dispatched at run
+    time, so two robots with one range and bearing detection compile what five
+    robots and fifteen landmarks use.
+    """
+    suite = SensorSuite((Range(0.1, ((0, 1),)), Bearing(0.03, ((0, 1),))))
+    T = np.array([0.0, 0.1, 0.2])
+    U = np.tile([0.1, 0.0, 0.1, 0.0], (2, 1))
+    run_filter(
+        filter_name, suite, models.Team.uniform(2), 0.1, T, U, np.ones((2, 2)),
+        np.array([0.2]), np.array([[0, 1]]), np.array([[1.0, 0.0]]), np.ones(3, bool),
+        np.full(4, 1e-3), np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0]), np.eye(6) * 1e-4, np.inf,
+    )  # fmt: skip
+
+
 def replay(
     log: MrclamLog,
     measurements: str = "both",

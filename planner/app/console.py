@@ -9,7 +9,8 @@
   (:mod:`planner.app.benchmark_planners`);
 - ``reproduce``: thesis chapter 4, every row and figure type (:mod:`planner.app.reproduce`);
 - ``observability``: ranks, Gramians and verdicts (:mod:`planner.app.observability_report`);
-- ``consistency``: the EKF's ANEES over the flight (:mod:`planner.app.consistency`).
+- ``consistency``: the EKF's ANEES over the flight (:mod:`planner.app.consistency`);
+- ``warm``: compile every estimation kernel once, in parallel (:mod:`planner.app.warm`).
 
 ``coopnav plan`` is ``python plan.py``: the same parser (but its name), the same
 outputs and exit codes.  ``coopnav --version`` prints the installed version;
@@ -42,6 +43,7 @@ COMMANDS = {
         "observability: Lie rank, Gramians, their Monte Carlo check",
     ),
     "consistency": ("planner.app.consistency", "the EKF's ANEES along the thesis families"),
+    "warm": ("planner.app.warm", "compile every estimation kernel once, on every core"),
 }
 
 

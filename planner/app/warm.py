@@ -24,6 +24,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,19 +37,120 @@ from pathlib import Path
 COMPILE_CPU_S = 205.0
 #: Cores the compile keeps busy on a 2-core machine (the same run: 212 s CPU / 129 s wall).
 COMPILE_PARALLELISM = 1.6
-#: What the child process runs: compile (or load) the Monte Carlo kernel of filter ``argv[1]``.
-_CHILD = "import sys; from estimation.montecarlo.engine import warm_up; warm_up(sys.argv[1])"
+#: The kernels of one filter, each compiled (or loaded) in its own process by
+#: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
+#: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
+#: recorded-data replay (``examples/real_data.py``).  Each job compiles functions
+#: no other job compiles, so parallel jobs never write the same cache index.
+JOBS = {
+    "monte-carlo": ("estimation.montecarlo.engine", "warm_up", "the Monte Carlo kernel"),
+    "rollouts": ("planner.refine", "prepare", "the covariance rollouts and the kinematics"),
+    "replay": ("estimation.datasets.replay", "warm_up", "the replay of recorded data"),
+}
+#: The jobs ``plan.py`` needs before its clock.
+PLAN_JOBS = ("monte-carlo", "rollouts")
+#: What a child process runs: ``JOBS[job]`` for a filter (``argv[1:]`` module, function, filter).
+_CHILD = (
+    "import importlib, sys; getattr(importlib.import_module(sys.argv[1]), sys.argv[2])(sys.argv[3])"
+)
 
 
-def marker(filter_name: str = "ekf") -> Path:
-    """The file that records a completed warm-up of one filter's kernels, as registered now."""
+def marker(filter_name: str = "ekf", job: str = "monte-carlo") -> Path:
+    """The file that records a completed ``job`` of one filter's kernels, as registered now."""
     import numba
 
     from estimation import compiled
 
+    if job not in JOBS:
+        raise ValueError(f"unknown kernel job {job!r} (known: {', '.join(JOBS)})")
     name = compiled.kernels(filter_name).__name__
     tag = f"{name}.numba-{numba.__version__}.{platform.machine()}.py{sys.version_info[0]}"
-    return compiled.cache_dir() / f"{tag}{sys.version_info[1]}.warm"
+    return compiled.cache_dir() / f"{tag}{sys.version_info[1]}.{job}.warm"
+
+
+def _child(job: str, filter_name: str, stderr=subprocess.DEVNULL) -> subprocess.Popen:
+    """A child process compiling (or loading) ``job`` of ``filter_name``."""
+    import estimation
+
+    module, function, _ = JOBS[job]
+    root = str(Path(estimation.__file__).resolve().parent.parent)  # a checkout, if not installed
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    return subprocess.Popen(
+        [sys.executable, "-c", _CHILD, module, function, filter_name],
+        stdout=subprocess.DEVNULL,
+        stderr=stderr,
+        env={**os.environ, "PYTHONPATH": path},
+    )
+
+
+def _last_line(log) -> str:
+    """The last non-blank line of a child's error output (a file opened ``w+``)."""
+    log.seek(0)
+    return next((ln for ln in reversed(log.read().splitlines()) if ln.strip()), "")
+
+
+def compile_kernels(
+    filter_names: list[str] | tuple[str, ...],
+    jobs: tuple[str, ...] = tuple(JOBS),
+    workers: int | None = None,
+    say: Callable[[str], None] | None = None,
+) -> dict[tuple[str, str], float]:
+    """Compile every ``job`` of every filter in ``filter_names``, ``workers`` processes at a time.
+
+    numba caches what each child compiles on disk, so a later process (a test,
+    ``plan.py``) loads it in a second.  Jobs whose marker exists are skipped.
+    ``workers`` defaults to the number of cores.  ``say(line)`` hears one line
+    per job as it ends.  Returns the wall seconds of each job run.
+
+    Raises
+    ------
+    RuntimeError
+        A child failed (the message names the job, the filter and its last line of
+        error output); the other children are left to finish.
+    """
+    from estimation import filters
+
+    names = [filters.get(f).name for f in filter_names]
+    for job in jobs:
+        marker(names[0] if names else "ekf", job)  # an unknown job: one line, before any work
+    todo = [(f, j) for j in jobs for f in names if not marker(f, j).exists()]
+    workers = max(1, workers or os.cpu_count() or 1)
+    running: dict[tuple[str, str], tuple[subprocess.Popen, float, object]] = {}
+    seconds: dict[tuple[str, str], float] = {}
+    failed: list[str] = []
+    total = len(todo)
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                key = todo.pop(0)
+                log = tempfile.TemporaryFile("w+")  # a file, not a pipe: warnings cannot block it
+                running[key] = (_child(key[1], key[0], log), time.perf_counter(), log)
+            time.sleep(0.2)
+            for key, (proc, t0, log) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                del running[key]
+                seconds[key] = time.perf_counter() - t0
+                f, j = key
+                last = _last_line(log)
+                log.close()
+                if proc.returncode != 0:
+                    failed.append(f"{JOBS[j][2]} of {f} (exit {proc.returncode}): {last}")
+                    continue
+                done = marker(f, j)
+                done.parent.mkdir(parents=True, exist_ok=True)
+                done.touch()
+                if say is not None:
+                    say(f"[{len(seconds)}/{total}] {JOBS[j][2]} of {f}: {seconds[key]:.0f} s")
+    except BaseException:  # e.g. Ctrl-C: do not leave children compiling
+        for proc, _, log in running.values():
+            proc.kill()
+            proc.wait()
+            log.close()
+        raise
+    if failed:
+        raise RuntimeError("could not compile " + "; ".join(failed))
+    return seconds
 
 
 def estimate_s() -> float:
@@ -66,8 +168,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
     from planner.refine import prepare
 
     t0 = time.perf_counter()
-    done = marker(filter_name)
-    if done.exists():
+    if all(marker(filter_name, j).exists() for j in PLAN_JOBS):
         prepare(filter_name)
         warm_monte_carlo(filter_name)
         return time.perf_counter() - t0
@@ -76,24 +177,66 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
             f"compiling the {filter_name} estimation kernels once (first run after install or "
             f"after an update), about {estimate_s():.0f} s"
         )
-    import estimation
-
-    root = str(Path(estimation.__file__).resolve().parent.parent)  # a checkout, if not installed
-    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
-    child = subprocess.Popen(  # the Monte Carlo kernel, on the other core
-        [sys.executable, "-c", _CHILD, filter_name],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "PYTHONPATH": path},
-    )
+    child = _child("monte-carlo", filter_name)  # on the other core
     try:
         prepare(filter_name)  # the rollouts and the kinematics, here
-        child.wait()
+        child.communicate()
     except BaseException:  # e.g. Ctrl-C: do not leave the child compiling
         child.kill()
         child.wait()
         raise
     warm_monte_carlo(filter_name)  # loaded from the child's cache, or compiled here if it failed
-    done.parent.mkdir(parents=True, exist_ok=True)
-    done.touch()
+    for job in PLAN_JOBS:
+        done = marker(filter_name, job)
+        done.parent.mkdir(parents=True, exist_ok=True)
+        done.touch()
     return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None, prog: str = "coopnav warm") -> int:
+    """``coopnav warm``: compile every kernel once, in parallel, before the first real run."""
+    from estimation import filters
+    from planner.app.scripts import EXIT_OK, OneLineParser, exit_code, positive_int
+
+    p = OneLineParser(
+        prog=prog,
+        description="Compile (or load) the estimation kernels of the given filters once, "
+        "one process per kernel job on every core, so that the first plan.py, study or "
+        "test run loads them from numba's cache instead of compiling.",
+    )
+    p.add_argument(
+        "--filters",
+        nargs="+",
+        default=list(filters.filter_names()),
+        metavar="NAME",
+        choices=list(filters.filter_names()),
+        help="filters whose kernels to compile (default: every registered one)",
+    )
+    p.add_argument(
+        "--jobs",
+        nargs="+",
+        default=list(JOBS),
+        choices=list(JOBS),
+        metavar="JOB",
+        help=f"kernel jobs (default: all of {', '.join(JOBS)})",
+    )
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="processes at a time (default: the number of cores)")  # fmt: skip
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+
+    def body() -> int:
+        t0 = time.perf_counter()
+        try:
+            seconds = compile_kernels(tuple(args.filters), tuple(args.jobs), args.workers, print)
+        except RuntimeError as exc:  # a child failed: its own error, in one line
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        print(f"{len(seconds)} kernel jobs compiled or loaded in {time.perf_counter() - t0:.0f} s"
+              f" ({len(args.filters) * len(args.jobs) - len(seconds)} already warm)")  # fmt: skip
+        return EXIT_OK
+
+    return exit_code(body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,13 +8,12 @@ pytestmark = pytest.mark.slow
 
 
 def test_a_cold_warm_up_says_so_once_and_leaves_its_marker(tmp_path, monkeypatch):
-    done = tmp_path / "kernels.warm"
-    monkeypatch.setattr(warm, "marker", lambda filter_name: done)
+    monkeypatch.setattr(warm, "marker", lambda filter_name, job: tmp_path / f"{job}.warm")
     said = []
     warm.prepare_kernels(said.append)  # the child loads (or compiles) the Monte Carlo kernel
     assert len(said) == 1 and said[0].startswith("compiling the ekf estimation kernels once")
     assert f"about {warm.estimate_s():.0f} s" in said[0]
-    assert done.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["monte-carlo.warm", "rollouts.warm"]
     warm.prepare_kernels(said.append)  # warm: nothing to say
     assert len(said) == 1
 
@@ -34,3 +33,39 @@ def test_each_filter_has_its_own_marker(monkeypatch, tmp_path):
     monkeypatch.setenv("COOPNAV_CACHE_DIR", str(tmp_path))
     ekf, ukf = warm.marker("ekf"), warm.marker("ukf")
     assert ekf != ukf and ukf.name.startswith(compiled.kernels("ukf").__name__)
+
+
+@pytest.fixture
+def fake_jobs(monkeypatch, tmp_path):
+    """Two cheap child jobs in place of the kernels: one that succeeds, one that fails."""
+    jobs = {"ok": ("json", "dumps", "a json dump"), "bad": ("json", "loads", "a json load")}
+    monkeypatch.setattr(warm, "JOBS", jobs)
+    monkeypatch.setattr(warm, "marker", lambda f, job: tmp_path / f"{f}.{job}.warm")
+    return tmp_path
+
+
+def test_compile_kernels_runs_each_job_once_and_skips_the_warm_ones(fake_jobs):
+    said = []
+    seconds = warm.compile_kernels(["ekf", "ukf"], ("ok",), workers=2, say=said.append)
+    assert sorted(seconds) == [("ekf", "ok"), ("ukf", "ok")]
+    assert (fake_jobs / "ekf.ok.warm").exists() and (fake_jobs / "ukf.ok.warm").exists()
+    assert len(said) == 2 and all(line.startswith(("[1/2] a json dump of", "[2/2] a json dump of"))
+                                  for line in said)  # fmt: skip
+    assert warm.compile_kernels(["ekf", "ukf"], ("ok",), say=said.append) == {}
+    assert len(said) == 2
+
+
+def test_a_failed_job_is_named_with_its_last_error_line_and_leaves_no_marker(fake_jobs):
+    with pytest.raises(RuntimeError, match=r"a json load of ekf \(exit 1\): .*JSONDecodeError"):
+        warm.compile_kernels(["ekf"], ("ok", "bad"), workers=1)
+    assert (fake_jobs / "ekf.ok.warm").exists() and not (fake_jobs / "ekf.bad.warm").exists()
+
+
+def test_an_unknown_job_or_filter_is_refused_before_any_work(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("COOPNAV_CACHE_DIR", str(tmp_path))
+    with pytest.raises(ValueError, match="unknown kernel job 'nope'"):
+        warm.compile_kernels(["ekf"], ("nope",))
+    with pytest.raises(SystemExit) as exc:
+        warm.main(["--filters", "nope"])
+    assert exc.value.code == 2 and "invalid choice: 'nope'" in capsys.readouterr().err
+    assert list(tmp_path.glob("*.warm")) == []
