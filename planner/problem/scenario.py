@@ -732,8 +732,9 @@ def check_geometry(scenario: Scenario) -> None:
     """Starts, goals and beacons in free space; starts apart; goal disks that allow separation.
 
     The rule is :class:`~planner.problem.geometry.FreeSpace`'s: a point on an
-    obstacle's boundary is inside it; a point on the workspace bounds is inside the
-    workspace; starts exactly ``min_separation`` apart are fine.  A beacon may lie
+    obstacle's boundary is inside it (an airplane's point in 3-D: above or below a
+    prism's heights it is free; a ground vehicle's against the footprint); a point on
+    the workspace bounds is inside the workspace; starts exactly ``min_separation`` apart are fine.  A beacon may lie
     outside the workspace (on a shore) but not inside an obstacle.  Two vehicles
     can end inside their goal disks (radius ``goal_tolerance``) at once only if the
     farthest points of the disks are more than ``min_separation`` apart,
@@ -755,9 +756,15 @@ def check_geometry(scenario: Scenario) -> None:
             where = f"({xy[0]:g}, {xy[1]:g})"
             if not free.in_workspace(np.asarray(xy)):
                 raise r.fail(key, f"{where} is outside the workspace")
-            if len(models.model_class(v.model).position) == 3 and not zlo <= p[2] <= zhi:
+            flies = len(models.model_class(v.model).position) == 3
+            if flies and not zlo <= p[2] <= zhi:
                 raise r.fail(key, f"z = {p[2]:g} m is outside workspace.z [{zlo:g}, {zhi:g}]")
-            hits = np.flatnonzero(free.obstacle_contacts(np.asarray(xy)))
+            # an airplane's point is checked in 3-D (above or below a prism is free),
+            # a ground vehicle's against the obstacle's footprint
+            point = np.asarray(p[:3] if flies else xy, dtype=float)
+            if flies:
+                where = f"({xy[0]:g}, {xy[1]:g}, {p[2]:g})"
+            hits = np.flatnonzero(free.obstacle_contacts(point))
             if len(hits):
                 raise r.fail(key, f"{where} is inside obstacles[{hits[0]}]")
     starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)

@@ -126,3 +126,20 @@ def test_the_planners_refuse_airplanes_in_one_line():
     s = load_scenario(AIR_PAIR)
     with pytest.raises(ScenarioError, match=r"vehicles\[0\].model: the planners plan unicycle"):
         registry.check_tables(s)
+
+
+@pytest.mark.parametrize("z, inside", [(200.0, True), (450.0, False)])
+def test_an_airplane_goal_is_checked_against_a_prism_in_3d(tmp_path, z, inside):
+    # a prism from 0 to 400 m around vehicle 2's goal: the goal at 200 m is in it, at 450 m above
+    text = AIR_PAIR.read_text().replace("goal = [4000.0, 300.0, 200.0]",
+                                        f"goal = [4000.0, 300.0, {z}]")  # fmt: skip
+    text += "\n[[obstacles]]\npolygon = [[3900, 200], [4100, 200], [4100, 400], [3900, 400]]\n"
+    text += "z = [0.0, 400.0]\n"
+    path = tmp_path / "prism.toml"
+    path.write_text(text)
+    if inside:
+        with pytest.raises(ScenarioError, match=re.escape(
+                "vehicles[1].goal: (4000, 300, 200) is inside obstacles[0]")):  # fmt: skip
+            load_scenario(path)
+    else:
+        assert load_scenario(path).vehicles[1].goal[2] == 450.0
