@@ -734,8 +734,9 @@ def check_geometry(scenario: Scenario) -> None:
     The rule is :class:`~planner.problem.geometry.FreeSpace`'s: a point on an
     obstacle's boundary is inside it (an airplane's point in 3-D: above or below a
     prism's heights it is free; a ground vehicle's against the footprint); a point on
-    the workspace bounds is inside the workspace; starts exactly ``min_separation`` apart are fine.  A beacon may lie
-    outside the workspace (on a shore) but not inside an obstacle.  Two vehicles
+    the workspace bounds is inside the workspace; starts exactly ``min_separation``
+    apart are fine.  A beacon may lie outside the workspace (on a shore) but not
+    inside an obstacle.  Two vehicles
     can end inside their goal disks (radius ``goal_tolerance``) at once only if the
     farthest points of the disks are more than ``min_separation`` apart,
     ``‖g_j − g_i‖ + 2 goal_tolerance > min_separation`` (at equality the only
