@@ -45,7 +45,11 @@ def _warm_kernels(request) -> None:
                 with capture.global_and_fixture_disabled():
                     reporter.write_line(f"coopnav warm: {line}")
 
-        warm.compile_kernels(filters.filter_names(), say=say)
+        try:
+            warm.compile_kernels(filters.filter_names(), say=say)
+        except RuntimeError as exc:  # the tests that use that kernel compile it and fail there
+            if say is not None:
+                say(str(exc))
     montecarlo.warm_up()
 
 
