@@ -62,15 +62,13 @@ def update(
     Scratch: ``sig[0, :n]`` the prediction ``x̂⁻``, ``sig[1, :n]`` the iterate
     ``ξ_i``, ``sig[2, :n]`` ``A(X_i) ξ_i`` then ``K_s y``; ``xv`` the iterate
     ``X_i`` in state coordinates; ``Pw`` the covariance at ``X_i``.  Without
-    ``mean`` the ``inekf``'s update (``x`` the nominal state, nothing iterated).
+    ``mean`` the ``inekf``'s update (``x`` the nominal state, nothing iterated):
+    one pass of the loop with ``ξ = 0``, which leaves ``x`` as it was.
     """
-    if not mean:
-        inekf.update(row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols,
-                     wrap, R, hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol,
-                     fpar)  # fmt: skip
-        return
     n = P.shape[0]
-    iterations = int(fpar[0])
+    # without ``mean`` one pass of the loop is the inekf's update at the nominal state
+    # (ξ stays 0, so x comes back as it was); one code path, compiled once per kernel
+    iterations = int(fpar[0]) if mean else 1
     for a in range(n):
         sig[0, a] = x[a]
         sig[1, a] = 0.0
@@ -82,7 +80,7 @@ def update(
             for i in range(hidx.shape[0]):
                 h, px, py = hidx[i], ppos[i, 0], ppos[i, 1]
                 inekf.exp_left(xv, px, py, h, sig[1, px], sig[1, py], sig[1, h])
-        ekf.innovations(row_value, row_gradient, xv, True, t, sel, z, kinds, idx, par, wrap,
+        ekf.innovations(row_value, row_gradient, xv, mean, t, sel, z, kinds, idx, par, wrap,
                         hval, y)  # fmt: skip
         for i in range(hidx.shape[0]):  # A(X_i) ξ_i
             h, px, py = hidx[i], ppos[i, 0], ppos[i, 1]
