@@ -156,24 +156,51 @@ def straight_positions(scenario: Scenario, i: int) -> np.ndarray:
     return _sample_by_arc_length(a, np.zeros(2), start, e, n, scenario.speed * scenario.dt)
 
 
+class OutOfTime(Exception):
+    """A family's construction passed its deadline (the planner returns no plan)."""
+
+
+class _SineArc:
+    """``L(A)`` of one sinusoid for any amplitude: the nodes' ``cos(k a + φ)`` tabulated once.
+
+    Composite Simpson over ``m`` intervals (``m`` even, at least 400, about
+    :data:`_TABLE_DENSITY` per metre)::
+
+        L(A) ≈ h/3 (f₀ + f_m + 4 Σ f_odd + 2 Σ f_even),   f_j = √(1 + (A k cos(k a_j + φ))²)
+    """
+
+    def __init__(self, wavelength: float, length: float, phase: float) -> None:
+        self.k = 2 * math.pi / wavelength
+        m = 2 * max(200, int(length * _TABLE_DENSITY / 2))
+        self.cos = np.cos(self.k * np.linspace(0.0, length, m + 1) + phase)
+        self.h3 = (length / m) / 3
+
+    def __call__(self, amplitude: float) -> float:
+        f = np.sqrt(1.0 + (amplitude * self.k * self.cos) ** 2)
+        return float(self.h3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum()))
+
+
 def sine_arc_length(
     amplitude: float, wavelength: float, length: float, phase: float = 0.0
 ) -> float:
     """Arc length of ``A sin(2π a/λ + φ)`` over ``0 ≤ a ≤ length`` [m] (composite Simpson)."""
-    k = 2 * math.pi / wavelength
-    m = 2 * max(200, int(length * _TABLE_DENSITY / 2))
-    a = np.linspace(0.0, length, m + 1)
-    f = np.sqrt(1.0 + (amplitude * k * np.cos(k * a + phase)) ** 2)
-    return float((length / m) / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum()))
+    return _SineArc(wavelength, length, phase)(amplitude)
 
 
-def solve_amplitude(wavelength: float, length: float, arc: float, phase: float = 0.0) -> float:
+def solve_amplitude(
+    wavelength: float, length: float, arc: float, phase: float = 0.0, deadline: float = math.inf
+) -> float:
     """Amplitude A [m] such that the sinusoid's arc length over ``length`` equals ``arc``.
+
+    Brent's method on ``L(A) − arc`` (:func:`sine_arc_length`), the clock read at
+    each evaluation.
 
     Raises
     ------
     PlanningError
         When ``arc < length`` (the deadline is shorter than the straight line).
+    OutOfTime
+        Past ``deadline`` (a ``time.perf_counter()`` time) before it converged.
     """
     if arc < length * (1 - 1e-12):
         raise PlanningError(
@@ -181,12 +208,17 @@ def solve_amplitude(wavelength: float, length: float, arc: float, phase: float =
         )
     if arc <= length:
         return 0.0
+    arc_of = _SineArc(wavelength, length, phase)
+
+    def miss(A: float) -> float:
+        if time.perf_counter() > deadline:
+            raise OutOfTime("the time limit came while solving a sinusoid's amplitude")
+        return arc_of(A) - arc
+
     hi = arc  # L(A) ≥ 2A·(number of half waves) grows without bound; bracket generously
-    while sine_arc_length(hi, wavelength, length, phase) < arc:
+    while miss(hi) < 0:
         hi *= 2
-    return brentq(
-        lambda A: sine_arc_length(A, wavelength, length, phase) - arc, 0.0, hi, xtol=1e-10
-    )
+    return brentq(miss, 0.0, hi, xtol=1e-10)
 
 
 def _given_amplitude(
@@ -216,6 +248,7 @@ def sine_positions(
     phase: float,
     family: str = "sine",
     amplitude: float | None = None,
+    deadline: float = math.inf,
 ) -> tuple[np.ndarray, float]:
     """Vehicle ``i`` on its sinusoid, one point per step; returns positions and amplitude [m].
 
@@ -226,7 +259,8 @@ def sine_positions(
 
     Errors name the scenario's file and ``planners.<family>.wavelengths[i]`` (the key
     that changes the sinusoid) or ``planners.<family>.amplitudes[i]`` for a given
-    amplitude, or ``horizon`` when the deadline is shorter than the line.
+    amplitude, or ``horizon`` when the deadline is shorter than the line; :class:`OutOfTime`
+    past ``deadline`` (a ``time.perf_counter()`` time) while solving the amplitude.
     """
     key = f"planners.{family}.wavelengths[{i}]"
     if not (math.isfinite(wavelength) and wavelength > 0):
@@ -235,7 +269,7 @@ def sine_positions(
     if amplitude is None:
         arc = scenario.speed * scenario.horizon
         try:
-            A = solve_amplitude(wavelength, D, arc, phase)
+            A = solve_amplitude(wavelength, D, arc, phase, deadline)
         except PlanningError as exc:
             raise _fail(scenario, "horizon", f"{family}: vehicle {i + 1}: {exc}") from None
         fix = "use a longer wavelength"
@@ -401,6 +435,7 @@ def make_family(
     scenario: Scenario,
     params: FamilyParams | None = None,
     vertical: VerticalParams | None = None,
+    deadline: float = math.inf,
 ) -> tuple[Trajectory, dict]:
     """Build the trajectory of family ``name`` for ``scenario``.
 
@@ -413,6 +448,9 @@ def make_family(
         Default: read from the scenario's ``[planners.<name>]`` table.
     vertical : VerticalParams, optional
         The airplanes' vertical sinusoids (default none: steady climbs).
+    deadline : float
+        A ``time.perf_counter()`` time: the clock is read between the vehicles'
+        paths and in each amplitude solve.
 
     Returns
     -------
@@ -429,6 +467,8 @@ def make_family(
         Unknown family, a shape beyond the deadline, or a turn rate above the limit.
         Given ``amplitudes`` whose arcs arrive after the horizon are no error here:
         the trajectory is built as flown (the registered planner rejects it as late).
+    OutOfTime
+        Past ``deadline`` before the trajectory was built.
     """
     if name not in PARAMS:
         raise PlanningError(f"unknown family {name!r} (known: {', '.join(FAMILIES)})")
@@ -455,11 +495,15 @@ def make_family(
         amps: tuple[float | None, ...] = given or (None,) * n
         # Out of phase: every second vehicle is shifted by half a wave.
         shift = math.pi if name == "sine-outphase" else 0.0
-        sines = [
-            sine_positions(scenario, i, wl[i], shift * (i % 2), name, amps[i]) for i in range(n)
-        ]
+        sines = []
+        for i in range(n):
+            _on_time(deadline)
+            sines.append(
+                sine_positions(scenario, i, wl[i], shift * (i % 2), name, amps[i], deadline)
+            )
         paths = tuple(p for p, _ in sines)
         info = {"wavelengths": list(wl), "amplitudes": [a for _, a in sines]}
+    _on_time(deadline)
     if scenario.is_planar:
         traj = Trajectory.from_positions(scenario.dt, paths, planner=name)
         turn = layout.turn_rate_idx(traj.n_vehicles)
@@ -479,16 +523,26 @@ def make_family(
     return traj, info
 
 
+def _on_time(deadline: float) -> None:
+    """:class:`OutOfTime` once the clock is past ``deadline`` (a ``perf_counter`` time)."""
+    if time.perf_counter() > deadline:
+        raise OutOfTime("the time limit came before the family's paths were built")
+
+
 def _planner(name: str) -> Callable[..., PlanResult]:
     def plan(
         scenario: Scenario,
         *,
         seed: int = 1,
-        time_limit: float = 0.0,
+        time_limit: float = math.inf,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
         t0 = time.perf_counter()
-        traj, info = make_family(name, scenario)
+        try:
+            traj, info = make_family(name, scenario, deadline=t0 + time_limit)
+        except OutOfTime as exc:  # a family is one shape: no partial plan to give
+            reason = f"{exc} ({time_limit:g} s)"
+            return PlanResult(None, False, time.perf_counter() - t0, {"reason": reason})
         problems = traj.violations(scenario)
         if problems:  # a family has one shape: one that breaks the scenario cannot plan it
             broken = derive(scenario).free.violations(traj.joint_positions())
@@ -497,7 +551,10 @@ def _planner(name: str) -> Callable[..., PlanResult]:
         return checked_result(traj, scenario, time.perf_counter() - t0, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"
-    plan.__doc__ = f"Registered planner for the ``{name}`` family (deterministic; ignores seed)."
+    plan.__doc__ = (
+        f"Registered planner for the ``{name}`` family (deterministic; ignores seed).\n\n"
+        "No plan (``info['reason']``) if ``time_limit`` [s] ends before its paths are built."
+    )
     return plan
 
 

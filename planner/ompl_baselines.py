@@ -7,7 +7,12 @@ time: a joint path is a sequence of joint states, and the plan flies each
 vehicle along its own Dubins curves through its states at the scenario speed
 (:func:`path_to_trajectory`); the vehicle that ends first holds.  The result is
 checked like any other plan, so a path that is too long for the deadline or
-whose vehicles, once timed, come too close is reported as not solved.
+whose vehicles, once timed, come too close is reported as not solved.  The
+whole call keeps to ``time_limit``: the search leaves a reserve
+(:func:`~planner.registry.search_budget`), OMPL's path simplifier then shortcuts the
+path until no shortcut helps (``simplifyMax``'s result, deterministic) or until only
+the measured time to fly and check it is left
+(:func:`~planner.problem.trajectory.extraction_time`).
 
 Their one parameter, ``max_iterations`` (:class:`OmplParams`), bounds the
 termination condition, not the planner (:func:`termination`): OMPL's planners
@@ -24,7 +29,6 @@ reproducible OMPL baselines.  The goal sampler is seeded from numpy either way.
 
 from __future__ import annotations
 
-import gc
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,7 +40,7 @@ from ompl import util as ou
 
 from estimation import layout
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory, team_positions
+from planner.problem.trajectory import Trajectory, extraction_time, team_positions
 from planner.registry import (
     PlanResult,
     checked_result,
@@ -264,6 +268,7 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
         time_limit: float,
         progress: Callable[[float, str], None] | None = None,
     ) -> PlanResult:
+        finish = extraction_time(scenario)  # fly and check one path, measured before the clock
         t0 = time.perf_counter()
         params = plan_params(OmplParams, scenario, name)
         seeded = seed_ompl(seed)
@@ -276,19 +281,22 @@ def _ompl_plan(name: str) -> Callable[..., PlanResult]:
             progress(0.0, f"{name}: planning")
         ss.solve(termination(search_budget(time_limit, t0), params.max_iterations))
         exact = ss.haveExactSolutionPath()
-        if exact:
-            ss.simplifySolution(0.0)  # 0: simplify until no shortcut helps (deterministic)
         info: dict = {"seeded": seeded}
         trajectory = None
         if exact:
             path = ss.getSolutionPath()
+            # Shortcut the path until no shortcut helps (OMPL's simplifyMax, the same
+            # deterministic result) or until only the time to fly and check it is left.
+            left = t0 + time_limit - time.perf_counter() - 2 * finish
+            if left > 0:
+                ptc = ob.timedPlannerTerminationCondition(left)
+                ss.getPathSimplifier().simplify(path, ptc, False)  # False: not once past ptc
             states = problem.path_array(path)
             info["path"] = team_positions(states, scenario.team).tolist()
             info["path_length"] = float(path.length())
             trajectory = path_to_trajectory(states, scenario, name, path)
         elapsed = time.perf_counter() - t0
         problem.release()
-        gc.collect()
         return checked_result(trajectory, scenario, elapsed, info)
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"

@@ -33,6 +33,7 @@ import numpy as np
 
 from planner import registry
 from planner.problem.scenario import Scenario
+from planner.problem.trajectory import extraction_time
 from planner.refine import (
     RefineParams,
     plan_cost,
@@ -42,9 +43,8 @@ from planner.refine import (
     prepare,
     refine_many,
 )
-from planner.refine.starts import pass_plans
+from planner.refine.starts import MIN_BUDGET, pass_plans
 from planner.registry import PlanResult, checked_result
-from planner.tree.base import extraction_time
 
 #: Share of the time limit the search takes before refinement, two vehicles [fraction]
 #: (measured on the thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m
@@ -72,9 +72,6 @@ PASS_BROKEN = 0
 #: Share of the time limit after which the pass starts' pattern search takes no new
 #: round [fraction].
 PASS_SHARE = 0.3
-#: Shortest time limit [s] with pass starts: their grid takes 0.2-0.35 s (2-3 vehicles,
-#: a loaded 2-core machine), which a shorter budget cannot spare.
-PASS_MIN_BUDGET = 1.0
 #: Time kept back at the end for building the result [s] (at most 5% of the limit).
 RESERVE = 0.05
 
@@ -237,7 +234,7 @@ def _extra_starts(
 
     The families other than ``name``, then :data:`PASS_STARTS` plans of
     :func:`planner.refine.starts.pass_plans`, whose pattern search stops at
-    ``deadline`` (a ``time.perf_counter()`` time); none below :data:`PASS_MIN_BUDGET`.
+    ``deadline`` (a ``time.perf_counter()`` time); none below :data:`MIN_BUDGET`.
     Second, up to :data:`PASS_BROKEN` shapes that only touch obstacles, to repair.
     """
     out = []
@@ -245,12 +242,12 @@ def _extra_starts(
         if family == name:
             continue
         try:
-            r = registry.get(family)(scenario, seed=seed, time_limit=1.0)
+            r = registry.get(family)(scenario, seed=seed, time_limit=time_limit)
         except registry.PlanningError:  # e.g. straight lines through an obstacle
             continue
         if r.solved and r.trajectory is not None:
             out.append(r.trajectory)
-    if time_limit < PASS_MIN_BUDGET:
+    if time_limit < MIN_BUDGET:
         return out, []
     valid, broken = pass_plans(
         scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0)

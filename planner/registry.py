@@ -50,7 +50,8 @@ class PlanResult:
         Wall-clock planning time [s].
     info : dict
         Planner-specific extras (e.g. ``tree`` edges for the figure, iterations,
-        predicted cost).
+        predicted cost); ``reason``, one line, when a planner without a plan can say
+        why (e.g. its time limit ended before a family's paths were built).
     candidates : list of Trajectory
         Other goal-reaching plans the planner found, best first (the anytime tree
         planners' next-best branches; empty for the others), e.g. for

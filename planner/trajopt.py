@@ -9,6 +9,7 @@ the best result is the plan.  The starts are
 2. the best :data:`PASS_STARTS` spread-converge-pass plans
    (:mod:`planner.refine.starts`), and as many shapes that only touch obstacles,
    which the refiner's clearance penalty pushes out (``refine_many``'s ``broken``),
+   on budgets of :data:`~planner.refine.starts.MIN_BUDGET` and more,
 3. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
    searched for ``rrt_time`` seconds (all of them within :data:`SEARCH_SHARE` of
    the budget), and
@@ -33,10 +34,10 @@ from dataclasses import dataclass
 from planner import registry
 from planner.costs import CostSpec, cost_field
 from planner.problem.scenario import Scenario
+from planner.problem.trajectory import extraction_time
 from planner.refine import RefineParams, planner_reduce, prepare, rating, refine_many
-from planner.refine.starts import pass_plans
+from planner.refine.starts import MIN_BUDGET, pass_plans
 from planner.registry import PlanningError, PlanResult, checked_result, plan_params, register
-from planner.tree.base import extraction_time
 
 #: Most of the budget the rrt-cost searches for starts may take [fraction].
 SEARCH_SHARE = 0.25
@@ -116,7 +117,7 @@ def plan_trajopt(
             break  # a short budget: the families built so far are the starts
         t = time.perf_counter()
         try:
-            r = registry.get(name)(scenario, seed=seed, time_limit=time_limit)
+            r = registry.get(name)(scenario, seed=seed, time_limit=max(end - t, 1e-3))
         except PlanningError:
             continue
         finally:
@@ -124,11 +125,14 @@ def plan_trajopt(
         if r.solved and r.trajectory is not None:
             starts.append(r.trajectory)
     # The best spread-converge-pass plans (pattern search within PASS_SHARE of the budget),
-    # and the best shapes that only touch obstacles, for the refiner to push out.
-    valid, broken = pass_plans(
-        scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS,
-        broken=PASS_STARTS, shaping=RefineParams().shaping.at_stage(0),
-    )  # fmt: skip
+    # and the best shapes that only touch obstacles, for the refiner to push out; their
+    # grid cannot stop part-way, so none on a budget below MIN_BUDGET.
+    valid, broken = [], []
+    if time_limit >= MIN_BUDGET:
+        valid, broken = pass_plans(
+            scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS,
+            broken=PASS_STARTS, shaping=RefineParams().shaping.at_stage(0),
+        )  # fmt: skip
     starts += valid
     # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.
     per_search = min(params.rrt_time, SEARCH_SHARE * time_limit / max(params.rrt_seeds, 1))

@@ -189,11 +189,15 @@ def no_plan_message(planner: str, result: PlanResult, time_limit: float) -> str:
 
     A planner that found a path and rejected it says which constraints the path
     breaks (``info["violations"]``: obstacle, workspace, separation, limits, or
-    by how much it misses the deadline); otherwise no path was found in time.
+    by how much it misses the deadline); one that gave up says why
+    (``info["reason"]``, e.g. a family whose time limit ended before its paths were
+    built); otherwise no path was found in time.
     """
     problems = result.info.get("violations", [])
     if result.trajectory is not None and problems:
         return f"{planner} found a path but rejected it: " + "; ".join(problems)
+    if result.info.get("reason"):  # a planner that says why it has nothing
+        return f"{planner} found no plan: {result.info['reason']}"
     iterations = result.info.get("iterations")
     budget = f"{time_limit:g} s" + (f" ({iterations} iterations)" if iterations else "")
     return f"{planner} found no path to the goals within {budget}"

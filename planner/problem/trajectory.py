@@ -16,6 +16,7 @@ ground vehicle's position is then given at its known altitude.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +48,30 @@ def team_positions(states: np.ndarray, team: Team) -> np.ndarray:
         out[..., i, :2] = states[..., list(p[:2])]
         out[..., i, 2] = states[..., p[2]] if team.has_altitude(i) else team.altitudes[i]
     return out
+
+
+def integrate(x0: np.ndarray, U: np.ndarray, dt: float, team: Team) -> np.ndarray:
+    """States ``X`` (K+1, n) from ``X[0] = x0`` by ``X[k+1] = team_step(X[k], U[k], dt, team)``.
+
+    The same arithmetic as :func:`~estimation.models.team_step`, bit for bit (each
+    vehicle's own ``step``, reading ``X[k]`` and writing ``X[k+1]``), called on one
+    row at a time without its batching wrappers: about 15 times faster on the
+    thesis preset's 1400 steps, which every plan's construction re-integrates.
+    ``U`` is (K, q) [the team's controls], ``dt`` [s].
+    """
+    U = np.asarray(U, dtype=float)
+    X = np.empty((len(U) + 1, team.state_dim))
+    X[0] = x0
+    blocks = [
+        (m.step, int(a), int(c))
+        for m, a, c in zip(team.models, team.state_offsets, team.control_offsets, strict=True)
+    ]
+    for k in range(len(U)):
+        x, u, out = X[k], U[k], X[k + 1]
+        out[:] = x
+        for step, a, c in blocks:
+            step(x, a, u, c, dt, out)
+    return X
 
 
 class TrajectoryError(ValueError):
@@ -270,12 +295,9 @@ class Trajectory:
             if dims == 3:  # the climb rate: the model's third control
                 U[:n, coff[i] + 2] = np.diff(p[:, 2]) / dt
         # Re-integrate so X[k+1] = f(X[k], U[k]) holds to round-off exactly.
-        Xi = X.copy()
-        for k in range(K):
-            Xi[k + 1] = team_step(Xi[k], U[k], dt, team)
         return cls(
             dt=dt,
-            states=Xi,
+            states=integrate(X[0], U, dt, team),
             controls=U,
             arrival_step=arrival,
             planner=planner,
@@ -399,3 +421,36 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a file written by :meth:`save`."""
         return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def extraction_time(scenario: Scenario) -> float:
+    """Seconds [s] to build and check one plan of ``scenario``'s horizon and team, measured once.
+
+    A planner's plan is built by :meth:`Trajectory.from_positions`, which re-integrates
+    the controls step by step (:func:`integrate`, a few milliseconds for the thesis
+    preset's 1400 steps), then checked (:meth:`Trajectory.violations`,
+    :meth:`Trajectory.goal_misses`): a search keeps this much back for each plan it
+    still has to build after its search, so that its ``plan`` call ends within its
+    limit.  Measured on straight lines from the starts, once per horizon, team and
+    number of obstacles (the first measurement also builds the scenario's free space:
+    an over-estimate).
+    """
+    team = scenario.team
+    key = (scenario.horizon_steps, team, len(scenario.obstacles))
+    if key not in _EXTRACTION:
+        K, step = scenario.horizon_steps, scenario.speed * scenario.dt
+        paths = []
+        for i, v in enumerate(scenario.vehicles):
+            line = np.tile([float(v.start[q]) for q in team.models[i].position], (K + 1, 1))
+            line[:, 0] += step * np.arange(K + 1)
+            paths.append(line)
+        t = time.perf_counter()
+        plan = Trajectory.from_positions(
+            scenario.dt, tuple(paths), team=None if scenario.is_planar else team
+        )
+        plan.violations(scenario), plan.goal_misses(scenario)
+        _EXTRACTION[key] = time.perf_counter() - t
+    return _EXTRACTION[key]
+
+
+_EXTRACTION: dict[tuple, float] = {}

@@ -37,9 +37,11 @@ from planner.refine.optimize import (
     Refinement,
     RefineParams,
     Work,
+    invalid_input,
     only_obstacles,
     plan_cost,
     plan_problems,
+    setup_estimate,
 )
 
 __all__ = [
@@ -68,14 +70,23 @@ def prepare(filter_name: str = "ekf") -> None:
     """Compile (or load) the refiner's and the planners' kernels for ``filter_name``.
 
     Call before any planning clock starts: the single and batch covariance rollouts
-    of that filter, and the refiner's kinematics.
+    of that filter, and the refiner's kinematics.  Once per filter and process (a
+    loaded kernel stays loaded): later calls return at once, so that a planner that
+    prepares before its clock adds nothing to a call's wall time.
     """
+    if filter_name in _PREPARED:
+        return
     from estimation import batch_rollout, rollout
     from planner.refine import controls
 
     rollout.warm_up(filter_name)
     batch_rollout.warm_up(filter_name)
     controls.warm_up()
+    _PREPARED.add(filter_name)
+
+
+#: Filters whose kernels :func:`prepare` has compiled or loaded in this process.
+_PREPARED: set[str] = set()
 
 
 def planner_reduce(name: str, scenario: Scenario) -> str:
@@ -234,8 +245,11 @@ def refine_many(
     end = start + time_limit
     runs: list[MultiScale] = []
     share = FIRST_ROUND_SHARE * first_share * time_limit / len(plans)
+    # a descent's setup (checks, basis, a rollout) cannot stop: one starts only if the
+    # slowest so far (before any, the last such setup in this process) would end in time
+    setup_s = setup_estimate(scenario, params.knot_times[0])
     for i, j in enumerate(order):
-        if any(np.isfinite(r.cost) for r in runs) and time.perf_counter() >= end:
+        if time.perf_counter() + max([r.descent.setup_s for r in runs], default=setup_s) >= end:
             break
         deadline = min(end, start + share * (i + 1))
         run = MultiScale(
@@ -247,12 +261,13 @@ def refine_many(
     # The best after the first round continues alone until it converges: weaker plans
     # continued gained little (thesis, seed 1: 13.62 -> 13.35 m in 1.2 s, the best 10.61 m).
     valid = [r for r in runs if np.isfinite(r.cost)]
-    if not valid:  # only broken plans got a turn (no time): the best valid input as it is
-        run = MultiScale(
-            trajectories[int(np.argmin(costs[: len(trajectories)]))], scenario, params, reduce,
-            work=Work(1), rating=rated,
-        )  # fmt: skip
-        valid = [run]
+    if not valid:  # no valid plan got a turn (no time): the best valid input as it is
+        i = int(np.argmin(costs[: len(trajectories)]))
+        plan = trajectories[i]
+        problems = plan_problems(plan, scenario)
+        if problems:
+            raise invalid_input(plan, problems)
+        return Refinement(plan, costs[i], costs[i], time_s=time.perf_counter() - start, start=plan)
     best = min(valid, key=lambda r: r.cost)
     best.run(min(end, start + first_share * time_limit), progress)
     result = best.result
@@ -260,11 +275,10 @@ def refine_many(
     history = [(best.t0 - start + t, c) for t, c in result.history]
     iterations = sum(r.result.iterations for r in runs)
     rollouts = sum(r.result.rollouts for r in runs)
-    while kicks and not work.exhausted and time.perf_counter() < end - 2 * best.descent.step_s:
-        # a kick's draws and first gradient must fit: no draw after two iterations' time
-        c0 = kicked_start(
-            result.trajectory, scenario, params, rng, deadline=end - 2 * best.descent.step_s
-        )
+    # a kick's draws, setup and first gradient must fit: none after two iterations' time
+    last = end - 2 * best.descent.step_s - best.descent.setup_s
+    while kicks and not work.exhausted and time.perf_counter() < last:
+        c0 = kicked_start(result.trajectory, scenario, params, rng, deadline=last)
         if c0 is None:
             break
         kick = MultiScale(

@@ -55,9 +55,10 @@ LADDER = np.array([4.0, 2.0, 1.0, 0.5, 0.25, 0.1, 0.03, 0.01])
 #: limited_range 9.485 → 9.518 m, team_beacon 2.80 → 2.89 m); ``Shaping(range_width=0.5)``
 #: turns it on.  On a scenario without obstacles it changes nothing.
 DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, anneal=(1.0, 1.0, 0.5, 0.25))
-#: Perturbed plans rolled out per call while building a gradient: the clock is read
-#: between calls, so a gradient of many coefficients stops at its deadline (the thesis
-#: preset's 116 differences at the default knots are two calls).
+#: Most perturbed plans rolled out per call while building a gradient: the clock is read
+#: between calls, and a call takes only as many as fit before the deadline at the
+#: measured seconds per plan, so a gradient of many coefficients stops at its deadline
+#: (the thesis preset's 116 differences at the default knots are two calls).
 GRADIENT_CHUNK = 64
 
 
@@ -205,6 +206,28 @@ def plan_problems(trajectory: Trajectory, scenario: Scenario) -> list[str]:
     return problems
 
 
+def invalid_input(trajectory: Trajectory, problems: list[str]) -> TrajectoryError:
+    """The error of a refinement given a plan that breaks the scenario (``problems``)."""
+    return TrajectoryError(
+        f"refine needs a valid plan, {trajectory.planner or 'the input'} is not: "
+        + "; ".join(problems)
+    )
+
+
+def setup_key(scenario: Scenario, knot_time: float) -> tuple:
+    """What a :class:`Descent`'s setup time depends on: horizon, team, obstacles, knots."""
+    return (scenario.horizon_steps, scenario.team, len(scenario.obstacles), float(knot_time))
+
+
+def setup_estimate(scenario: Scenario, knot_time: float) -> float:
+    """Seconds [s] the last :class:`Descent` like this one took to set up (0 if none yet)."""
+    return _SETUP_S.get(setup_key(scenario, knot_time), 0.0)
+
+
+#: The last setup time [s] of a :class:`Descent` by :func:`setup_key`, in this process.
+_SETUP_S: dict[tuple, float] = {}
+
+
 class Work:
     """Gradient evaluations spent, shared by every descent of one refinement.
 
@@ -282,6 +305,7 @@ class Descent:
         shaping: Shaping | None = None,
         repair: bool = False,
     ) -> None:
+        built = time.perf_counter()
         self.work = Work(params.max_iterations) if work is None else work
         self.deadline = deadline
         problems = plan_problems(trajectory, scenario)
@@ -289,10 +313,7 @@ class Descent:
         #: The iterate breaks the scenario (a repair under way).
         self.outside = bool(problems) and repair and pushes and only_obstacles(trajectory, scenario)
         if problems and not self.outside:
-            raise TrajectoryError(
-                f"refine needs a valid plan, {trajectory.planner or 'the input'} is not: "
-                + "; ".join(problems)
-            )
+            raise invalid_input(trajectory, problems)
         self.scenario, self.params, self.reduce = scenario, params, reduce
         base = trajectory.planner.removesuffix("+refine")
         self.name = f"{base}+refine" if base else "refine"
@@ -318,8 +339,15 @@ class Descent:
         t = time.perf_counter()
         motion = self.space.motion(self.c[None])
         merit, exact = self.objective.merit(motion)
+        #: Seconds per plan of a gradient's rollouts (measured on the last chunk; this
+        #: first, one plan alone, over-estimates a batch's share): sizes the chunks.
+        self.plan_s = max(time.perf_counter() - t, 1e-9)
         self.f = float(merit[0])
         self._offer(motion, exact, self.objective.feasible(motion), 0)
+        #: Seconds this descent took to set up before its first gradient (checks, basis,
+        #: the plan's rollout): what starting another one costs before it can stop.
+        self.setup_s = time.perf_counter() - built
+        _SETUP_S[setup_key(scenario, knot_time)] = self.setup_s
         #: The gradient at ``c``; ``None`` while one stopped at the deadline is owed.
         self.g: np.ndarray | None = np.zeros_like(self.c)
         if not np.isfinite(self.f) or self.c.size == 0 or self.work.exhausted:
@@ -347,12 +375,17 @@ class Descent:
         trial[np.arange(p), np.arange(p)] += h
         trial[p + np.arange(p), np.arange(p)] -= h
         M = np.empty(2 * p)
-        for lo in range(0, 2 * p, GRADIENT_CHUNK):
-            if lo and time.perf_counter() >= self.deadline:
+        lo = 0
+        while lo < 2 * p:
+            n = self._chunk(2 * p - lo)
+            if n == 0:
                 return None
-            part = trial[lo : lo + GRADIENT_CHUNK]
-            M[lo : lo + len(part)] = self.objective.merit(self.space.motion(part))[0]
-            self.result.rollouts += len(part)
+            t = time.perf_counter()
+            part = trial[lo : lo + n]
+            M[lo : lo + n] = self.objective.merit(self.space.motion(part))[0]
+            self.plan_s = (time.perf_counter() - t) / n
+            self.result.rollouts += n
+            lo += n
         self.result.iterations += 1
         self.work.spent += 1
         # A late side (M = inf) gives a one-sided difference towards the inside.
@@ -362,6 +395,17 @@ class Descent:
             g = np.where(np.isfinite(fp) & ~np.isfinite(fm), (fp - self.f) / h, g)
             g = np.where(~np.isfinite(fp) & np.isfinite(fm), (self.f - fm) / h, g)
         return np.where(np.isfinite(g), g, 0.0)
+
+    def _chunk(self, left: int) -> int:
+        """Perturbed plans to roll out next, of ``left``: as many as fit before the deadline.
+
+        At most :data:`GRADIENT_CHUNK`; by the last measured seconds per plan
+        (:attr:`plan_s`), none once the deadline is too near for one (0).
+        """
+        n = min(GRADIENT_CHUNK, left)
+        if np.isfinite(self.deadline):
+            n = min(n, int((self.deadline - time.perf_counter()) / self.plan_s))
+        return max(n, 0)
 
     def _direction(self) -> np.ndarray:
         """L-BFGS two-loop recursion: ``d = −H g``."""
@@ -562,8 +606,8 @@ class MultiScale:
                     self.done = True
                     break
                 self._cycle_start = self.result.cost
-            if time.perf_counter() >= deadline:
-                break
+            if time.perf_counter() + self.descent.setup_s >= deadline:
+                break  # no time to set up the next scale's descent
             kt = times[self._stage % len(times)]
             base = self.descent.current() if broken else self.result.trajectory
             try:

@@ -60,6 +60,9 @@ PURSUIT_TIME = 1.0
 PATTERN_ROUNDS = 8
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
+#: Shortest time limit [s] a caller spends on the grid: it takes 0.2-0.4 s (2-3 vehicles,
+#: a loaded 2-core machine) and cannot stop part-way, which a shorter budget cannot spare.
+MIN_BUDGET = 1.0
 
 
 @dataclass(frozen=True)
@@ -306,4 +309,12 @@ def _select(motion: Motion, index: np.ndarray) -> Motion:
     return Motion(**{f: getattr(motion, f)[index] for f in Motion.ARRAYS}, team=motion.team)
 
 
-__all__ = ["NAME", "PassShape", "pass_motion", "pass_plans", "pass_starts", "shape_grid"]
+__all__ = [
+    "MIN_BUDGET",
+    "NAME",
+    "PassShape",
+    "pass_motion",
+    "pass_plans",
+    "pass_starts",
+    "shape_grid",
+]

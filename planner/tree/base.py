@@ -18,7 +18,6 @@ candidate edges they keep.
 
 from __future__ import annotations
 
-import gc
 import time
 from collections.abc import Callable
 
@@ -30,7 +29,7 @@ from ompl import util as ou
 from planner.costs import Incremental
 from planner.costs.base import team_rmse
 from planner.problem.scenario import Scenario, ScenarioError
-from planner.problem.trajectory import Trajectory
+from planner.problem.trajectory import Trajectory, extraction_time
 from planner.registry import PlanResult, checked_result, plan_params, search_budget
 from planner.space.setup import JointProblem, make_problem
 from planner.space.state_space import array_to_state, joint_row, pose_positions, state_to_array
@@ -306,11 +305,12 @@ class TreePlanner(ob.Planner):
         return None if best is None else self.tree.trajectory(best, self.getName())
 
     def candidate_trajectories(self, count: int, deadline: float = np.inf) -> list[Trajectory]:
-        """Up to ``count`` goal branches after :meth:`best_goal`, best first, one per parent.
+        """Up to ``count`` valid goal branches after :meth:`best_goal`, best first, one per parent.
 
         Only anytime planners keep several; branches that end on the same parent
-        node differ only in their last edge, so one of them stands for all.  None is
-        built after ``deadline`` (a ``time.perf_counter()`` value).
+        node differ only in their last edge, so one of them stands for all.  Each is
+        built and checked (:meth:`Trajectory.violations`; a broken one is skipped);
+        none is started after ``deadline`` (a ``time.perf_counter()`` value).
         """
         best = self.best_goal()
         if best is None or not self.anytime or count <= 0:
@@ -326,7 +326,9 @@ class TreePlanner(ob.Planner):
             if node == best or parent in seen:
                 continue
             seen.add(parent)
-            out.append(self.tree.trajectory(int(node), self.getName()))
+            plan = self.tree.trajectory(int(node), self.getName())
+            if not plan.violations(self.problem.scenario):
+                out.append(plan)
             if len(out) == count:
                 break
         return out
@@ -355,28 +357,6 @@ class TreePlanner(ob.Planner):
 
 
 # ---------------------------------------------------------------------- registry glue
-def extraction_time(scenario: Scenario) -> float:
-    """Seconds [s] to build one plan of ``scenario``'s horizon and team, measured once.
-
-    A tree's plan is built by :meth:`Trajectory.from_positions`, which re-integrates
-    the controls step by step (about 0.15 s for the thesis preset's 1400 steps): the
-    search keeps this much back so that the ``plan`` call ends within its limit.
-    """
-    key = (scenario.horizon_steps, scenario.n_vehicles)
-    if key not in _EXTRACTION:
-        K, n = key
-        paths = tuple(
-            np.column_stack([np.arange(K + 1.0), np.full(K + 1, 10.0 * i)]) for i in range(n)
-        )
-        t = time.perf_counter()
-        Trajectory.from_positions(1.0, paths)
-        _EXTRACTION[key] = time.perf_counter() - t
-    return _EXTRACTION[key]
-
-
-_EXTRACTION: dict[tuple[int, int], float] = {}
-
-
 def tree_factory(
     cls: type[TreePlanner], name: str
 ) -> Callable[[JointProblem, int, TreeParams], TreePlanner]:
@@ -407,7 +387,9 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
     ) -> PlanResult:
         params = plan_params(cls.Params, scenario, name)
         params.cost_spec().prepare()  # e.g. numba compiling: before the clock
-        reserve = extraction_time(scenario)  # measured before the clock
+        finish = extraction_time(scenario)  # build and check one plan, measured before the clock
+        # kept back from the search: the plan, and as much again for its info and checks
+        reserve = 2 * finish
         t0 = time.perf_counter()
         problem = make_problem(scenario, seed)
         planner = cls(problem, name, seed, params, progress=progress, time_limit=time_limit)
@@ -426,15 +408,14 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         # the limit the search ended on: time_limit, or until_first if it went on
         limit = time_limit if time.perf_counter() - t0 <= time_limit else until_first
         trajectory = planner.result_trajectory() if exact else None
-        # the next-best branches only while each extraction still fits in the limit
+        # the next-best branches only while each one's extraction still fits in the limit
         others = planner.candidate_trajectories(CANDIDATES, t0 + limit - reserve) if exact else []
         info = planner.result_info()
         elapsed = time.perf_counter() - t0
         del planner
         problem.release()
-        gc.collect()
         result = checked_result(trajectory, scenario, elapsed, info)
-        result.candidates = [c for c in others if not c.violations(scenario)]
+        result.candidates = others
         return result
 
     plan.__name__ = f"plan_{name.replace('-', '_')}"

@@ -9,7 +9,7 @@ import pytest
 
 from estimation import models
 from planner.problem.scenario import Scenario
-from planner.problem.trajectory import Trajectory, TrajectoryError
+from planner.problem.trajectory import Trajectory, TrajectoryError, integrate
 
 DT = 0.1
 
@@ -48,6 +48,20 @@ def test_from_positions_reproduces_points_and_euler_kinematics(seed):
     chord = np.linalg.norm(np.diff(paths[0], axis=0), axis=1)
     np.testing.assert_allclose(U[:, 0], chord / DT, rtol=1e-12)
     assert traj.violations(replace(Scenario(), speed=40.0, max_turn_rate=10.0)) == []
+
+
+@pytest.mark.parametrize("kinds", [("unicycle",) * 3, ("unicycle", "dubins-airplane")])
+def test_integrate_is_team_step_bit_for_bit(kinds):
+    # The re-integration every plan goes through equals team_step row by row exactly
+    # (same model steps, no batching wrappers), for unicycles and a mixed team.
+    team = models.Team(tuple(models.model_class(k) for k in kinds))
+    rng = np.random.default_rng(3)
+    U = rng.uniform(-0.2, 30.0, size=(200, team.control_dim))
+    x0 = rng.normal(0.0, 100.0, size=team.state_dim)
+    want = [x0]
+    for u in U:
+        want.append(models.team_step(want[-1], u, DT, team))
+    np.testing.assert_array_equal(integrate(x0, U, DT, team), np.array(want))
 
 
 def test_from_positions_on_a_circle_has_constant_turn_rate():
