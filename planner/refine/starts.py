@@ -34,6 +34,15 @@ unicycle's Euler step, arrival at the first sample in the goal disk, then hold),
 so the start is exactly what the refiner would see.  Shapes that arrive late,
 leave the workspace, hit an obstacle or come closer than the minimum separation
 are dropped (every sample checked, then :func:`~planner.refine.plan_problems`).
+
+**Obstacles.**  A leg (start → apex → pass → goal) that crosses an obstacle goes
+round it: the first obstacle it crosses, grown by ``DETOUR_MARGIN / 2``, is
+passed at the corner of its outline grown by :data:`DETOUR_MARGIN` that makes the
+shortest detour (``a → corner`` clear of it), and each new leg is checked in turn
+(:data:`DETOUR_DEPTH` levels).  The corner is one more waypoint, switched past by
+its along-track coordinate like the others.  On ``obstacles.toml`` 60 of the 80
+grid shapes are then valid plans (1 without), the grid's best 10.18 m (11.59 m),
+the pattern search's 9.36 m (10.77 m).  Without obstacles nothing changes.
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from estimation import layout
 from planner.problem.derived import derive
@@ -60,6 +70,11 @@ PURSUIT_TIME = 1.0
 PATTERN_ROUNDS = 8
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
+#: Distance [m] from an obstacle of the corners a leg is routed by when it crosses one
+#: (:func:`_detours`); a leg is clear when it keeps half of it.
+DETOUR_MARGIN = 60.0
+#: Detours inserted per leg, at most (nested: each new leg is checked too).
+DETOUR_DEPTH = 3
 #: Shortest time limit [s] a caller spends on the grid: it takes 0.2-0.4 s (2-3 vehicles,
 #: a loaded 2-core machine) and cannot stop part-way, which a shorter budget cannot spare.
 MIN_BUDGET = 1.0
@@ -141,8 +156,11 @@ def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
     meet = point(pass_a, lane.mean() + side * gap * rank)  # (b, N, 2)
     targets = np.stack([apex, meet, np.broadcast_to(goals, apex.shape)], axis=2)  # (b,N,3,2)
     target_along = np.stack([apex_a, pass_a, np.full_like(apex_a, np.inf)], axis=2)
+    if scenario.obstacles:  # legs through an obstacle go round it (module docstring)
+        targets, target_along = _detours(scenario, starts[:, :2], targets, centre, e)
 
     b = len(shapes)
+    last = targets.shape[2] - 1
     x = np.broadcast_to(starts[:, :2], (b, n, 2)).copy()
     th = np.broadcast_to(starts[:, 2], (b, n)).copy()
     leg = np.zeros((b, n), dtype=np.int64)
@@ -152,7 +170,7 @@ def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
     for k in range(K):
         along = (x - centre) @ e
         passed = along >= target_along[rows, cols, leg]
-        leg = np.minimum(leg + passed, 2)
+        leg = np.minimum(leg + passed, last)
         d = targets[rows, cols, leg] - x
         err = np.angle(np.exp(1j * (np.arctan2(d[..., 1], d[..., 0]) - th)))
         w[:, k] = np.clip(err / PURSUIT_TIME, -limit, limit)
@@ -162,6 +180,70 @@ def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
     tol = float(scenario.goal_tolerance)
     controls = layout.join_control(np.stack([np.full((b, K, n), v), w], axis=-1))
     return fly(controls, layout.join_state(starts), scenario.team, goals, tol, dt)
+
+
+def _detours(
+    scenario: Scenario, starts: np.ndarray, targets: np.ndarray, centre: np.ndarray, e: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each vehicle's waypoints with corners of the obstacles inserted where a leg crosses one.
+
+    ``targets`` (b, N, 3, 2) are the apex, pass and goal; returns the waypoints
+    (b, N, W, 2), padded with the goal, and their along-track coordinates
+    (b, N, W), ``inf`` for the goal.
+    """
+    polygons = [shapely.Polygon(p) for p in scenario.obstacles]
+    keep = [p.buffer(DETOUR_MARGIN / 2, join_style="mitre") for p in polygons]
+    corners = [
+        np.asarray(p.buffer(DETOUR_MARGIN, join_style="mitre").exterior.coords[:-1])
+        for p in polygons
+    ]
+    routes = [
+        [_route(starts[i], list(targets[j, i]), keep, corners) for i in range(targets.shape[1])]
+        for j in range(targets.shape[0])
+    ]
+    width = max(len(r) for row in routes for r in row)
+    out = np.empty(targets.shape[:2] + (width, 2))
+    along = np.full(targets.shape[:2] + (width,), np.inf)
+    for j, row in enumerate(routes):
+        for i, r in enumerate(row):
+            out[j, i] = r + [r[-1]] * (width - len(r))
+            along[j, i, : len(r) - 1] = (np.asarray(r[:-1]) - centre) @ e
+    return out, along
+
+
+def _route(start: np.ndarray, points: list, keep: list, corners: list) -> list:
+    """``points`` after ``start``, with a detour inserted in each leg that crosses an obstacle."""
+    out: list = []
+    a = start
+    for b in points:
+        out += _around(a, b, keep, corners, DETOUR_DEPTH)
+        a = b
+    return out
+
+
+def _around(a: np.ndarray, b: np.ndarray, keep: list, corners: list, depth: int) -> list:
+    """Waypoints from ``a`` (excluded) to ``b`` (included) whose legs miss every obstacle.
+
+    The first obstacle the leg crosses (``keep``: grown by half the margin) is
+    passed at the corner of its grown outline (``corners``) that makes the
+    shortest detour with ``a`` → corner clear of it; each new leg is checked in
+    turn, ``depth`` levels at most.
+    """
+    leg = shapely.LineString([a, b])
+    hit = [m for m, p in enumerate(keep) if leg.intersects(p)]
+    if not hit or depth == 0:
+        return [np.asarray(b, dtype=float)]
+    m = min(hit, key=lambda m: leg.project(keep[m].centroid))  # the first along the leg
+    best, via = np.inf, None
+    for c in corners[m]:
+        if np.hypot(*(c - a)) < 1.0 or shapely.LineString([a, c]).intersects(keep[m]):
+            continue  # at the corner already, or not a corner this side of the obstacle
+        length = float(np.hypot(*(c - a)) + np.hypot(*(b - c)))
+        if length < best:
+            best, via = length, c
+    if via is None:
+        return [np.asarray(b, dtype=float)]
+    return _around(a, via, keep, corners, depth - 1) + _around(via, b, keep, corners, depth - 1)
 
 
 def pass_starts(

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner import registry
+from planner.app.scripts import no_plan_message
 from planner.families import (
     FAMILIES,
     FamilyParams,
@@ -35,6 +36,17 @@ def test_family_reaches_goals_by_deadline_within_limits(thesis, name):
         end = traj.positions(i)[a]
         assert np.linalg.norm(end - goals[i]) <= thesis.goal_tolerance
     assert np.abs(traj.controls[:, [1, 3]]).max() <= thesis.max_turn_rate * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_a_family_past_its_time_limit_has_no_plan_and_says_why(thesis, name, fake_clock):
+    fake_clock.tick = 1.0  # each reading of the clock is a second after the last
+    result = registry.get(name)(thesis, seed=1, time_limit=0.5)
+    assert not result.solved and result.trajectory is None
+    assert "the time limit came" in result.info["reason"]
+    assert f"{name} found no plan: the time limit came" in no_plan_message(name, result, 0.5)
+    fake_clock.tick = 0.0  # the same call on a clock that stands still: the plan
+    assert registry.get(name)(thesis, seed=1, time_limit=0.5).solved
 
 
 def test_straight_arrives_exactly_at_the_goals_when_the_line_is_flown(thesis):

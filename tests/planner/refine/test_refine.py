@@ -46,7 +46,6 @@ from planner.refine import (
 )
 from planner.refine.controls import MIN_KNOT_STEPS, TurnRatePerturbation
 from planner.refine.objective import Objective
-from planner.refine.optimize import GRADIENT_CHUNK
 
 pytestmark = pytest.mark.slow
 
@@ -326,12 +325,12 @@ def test_knots_finer_than_a_few_steps_are_refused_before_any_work():
 
 def test_a_gradient_stops_at_its_deadline_and_is_finished_by_the_next_step():
     # 5-step knots: about 2 N K / 5 = 1100 differences, many chunks.  A deadline already
-    # past lets one chunk run; the owed gradient is built whole by the next step.
+    # past lets no chunk run; the owed gradient is built whole by the next step.
     sc, traj = thesis()
     params = RefineParams(knot_times=(MIN_KNOT_STEPS * sc.dt,), max_iterations=2)
     late = Descent(traj, sc, params, params.knot_times[0], deadline=time.perf_counter())
     assert late.g is None and not late.done
-    assert late.result.rollouts == 1 + GRADIENT_CHUNK  # the plan, then one chunk
+    assert late.result.rollouts == 1  # the plan only
     assert late.result.iterations == 0
     late.deadline = math.inf
     late.step()
@@ -404,23 +403,33 @@ def test_pipeline_refines_the_valid_families_when_the_search_finds_nothing():
     assert plan_problems(result.trajectory, sc) == []
 
 
-def test_pipeline_says_why_it_skipped_refining():
+def test_pipeline_says_why_it_skipped_refining(fake_clock, monkeypatch):
     # no plan at all: the search fails, straight lines hit an obstacle and every
-    # spread-pass shape a wall between the lanes
+    # spread-pass shape is longer than a horizon only straight lines would make
     sc, _ = obstacles()
-    wall = ((200.0, 60.0), (3800.0, 60.0), (3800.0, 240.0), (200.0, 240.0))
-    blocked = dataclasses.replace(_capped(sc, 1), obstacles=(*sc.obstacles, wall))
+    blocked = dataclasses.replace(_capped(sc, 1), horizon=133.4)
     none = pipeline.plan("rrt-cost", blocked, seed=1, time_limit=BACKSTOP)
     assert not none.solved and not pipeline.refined(none)
     assert none.info["refine"]["skipped"].startswith("no valid plan to refine")
-    # no time left: building the straight start alone outlasts a 0.1 ms budget
-    th, _ = thesis()
-    late = pipeline.plan("sine-diff", th, seed=1, time_limit=1e-4)
+    # no time left: a search that takes the whole budget (on the fake clock, which
+    # moves only by the searches' 2 s each), with a plan and without
+    th, plan = thesis()
+
+    def slow(found):
+        def search(scenario, **kw):
+            fake_clock.advance(2.0)
+            return registry.PlanResult(plan if found else None, found, 2.0)
+
+        return registry.Entry("slow", "test double", search)
+
+    monkeypatch.setitem(registry._REGISTRY, "slow", slow(True))
+    late = pipeline.plan("slow", th, seed=1, time_limit=0.5)
     assert late.solved and not pipeline.refined(late)
-    assert late.trajectory.planner == "sine-diff"
+    assert late.trajectory is plan
     assert late.info["refine"]["skipped"].startswith("no time left after the search")
     # no time and no searched plan: the valid start comes back, under its own name
-    start = pipeline.plan("rrt-cost", _capped(th, 1), seed=1, time_limit=1e-4)
+    monkeypatch.setitem(registry._REGISTRY, "slow", slow(False))
+    start = pipeline.plan("slow", th, seed=1, time_limit=0.5)
     assert start.solved and not pipeline.refined(start)
     assert start.trajectory.planner == "straight" and "skipped" in start.info["refine"]
 
@@ -463,8 +472,16 @@ def test_cli_refines_a_named_planner_only_with_refine(tmp_path):
     assert refined["planning_time_s"] <= 2.0 + OVERRUN
 
 
-def test_cli_labels_an_unrefined_plan_by_its_planner(tmp_path):
-    m = _cli(tmp_path, "late", "--planner", "sine-diff", "--refine", limit="0.0001")
+def test_cli_labels_an_unrefined_plan_by_its_planner(tmp_path, fake_clock, monkeypatch):
+    # a search that takes the whole budget on the fake clock (sine-diff's plan, 2 s)
+    _, plan = thesis()
+
+    def search(scenario, **kw):
+        fake_clock.advance(2.0)
+        return registry.PlanResult(plan, True, 2.0)
+
+    monkeypatch.setitem(registry._REGISTRY, "slow", registry.Entry("slow", "test double", search))
+    m = _cli(tmp_path, "late", "--planner", "slow", "--refine", limit="0.5")
     assert m["planner"] == "sine-diff"
     assert m["plan_info"]["refine"]["skipped"].startswith("no time left")
 

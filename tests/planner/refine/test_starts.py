@@ -48,8 +48,37 @@ def test_shapes_start_at_the_scenarios_poses_and_keep_the_turn_rate_limit():
 
 
 def test_no_start_where_every_shape_breaks_the_scenario():
-    # a wall between the lanes over every pass point: every shape hits it
+    # a horizon shorter than the flight to the goal disks' edges (3950 m, 131.7 s)
     sc = load_scenario("thesis")
-    wall = ((200.0, 60.0), (3800.0, 60.0), (3800.0, 240.0), (200.0, 240.0))
-    blocked = dataclasses.replace(sc, obstacles=(wall,))
+    blocked = dataclasses.replace(sc, horizon=131.0)
     assert pass_starts(blocked, 1, rounds=0) == []
+
+
+def test_legs_through_an_obstacle_go_round_it():
+    # obstacles.toml: a block in each lane.  Every leg of every grid shape's route
+    # (start, the inserted corners, apex, pass, goal) keeps half the detour margin
+    # from every obstacle, and most shapes are then valid plans.
+    import shapely
+
+    from planner.refine.starts import DETOUR_MARGIN, _detours
+
+    sc = load_scenario("examples/scenarios/obstacles.toml")
+    shapes = shape_grid(sc)
+    starts = np.array([v.start[:2] for v in sc.vehicles], dtype=float)
+    goals = np.asarray(sc.goals, dtype=float)
+    centre = starts.mean(axis=0)
+    e = (goals - starts).mean(axis=0)
+    e /= np.linalg.norm(e)
+    apex = np.broadcast_to([[1200.0, -400.0], [1200.0, 700.0]], (len(shapes), 2, 2))
+    meet = np.broadcast_to([[2800.0, 350.0], [2800.0, 100.0]], (len(shapes), 2, 2))
+    targets = np.stack([apex, meet, np.broadcast_to(goals, apex.shape)], axis=2)
+    routes, along = _detours(sc, starts, targets, centre, e)
+    assert routes.shape[2] > 3  # corners were inserted
+    keep = [shapely.Polygon(p).buffer(DETOUR_MARGIN / 2 - 1e-6) for p in sc.obstacles]
+    for i in range(2):
+        legs = shapely.LineString(np.vstack([starts[i], routes[0, i]]))
+        assert not any(legs.intersects(k) for k in keep)
+    assert np.isinf(along[..., -1]).all()  # the goal: never switched past
+    m = pass_motion(sc, shapes)
+    valid = [j for j in range(len(shapes)) if not plan_problems(m.trajectory(j, sc.dt, NAME), sc)]
+    assert len(valid) > len(shapes) // 2
