@@ -69,11 +69,13 @@ def test_legs_through_an_obstacle_go_round_it():
     centre = starts.mean(axis=0)
     e = (goals - starts).mean(axis=0)
     e /= np.linalg.norm(e)
-    apex = np.broadcast_to([[1200.0, -400.0], [1200.0, 700.0]], (len(shapes), 2, 2))
-    meet = np.broadcast_to([[2800.0, 350.0], [2800.0, 100.0]], (len(shapes), 2, 2))
+    # vehicle 1's first leg crosses the first block, vehicle 2's second leg the second
+    apex = np.broadcast_to([[2000.0, -100.0], [1200.0, 700.0]], (len(shapes), 2, 2))
+    meet = np.broadcast_to([[3300.0, 175.0], [3300.0, 125.0]], (len(shapes), 2, 2))
     targets = np.stack([apex, meet, np.broadcast_to(goals, apex.shape)], axis=2)
     routes, along = _detours(sc, starts, targets, centre, e)
-    assert routes.shape[2] > 3  # corners were inserted
+    waypoints = (~np.isclose(routes[0], goals[:, None]).all(-1)).sum(-1)
+    assert (waypoints > 2).all()  # apex and pass, and a corner at least for each
     keep = [shapely.Polygon(p).buffer(DETOUR_MARGIN / 2 - 1e-6) for p in sc.obstacles]
     for i in range(2):
         legs = shapely.LineString(np.vstack([starts[i], routes[0, i]]))
