@@ -43,8 +43,9 @@ at its goal height)
 with ``A_z = 0`` (a steady climb or descent to the goal height) unless
 :class:`VerticalParams` asks for vertical sinusoids (``vertical_amplitudes``,
 ``vertical_wavelengths``; every second airplane out of phase, ``φ_z = π``).  Its
-climb rate is ``v dz/ds``; a profile steeper than ``sin(max_pitch)`` is refused
-by the trajectory check (:meth:`~planner.problem.trajectory.Trajectory.violations`).
+climb rate is ``v dz/ds``; a profile steeper than the airplane model's climb limit
+(``|ż| ≤ v sin γ_max``, :meth:`~planner.problem.scenario.Scenario.control_limits`) is
+refused by the trajectory check (:meth:`~planner.problem.trajectory.Trajectory.violations`).
 """
 
 from __future__ import annotations

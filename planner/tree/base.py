@@ -38,7 +38,7 @@ from planner.tree.goals import GoalError, tree_goal
 from planner.tree.params import TreeParams
 from planner.tree.sampling import InformedSampler
 from planner.tree.steer import Edges
-from planner.tree.tree import Tree
+from planner.tree.tree import Tree, climb_slope
 
 #: Floats of covariance history per batch of candidates (:meth:`TreePlanner.candidate_batch`):
 #: 4e6 (32 MB) is 552 candidates of 20 s for two vehicles and 34 for eight, a few
@@ -228,7 +228,7 @@ class TreePlanner(ob.Planner):
             sc.speed * sc.horizon,
             self.problem.checker.free_space,
             tuple(self.tree.flying),
-            float(np.sin(sc.max_pitch)),
+            climb_slope(sc),
             sc.altitude_range,
         )
         return None

@@ -15,6 +15,7 @@ import numpy as np
 from planner.tree.base import TreePlanner
 from planner.tree.params import CostRRTParams
 from planner.tree.steer import Edges
+from planner.tree.tree import climb_slope
 
 
 class CostRRT(TreePlanner):
@@ -103,7 +104,7 @@ class CostRRT(TreePlanner):
         if tree.spatial:
             z = tree.pose[node, :, 3]
             along = np.minimum(1.0, r / np.maximum(left, 1.0))
-            wobble = 0.5 * r * np.sin(sc.max_pitch) * self.rng.uniform(-1, 1, size=r.shape)
+            wobble = 0.5 * r * climb_slope(sc) * self.rng.uniform(-1, 1, size=r.shape)
             lo, hi = self._informed.heights[:, 0], self._informed.heights[:, 1]
             zt = z + (tree.goal.goals[:, 2] - z) * along + wobble
             out[..., 3] = np.where(tree.flying, np.clip(zt, lo, hi), z)

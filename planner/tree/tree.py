@@ -49,6 +49,17 @@ from planner.tree.params import TreeParams
 CLIMB_MARGIN = 1e-3
 
 
+def climb_slope(sc: Scenario) -> float:
+    """Largest climb per horizontal metre of the team's airplanes (``sin γ_max``) [m/m].
+
+    Read from each airplane's model's control limits (:meth:`Scenario.control_limits`,
+    the one source every plan is checked against): its climb-rate limit at a
+    horizontal speed of 1 m/s.  0 for a team without an airplane (no climb to bound).
+    """
+    flying = [i for i in range(sc.n_vehicles) if sc.team.has_altitude(i)]
+    return min((float(sc.control_limits(i, np.ones(()))[2]) for i in flying), default=0.0)
+
+
 class Tree:
     """Time-stamped joint tree with cached covariances (arrays grow by doubling).
 
@@ -83,7 +94,7 @@ class Tree:
         self.radius = steering_radius(sc)
         self.step_len = sc.speed * sc.dt
         #: Largest climb per step [m]: ``speed dt sin γ_max (1 − CLIMB_MARGIN)``.
-        self.climb_step = self.step_len * np.sin(sc.max_pitch) * (1.0 - CLIMB_MARGIN)
+        self.climb_step = self.step_len * climb_slope(sc) * (1.0 - CLIMB_MARGIN)
         #: Each vehicle's position variance ``(..., n, n)`` → ``(..., N)`` [m²].
         self.position_var = self.team.position_var if self.spatial else layout.position_var
         self.min_steps = max(1, int(round(params.min_edge_time / sc.dt)))
