@@ -1,7 +1,8 @@
 """Refinement by trajectory optimisation: a plan in, a locally optimised valid plan out.
 
-``refine(trajectory, scenario, time_limit)`` bends the plan by lateral bumps of
-its turn rate (:mod:`planner.refine.controls`) to lower a registered cost
+``refine(trajectory, scenario, time_limit)`` bends the plan by bumps of its
+steering controls (the turn rate; an airplane's climb rate too:
+:mod:`planner.refine.controls`) to lower a registered cost
 (``cost``, by default ``"rollout"``: the predicted final error, the
 covariance-rollout cost the tree planners minimise; :mod:`planner.refine.objective`),
 by L-BFGS on batched central differences at several bump widths
@@ -30,7 +31,7 @@ from planner.costs import Cost, cost_class, make_cost
 from planner.costs.rollout import plan_variance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.refine.controls import TurnRatePerturbation, check_knot_times
+from planner.refine.controls import SteeringPerturbation, check_knot_times
 from planner.refine.optimize import (
     Descent,
     MultiScale,
@@ -179,7 +180,7 @@ def kicked_start(
     """
     from planner.refine.objective import Objective
 
-    space = TurnRatePerturbation(trajectory, scenario, params.knot_times[0])
+    space = SteeringPerturbation(trajectory, scenario, params.knot_times[0])
     if space.size == 0:
         return None
     objective = Objective(scenario, "mean", params.barrier)

@@ -193,7 +193,7 @@ def _bumps(t: np.ndarray, flight: np.ndarray, T: float, J: int, kind: str, speed
     return np.where(inside[None, :], curve, 0.0)
 
 
-class TurnRatePerturbation:
+class SteeringPerturbation:
     """The decision variables of a refinement of ``trajectory`` and the motion they give.
 
     The channels are each vehicle's steering controls (``VehicleModel.steering``):

@@ -1,4 +1,4 @@
-"""Local descent on the turn-rate perturbation: L-BFGS directions, batched line search.
+"""Local descent on the steering perturbation: L-BFGS directions, batched line search.
 
 One iteration, with ``c`` the coefficients of :mod:`planner.refine.controls` and
 ``M`` the merit of :mod:`planner.refine.objective`:
@@ -39,7 +39,7 @@ from planner.costs.rollout import RolloutCost
 from planner.problem.derived import derive
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, TrajectoryError
-from planner.refine.controls import TurnRatePerturbation
+from planner.refine.controls import SteeringPerturbation
 from planner.refine.objective import Objective
 from planner.refine.shaping import Shaping
 
@@ -317,7 +317,7 @@ class Descent:
         self.scenario, self.params, self.reduce = scenario, params, reduce
         base = trajectory.planner.removesuffix("+refine")
         self.name = f"{base}+refine" if base else "refine"
-        self.space = TurnRatePerturbation(trajectory, scenario, knot_time)
+        self.space = SteeringPerturbation(trajectory, scenario, knot_time)
         if self.outside:  # a repair sums its penalty on every sample, as the checks
             shaping = dataclasses.replace(shaping, stride=0.0)
         self.objective = Objective(scenario, reduce, params.barrier, rating, shaping)

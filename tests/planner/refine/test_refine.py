@@ -44,7 +44,7 @@ from planner.refine import (
     refine,
     refine_many,
 )
-from planner.refine.controls import MIN_KNOT_STEPS, TurnRatePerturbation
+from planner.refine.controls import MIN_KNOT_STEPS, SteeringPerturbation
 from planner.refine.objective import Objective
 
 pytestmark = pytest.mark.slow
@@ -150,7 +150,7 @@ def numpy_cost(traj: Trajectory, sc, reduce: str = "mean") -> float:
 @pytest.mark.parametrize("case", ["thesis", "obstacles"])
 def test_exact_cost_equals_the_numpy_rollout_of_the_built_trajectory(case, reduce):
     sc, traj = thesis() if case == "thesis" else obstacles()
-    space = TurnRatePerturbation(traj, sc, 20.0)
+    space = SteeringPerturbation(traj, sc, 20.0)
     objective = Objective(sc, reduce)
     rng = np.random.default_rng(5)
     C = np.vstack([np.zeros(space.size), rng.normal(0.0, 3.0, (3, space.size))])
@@ -178,11 +178,11 @@ def random_valid_plan(which: str, kind: str, seed: int, size: float, knot: float
     sc, base = thesis() if which == "thesis" else obstacles()
     rng = np.random.default_rng(seed)
     if kind == "kick":
-        space = TurnRatePerturbation(base, sc, RefineParams().knot_times[0])
+        space = SteeringPerturbation(base, sc, RefineParams().knot_times[0])
         c = kicked_start(base, sc, RefineParams(kick=size), rng)
         candidates = [] if c is None else [c]
     else:
-        space = TurnRatePerturbation(base, sc, knot)
+        space = SteeringPerturbation(base, sc, knot)
         candidates = [rng.normal(0.0, size * 0.5**t, space.size) for t in range(3)]
     objective = Objective(sc)
     for c in candidates:
@@ -319,8 +319,8 @@ def test_knots_finer_than_a_few_steps_are_refused_before_any_work():
     with pytest.raises(ValueError, match=f"expected knot_times of at least {MIN_KNOT_STEPS} steps"):
         refine(traj, sc, BACKSTOP, RefineParams(knot_times=(10.0, fine)))
     with pytest.raises(ValueError, match="at least"):
-        TurnRatePerturbation(traj, sc, 0.01)
-    TurnRatePerturbation(traj, sc, MIN_KNOT_STEPS * sc.dt)  # the finest allowed
+        SteeringPerturbation(traj, sc, 0.01)
+    SteeringPerturbation(traj, sc, MIN_KNOT_STEPS * sc.dt)  # the finest allowed
 
 
 def test_a_gradient_stops_at_its_deadline_and_is_finished_by_the_next_step():

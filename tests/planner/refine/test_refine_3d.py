@@ -16,7 +16,7 @@ from planner.families import make_family
 from planner.pipeline import plan
 from planner.problem.scenario import load_scenario
 from planner.refine import RefineParams, plan_cost, refine_many
-from planner.refine.controls import TurnRatePerturbation, bump_curvature, bump_slope
+from planner.refine.controls import SteeringPerturbation, bump_curvature, bump_slope
 from planner.refine.objective import Objective
 from planner.testing import check_every_sample
 
@@ -59,7 +59,7 @@ def test_bump_slope_is_the_derivative_of_the_spline_and_integrates_to_it():
 def test_the_airplanes_channels_and_limits_come_from_the_model():
     sc = load_scenario(str(AIR_GROUND))  # air, ground, air
     traj, _ = make_family("straight", sc)
-    space = TurnRatePerturbation(traj, sc, 15.0)
+    space = SteeringPerturbation(traj, sc, 15.0)
     # (vehicle, joint control column, kind): the ground vehicle has no climb channel
     assert space.channels == (
         (0, 1, "lateral"), (0, 2, "vertical"), (1, 4, "lateral"), (2, 6, "lateral"),
@@ -74,7 +74,7 @@ def test_a_vertical_bump_moves_only_its_climb_rate_and_keeps_the_height_after_it
     sc = load_scenario(str(AIR_PAIR))
     traj, _ = make_family("straight", sc)
     T = 15.0
-    space = TurnRatePerturbation(traj, sc, T)
+    space = SteeringPerturbation(traj, sc, T)
     J = space.shape[1]
     c = np.zeros((1,) + space.shape)
     c[0, 1, 2] = 25.0  # vehicle 1's third vertical bump, 25 m up at its peak
@@ -99,7 +99,7 @@ def test_a_vertical_bump_moves_only_its_climb_rate_and_keeps_the_height_after_it
 def test_a_climb_into_a_prism_is_infeasible(tmp_path):
     sc = air_pair_with_prism(tmp_path)
     traj, _ = make_family("straight", sc)
-    space = TurnRatePerturbation(traj, sc, 15.0)
+    space = SteeringPerturbation(traj, sc, 15.0)
     objective = Objective(sc)
     c = np.zeros((2,) + space.shape)
     c[1, 3, -1] = -80.0  # vehicle 2's last vertical bump (60-120 s), down into the prism

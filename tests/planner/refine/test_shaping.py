@@ -26,7 +26,7 @@ from planner.problem.derived import derive
 from planner.problem.scenario import load_scenario
 from planner.problem.trajectory import TrajectoryError
 from planner.refine import Descent, MultiScale, RefineParams, plan_cost, plan_problems, refine_many
-from planner.refine.controls import TurnRatePerturbation
+from planner.refine.controls import SteeringPerturbation
 from planner.refine.objective import Objective
 from planner.refine.optimize import DEFAULT_SHAPING, only_obstacles
 from planner.refine.shaping import (
@@ -146,7 +146,7 @@ def test_the_default_shaping_shapes_only_a_scenario_with_obstacles():
 def test_shaping_moves_the_merit_and_never_the_exact_cost(path):
     sc = load_scenario(path)
     plan = registry.get("straight")(load_scenario(LIMITED), seed=1, time_limit=1).trajectory
-    space = TurnRatePerturbation(plan, sc, 15.0)
+    space = SteeringPerturbation(plan, sc, 15.0)
     rng = np.random.default_rng(1)
     motion = space.motion(rng.normal(0, 30.0, size=(6, space.size)))
     plain = Objective(sc)
