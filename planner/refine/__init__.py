@@ -1,7 +1,8 @@
 """Refinement by trajectory optimisation: a plan in, a locally optimised valid plan out.
 
-``refine(trajectory, scenario, time_limit)`` bends the plan by lateral bumps of
-its turn rate (:mod:`planner.refine.controls`) to lower a registered cost
+``refine(trajectory, scenario, time_limit)`` bends the plan by bumps of its
+steering controls (the turn rate; an airplane's climb rate too:
+:mod:`planner.refine.controls`) to lower a registered cost
 (``cost``, by default ``"rollout"``: the predicted final error, the
 covariance-rollout cost the tree planners minimise; :mod:`planner.refine.objective`),
 by L-BFGS on batched central differences at several bump widths
@@ -30,16 +31,18 @@ from planner.costs import Cost, cost_class, make_cost
 from planner.costs.rollout import plan_variance
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory
-from planner.refine.controls import TurnRatePerturbation, check_knot_times
+from planner.refine.controls import SteeringPerturbation, check_knot_times
 from planner.refine.optimize import (
     Descent,
     MultiScale,
     Refinement,
     RefineParams,
     Work,
+    invalid_input,
     only_obstacles,
     plan_cost,
     plan_problems,
+    setup_estimate,
 )
 
 __all__ = [
@@ -68,14 +71,23 @@ def prepare(filter_name: str = "ekf") -> None:
     """Compile (or load) the refiner's and the planners' kernels for ``filter_name``.
 
     Call before any planning clock starts: the single and batch covariance rollouts
-    of that filter, and the refiner's kinematics.
+    of that filter, and the refiner's kinematics.  Once per filter and process (a
+    loaded kernel stays loaded): later calls return at once, so that a planner that
+    prepares before its clock adds nothing to a call's wall time.
     """
+    if filter_name in _PREPARED:
+        return
     from estimation import batch_rollout, rollout
     from planner.refine import controls
 
     rollout.warm_up(filter_name)
     batch_rollout.warm_up(filter_name)
     controls.warm_up()
+    _PREPARED.add(filter_name)
+
+
+#: Filters whose kernels :func:`prepare` has compiled or loaded in this process.
+_PREPARED: set[str] = set()
 
 
 def planner_reduce(name: str, scenario: Scenario) -> str:
@@ -168,7 +180,7 @@ def kicked_start(
     """
     from planner.refine.objective import Objective
 
-    space = TurnRatePerturbation(trajectory, scenario, params.knot_times[0])
+    space = SteeringPerturbation(trajectory, scenario, params.knot_times[0])
     if space.size == 0:
         return None
     objective = Objective(scenario, "mean", params.barrier)
@@ -234,8 +246,11 @@ def refine_many(
     end = start + time_limit
     runs: list[MultiScale] = []
     share = FIRST_ROUND_SHARE * first_share * time_limit / len(plans)
+    # a descent's setup (checks, basis, a rollout) cannot stop: one starts only if the
+    # slowest so far (before any, the last such setup in this process) would end in time
+    setup_s = setup_estimate(scenario, params.knot_times[0])
     for i, j in enumerate(order):
-        if any(np.isfinite(r.cost) for r in runs) and time.perf_counter() >= end:
+        if time.perf_counter() + max([r.descent.setup_s for r in runs], default=setup_s) >= end:
             break
         deadline = min(end, start + share * (i + 1))
         run = MultiScale(
@@ -247,12 +262,13 @@ def refine_many(
     # The best after the first round continues alone until it converges: weaker plans
     # continued gained little (thesis, seed 1: 13.62 -> 13.35 m in 1.2 s, the best 10.61 m).
     valid = [r for r in runs if np.isfinite(r.cost)]
-    if not valid:  # only broken plans got a turn (no time): the best valid input as it is
-        run = MultiScale(
-            trajectories[int(np.argmin(costs[: len(trajectories)]))], scenario, params, reduce,
-            work=Work(1), rating=rated,
-        )  # fmt: skip
-        valid = [run]
+    if not valid:  # no valid plan got a turn (no time): the best valid input as it is
+        i = int(np.argmin(costs[: len(trajectories)]))
+        plan = trajectories[i]
+        problems = plan_problems(plan, scenario)
+        if problems:
+            raise invalid_input(plan, problems)
+        return Refinement(plan, costs[i], costs[i], time_s=time.perf_counter() - start, start=plan)
     best = min(valid, key=lambda r: r.cost)
     best.run(min(end, start + first_share * time_limit), progress)
     result = best.result
@@ -260,11 +276,10 @@ def refine_many(
     history = [(best.t0 - start + t, c) for t, c in result.history]
     iterations = sum(r.result.iterations for r in runs)
     rollouts = sum(r.result.rollouts for r in runs)
-    while kicks and not work.exhausted and time.perf_counter() < end - 2 * best.descent.step_s:
-        # a kick's draws and first gradient must fit: no draw after two iterations' time
-        c0 = kicked_start(
-            result.trajectory, scenario, params, rng, deadline=end - 2 * best.descent.step_s
-        )
+    # a kick's draws, setup and first gradient must fit: none after two iterations' time
+    last = end - 2 * best.descent.step_s - best.descent.setup_s
+    while kicks and not work.exhausted and time.perf_counter() < last:
+        c0 = kicked_start(result.trajectory, scenario, params, rng, deadline=last)
         if c0 is None:
             break
         kick = MultiScale(
