@@ -20,8 +20,10 @@ perception", 2017; GTSAM 4.3):
   σ :data:`BEACON_SIGMA`;
 * optionally a Huber kernel on the measurement rows (real data: outliers).
 
-Solved by Levenberg–Marquardt from an initial guess (the filter's estimate when
-given, else dead reckoning); the final poses' marginal covariance by
+Solved by Levenberg–Marquardt from an initial guess, or from several, keeping
+the solution of the lowest cost (:func:`solve_best`: LM stops in a local
+minimum, or short of one, near a poor guess; the cost alone chooses, never the
+truth); the final poses' marginal covariance by
 ``gtsam.Marginals``.  That covariance is in GTSAM's ``Pose2`` tangent
 coordinates at the estimate, ``x = x̂ · Exp(ξ)``, and the NEES here is
 ``ξᵀ Σ⁻¹ ξ`` with ``ξ = Log(x̂⁻¹ x)``: the smoother says its coordinates.
@@ -34,6 +36,7 @@ Needs the optional extra ``coopnav[smoother]`` (``gtsam``).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba
@@ -158,7 +161,9 @@ class Solution:
     """The smoothed poses and the final poses' covariance.
 
     ``poses[i]`` (K_i+1, 3); ``final_cov`` (3N, 3N) in Pose2 tangent coordinates;
-    LM's iterations and its cost before and after.
+    LM's iterations and its cost before and after.  Started from several
+    guesses (:func:`solve_best`): ``start`` the index of the guess kept and
+    ``objectives`` every start's final cost, in the order given.
     """
 
     poses: tuple[np.ndarray, ...]
@@ -166,10 +171,67 @@ class Solution:
     iterations: int
     initial_error: float
     final_error: float
+    start: int = 0
+    objectives: tuple[float, ...] = ()
 
 
 def _key(i: int, k: int) -> int:
     return (i << 32) | k
+
+
+def _graph(problem: Problem, robust: float | None):
+    """The factor graph of ``problem`` and its beacons' values (module docstring)."""
+    gtsam = _gtsam()
+    graph = gtsam.NonlinearFactorGraph()
+    beacon_values = gtsam.Values()
+    for i in range(problem.robots):
+        P0 = problem.P0[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] + VARIANCE_FLOOR * np.eye(3)
+        x0 = problem.x0[3 * i : 3 * i + 3]
+        graph.add(
+            gtsam.PriorFactorPose2(
+                _key(i, 0), gtsam.Pose2(*x0), gtsam.noiseModel.Gaussian.Covariance(P0)
+            )
+        )
+        for k, (d, c) in enumerate(zip(problem.deltas[i], problem.covs[i], strict=True)):
+            graph.add(
+                gtsam.BetweenFactorPose2(
+                    _key(i, k),
+                    _key(i, k + 1),
+                    gtsam.Pose2(*d),
+                    gtsam.noiseModel.Gaussian.Covariance(c),
+                )
+            )
+    beacons: dict[tuple[float, float], int] = {}
+    for r in problem.rows:
+        if r.kind not in KINDS:
+            raise ValueError(f"the smoother takes rows of {', '.join(KINDS)}; got {r.kind!r}")
+        noise = gtsam.noiseModel.Isotropic.Sigma(1, r.sigma)
+        if robust is not None:
+            noise = gtsam.noiseModel.Robust.Create(
+                gtsam.noiseModel.mEstimator.Huber.Create(robust), noise
+            )
+        a = _key(i=r.i, k=r.ki)
+        if r.j >= 0:
+            b = _key(r.j, r.kj)
+            if r.kind == "range":
+                graph.add(gtsam.RangeFactorPose2(a, b, r.z, noise))
+            else:
+                graph.add(gtsam.BearingFactorPose2(a, b, gtsam.Rot2(r.z), noise))
+            continue
+        if r.beacon not in beacons:
+            key = beacons[r.beacon] = gtsam.symbol("l", len(beacons))
+            beacon_values.insert(key, gtsam.Point2(*r.beacon))
+            graph.add(
+                gtsam.PriorFactorPoint2(
+                    key, gtsam.Point2(*r.beacon), gtsam.noiseModel.Isotropic.Sigma(2, BEACON_SIGMA)
+                )
+            )
+        b = beacons[r.beacon]
+        if r.kind == "beacon range":
+            graph.add(gtsam.RangeFactor2D(a, b, r.z, noise))
+        else:
+            graph.add(gtsam.BearingFactor2D(a, b, gtsam.Rot2(r.z), noise))
+    return graph, beacon_values
 
 
 def solve(
@@ -190,70 +252,56 @@ def solve(
     thesis preset: 4 km of range-only flight from exactly known starts),
     ``final_cov`` is NaN.
     """
+    return solve_best(problem, [initial], robust, max_iterations, marginals, final)
+
+
+def solve_best(
+    problem: Problem,
+    initials,
+    robust: float | None = None,
+    max_iterations: int = 100,
+    marginals: bool = True,
+    final: tuple[int, ...] | None = None,
+) -> Solution:
+    """:func:`solve` from each guess of ``initials``; the solution of the lowest objective.
+
+    LM finds a local minimum of the graph's cost ``½ Σ ‖whitened residual‖²``;
+    from a poor guess (a filter that a large initial heading error has bent
+    away) it can stop in a poor one.  Each guess (as :func:`solve`'s
+    ``initial``; ``None`` is dead reckoning) is optimised on the same graph
+    and the one whose final cost is lowest is kept (the first of equal ones):
+    the choice uses the measurements only, never the truth.  The marginals are
+    computed for the one kept.  ``ValueError`` for no guess.
+    """
     gtsam = _gtsam()
+    initials = list(initials)
+    if not initials:
+        raise ValueError("solve_best: expected at least one initial guess, got none")
     N = problem.robots
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    if initial is None:
-        initial = tuple(
-            dead_reckoning(problem.x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas)
-        )
-    for i in range(N):
-        P0 = problem.P0[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] + VARIANCE_FLOOR * np.eye(3)
-        x0 = problem.x0[3 * i : 3 * i + 3]
-        graph.add(
-            gtsam.PriorFactorPose2(
-                _key(i, 0), gtsam.Pose2(*x0), gtsam.noiseModel.Gaussian.Covariance(P0)
-            )
-        )
-        for k, (d, c) in enumerate(zip(problem.deltas[i], problem.covs[i], strict=True)):
-            graph.add(
-                gtsam.BetweenFactorPose2(
-                    _key(i, k),
-                    _key(i, k + 1),
-                    gtsam.Pose2(*d),
-                    gtsam.noiseModel.Gaussian.Covariance(c),
-                )
-            )
-        for k, p in enumerate(initial[i]):
-            values.insert(_key(i, k), gtsam.Pose2(*p))
-    beacons: dict[tuple[float, float], int] = {}
-    for r in problem.rows:
-        if r.kind not in KINDS:
-            raise ValueError(f"the smoother takes rows of {', '.join(KINDS)}; got {r.kind!r}")
-        noise = gtsam.noiseModel.Isotropic.Sigma(1, r.sigma)
-        if robust is not None:
-            noise = gtsam.noiseModel.Robust.Create(
-                gtsam.noiseModel.mEstimator.Huber.Create(robust), noise
-            )
-        a = _key(i=r.i, k=r.ki)
-        if r.j >= 0:
-            b = _key(r.j, r.kj)
-            if r.kind == "range":
-                graph.add(gtsam.RangeFactorPose2(a, b, r.z, noise))
-            else:
-                graph.add(gtsam.BearingFactorPose2(a, b, gtsam.Rot2(r.z), noise))
-            continue
-        if r.beacon not in beacons:
-            key = beacons[r.beacon] = gtsam.symbol("l", len(beacons))
-            values.insert(key, gtsam.Point2(*r.beacon))
-            graph.add(
-                gtsam.PriorFactorPoint2(
-                    key, gtsam.Point2(*r.beacon), gtsam.noiseModel.Isotropic.Sigma(2, BEACON_SIGMA)
-                )
-            )
-        b = beacons[r.beacon]
-        if r.kind == "beacon range":
-            graph.add(gtsam.RangeFactor2D(a, b, r.z, noise))
-        else:
-            graph.add(gtsam.BearingFactor2D(a, b, gtsam.Rot2(r.z), noise))
+    graph, beacon_values = _graph(problem, robust)
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-12)
     params.setAbsoluteErrorTol(1e-12)
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-    e0 = graph.error(values)
-    result = opt.optimize()
+    best = None
+    objectives = []
+    for s, initial in enumerate(initials):
+        if initial is None:
+            initial = tuple(
+                dead_reckoning(problem.x0[3 * i : 3 * i + 3], d)
+                for i, d in enumerate(problem.deltas)
+            )
+        values = gtsam.Values(beacon_values)
+        for i in range(N):
+            for k, p in enumerate(initial[i]):
+                values.insert(_key(i, k), gtsam.Pose2(*p))
+        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        e0 = graph.error(values)
+        result = opt.optimize()
+        objectives.append(graph.error(result))
+        if best is None or objectives[-1] < objectives[best[0]]:
+            best = (s, result, opt.iterations(), e0)
+    start, result, iterations, e0 = best
     poses = tuple(
         np.array(
             [
@@ -276,7 +324,7 @@ def solve(
             for a_ in range(N):
                 for b_ in range(N):
                     cov[3 * a_ : 3 * a_ + 3, 3 * b_ : 3 * b_ + 3] = joint.at(keys[a_], keys[b_])
-    return Solution(poses, cov, opt.iterations(), e0, graph.error(result))
+    return Solution(poses, cov, iterations, e0, objectives[start], start, tuple(objectives))
 
 
 def dead_reckoning(x0: np.ndarray, deltas: np.ndarray) -> np.ndarray:
@@ -287,6 +335,25 @@ def dead_reckoning(x0: np.ndarray, deltas: np.ndarray) -> np.ndarray:
         x, y, th = out[k]
         c, s = np.cos(th), np.sin(th)
         out[k + 1] = (x + c * dx - s * dy, y + s * dx + c * dy, th + dth)
+    out[:, 2] = models.wrap_angle(out[:, 2])
+    return out
+
+
+def back_reckoning(xf: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """Poses that end at ``xf`` and follow the relative motions, shape (K+1, 3).
+
+    Dead reckoning run backwards, ``x_k = x_{k+1} · Δ_k⁻¹``: with
+    ``x_{k+1} = x_k · Δ_k`` (``t_{k+1} = t_k + R(θ_k) d_k``, ``θ_{k+1} = θ_k + δθ_k``)
+    that is ``θ_k = θ_{k+1} − δθ_k`` and ``t_k = t_{k+1} − R(θ_k) d_k``.  Every
+    between factor holds exactly; the path ends where a filter ends.
+    """
+    out = np.empty((len(deltas) + 1, 3))
+    out[-1] = xf
+    for k in range(len(deltas) - 1, -1, -1):
+        dx, dy, dth = deltas[k]
+        th = out[k + 1, 2] - dth
+        c, s = np.cos(th), np.sin(th)
+        out[k] = (out[k + 1, 0] - (c * dx - s * dy), out[k + 1, 1] - (s * dx + c * dy), th)
     out[:, 2] = models.wrap_angle(out[:, 2])
     return out
 
@@ -410,65 +477,105 @@ def montecarlo_problem(
     return Problem(tuple(deltas), tuple(covs), x0, P0, tuple(rows)), x0, kmap
 
 
+#: The start :func:`smooth_montecarlo` names for dead reckoning from the noisy ``x̂0``.
+DEAD_RECKONING = "dead-reckoning"
+
+
 def smooth_montecarlo(
-    states, controls, moving, arrival_step, config, draws, P0=None, runs: int = 50
+    states,
+    controls,
+    moving,
+    arrival_step,
+    config,
+    draws,
+    P0=None,
+    runs: int = 50,
+    starts=None,
+    max_iterations: int = 100,
 ) -> dict:
-    """Smooth the first ``runs`` runs of a Monte Carlo; final errors and NEES, and the EKF's.
+    """Smooth the first ``runs`` runs of a Monte Carlo; final errors and NEES, and the filters'.
 
     Arguments as :func:`estimation.montecarlo.simulate` (the same draws give the
-    same noisy odometry and measurements).  Each run is initialised from the
-    scenario filter's estimate on that run.  A vehicle's final pose is its pose at
-    its arrival step given *all* the run's measurements (it holds still after
-    arriving, with no odometry noise).  Returns a dict of arrays:
+    same noisy odometry and measurements).  ``starts``: the initial guesses of
+    LM on each run, registered filter names and :data:`DEAD_RECKONING`; default
+    the scenario filter (``config.filter``) alone.  A filter's guess is its
+    final estimate carried back along the run's odometry
+    (:func:`back_reckoning`): its estimates along the run jump at every update
+    where the odometry factors (a floor of σ 1e-4 across the track) allow none,
+    which put LM's start at a cost of about 1e11 on the thesis preset, still
+    unconverged after 100 iterations; carried back it starts near 1e6 and
+    settles within 20.  With several starts each run keeps the solution of the
+    lowest graph cost (:func:`solve_best`); ``max_iterations`` LM's cap per start.
+    A vehicle's final pose is its pose at its arrival step given *all* the
+    run's measurements (it holds still after arriving, with no odometry noise).
+    Returns a dict of arrays:
     ``final_error`` (runs, N) [m] at each vehicle's arrival step, ``nees``
     (runs,) joint over the arrival poses (3N dof) and ``nees_vehicle`` (runs, N)
     (3 dof), both in Pose2 tangent coordinates; ``filter_final_error`` (runs, N)
-    the filter's on the same runs; ``anees`` and ``mean_final_error``.
+    the scenario filter's on the same runs, ``filters_final_error`` every
+    simulated filter's (the scenario's and the starts'); ``start`` (runs,) the
+    start kept, ``objective`` (runs, starts) every start's final cost;
+    ``anees`` and ``mean_final_error``.  ``ValueError`` for an unknown start.
     """
+    from estimation import filters
     from estimation.montecarlo import simulate
     from estimation.montecarlo.noise import NoiseDraws
 
+    starts = (config.filter,) if starts is None else tuple(dict.fromkeys(starts))
+    if not starts:
+        raise ValueError("smoother starts: expected at least one, got none")
+    for name in starts:
+        if name != DEAD_RECKONING:
+            try:
+                filters.get(name)
+            except ValueError as e:
+                raise ValueError(f"smoother start: {e} or {DEAD_RECKONING!r}") from None
     runs = int(min(runs, draws.runs))
     sub = NoiseDraws(draws.odometry[:runs], draws.measurement[:runs], draws.initial[:runs])
-    mc = simulate(states, controls, moving, arrival_step, config, sub, P0, keep=runs)
+    simulated = dict.fromkeys([config.filter, *(n for n in starts if n != DEAD_RECKONING)])
+    mcs = {
+        name: simulate(states, controls, moving, arrival_step,
+                       dataclasses.replace(config, filter=name), sub, P0, keep=runs)
+        for name in simulated
+    }  # fmt: skip
     X = np.asarray(states, float)
     N = X.shape[1] // 3
     arrival = np.asarray(arrival_step, int)
-    err, nees, per, ferr = (
-        np.zeros((runs, N)),
-        np.zeros(runs),
-        np.zeros((runs, N)),
-        np.zeros((runs, N)),
-    )
+    err, nees, per = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N))
+    won, objective = [], np.zeros((runs, len(starts)))
     for r in range(runs):
         problem, _, kmap = montecarlo_problem(states, controls, moving, config, sub, P0, r)
-        hist = mc.est_history[r]
-        init = tuple(
-            hist[np.concatenate([[0], 1 + np.flatnonzero(np.asarray(moving, bool)[:, i])]),
-                 3 * i : 3 * i + 3]
-            for i in range(N)
-        )  # fmt: skip
+        inits = [
+            None
+            if name == DEAD_RECKONING
+            else tuple(
+                back_reckoning(mcs[name].est_history[r][-1, 3 * i : 3 * i + 3], problem.deltas[i])
+                for i in range(N)
+            )
+            for name in starts
+        ]
         final = tuple(int(kmap[arrival[i], i]) for i in range(N))
-        sol = solve(problem, init, final=final)
+        sol = solve_best(problem, inits, max_iterations=max_iterations, final=final)
+        won.append(starts[sol.start])
+        objective[r] = sol.objectives
         truth = np.concatenate([X[arrival[i], 3 * i : 3 * i + 3] for i in range(N)])
         fin = np.array([p[final[i]] for i, p in enumerate(sol.poses)])
         err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
         nees[r], per[r] = final_nees(sol, truth, fin)
-        ferr[r] = [
-            np.linalg.norm(
-                mc.est_arrival[r, i, 3 * i : 3 * i + 2] - X[arrival[i], 3 * i : 3 * i + 2]
-            )
-            for i in range(N)
-        ]
+    ferrs = {name: mc.final_error() for name, mc in mcs.items()}
     return {
         "runs": runs,
         "final_error": err,
         "nees": nees,
         "nees_dof": 3 * N,
         "nees_vehicle": per,
-        "filter_final_error": ferr,
+        "filter_final_error": ferrs[config.filter],
+        "filters_final_error": ferrs,
+        "starts": starts,
+        "start": np.array(won),
+        "objective": objective,
         "mean_final_error": float(err.mean()),
-        "filter_mean_final_error": float(ferr.mean()),
+        "filter_mean_final_error": float(ferrs[config.filter].mean()),
         "anees": float(nees.mean()) if np.isfinite(nees).all() else None,
         "coordinates": "Pose2 tangent (x = x̂ Exp(ξ))",
     }

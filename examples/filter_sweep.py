@@ -11,13 +11,22 @@ beside them the posterior Cramér–Rao bound of the final position
 truth and with its expectations over ``--bound-samples`` sampled truths, and,
 when gtsam is installed, the batch smoother's mean final error on the first
 ``--smoother-runs`` runs with the ``ekf``'s on the same runs
-(``planner.evaluation.smoothing.smooth_runs``; 0 skips it).
+(``planner.evaluation.smoothing.smooth_runs``; 0 skips it) against every
+filter's on those runs, LM started from each of ``--smoother-starts``
+(default every filter of ``--filters`` and ``dead-reckoning``) with at most
+``--smoother-iterations`` iterations each, the lowest cost kept.  With
+``--thesis-runs R`` (0 skips it) the page also gets every filter's ANEES and
+final error at the thesis preset as it stands (poses known at the start) on
+each plan of ``--thesis-plans``, R runs each.
 
 Usage::
 
     python examples/filter_sweep.py [--runs 500] [--sigmas 0 0.01 0.03 0.1 0.3]
         [--filters ekf ukf inekf inekf-iter] [--seed 1] [--smoother-runs 50]
-        [--bound-samples 50] [--out examples/output/filter_sweep]
+        [--smoother-starts ekf ukf inekf inekf-iter dead-reckoning]
+        [--smoother-iterations 100] [--bound-samples 50]
+        [--thesis-runs 0] [--thesis-plans straight sine-diff]
+        [--out examples/output/filter_sweep]
         [--docs docs/results/filters.md]
 
 Writes ``OUT/filter_sweep.json`` and the results page ``--docs`` (the page is
@@ -88,7 +97,8 @@ def on_sampled_truths(traj, scenario, names, truths, seed: int) -> dict[str, flo
     return {n: float(np.mean(np.sqrt(np.mean(sq[n], axis=0)))) for n in names}
 
 
-def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int) -> list[dict]:
+def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int,
+            starts=None, iterations: int = 100) -> list[dict]:  # fmt: skip
     """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bounds, smoother."""
     from estimation.bound import final_position_bound, sample_truths, sampled_posterior_crb
     from planner import load_scenario
@@ -110,13 +120,20 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
         sampled = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
         on_truths = on_sampled_truths(traj, sc, names, truths, seed)
         smooth = smooth_filter = None
+        same_runs: dict[str, float] = {}
+        kept: dict[str, int] = {}
         if smoother is not None:
             t0 = time.perf_counter()
-            out = smoother(traj, sc, runs=runs, seed=seed, smoother_runs=smoother_runs)
+            out = smoother(traj, sc, runs=runs, seed=seed, smoother_runs=smoother_runs,
+                           starts=starts, max_iterations=iterations)  # fmt: skip
             smooth, smooth_filter = out["mean_final_error"], out["filter_mean_final_error"]
+            same_runs = {n: float(e.mean()) for n, e in out["filters_final_error"].items()}
+            kept = {n: int(np.sum(out["start"] == n)) for n in out["starts"]}
             took = time.perf_counter() - t0
-            print(f"σθ0 {s:<5g} smoother {smooth:.2f} m (ekf {smooth_filter:.2f} m on the same "
-                  f"{out['runs']} runs, {took:.0f} s)", file=sys.stderr)  # fmt: skip
+            print(f"σθ0 {s:<5g} smoother {smooth:.2f} m ("
+                  + ", ".join(f"{n} {v:.2f} m" for n, v in same_runs.items())
+                  + f" on the same {out['runs']} runs; starts kept {kept}; {took:.0f} s)",
+                  file=sys.stderr)  # fmt: skip
         for name in names:
             t0 = time.perf_counter()
             ev = evaluate(traj, dataclasses.replace(sc, filter_kind=name), runs=runs, seed=seed,
@@ -139,6 +156,9 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
                 "smoother_final_error_mean": smooth,
                 "smoother_runs": smoother_runs if smooth is not None else 0,
                 "ekf_final_error_mean_smoother_runs": smooth_filter,
+                "filters_final_error_mean_smoother_runs": same_runs,
+                "smoother_starts_kept": kept,
+                "smoother_iterations": iterations,
                 "seconds": time.perf_counter() - t0,
             })  # fmt: skip
             print(f"σθ0 {s:<5g} {name:<6} ANEES {anees['full']:.3g}  "
@@ -146,7 +166,116 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
     return rows
 
 
-def page(rows: list[dict], command: str, runs: int) -> str:
+def defaults(runs: int, plans, names, seed: int) -> list[dict]:
+    """Every filter at the thesis preset as it stands (poses known at the start), per plan.
+
+    One row per (plan, filter): the full-state ANEES at the last step with its
+    dof and 95 % bounds, and the team's mean final error [m]; ``runs`` runs on
+    the same draws (seed ``seed``) for every filter.
+    """
+    from planner import load_scenario
+    from planner.evaluation.montecarlo import evaluate
+    from planner.families import make_family
+
+    base = load_scenario("thesis")
+    rows = []
+    for plan in plans:
+        traj, _ = make_family(plan, base)
+        for name in names:
+            ev = evaluate(traj, dataclasses.replace(base, filter_kind=name), runs=runs, seed=seed)
+            block = ev.metrics["filters"][name]
+            anees = block["anees"]
+            rows.append({
+                "plan": plan,
+                "filter": name,
+                "runs": runs,
+                "anees": anees["full"],
+                "anees_dof": anees["dof"]["full"],
+                "anees_bounds95": anees["bounds95"]["full"],
+                "final_error_mean": float(np.mean(block["final_error_mean"])),
+            })  # fmt: skip
+            print(f"thesis defaults {plan} {name:<6} ANEES {anees['full']:.3g}", file=sys.stderr)
+    return rows
+
+
+def defaults_section(rows: list[dict]) -> str:
+    """The page's table of :func:`defaults` (empty without rows)."""
+    if not rows:
+        return ""
+    names = list(dict.fromkeys(r["filter"] for r in rows))
+    b = rows[0]["anees_bounds95"]
+    head = ["plan"] + [f"`{n}` ANEES" for n in names] + [f"`{n}` error [m]" for n in names]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for plan in dict.fromkeys(r["plan"] for r in rows):
+        at = {r["filter"]: r for r in rows if r["plan"] == plan}
+        cells = [f"`{plan}`"]
+        for n in names:
+            lo, hi = at[n]["anees_bounds95"]
+            a = at[n]["anees"]
+            cells.append(f"**{a:.2f}**" if lo <= a <= hi else f"{a:.2f}")
+        cells += [f"{at[n]['final_error_mean']:.1f}" for n in names]
+        lines.append("| " + " | ".join(cells) + " |")
+    inside = all(r["anees_bounds95"][0] <= r["anees"] <= r["anees_bounds95"][1] for r in rows)
+    return f"""
+
+## At the thesis defaults
+
+The thesis preset as it stands (the initial poses known exactly, `initial_cov`
+unset), {rows[0]["runs"]} runs per cell on the same draws for every filter: the
+full state's ANEES at the last step ({rows[0]["anees_dof"]:g} dof, 95 % bounds
+{b[0]:.2f}–{b[1]:.2f}; **bold** inside) and the team's mean final error.
+{
+        "Every filter is inside the bounds on every plan."
+        if inside
+        else "Not every filter is inside the bounds: see the cells not in bold."
+    }
+
+{chr(10).join(lines)}
+"""
+
+
+def smoother_section(rows: list[dict]) -> str:
+    """The page's table of the smoother against every filter on the same runs."""
+    done = [r for r in rows if r["smoother_final_error_mean"] is not None]
+    if not done:
+        return ""
+    names = list(dict.fromkeys(r["filter"] for r in rows))
+    head = ["σθ₀ [rad]", "smoother [m]"] + [f"`{n}` [m]" for n in names]
+    head += ["smoother − best filter [m]", "starts kept"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in dict.fromkeys(r["sigma_theta0"] for r in done):
+        r = next(x for x in done if x["sigma_theta0"] == s)
+        same = r["filters_final_error_mean_smoother_runs"]
+        sm = r["smoother_final_error_mean"]
+        best = min(same[n] for n in names if n in same)
+        kept = ", ".join(f"{n} {c}" for n, c in r["smoother_starts_kept"].items() if c)
+        cells = [f"{s:g}", f"{sm:.1f}"] + [f"{same[n]:.1f}" if n in same else "–" for n in names]
+        cells += [f"{sm - best:+.1f}", kept]
+        lines.append("| " + " | ".join(cells) + " |")
+    r0 = done[0]
+    starts = ", ".join(f"`{n}`" for n in r0["smoother_starts_kept"])
+    return f"""
+
+## The smoother against every filter, on the same runs
+
+The GTSAM batch smoother (`estimation.smoother.smooth_montecarlo`) on the first
+{r0["smoother_runs"]} runs of each row above, its mean final error beside each
+filter's on those same runs. Levenberg–Marquardt (at most
+{r0["smoother_iterations"]} iterations per start) is started from every guess of
+{starts} (a filter's guess: its final estimate carried back along the run's
+odometry; `dead-reckoning`: forward from the initial estimate), and each run
+keeps the solution of the lowest graph cost, the measurements alone choosing.
+A negative margin is the room the best filter still has; a positive one, runs
+where the lowest cost (the MAP estimate LM found) lies farther from the truth
+than a filter's estimate: along the direction a range-only pair barely
+observes, the cost is nearly flat, and the estimate of least cost is not the
+one of least error.
+
+{chr(10).join(lines)}
+"""
+
+
+def page(rows: list[dict], command: str, runs: int, thesis_rows=()) -> str:
     """The results page: the table, how it was measured, what it says."""
     names = list(dict.fromkeys(r["filter"] for r in rows))
     coords = {r["filter"]: r["coordinates"] for r in rows}
@@ -159,8 +288,6 @@ def page(rows: list[dict], command: str, runs: int) -> str:
         + [f"`{n}` error mean (RMS) [m]" for n in names]
     )
     head += ["PCRB at the truth [m]", f"PCRB, {samples} truths sampled [m]"]
-    if smooth:
-        head += ["smoother error (`ekf` on the same runs) [m]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in dict.fromkeys(r["sigma_theta0"] for r in rows):
         at = {r["filter"]: r for r in rows if r["sigma_theta0"] == s}
@@ -175,10 +302,6 @@ def page(rows: list[dict], command: str, runs: int) -> str:
         ]
         first = at[names[0]]
         cells += [f"{first['bound_final_rmse']:.2f}", f"{first['sampled_bound_final_rmse']:.2f}"]
-        if smooth:
-            v = first["smoother_final_error_mean"]
-            f = first["ekf_final_error_mean_smoother_runs"]
-            cells.append("–" if v is None else f"{v:.1f} ({f:.1f})")
         lines.append("| " + " | ".join(cells) + " |")
     truth_head = ["σθ₀ [rad]"] + [f"`{n}` RMS [m]" for n in names]
     truth_head += [f"PCRB, {samples} truths sampled [m]"]
@@ -191,11 +314,8 @@ def page(rows: list[dict], command: str, runs: int) -> str:
     bounds = f"{lo:.2f}–{hi:.2f}" if lo is not None else "–"
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    smoother_runs = max(r["smoother_runs"] for r in rows)
     smoother_line = (
-        f"- **smoother**: the GTSAM batch smoother's mean final error on the first "
-        f"{smoother_runs} runs (`estimation.smoother.smooth_montecarlo`), and in brackets "
-        "the `ekf`'s on those same runs."
+        "- **smoother**: in its own table below."
         if smooth
         else "- The batch smoother (`estimation.smoother`, gtsam) was not run."
     )
@@ -211,6 +331,7 @@ def page(rows: list[dict], command: str, runs: int) -> str:
         "which these filters are not once the heading error bends the position error."
     )
     coord_lines = "\n".join(f"- `{n}`: {coords[n]}" for n in names)
+    extra = smoother_section(rows) + defaults_section(list(thesis_rows))
     return f"""# Filters against the initial heading error
 
 Written by `{command}` on {stamp} ({platform.machine()}, {os.cpu_count()} cores,
@@ -252,8 +373,7 @@ Error coordinates:
 {coord_lines}
 
 The raw numbers, with each cell's ANEES bounds and RMS errors, are in
-`filter_sweep.json` beside the command's output.
-"""
+`filter_sweep.json` beside the command's output.{extra}"""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -264,11 +384,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filters", nargs="+", default=["ekf", "ukf", "inekf", "inekf-iter"])
     p.add_argument("--seed", type=positive_int, default=1)
     p.add_argument("--smoother-runs", type=int, default=50)
+    p.add_argument("--smoother-starts", nargs="+", default=None)
+    p.add_argument("--smoother-iterations", type=positive_int, default=100)
     p.add_argument("--bound-samples", type=positive_int, default=50)
+    p.add_argument("--thesis-runs", type=int, default=0)
+    p.add_argument("--thesis-plans", nargs="+", default=["straight", "sine-diff"])
     p.add_argument("--out", type=Path, default=Path("examples/output/filter_sweep"))
     p.add_argument("--docs", type=Path, default=Path("docs/results/filters.md"))
     args = p.parse_args(argv)
     from estimation import filters
+    from estimation.smoother import DEAD_RECKONING
+    from planner.families import FAMILIES
 
     try:
         if args.runs < 2:
@@ -279,11 +405,26 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--sigmas: expected finite values ≥ 0 [rad], got {args.sigmas}")
         for name in args.filters:
             filters.get(name)
+        starts = args.smoother_starts or [*args.filters, DEAD_RECKONING]
+        for name in starts:
+            if name != DEAD_RECKONING and name not in filters.filter_names():
+                choices = ", ".join(filters.filter_names())
+                raise ValueError(f"--smoother-starts: unknown start {name!r}; expected one of "
+                                 f"{choices} or {DEAD_RECKONING}")  # fmt: skip
+        if args.thesis_runs != 0 and args.thesis_runs < 2:
+            raise ValueError(f"--thesis-runs: expected 0 (skip) or at least 2, got "
+                             f"{args.thesis_runs}")  # fmt: skip
+        for plan in args.thesis_plans:
+            if plan not in FAMILIES:
+                raise ValueError(f"--thesis-plans: unknown plan {plan!r}; expected one of "
+                                 f"{', '.join(FAMILIES)}")  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     rows = measure(args.runs, args.sigmas, args.filters, args.seed, args.smoother_runs,
-                   args.bound_samples)  # fmt: skip
+                   args.bound_samples, starts, args.smoother_iterations)  # fmt: skip
+    thesis_rows = (defaults(args.thesis_runs, args.thesis_plans, args.filters, args.seed)
+                   if args.thesis_runs else [])  # fmt: skip
     command = "python examples/filter_sweep.py" + (
         ""
         if argv is None and len(sys.argv) == 1
@@ -291,8 +432,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "filter_sweep.json").write_text(json.dumps(rows, indent=2, allow_nan=False))
+    if thesis_rows:
+        (args.out / "thesis_defaults.json").write_text(json.dumps(thesis_rows, indent=2))
     args.docs.parent.mkdir(parents=True, exist_ok=True)
-    args.docs.write_text(page(rows, command, args.runs))
+    args.docs.write_text(page(rows, command, args.runs, thesis_rows))
     print(f"wrote {args.out / 'filter_sweep.json'}, {args.docs}")
     return 0
 

@@ -19,10 +19,20 @@ from planner.evaluation.montecarlo import BLOCK
 from planner.problem.derived import derive
 
 
-def smooth_runs(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
+def smooth_runs(
+    trajectory,
+    scenario,
+    runs: int,
+    seed: int,
+    smoother_runs: int = 50,
+    starts=None,
+    max_iterations: int = 100,
+) -> dict:
     """:func:`~estimation.smoother.smooth_montecarlo` on the first runs of the evaluation.
 
-    ``runs`` and ``seed`` are the evaluation's (they fix its draws).
+    ``runs`` and ``seed`` are the evaluation's (they fix its draws); ``starts``
+    the smoother's initial guesses (default the scenario filter's estimates) and
+    ``max_iterations`` LM's cap per start.
     """
     from estimation.smoother import smooth_montecarlo
 
@@ -33,7 +43,8 @@ def smooth_runs(trajectory, scenario, runs: int, seed: int, smoother_runs: int =
                                   vehicles=trajectory.n_vehicles)  # fmt: skip
     return smooth_montecarlo(trajectory.states, trajectory.controls, trajectory.moving(),
                              trajectory.arrival_step, config, draws,
-                             scenario.initial_covariance(), runs=smoother_runs)  # fmt: skip
+                             scenario.initial_covariance(), runs=smoother_runs,
+                             starts=starts, max_iterations=max_iterations)  # fmt: skip
 
 
 def smoother_entry(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:

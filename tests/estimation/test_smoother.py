@@ -126,3 +126,38 @@ def test_the_smoother_is_at_least_as_good_as_the_ekf():
     # at the final pose, smoothing and filtering use the same data: equal up to linearisation
     assert out["mean_final_error"] <= 1.05 * out["filter_mean_final_error"]
     assert 0 < out["anees"] < 3 * out["nees_dof"]
+
+
+def test_back_reckoning_ends_at_the_final_pose_and_follows_the_odometry():
+    X, U, moving, cfg, draws, P0 = _case(K=12, runs=1)
+    problem, x0, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    d = problem.deltas[0]
+    fwd = smoother.dead_reckoning(x0[:3], d)
+    back = smoother.back_reckoning(fwd[-1], d)
+    np.testing.assert_allclose(back[:, :2], fwd[:, :2], atol=1e-9)
+    np.testing.assert_allclose(wrap_angle(back[:, 2] - fwd[:, 2]), 0.0, atol=1e-12)
+
+
+def test_solve_best_keeps_the_start_of_the_lowest_cost():
+    X, U, moving, cfg, draws, P0 = _case(K=20, runs=1)
+    problem, x0, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    good = tuple(
+        smoother.dead_reckoning(x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas)
+    )
+    bad = tuple(p + [40.0, -30.0, 2.5] for p in good)  # far off, and turned round
+    sols = [smoother.solve(problem, g, max_iterations=3, marginals=False) for g in (bad, good)]
+    best = smoother.solve_best(problem, [bad, good], max_iterations=3, marginals=False)
+    costs = [s.final_error for s in sols]
+    assert costs[0] != costs[1]
+    assert best.objectives == pytest.approx(costs, rel=1e-12)
+    assert best.start == int(np.argmin(costs)) and best.final_error == min(costs)
+    np.testing.assert_array_equal(best.poses[0], sols[best.start].poses[0])
+
+
+def test_solve_best_and_the_starts_refuse_bad_input():
+    X, U, moving, cfg, draws, P0 = _case(K=5, runs=1)
+    problem, _, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    with pytest.raises(ValueError, match="at least one initial guess"):
+        smoother.solve_best(problem, [])
+    with pytest.raises(ValueError, match="smoother start: unknown filter 'kalman'"):
+        smoother.smooth_montecarlo(X, U, moving, (5, 5), cfg, draws, P0, runs=1, starts=["kalman"])
