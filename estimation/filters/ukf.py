@@ -35,9 +35,14 @@ lower triangular, so ``χ_{1+j}`` and ``χ_{1+n+j}`` leave every state before
 ``j`` as it is: a vehicle whose whole block lies before ``j`` gets the
 centre's step ``f(χ_0)`` copied, not recomputed (a vehicle's step reads only
 its own block), which spares about a quarter of the steps of a pair and half
-of a large team's.  The update draws its points from ``L`` without storing
-them and takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``,
-the centre's term is 0), over the lower triangle only.
+of a large team's.  Likewise a row reads only the states its gradient fills
+(``cols``): where ``L[:, j]`` is zero on all of them, ``h(χ_{1±j})`` is the
+centre's value, copied (for a range between two vehicles: the last
+vehicle's heading column, 2 of a pair's 13 evaluations; each evaluation of a
+part through the dispatch costs about 25 ns, mostly numba's reference
+counting of the arrays it binds).  The update draws its points from ``L``
+without storing them and takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
+(``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the lower triangle only.
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 """
@@ -208,7 +213,15 @@ def update(
         for a in range(n):
             xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
         for u in range(t):
-            sig[s, n + u] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
+            same = s > 0  # L[:, j] zero on every state the row reads: the centre's value
+            for c in range(ncols[sel[u]] if same else 0):
+                if Pw[cols[sel[u], c], j] != 0.0:
+                    same = False
+                    break
+            if same:
+                sig[s, n + u] = sig[0, n + u]
+            else:
+                sig[s, n + u] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
         zu = weighted_mean(sig, n + u, wrap[sel[u]], n, wm0, wi)
         scale[u] = zu
