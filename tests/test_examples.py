@@ -42,3 +42,19 @@ def test_example_imports_and_rejects_bad_usage_in_one_line(path, capsys, monkeyp
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error:" in err[0], err  # or a required argument first
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--smoother-starts", "kalman"], "--smoother-starts: unknown start 'kalman'"),
+        (["--thesis-plans", "zigzag"], "--thesis-plans: unknown plan 'zigzag'"),
+        (["--thesis-runs", "1"], "--thesis-runs: expected 0 (skip) or at least 2"),
+    ],
+)
+def test_filter_sweep_refuses_a_bad_option_in_one_line(argv, says, capsys, monkeypatch):
+    path = EXAMPLES / "filter_sweep.py"
+    monkeypatch.setattr(sys, "argv", [str(path)])
+    assert _load(path).main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
