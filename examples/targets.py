@@ -206,7 +206,11 @@ def markdown(results: list[dict], args: argparse.Namespace) -> str:
             f"{r['median_mc_mean_m']:.2f} | {r['max_wall_s']:.2f} |"
         )
     lines += ["", "References:", ""]
+    listed = set()
     for r in results:
+        if r["scenario"] in listed:  # one line per scenario, not per budget
+            continue
+        listed.add(r["scenario"])
         mc = (
             ""
             if r["reference_mc_mean_m"] is None
