@@ -9,7 +9,8 @@ The numba kernels compile (or load from their on-disk cache) in the session
 fixture, before any test starts its clock, so no time-limited test pays for it.
 The Monte Carlo kernel has one specialisation, so nothing later compiles again
 (``tests/test_montecarlo.py::test_kernel_compiles_once`` pins that).  A run of
-many tests (:data:`SUITE`, the whole suite) first compiles every filter's
+many tests, the slow ones among them (:data:`SUITE`: the whole suite), first
+compiles every filter's
 kernels with ``coopnav warm``'s :func:`planner.app.warm.compile_kernels`, one
 process per core: with an empty cache that is most of the suite's time, and
 the tests would otherwise compile them one after another in this process.
@@ -26,13 +27,14 @@ settings.load_profile("coopnav")
 ou.RNG.setSeed(20261212)
 
 
-#: Collected tests from which a run counts as the suite and compiles every filter's kernels first.
+#: Selected tests (slow ones among them) from which a run compiles every filter's kernels first.
 SUITE = 300
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _warm_kernels(request) -> None:
-    if len(request.session.items) >= SUITE:
+    items = request.session.items
+    if len(items) >= SUITE and any(item.get_closest_marker("slow") for item in items):
         from estimation import filters
         from planner.app import warm
 
