@@ -72,7 +72,10 @@ def check_planner(name: str, scenario=None, max_iterations: int = 60, backstop: 
             return ours.isValid(state) and state[0].getY() < 150.0
 
         problem.setup.setStateValidityChecker(below)
-        p = planner.make_planner(name, problem, seed=3, max_iterations=20 * max_iterations)
+        # twice the cap: the narrower free space (y < 150 m) costs the tree planners
+        # more samples (rrt-cost on seed 3: solved at 120 iterations in about 18 s
+        # on a busy 2-core machine, 100 s at the 1200 this check used to take)
+        p = planner.make_planner(name, problem, seed=3, max_iterations=2 * max_iterations)
         problem.setup.setPlanner(p)
         problem.setup.solve(backstop)
         user = planner.solution_trajectory(problem)
