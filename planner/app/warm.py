@@ -8,14 +8,18 @@ kernel of the evaluator, each tens of seconds of CPU.  :func:`prepare_kernels`
 does all of that before ``plan.py`` starts its clock, and says so:
 
 * a marker file beside the generated kernels (:func:`marker`, one per kernel
-  module, numba version and machine) records a completed warm-up; without it the
-  command prints one line, "compiling the estimation kernels once …, about N s";
+  job, kernel module, numba version and machine) records a completed job; without
+  the markers of :data:`PLAN_JOBS` the command prints one line, "compiling the
+  estimation kernels once …, about N s";
 * the Monte Carlo kernel is compiled in a child process (numba writes its cache)
   while this one compiles the rollout and the kinematics, so on two cores the
   two compilations overlap; this process then loads the Monte Carlo kernel from
   the cache (or compiles it itself if the child failed);
 * the planning clock starts only after both are done, so the first run plans as
   a warm one does.
+
+:func:`compile_kernels` (``coopnav warm``, and the test suite before its first
+test) runs every job of every filter in child processes, one per core.
 """
 
 from __future__ import annotations
@@ -61,11 +65,23 @@ def marker(filter_name: str = "ekf", job: str = "monte-carlo") -> Path:
 
     from estimation import compiled
 
-    if job not in JOBS:
-        raise ValueError(f"unknown kernel job {job!r} (known: {', '.join(JOBS)})")
+    _check_job(job)
     name = compiled.kernels(filter_name).__name__
     tag = f"{name}.numba-{numba.__version__}.{platform.machine()}.py{sys.version_info[0]}"
     return compiled.cache_dir() / f"{tag}{sys.version_info[1]}.{job}.warm"
+
+
+def _check_job(job: str) -> None:
+    """``ValueError`` for a name that is not in :data:`JOBS`."""
+    if job not in JOBS:
+        raise ValueError(f"unknown kernel job {job!r} (known: {', '.join(JOBS)})")
+
+
+def _mark_done(filter_name: str, job: str) -> None:
+    """Leave the marker of a completed ``job`` of ``filter_name``."""
+    done = marker(filter_name, job)
+    done.parent.mkdir(parents=True, exist_ok=True)
+    done.touch()
 
 
 def _child(job: str, filter_name: str, stderr=subprocess.DEVNULL) -> subprocess.Popen:
@@ -111,8 +127,8 @@ def compile_kernels(
     from estimation import filters
 
     names = [filters.get(f).name for f in filter_names]
-    for job in jobs:
-        marker(names[0] if names else "ekf", job)  # an unknown job: one line, before any work
+    for job in jobs:  # an unknown job: one line, before any work
+        _check_job(job)
     todo = [(f, j) for j in jobs for f in names if not marker(f, j).exists()]
     workers = max(1, workers or os.cpu_count() or 1)
     running: dict[tuple[str, str], tuple[subprocess.Popen, float, object]] = {}
@@ -137,9 +153,7 @@ def compile_kernels(
                 if proc.returncode != 0:
                     failed.append(f"{JOBS[j][2]} of {f} (exit {proc.returncode}): {last}")
                     continue
-                done = marker(f, j)
-                done.parent.mkdir(parents=True, exist_ok=True)
-                done.touch()
+                _mark_done(f, j)
                 if say is not None:
                     say(f"[{len(seconds)}/{total}] {JOBS[j][2]} of {f}: {seconds[key]:.0f} s")
     except BaseException:  # e.g. Ctrl-C: do not leave children compiling
@@ -187,9 +201,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
         raise
     warm_monte_carlo(filter_name)  # loaded from the child's cache, or compiled here if it failed
     for job in PLAN_JOBS:
-        done = marker(filter_name, job)
-        done.parent.mkdir(parents=True, exist_ok=True)
-        done.touch()
+        _mark_done(filter_name, job)
     return time.perf_counter() - t0
 
 
