@@ -10,10 +10,10 @@ fixture, before any test starts its clock, so no time-limited test pays for it.
 The Monte Carlo kernel has one specialisation, so nothing later compiles again
 (``tests/test_montecarlo.py::test_kernel_compiles_once`` pins that).  A run of
 many tests, the slow ones among them (:data:`SUITE`: the whole suite), first
-compiles every filter's
-kernels with ``coopnav warm``'s :func:`planner.app.warm.compile_kernels`, one
-process per core: with an empty cache that is most of the suite's time, and
-the tests would otherwise compile them one after another in this process.
+compiles every filter's kernels with ``coopnav warm``'s
+:func:`planner.app.warm.compile_kernels`, one process per core: with an empty
+cache that is most of the suite's time, and the tests would otherwise compile
+them one after another in this process.
 """
 
 import pytest
