@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -178,6 +179,8 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
     ``say(message)`` is told, before a cold compile, what is happening and about
     how long it takes.
     """
+    from numba.core.errors import NumbaIRAssumptionWarning
+
     from estimation.montecarlo.engine import warm_up as warm_monte_carlo
     from planner.refine import prepare
 
@@ -192,14 +195,20 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
             f"after an update), about {estimate_s():.0f} s"
         )
     child = _child("monte-carlo", filter_name)  # on the other core
-    try:
-        prepare(filter_name)  # the rollouts and the kinematics, here
-        child.communicate()
-    except BaseException:  # e.g. Ctrl-C: do not leave the child compiling
-        child.kill()
-        child.wait()
-        raise
-    warm_monte_carlo(filter_name)  # loaded from the child's cache, or compiled here if it failed
+    with warnings.catch_warnings():
+        # numba's own pedantic IR check fires while it inlines the UKF's and the
+        # iterated InEKF's loops ("variable … is not in scope"); those kernels equal
+        # their oracles at 1e-9 (tests/estimation/test_new_filters.py), so a user's
+        # first run is not shown the numba bug-report text (the child's is discarded)
+        warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+        try:
+            prepare(filter_name)  # the rollouts and the kinematics, here
+            child.communicate()
+        except BaseException:  # e.g. Ctrl-C: do not leave the child compiling
+            child.kill()
+            child.wait()
+            raise
+        warm_monte_carlo(filter_name)  # from the child's cache, or compiled here if it failed
     for job in PLAN_JOBS:
         _mark_done(filter_name, job)
     return time.perf_counter() - t0
