@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
@@ -288,6 +289,14 @@ class Team:
         """Number of vehicles N."""
         return len(self.models)
 
+    @cached_property
+    def step_blocks(self) -> tuple[tuple[type[VehicleModel], int, int], ...]:
+        """``(model, state offset, control offset)`` of each vehicle, as Python ints."""
+        return tuple(
+            (m, int(a), int(c))
+            for m, a, c in zip(self.models, self.state_offsets, self.control_offsets, strict=True)
+        )
+
     @property
     def state_offsets(self) -> np.ndarray:
         """First state index of each vehicle's block, shape (N,)."""
@@ -375,10 +384,23 @@ def team_step(x: np.ndarray, u: np.ndarray, dt: float, team: Team | None = None)
     x, u, team = _team_arrays(x, u, team)
     shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
     out = np.array(np.broadcast_to(x, shape + x.shape[-1:]))
-    xs, us, os_ = _Entries(np.broadcast_to(x, out.shape)), _Entries(u), _Entries(out)
-    for m, a, c in zip(team.models, team.state_offsets, team.control_offsets, strict=True):
-        m.step(xs, int(a), us, int(c), dt, os_)
+    step_vehicles(_Entries(np.broadcast_to(x, out.shape)), _Entries(u), dt, team, _Entries(out))
     return out
+
+
+def step_vehicles(x, u, dt: float, team: Team, out) -> None:
+    """Write each vehicle's Euler step of ``x`` under ``u`` into its block of ``out``.
+
+    The team's composition rule, the one source of :func:`team_step` and of the
+    row-by-row integration of a plan: vehicle ``i``'s ``step`` reads the joint
+    ``x`` and ``u`` [its controls at its control offset] and writes only its own
+    state block of ``out``, which must hold ``x`` on entry (the blocks do not
+    interact).  ``x``, ``u`` and ``out`` are anything the models' ``step``
+    indexes: one row each (1-D arrays), or :func:`team_step`'s batched views.
+    ``dt`` [s].
+    """
+    for m, a, c in team.step_blocks:
+        m.step(x, a, u, c, dt, out)
 
 
 def team_jacobians(

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from estimation import layout
-from estimation.models import Team, team_step
+from estimation.models import Team, step_vehicles, team_step
 from planner.problem.derived import derive
 from planner.problem.geometry import FreeSpace
 from planner.problem.scenario import Scenario
@@ -53,24 +53,19 @@ def team_positions(states: np.ndarray, team: Team) -> np.ndarray:
 def integrate(x0: np.ndarray, U: np.ndarray, dt: float, team: Team) -> np.ndarray:
     """States ``X`` (K+1, n) from ``X[0] = x0`` by ``X[k+1] = team_step(X[k], U[k], dt, team)``.
 
-    The same arithmetic as :func:`~estimation.models.team_step`, bit for bit (each
-    vehicle's own ``step``, reading ``X[k]`` and writing ``X[k+1]``), called on one
-    row at a time without its batching wrappers: about 15 times faster on the
+    :func:`~estimation.models.team_step`'s own composition
+    (:func:`~estimation.models.step_vehicles`, each vehicle's ``step`` reading
+    ``X[k]`` and writing its block of ``X[k+1]``), called on one row at a time
+    without the batching wrappers: the same bits, about 15 times faster on the
     thesis preset's 1400 steps, which every plan's construction re-integrates.
     ``U`` is (K, q) [the team's controls], ``dt`` [s].
     """
     U = np.asarray(U, dtype=float)
     X = np.empty((len(U) + 1, team.state_dim))
     X[0] = x0
-    blocks = [
-        (m.step, int(a), int(c))
-        for m, a, c in zip(team.models, team.state_offsets, team.control_offsets, strict=True)
-    ]
     for k in range(len(U)):
-        x, u, out = X[k], U[k], X[k + 1]
-        out[:] = x
-        for step, a, c in blocks:
-            step(x, a, u, c, dt, out)
+        X[k + 1] = X[k]
+        step_vehicles(X[k], U[k], dt, team, X[k + 1])
     return X
 
 
