@@ -34,14 +34,17 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-#: CPU seconds of a cold compile of every kernel: with an empty kernel cache, ``python
-#: plan.py --scenario examples/scenarios/air_pair.toml --runs 100 --no-plots`` on an idle
-#: 2-core machine took 212 s of CPU and 129 s of wall time, of which about 7 s planning
-#: and Monte Carlo (2026-12-23, after the iterated InEKF and the 3-D refiner landed).
-#: The basis of the estimate shown.
-COMPILE_CPU_S = 205.0
-#: Cores the compile keeps busy on a 2-core machine (the same run: 212 s CPU / 129 s wall).
-COMPILE_PARALLELISM = 1.6
+#: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
+#: process on its own core: the test suite's parallel compile on a fresh clone of
+#: main, nearly idle 2-core machine, empty kernel and numba caches (``.ci/run``,
+#: 2026-12-23, commit c70d4f2).  The basis of the estimate shown; a filter not in
+#: the table (a plug-in) is estimated as the slowest one.
+COLD_COMPILE_S = {
+    "ekf": {"monte-carlo": 164.0, "rollouts": 161.0},
+    "ukf": {"monte-carlo": 126.0, "rollouts": 101.0},
+    "inekf": {"monte-carlo": 214.0, "rollouts": 158.0},
+    "inekf-iter": {"monte-carlo": 298.0, "rollouts": 207.0},
+}
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
@@ -168,9 +171,17 @@ def compile_kernels(
     return seconds
 
 
-def estimate_s() -> float:
-    """Expected wall time [s] of a cold compile here: its CPU cost over the cores it keeps busy."""
-    return COMPILE_CPU_S / min(COMPILE_PARALLELISM, os.cpu_count() or 1)
+def estimate_s(filter_name: str = "ekf") -> float:
+    """Expected wall time [s] of ``plan.py``'s cold compile for ``filter_name`` here.
+
+    Its jobs (:data:`COLD_COMPILE_S`) run side by side, one per core, so on two or
+    more cores the slowest job sets the time; on one core they add up.
+    """
+    table = COLD_COMPILE_S.get(
+        filter_name, max(COLD_COMPILE_S.values(), key=lambda jobs: max(jobs.values()))
+    )
+    seconds = [table[job] for job in PLAN_JOBS]
+    return max(seconds) if (os.cpu_count() or 1) >= len(seconds) else sum(seconds)
 
 
 def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
@@ -192,7 +203,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
     if say is not None:
         say(
             f"compiling the {filter_name} estimation kernels once (first run after install or "
-            f"after an update), about {estimate_s():.0f} s"
+            f"after an update), about {estimate_s(filter_name):.0f} s"
         )
     child = _child("monte-carlo", filter_name)  # on the other core
     with warnings.catch_warnings():
