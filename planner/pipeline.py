@@ -129,7 +129,7 @@ def plan(
     if not refine:
         return entry.plan(scenario, seed=seed, time_limit=time_limit, progress=progress)
     reduce = planner_reduce(name, scenario)
-    prepare()
+    prepare(scenario.filter_kind)
     extraction_time(scenario)  # measured once, before the clock (a tree search keeps it back)
     t0 = time.perf_counter()
     params = params or RefineParams()

@@ -99,9 +99,9 @@ def plan_trajopt(
 ) -> PlanResult:
     """Multi-start refinement within ``time_limit`` [s] (module docstring)."""
     params = plan_params(TrajoptParams, scenario, "trajopt")
-    prepare()
+    prepare(scenario.filter_kind)
     if params.cost is not None:
-        params.cost.prepare()
+        params.cost.prepare(scenario)
     overhead = extraction_time(scenario)  # a search's extraction beyond its budget, measured
     t0 = time.perf_counter()
     end = t0 + time_limit

@@ -277,21 +277,22 @@ def make_cost(name: str, scenario: Scenario, params: Any = None) -> Cost:
     return cls.from_params(scenario, params)
 
 
-def prepare_cost(name: str) -> None:
+def prepare_cost(name: str, filter_name: str) -> None:
     """One-time work the cost ``name`` needs before any planning clock starts.
 
-    The covariance rollout every cost uses is compiled or loaded here; a cost
-    class may define ``prepare()`` (a static method) for more: the sampled cost
-    compiles or loads the numba Monte Carlo kernel there, which on a fresh
-    install takes seconds that would otherwise be charged to the first search.
-    An unknown name is left for :func:`make_cost` to report.
+    The covariance rollout of the filter ``filter_name`` (the scenario's
+    ``[filter] kind``), which every cost uses, is compiled or loaded here; a cost
+    class may define ``prepare(filter_name)`` (a static method) for more: the
+    sampled cost compiles or loads that filter's numba Monte Carlo kernel there,
+    which on a fresh install takes minutes that would otherwise be charged to the
+    first search.  An unknown name is left for :func:`make_cost` to report.
     """
     from estimation.rollout import warm_up
 
-    warm_up()  # every cost rolls out the covariance on the compiled kernel
+    warm_up(filter_name)  # every cost rolls out the covariance on the compiled kernel
     prepare = getattr(_costs().get(name), "prepare", None)
     if prepare is not None:
-        prepare()
+        prepare(filter_name)
 
 
 # ---------------------------------------------------------------------- the cost table
@@ -314,9 +315,12 @@ class CostSpec:
         """The cost for ``scenario``."""
         return make_cost(self.mode, scenario, self.params)
 
-    def prepare(self) -> None:
-        """The cost's one-time work before a planning clock (:func:`prepare_cost`)."""
-        prepare_cost(self.mode)
+    def prepare(self, scenario: Scenario) -> None:
+        """The cost's one-time work for ``scenario``'s filter before a planning clock.
+
+        (:func:`prepare_cost`.)
+        """
+        prepare_cost(self.mode, scenario.filter_kind)
 
 
 def read_cost_table(table: Table) -> CostSpec:

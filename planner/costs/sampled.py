@@ -63,11 +63,11 @@ class SampledCost(RolloutCost):
     sample_runs: int = 20
 
     @staticmethod
-    def prepare() -> None:
-        """Compile (first run after install) or load the numba Monte Carlo kernel."""
+    def prepare(filter_name: str) -> None:
+        """Compile (first run after install) or load the filter's numba Monte Carlo kernel."""
         from estimation.montecarlo import warm_up
 
-        warm_up()
+        warm_up(filter_name)
 
     @classmethod
     def from_params(cls, scenario: Scenario, params: SampledParams) -> SampledCost:

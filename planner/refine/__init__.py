@@ -229,12 +229,23 @@ def refine_many(
         raise ValueError(f"expected time_limit as a positive number [s], got {time_limit!r}")
     if not trajectories:
         raise ValueError("expected at least one trajectory to refine")
+    for plan in (*trajectories, *broken):
+        if not isinstance(plan, Trajectory):
+            raise TypeError(
+                f"expected Trajectory plans to refine, got {type(plan).__name__}"
+                + (
+                    " (no plan: planner.solution_trajectory gives None without a solution)"
+                    if plan is None
+                    else ""
+                )  # fmt: skip
+            )
     broken = [t for t in broken if only_obstacles(t, scenario)]  # the rest cannot be repaired
     params = params or RefineParams()
     check_knot_times(params.knot_times, scenario.dt)
     rng = np.random.default_rng(seed)
     if not 0 < first_share <= 1:
         raise ValueError(f"expected first_share in (0, 1], got {first_share!r}")
+    prepare(scenario.filter_kind)  # compiled before the clock, once per process
     start = time.perf_counter()
     # Best input first (stable): if the budget ends early, the best has been refined.
     rated = rating(cost, scenario, reduce)

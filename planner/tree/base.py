@@ -107,6 +107,8 @@ class TreePlanner(ob.Planner):
                 "incremental form (with_goals, edge_rollout, root_state, edge_state, "
                 "candidate_scores, goal_scores), which a tree planner grows with"
             )
+        # the cost's kernels compiled or loaded now, not inside the first solve's clock
+        spec.prepare(problem.scenario)
         self.tree = Tree(problem.scenario, cost, self.tree_params)
         if self.tree.spatial and spec.mode != "rollout":
             raise ScenarioError(
@@ -386,7 +388,7 @@ def tree_plan(cls: type[TreePlanner], name: str) -> Callable[..., PlanResult]:
         until_first: float = 0.0,
     ) -> PlanResult:
         params = plan_params(cls.Params, scenario, name)
-        params.cost_spec().prepare()  # e.g. numba compiling: before the clock
+        params.cost_spec().prepare(scenario)  # e.g. numba compiling: before the clock
         finish = extraction_time(scenario)  # build and check one plan, measured before the clock
         # kept back from the search: the plan, and as much again for its info and checks
         reserve = 2 * finish

@@ -197,17 +197,36 @@ def test_the_sampled_cost_is_prepared_before_the_planning_clock(monkeypatch):
     from planner.tree import base
 
     calls = []
-    monkeypatch.setattr(SampledCost, "prepare", staticmethod(lambda: calls.append("prepare")))
+    monkeypatch.setattr(
+        SampledCost, "prepare", staticmethod(lambda name: calls.append(("prepare", name)))
+    )
     real = base.time.perf_counter
     monkeypatch.setattr(base.time, "perf_counter", lambda: calls.append("clock") or real())
     sc = dataclasses.replace(
         SC, planners={"rrt-cost": {"cost_mode": "sampled", "max_iterations": 1}}
     )
     registry.get("rrt-cost")(sc, seed=1, time_limit=30.0)
-    assert calls[:2] == ["prepare", "clock"] and calls.count("prepare") == 1
+    assert calls[:2] == [("prepare", "ekf"), "clock"]  # the scenario's filter, before the clock
     calls.clear()
     registry.get("rrt-cost")(dataclasses.replace(SC, planners={}), seed=1, time_limit=0.2)
-    assert "prepare" not in calls  # the rollout cost needs no preparation
+    assert not [c for c in calls if c != "clock"]  # the rollout cost needs no more preparation
+
+
+def test_a_tree_planner_made_for_a_library_solve_prepares_its_filters_kernels(monkeypatch):
+    # README's library example: make_planner, then setup.solve(30.0).  On a fresh
+    # install the rollout kernel compiled inside that solve (minutes: no plan in
+    # 30 s); the planner now prepares the scenario's filter's kernels when made.
+    import planner
+
+    calls = []
+    monkeypatch.setattr(base, "prepare_cost", lambda name, f: calls.append((name, f)))
+    sc = dataclasses.replace(SC, filter_kind="ukf")
+    problem = planner.make_problem(sc, seed=1)
+    try:
+        planner.make_planner("rrt-cost", problem, seed=1, max_iterations=1)
+    finally:
+        problem.release()
+    assert calls == [("rollout", "ukf")]
 
 
 # ---------------------------------------------------------------- the cost table

@@ -288,6 +288,37 @@ def test_invalid_plans_are_refused_with_the_reason():
         refine(cut, sc, 5.0)
 
 
+def test_no_plan_is_refused_in_one_line_naming_it():
+    # planner.solution_trajectory gives None without a solution (the README's
+    # library example, a search that ran out of time): it was an AttributeError
+    sc, traj = thesis()
+    with pytest.raises(TypeError, match="got NoneType .no plan: planner.solution_trajectory"):
+        refine(None, sc, 5.0)
+    with pytest.raises(TypeError, match="expected Trajectory plans to refine, got ndarray$"):
+        refine_many([traj, traj.states], sc, 5.0)
+
+
+class _Prepared(Exception):
+    pass
+
+
+def test_the_scenarios_filter_is_compiled_before_the_clock(monkeypatch):
+    import planner.refine as refine_module
+
+    def stop(filter_name):
+        raise _Prepared(filter_name)
+
+    sc, traj = thesis()
+    sc = dataclasses.replace(sc, filter_kind="inekf")
+    monkeypatch.setattr(refine_module, "prepare", stop)
+    monkeypatch.setattr(refine_module.time, "perf_counter", lambda: pytest.fail("clock first"))
+    with pytest.raises(_Prepared, match="^inekf$"):
+        refine(traj, sc, 5.0)
+    monkeypatch.setattr(pipeline, "prepare", stop)
+    with pytest.raises(_Prepared, match="^inekf$"):
+        pipeline.plan("rrt-cost", sc, seed=1, time_limit=1.0)
+
+
 @pytest.mark.parametrize("limit", [0.0, -1.0, math.nan, math.inf])
 def test_bad_time_limit_raises(limit):
     sc, traj = thesis()
