@@ -20,6 +20,7 @@ Writes ``DIR/benchmark_estimation.json`` and ``DIR/table_4_1.md``.
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -75,16 +76,21 @@ def filterpy_loop(traj, config, draws, runs: int) -> np.ndarray:
     return out
 
 
-def time_engine(traj, config, draws, repeats: int = 3) -> float:
-    """Best-of-``repeats`` wall time of :func:`montecarlo.simulate` [s]."""
-    best = np.inf
+def time_engine(traj, config, draws, repeats: int = 3) -> tuple[float, float]:
+    """Best-of-``repeats`` wall time and CPU time (all threads) of :func:`montecarlo.simulate` [s].
+
+    On a shared machine the CPU time is the steadier figure: other work lengthens
+    the wall time, much less the CPU a run needs.
+    """
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         montecarlo.simulate(
             traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws
         )
         best = min(best, time.perf_counter() - t0)
-    return best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best, best_cpu
 
 
 def truncated(traj, steps: int):
@@ -120,12 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     t_draw = time.perf_counter() - t0
     montecarlo.warm_up()  # numba compiles (or loads its cache) once
-    t_engine = time_engine(traj, config, draws)
+    t_engine, cpu_engine = time_engine(traj, config, draws)
 
     n_fp = args.filterpy_runs
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ref = filterpy_loop(traj, config, draws, n_fp)
     t_fp = (time.perf_counter() - t0) / n_fp * args.runs
+    cpu_fp = (time.process_time() - c0) / n_fp * args.runs
     res = montecarlo.simulate(
         traj.states, traj.controls, traj.moving(), traj.arrival_step, config, draws
     )
@@ -134,26 +141,34 @@ def main(argv: list[str] | None = None) -> int:
         "runs": args.runs,
         "steps": traj.steps,
         "engine_s": t_engine,
+        "engine_cpu_s": cpu_engine,
         "noise_draw_s": t_draw,
         "filterpy_scaled_s": t_fp,
+        "filterpy_scaled_cpu_s": cpu_fp,
         "filterpy_runs_timed": n_fp,
         "speedup": t_fp / t_engine,
+        "cpu_ratio": cpu_fp / cpu_engine,
+        "load_average": list(os.getloadavg()),
         "max_abs_difference_vs_filterpy": agree,
     }
     print(
         f"full thesis MC {args.runs} runs x {traj.steps} steps: engine {t_engine:.3f} s "
-        f"(+ {t_draw:.3f} s drawing noise); filterpy loop {t_fp:.1f} s (scaled from {n_fp} runs)"
-        f" -> {t_fp / t_engine:.0f}x; max |difference| {agree:.2e}"
+        f"({cpu_engine:.3f} s of CPU; + {t_draw:.3f} s drawing noise); filterpy loop {t_fp:.1f} s"
+        f" ({cpu_fp:.1f} s of CPU; scaled from {n_fp} runs) -> {t_fp / t_engine:.0f}x wall, "
+        f"{cpu_fp / cpu_engine:.0f}x CPU; max |difference| {agree:.2e}; load average "
+        + " ".join(f"{v:.1f}" for v in os.getloadavg())
     )
 
     scaling = {"runs": [], "steps": []}
     for n in (args.runs // 4, args.runs // 2, args.runs):
         d = montecarlo.NoiseDraws(draws.odometry[:n], draws.measurement[:n], draws.initial[:n])
-        scaling["runs"].append({"runs": n, "steps": traj.steps, "s": time_engine(traj, config, d)})
+        scaling["runs"].append(
+            {"runs": n, "steps": traj.steps, "s": time_engine(traj, config, d)[0]}
+        )
     for k in (traj.steps // 4, traj.steps // 2, traj.steps):
         tk = truncated(traj, k)
         d = montecarlo.NoiseDraws(draws.odometry[:, :k], draws.measurement[:, :k], draws.initial)
-        scaling["steps"].append({"runs": args.runs, "steps": k, "s": time_engine(tk, config, d)})
+        scaling["steps"].append({"runs": args.runs, "steps": k, "s": time_engine(tk, config, d)[0]})
     report["scaling"] = scaling
     for axis in ("runs", "steps"):
         rows = ", ".join(f"{r[axis]}: {r['s'] * 1e3:.0f} ms" for r in scaling[axis])
