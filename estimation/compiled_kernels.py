@@ -149,15 +149,19 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
             # ---- record step k
             _squared_errors(sq, r, k, x, X, ppos, npos)
             _squared_errors(dr_sq, r, k, dr, X, ppos, npos)
-            Pe = filter_export(P, x, Pw, ppos, hidx)
+            keep = r < hx.shape[0]  # the covariance in state coordinates only where kept
             for i in range(arrival.shape[0]):
-                if k == arrival[i]:
-                    est_arr[r, i, :] = x
-                    cov_arr[r, i, :, :] = Pe
-                    dr_arr[r, i, :] = dr
-            if r < hx.shape[0]:
-                hx[r, k, :] = x
-                hP[r, k, :, :] = Pe
+                keep = keep or k == arrival[i]
+            if keep:
+                Pe = filter_export(P, x, Pw, ppos, hidx)
+                for i in range(arrival.shape[0]):
+                    if k == arrival[i]:
+                        est_arr[r, i, :] = x
+                        cov_arr[r, i, :, :] = Pe
+                        dr_arr[r, i, :] = dr
+                if r < hx.shape[0]:
+                    hx[r, k, :] = x
+                    hP[r, k, :, :] = Pe
             if k == K:
                 break
             # ---- odometry, then predict (at the prior): covariance and state
@@ -219,18 +223,22 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
         for k in range(K + 1):
             for a in range(n):
                 x[a] = X[b, k, a]
-            Pe = filter_export(P, x, Pw, ppos, hidx)
-            if hist.shape[0] > 0:
-                hist[b, k, :, :] = Pe
+            keep = hist.shape[0] > 0  # the covariance in state coordinates only where kept
             for i in range(arrival.shape[1]):
-                if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
-                    v = 0.0
-                    for d in range(npos[i]):
-                        v += Pe[ppos[i, d], ppos[i, d]]
-                    if k == arrival[b, i]:
-                        out[b, i] = v
-                    if k == max(arrival[b, i] - 1, 0):
-                        before[b, i] = v
+                keep = keep or k == arrival[b, i] or k == max(arrival[b, i] - 1, 0)
+            if keep:
+                Pe = filter_export(P, x, Pw, ppos, hidx)
+                if hist.shape[0] > 0:
+                    hist[b, k, :, :] = Pe
+                for i in range(arrival.shape[1]):
+                    if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
+                        v = 0.0
+                        for d in range(npos[i]):
+                            v += Pe[ppos[i, d], ppos[i, d]]
+                        if k == arrival[b, i]:
+                            out[b, i] = v
+                        if k == max(arrival[b, i] - 1, 0):
+                            before[b, i] = v
             if k == K:
                 break
             for a in range(um.shape[0]):
