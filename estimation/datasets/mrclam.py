@@ -23,8 +23,18 @@ names a subject that is neither a robot present nor a landmark (or the observer
 itself), is dropped and counted (:attr:`MrclamLog.unknown_barcodes`).  Other
 files (``Robot*_Measurement_x.dat``, a third party's preprocessing; scripts;
 a zip's ``__MACOSX/``) are ignored.  :func:`load` reads a folder, a ``.zip`` as
-the authors distribute it (``MRCLAM_Dataset6.zip`` holding one folder) or a
+the authors distribute it (``MRCLAM1.zip`` … ``MRCLAM9.zip``, each holding one
+folder: ``MRCLAM_DatasetN/``, for dataset 4 ``MRSLAM_Dataset4/``) or a
 ``.tar.xz`` / ``.tar.gz`` / ``.tar``.
+
+How the nine datasets differ, each read without a setting: ``Barcodes.dat``
+maps other barcodes to the subjects in each; dataset 8 has 14 landmarks
+(subjects 6–19) and its robots detect barcode 61, which no table maps (dropped
+and counted); dataset 9's landmarks stand elsewhere (barriers were placed for
+occlusions); its odometry files begin with a line stamped after the next one,
+and stamps repeat in every dataset (rows sorted stably; a repeated stamp holds
+the command logged last); ground-truth tracks have gaps of minutes
+(:meth:`MrclamLog.span` starts where every robot's is defined).
 
 The odometry is the *commanded* speed and turn rate, held until the next stamp
 (zero-order hold, :meth:`RobotLog.command_at`); before the first stamp the robot
@@ -134,13 +144,27 @@ class MrclamLog:
         """Number of robots N."""
         return len(self.robots)
 
-    def span(self) -> tuple[float, float]:
+    def span(self, max_gap: float = np.inf) -> tuple[float, float]:
         """``(t0, t1)`` [s]: where every robot has ground truth.
 
-        Before its first odometry stamp a robot is commanded to stand still.
+        ``t0`` is the first and ``t1`` the last time at which every robot's
+        ground truth is defined, neither outside its samples nor inside a gap
+        between them longer than ``max_gap`` [s] (:meth:`RobotLog.pose_at`): a
+        Vicon track lost at the common start (the UTIAS logs have gaps of
+        minutes) does not give an interpolated start.  Before its first odometry
+        stamp a robot is commanded to stand still.
         """
         t0 = max(r.groundtruth[0, 0] for r in self.robots)
         t1 = min(r.groundtruth[-1, 0] for r in self.robots)
+        if t1 > t0 and np.isfinite(max_gap):
+            # Where every robot is defined is a union of intervals, each opening and
+            # closing at some robot's stamp: the first and last such stamp bound it.
+            stamps = np.unique(np.concatenate([r.groundtruth[:, 0] for r in self.robots]))
+            stamps = stamps[(stamps >= t0) & (stamps <= t1)]
+            ok = np.ones(len(stamps), dtype=bool)
+            for r in self.robots:
+                ok &= np.isfinite(r.pose_at(stamps, max_gap)[:, 0])
+            t0, t1 = (stamps[ok][0], stamps[ok][-1]) if ok.any() else (t1, t0)
         if not t1 > t0:
             raise FormatError(f"{self.name}: the robots' ground truths do not overlap in time")
         return float(t0), float(t1)

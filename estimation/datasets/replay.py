@@ -17,7 +17,9 @@ noise table's per-step σ at its step ``Δt_ref``), so the predicted covariance
 does not depend on how the time is cut (:func:`estimation.compiled_kernels.replay_run`).
 
 Start.  The filter and the dead reckoning start from the ground truth at
-``t0`` (the latest first ground-truth stamp of the robots), with covariance
+``t0``, the first time every robot's ground truth is defined (the latest first
+stamp, unless a robot's track is in a gap longer than ``truth_gap`` there:
+:meth:`~estimation.datasets.mrclam.MrclamLog.span`), with covariance
 ``diag(σ_p², σ_p², σ_θ²)`` per robot (default 0.01 m, 0.01 rad: the motion
 capture's accuracy, not knowledge a robot would have).
 
@@ -430,7 +432,7 @@ def replay(
         raise ValueError(f"expected a positive step and seconds, got {step!r}, {seconds!r}")
     if not (0 < gate <= 1):
         raise ValueError(f"expected the gate's probability in (0, 1], got {gate!r}")
-    t0, t1 = log.span()
+    t0, t1 = log.span(truth_gap)
     if seconds is not None:
         t1 = min(t1, t0 + seconds)
     N = log.size

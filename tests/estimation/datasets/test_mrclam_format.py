@@ -1,11 +1,14 @@
 """The MRCLAM format as the authors distribute it, and its variations, on synthetic logs.
 
-The UTIAS distribution is ``MRCLAM_Dataset1.zip`` … ``MRCLAM_Dataset9.zip``, each
-holding one top folder ``MRCLAM_DatasetN/`` with ``Barcodes.dat``,
+The UTIAS distribution is ``MRCLAM1.zip`` … ``MRCLAM9.zip``, each holding one top
+folder ``MRCLAM_DatasetN/`` (dataset 4: ``MRSLAM_Dataset4/``) with ``Barcodes.dat``,
 ``Landmark_Groundtruth.dat`` and ``Robot{i}_{Odometry,Measurement,Groundtruth}.dat``
-(four ``#`` header lines, tab separated, CRLF).
+(four ``#`` header lines, tab separated, CRLF).  How the nine differ (the
+module docstring of :mod:`estimation.datasets.mrclam` cites where each is
+documented) is pinned by the ``test_dataset_*`` tests below.
 """
 
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -40,9 +43,9 @@ def _authors_zip(folder, path, top):
 
 def test_the_authors_zip_with_its_top_folder_and_extra_files(tmp_path, log):
     folder = mrclam.write(log, tmp_path / "src")
-    out = mrclam.load(_authors_zip(folder, tmp_path / "MRCLAM_Dataset3.zip", "MRCLAM_Dataset3"))
+    out = mrclam.load(_authors_zip(folder, tmp_path / "MRCLAM3.zip", "MRCLAM_Dataset3"))
     _same(out, log)
-    assert out.name == "MRCLAM_Dataset3"
+    assert out.name == "MRCLAM3"
 
 
 @pytest.mark.parametrize("end", ["\r\n", "\n", "\r"])
@@ -184,3 +187,75 @@ def test_a_bad_zip_is_one_error_line_and_nothing_written(tmp_path, log, capsys):
         assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
         assert not out.exists()
     assert "Robot2_Odometry.dat:" in err and "expected 3 finite numbers" in err
+
+
+def test_dataset_4_unpacks_to_an_mrslam_folder(tmp_path, log):
+    # MRCLAM4.zip holds MRSLAM_Dataset4/, not MRCLAM_Dataset4/
+    folder = mrclam.write(log, tmp_path / "src")
+    out = mrclam.load(_authors_zip(folder, tmp_path / "MRCLAM4.zip", "MRSLAM_Dataset4"))
+    _same(out, log)
+    assert out.name == "MRCLAM4"
+    shutil.copytree(folder, tmp_path / "MRSLAM_Dataset4")
+    assert mrclam.load(tmp_path / "MRSLAM_Dataset4").name == "MRSLAM_Dataset4"
+
+
+def test_dataset_8_fewer_landmarks_and_a_barcode_in_no_table(tmp_path, log):
+    # Dataset 8: Barcodes.dat lists subjects 1-19 (14 landmarks, none numbered 20), and
+    # its robots detect barcode 61, which no table maps: read, and the detections dropped.
+    landmark = max(log.landmarks)
+    barcodes = {b: s for b, s in log.barcodes.items() if s != landmark}
+    landmarks = {s: p for s, p in log.landmarks.items() if s != landmark}
+    robots = tuple(
+        mrclam.RobotLog(r.subject, r.odometry, r.measurements[r.measurements[:, 1] != landmark],
+                        r.groundtruth)
+        for r in log.robots
+    )  # fmt: skip
+    small = mrclam.MrclamLog(log.name, robots, landmarks, barcodes, 0)
+    folder = mrclam.write(small, tmp_path / "ds8")
+    p = folder / "Robot1_Measurement.dat"
+    t = log.robots[0].measurements[3, 0]
+    p.write_text(p.read_text() + f"{t:.3f} \t  61 \t  1.500 \t  0.100\n")
+    out = mrclam.load(folder)
+    _same(out, small)
+    assert out.unknown_barcodes == 1 and len(out.landmarks) == len(log.landmarks) - 1
+
+
+def test_dataset_9_odometry_that_steps_back_and_repeats_a_stamp(tmp_path, log):
+    # Dataset 9's odometry files start with a line stamped after the second line's
+    # stamp, and stamps repeat in every dataset: the rows are sorted (stably) and a
+    # repeated stamp holds the command logged last.
+    r = log.robots[0]
+    stamps = np.round(r.odometry[:, 0], 3)  # as written (ms)
+    first = [stamps[1] + 0.05, 0.294, 0.0]  # later than the second line
+    repeat = [stamps[10], 0.0, 0.0]  # logged after the row of the same stamp
+    odo = np.vstack([first, r.odometry[1:11], repeat, r.odometry[11:]])
+    odd = mrclam.MrclamLog(log.name, (mrclam.RobotLog(1, odo, r.measurements, r.groundtruth),
+                                      *log.robots[1:]), log.landmarks, log.barcodes, 0)  # fmt: skip
+    out = mrclam.load(mrclam.write(odd, tmp_path / "ds9")).robots[0]
+    assert (np.diff(out.odometry[:, 0]) >= 0).all()
+    np.testing.assert_allclose(out.command_at([first[0]]), [first[1:]], atol=6e-4)
+    np.testing.assert_array_equal(out.command_at([repeat[0]]), [repeat[1:]])
+    np.testing.assert_allclose(out.command_at([stamps[9]]), [r.odometry[9, 1:]], atol=6e-4)
+
+
+def test_a_truth_gap_at_the_common_start_moves_the_start(tmp_path, log):
+    # The UTIAS ground truths have gaps of minutes: where one covers the common
+    # start (robot 1's first stamp, 1 s in; robot 2 is lost from 0.5 s to 5 s), the
+    # replay starts at the first time every robot's truth is defined, not from a
+    # pose interpolated across the gap.
+    t0, _ = log.span()
+    r1, r2 = log.robots[:2]
+    gt1 = r1.groundtruth[r1.groundtruth[:, 0] >= t0 + 1.0]
+    gt2 = r2.groundtruth[(r2.groundtruth[:, 0] <= t0 + 0.5) | (r2.groundtruth[:, 0] >= t0 + 5.0)]
+    robots = (mrclam.RobotLog(1, r1.odometry, r1.measurements, gt1),
+              mrclam.RobotLog(2, r2.odometry, r2.measurements, gt2), log.robots[2])  # fmt: skip
+    odd = mrclam.MrclamLog(log.name, robots, log.landmarks, log.barcodes, 0)
+    out = mrclam.load(mrclam.write(odd, tmp_path / "gap"))
+    assert out.span()[0] == pytest.approx(gt1[0, 0], abs=1e-3)  # inside robot 2's gap
+    start = out.span(0.5)[0]
+    assert start == pytest.approx(gt2[gt2[:, 0] >= t0 + 5.0][0, 0], abs=1e-3)
+    res = replay.replay(out, "both", noise=NOISE, seconds=5.0)
+    assert res.t[0] == start
+    truth = np.concatenate([q.pose_at(np.array([start]), 0.5)[0] for q in out.robots])
+    assert np.isfinite(truth).all()
+    np.testing.assert_array_equal(res.x0, truth)
