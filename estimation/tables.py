@@ -114,7 +114,8 @@ class Table:
         """The array of tables ``[[path.name]]`` (empty when absent)."""
         value = self.data.get(name, [])
         if not isinstance(value, list):
-            raise self.fail(name, f"expected an array of [[{name}]] tables")
+            got = f"{type(value).__name__} {value!r}"
+            raise self.fail(name, f"expected an array of [[{name}]] tables, got {got}")
         return [
             Table.of(v, self.source, f"{self.key(name)}[{i}]", allowed) for i, v in enumerate(value)
         ]

@@ -560,15 +560,14 @@ def read_vehicles(top: Table) -> tuple[Vehicle, ...]:
     """``[[vehicles]]``: 2 to 8 tables, each with a start pose and a goal."""
     if "vehicles" not in top:
         return Scenario().vehicles
-    value = top.data["vehicles"]
-    if not isinstance(value, list) or not MIN_VEHICLES <= len(value) <= MAX_VEHICLES:
-        got = f"{len(value)}" if isinstance(value, list) else repr(value)
+    tables = top.tables("vehicles", _field_names(Vehicle))
+    if not MIN_VEHICLES <= len(tables) <= MAX_VEHICLES:
         raise top.fail(
             "vehicles",
-            f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {got}",
+            f"expected {MIN_VEHICLES} to {MAX_VEHICLES} [[vehicles]] tables, got {len(tables)}",
         )
     out = []
-    for v in top.tables("vehicles", _field_names(Vehicle)):
+    for v in tables:
         name = v.string("model", "unicycle", models.model_names())
         model = models.model_class(name)
         if "altitude" in v and len(model.position) == 3:

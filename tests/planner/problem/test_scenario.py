@@ -251,7 +251,17 @@ BAD = {
         "vehicles",
         r"expected 2 to 8 \[\[vehicles\]\] tables, got 9$",
     ),
-    "vehicles-not-array": ("vehicles = 3", "vehicles", r"expected 2 to 8 .* got 3$"),
+    # not "got 3" tables: the value is named with its type
+    "vehicles-not-array": (
+        "vehicles = 3",
+        "vehicles",
+        r"expected an array of \[\[vehicles\]\] tables, got int 3$",
+    ),
+    "beacons-not-array": (
+        'beacons = "none"',
+        "beacons",
+        r"expected an array of \[\[beacons\]\] tables, got str 'none'$",
+    ),
     "missing-goal": (
         VEHICLES.replace("goal = [4000.0, 300.0]", ""),
         "vehicles[1].goal",
