@@ -89,8 +89,8 @@ class OneLineParser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:
-        """Print ``prog: error: message`` and exit 2."""
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+        """Print ``error: message`` (as every bad input does) and exit 2."""
+        self.exit(EXIT_BAD_INPUT, f"error: {message}\n")
 
 
 def positive_int(text: str) -> int:

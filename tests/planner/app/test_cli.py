@@ -216,6 +216,7 @@ def test_planner_error_is_exit_2(tmp_path, capsys):
         (["--planner", "nope"], "--planner: invalid choice: 'nope'"),
         (["--scenario", "missing.toml"], "missing.toml: no such scenario file or preset"),
         (["--time-limit", "nan"], "--time-limit: expected a positive number"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
     ],
 )
 def test_bad_arguments(tmp_path, capsys, args, match):
@@ -227,6 +228,7 @@ def test_bad_arguments(tmp_path, capsys, args, match):
     err = capsys.readouterr().err
     assert match in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+    assert err.startswith("error: ")  # argparse's errors too, not "plan.py: error: …"
     assert not (tmp_path / "o").exists()
 
 
