@@ -215,7 +215,8 @@ def test_planner_error_is_exit_2(tmp_path, capsys):
         (["--seed", "-1"], "--seed: expected a positive integer"),
         (["--planner", "nope"], "--planner: invalid choice: 'nope'"),
         (["--scenario", "missing.toml"], "missing.toml: no such scenario file or preset"),
-        (["--time-limit", "nan"], "--time-limit: expected a positive number"),
+        (["--time-limit", "nan"], "--time-limit: expected a positive finite number"),
+        (["--time-limit", "inf"], "--time-limit: expected a positive finite number, got 'inf'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
     ],
 )

@@ -200,7 +200,7 @@ def test_main_writes_the_report_and_figures(rep, tmp_path, monkeypatch, capsys):
         (["--runs", "1"], r"--runs: expected an integer in \[2, "),
         (["--runs", "abc"], r"argument --runs: expected a positive integer, got 'abc'"),
         (["--seeds", "0"], r"argument --seeds: expected a positive integer, got '0'"),
-        (["--time-limit", "-1"], r"argument --time-limit: expected a positive number"),
+        (["--time-limit", "-1"], r"argument --time-limit: expected a positive finite number"),
         ([], None),  # --out missing
     ],
 )
