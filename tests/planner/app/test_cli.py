@@ -18,10 +18,17 @@ from planner.registry import Entry, PlanResult, checked_result
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[3]
-METRICS_KEYS = {
-    "planner", "scenario", "seed", "runs", "solved", "planning_time_s", "arrival_time_s",
-    "deadline_met", "final_error", "predicted_final_rmse", "dead_reckoning_final_error", "anees",
-}  # fmt: skip
+
+
+def _contract_keys() -> set[str]:
+    """The top-level keys of metrics.json that the output contract lists (docs/outputs.md)."""
+    page = (ROOT / "docs" / "outputs.md").read_text(encoding="utf-8")
+    table = page.split("## `metrics.json`")[1].split("\n## ")[0]
+    rows = [line.split("|")[1] for line in table.splitlines() if line.startswith("| `")]
+    return {key for cell in rows for key in re.findall(r"`([a-z0-9_]+)`", cell)}
+
+
+METRICS_KEYS = _contract_keys()
 STAT_KEYS = {"mean", "var", "rmse", "p50", "p95"}
 
 
@@ -35,7 +42,9 @@ def test_outputs_follow_the_contract(tmp_path):
     code, out = run(tmp_path, "--planner", "sine-diff")
     assert code == 0
     m = json.loads((out / "metrics.json").read_text())
-    assert METRICS_KEYS <= set(m)
+    assert set(m) == METRICS_KEYS  # every key documented, every documented key written
+    assert set(m["formation_error"]) == {"common_rmse", "relative_rmse"}
+    assert m["filter"] == "ekf"
     assert m["planner"] == "sine-diff" and m["scenario"] == "thesis" and m["runs"] == 20
     for key in ("final_error", "dead_reckoning_final_error"):
         assert len(m[key]) == 2 and all(set(v) == STAT_KEYS for v in m[key])
