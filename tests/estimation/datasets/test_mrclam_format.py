@@ -220,6 +220,17 @@ def test_dataset_8_fewer_landmarks_and_a_barcode_in_no_table(tmp_path, log):
     assert out.unknown_barcodes == 1 and len(out.landmarks) == len(log.landmarks) - 1
 
 
+def test_a_robot_detecting_its_own_barcode_is_dropped(tmp_path, log):
+    folder = mrclam.write(log, tmp_path / "self")
+    own = {s: b for b, s in log.barcodes.items()}[2]
+    p = folder / "Robot2_Measurement.dat"
+    t = log.robots[1].measurements[0, 0]
+    p.write_text(p.read_text() + f"{t:.3f} \t  {own} \t  0.100 \t  0.000\n")
+    out = mrclam.load(folder)
+    assert out.unknown_barcodes == 1
+    _same(out, log)
+
+
 def test_dataset_9_odometry_that_steps_back_and_repeats_a_stamp(tmp_path, log):
     # Dataset 9's odometry files start with a line stamped after the second line's
     # stamp, and stamps repeat in every dataset: the rows are sorted (stably) and a
