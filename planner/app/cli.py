@@ -116,7 +116,9 @@ def positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected a positive finite number, got {text!r}"
+        ) from None
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
     return value
@@ -308,6 +310,9 @@ def _run(args: argparse.Namespace) -> int:
 
     check_runs(args.runs, "--runs")
     if args.smoother_runs:
+        from planner.evaluation.smoothing import check_smoother_runs
+
+        check_smoother_runs(args.smoother_runs, args.runs, "--smoother-runs")
         try:
             import gtsam  # noqa: F401
         except ImportError:

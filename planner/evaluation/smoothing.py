@@ -14,9 +14,29 @@ from __future__ import annotations
 import numpy as np
 
 from estimation import montecarlo
+from planner.evaluation.errors import EvaluationError
 from planner.evaluation.metrics import error_stats
 from planner.evaluation.montecarlo import BLOCK
 from planner.problem.derived import derive
+
+
+def check_smoother_runs(smoother_runs: int, runs: int, name: str = "smoother_runs") -> int:
+    """``smoother_runs`` if the evaluation's first block has that many runs.
+
+    The smoother sees block 0's draws, ``min(runs, BLOCK)`` runs.
+
+    Raises
+    ------
+    EvaluationError
+        ``smoother_runs`` < 1 or more than that (the message starts with ``name``).
+    """
+    most = min(int(runs), BLOCK)
+    if not 1 <= smoother_runs <= most:
+        raise EvaluationError(
+            f"{name}: expected 1 to {most} (the first min(runs, {BLOCK}) of the Monte Carlo's "
+            f"runs; runs = {runs}), got {smoother_runs}"
+        )
+    return int(smoother_runs)
 
 
 def smooth_runs(
@@ -36,6 +56,7 @@ def smooth_runs(
     """
     from estimation.smoother import smooth_montecarlo
 
+    check_smoother_runs(smoother_runs, runs)
     config = derive(scenario).config
     (child,) = np.random.SeedSequence(int(seed)).spawn(1)
     draws = montecarlo.draw_noise(np.random.default_rng(child), min(BLOCK, int(runs)),

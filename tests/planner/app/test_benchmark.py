@@ -286,7 +286,7 @@ def test_convergence_plot_has_a_median_and_band_per_planner_and_legend_outside(e
 @pytest.mark.parametrize(
     ("args", "says"),
     [
-        (["--time-limit", "-1"], "argument --time-limit: expected a positive finite number, got '-1'"),
+        (["--time-limit", "-1"], "--time-limit: expected a positive finite number, got '-1'"),
         (["--time-limit", "nan"], "argument --time-limit: expected a positive finite number"),
         (["--seeds", "0"], "argument --seeds: expected a positive integer, got '0'"),
         (["--runs", "1"], "error: --runs: expected an integer in [2, 10000000], got 1"),

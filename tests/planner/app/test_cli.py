@@ -227,6 +227,7 @@ def test_planner_error_is_exit_2(tmp_path, capsys):
         (["--time-limit", "nan"], "--time-limit: expected a positive finite number"),
         (["--time-limit", "inf"], "--time-limit: expected a positive finite number, got 'inf'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
+        (["--runs", "20", "--smoother-runs", "30"], "--smoother-runs: expected 1 to 20"),
     ],
 )
 def test_bad_arguments(tmp_path, capsys, args, match):

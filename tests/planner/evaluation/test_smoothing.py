@@ -4,15 +4,23 @@ import numpy as np
 import pytest
 
 from planner import load_scenario
+from planner.evaluation.errors import EvaluationError
 from planner.evaluation.montecarlo import evaluate
-from planner.evaluation.smoothing import smooth_runs, smoother_entry
+from planner.evaluation.smoothing import check_smoother_runs, smooth_runs, smoother_entry
 from planner.families import make_family
 
-pytest.importorskip("gtsam")
+
+def test_the_smoother_runs_are_within_the_first_block():
+    # the smoother sees block 0 of the evaluation: at most min(runs, 250) runs, not silently fewer
+    assert check_smoother_runs(20, 20) == 20 and check_smoother_runs(250, 1000) == 250
+    for n, runs in ((21, 20), (251, 1000), (0, 20)):
+        with pytest.raises(EvaluationError, match=r"^--smoother-runs: expected 1 to \d+ .* got"):
+            check_smoother_runs(n, runs, "--smoother-runs")
 
 
 @pytest.mark.slow
 def test_the_smoother_runs_on_the_evaluations_draws():
+    pytest.importorskip("gtsam")
     sc = load_scenario("thesis")
     traj, _ = make_family("straight", sc)
     ev = evaluate(traj, sc, runs=20, seed=3)
