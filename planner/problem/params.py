@@ -148,13 +148,18 @@ def scenario_params(cls: type[T] | None, scenario: Scenario, planner: str) -> T 
     ScenarioError
         Naming the file, the table and the key; also a value beyond a limit set by
         the scenario (the params' optional ``check_scenario(scenario)`` returns the
-        key and why).
+        key and why).  Before that check, the params' optional
+        ``fit_scenario(scenario, given_keys)`` may fit the defaults the table left
+        to the scenario (a tree planner's ``edge_time`` to a short horizon).
     """
     table = planner_table(scenario, planner)
     if cls is None:
         Table.of(table.data, table.source, table.path, ())
         return None
     params = read_params(cls, table)
+    fit = getattr(params, "fit_scenario", None)  # defaults that depend on the scenario
+    if fit is not None:
+        params = fit(scenario, set(table.data))
     check = getattr(params, "check_scenario", None)  # limits that depend on the scenario
     problem = None if check is None else check(scenario)
     if problem is not None:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -50,7 +50,7 @@ class TreeParams:
     Attributes
     ----------
     edge_time : float
-        Longest edge [s].
+        Longest edge [s]; left at its default, the horizon when that is shorter.
     min_edge_time : float
         Shortest edge, except one that reaches the goal or is cut by an obstacle [s].
     goal_bias : float
@@ -158,6 +158,17 @@ class TreeParams:
                     f"expected a duration in (0, horizon = {scenario.horizon:g}] s, got {value!r}",
                 )
         return None
+
+    def fit_scenario(self, scenario: Scenario, given: Collection[str]) -> TreeParams:
+        """These parameters with ``edge_time`` cut to the horizon unless the table gives it.
+
+        The default (20 s) is longer than a short scenario's whole flight; a value
+        the table gives is checked by :meth:`check_scenario` instead.
+        """
+        h = scenario.horizon
+        if "edge_time" in given or self.edge_time <= h or self.min_edge_time > h:
+            return self
+        return dataclasses.replace(self, edge_time=h)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, planner: str) -> TreeParams:
