@@ -132,8 +132,8 @@ def posterior_crb(
     F, G = models.team_jacobians(X[:-1], U, config.dt, config.team)  # at the truth
     Q = G @ config.step_control_cov(mov) @ np.swapaxes(G, -1, -2)
     suite, R = config.sensors, config.sensors.covariance()
-    rows = suite.usable(X[1:])
-    H = suite.jacobian(X[1:])
+    rows = suite.usable(X[1:], config.team)
+    H = suite.jacobian(X[1:], config.team)
     out = np.empty((K + 1, n, n))
     out[0] = B
     for k in range(K):

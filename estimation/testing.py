@@ -310,7 +310,9 @@ def numpy_rollout(states, controls, P0, config, moving=None, history=False):
     F, G = models.team_jacobians(X[..., :-1, :], U, config.dt, config.team)
     nxt = X[..., 1:, :]
     sensors = config.sensors
-    H = np.where(sensors.usable(nxt)[..., None], sensors.jacobian(nxt), 0.0)
+    H = np.where(
+        sensors.usable(nxt, config.team)[..., None], sensors.jacobian(nxt, config.team), 0.0
+    )
     R = sensors.covariance()
     Qk = None if moving is None else config.step_control_cov(moving)
     P = np.broadcast_to(np.asarray(P0, dtype=float), X.shape[:-2] + (n, n)).copy()

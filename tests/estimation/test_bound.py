@@ -129,3 +129,22 @@ def test_the_sampled_bound_refuses_bad_input():
                               truths=(traj.states, traj.controls))  # fmt: skip
     with pytest.raises(ValueError, match="expected P0"):
         sampled_posterior_crb(traj.states, traj.controls, np.eye(3), config())
+
+
+def test_an_airplane_team_is_bounded_in_its_own_state():
+    # before: the rows and H were taken for unicycles, (K, 8) airplane states refused
+    # (a traceback from `coopnav plan --bound` on examples/scenarios/air_pair.toml)
+    from pathlib import Path
+
+    from planner import load_scenario
+    from planner.families import make_family
+    from planner.problem.filtering import filter_config
+
+    sc = load_scenario(Path(__file__).parents[2] / "examples" / "scenarios" / "air_pair.toml")
+    traj, _ = make_family("straight", sc)
+    cfg = filter_config(sc)
+    P0 = np.diag([4.0, 4.0, 1.0, 2e-3] * 2)
+    B = posterior_crb(traj.states, traj.controls, P0, cfg, traj.moving())
+    ref = numpy_rollout(traj.states, traj.controls, P0, cfg, traj.moving(), history=True)
+    np.testing.assert_allclose(B, ref, rtol=1e-9, atol=1e-12)
+    assert len(final_position_bound(B, traj.arrival_step, cfg.team)) == 2
