@@ -403,7 +403,7 @@ def planar_team(team, suite) -> None:
     for i, m in enumerate(team.models):
         if m.state_dim() != 3 or tuple(m.position) != (0, 1) or m.heading != 2:
             raise ValueError(
-                f"the smoother is planar (Pose2): vehicle {i} is a {m.name!r} "
+                f"the smoother is planar (Pose2): vehicle {i + 1} is a {m.name!r} "
                 f"with state {m.state_names}"
             )
     from estimation.sensors import sensor_kinds
@@ -416,7 +416,7 @@ def planar_team(team, suite) -> None:
             if anchors[j, 2] != alt:
                 raise ValueError(
                     f"the smoother is planar (Pose2): a beacon at z = {anchors[j, 2]:g} m "
-                    f"is not at vehicle {int(table[j, 1])}'s altitude {alt:g} m"
+                    f"is not at vehicle {int(table[j, 1]) + 1}'s altitude {alt:g} m"
                 )
 
 

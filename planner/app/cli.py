@@ -312,7 +312,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.smoother_runs:
         from planner.evaluation.smoothing import check_smoother_runs
 
-        check_smoother_runs(args.smoother_runs, args.runs, "--smoother-runs")
+        check_smoother_runs(args.smoother_runs, args.runs, "--smoother-runs", scenario)
         try:
             import gtsam  # noqa: F401
         except ImportError:

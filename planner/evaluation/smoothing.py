@@ -20,16 +20,29 @@ from planner.evaluation.montecarlo import BLOCK
 from planner.problem.derived import derive
 
 
-def check_smoother_runs(smoother_runs: int, runs: int, name: str = "smoother_runs") -> int:
+def check_smoother_runs(
+    smoother_runs: int, runs: int, name: str = "smoother_runs", scenario=None
+) -> int:
     """``smoother_runs`` if the evaluation's first block has that many runs.
 
-    The smoother sees block 0's draws, ``min(runs, BLOCK)`` runs.
+    The smoother sees block 0's draws, ``min(runs, BLOCK)`` runs; with
+    ``scenario``, its team must also be the smoother's planar problem
+    (:func:`estimation.smoother.planar_team`: unicycles, beacons at their altitude).
 
     Raises
     ------
     EvaluationError
-        ``smoother_runs`` < 1 or more than that (the message starts with ``name``).
+        ``smoother_runs`` < 1 or more than that, or a team the smoother cannot
+        take (the message starts with ``name``).
     """
+    if scenario is not None:
+        from estimation.smoother import planar_team
+
+        config = derive(scenario).config
+        try:
+            planar_team(config.team, config.sensors)
+        except ValueError as e:
+            raise EvaluationError(f"{name}: {e}") from None
     most = min(int(runs), BLOCK)
     if not 1 <= smoother_runs <= most:
         raise EvaluationError(
@@ -56,7 +69,7 @@ def smooth_runs(
     """
     from estimation.smoother import smooth_montecarlo
 
-    check_smoother_runs(smoother_runs, runs)
+    check_smoother_runs(smoother_runs, runs, scenario=scenario)
     config = derive(scenario).config
     (child,) = np.random.SeedSequence(int(seed)).spawn(1)
     draws = montecarlo.draw_noise(np.random.default_rng(child), min(BLOCK, int(runs)),

@@ -1,5 +1,7 @@
 """The smoother block of metrics.json sees the evaluation's own noise."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,15 @@ def test_the_smoother_runs_are_within_the_first_block():
     for n, runs in ((21, 20), (251, 1000), (0, 20)):
         with pytest.raises(EvaluationError, match=r"^--smoother-runs: expected 1 to \d+ .* got"):
             check_smoother_runs(n, runs, "--smoother-runs")
+
+
+def test_the_smoother_refuses_a_team_it_cannot_take_before_any_work():
+    # before: --smoother-runs on an airplane team was a traceback after the Monte Carlo
+    air = load_scenario(Path(__file__).parents[3] / "examples" / "scenarios" / "air_pair.toml")
+    says = r"^--smoother-runs: the smoother is planar \(Pose2\): vehicle 1 is a 'dubins-airplane'"
+    with pytest.raises(EvaluationError, match=says):
+        check_smoother_runs(2, 20, "--smoother-runs", air)
+    assert check_smoother_runs(2, 20, "--smoother-runs", load_scenario("thesis")) == 2
 
 
 @pytest.mark.slow
