@@ -7,7 +7,9 @@ checker.  The rule is:
 - **workspace**: closed, ``xmin ≤ x ≤ xmax`` and ``ymin ≤ y ≤ ymax``; a point on
   the bounds is free;
 - **obstacles**: closed, a point that touches an obstacle (inside it *or on its
-  boundary*) is in collision (``shapely.intersects_xy``);
+  boundary*) is in collision (``shapely.intersects_xy``); a path is in collision
+  also where the chord between two of its samples touches one (the Euler step
+  is that straight chord: a wall thinner than a step is not jumped over);
 - **separation**: every pair of vehicles ``i < j`` keeps
   ``‖p_j − p_i‖ ≥ min_separation``; exactly ``min_separation`` apart is allowed.
 
@@ -54,6 +56,9 @@ class Violation:
         Closest approach [m] for ``"separation"``.
     limit : float or None
         The ``min_separation`` it falls short of [m], for ``"separation"``.
+    crossing : bool
+        ``"obstacle"`` only: no sample touches it, the chord from ``step`` to
+        ``step + 1`` does.
     """
 
     kind: str
@@ -62,6 +67,7 @@ class Violation:
     obstacle: int | None = None
     distance: float | None = None
     limit: float | None = None
+    crossing: bool = False
 
     @property
     def key(self) -> str:
@@ -74,6 +80,11 @@ class Violation:
         v = self.vehicles
         if self.kind == "workspace":
             return f"vehicle {v[0] + 1} leaves the workspace at step {self.step}"
+        if self.kind == "obstacle" and self.crossing:
+            return (
+                f"vehicle {v[0] + 1} crosses obstacle {self.obstacle} between steps "
+                f"{self.step} and {self.step + 1}"
+            )
         if self.kind == "obstacle":
             return f"vehicle {v[0] + 1} enters obstacle {self.obstacle} at step {self.step}"
         return (
@@ -124,6 +135,33 @@ class FreeSpace:
             z = self._heights[j]
             if z is not None and xy.shape[-1] == 3:  # a prism: only within its heights
                 out[..., j] &= (xy[..., 2] >= z[0]) & (xy[..., 2] <= z[1])
+        return out
+
+    def chord_contacts(self, path: np.ndarray) -> np.ndarray:
+        """Which obstacles each step's chord touches; a vehicle's ``path`` (K+1, 2 or 3) → (K, M).
+
+        The chord from sample k to k+1 touches a polygon (boundary included); in
+        3-D it touches a prism where the part of the chord over its footprint
+        (z linear along the chord) reaches into its height range.
+        """
+        p = np.asarray(path, dtype=float)
+        K = max(len(p) - 1, 0)
+        out = np.zeros((K, self.n_obstacles), dtype=bool)
+        if K == 0 or self.n_obstacles == 0:
+            return out
+        a, b = p[:-1], p[1:]
+        lines = shapely.linestrings(np.stack([a[:, :2], b[:, :2]], axis=1))
+        for j, poly in enumerate(self._polygons):
+            hit = shapely.intersects(poly, lines)
+            z = self._heights[j]
+            if z is not None and p.shape[-1] == 3:
+                for k in np.flatnonzero(hit):
+                    c = shapely.get_coordinates(shapely.intersection(lines[k], poly))
+                    d = b[k, :2] - a[k, :2]
+                    t = (c - a[k, :2]) @ d / (d @ d) if d @ d > 0 else np.zeros(len(c))
+                    zs = a[k, 2] + t * (b[k, 2] - a[k, 2])
+                    hit[k] = zs.min() <= z[1] and zs.max() >= z[0]
+            out[:, j] = hit
         return out
 
     def in_free_space(self, xy: np.ndarray) -> np.ndarray:
@@ -180,7 +218,8 @@ class FreeSpace:
         Returns
         -------
         list of Violation
-            Per vehicle: leaving the workspace, then each obstacle touched; then each
+            Per vehicle: leaving the workspace, then each obstacle touched (by a
+            sample, or only by the chord between two: ``crossing``); then each
             pair that comes closer than ``min_separation`` (at its closest approach).
         """
         p = np.asarray(path, dtype=float)
@@ -191,9 +230,14 @@ class FreeSpace:
                 outside |= (p[:, v, 2] < self.zmin) | (p[:, v, 2] > self.zmax)
             if outside.any():
                 out.append(Violation("workspace", (v,), int(np.argmax(outside))))
-            hits = self.obstacle_contacts(p[:, v])
-            for j in np.flatnonzero(hits.any(axis=0)):
-                out.append(Violation("obstacle", (v,), int(np.argmax(hits[:, j])), int(j)))
+            hits, chords = self.obstacle_contacts(p[:, v]), self.chord_contacts(p[:, v])
+            for j in np.flatnonzero(hits.any(axis=0) | chords.any(axis=0)):
+                at = int(np.argmax(hits[:, j])) if hits[:, j].any() else len(p)
+                cross = int(np.argmax(chords[:, j])) if chords[:, j].any() else len(p)
+                if cross < at - 1:  # through it between samples before any sample is in it
+                    out.append(Violation("obstacle", (v,), cross, int(j), crossing=True))
+                else:
+                    out.append(Violation("obstacle", (v,), at, int(j)))
         sep = self.separations(p)
         for k, pair in enumerate(self.pairs(p.shape[1])):
             if (sep[:, k] < self.min_separation).any():

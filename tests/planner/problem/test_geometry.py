@@ -124,3 +124,32 @@ def test_no_obstacles_and_a_free_path_give_no_violations():
     path = np.stack([[[0.0, 0.0], [0.0, 300.0]], [[10.0, 0.0], [10.0, 300.0]]])
     assert checker.violations(path) == []
     assert checker.obstacle_contacts(path).shape == (2, 2, 0)
+
+
+def test_a_chord_through_a_wall_thinner_than_a_step_is_a_collision():
+    # before: only the samples were checked, and plans labelled solved flew through a
+    # 0.5 m wall between two samples 3 m apart (each planner but one did)
+    wall = ((2000.0, -400.0), (2000.5, -400.0), (2000.5, 150.0), (2000.0, 150.0))
+    checker = FreeSpace(replace(Scenario(), obstacles=(wall,)))
+    x = 1998.0 + 3.0 * np.arange(4)  # 1998, 2001, ...: no sample in the wall
+    v1 = np.column_stack([x, np.zeros(4)])
+    v2 = np.column_stack([x, np.full(4, 300.0)])  # above the wall's top
+    path = np.stack([v1, v2], axis=1)
+    assert not checker.obstacle_contacts(path).any()
+    assert checker.violations(path) == [Violation("obstacle", (0,), 0, obstacle=0, crossing=True)]
+    assert str(checker.violations(path)[0]) == "vehicle 1 crosses obstacle 0 between steps 0 and 1"
+    assert checker.chord_contacts(v1)[:, 0].tolist() == [True, False, False]
+    v1[1, 0] = 2000.25  # now a sample is in it: it enters at that step
+    assert checker.violations(np.stack([v1, v2], axis=1)) == [
+        Violation("obstacle", (0,), 1, obstacle=0)
+    ]
+
+
+def test_a_chord_over_a_prism_is_free_and_one_into_it_is_not():
+    box = ((100.0, -10.0), (120.0, -10.0), (120.0, 10.0), (100.0, 10.0))
+    air = replace(Scenario(), obstacles=(box,), obstacle_heights=((0.0, 50.0),))
+    checker = FreeSpace(air, team=Scenario().team)
+    over = np.array([[98.0, 0.0, 60.0], [122.0, 0.0, 51.0]])  # above the top all the way
+    into = np.array([[98.0, 0.0, 60.0], [122.0, 0.0, 40.0]])  # z 50 is reached over the box
+    assert checker.chord_contacts(over).tolist() == [[False]]
+    assert checker.chord_contacts(into).tolist() == [[True]]
