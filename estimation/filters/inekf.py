@@ -228,6 +228,6 @@ def check_team(team) -> None:
     for i, m in enumerate(team.models):
         if m.state_dim() != 3 or tuple(m.position) != (0, 1) or m.heading != 2:
             raise ValueError(
-                f"the inekf runs on SE(2) poses (x, y, θ); vehicle {i} is a {m.name!r} "
+                f"the inekf runs on SE(2) poses (x, y, θ); vehicle {i + 1} is a {m.name!r} "
                 f"with state {m.state_names}"
             )

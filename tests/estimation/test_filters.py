@@ -46,3 +46,14 @@ def test_update_leaves_an_infinite_covariance_alone_instead_of_raising():
     P0 = np.diag([np.inf, 1.0, 1e-4, 1.0, 1.0, 1e-4])
     P = covariance_rollout(X, np.zeros((1, 4)), P0, cfg)
     assert not np.isfinite(P).all()
+
+
+def test_the_inekf_names_the_vehicle_it_cannot_take_from_1():
+    # the message numbers vehicles as every other does (it said "vehicle 0")
+    from pathlib import Path
+
+    from estimation.filters.inekf import check_team
+
+    air = load_scenario(Path(__file__).parents[2] / "examples" / "scenarios" / "air_ground.toml")
+    with pytest.raises(ValueError, match=r"vehicle 1 is a 'dubins-airplane'"):
+        check_team(air.team)
