@@ -150,18 +150,27 @@ class FreeSpace:
         if K == 0 or self.n_obstacles == 0:
             return out
         a, b = p[:-1], p[1:]
-        lines = shapely.linestrings(np.stack([a[:, :2], b[:, :2]], axis=1))
+        lo, hi = np.minimum(a[:, :2], b[:, :2]), np.maximum(a[:, :2], b[:, :2])
         for j, poly in enumerate(self._polygons):
+            x0, y0, x1, y1 = shapely.bounds(poly)
+            # only the chords whose bounding box meets the polygon's can touch it
+            near = np.flatnonzero(
+                (hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1)
+            )
+            if len(near) == 0:
+                continue
+            lines = shapely.linestrings(np.stack([a[near, :2], b[near, :2]], axis=1))
             hit = shapely.intersects(poly, lines)
             z = self._heights[j]
             if z is not None and p.shape[-1] == 3:
-                for k in np.flatnonzero(hit):
-                    c = shapely.get_coordinates(shapely.intersection(lines[k], poly))
+                for i in np.flatnonzero(hit):
+                    k = near[i]
+                    c = shapely.get_coordinates(shapely.intersection(lines[i], poly))
                     d = b[k, :2] - a[k, :2]
                     t = (c - a[k, :2]) @ d / (d @ d) if d @ d > 0 else np.zeros(len(c))
                     zs = a[k, 2] + t * (b[k, 2] - a[k, 2])
-                    hit[k] = zs.min() <= z[1] and zs.max() >= z[0]
-            out[:, j] = hit
+                    hit[i] = zs.min() <= z[1] and zs.max() >= z[0]
+            out[near, j] = hit
         return out
 
     def in_free_space(self, xy: np.ndarray) -> np.ndarray:
@@ -197,7 +206,8 @@ class FreeSpace:
         """Every vehicle in free space and every pair far enough apart; (..., N, 2) → (...).
 
         In 3-D, ``(..., N, 3)``, every flying vehicle is also within the altitude band
-        ``[zmin, zmax]`` (the rule of :meth:`violations`).
+        ``[zmin, zmax]``.  The rule of :meth:`violations` at each sample; a whole
+        path also needs its chords clear (:meth:`path_valid`).
         """
         p = np.asarray(positions, dtype=float)
         ok = self.in_free_space(p).all(axis=-1)
@@ -205,6 +215,10 @@ class FreeSpace:
             for v in np.flatnonzero(self._flying[: p.shape[-2]]):
                 ok &= (p[..., v, 2] >= self.zmin) & (p[..., v, 2] <= self.zmax)
         return ok & (self.separations(p) >= self.min_separation).all(axis=-1)
+
+    def path_valid(self, path: np.ndarray) -> bool:
+        """A path of joint positions (K+1, N, 2 or 3) breaks no rule (no :meth:`violations`)."""
+        return not self.violations(path)
 
     # ------------------------------------------------------------------ reports
     def violations(self, path: np.ndarray) -> list[Violation]:

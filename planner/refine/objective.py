@@ -150,9 +150,13 @@ class Objective:
 
     # ------------------------------------------------------------------ constraints
     def feasible(self, motion: Motion) -> np.ndarray:
-        """Every vehicle in its disk by the horizon and every sample in free space, (b,) bool."""
+        """Every vehicle in its disk by the horizon and its path in free space, (b,) bool.
+
+        Free space is :meth:`~planner.problem.geometry.FreeSpace.path_valid`: every
+        sample and every chord between two (the rule the final check applies).
+        """
         ok = motion.reached.all(axis=-1) & (motion.steps <= self.horizon_steps)
         for b in np.flatnonzero(ok):
             K = int(motion.steps[b])
-            ok[b] = bool(self.free.valid(motion.positions[b, : K + 1]).all())
+            ok[b] = self.free.path_valid(motion.positions[b, : K + 1])
         return ok

@@ -139,6 +139,9 @@ def test_a_chord_through_a_wall_thinner_than_a_step_is_a_collision():
     assert checker.violations(path) == [Violation("obstacle", (0,), 0, obstacle=0, crossing=True)]
     assert str(checker.violations(path)[0]) == "vehicle 1 crosses obstacle 0 between steps 0 and 1"
     assert checker.chord_contacts(v1)[:, 0].tolist() == [True, False, False]
+    # the refiner's feasibility applies the same rule to a whole path, chords included
+    assert checker.valid(path).all() and not checker.path_valid(path)
+    assert FreeSpace(Scenario()).path_valid(path)  # no wall: valid
     v1[1, 0] = 2000.25  # now a sample is in it: it enters at that step
     assert checker.violations(np.stack([v1, v2], axis=1)) == [
         Violation("obstacle", (0,), 1, obstacle=0)
