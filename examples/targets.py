@@ -104,8 +104,8 @@ def build_parser() -> OneLineParser:
         ("team_chain-10", "--chain-reference"),
     ):
         p.add_argument(flag, type=Path, default=TEAM_REFERENCES[key], metavar="FILE",
-                       help=f"trajectory.json of {key}'s trajopt plan "
-                            f"(default {TEAM_REFERENCES[key]}, if it exists)")  # fmt: skip
+                       help=f"trajectory.json of {key}'s trajopt plan; without the "
+                            "file the row has no reference")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/targets"))
     p.add_argument("--results", type=Path, default=Path("docs/results/targets.md"))
     p.add_argument("--quiet", action="store_true")
