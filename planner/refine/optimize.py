@@ -353,7 +353,7 @@ class Descent:
         if not np.isfinite(self.f) or self.c.size == 0 or self.work.exhausted:
             self.done = True  # nothing to descend
         else:
-            self.g = self._gradient(self.c)
+            self.g = self._gradient(self.c, self.f)
         #: Seconds of one iteration (updated as it runs).
         self.step_s = time.perf_counter() - t
 
@@ -367,8 +367,12 @@ class Descent:
         return self.space.motion(self.c[None]).trajectory(0, self.space.dt, self.name)
 
     # ------------------------------------------------------------------ pieces
-    def _gradient(self, c: np.ndarray) -> np.ndarray | None:
-        """Central differences of the merit at ``c``; ``None`` if ``self.deadline`` came first."""
+    def _gradient(self, c: np.ndarray, f: float) -> np.ndarray | None:
+        """Central differences of the merit at ``c``, whose merit is ``f``.
+
+        ``None`` if ``self.deadline`` came first.  A side that arrives late
+        (``M = inf``) gives the one-sided difference towards the inside, from ``f``.
+        """
         h = self.params.fd_step
         p = c.size
         trial = np.repeat(c[None], 2 * p, axis=0)
@@ -392,8 +396,8 @@ class Descent:
         fp, fm = M[:p], M[p:]
         with np.errstate(invalid="ignore"):
             g = (fp - fm) / (2 * h)
-            g = np.where(np.isfinite(fp) & ~np.isfinite(fm), (fp - self.f) / h, g)
-            g = np.where(~np.isfinite(fp) & np.isfinite(fm), (self.f - fm) / h, g)
+            g = np.where(np.isfinite(fp) & ~np.isfinite(fm), (fp - f) / h, g)
+            g = np.where(~np.isfinite(fp) & np.isfinite(fm), (f - fm) / h, g)
         return np.where(np.isfinite(g), g, 0.0)
 
     def _chunk(self, left: int) -> int:
@@ -442,7 +446,7 @@ class Descent:
             self.done = True
             return False
         if self.g is None:  # the gradient that ran out of time: again, whole
-            self.g = self._gradient(self.c)
+            self.g = self._gradient(self.c, self.f)
             if self.g is None:
                 return False  # out of time again (not converged)
         d = self._direction()
@@ -477,7 +481,7 @@ class Descent:
             self._offer(motion, exact, feasible, int(i))
         c_new, f_new = trial[j], float(M[j])
         self.outside = self.outside and not bool(feasible[j])
-        g_new = self._gradient(c_new)
+        g_new = self._gradient(c_new, f_new)
         if g_new is None:  # out of time: the step is taken, its gradient owed (step())
             self.s_list.clear(), self.y_list.clear()
             self.c, self.f, self.g = c_new, f_new, None

@@ -159,27 +159,62 @@ def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
     if scenario.obstacles:  # legs through an obstacle go round it (module docstring)
         targets, target_along = _detours(scenario, starts[:, :2], targets, centre, e)
 
-    b = len(shapes)
-    last = targets.shape[2] - 1
-    x = np.broadcast_to(starts[:, :2], (b, n, 2)).copy()
-    th = np.broadcast_to(starts[:, 2], (b, n)).copy()
-    leg = np.zeros((b, n), dtype=np.int64)
-    w = np.empty((b, K, n))
-    v, limit = float(scenario.speed), float(scenario.max_turn_rate)
-    rows, cols = np.indices((b, n))
-    for k in range(K):
-        along = (x - centre) @ e
-        passed = along >= target_along[rows, cols, leg]
-        leg = np.minimum(leg + passed, last)
-        d = targets[rows, cols, leg] - x
-        err = np.angle(np.exp(1j * (np.arctan2(d[..., 1], d[..., 0]) - th)))
-        w[:, k] = np.clip(err / PURSUIT_TIME, -limit, limit)
-        # the Euler step of the unicycle, only to steer by (the plan is flown by fly())
-        x += v * dt * np.stack([np.cos(th), np.sin(th)], axis=-1)
-        th += w[:, k] * dt
-    tol = float(scenario.goal_tolerance)
+    w = pursuit(starts, targets, target_along, centre, e, scenario)
+    b, v, tol = len(shapes), float(scenario.speed), float(scenario.goal_tolerance)
     controls = layout.join_control(np.stack([np.full((b, K, n), v), w], axis=-1))
     return fly(controls, layout.join_state(starts), scenario.team, goals, tol, dt)
+
+
+def pursuit(
+    starts: np.ndarray,
+    targets: np.ndarray,
+    target_along: np.ndarray,
+    centre: np.ndarray,
+    e: np.ndarray,
+    scenario: Scenario,
+) -> np.ndarray:
+    """Turn rates (b, K, N) [rad/s] of pursuit steering through each vehicle's waypoints.
+
+    ``starts`` (N, 3) poses, ``targets`` (b, N, W, 2) waypoints [m] and
+    ``target_along`` (b, N, W) their along-track coordinates (``inf``: never
+    switched past) on the axis ``e`` through ``centre``.  At each step k of the
+    scenario's clock (module docstring)::
+
+        ω_k = clip(wrap(ψ_k − θ_k) / τ, ±ω_max),   ψ_k the bearing of the waypoint,
+        p_{k+1} = p_k + v Δt (cos θ_k, sin θ_k),   θ_{k+1} = θ_k + ω_k Δt,
+
+    the unicycle's Euler step, only to steer by (the plan is flown by
+    :func:`~planner.refine.controls.fly`).  Positions are complex numbers
+    ``x + i y``: ``wrap(ψ − θ) = arg((w − p) e^{−iθ})`` for the waypoint ``w``; a
+    vehicle switches to its next waypoint once its along-track coordinate
+    ``Re((p − c) ē)`` reaches the current one's (at most one switch per step).
+    """
+    b, n, last = targets.shape[0], targets.shape[1], targets.shape[2] - 1
+    K, dt = scenario.horizon_steps, float(scenario.dt)
+    v, limit = float(scenario.speed), float(scenario.max_turn_rate)
+    points = targets[..., 0] + 1j * targets[..., 1]  # (b, N, W)
+    z = np.broadcast_to(starts[:, 0] + 1j * starts[:, 1], (b, n)).copy()
+    th = np.broadcast_to(starts[:, 2], (b, n)).astype(float)
+    origin, axis = complex(*centre), complex(e[0], -e[1])  # c and ē
+    leg = np.zeros((b, n), dtype=np.int64)
+    goal, goal_along = points[:, :, 0].copy(), target_along[:, :, 0].copy()
+    w = np.empty((K, b, n))
+    for k in range(K):
+        passed = ((z - origin) * axis).real >= goal_along
+        if passed.any():  # a few switches per vehicle and plan
+            leg = np.minimum(leg + passed, last)
+            goal = np.take_along_axis(points, leg[..., None], axis=2)[..., 0]
+            goal_along = np.take_along_axis(target_along, leg[..., None], axis=2)[..., 0]
+        heading = np.exp(1j * th)
+        r = (goal - z) * heading.conj()
+        wk = w[k]
+        np.arctan2(r.imag, r.real, out=wk)
+        wk /= PURSUIT_TIME
+        np.maximum(wk, -limit, out=wk)
+        np.minimum(wk, limit, out=wk)
+        z += (v * dt) * heading
+        th += wk * dt
+    return w.transpose(1, 0, 2)
 
 
 def _detours(

@@ -131,7 +131,7 @@ def test_descent_gradient_matches_an_independent_scalar_finite_difference():
         up, down = merit(c + e), merit(c - e)
         assert np.isfinite(up) and np.isfinite(down)  # both sides on time: central differences
         fd[i] = (up - down) / (2 * h)
-    g = descent._gradient(c)
+    g = descent._gradient(c, merit(c))
     assert np.linalg.norm(fd) > 0
     # Both are central differences of one smooth merit, so they differ by the truncation
     # error h² f'''/6 at the two steps: measured ~3e-7 relative here.  1e-3 keeps a wide margin
@@ -139,6 +139,29 @@ def test_descent_gradient_matches_an_independent_scalar_finite_difference():
     rel = np.linalg.norm(g - fd) / np.linalg.norm(fd)
     cosine = g @ fd / (np.linalg.norm(g) * np.linalg.norm(fd))
     assert rel < 1e-3 and cosine > 0.9999, (rel, cosine)
+
+
+def test_a_late_side_gives_the_one_sided_difference_from_the_merit_at_the_point():
+    # A stand-in space and objective (no rollouts): M(x) = Σ x², late (inf) where x₀ < −h/2.
+    # At x = (0, 1): coefficient 0's backward side is late, so its difference is the
+    # forward one from M(x) itself, (M(x + h e₀) − M(x)) / h = h; coefficient 1 central, 2.
+    sc, traj = thesis()
+    descent = Descent(traj, sc, RefineParams(), knot_time=10.0)
+    h = descent.params.fd_step
+
+    class Space:
+        def motion(self, c):
+            return c
+
+    class Merit:
+        def merit(self, x):
+            m = np.where(x[:, 0] < -h / 2, np.inf, (x**2).sum(axis=1))
+            return m, m
+
+    descent.space, descent.objective = Space(), Merit()
+    x = np.array([0.0, 1.0])
+    g = descent._gradient(x, float(x @ x))
+    np.testing.assert_allclose(g, [h, 2.0], rtol=1e-9)
 
 
 def numpy_cost(traj: Trajectory, sc, reduce: str = "mean") -> float:

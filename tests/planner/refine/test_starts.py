@@ -12,7 +12,7 @@ import pytest
 
 from planner.problem.scenario import load_scenario
 from planner.refine import plan_cost, plan_problems, prepare
-from planner.refine.starts import NAME, pass_motion, pass_starts, shape_grid
+from planner.refine.starts import NAME, PURSUIT_TIME, pass_motion, pass_starts, pursuit, shape_grid
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -84,3 +84,35 @@ def test_legs_through_an_obstacle_go_round_it():
     m = pass_motion(sc, shapes)
     valid = [j for j in range(len(shapes)) if not plan_problems(m.trajectory(j, sc.dt, NAME), sc)]
     assert len(valid) > len(shapes) // 2
+
+
+def test_pursuit_equals_a_scalar_loop_of_the_steering_law():
+    # The batched steering (complex positions, switches by along-track coordinate)
+    # against one vehicle at a time in plain floats: ω = clip(wrap(ψ − θ)/τ, ±ω_max), the
+    # Euler step, the next waypoint once the along-track coordinate reaches the current one.
+    import math
+
+    sc = dataclasses.replace(load_scenario("examples/scenarios/team_beacon.toml"), horizon=40.0)
+    starts = np.array([v.start for v in sc.vehicles], dtype=float)
+    rng = np.random.default_rng(5)
+    centre, e = np.array([10.0, -20.0]), np.array([0.8, 0.6])
+    targets = rng.uniform(-300.0, 900.0, size=(2, 3, 3, 2))  # (b, N, W, 2)
+    along = np.sort(rng.uniform(0.0, 700.0, size=(2, 3, 3)), axis=-1)
+    along[..., -1] = np.inf
+    w = pursuit(starts, targets, along, centre, e, sc)
+    v, dt, limit = sc.speed, sc.dt, sc.max_turn_rate
+    ref = np.empty_like(w)
+    for j in range(2):
+        for i in range(3):
+            x, y, th, leg = *starts[i], 0
+            for k in range(sc.horizon_steps):
+                if (x - centre[0]) * e[0] + (y - centre[1]) * e[1] >= along[j, i, leg]:
+                    leg = min(leg + 1, 2)
+                tx, ty = targets[j, i, leg]
+                err = math.atan2(ty - y, tx - x) - th
+                err = math.atan2(math.sin(err), math.cos(err))
+                ref[j, k, i] = min(max(err / PURSUIT_TIME, -limit), limit)
+                x, y = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
+                th += ref[j, k, i] * dt
+    assert np.abs(ref).max() == pytest.approx(limit)  # the limit binds somewhere
+    np.testing.assert_allclose(w, ref, rtol=0, atol=1e-9)
