@@ -47,8 +47,10 @@ def arrival_variance(
         Vehicle under way (odometry noise only then).
     arrival : ndarray of int, shape (b, N)
         Step of each vehicle's arrival, in ``[0, K]``.
-    P0 : ndarray, shape (3N, 3N)
-        Covariance at the first state.
+    P0 : ndarray, shape (3N, 3N) or (b, 3N, 3N)
+        Covariance at the first state, shared or one per plan (e.g. a plan's
+        covariance at a later step, :func:`covariance_history`, to roll out only
+        the rest of plans that share its beginning).
     config : FilterConfig
         Clock, odometry noise (diagonal) and sensors.
     before : bool
@@ -65,6 +67,39 @@ def arrival_variance(
         Shapes that do not fit one another or the configuration, arrival steps
         outside ``[0, K]``, or a non-diagonal odometry covariance.
     """
+    X, U, mov, arr, P, n = _inputs(states, controls, moving, arrival, P0, config)
+    b, N = arr.shape
+    out, prev = np.empty((b, N)), np.empty((b, N))
+    _run(X, U, mov, arr, P, config, out, prev, np.empty((0, 1, n, n)))
+    return (out, prev) if before else out
+
+
+def covariance_history(
+    states: np.ndarray,
+    controls: np.ndarray,
+    moving: np.ndarray,
+    P0: np.ndarray,
+    config: FilterConfig,
+) -> np.ndarray:
+    """The predicted covariance at every step of b plans, shape (b, K+1, 3N, 3N) [state units²].
+
+    The covariances :func:`arrival_variance` reads its variances from (the same
+    kernel, in state coordinates): ``P_k`` before step k's prediction.  Rolling a
+    plan out from ``P_k`` along its states and controls from step k on gives what
+    the whole rollout gives from step k on (bit for bit for the EKF, whose
+    covariance is kept in state coordinates).  Arguments as :func:`arrival_variance`.
+    """
+    K = np.shape(controls)[1] if np.ndim(controls) == 3 else 0
+    arrival = np.full((np.shape(states)[0], config.vehicles), K)
+    X, U, mov, arr, P, n = _inputs(states, controls, moving, arrival, P0, config)
+    b, N = arr.shape
+    hist = np.empty((b, U.shape[1] + 1, n, n))
+    _run(X, U, mov, arr, P, config, np.empty((b, N)), np.empty((b, N)), hist)
+    return hist
+
+
+def _inputs(states, controls, moving, arrival, P0, config: FilterConfig) -> tuple:
+    """The checked, contiguous arrays of a rollout (:func:`arrival_variance`)."""
     X = _c(states, np.float64)
     U = _c(controls, np.float64)
     N = config.vehicles
@@ -85,16 +120,23 @@ def arrival_variance(
     Q = config.control_cov
     if np.any(Q != np.diag(np.diag(Q))):
         raise ValueError("expected a diagonal control_cov (independent odometry noise)")
-    P = _c(np.broadcast_to(P0, (n, n))[None], np.float64)
+    P0 = np.asarray(P0, dtype=np.float64)
+    if P0.shape not in ((n, n), (b, n, n)):
+        raise ValueError(f"expected P0 ({n}, {n}) or ({b}, {n}, {n}), got {P0.shape}")
+    P = _c(P0[None] if P0.ndim == 2 else P0, np.float64)
+    return X, U, _c(moving, np.float64), arr, P, n
+
+
+def _run(X, U, mov, arr, P, config: FilterConfig, out, prev, hist) -> None:
+    """The compiled ``rollout_run`` on checked inputs (:func:`_inputs`)."""
+    n = config.team.state_dim
     rows = compiled.pack_rows(config.sensors, config.dt, config.team, config.filter)
     measured = _c(config.sensors.in_range(X[:, 1:], config.team), np.bool_)
-    out, prev = np.empty((b, N)), np.empty((b, N))
+    sig = _c(np.sqrt(np.diag(config.control_cov)), np.float64)
     compiled.kernels(config.filter).rollout_run(
-        X, U, _c(moving, np.float64), measured, arr, P, _c(np.sqrt(np.diag(Q)), np.float64),
-        rows, compiled.pack_team(config.team), out, prev, np.empty((0, n, n)),
-        np.empty((0, 1, n, n)),
+        X, U, mov, measured, arr, P, sig, rows, compiled.pack_team(config.team), out, prev,
+        np.empty((0, n, n)), hist,
     )  # fmt: skip
-    return (out, prev) if before else out
 
 
 def warm_up(filter_name: str = "ekf") -> None:

@@ -281,16 +281,31 @@ class SteeringPerturbation:
         """Number of coefficients ``C J``."""
         return int(np.prod(self.shape))
 
-    def controls(self, coefficients: np.ndarray) -> np.ndarray:
-        """Joint controls (b, K, q) for coefficients (b, C·J) [m], each channel within its limit."""
+    def controls(self, coefficients: np.ndarray, start: int = 0) -> np.ndarray:
+        """Joint controls (b, K − start, q) from step ``start`` on, for coefficients (b, C·J) [m].
+
+        Each channel within its limit.
+        """
         c = np.asarray(coefficients, dtype=float)
         c = c.reshape((c.shape[0] if c.ndim else 1,) + self.shape)
-        delta = np.einsum("ikj,bij->bki", self.basis, c)  # (b, K, C)
-        u = np.repeat(self.base[None], c.shape[0], axis=0)
+        delta = np.einsum("ikj,bij->bki", self.basis[:, start:], c)  # (b, K − start, C)
+        base = self.base[start:]
+        u = np.repeat(base[None], c.shape[0], axis=0)
         u[..., self.columns] = np.clip(
-            self.base[None, :, self.columns] + delta, -self.limit, self.limit
+            base[None, :, self.columns] + delta, -self.limit[start:], self.limit[start:]
         )
         return u
+
+    @cached_property
+    def first_steps(self) -> np.ndarray:
+        """(C·J,) int: the first step whose control each coefficient's bump changes (K: none).
+
+        Plans that differ from one another only in coefficients whose first steps are
+        ``s`` or later share their states up to step ``s`` (:meth:`motion_from`).
+        """
+        touched = self.basis != 0  # (C, K, J)
+        first = np.where(touched.any(axis=1), touched.argmax(axis=1), self.horizon_steps)
+        return first.reshape(-1)
 
     def turn_rates(self, coefficients: np.ndarray) -> np.ndarray:
         """``ω`` (b, K, N) [rad/s] for coefficients (b, C·J) [m], clipped to the limit."""
@@ -300,6 +315,17 @@ class SteeringPerturbation:
         """The perturbed plans of a batch of coefficient vectors (b, C·J) [m] on the fine clock."""
         u = self.controls(coefficients)
         return fly(u, self.start, self.team, self.goals, self.tolerance, self.dt)
+
+    def motion_from(self, coefficients: np.ndarray, start: int, state: np.ndarray) -> Motion:
+        """The rest of the perturbed plans from step ``start`` on, flown from ``state`` (n,).
+
+        For plans whose joint state at ``start`` is ``state`` and that have not arrived
+        by then (e.g. plans that differ from the one at ``state`` only in coefficients
+        whose :attr:`first_steps` are ``start`` or later): the :class:`Motion` of steps
+        ``start … K``, its steps and arrivals counted from ``start``.
+        """
+        u = self.controls(coefficients, start)
+        return fly(u, state, self.team, self.goals, self.tolerance, self.dt)
 
 
 def fly(

@@ -100,11 +100,14 @@ class Objective:
         self.horizon_steps = scenario.horizon_steps
         self.dt = float(scenario.dt)
 
-    def _variances(self, motion: Motion, config=None) -> tuple[np.ndarray, np.ndarray]:
+    def _variances(
+        self, motion: Motion, config=None, P0: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Variance at each arrival step and one step before, (b, N) each [m²].
 
         ``config``: another filter configuration (the range quadrature), default the
-        scenario's.
+        scenario's; ``P0``: the covariance at the motion's first state, default the
+        scenario's initial one.
         """
         K = max(int(motion.steps.max()), 1)
         return arrival_variance(
@@ -112,20 +115,35 @@ class Objective:
             motion.controls[:, :K],
             motion.moving()[:, :K],
             np.minimum(motion.arrival, K),
-            self.P0,
+            self.P0 if P0 is None else P0,
             self.config if config is None else config,
             before=True,
         )
 
-    def merit(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-        """The descent's merit ``M`` (inf where a vehicle is late) and the exact cost, (b,) each."""
-        steps = motion.arrival_time / self.dt  # fractional crossing, in steps
-        slack = (self.horizon_steps + 0.5) - steps  # [steps]
+    @property
+    def continues(self) -> bool:
+        """:meth:`merit` can rate the rest of plans from a later step (``start``)."""
+        return self.by_variance and not (self.shaper is not None and self.shaper.range_configs)
+
+    def merit(
+        self, motion: Motion, start: int = 0, P0: np.ndarray | None = None, offset: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The descent's merit ``M`` (inf where a vehicle is late) and the exact cost, (b,) each.
+
+        With ``start`` > 0 (only where :attr:`continues`), ``motion`` is the rest of
+        plans from step ``start`` on (``SteeringPerturbation.motion_from``), ``P0``
+        their covariance there and ``offset`` [m] the shaping penalty of their samples
+        before it: the merit and cost of the whole plans.
+        """
+        if start and not self.continues:
+            raise ValueError("this objective rates whole plans only (start must be 0)")
+        crossing = motion.arrival_time / self.dt  # fractional crossing, in the motion's steps
+        slack = (self.horizon_steps + 0.5) - (start + crossing)  # [steps]
         late = ~motion.reached.all(axis=-1) | (slack <= 0).any(axis=-1)
         if self.by_variance:
-            at, before = self._variances(motion)
+            at, before = self._variances(motion, P0=P0)
             exact = self.rating.score_variances(at)
-            w = np.clip(steps - (motion.arrival - 1), 0.0, 1.0)
+            w = np.clip(crossing - (motion.arrival - 1), 0.0, 1.0)
             w = np.where(motion.arrival > 0, w, 1.0)
             smooth = self.rating.score_variances((1 - w) * before + w * at)
             if self.shaper is not None and self.shaper.range_configs:
@@ -145,7 +163,7 @@ class Objective:
         with np.errstate(divide="ignore", invalid="ignore"):
             bar = -self.barrier * np.log(np.where(slack > 0, slack, 1.0)).sum(axis=-1)
         if self.shaper is not None:
-            bar = bar + self.shaper.penalty(motion.positions, motion.steps)
+            bar = bar + self.shaper.penalty(motion.positions, motion.steps) + offset
         return np.where(late, np.inf, smooth + bar), exact
 
     # ------------------------------------------------------------------ constraints

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from estimation.batch_rollout import covariance_history
 from planner.costs.base import Cost
 from planner.costs.rollout import RolloutCost
 from planner.problem.derived import derive
@@ -60,6 +61,9 @@ DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, anneal=(1.0, 1.0, 0.5, 0.2
 #: measured seconds per plan, so a gradient of many coefficients stops at its deadline
 #: (the thesis preset's 116 differences at the default knots are two calls).
 GRADIENT_CHUNK = 64
+#: Most perturbed plans per call when they are rolled out from a later step (sorted by
+#: it, each call starts at the earliest of its plans: smaller calls start later).
+CONTINUED_CHUNK = 32
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,10 @@ class RefineParams:
         Search-only terms of the merit (obstacle clearance, separation, smoothed
         sensing range; :mod:`planner.refine.shaping`), annealed over the stages of
         each :class:`MultiScale` and off after them.
+    continued : bool
+        A gradient rolls each perturbed plan out only from the first step its bump
+        changes, from the covariance of the plan at the iterate there (the same
+        merits; off: every plan from its start, to compare).
     """
 
     knot_times: tuple[float, ...] = (15.0, 7.5, 5.0)
@@ -109,6 +117,7 @@ class RefineParams:
     cycle_tolerance: float = 1e-3
     kick: float = 30.0
     shaping: Shaping = DEFAULT_SHAPING
+    continued: bool = True
 
     def __post_init__(self) -> None:
         times = self.knot_times
@@ -127,6 +136,8 @@ class RefineParams:
                 raise ValueError(f"expected {name} as a positive number, got {value!r}")
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"expected {name} as a positive number, got {value!r}")
+        if not isinstance(self.continued, bool):
+            raise ValueError(f"expected continued as true or false, got {self.continued!r}")
         if not isinstance(self.shaping, Shaping):
             raise ValueError(f"expected shaping as a Shaping, got {self.shaping!r}")
         for name in ("memory", "max_iterations"):
@@ -245,6 +256,40 @@ class Work:
     def exhausted(self) -> bool:
         """The cap is reached."""
         return bool(self.cap) and self.spent >= self.cap
+
+
+class _Rest:
+    """The rest of perturbed plans from a later step, for the gradient (:meth:`Descent._shared`).
+
+    Parameters
+    ----------
+    space : SteeringPerturbation
+    objective : Objective
+    base : Motion
+        The one plan the perturbed plans equal up to their starts.
+    last : int
+        The latest start asked for: the base's covariances are rolled out up to it.
+    """
+
+    def __init__(self, space: SteeringPerturbation, objective: Objective, base, last: int):
+        self.space, self.objective, self.base = space, objective, base
+        self.history = covariance_history(
+            base.states[:, : last + 1], base.controls[:, :last], base.moving()[:, :last],
+            objective.P0, objective.config,
+        )[0]  # fmt: skip
+
+    def __call__(self, coefficients: np.ndarray, start: int):
+        """The :class:`Motion` of the plans ``coefficients`` from step ``start`` on."""
+        return self.space.motion_from(coefficients, start, self.base.states[0, start])
+
+    def at(self, start: int) -> tuple[int, np.ndarray, float]:
+        """``(start, P0, offset)`` for :meth:`Objective.merit`: covariance and penalty so far."""
+        shaper = self.objective.shaper
+        offset = 0.0
+        if shaper is not None:
+            steps = np.array([start])
+            offset = float(shaper.penalty(self.base.positions[:, :start], steps)[0])
+        return start, self.history[start], offset
 
 
 class Descent:
@@ -372,22 +417,34 @@ class Descent:
 
         ``None`` if ``self.deadline`` came first.  A side that arrives late
         (``M = inf``) gives the one-sided difference towards the inside, from ``f``.
+        The perturbed plans are rolled out from the first step their bump changes
+        (:meth:`_shared`), in chunks sorted by that step.
         """
         h = self.params.fd_step
         p = c.size
         trial = np.repeat(c[None], 2 * p, axis=0)
         trial[np.arange(p), np.arange(p)] += h
         trial[p + np.arange(p), np.arange(p)] -= h
+        if self._chunk(2 * p) == 0:
+            return None  # not even one plan fits: no history either
+        starts, rest = self._shared(c)
+        order = np.argsort(starts, kind="stable")
+        K = self.space.horizon_steps
         M = np.empty(2 * p)
         lo = 0
         while lo < 2 * p:
-            n = self._chunk(2 * p - lo)
+            s0 = int(starts[order[lo]])
+            n = self._chunk(2 * p - lo, (K - s0) / K, CONTINUED_CHUNK if rest else GRADIENT_CHUNK)
             if n == 0:
                 return None
             t = time.perf_counter()
-            part = trial[lo : lo + n]
-            M[lo : lo + n] = self.objective.merit(self.space.motion(part))[0]
-            self.plan_s = (time.perf_counter() - t) / n
+            part = order[lo : lo + n]
+            if s0 == 0:
+                M[part] = self.objective.merit(self.space.motion(trial[part]))[0]
+            else:
+                M[part] = self.objective.merit(rest(trial[part], s0), *rest.at(s0))[0]
+            # seconds per whole plan (a chunk rolled out from s0 covers K - s0 steps)
+            self.plan_s = (time.perf_counter() - t) / n * K / (K - s0)
             self.result.rollouts += n
             lo += n
         self.result.iterations += 1
@@ -400,15 +457,42 @@ class Descent:
             g = np.where(~np.isfinite(fp) & np.isfinite(fm), (f - fm) / h, g)
         return np.where(np.isfinite(g), g, 0.0)
 
-    def _chunk(self, left: int) -> int:
+    def _shared(self, c: np.ndarray) -> tuple[np.ndarray, _Rest | None]:
+        """Where each perturbed plan of a gradient at ``c`` may start its rollout.
+
+        ``(starts, rest)``: ``starts`` (2p,) the step up to which the ± perturbation of
+        each coefficient leaves the plan at ``c`` unchanged (its bump's first step,
+        :attr:`~planner.refine.controls.SteeringPerturbation.first_steps`), no later
+        than a step before the plan's first arrival and on the shaping's sample grid;
+        ``rest`` rates the rest of such plans from there (:class:`_Rest`).  All zero
+        and ``None`` (whole plans) where the objective cannot continue a rollout
+        (:attr:`~planner.refine.objective.Objective.continues`) or ``params.continued``
+        is off.
+        """
+        zero = np.zeros(2 * c.size, dtype=np.int64)
+        if not (self.params.continued and self.objective.continues):
+            return zero, None
+        base = self.space.motion(c[None])
+        last = int(base.arrival.min()) - 1  # every vehicle still under way there
+        if last <= 0:
+            return zero, None
+        shaper = self.objective.shaper
+        grid = shaper.stride if shaper is not None else 1
+        starts = np.minimum(np.tile(self.space.first_steps, 2), last)
+        starts -= starts % grid
+        self.result.rollouts += 1
+        return starts, _Rest(self.space, self.objective, base, int(starts.max()))
+
+    def _chunk(self, left: int, share: float = 1.0, most: int = GRADIENT_CHUNK) -> int:
         """Perturbed plans to roll out next, of ``left``: as many as fit before the deadline.
 
-        At most :data:`GRADIENT_CHUNK`; by the last measured seconds per plan
-        (:attr:`plan_s`), none once the deadline is too near for one (0).
+        At most ``most``; by the last measured seconds per whole plan
+        (:attr:`plan_s`) times ``share``, the fraction of each plan rolled out, none
+        once the deadline is too near for one (0).
         """
-        n = min(GRADIENT_CHUNK, left)
+        n = min(most, left)
         if np.isfinite(self.deadline):
-            n = min(n, int((self.deadline - time.perf_counter()) / self.plan_s))
+            n = min(n, int((self.deadline - time.perf_counter()) / (self.plan_s * share)))
         return max(n, 0)
 
     def _direction(self) -> np.ndarray:

@@ -68,6 +68,9 @@ NAME = "spread-pass"
 PURSUIT_TIME = 1.0
 #: Rounds of the pattern search after the grid (each rolls out up to 80 shapes).
 PATTERN_ROUNDS = 8
+#: Failed rounds (each halves the steps) after which the pattern search stops: finer
+#: moves are the refiner's.
+PATTERN_HALVINGS = 99
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
 #: Distance [m] from an obstacle of the corners a leg is routed by when it crosses one
@@ -339,8 +342,9 @@ def pass_plans(
     if not np.isfinite(costs).any():
         return [], repairs
     step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
+    halved = 0
     for _ in range(rounds):
-        if time.perf_counter() >= deadline:
+        if time.perf_counter() >= deadline or halved >= PATTERN_HALVINGS:
             break
         best = shapes[int(np.argmin(costs))]
         trial = _pattern_round(best, step)
@@ -348,7 +352,7 @@ def pass_plans(
         if c.min() < costs.min():
             shapes, motion, costs = shapes + trial, _join(motion, m), np.concatenate([costs, c])
         else:
-            step = step / 2
+            step, halved = step / 2, halved + 1
     out: list[Trajectory] = []
     for j in np.argsort(costs, kind="stable"):
         if len(out) == count or not np.isfinite(costs[j]):

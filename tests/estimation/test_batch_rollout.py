@@ -119,6 +119,33 @@ def test_thesis_plan_equals_numpy_rollout_at_its_arrival_and_other_steps():
     assert late > 0
 
 
+def test_a_rollout_continued_from_the_history_equals_the_whole_rollout():
+    # covariance_history's P_k, rolled on from step k along the rest of the plan, gives
+    # the whole rollout's variances (the EKF keeps P in state coordinates: bit for bit),
+    # with one start per plan; its P_0 is P0 and its last covariance is not P0.
+    from estimation.batch_rollout import covariance_history
+
+    sc, plans = thesis_families()
+    cfg = filter_config(sc)
+    P0 = sc.initial_covariance()
+    X, U, mov = (np.stack(parts) for parts in zip(*plans, strict=True))
+    K = U.shape[1]
+    arrival = np.array([[K, K], [K - 100, K], [K, 900], [K - 1, K - 1]])
+    whole = arrival_variance(X, U, mov, arrival, P0, cfg, before=True)
+    hist = covariance_history(X, U, mov, P0, cfg)
+    assert hist.shape == (4, K + 1, 6, 6)
+    np.testing.assert_array_equal(hist[:, 0], np.broadcast_to(P0, (4, 6, 6)))
+    assert np.trace(hist[0, K]) > np.trace(P0)
+    k = 600
+    rest = arrival_variance(
+        X[:, k:], U[:, k:], mov[:, k:], arrival - k, hist[:, k], cfg, before=True
+    )
+    for a, b in zip(whole, rest, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="P0"):
+        arrival_variance(X, U, mov, arrival, hist[:2, k], cfg)
+
+
 def test_team_with_partial_links_limited_range_beacon_bearing_and_held_vehicles():
     sc = team_scenario()
     cfg = filter_config(sc)

@@ -141,15 +141,47 @@ def test_descent_gradient_matches_an_independent_scalar_finite_difference():
     assert rel < 1e-3 and cosine > 0.9999, (rel, cosine)
 
 
+@pytest.mark.parametrize("case", ["thesis", "obstacles"])
+def test_a_gradient_rolled_out_from_each_bumps_first_step_equals_the_whole_one(case):
+    # The perturbed plans rolled out only from the first step their bump changes (from
+    # the iterate's covariance and, on obstacles, its clearance penalty so far) against
+    # every plan rolled out whole: the same merits up to the rounding of the crossing time.
+    sc, traj = thesis() if case == "thesis" else obstacles()
+    shaping = RefineParams().shaping.at_stage(0)
+    on = Descent(traj, sc, RefineParams(), knot_time=10.0, shaping=shaping)
+    off = Descent(traj, sc, RefineParams(continued=False), knot_time=10.0, shaping=shaping)
+    c = np.random.default_rng(3).normal(0.0, 5.0, on.space.size)
+    f = float(on.objective.merit(on.space.motion(c[None]))[0][0])
+    starts, rest = on._shared(c)
+    assert rest is not None and starts.max() > on.space.horizon_steps // 2  # not vacuous
+    assert (case == "obstacles") == (on.objective.shaper is not None)
+    g_on, g_off = on._gradient(c, f), off._gradient(c, f)
+    assert np.linalg.norm(g_off) > 0
+    np.testing.assert_allclose(g_on, g_off, rtol=0, atol=1e-9 * np.abs(g_off).max())
+
+
+def test_first_steps_are_where_each_bump_first_changes_the_controls():
+    sc, traj = thesis()
+    space = Descent(traj, sc, RefineParams(), knot_time=10.0).space
+    base = space.controls(np.zeros((1, space.size)))[0]
+    for i in range(0, space.size, 3):
+        c = np.zeros((1, space.size))
+        c[0, i] = 1e-3
+        changed = np.flatnonzero((space.controls(c)[0] != base).any(axis=-1))
+        assert changed[0] == space.first_steps[i]
+
+
 def test_a_late_side_gives_the_one_sided_difference_from_the_merit_at_the_point():
     # A stand-in space and objective (no rollouts): M(x) = Σ x², late (inf) where x₀ < −h/2.
     # At x = (0, 1): coefficient 0's backward side is late, so its difference is the
     # forward one from M(x) itself, (M(x + h e₀) − M(x)) / h = h; coefficient 1 central, 2.
     sc, traj = thesis()
-    descent = Descent(traj, sc, RefineParams(), knot_time=10.0)
+    descent = Descent(traj, sc, RefineParams(continued=False), knot_time=10.0)
     h = descent.params.fd_step
 
     class Space:
+        horizon_steps = sc.horizon_steps
+
         def motion(self, c):
             return c
 
@@ -359,7 +391,8 @@ def test_a_gradient_stops_at_its_deadline_and_is_finished_by_the_next_step():
     late.step()
     assert late.result.iterations >= 1 and late.g is not None
     whole = Descent(traj, sc, params, params.knot_times[0])
-    assert whole.result.rollouts == 1 + 2 * whole.space.size
+    # the plan, the iterate's covariance history, the differences
+    assert whole.result.rollouts == 2 + 2 * whole.space.size
     np.testing.assert_array_equal(
         Descent(traj, sc, params, params.knot_times[0], deadline=math.inf).g, whole.g
     )

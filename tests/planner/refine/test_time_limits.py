@@ -42,12 +42,14 @@ def thesis():
 
 @pytest.fixture()
 def counted(fake_clock, monkeypatch):
-    """Every plan the objective rolls out advances the fake clock by :data:`PLAN_S`."""
+    """Every plan the objective rolls out advances the fake clock by :data:`PLAN_S` (whole)."""
     merit = Objective.merit
 
-    def charged(self, motion):
-        fake_clock.advance(PLAN_S * len(motion.states))
-        return merit(self, motion)
+    def charged(self, motion, *rest):
+        # a plan rolled out from a later step (its rest only) costs its share of the steps
+        share = motion.controls.shape[1] / self.horizon_steps
+        fake_clock.advance(PLAN_S * len(motion.states) * min(share, 1.0))
+        return merit(self, motion, *rest)
 
     monkeypatch.setattr(Objective, "merit", charged)
     return fake_clock
@@ -67,8 +69,9 @@ def test_a_gradient_takes_only_the_chunks_that_fit_before_its_deadline(thesis, c
     sc, traj = thesis
     d = Descent(traj, sc, FINE, 0.5, deadline=time.perf_counter() + 0.3)
     assert d.g is None and d.result.iterations == 0  # owed: 11 s of differences
-    # the plan itself (measures the seconds per plan), then 29 differences in 0.29 s
-    assert d.result.rollouts == 1 + 29
+    # the plan itself (measures the seconds per plan), the plan's covariance history (not
+    # on this clock), then 29 differences from the start in 0.29 s
+    assert d.result.rollouts == 1 + 1 + 29
     late = Descent(traj, sc, FINE, 0.5, deadline=time.perf_counter())
     assert late.result.rollouts == 1  # a deadline already past: no difference at all
 
