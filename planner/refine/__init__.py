@@ -50,6 +50,8 @@ __all__ = [
     "MultiScale",
     "RefineParams",
     "Refinement",
+    "TURN_ITERATIONS",
+    "first_round_turns",
     "kicked_start",
     "plan_cost",
     "plan_problems",
@@ -63,6 +65,9 @@ __all__ = [
 
 #: Share of a :func:`refine_many` budget spread over all the plans before the best continues.
 FIRST_ROUND_SHARE = 0.5
+#: Iterations a plan's turn in the first round must buy besides its descent's setup
+#: (:func:`first_round_turns`).
+TURN_ITERATIONS = 3
 #: Random kicks tried before one is feasible, per kick.
 KICK_TRIES = 20
 
@@ -164,6 +169,21 @@ def refine(
     ).trajectory
 
 
+def first_round_turns(best: MultiScale, first_round: float, plans: int) -> int:
+    """Plans that get a turn in :func:`refine_many`'s first round of ``first_round`` seconds.
+
+    Each turn must buy the setup and :data:`TURN_ITERATIONS` iterations of a descent
+    like the best plan's (``best``, run first: its measured setup and iteration
+    times): on a short budget or a slow machine only the best-ranked plans get one,
+    rather than every plan a setup and no iteration.  At least one, at most ``plans``.
+    """
+    d = best.descent
+    least = d.setup_s + TURN_ITERATIONS * d.step_s
+    if not least > 0:
+        return plans
+    return int(max(1, min(plans, first_round // least)))
+
+
 def kicked_start(
     trajectory: Trajectory,
     scenario: Scenario,
@@ -211,7 +231,9 @@ def refine_many(
     """Refine several plans on one budget and return the best refinement.
 
     Every plan first gets an equal part of :data:`FIRST_ROUND_SHARE` of
-    ``first_share`` of the budget, best input first (by the exact cost); then the
+    ``first_share`` of the budget, best input first (by the exact cost), if that
+    part buys it a descent's setup and a few iterations (:func:`first_round_turns`;
+    otherwise only the best-ranked plans get a turn); then the
     best of them continues alone until it converges or ``first_share`` of the
     budget is spent.  With ``kicks``, time left after that restarts the search
     from random coarse bumps on the best plan (:func:`kicked_start`), keeping any
@@ -245,12 +267,19 @@ def refine_many(
     work = Work(params.max_iterations)  # one cap over every plan, scale and kick
     end = start + time_limit
     runs: list[MultiScale] = []
-    share = FIRST_ROUND_SHARE * first_share * time_limit / len(plans)
+    first_round = FIRST_ROUND_SHARE * first_share * time_limit
+    share = first_round / len(plans)
     # a descent's setup (checks, basis, a rollout) cannot stop: one starts only if the
     # slowest so far (before any, the last such setup in this process) would end in time
     setup_s = setup_estimate(scenario, params.knot_times[0])
+    turns = len(plans)
     for i, j in enumerate(order):
         if time.perf_counter() + max([r.descent.setup_s for r in runs], default=setup_s) >= end:
+            break
+        if i == 1:  # the best plan's setup and iterations measured: how many turns fit
+            turns = first_round_turns(runs[0], first_round, len(plans))
+            share = first_round / turns
+        if i >= turns:
             break
         deadline = min(end, start + share * (i + 1))
         run = MultiScale(

@@ -89,3 +89,19 @@ def test_no_descent_starts_when_its_setup_cannot_end_in_time(thesis, counted):
     apart = dataclasses.replace(sc, min_separation=400.0)  # the lines are 300 m apart
     with pytest.raises(TrajectoryError, match="refine needs a valid plan"):
         refine_many([traj], apart, 0.005, FINE)
+
+
+def test_first_round_turns_only_for_plans_the_round_buys_a_few_iterations():
+    # least = setup + TURN_ITERATIONS × iteration: 0.1 + 3 × 0.05 = 0.25 s a turn
+    from types import SimpleNamespace
+
+    from planner.refine import TURN_ITERATIONS, first_round_turns
+
+    assert TURN_ITERATIONS == 3
+    best = SimpleNamespace(descent=SimpleNamespace(setup_s=0.1, step_s=0.05))
+    assert first_round_turns(best, 0.4, 3) == 1  # a short budget: the best plan only
+    assert first_round_turns(best, 0.6, 3) == 2
+    assert first_round_turns(best, 5.0, 3) == 3  # never more than the plans
+    assert first_round_turns(best, 0.01, 3) == 1  # never fewer than one
+    unmeasured = SimpleNamespace(descent=SimpleNamespace(setup_s=0.0, step_s=0.0))
+    assert first_round_turns(unmeasured, 0.4, 3) == 3
