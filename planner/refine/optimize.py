@@ -61,6 +61,10 @@ DEFAULT_SHAPING = Shaping(clearance=50.0, weight=1.0, anneal=(1.0, 1.0, 0.5, 0.2
 #: measured seconds per plan, so a gradient of many coefficients stops at its deadline
 #: (the thesis preset's 116 differences at the default knots are two calls).
 GRADIENT_CHUNK = 64
+#: Share of the time left a gradient's chunk is sized to fill: the seconds per plan of a
+#: loaded machine vary by tens of per cent from one call to the next, and a chunk that
+#: cannot stop part-way must still end by the deadline.
+CHUNK_FILL = 0.8
 #: Most perturbed plans per call when they are rolled out from a later step (sorted by
 #: it, each call starts at the earliest of its plans: smaller calls start later).
 CONTINUED_CHUNK = 32
@@ -387,6 +391,9 @@ class Descent:
         #: Seconds per plan of a gradient's rollouts (measured on the last chunk; this
         #: first, one plan alone, over-estimates a batch's share): sizes the chunks.
         self.plan_s = max(time.perf_counter() - t, 1e-9)
+        #: Seconds of a line search, which cannot stop part-way (updated as it runs; first
+        #: its plans at the seconds of this one, an over-estimate).
+        self.search_s = self.plan_s * len(LADDER)
         self.f = float(merit[0])
         self._offer(motion, exact, self.objective.feasible(motion), 0)
         #: Seconds this descent took to set up before its first gradient (checks, basis,
@@ -487,12 +494,14 @@ class Descent:
         """Perturbed plans to roll out next, of ``left``: as many as fit before the deadline.
 
         At most ``most``; by the last measured seconds per whole plan
-        (:attr:`plan_s`) times ``share``, the fraction of each plan rolled out, none
-        once the deadline is too near for one (0).
+        (:attr:`plan_s`) times ``share``, the fraction of each plan rolled out, as
+        many as fill :data:`CHUNK_FILL` of the time left, none once the deadline is
+        too near for one (0).
         """
         n = min(most, left)
         if np.isfinite(self.deadline):
-            n = min(n, int((self.deadline - time.perf_counter()) / (self.plan_s * share)))
+            fits = CHUNK_FILL * (self.deadline - time.perf_counter()) / (self.plan_s * share)
+            n = min(n, int(fits))
         return max(n, 0)
 
     def _direction(self) -> np.ndarray:
@@ -533,6 +542,8 @@ class Descent:
             self.g = self._gradient(self.c, self.f)
             if self.g is None:
                 return False  # out of time again (not converged)
+        if time.perf_counter() + self.search_s >= self.deadline:
+            return False  # no time for a line search (not converged)
         d = self._direction()
         if float(d @ self.g) >= 0:
             self.s_list.clear(), self.y_list.clear()
@@ -541,6 +552,8 @@ class Descent:
             return True
         if self.s_list:  # retry along the steepest direction with a fresh memory
             self.s_list.clear(), self.y_list.clear()
+            if time.perf_counter() + self.search_s >= self.deadline:
+                return False  # out of time: the next step tries it (not converged)
             if self._line_search(-self.g):
                 return True
         self.done = True
@@ -552,6 +565,7 @@ class Descent:
             return False
         # Quasi-Newton steps try α = 1; steepest steps scale to the last accepted change.
         base = 1.0 if self.s_list else self.alpha / norm
+        t = time.perf_counter()
         trial = self.c[None] + (base * LADDER)[:, None] * d[None]
         motion = self.space.motion(trial)
         M, exact = self.objective.merit(motion)
@@ -559,12 +573,14 @@ class Descent:
         self.result.rollouts += len(trial)
         ok = (feasible | self.outside) & (M < self.f)  # a repair may pass through obstacles
         if not ok.any():
+            self.search_s = max(0.5 * self.search_s, time.perf_counter() - t)
             return False
         j = int(np.argmin(np.where(ok, M, np.inf)))
         for i in np.argsort(np.where(feasible, exact, np.inf))[:1]:
             self._offer(motion, exact, feasible, int(i))
         c_new, f_new = trial[j], float(M[j])
         self.outside = self.outside and not bool(feasible[j])
+        self.search_s = max(0.5 * self.search_s, time.perf_counter() - t)
         g_new = self._gradient(c_new, f_new)
         if g_new is None:  # out of time: the step is taken, its gradient owed (step())
             self.s_list.clear(), self.y_list.clear()

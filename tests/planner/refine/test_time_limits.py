@@ -67,11 +67,14 @@ def test_refine_ends_within_its_limit_when_a_gradient_does_not_fit(thesis, count
 
 def test_a_gradient_takes_only_the_chunks_that_fit_before_its_deadline(thesis, counted):
     sc, traj = thesis
-    d = Descent(traj, sc, FINE, 0.5, deadline=time.perf_counter() + 0.3)
+    deadline = time.perf_counter() + 0.3
+    d = Descent(traj, sc, FINE, 0.5, deadline=deadline)
     assert d.g is None and d.result.iterations == 0  # owed: 11 s of differences
-    # the plan itself (measures the seconds per plan), the plan's covariance history (not
-    # on this clock), then 29 differences from the start in 0.29 s
-    assert d.result.rollouts == 1 + 1 + 29
+    # the plan itself (0.01 s: measures the seconds per plan), the plan's covariance
+    # history (not on this clock), then the differences that fit in the 0.29 s left
+    # (chunks filling 80 % of the time left; the later ones start later, cheaper)
+    assert time.perf_counter() <= deadline
+    assert 1 + 1 + 20 <= d.result.rollouts <= 1 + 1 + 29
     late = Descent(traj, sc, FINE, 0.5, deadline=time.perf_counter())
     assert late.result.rollouts == 1  # a deadline already past: no difference at all
 
@@ -105,3 +108,25 @@ def test_first_round_turns_only_for_plans_the_round_buys_a_few_iterations():
     assert first_round_turns(best, 0.01, 3) == 1  # never fewer than one
     unmeasured = SimpleNamespace(descent=SimpleNamespace(setup_s=0.0, step_s=0.0))
     assert first_round_turns(unmeasured, 0.4, 3) == 3
+
+
+@pytest.mark.parametrize("limit", [0.5, 1.0, 1.5])
+def test_no_line_search_starts_that_cannot_end_by_the_deadline(
+    thesis, fake_clock, monkeypatch, limit
+):
+    # A slow machine: 0.05 s a plan, so a line search (8 plans) is 0.4 s, four times the
+    # allowance, and cannot stop part-way; a step starts one only if the last one's
+    # measured time fits before the deadline.
+    merit = Objective.merit
+
+    def slow(self, motion, *rest):
+        share = motion.controls.shape[1] / self.horizon_steps
+        fake_clock.advance(0.05 * len(motion.states) * min(share, 1.0))
+        return merit(self, motion, *rest)
+
+    monkeypatch.setattr(Objective, "merit", slow)
+    sc, traj = thesis
+    t0 = time.perf_counter()
+    out = refine(traj, sc, limit)
+    assert time.perf_counter() - t0 <= limit + allowance(limit)
+    assert plan_cost(out, sc) <= plan_cost(traj, sc)
