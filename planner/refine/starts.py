@@ -42,8 +42,7 @@ shortest detour (``a → corner`` clear of it), and each new leg is checked in t
 (:data:`DETOUR_DEPTH` levels).  The corner is one more waypoint, switched past by
 its along-track coordinate like the others.  On ``obstacles.toml`` 60 of the 80
 grid shapes are then valid plans (1 without), the grid's best 10.18 m (11.59 m),
-five rounds of the pattern search 9.42 m (eight with the steps halved only after a
-failed round: 9.36 m).  Without obstacles nothing changes.
+the pattern search's 9.36 m (10.77 m).  Without obstacles nothing changes.
 """
 
 from __future__ import annotations
@@ -67,17 +66,15 @@ from planner.refine.shaping import Shaper, Shaping
 NAME = "spread-pass"
 #: Time constant ``τ`` of the pursuit steering [s].
 PURSUIT_TIME = 1.0
-#: Rounds of the pattern search after the grid (each rolls out up to 80 shapes); the
-#: steps halve after every round, not only after one that does not improve: a round at
-#: the step of the last success almost always failed (the grid's best moved to the best
-#: neighbour already), so the same costs come in half the rounds (measured, rounds 1-4:
-#: thesis 9.93, 9.77, 9.71, 9.68 m against 9.93, 9.93, 9.77, 9.77 m; team_beacon 2.93 m
-#: after 4 rounds against 7; obstacles.toml 9.45 m after 4 against 9.37 m, the one
-#: scenario whose valleys took two successes at one step).  Five rounds take the steps
-#: to 1/32 of the first (the spread's to 1.6 m on the thesis leg): finer moves, and the
-#: seconds later rounds took (0.2-0.5 s each for 2-3 vehicles on a loaded machine, for
-#: 0.1-0.3 % each), are the refiner's.
-PATTERN_ROUNDS = 5
+#: Rounds of the pattern search after the grid (each rolls out up to 80 shapes).
+PATTERN_ROUNDS = 8
+#: Failed rounds (each halves the steps) after which the pattern search stops, its
+#: steps then an eighth of the first: later rounds took 0.2-0.5 s each (2-3 vehicles, a
+#: loaded machine) for 0.1-0.3 % each, which the refiner gains faster.  (Halving after
+#: every round instead reached the thesis and team costs in half the rounds but on
+#: obstacles.toml 9.42 m against 9.36 m, and the pipeline's 10 s plans there 9.33-9.35 m
+#: against 9.29 m: its valleys take two successes at one step.)
+PATTERN_HALVINGS = 3
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
 #: Distance [m] from an obstacle of the corners a leg is routed by when it crosses one
@@ -349,15 +346,17 @@ def pass_plans(
     if not np.isfinite(costs).any():
         return [], repairs
     step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
+    halved = 0
     for _ in range(rounds):
-        if time.perf_counter() >= deadline:
+        if time.perf_counter() >= deadline or halved == PATTERN_HALVINGS:
             break
         best = shapes[int(np.argmin(costs))]
         trial = _pattern_round(best, step)
         m, c = _rate(scenario, trial, objective)
         if c.min() < costs.min():
             shapes, motion, costs = shapes + trial, _join(motion, m), np.concatenate([costs, c])
-        step = step / 2  # after every round (PATTERN_ROUNDS)
+        else:
+            step, halved = step / 2, halved + 1
     out: list[Trajectory] = []
     for j in np.argsort(costs, kind="stable"):
         if len(out) == count or not np.isfinite(costs[j]):
