@@ -48,8 +48,7 @@ FIRST_PLAN_SHARE = 0.7
 #: after which their pattern search takes no new round [fraction].
 PASS_STARTS = 3
 PASS_SHARE = 0.1
-#: Most pattern-search rounds of the pass starts (the steps halve on each failed round;
-#: the search stops after :data:`~planner.refine.starts.PATTERN_HALVINGS` of them).
+#: Most pattern-search rounds of the pass starts (the steps halve on each failed round).
 PASS_ROUNDS = 40
 #: Families tried as starts, in order.
 FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")

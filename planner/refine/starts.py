@@ -68,13 +68,6 @@ NAME = "spread-pass"
 PURSUIT_TIME = 1.0
 #: Rounds of the pattern search after the grid (each rolls out up to 80 shapes).
 PATTERN_ROUNDS = 8
-#: Failed rounds (each halves the steps) after which the pattern search stops, its
-#: steps then an eighth of the first: later rounds took 0.2-0.5 s each (2-3 vehicles, a
-#: loaded machine) for 0.1-0.3 % each, which the refiner gains faster.  (Halving after
-#: every round instead reached the thesis and team costs in half the rounds but on
-#: obstacles.toml 9.42 m against 9.36 m, and the pipeline's 10 s plans there 9.33-9.35 m
-#: against 9.29 m: its valleys take two successes at one step.)
-PATTERN_HALVINGS = 3
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
 #: Distance [m] from an obstacle of the corners a leg is routed by when it crosses one
@@ -346,9 +339,8 @@ def pass_plans(
     if not np.isfinite(costs).any():
         return [], repairs
     step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
-    halved = 0
     for _ in range(rounds):
-        if time.perf_counter() >= deadline or halved == PATTERN_HALVINGS:
+        if time.perf_counter() >= deadline:
             break
         best = shapes[int(np.argmin(costs))]
         trial = _pattern_round(best, step)
@@ -356,7 +348,7 @@ def pass_plans(
         if c.min() < costs.min():
             shapes, motion, costs = shapes + trial, _join(motion, m), np.concatenate([costs, c])
         else:
-            step, halved = step / 2, halved + 1
+            step = step / 2
     out: list[Trajectory] = []
     for j in np.argsort(costs, kind="stable"):
         if len(out) == count or not np.isfinite(costs[j]):
