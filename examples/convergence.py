@@ -16,13 +16,16 @@ first seed only; refined, the kicks depend on the seed, so every seed runs.
 ``--reference FILE`` is a ``trajectory.json`` of the scenario, typically trajopt's
 long run (``python plan.py --planner trajopt --time-limit 300 --out DIR``): its
 cost J_ref is drawn as a horizontal line and every cell gets its gap
-``100 (J_median − J_ref) / J_ref`` [%].
+``100 (J_median − J_ref) / J_ref`` [%].  ``--reference-cost M`` gives J_ref
+without a plan, e.g. the best plan known of ``examples/targets.py`` (9.23 m for
+the thesis preset, found by an exact-derivative optimiser; not shipped).
 
 Usage::
 
     python examples/convergence.py [--planners rrt rrt-iterative rrt-cost]
         [--budgets 0.5 1 2 5 10 20 60] [--seeds 1 2 3] [--scenario thesis]
-        [--reference DIR/trajectory.json] [--out out/convergence] [--quick] [--quiet]
+        [--reference DIR/trajectory.json | --reference-cost M] [--out out/convergence]
+        [--quick] [--quiet]
 
 With the defaults it takes about 30 minutes (every call uses its whole budget);
 ``--quick`` is a smoke run (budgets 0.5 1, the first seed).
@@ -84,9 +87,15 @@ def build_parser() -> OneLineParser:
     p.add_argument(
         "--scenario", default="thesis", help=f"TOML file or preset ({', '.join(PRESETS)})"
     )
-    p.add_argument(
+    refs = p.add_mutually_exclusive_group()
+    refs.add_argument(
         "--reference", type=Path, default=None, metavar="FILE",
         help="trajectory.json of the reference plan (e.g. trajopt's): line and gaps [%%]",
+    )  # fmt: skip
+    refs.add_argument(
+        "--reference-cost", type=positive_float, default=None, metavar="M",
+        help="the reference's predicted error [m] without its plan (e.g. the best plan "
+        "known, 9.23 for the thesis preset): line and gaps [%%]",
     )  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/convergence"), help="output directory")
     p.add_argument("--quick", action="store_true", help="smoke run: budgets 0.5 1, one seed")
@@ -203,8 +212,9 @@ def cell_text(cell: dict | None) -> str:
 def markdown(summary: list[dict], args, scenario: Scenario, reference: float | None) -> str:
     """The table: rows planner ± refine, columns budgets, cells :func:`cell_text`."""
     by = {(c["planner"], c["refine"], c["budget_s"]): c for c in summary}
+    source = args.reference if args.reference is not None else "--reference-cost"
     ref = (
-        f"; gap to the reference ({reference:.2f} m, {args.reference}) in %"
+        f"; gap to the reference ({reference:.2f} m, {source}) in %"
         if reference is not None else ""
     )  # fmt: skip
     lines = [
@@ -275,7 +285,7 @@ def run(args) -> int:
     scenario = planner.load_scenario(args.scenario)
     registry.check_tables(scenario)
     ref_traj = None if args.reference is None else load_reference(args.reference, scenario)
-    reference = None if ref_traj is None else plan_cost(ref_traj, scenario)
+    reference = args.reference_cost if ref_traj is None else plan_cost(ref_traj, scenario)
     with OutputSet.open(args.out) as out:  # checked and locked before any work
         prepare()  # compiles the rollout kernel before any clock starts
         rows = run_all(scenario, jobs(args.planners, args.budgets, args.seeds), args.quiet)
@@ -287,8 +297,9 @@ def run(args) -> int:
             "budgets_s": args.budgets,
             "seeds": args.seeds,
             "cost": "planner.refine.plan_cost (reduce='mean') [m]",
-            "reference": None if ref_traj is None else {
-                "file": str(args.reference), "planner": ref_traj.planner,
+            "reference": None if reference is None else {
+                "file": None if ref_traj is None else str(args.reference),
+                "planner": None if ref_traj is None else ref_traj.planner,
                 "predicted_error_m": reference,
             },
             "rows": rows,

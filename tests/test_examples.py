@@ -58,3 +58,24 @@ def test_filter_sweep_refuses_a_bad_option_in_one_line(argv, says, capsys, monke
     assert _load(path).main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--reference", "x.json", "--reference-cost", "9.23"], "not allowed with argument"),
+        (["--reference-cost", "0"], "--reference-cost"),
+    ],
+)
+def test_convergence_refuses_two_references_or_a_bad_cost_in_one_line(
+    argv, says, capsys, monkeypatch
+):
+    path = EXAMPLES / "convergence.py"
+    monkeypatch.setattr(sys, "argv", [str(path)])
+    try:
+        code = _load(path).main(argv)
+    except SystemExit as done:  # argparse's exit
+        code = done.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error:" in err[0] and says in err[0], err
