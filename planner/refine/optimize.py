@@ -7,9 +7,10 @@ One iteration, with ``c`` the coefficients of :mod:`planner.refine.controls` and
 
        ∂M/∂c_i ≈ (M(c + h e_i) − M(c − h e_i)) / 2h,
 
-   all ``2p`` perturbed plans rolled out in one call of the compiled batch
+   the ``2p`` perturbed plans rolled out in batches of the compiled batch
    rollout (:func:`estimation.batch_rollout.arrival_variance`), on the scenario's
-   own clock: about 30 ms for the thesis preset (p = 58, 1400 steps, 2 cores).
+   own clock, each from the first step its bump changes (the plans share the
+   iterate's states and covariance up to there: :meth:`Descent._shared`).
    Differences need no second model of the filter (no hand-written adjoint, no
    autodiff copy of the rollout): whatever the sensors, beacons, gating or team
    size, the gradient is of the one cost the planners use.
