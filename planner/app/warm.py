@@ -37,14 +37,20 @@ from pathlib import Path
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
 #: process on its own core: the test suite's parallel compile on a fresh clone of
 #: main, nearly idle 2-core machine, empty kernel and numba caches (``.ci/run``,
-#: 2026-12-23, commit c70d4f2).  The basis of the estimate shown; a filter not in
-#: the table (a plug-in) is estimated as the slowest one.
+#: 2026-12-23, commit c70d4f2).  Used for the filters' relative costs; a filter not
+#: in the table (a plug-in) is estimated as the slowest one.
 COLD_COMPILE_S = {
     "ekf": {"monte-carlo": 164.0, "rollouts": 161.0},
     "ukf": {"monte-carlo": 126.0, "rollouts": 101.0},
     "inekf": {"monte-carlo": 214.0, "rollouts": 158.0},
     "inekf-iter": {"monte-carlo": 298.0, "rollouts": 207.0},
 }
+#: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels: a fresh clone
+#: and venv, empty caches, idle 2-core machine, ``coopnav plan`` took 98 s of wall
+#: time (178 s of CPU), of which about 8 s planning, Monte Carlo and figures
+#: (2026-12-24, commit 63abe9a).  The estimate's scale: the suite's compile ran
+#: slower than this, so the other filters are scaled from it by their relative cost.
+PLAN_COMPILE_EKF_S = 90.0
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
@@ -174,14 +180,17 @@ def compile_kernels(
 def estimate_s(filter_name: str = "ekf") -> float:
     """Expected wall time [s] of ``plan.py``'s cold compile for ``filter_name`` here.
 
-    Its jobs (:data:`COLD_COMPILE_S`) run side by side, one per core, so on two or
+    :data:`PLAN_COMPILE_EKF_S` scaled by the filter's cost relative to the EKF's
+    (:data:`COLD_COMPILE_S`): its jobs run side by side, one per core, so on two or
     more cores the slowest job sets the time; on one core they add up.
     """
     table = COLD_COMPILE_S.get(
         filter_name, max(COLD_COMPILE_S.values(), key=lambda jobs: max(jobs.values()))
     )
     seconds = [table[job] for job in PLAN_JOBS]
-    return max(seconds) if (os.cpu_count() or 1) >= len(seconds) else sum(seconds)
+    cost = max(seconds) if (os.cpu_count() or 1) >= len(seconds) else sum(seconds)
+    ekf = max(COLD_COMPILE_S["ekf"][job] for job in PLAN_JOBS)
+    return PLAN_COMPILE_EKF_S * cost / ekf
 
 
 def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
