@@ -252,15 +252,13 @@ def refine_many(
     if not trajectories:
         raise ValueError("expected at least one trajectory to refine")
     for plan in (*trajectories, *broken):
-        if not isinstance(plan, Trajectory):
+        if plan is None:
             raise TypeError(
-                f"expected Trajectory plans to refine, got {type(plan).__name__}"
-                + (
-                    " (no plan: planner.solution_trajectory gives None without a solution)"
-                    if plan is None
-                    else ""
-                )  # fmt: skip
+                "expected Trajectory plans to refine, got None (no plan: "
+                "planner.solution_trajectory gives None without a solution)"
             )
+        if not isinstance(plan, Trajectory):
+            raise TypeError(f"expected Trajectory plans to refine, got {type(plan).__name__}")
     broken = [t for t in broken if only_obstacles(t, scenario)]  # the rest cannot be repaired
     params = params or RefineParams()
     check_knot_times(params.knot_times, scenario.dt)

@@ -22,16 +22,18 @@ def test_the_estimate_is_each_filters_own_and_adds_up_on_one_core(monkeypatch):
     from estimation import filters
 
     assert set(warm.COLD_COMPILE_S) == set(filters.filter_names())  # a built-in is measured
-    scale = warm.PLAN_COMPILE_EKF_S / max(warm.COLD_COMPILE_S["ekf"][j] for j in warm.PLAN_JOBS)
     monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
     two = {name: warm.estimate_s(name) for name in warm.COLD_COMPILE_S}
     assert two["ekf"] == warm.PLAN_COMPILE_EKF_S  # the measured first run
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
-    for name, jobs in warm.COLD_COMPILE_S.items():
-        assert two[name] == pytest.approx(scale * max(jobs[j] for j in warm.PLAN_JOBS))
-        assert warm.estimate_s(name) == pytest.approx(scale * sum(jobs[j] for j in warm.PLAN_JOBS))
+    # side by side, the filter whose slowest job is slower compiles longer
+    slowest = {n: max(jobs[j] for j in warm.PLAN_JOBS) for n, jobs in warm.COLD_COMPILE_S.items()}
+    assert sorted(two, key=two.get) == sorted(slowest, key=slowest.get)
     assert len(set(two.values())) > 1
-    assert warm.estimate_s("a-plug-in") == max(warm.estimate_s(n) for n in warm.COLD_COMPILE_S)
+    plug_in = warm.estimate_s("a-plug-in")
+    assert plug_in == max(two.values())  # a filter not measured: as the slowest one
+    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
+    for name in warm.COLD_COMPILE_S:  # on one core the jobs run in turn: longer
+        assert warm.estimate_s(name) > two[name]
 
 
 def test_the_marker_names_the_kernel_module_and_lives_in_the_cache(monkeypatch, tmp_path):

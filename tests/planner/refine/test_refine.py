@@ -347,7 +347,7 @@ def test_no_plan_is_refused_in_one_line_naming_it():
     # planner.solution_trajectory gives None without a solution (the README's
     # library example, a search that ran out of time): it was an AttributeError
     sc, traj = thesis()
-    with pytest.raises(TypeError, match="got NoneType .no plan: planner.solution_trajectory"):
+    with pytest.raises(TypeError, match=r"got None \(no plan: planner.solution_trajectory"):
         refine(None, sc, 5.0)
     with pytest.raises(TypeError, match="expected Trajectory plans to refine, got ndarray$"):
         refine_many([traj, traj.states], sc, 5.0)
