@@ -31,7 +31,7 @@ from types import ModuleType
 
 import numpy as np
 
-from estimation import filters, models, sensors
+from estimation import filters, jit, models, sensors
 
 #: Largest number of state entries one vehicle's position may have (2-D or 3-D).
 MAX_POSITION = 3
@@ -64,10 +64,12 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
         "",
         "import numba",
         "",
-        "from estimation.models import wrap_angle",
+        "from estimation import models",
+        "from estimation.jit import twin",
         "",
+        "wrap_angle = twin(models.wrap_angle)",
     ]
-    files: list[str] = [inspect.getfile(models.wrap_angle)]
+    files: list[str] = [inspect.getfile(models.wrap_angle), inspect.getfile(jit)]
     aliases: dict[tuple[str, str], str] = {}
 
     def alias(fn: object) -> str:
@@ -77,8 +79,9 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
             mod, qual = key
             obj, owner = mod, qual.split(".")
             lines.append(
-                f"{aliases[key]} = importlib.import_module({obj!r})"
+                f"{aliases[key]} = twin(importlib.import_module({obj!r})"
                 + "".join(f".{p}" for p in owner)
+                + ")"
             )
             files.append(inspect.getfile(getattr(fn, "py_func", fn)))  # njit: its function
         return aliases[key]

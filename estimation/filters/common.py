@@ -8,10 +8,10 @@ The kernels hand a filter the generated dispatch functions (``model_step``,
 
 from __future__ import annotations
 
-from numba.extending import register_jitable
+from estimation.jit import inline
 
 
-@register_jitable(inline="always")
+@inline
 def team_step(model_step, x, um, dt, vmod, soff, coff) -> None:
     """In place: every vehicle's Euler step ``x ← f(x, ũ)`` (its model's ``step``)."""
     for i in range(vmod.shape[0]):

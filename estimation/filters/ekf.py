@@ -30,10 +30,11 @@ import numpy as np
 from numba.extending import register_jitable
 
 from estimation.filters.common import team_step
+from estimation.jit import inline
 from estimation.models import wrap_angle
 
 
-@register_jitable(inline="always")
+@inline
 def predict_rows(P, fv, fe, nfe, i: int) -> None:
     """In place, vehicle ``i``'s rows: ``P ← Φ_i P`` (eq. 3.17, first half).
 
@@ -51,7 +52,7 @@ def predict_rows(P, fv, fe, nfe, i: int) -> None:
             P[r, j] += f * P[c, j]
 
 
-@register_jitable(inline="always")
+@inline
 def predict_columns(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
     """In place, vehicle ``i``'s columns and noise: ``P ← P Φ_iᵀ + B_i diag(q) B_iᵀ``.
 
@@ -74,7 +75,7 @@ def predict_columns(P, fv, gv, fe, nfe, gp, ngp, i: int, q) -> None:
         P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
 
 
-@register_jitable(inline="always")
+@inline
 def solve_gain(t: int, n: int, S, B, K) -> None:
     """``K = B S⁻¹`` on ``t`` rows, ``S`` (t × t, positive definite) by its Cholesky factor.
 
@@ -113,7 +114,7 @@ def solve_gain(t: int, n: int, S, B, K) -> None:
             K[u, a] /= d
 
 
-@register_jitable(inline="always")
+@inline
 def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
     """``B = P Hᵀ``, ``S = H P Hᵀ + R`` and ``K = B S⁻¹`` on the ``t`` rows taken.
 
@@ -143,7 +144,7 @@ def gain(P, t: int, sel, cols, ncols, hval, R, B, S, SR, K) -> None:
     solve_gain(t, n, S, B, K)
 
 
-@register_jitable(inline="always")
+@inline
 def correct(x, t: int, sel, K, y) -> None:
     """``x⁺ = x⁻ + K y`` on the ``t`` rows taken (``y`` the innovations, angle rows wrapped)."""
     for u in range(t):
@@ -152,7 +153,7 @@ def correct(x, t: int, sel, K, y) -> None:
             x[a] += K[u, a] * yj
 
 
-@register_jitable(inline="always")
+@inline
 def joseph(P, t: int, K, B, D, SR) -> None:
     """In place: ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` on the ``t`` rows taken.
 
@@ -181,7 +182,7 @@ def joseph(P, t: int, K, B, D, SR) -> None:
             P[b, a] = P[a, b]
 
 
-@register_jitable(inline="always")
+@inline
 def row_variance(P, u: int, j: int, cols, ncols, hval) -> float:
     """``h_u P h_uᵀ`` on the row's columns."""
     acc = 0.0
@@ -191,7 +192,7 @@ def row_variance(P, u: int, j: int, cols, ncols, hval) -> float:
     return acc
 
 
-@register_jitable(inline="always")
+@inline
 def row_scale(P, u: int, j: int, cols, ncols, hval) -> float:
     """``|h_u| |P| |h_u|ᵀ`` on the row's columns: the round-off scale of :func:`row_variance`."""
     acc = 0.0
@@ -220,7 +221,7 @@ def eigen_floor(P, rtol: float) -> None:
             P[b, a] = acc
 
 
-@register_jitable(inline="always")
+@inline
 def symmetrize(P) -> None:
     """In place: ``P ← (P + Pᵀ) / 2`` against round-off asymmetry."""
     n = P.shape[0]
@@ -231,19 +232,19 @@ def symmetrize(P) -> None:
             P[b, a] = v
 
 
-@register_jitable(inline="always")
+@inline
 def begin(P, x, ppos, hidx) -> None:
     """The initial covariance, given in state coordinates, is already the EKF's (nothing to do)."""
     return
 
 
-@register_jitable(inline="always")
+@inline
 def export(P, x, Pw, ppos, hidx):
     """The covariance in state coordinates ``x̂ − x``: the EKF's own ``P`` (no copy)."""
     return P
 
 
-@register_jitable(inline="always")
+@inline
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -270,7 +271,7 @@ def predict(
         team_step(model_step, x, um, dt, vmod, soff, coff)
 
 
-@register_jitable(inline="always")
+@inline
 def innovations(
     row_value, row_gradient, x, mean, t, sel, z, kinds, idx, par, wrap, hval, y
 ) -> None:
@@ -289,7 +290,7 @@ def innovations(
         row_gradient(kinds[j], x, idx, par, j, hval, u)
 
 
-@register_jitable(inline="always")
+@inline
 def joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, scale, psd_rtol):
     """Gain, correction ``x⁺ = x⁻ + K y`` (with ``mean``), Joseph form, PSD floor.
 
@@ -309,7 +310,7 @@ def joseph_update(P, x, mean, t, sel, cols, ncols, hval, R, y, B, S, SR, K, D, s
             break
 
 
-@register_jitable(inline="always")
+@inline
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

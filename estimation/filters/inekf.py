@@ -51,18 +51,18 @@ A⁻¹ P_s⁺ A⁻ᵀ`` — the same numbers as the Joseph form with ``H_ξ``, s
 from __future__ import annotations
 
 import numpy as np
-from numba.extending import register_jitable
 
 from estimation import layout
 from estimation.filters import ekf
 from estimation.filters.ekf import symmetrize  # noqa: F401
+from estimation.jit import inline
 from estimation.models import _Entries, wrap_angle
 
 #: Below this |φ| [rad] ``V(φ)`` is taken by its series (``1 − φ²/6``, ``φ/2 − φ³/24``).
 SMALL_ANGLE = 1e-4
 
 
-@register_jitable(inline="always")
+@inline
 def frame(P, x, ppos, hidx, sign: float, n: int) -> None:
     """In place: ``P ← A P Aᵀ`` (``sign = 1``) or ``A⁻¹ P A⁻ᵀ`` (``sign = −1``) at the poses ``x``.
 
@@ -85,7 +85,7 @@ def frame(P, x, ppos, hidx, sign: float, n: int) -> None:
             P[j, py] += ay * P[j, h]
 
 
-@register_jitable(inline="always")
+@inline
 def retract(x, d, ppos, hidx) -> None:
     """In place: ``X̂ ← exp(A⁻¹ d) X̂`` per vehicle, ``d`` a correction in state coordinates."""
     for i in range(hidx.shape[0]):
@@ -98,7 +98,7 @@ def retract(x, d, ppos, hidx) -> None:
         exp_left(x, px, py, h, rx, ry, phi)
 
 
-@register_jitable(inline="always")
+@inline
 def exp_left(x, px: int, py: int, h: int, rx: float, ry: float, phi: float) -> None:
     """In place, one pose: ``X̂ ← exp(ξ) X̂`` with ``ξ = (ρx, ρy, φ)`` [m, m, rad].
 
@@ -119,13 +119,13 @@ def exp_left(x, px: int, py: int, h: int, rx: float, ry: float, phi: float) -> N
     x[h] = x[h] + phi
 
 
-@register_jitable(inline="always")
+@inline
 def begin(P, x, ppos, hidx) -> None:
     """In place: ``P ← A(x)⁻¹ P A(x)⁻ᵀ``, a state-coordinate covariance into ``ξ``."""
     frame(P, x, ppos, hidx, -1.0, P.shape[0])
 
 
-@register_jitable(inline="always")
+@inline
 def export(P, x, Pw, ppos, hidx):
     """``A(x) P A(x)ᵀ`` into ``Pw``: the covariance in state coordinates (first order)."""
     n = P.shape[0]
@@ -136,7 +136,7 @@ def export(P, x, Pw, ppos, hidx):
     return Pw
 
 
-@register_jitable(inline="always")
+@inline
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -158,7 +158,7 @@ def predict(
             x[a] = xv[a]
 
 
-@register_jitable(inline="always")
+@inline
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

@@ -40,10 +40,9 @@ numpy, ``exp`` by scipy's ``expm``), run by run at 1e-9.
 
 from __future__ import annotations
 
-from numba.extending import register_jitable
-
 from estimation.filters import ekf, inekf
 from estimation.filters.inekf import begin, export, predict, symmetrize  # noqa: F401
+from estimation.jit import inline
 
 #: Gauss–Newton iterations per update (``fpar[0]``).  On the thesis preset at
 #: σθ₀ = 0.1 and 0.3 rad the second already gives the final error and ANEES of
@@ -52,7 +51,7 @@ ITERATIONS = 2
 PARAMS = (float(ITERATIONS),)
 
 
-@register_jitable(inline="always")
+@inline
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

@@ -49,10 +49,10 @@ points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from estimation.filters.ekf import begin, export, solve_gain, symmetrize  # noqa: F401
+from estimation.jit import inline
 from estimation.models import wrap_angle
 
 #: ``(α, β, κ)`` of the scaled sigma points (filterpy's ``MerweScaledSigmaPoints``).
@@ -62,7 +62,7 @@ PARAMS = (1.0, 2.0, 0.0)
 PIVOT_RTOL = 1e-10
 
 
-@numba.njit(inline="always")
+@inline
 def weights(n: int, fpar):
     """``(λ, W^m_0, W^c_0, W_i)`` of the scaled sigma points for ``n`` states."""
     alpha, beta, kappa = fpar[0], fpar[1], fpar[2]
@@ -71,7 +71,7 @@ def weights(n: int, fpar):
     return lam, wm0, wm0 + 1.0 - alpha * alpha + beta, 0.5 / (n + lam)
 
 
-@numba.njit(inline="always")
+@inline
 def cholesky_semidefinite(P, c: float, L) -> None:
     """``L Lᵀ = c P``, ``L`` lower; a pivot ≤ :data:`PIVOT_RTOL` of its diagonal: a zero column."""
     n = P.shape[0]
@@ -94,7 +94,7 @@ def cholesky_semidefinite(P, c: float, L) -> None:
             L[i, j] = s / d
 
 
-@numba.njit(inline="always")
+@inline
 def sigma_points(P, x, sig, L, fpar) -> None:
     """``sig[s, :n]``: the 2n+1 sigma points of ``(x, P)`` (``L`` scratch, n × n)."""
     n = x.shape[0]
@@ -108,13 +108,13 @@ def sigma_points(P, x, sig, L, fpar) -> None:
             sig[1 + n + j, a] = x[a] - L[a, j]
 
 
-@numba.njit(inline="always")
+@inline
 def angle_difference(d: float) -> float:
     """``d`` wrapped to [−π, π), left bit for bit as it is when already inside."""
     return wrap_angle(d) if (d < -np.pi or d >= np.pi) else d
 
 
-@numba.njit(inline="always")
+@inline
 def weighted_mean(sig, col: int, angle: bool, n: int, wm0: float, wi: float) -> float:
     """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``.
 
@@ -136,7 +136,7 @@ def weighted_mean(sig, col: int, angle: bool, n: int, wm0: float, wi: float) -> 
     return acc
 
 
-@numba.njit(inline="always")
+@inline
 def predict(
     model_step, model_jacobian, P, x, mean, um, q, dt, vmod, soff, coff, fe, nfe, gp, ngp,
     ppos, hidx, amask, fv1, gv1, fv, gv, sig, xv, Pw, fpar,
@@ -193,7 +193,7 @@ def predict(
             x[a] = xv[a]
 
 
-@numba.njit(inline="always")
+@inline
 def update(
     row_value, row_gradient, P, x, mean, t, sel, z, kinds, idx, par, cols, ncols, wrap, R,
     hval, y, B, S, SR, K, D, scale, sig, xv, Pw, ppos, hidx, psd_rtol, fpar,

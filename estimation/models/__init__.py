@@ -27,10 +27,11 @@ from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
-from numba.extending import register_jitable
+
+from estimation.jit import inline
 
 
-@register_jitable(inline="always")
+@inline
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Wrap angles to [-π, π) [rad]; arrays or scalars (the numba kernel compiles it too)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi

@@ -29,15 +29,15 @@ these formulas.
 from __future__ import annotations
 
 import numpy as np
-from numba.extending import register_jitable
 
+from estimation.jit import inline
 from estimation.models import VehicleModel, register_model
 
 #: Default pitch limit γ_max when a scenario does not set ``max_pitch`` [rad] (20°).
 DEFAULT_MAX_PITCH = float(np.deg2rad(20.0))
 
 
-@register_jitable(inline="always")
+@inline
 def step(x, a, u, c, dt, out):
     """``out[a:a+4] = f(x[a:a+4], u[c:c+3])`` (module docstring); ``out`` may be ``x``."""
     psi = x[a + 3]
@@ -48,7 +48,7 @@ def step(x, a, u, c, dt, out):
     out[a + 3] = psi + u[c + 1] * dt
 
 
-@register_jitable(inline="always")
+@inline
 def jacobian(x, a, u, c, dt, fv, gv):
     """``fv = (−v sinψ Δt, v cosψ Δt)``; ``gv = (cosψ, sinψ, 1, 1)``, the entries of B."""
     psi = x[a + 3]

@@ -22,12 +22,12 @@ call them.
 from __future__ import annotations
 
 import numpy as np
-from numba.extending import register_jitable
 
+from estimation.jit import inline
 from estimation.models import VehicleModel, register_model
 
 
-@register_jitable(inline="always")
+@inline
 def step(x, a, u, c, dt, out):
     """``out[a:a+3] = f(x[a:a+3], u[c:c+2])`` by eq. 3.11; ``out`` may be ``x``."""
     th = x[a + 2]
@@ -37,7 +37,7 @@ def step(x, a, u, c, dt, out):
     out[a + 2] = th + u[c + 1] * dt
 
 
-@register_jitable(inline="always")
+@inline
 def jacobian(x, a, u, c, dt, fv, gv):
     """Eq. 3.16: ``fv = (−v sinθ Δt, v cosθ Δt)``; ``gv = (cosθ, sinθ, 1)``, the entries of B."""
     th = x[a + 2]

@@ -47,8 +47,8 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
-from numba.extending import register_jitable
 
+from estimation.jit import inline
 from estimation.models import Team, _Entries, wrap_angle
 
 #: Updates of a row whose predicted line of sight is shorter than this are skipped
@@ -158,7 +158,7 @@ def _state(x: object, needed: int, team: Team | None) -> tuple[np.ndarray, Team]
     return x, team
 
 
-@register_jitable(inline="always")
+@inline
 def altitude(x, p, par, j, col):
     """A vehicle's altitude: its state entry ``x[p + 2]``, or ``par[j, col]`` when fixed [m]."""
     if np.isnan(par[j, col]):

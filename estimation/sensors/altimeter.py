@@ -14,24 +14,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba.extending import register_jitable
-
+from estimation.jit import inline
 from estimation.sensors import VehicleSensor, register_sensor
 
 
-@register_jitable(inline="always")
+@inline
 def value(x, pa, ha, pb, hb, par, j):
     """``z_i`` [m]."""
     return x[pa + 2]
 
 
-@register_jitable(inline="always")
+@inline
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Column ``(z_i,)``: 1."""
     g[t, 0] = 1.0
 
 
-@register_jitable(inline="always")
+@inline
 def sight(x, pa, ha, pb, hb, par, j):
     """No line of sight: 0 (always measured)."""
     return 0.0 * x[pa]

@@ -17,20 +17,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba.extending import register_jitable
-
+from estimation.jit import inline
 from estimation.sensors import register_sensor
 from estimation.sensors.bearing import bearing_gradient, bearing_value
 from estimation.sensors.ranging import BeaconRange, beacon_value
 
 
-@register_jitable(inline="always")
+@inline
 def value(x, pa, ha, pb, hb, par, j):
     """``β_ib`` with ``b = par[j]`` [rad], unwrapped."""
     return bearing_value(par[j, 0] - x[pa], par[j, 1] - x[pa + 1], x[ha])
 
 
-@register_jitable(inline="always")
+@inline
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i, θ_i)``: ``(Δy/r², −Δx/r², −1)``."""
     gx, gy, gt = bearing_gradient(par[j, 0] - x[pa], par[j, 1] - x[pa + 1])

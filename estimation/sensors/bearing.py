@@ -18,32 +18,32 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba.extending import register_jitable
 
+from estimation.jit import inline
 from estimation.sensors import PairSensor, register_sensor
 from estimation.sensors.ranging import pair_value
 
 
-@register_jitable(inline="always")
+@inline
 def bearing_value(dx, dy, theta):
     """``β = atan2(Δy, Δx) − θ_i`` [rad], unwrapped."""
     return np.arctan2(dy, dx) - theta
 
 
-@register_jitable(inline="always")
+@inline
 def bearing_gradient(dx, dy):
     """``∂β/∂(Δx, Δy, θ_i) = (−Δy/r², Δx/r², −1)``."""
     r2 = dx * dx + dy * dy
     return -dy / r2, dx / r2, -1.0
 
 
-@register_jitable(inline="always")
+@inline
 def value(x, pa, ha, pb, hb, par, j):
     """``β_ij`` of the row's observer i and target j [rad], unwrapped."""
     return bearing_value(x[pb] - x[pa], x[pb + 1] - x[pa + 1], x[ha])
 
 
-@register_jitable(inline="always")
+@inline
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i, θ_i, x_j, y_j)``."""
     gx, gy, gt = bearing_gradient(x[pb] - x[pa], x[pb + 1] - x[pa + 1])

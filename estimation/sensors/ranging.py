@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba.extending import register_jitable
 
+from estimation.jit import inline
 from estimation.sensors import (
     OBSERVER_ALTITUDE,
     TARGET_ALTITUDE,
@@ -38,13 +38,13 @@ from estimation.sensors import (
 _A, _T = OBSERVER_ALTITUDE, TARGET_ALTITUDE
 
 
-@register_jitable(inline="always")
+@inline
 def range_value(dx, dy, dz=0.0):
     """``ρ = sqrt(Δx² + Δy² + Δz²)`` [m]."""
     return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@register_jitable(inline="always")
+@inline
 def range_gradient(dx, dy, dz=0.0):
     """``∂ρ/∂(Δx, Δy, Δz) = (Δx/ρ, Δy/ρ, Δz/ρ)``, thesis eq. 3.20 row 1 in 3-D."""
     rho = np.sqrt(dx * dx + dy * dy + dz * dz)
@@ -52,18 +52,18 @@ def range_gradient(dx, dy, dz=0.0):
 
 
 # ---- between vehicles: Δ = p_j − p_i
-@register_jitable(inline="always")
+@inline
 def _pair_delta_z(x, pa, pb, par, j):
     return altitude(x, pb, par, j, _T) - altitude(x, pa, par, j, _A)
 
 
-@register_jitable(inline="always")
+@inline
 def pair_value(x, pa, ha, pb, hb, par, j):
     """``ρ_ij = ‖p_j − p_i‖`` [m]."""
     return range_value(x[pb] - x[pa], x[pb + 1] - x[pa + 1], _pair_delta_z(x, pa, pb, par, j))
 
 
-@register_jitable(inline="always")
+@inline
 def pair_gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i, x_j, y_j[, z_i][, z_j])``: ``(−Δ/ρ, Δ/ρ)``, z where in the state."""
     gx, gy, gz = range_gradient(
@@ -82,7 +82,7 @@ def pair_gradient(x, pa, ha, pb, hb, par, j, g, t):
 
 
 # ---- to a beacon: Δ = b − p_i
-@register_jitable(inline="always")
+@inline
 def beacon_value(x, pa, ha, pb, hb, par, j):
     """``ρ_ib = ‖b − p_i‖`` with ``b = par[j, :3]`` [m]."""
     return range_value(
@@ -90,7 +90,7 @@ def beacon_value(x, pa, ha, pb, hb, par, j):
     )
 
 
-@register_jitable(inline="always")
+@inline
 def beacon_gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(x_i, y_i[, z_i])``: ``−(b − p_i)/ρ_ib``."""
     gx, gy, gz = range_gradient(

@@ -13,19 +13,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba.extending import register_jitable
-
+from estimation.jit import inline
 from estimation.sensors import PairSensor, register_sensor
 from estimation.sensors.ranging import pair_value
 
 
-@register_jitable(inline="always")
+@inline
 def value(x, pa, ha, pb, hb, par, j):
     """``θ_j − θ_i`` [rad], unwrapped."""
     return x[hb] - x[ha]
 
 
-@register_jitable(inline="always")
+@inline
 def gradient(x, pa, ha, pb, hb, par, j, g, t):
     """Columns ``(θ_i, θ_j)``: ``(−1, 1)``."""
     g[t, 0] = -1.0
