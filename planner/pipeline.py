@@ -4,11 +4,10 @@
 
 1. the :data:`EXTRA_STARTS` families, keeping those that are valid plans;
 2. the registered planner ``name``: for its share of ``time_limit``
-   (:func:`search_share`: :data:`SEARCH_SHARE` for two vehicles, growing with the
-   team), or until its first plan if that comes later, but never into the last
-   :data:`MIN_REFINE_SHARE` of the budget while a family is there to refine
-   (a tree planner grows the same tree on, ``until_first``; another planner is
-   called again with the time left);
+   (:data:`SEARCH_SHARE`), or until its first plan if that comes later, but never
+   into the last :data:`MIN_REFINE_SHARE` of the budget while a family is there to
+   refine (a tree planner grows the same tree on, ``until_first``; another planner
+   is called again with the time left);
 3. :func:`planner.refine.refine_many` on the planner's plan, for the anytime tree
    planners its next-best goal branches (``PlanResult.candidates``), and the valid
    families, for the rest of the budget, so that the whole call stays within
@@ -46,12 +45,13 @@ from planner.refine import (
 from planner.refine.starts import MIN_BUDGET, pass_plans
 from planner.registry import PlanResult, checked_result
 
-#: Share of the time limit the search takes before refinement, two vehicles [fraction]
-#: (measured on the thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m
-#: at 0.4).
+#: Share of the time limit the search takes before refinement [fraction] (measured on
+#: the thesis preset at 5 s, 5 seeds: median 10.06 m at 0.2 against 10.25 m at 0.4).
+#: The same for every team: on team_chain and team_beacon (10 s, seeds 1-3) a
+#: spread-pass start won on every seed, and the share grown with the team (0.4 and
+#: 0.3) left the pass starts' search and the refiner less (team_chain median 5.96 m
+#: against 5.90 m at 0.2).
 SEARCH_SHARE = 0.2
-#: Largest search share of a large team [fraction] (:func:`search_share`).
-MAX_SEARCH_SHARE = 0.5
 #: Share of the time limit the search never takes while a family is there to refine
 #: [fraction]: a late first plan still leaves the refiner this much.
 MIN_REFINE_SHARE = 0.3
@@ -69,23 +69,18 @@ PASS_STARTS = 1
 #: 10 s on a loaded machine their shares cost the other starts more than they gave
 #: (median of seeds 1, 3, 4: 10.12 m with two, 9.88 m without).
 PASS_BROKEN = 0
-#: Share of the time limit after which the pass starts' pattern search takes no new
-#: round [fraction].
-PASS_SHARE = 0.3
+#: Rounds of the pass starts' per-vehicle search, at most (the deadline ends it first).
+VEHICLE_ROUNDS = 40
+#: Rounds of the pass starts' per-vehicle search, at most (the deadline ends it first;
+#: :func:`planner.refine.starts.pass_plans`).
+VEHICLE_ROUNDS = 40
+#: Share of the time limit after which the pass starts' searches take no new round
+#: [fraction].  Measured at 10 s (seeds 1-3, load 3-4): 0.3 against 0.5, team_chain
+#: 6.34 -> 5.90 m, team_beacon 2.71 -> 2.59 m, obstacles 9.17 -> 9.12 m, thesis at 2 s
+#: 9.70 -> 9.61 m; thesis at 5 s 9.56 against 9.57 m, limited_range 9.55 against 9.51 m.
+PASS_SHARE = 0.5
 #: Time kept back at the end for building the result [s] (at most 5% of the limit).
 RESERVE = 0.05
-
-
-def search_share(scenario: Scenario) -> float:
-    """The search's share of the budget: ``SEARCH_SHARE × N / 2``, at most ``MAX_SEARCH_SHARE``.
-
-    The joint tree of ``N`` vehicles grows in ``3N`` dimensions and each of its
-    candidate edges rolls out a ``3N × 3N`` covariance, so its first plan and its
-    improvements come later the larger the team (on ``team_beacon``, three
-    vehicles, rrt-cost's first plan came after 1.6 s where the thesis pair has one
-    within its 1 s share).
-    """
-    return min(SEARCH_SHARE * scenario.n_vehicles / 2, MAX_SEARCH_SHARE)
 
 
 def refined(result: PlanResult) -> bool:
@@ -136,7 +131,7 @@ def plan(
     families, broken = _extra_starts(
         name, scenario, seed, time_limit, t0 + PASS_SHARE * time_limit, params
     )
-    share = search_share(scenario)
+    share = SEARCH_SHARE
     reserve = min(RESERVE, 0.05 * time_limit)
     # the search may run past its share for a first plan, up to `cap` seconds from t0
     cap = (1 - MIN_REFINE_SHARE) * time_limit if families else time_limit - reserve
@@ -250,6 +245,7 @@ def _extra_starts(
     if time_limit < MIN_BUDGET:
         return out, []
     valid, broken = pass_plans(
-        scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0)
-    )
+        scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0),
+        vehicle_rounds=VEHICLE_ROUNDS,
+    )  # fmt: skip
     return out + valid, broken

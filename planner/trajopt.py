@@ -7,9 +7,10 @@ the best result is the plan.  The starts are
 1. every trajectory family that is a valid plan of the scenario (``straight``,
    ``sine-inphase``, ``sine-outphase``, ``sine-diff``),
 2. the best :data:`PASS_STARTS` spread-converge-pass plans
-   (:mod:`planner.refine.starts`), and as many shapes that only touch obstacles,
-   which the refiner's clearance penalty pushes out (``refine_many``'s ``broken``),
-   on budgets of :data:`~planner.refine.starts.MIN_BUDGET` and more,
+   (:mod:`planner.refine.starts`; the first moved vehicle by vehicle), and as many
+   shapes that only touch obstacles, which the refiner's clearance penalty pushes
+   out (``refine_many``'s ``broken``), on budgets of
+   :data:`~planner.refine.starts.MIN_BUDGET` and more,
 3. ``rrt-cost`` plans from ``rrt_seeds`` seeds (``seed``, ``seed + 1``, …), each
    searched for ``rrt_time`` seconds (all of them within :data:`SEARCH_SHARE` of
    the budget), and
@@ -48,8 +49,10 @@ FIRST_PLAN_SHARE = 0.7
 #: after which their pattern search takes no new round [fraction].
 PASS_STARTS = 3
 PASS_SHARE = 0.1
-#: Most pattern-search rounds of the pass starts (the steps halve on each failed round).
+#: Most pattern-search rounds of the pass starts (the steps halve on each failed round),
+#: for the shape and then for each vehicle's own apex and pass.
 PASS_ROUNDS = 40
+VEHICLE_ROUNDS = 100
 #: Families tried as starts, in order.
 FAMILY_STARTS = ("straight", "sine-inphase", "sine-outphase", "sine-diff")
 
@@ -132,6 +135,7 @@ def plan_trajopt(
         valid, broken = pass_plans(
             scenario, PASS_STARTS, t0 + PASS_SHARE * time_limit, PASS_ROUNDS,
             broken=PASS_STARTS, shaping=RefineParams().shaping.at_stage(0),
+            vehicle_rounds=VEHICLE_ROUNDS,
         )  # fmt: skip
     starts += valid
     # The searches take at most SEARCH_SHARE of the budget, whatever rrt_time says.

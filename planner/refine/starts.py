@@ -35,6 +35,15 @@ so the start is exactly what the refiner would see.  Shapes that arrive late,
 leave the workspace, hit an obstacle or come closer than the minimum separation
 are dropped (every sample checked, then :func:`~planner.refine.plan_problems`).
 
+**Per vehicle.**  The shape moves the whole team at once (one spread, one
+apex, one pass).  The best plans of a team are less regular: on
+``team_chain.toml`` the neighbours of each measured link pass each other at
+their own times.  After the shape's search, :func:`_vehicle_search` moves each
+vehicle's apex and pass on their own (``4N`` coordinates: along-track
+fraction and lateral offset of each); on ``team_chain.toml`` this takes the best
+start from 6.40 m to 5.86 m in 40 rounds, which the refiner, started from the
+shape, cannot do (it stops at 6.34 m, a local optimum).
+
 **Obstacles.**  A leg (start → apex → pass → goal) that crosses an obstacle goes
 round it: the first obstacle it crosses, grown by ``DETOUR_MARGIN / 2``, is
 passed at the corner of its outline grown by :data:`DETOUR_MARGIN` that makes the
@@ -70,6 +79,12 @@ PURSUIT_TIME = 1.0
 PATTERN_ROUNDS = 8
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
+#: First steps of the per-vehicle search: (apex along, apex lateral, pass along, pass
+#: lateral), the along-track ones as fractions of the leg, the lateral ones too [× leg].
+VEHICLE_STEP = (0.05, 0.025, 0.05, 0.025)
+#: Lateral step [m] below which the per-vehicle search stops (finer moves are the
+#: refiner's work).
+VEHICLE_TOLERANCE = 1.0
 #: Distance [m] from an obstacle of the corners a leg is routed by when it crosses one
 #: (:func:`_detours`); a leg is clear when it keeps half of it.
 DETOUR_MARGIN = 60.0
@@ -130,37 +145,80 @@ def shape_grid(scenario: Scenario) -> tuple[PassShape, ...]:
 
 def pass_motion(scenario: Scenario, shapes: tuple[PassShape, ...]) -> Motion:
     """The plans of ``shapes`` (module docstring) as one batch on the scenario's clock."""
-    starts = np.array([v.start for v in scenario.vehicles], dtype=float)  # (N, 3)
-    goals = np.asarray(scenario.goals, dtype=float)  # (N, 2)
-    n, K, dt = scenario.n_vehicles, scenario.horizon_steps, float(scenario.dt)
-    centre = starts[:, :2].mean(axis=0)
-    axis = (goals - starts[:, :2]).mean(axis=0)
-    e = axis / np.linalg.norm(axis)
-    normal = np.array([-e[1], e[0]])
-    lane = (starts[:, :2] - centre) @ normal  # (N,)
-    a0, a1 = 0.0, float((goals.mean(axis=0) - centre) @ e)
+    return waypoint_motion(scenario, shape_waypoints(scenario, shapes))
+
+
+def shape_waypoints(scenario: Scenario, shapes: tuple[PassShape, ...]) -> np.ndarray:
+    """Each vehicle's apex and pass of ``shapes``, (b, N, 4): along₁, lateral₁, along₂, lateral₂.
+
+    The along-track positions as fractions of the leg, the lateral ones [m] from
+    the team's axis (module docstring, *Geometry*): the coordinates
+    :func:`waypoint_motion` flies and the per-vehicle search moves.
+    """
+    axes = _axes(scenario)
+    lane, n = axes.lane, scenario.n_vehicles
     sign = np.sign(np.round(lane - lane.mean(), 6))
     rank = np.argsort(np.argsort(lane, kind="stable"), kind="stable") - (n - 1) / 2
     high = (rank > 0).astype(float)
-
-    def point(along: np.ndarray, lateral: np.ndarray) -> np.ndarray:
-        return centre + along[..., None] * e + lateral[..., None] * normal
-
     spread = np.array([s.spread for s in shapes])[:, None]
     skew = np.array([s.skew for s in shapes])[:, None]
-    apex_a = np.array([a0 + s.apex * (a1 - a0) for s in shapes])[:, None] * np.ones(n)
-    pass_a = np.array([a0 + s.pass_at * (a1 - a0) for s in shapes])[:, None] * np.ones(n)
     side = np.array([-1.0 if s.swap else 1.0 for s in shapes])[:, None]
     gap = np.array([s.gap for s in shapes])[:, None]
-    apex = point(apex_a, lane + sign * spread * (1 + skew * high))  # (b, N, 2)
-    meet = point(pass_a, lane.mean() + side * gap * rank)  # (b, N, 2)
+    ones = np.ones(n)
+    return np.stack(
+        [
+            np.array([s.apex for s in shapes])[:, None] * ones,
+            lane + sign * spread * (1 + skew * high),
+            np.array([s.pass_at for s in shapes])[:, None] * ones,
+            lane.mean() + side * gap * rank,
+        ],
+        axis=-1,
+    )
+
+
+@dataclass(frozen=True)
+class _Axes:
+    """The team's frame: mean start ``centre``, unit axis ``e``, left normal, lanes [m], leg."""
+
+    centre: np.ndarray
+    e: np.ndarray
+    normal: np.ndarray
+    lane: np.ndarray
+    leg: float
+
+
+def _axes(scenario: Scenario) -> _Axes:
+    """The frame of the module docstring's *Geometry* for ``scenario``."""
+    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
+    goals = np.asarray(scenario.goals, dtype=float)
+    centre = starts.mean(axis=0)
+    axis = (goals - starts).mean(axis=0)
+    e = axis / np.linalg.norm(axis)
+    normal = np.array([-e[1], e[0]])
+    leg = float((goals.mean(axis=0) - centre) @ e)
+    return _Axes(centre, e, normal, (starts - centre) @ normal, leg)
+
+
+def waypoint_motion(scenario: Scenario, q: np.ndarray) -> Motion:
+    """The plans through each vehicle's apex and pass ``q`` (b, N, 4) (:func:`shape_waypoints`)."""
+    starts = np.array([v.start for v in scenario.vehicles], dtype=float)  # (N, 3)
+    goals = np.asarray(scenario.goals, dtype=float)  # (N, 2)
+    n, K, dt = scenario.n_vehicles, scenario.horizon_steps, float(scenario.dt)
+    axes = _axes(scenario)
+    centre, e = axes.centre, axes.e
+
+    def point(along: np.ndarray, lateral: np.ndarray) -> np.ndarray:
+        return centre + along[..., None] * e + lateral[..., None] * axes.normal
+
+    apex_a, pass_a = q[..., 0] * axes.leg, q[..., 2] * axes.leg
+    apex, meet = point(apex_a, q[..., 1]), point(pass_a, q[..., 3])  # (b, N, 2)
     targets = np.stack([apex, meet, np.broadcast_to(goals, apex.shape)], axis=2)  # (b,N,3,2)
     target_along = np.stack([apex_a, pass_a, np.full_like(apex_a, np.inf)], axis=2)
     if scenario.obstacles:  # legs through an obstacle go round it (module docstring)
         targets, target_along = _detours(scenario, starts[:, :2], targets, centre, e)
 
     w = pursuit(starts, targets, target_along, centre, e, scenario)
-    b, v, tol = len(shapes), float(scenario.speed), float(scenario.goal_tolerance)
+    b, v, tol = q.shape[0], float(scenario.speed), float(scenario.goal_tolerance)
     controls = layout.join_control(np.stack([np.full((b, K, n), v), w], axis=-1))
     return fly(controls, layout.join_state(starts), scenario.team, goals, tol, dt)
 
@@ -303,17 +361,19 @@ def pass_plans(
     objective: Objective | None = None,
     broken: int = 0,
     shaping: Shaping | None = None,
+    vehicle_rounds: int = 0,
 ) -> tuple[list[Trajectory], list[Trajectory]]:
     """The ``count`` best valid spread-converge-pass plans, and ``broken`` best broken ones.
 
     Rates every shape of :func:`shape_grid` in one batch by ``objective``'s exact
     cost (default: the predicted final error,
     :class:`~planner.refine.objective.Objective`), then moves the best by a
-    batched pattern search (:func:`_pattern_round`) for up to ``rounds`` rounds;
-    no grid and no round starts after ``deadline`` (a ``time.perf_counter()``
-    time).  May
-    return fewer (none when every shape breaks the scenario or the team is not
-    all unicycles).
+    batched pattern search (:func:`_pattern_round`) for up to ``rounds`` rounds,
+    then, with ``vehicle_rounds``, moves each vehicle's own apex and pass
+    (:func:`_vehicle_search`; the first plan returned, if it improved on the
+    shapes); no grid and no round starts after ``deadline`` (a
+    ``time.perf_counter()`` time).  May return fewer (none when every shape breaks
+    the scenario or the team is not all unicycles).
 
     The broken plans are grid shapes that break the scenario only by touching
     obstacles (every other rule holds; :func:`~planner.refine.optimize.only_obstacles`),
@@ -349,7 +409,13 @@ def pass_plans(
             shapes, motion, costs = shapes + trial, _join(motion, m), np.concatenate([costs, c])
         else:
             step = step / 2
+    moved = _vehicle_search(
+        scenario, shapes[int(np.argmin(costs))], float(costs.min()), vehicle_rounds, deadline,
+        objective,
+    )  # fmt: skip
     out: list[Trajectory] = []
+    if moved is not None and not plan_problems(moved, scenario):
+        out.append(moved)
     for j in np.argsort(costs, kind="stable"):
         if len(out) == count or not np.isfinite(costs[j]):
             break
@@ -357,6 +423,41 @@ def pass_plans(
         if not plan_problems(traj, scenario):
             out.append(traj)
     return out, repairs
+
+
+def _vehicle_search(
+    scenario: Scenario,
+    best: PassShape,
+    cost: float,
+    rounds: int,
+    deadline: float,
+    objective: Objective,
+) -> Trajectory | None:
+    """``best`` (of exact cost ``cost`` [m]) moved vehicle by vehicle, or ``None`` if not improved.
+
+    A pattern search over each vehicle's own apex and pass, the ``4N`` coordinates of
+    :func:`shape_waypoints` (where the shape moves every vehicle together): each
+    round rates the ``8N`` plans one step from the best (:func:`_vehicle_round`),
+    moves to the best of them if it is better, else halves the steps; at most
+    ``rounds`` rounds, none after ``deadline``, none once the lateral step is below
+    :data:`VEHICLE_TOLERANCE`.
+    """
+    q, found = shape_waypoints(scenario, (best,))[0], None
+    leg = _leg(scenario)
+    step = np.array(VEHICLE_STEP) * [1.0, leg, 1.0, leg]
+    for _ in range(rounds):
+        if time.perf_counter() >= deadline or step[1] < VEHICLE_TOLERANCE:
+            break
+        trial = _vehicle_round(q, step)
+        motion, costs = _rate_waypoints(scenario, trial, objective)
+        j = int(np.argmin(costs))
+        if costs[j] < cost:
+            q, cost, found = trial[j], float(costs[j]), (motion, j)
+        else:
+            step = step / 2
+    if found is None:
+        return None
+    return found[0].trajectory(found[1], float(scenario.dt), NAME)
 
 
 def _broken(
@@ -388,12 +489,34 @@ def _rate(
     scenario: Scenario, shapes: tuple[PassShape, ...], objective: Objective
 ) -> tuple[Motion, np.ndarray]:
     """The shapes' motion and exact costs [m] (inf where a shape breaks the scenario)."""
-    motion = pass_motion(scenario, shapes)
+    return _rate_waypoints(scenario, shape_waypoints(scenario, shapes), objective)
+
+
+def _rate_waypoints(
+    scenario: Scenario, q: np.ndarray, objective: Objective
+) -> tuple[Motion, np.ndarray]:
+    """The motion and exact costs [m] of the waypoints ``q`` (b, N, 4) (inf: invalid)."""
+    motion = waypoint_motion(scenario, q)
     ok = objective.feasible(motion)
-    costs = np.full(len(shapes), np.inf)
+    costs = np.full(len(q), np.inf)
     if ok.any():
         costs[ok] = objective.merit(_select(motion, np.flatnonzero(ok)))[1]
     return motion, costs
+
+
+def _vehicle_round(q: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The waypoints one step from ``q`` (N, 4) in one coordinate of one vehicle, (b, N, 4).
+
+    ``2 × 4N`` neighbours, kept to ``0.05 ≤ apex``, ``apex + 0.1 ≤ pass ≤ 0.97``
+    (along-track fractions of the leg).
+    """
+    out = []
+    for i, c, sign in itertools.product(range(q.shape[0]), range(4), (-1.0, 1.0)):
+        t = q.copy()
+        t[i, c] += sign * step[c]
+        if t[i, 0] >= 0.05 and t[i, 0] + 0.1 <= t[i, 2] <= 0.97:
+            out.append(t)
+    return np.array(out)
 
 
 def _pattern_round(best: PassShape, step: np.ndarray) -> tuple[PassShape, ...]:
