@@ -12,7 +12,18 @@ import pytest
 
 from planner.problem.scenario import load_scenario
 from planner.refine import plan_cost, plan_problems, prepare
-from planner.refine.starts import NAME, PURSUIT_TIME, pass_motion, pass_starts, pursuit, shape_grid
+from planner.refine.starts import (
+    NAME,
+    PURSUIT_TIME,
+    PassShape,
+    pass_motion,
+    pass_plans,
+    pass_starts,
+    pursuit,
+    shape_grid,
+    shape_waypoints,
+    waypoint_motion,
+)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -36,6 +47,55 @@ def test_the_pattern_search_never_makes_the_best_start_worse():
     grid = plan_cost(pass_starts(sc, 1, rounds=0)[0], sc)
     searched = plan_cost(pass_starts(sc, 1, rounds=2)[0], sc)
     assert searched <= grid
+
+
+def test_the_vehicle_search_never_makes_the_best_start_worse():
+    # three vehicles: the moved plan comes first, valid, no worse than the shapes' best
+    sc = load_scenario("examples/scenarios/team_beacon.toml")
+    shapes = pass_plans(sc, 2, rounds=0)[0]
+    moved = pass_plans(sc, 2, rounds=0, vehicle_rounds=2)[0]
+    costs = [plan_cost(t, sc) for t in moved]
+    assert costs == sorted(costs) and costs[0] <= plan_cost(shapes[0], sc)
+    assert plan_cost(moved[1], sc) == plan_cost(shapes[0], sc)  # then the shapes, best first
+    for t in moved:
+        assert t.planner == NAME and plan_problems(t, sc) == []
+
+
+def test_a_vehicle_round_moves_one_coordinate_of_one_vehicle_by_one_step():
+    from planner.refine.starts import _vehicle_round
+
+    q = np.array([[0.3, -100.0, 0.8, -25.0], [0.06, 500.0, 0.9, 25.0]])
+    step = np.array([0.05, 100.0, 0.05, 100.0])
+    trials = _vehicle_round(q, step)
+    moved = trials != q
+    assert (moved.sum(axis=(1, 2)) == 1).all()
+    np.testing.assert_allclose(np.abs(trials - q).sum(axis=(1, 2)), step[np.nonzero(moved)[2]])
+    # 2 × 4N = 16 neighbours, less the two that break 0.05 ≤ apex and pass ≤ 0.97
+    # (vehicle 2's apex 0.06 - 0.05, its pass 0.9 + 0.05 is kept)
+    assert len(trials) == 15
+    assert (trials[..., 0] >= 0.05).all() and (trials[..., 0] + 0.1 <= trials[..., 2]).all()
+    assert (trials[..., 2] <= 0.97).all()
+
+
+def test_a_shapes_waypoints_are_the_geometry_of_the_module_docstring():
+    # team_chain: lanes y = 0, 300, 600, 900 about the centre line y = 450 (axis +x, leg
+    # 4000 m): l = -450, -150, 150, 450, σ = -1, -1, 1, 1, ρ = -1.5, -0.5, 0.5, 1.5.
+    # Apex lateral l + σ spread (1 + skew [ρ > 0]), pass lateral mean l ± gap ρ.
+    sc = load_scenario("examples/scenarios/team_chain.toml")
+    shape = PassShape(spread=400.0, apex=0.3, pass_at=0.8, gap=50.0, swap=False, skew=0.5)
+    crossed = dataclasses.replace(shape, swap=True)
+    q = shape_waypoints(sc, (shape, crossed))
+    np.testing.assert_allclose(q[0, :, 0], 0.3)
+    np.testing.assert_allclose(q[0, :, 1], [-850.0, -550.0, 750.0, 1050.0])
+    np.testing.assert_allclose(q[0, :, 2], 0.8)
+    np.testing.assert_allclose(q[0, :, 3], [-75.0, -25.0, 25.0, 75.0])
+    np.testing.assert_allclose(q[1, :, 3], [75.0, 25.0, -25.0, -75.0])
+    # flown, each vehicle crosses the apex's and the pass's along-track x (1200 m,
+    # 3200 m) within 5 m of their lateral offsets from y = 450 m
+    p = waypoint_motion(sc, q[:1]).positions[0]  # (K+1, N, 2)
+    for x, lateral in ((1200.0, q[0, :, 1]), (3200.0, q[0, :, 3])):
+        k = np.argmax(p[:, :, 0] >= x, axis=0)  # first sample past x, per vehicle
+        np.testing.assert_allclose(p[k, range(4), 1], 450.0 + lateral, atol=5.0)
 
 
 def test_shapes_start_at_the_scenarios_poses_and_keep_the_turn_rate_limit():
