@@ -203,8 +203,14 @@ def _search(
     t0: float,
     progress: Callable[[float, str], None],
 ) -> PlanResult:
-    """The planner for ``share`` [s], or on until its first plan, ``cap`` s after ``t0`` at most."""
-    left = max(share, cap - (time.perf_counter() - t0))  # the search gets its share at least
+    """The planner for ``share`` [s], or on until its first plan, ``cap`` s after ``t0`` at most.
+
+    No search once ``cap`` has passed (the starts took it: the refiner's share is kept).
+    """
+    left = cap - (time.perf_counter() - t0)
+    if left <= 0:
+        reason = f"no search: the starts took the budget up to the refiner's share ({cap:g} s)"
+        return PlanResult(None, False, 0.0, {"reason": reason})
     if "until_first" in inspect.signature(entry.plan).parameters:  # one tree, grown on
         return entry.plan(
             scenario, seed=seed, time_limit=min(share, left), progress=progress, until_first=left
