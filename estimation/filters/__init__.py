@@ -9,7 +9,7 @@ and a UKF for the model's step and the sensors' values at its sigma points.
 
 Per-step entries
 ----------------
-A filter module provides five compiled functions (``numba.extending.register_jitable``),
+A filter module provides five compiled functions (marked :func:`estimation.jit.inline`),
 with the signatures of :mod:`estimation.filters.ekf`.  They are the whole
 interface a kernel uses, the Monte Carlo run, the covariance rollout and a
 replay of recorded data alike:

@@ -13,7 +13,7 @@ there is none) — and of ``params[j]`` (e.g. a beacon's position)::
     sight(x, pa, ha, pb, hb, params, j)            -> the line of sight's length [m]
 
 built from ``np.sqrt``, ``np.arctan2``, … only and marked
-``numba.extending.register_jitable``, so the same source serves numpy arrays
+with :func:`estimation.jit.inline`, so the same source serves numpy arrays
 batched over leading axes, the dual numbers of
 :mod:`estimation.observability.dual` (exact Lie derivatives) and the compiled
 kernels, which call it through the dispatch :mod:`estimation.compiled`
