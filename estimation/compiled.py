@@ -7,7 +7,8 @@ the vehicle models' ``step`` and ``jacobian``, the sensor kinds' ``value``,
 so a part from another installed package is compiled into the same kernels as
 the built-in ones.  Each part function enters the kernels as its
 :func:`estimation.jit.twin`, so numba inlines it before typing the kernel once.
-The filter is not dispatched at run time: one module is generated **per filter** (:func:`kernels` ``(name)``), binding
+The filter is not dispatched at run time: one module is generated **per
+filter** (:func:`kernels` ``(name)``), binding
 ``filter_begin``, ``filter_predict``, ``filter_update``, ``filter_export`` and
 ``filter_symmetrize`` to that filter's functions, so an EKF scenario compiles
 no UKF code.  The source, header plus kernels, goes to ``$COOPNAV_CACHE_DIR``
