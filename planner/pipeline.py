@@ -69,8 +69,6 @@ PASS_STARTS = 1
 #: 10 s on a loaded machine their shares cost the other starts more than they gave
 #: (median of seeds 1, 3, 4: 10.12 m with two, 9.88 m without).
 PASS_BROKEN = 0
-#: Rounds of the pass starts' per-vehicle search, at most (the deadline ends it first).
-VEHICLE_ROUNDS = 40
 #: Rounds of the pass starts' per-vehicle search, at most (the deadline ends it first;
 #: :func:`planner.refine.starts.pass_plans`).
 VEHICLE_ROUNDS = 40
