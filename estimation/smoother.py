@@ -492,6 +492,7 @@ def smooth_montecarlo(
     runs: int = 50,
     starts=None,
     max_iterations: int = 100,
+    posterior_mean: bool = False,
 ) -> dict:
     """Smooth the first ``runs`` runs of a Monte Carlo; final errors and NEES, and the filters'.
 
@@ -515,7 +516,14 @@ def smooth_montecarlo(
     the scenario filter's on the same runs, ``filters_final_error`` every
     simulated filter's (the scenario's and the starts'); ``start`` (runs,) the
     start kept, ``objective`` (runs, starts) every start's final cost;
-    ``anees`` and ``mean_final_error``.  ``ValueError`` for an unknown start.
+    ``anees`` and ``mean_final_error``.  With ``posterior_mean`` also the
+    posterior mean of the final poses (:func:`estimation.posterior_mean.posterior_mean`,
+    its grid centred on the solution kept): ``posterior_mean_final_error``
+    (runs, N) [m], ``posterior_mean_nees`` (runs,) (3N dof, state coordinates
+    ``x − x̄``, headings wrapped), ``posterior_mean_points`` and
+    ``posterior_mean_edge`` (runs,) (its grid's size and the weight left at its
+    edge), ``posterior_mean_anees`` and ``posterior_mean_mean_final_error``.
+    ``ValueError`` for an unknown start.
     """
     from estimation import filters
     from estimation.montecarlo import simulate
@@ -543,6 +551,8 @@ def smooth_montecarlo(
     arrival = np.asarray(arrival_step, int)
     err, nees, per = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N))
     won, objective = [], np.zeros((runs, len(starts)))
+    pm_err, pm_nees = np.zeros((runs, N)), np.zeros(runs)
+    pm_points, pm_edge = np.zeros(runs, int), np.zeros(runs)
     for r in range(runs):
         problem, _, kmap = montecarlo_problem(states, controls, moving, config, sub, P0, r)
         inits = [
@@ -562,8 +572,30 @@ def smooth_montecarlo(
         fin = np.array([p[final[i]] for i, p in enumerate(sol.poses)])
         err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
         nees[r], per[r] = final_nees(sol, truth, fin)
+        if posterior_mean:
+            from estimation.posterior_mean import posterior_mean as integrate
+
+            pm = integrate(problem, sol.poses, final=final)
+            pm_err[r] = np.hypot(*(pm.final[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+            e = truth - pm.final.reshape(-1)
+            e[2::3] = models.wrap_angle(e[2::3])
+            pm_nees[r] = float(e @ np.linalg.solve(pm.cov, e))
+            pm_points[r], pm_edge[r] = pm.points, pm.edge
     ferrs = {name: mc.final_error() for name, mc in mcs.items()}
-    return {
+    mean_block = (
+        {
+            "posterior_mean_final_error": pm_err,
+            "posterior_mean_nees": pm_nees,
+            "posterior_mean_points": pm_points,
+            "posterior_mean_edge": pm_edge,
+            "posterior_mean_mean_final_error": float(pm_err.mean()),
+            "posterior_mean_anees": float(pm_nees.mean()),
+            "posterior_mean_coordinates": "state (x − x̄, headings wrapped)",
+        }
+        if posterior_mean
+        else {}
+    )
+    return mean_block | {
         "runs": runs,
         "final_error": err,
         "nees": nees,

@@ -14,7 +14,9 @@ when gtsam is installed, the batch smoother's mean final error on the first
 (``planner.evaluation.smoothing.smooth_runs``; 0 skips it) against every
 filter's on those runs, LM started from each of ``--smoother-starts``
 (default every filter of ``--filters`` and ``dead-reckoning``) with at most
-``--smoother-iterations`` iterations each, the lowest cost kept.  With
+``--smoother-iterations`` iterations each, the lowest cost kept, and beside
+it the posterior mean of the final poses on the same runs
+(:mod:`estimation.posterior_mean`, the estimate of least mean-square error).  With
 ``--thesis-runs R`` (0 skips it) the page also gets every filter's ANEES and
 final error at the thesis preset as it stands (poses known at the start) on
 each plan of ``--thesis-plans``, R runs each.
@@ -119,18 +121,24 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
                                   traj.moving(), truths=truths)  # fmt: skip
         sampled = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
         on_truths = on_sampled_truths(traj, sc, names, truths, seed)
-        smooth = smooth_filter = None
+        smooth = smooth_filter = mean = mean_anees = took = None
         same_runs: dict[str, float] = {}
         kept: dict[str, int] = {}
+        grid: dict[str, float] = {}
         if smoother is not None:
             t0 = time.perf_counter()
             out = smoother(traj, sc, runs=runs, seed=seed, smoother_runs=smoother_runs,
-                           starts=starts, max_iterations=iterations)  # fmt: skip
+                           starts=starts, max_iterations=iterations,
+                           posterior_mean=True)  # fmt: skip
             smooth, smooth_filter = out["mean_final_error"], out["filter_mean_final_error"]
+            mean = out["posterior_mean_mean_final_error"]
+            mean_anees = out["posterior_mean_anees"]
+            grid = {"points_mean": float(out["posterior_mean_points"].mean()),
+                    "edge_max": float(out["posterior_mean_edge"].max())}  # fmt: skip
             same_runs = {n: float(e.mean()) for n, e in out["filters_final_error"].items()}
             kept = {n: int(np.sum(out["start"] == n)) for n in out["starts"]}
             took = time.perf_counter() - t0
-            print(f"σθ0 {s:<5g} smoother {smooth:.2f} m ("
+            print(f"σθ0 {s:<5g} smoother {smooth:.2f} m, posterior mean {mean:.2f} m ("
                   + ", ".join(f"{n} {v:.2f} m" for n, v in same_runs.items())
                   + f" on the same {out['runs']} runs; starts kept {kept}; {took:.0f} s)",
                   file=sys.stderr)  # fmt: skip
@@ -154,6 +162,10 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
                 "bound_samples": samples,
                 "final_error_rmse": float(np.mean(block["final_error_rmse"])),
                 "smoother_final_error_mean": smooth,
+                "posterior_mean_final_error_mean": mean,
+                "posterior_mean_anees": mean_anees,
+                "posterior_mean_grid": grid,
+                "smoother_seconds": took if smooth is not None else None,
                 "smoother_runs": smoother_runs if smooth is not None else 0,
                 "ekf_final_error_mean_smoother_runs": smooth_filter,
                 "filters_final_error_mean_smoother_runs": same_runs,
@@ -240,36 +252,52 @@ def smoother_section(rows: list[dict]) -> str:
     if not done:
         return ""
     names = list(dict.fromkeys(r["filter"] for r in rows))
-    head = ["σθ₀ [rad]", "smoother [m]"] + [f"`{n}` [m]" for n in names]
-    head += ["smoother − best filter [m]", "starts kept"]
+    head = ["σθ₀ [rad]", "MAP smoother [m]", "posterior mean [m]"]
+    head += [f"`{n}` [m]" for n in names]
+    head += ["MAP − best filter [m]", "posterior mean − best filter [m]"]
+    head += ["posterior mean ANEES", "grid points (edge weight)", "starts kept"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in dict.fromkeys(r["sigma_theta0"] for r in done):
         r = next(x for x in done if x["sigma_theta0"] == s)
         same = r["filters_final_error_mean_smoother_runs"]
-        sm = r["smoother_final_error_mean"]
+        sm, pm = r["smoother_final_error_mean"], r["posterior_mean_final_error_mean"]
         best = min(same[n] for n in names if n in same)
         kept = ", ".join(f"{n} {c}" for n, c in r["smoother_starts_kept"].items() if c)
-        cells = [f"{s:g}", f"{sm:.1f}"] + [f"{same[n]:.1f}" if n in same else "–" for n in names]
-        cells += [f"{sm - best:+.1f}", kept]
+        cells = [f"{s:g}", f"{sm:.1f}", f"{pm:.1f}"]
+        cells += [f"{same[n]:.1f}" if n in same else "–" for n in names]
+        g = r["posterior_mean_grid"]
+        cells += [f"{sm - best:+.1f}", f"{pm - best:+.1f}", f"{r['posterior_mean_anees']:.2f}",
+                  f"{g['points_mean']:.1f} ({g['edge_max']:.0e})", kept]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     r0 = done[0]
     starts = ", ".join(f"`{n}`" for n in r0["smoother_starts_kept"])
+    took = sum({r["sigma_theta0"]: r["smoother_seconds"] for r in done}.values())
     return f"""
 
 ## The smoother against every filter, on the same runs
 
-The GTSAM batch smoother (`estimation.smoother.smooth_montecarlo`) on the first
-{r0["smoother_runs"]} runs of each row above, its mean final error beside each
-filter's on those same runs. Levenberg–Marquardt (at most
-{r0["smoother_iterations"]} iterations per start) is started from every guess of
-{starts} (a filter's guess: its final estimate carried back along the run's
-odometry; `dead-reckoning`: forward from the initial estimate), and each run
-keeps the solution of the lowest graph cost, the measurements alone choosing.
-A negative margin is the room the best filter still has; a positive one, runs
-where the lowest cost (the MAP estimate LM found) lies farther from the truth
-than a filter's estimate: along the direction a range-only pair barely
-observes, the cost is nearly flat, and the estimate of least cost is not the
-one of least error.
+Two smoother estimates on the first {r0["smoother_runs"]} runs of each row
+above, each run's mean final error beside each filter's on those same runs.
+
+- **MAP smoother** (`estimation.smoother.smooth_montecarlo`): the GTSAM factor
+  graph solved by Levenberg–Marquardt (at most {r0["smoother_iterations"]}
+  iterations per start) from every guess of {starts} (a filter's guess: its
+  final estimate carried back along the run's odometry; `dead-reckoning`:
+  forward from the initial estimate); each run keeps the solution of the
+  lowest graph cost, the measurements alone choosing. With so few iterations
+  LM stops short of the mode where the cost is flat, near its best start.
+- **posterior mean** (`estimation.posterior_mean.posterior_mean`): the
+  estimate of least mean-square error, `E[x_final | data]` of the same graph:
+  the posterior integrated over the initial headings' direction of largest
+  variance on a lattice (each point the graph solved with that heading held,
+  weighted by its Laplace marginal `exp(−E) / |R|`), centred on the MAP
+  smoother's solution. Its ANEES is in state coordinates (6 dof); the grid
+  column is its mean number of points and the largest weight its lattice left
+  at its edge, relative to its peak.
+
+A negative margin is the room the best filter still has. See
+[Filters](../filters.md#the-smoother-and-the-posterior-mean) for what a
+positive one says. The two smoothers took {took:.0f} s in all.
 
 {chr(10).join(lines)}
 """

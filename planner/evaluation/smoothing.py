@@ -60,12 +60,14 @@ def smooth_runs(
     smoother_runs: int = 50,
     starts=None,
     max_iterations: int = 100,
+    posterior_mean: bool = False,
 ) -> dict:
     """:func:`~estimation.smoother.smooth_montecarlo` on the first runs of the evaluation.
 
     ``runs`` and ``seed`` are the evaluation's (they fix its draws); ``starts``
-    the smoother's initial guesses (default the scenario filter's estimates) and
-    ``max_iterations`` LM's cap per start.
+    the smoother's initial guesses (default the scenario filter's estimates),
+    ``max_iterations`` LM's cap per start; ``posterior_mean`` adds the posterior
+    mean of the final poses (:mod:`estimation.posterior_mean`).
     """
     from estimation.smoother import smooth_montecarlo
 
@@ -78,16 +80,19 @@ def smooth_runs(
     return smooth_montecarlo(trajectory.states, trajectory.controls, trajectory.moving(),
                              trajectory.arrival_step, config, draws,
                              scenario.initial_covariance(), runs=smoother_runs,
-                             starts=starts, max_iterations=max_iterations)  # fmt: skip
+                             starts=starts, max_iterations=max_iterations,
+                             posterior_mean=posterior_mean)  # fmt: skip
 
 
 def smoother_entry(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
     """The ``filters.smoother`` block of metrics.json.
 
     The smoother's final errors [m] and ANEES (Pose2 tangent coordinates, 3N
-    dof), and the scenario filter's final errors on the same runs.
+    dof), the scenario filter's final errors on the same runs, and
+    ``posterior_mean``: the posterior mean's final errors [m] and ANEES (state
+    coordinates, 3N dof; :mod:`estimation.posterior_mean`).
     """
-    out = smooth_runs(trajectory, scenario, runs, seed, smoother_runs)
+    out = smooth_runs(trajectory, scenario, runs, seed, smoother_runs, posterior_mean=True)
     return {
         "runs": out["runs"],
         "coordinates": out["coordinates"],
@@ -95,6 +100,12 @@ def smoother_entry(trajectory, scenario, runs: int, seed: int, smoother_runs: in
         "filter_final_error_same_runs": error_stats(out["filter_final_error"]),
         "anees": out["anees"],
         "anees_dof": out["nees_dof"],
+        "posterior_mean": {
+            "coordinates": out["posterior_mean_coordinates"],
+            "final_error": error_stats(out["posterior_mean_final_error"]),
+            "anees": out["posterior_mean_anees"],
+            "anees_dof": out["nees_dof"],
+        },
     }
 
 
