@@ -41,3 +41,4 @@ def test_the_smoother_runs_on_the_evaluations_draws():
     assert out["final_error"].shape == (1, 2) and np.isfinite(out["final_error"]).all()
     block = smoother_entry(traj, sc, runs=20, seed=3, smoother_runs=1)
     assert block["runs"] == 1 and len(block["final_error"]) == 2
+    assert len(block["posterior_mean"]["final_error"]) == 2 and block["posterior_mean"]["anees"] > 0

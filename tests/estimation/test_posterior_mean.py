@@ -1,0 +1,152 @@
+"""The posterior mean of the smoother's graph against brute-force integration over the heading."""
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from estimation import smoother
+from estimation.models import wrap_angle
+from tests.estimation.test_smoother import _case, _residuals
+
+pytest.importorskip("gtsam")
+from estimation import posterior_mean as pm  # noqa: E402
+
+
+def _one_robot(K=4, seed=4):
+    """One robot, 10 m steps, an initial heading σ of 0.5 rad, two ranges to a beacon near
+    the start, which tell the heading little: the final position is a banana."""
+    rng = np.random.default_rng(seed)
+    U = np.tile([10.0, 0.05], (K, 1))
+    q = np.tile([0.2**2, 0.01**2], (K, 1))
+    deltas, covs = smoother.motions(np.ones(K), U, q, np.arange(K + 1))
+    truth = smoother.dead_reckoning(np.array([0.0, 0.0, 0.4]), deltas)
+    beacon = (0.0, 30.0)
+    rows = []
+    for k in (K // 2, K):
+        z = np.hypot(*(np.array(beacon) - truth[k, :2])) + rng.standard_normal()
+        rows.append(smoother.Row("beacon range", 0, k, -1, 0, beacon, float(z), 1.0))
+    x0 = np.array([0.3, -0.4, 0.0])
+    return smoother.Problem((deltas,), (covs,), x0, np.diag([1.0, 1.0, 0.5**2]), tuple(rows))
+
+
+def _brute_force(problem, thetas):
+    """``E[x_final | z]`` by the trapezoidal rule over the initial heading, scipy and numpy only.
+
+    At each heading the graph's residuals (``test_smoother._residuals``, an
+    independent implementation) are minimised over every other variable with
+    the heading *removed*; the heading's marginal is Laplace's,
+    ``exp(−½‖f‖²) det(JᵀJ)^−½`` with ``J`` the reduced Jacobian there.
+    """
+    f, pack, off = _residuals(problem)
+    n = int(off[-1])
+    center = smoother.dead_reckoning(problem.x0, problem.deltas[0])
+    guess = np.delete(pack((center,)), 2)
+    logw, finals = [], []
+    for th in thetas:
+
+        def reduced(v, th=th):
+            return f(np.insert(v, 2, th))
+
+        sol = least_squares(reduced, guess, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        guess = sol.x
+        h = 1e-6  # central differences for the Hessian's JᵀJ
+        J = np.column_stack(
+            [
+                (reduced(sol.x + h * e) - reduced(sol.x - h * e)) / (2 * h)
+                for e in np.eye(len(sol.x))
+            ]
+        )
+        logw.append(-0.5 * np.sum(sol.fun**2) - 0.5 * np.linalg.slogdet(J.T @ J)[1])
+        full = np.insert(sol.x, 2, th)
+        finals.append(full[n - 3 : n])
+    logw = np.array(logw) - max(logw)
+    w = np.exp(logw)
+    finals = np.array(finals)
+    mean = (w[:, None] * finals[:, :2]).sum(0) / w.sum()
+    return mean, w, finals
+
+
+@pytest.mark.slow
+def test_the_posterior_mean_equals_brute_force_integration_over_the_heading(monkeypatch):
+    monkeypatch.setattr(pm, "COST_TOL", 1e-12)
+    problem = _one_robot()
+    center = smoother.solve(problem, marginals=False).poses
+    out = pm.posterior_mean(problem, center, step=0.5, drop=18.0)
+    th = center[0][0, 2] + np.arange(-0.6, 0.7001, 0.04)  # steps of 0.8 Laplace σ
+    ref, w, finals = _brute_force(problem, th)
+    assert w[0] < 1e-9 and w[-1] < 1e-9  # the reference holds the posterior
+    sd = np.sqrt(np.diag(out.cov)[:2])
+    # 1e-4 σ: both sides' log determinants of a system conditioned to ~1e12 (the between
+    # factors' floor against the priors) carry rounding of that order; the lattices converge
+    # far below it (step 0.25 σ gives the same mean as 0.5 σ to 1e-8 σ)
+    np.testing.assert_allclose(out.final[0, :2], ref, atol=1e-4 * sd.max())
+    # the banana is real: the mean is far from the MAP (the test would catch a MAP)
+    assert np.hypot(*(out.final[0, :2] - center[0][-1, :2])) > 0.05 * sd.max()
+    # and the lattice's default step and cut-off are within 1 % of σ
+    default = pm.posterior_mean(problem, center)
+    np.testing.assert_allclose(default.final[0, :2], ref, atol=1e-2 * sd.max())
+    assert default.edge < np.exp(-5.0) and out.edge < np.exp(-17.0)
+
+
+def test_one_direction_is_the_grid_over_both_headings_on_a_pair():
+    X, U, moving, cfg, draws, P0 = _case(K=20, runs=1)
+    P0 = np.diag([0.5, 0.5, 0.2**2] * 2)
+    problem, _, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    center = smoother.solve(problem, marginals=False).poses
+    one = pm.posterior_mean(problem, center, directions=1)
+    both = pm.posterior_mean(problem, center, directions=2)
+    assert both.points > one.points and one.directions.shape == (2, 1)
+    sd = np.sqrt(np.diag(both.cov))
+    np.testing.assert_allclose(one.final[:, :2].ravel(), both.final[:, :2].ravel(),
+                               atol=0.02 * sd.reshape(2, 3)[:, :2].max())  # fmt: skip
+    assert abs(wrap_angle(one.final[0, 2] - both.final[0, 2])) < 0.02 * sd[2]
+
+
+@pytest.mark.parametrize(
+    "kwargs, says",
+    [
+        ({"center": None}, r"center: expected one path per robot \(1\), got None"),
+        ({"center": ()}, r"center: expected one path per robot \(1\), got 0 paths"),
+        ({"center": (np.zeros((3, 3)),)}, r"center\[0\]: expected finite poses of shape \(5, 3\)"),
+        ({"center": (np.full((5, 3), np.nan),)}, r"center\[0\]: .* with NaN/inf"),
+        ({"directions": 0}, r"directions: expected 1 to 1, got 0"),
+        ({"directions": 2}, r"directions: expected 1 to 1, got 2"),
+        ({"directions": True}, r"directions: expected an integer, got True"),
+        ({"directions": 1.0}, r"directions: expected an integer, got 1.0"),
+        ({"step": 0.0}, r"step: expected a finite value > 0, got 0.0"),
+        ({"step": np.nan}, r"step: expected a finite value > 0, got nan"),
+        ({"drop": -1.0}, r"drop: expected a finite value > 0, got -1.0"),
+        ({"max_points": 0}, r"max_points: expected at least 1, got 0"),
+    ],
+)
+def test_bad_arguments_are_refused_in_one_line(kwargs, says):
+    problem = _one_robot()
+    args = {"center": smoother.dead_reckoning(problem.x0, problem.deltas[0])[None]} | kwargs
+    with pytest.raises(ValueError, match="^posterior_mean: " + says):
+        pm.posterior_mean(problem, **args)
+
+
+def test_a_cut_grid_says_how_much_weight_it_left():
+    problem = _one_robot()
+    center = smoother.solve(problem, marginals=False).poses
+    cut = pm.posterior_mean(problem, center, max_points=2)
+    assert cut.points == 2 and cut.edge > 0.05  # the posterior's bulk is still at the edge
+
+
+def test_smooth_montecarlo_puts_the_posterior_mean_of_the_kept_solution_beside_the_map():
+    X, U, moving, cfg, draws, P0 = _case(K=20, runs=1)
+    out = smoother.smooth_montecarlo(X, U, moving, (20, 20), cfg, draws, P0, runs=1,
+                                     starts=[smoother.DEAD_RECKONING],
+                                     posterior_mean=True)  # fmt: skip
+    problem, _, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    sol = smoother.solve(problem)
+    direct = pm.posterior_mean(problem, sol.poses)
+    truth = X[20].reshape(2, 3)
+    np.testing.assert_allclose(
+        out["posterior_mean_final_error"][0], np.hypot(*(direct.final[:, :2] - truth[:, :2]).T)
+    )
+    assert out["posterior_mean_points"][0] == direct.points
+    assert np.isfinite(out["posterior_mean_nees"]).all() and out["posterior_mean_anees"] > 0
+    assert "posterior_mean_final_error" not in smoother.smooth_montecarlo(
+        X, U, moving, (20, 20), cfg, draws, P0, runs=1
+    )
