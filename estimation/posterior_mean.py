@@ -75,9 +75,10 @@ class PosteriorMean:
     ``log_weight`` (P,) (normalised so that the largest is 0) and ``finals``
     (P, N, 3): every grid point, its log weight and its conditional final poses.
     ``ess``: Kish's effective number of points ``(Σw)² / Σw²``; ``edge``: the
-    largest weight among the points the exploration stopped at, relative to
-    the largest weight (small: the grid holds the posterior); ``iterations``:
-    Gauss–Newton's iterations over all points.
+    largest weight among the points on the lattice's open edge (a neighbour
+    not evaluated), relative to the largest weight (small: the grid holds the
+    posterior; at most ``e^−drop`` unless ``max_points`` cut the exploration);
+    ``iterations``: Gauss–Newton's iterations over all points.
     """
 
     final: np.ndarray
@@ -97,9 +98,16 @@ class PosteriorMean:
         return len(self.log_weight)
 
 
-def _check(problem, center, directions, step, drop, max_points):
+def _check(problem, center, directions, step, drop, max_points, final):
     """``ValueError`` for arguments :func:`posterior_mean` cannot take."""
     N = problem.robots
+    if final is not None:
+        sizes = [len(d) + 1 for d in problem.deltas]
+        if len(final) != N or not all(0 <= int(f) < s for f, s in zip(final, sizes, strict=True)):
+            raise ValueError(
+                f"posterior_mean: final: expected one keyframe per robot, 0 to its last "
+                f"({', '.join(str(s - 1) for s in sizes)}), got {tuple(final)}"
+            )
     if center is None or len(center) != N:
         got = "None" if center is None else f"{len(center)} paths"
         raise ValueError(f"posterior_mean: center: expected one path per robot ({N}), got {got}")
@@ -292,7 +300,7 @@ def posterior_mean(
     :func:`estimation.smoother.solve`); ``final[i]``: robot i's final keyframe
     (default its last).  ``ValueError`` for arguments out of range.
     """
-    _check(problem, center, directions, step, drop, max_points)
+    _check(problem, center, directions, step, drop, max_points, final)
     gtsam = smoother._gtsam()
     N = problem.robots
     G = _Graph(problem, robust, final)

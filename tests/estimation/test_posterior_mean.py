@@ -117,6 +117,11 @@ def test_one_direction_is_the_grid_over_both_headings_on_a_pair():
         ({"step": np.nan}, r"step: expected a finite value > 0, got nan"),
         ({"drop": -1.0}, r"drop: expected a finite value > 0, got -1.0"),
         ({"max_points": 0}, r"max_points: expected at least 1, got 0"),
+        (
+            {"final": (5,)},
+            r"final: expected one keyframe per robot, 0 to its last \(4\), got \(5,\)",
+        ),
+        ({"final": (1, 2)}, r"final: expected one keyframe per robot, .* got \(1, 2\)"),
     ],
 )
 def test_bad_arguments_are_refused_in_one_line(kwargs, says):
