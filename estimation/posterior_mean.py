@@ -136,7 +136,6 @@ class _Graph:
     def __init__(self, problem, robust, final=None):
         gtsam = smoother._gtsam()
         self.gtsam = gtsam
-        self.problem = problem
         self.N = problem.robots
         self.sizes = [len(d) + 1 for d in problem.deltas]
         self.graph, self.beacons = smoother._graph(problem, robust)
@@ -169,12 +168,6 @@ class _Graph:
             for k, q in enumerate(p):
                 v.insert(smoother._key(i, k), self.gtsam.Pose2(*q))
         return v
-
-    def paths(self, values):
-        """The robots' paths (K_i+1, 3) of ``values``."""
-        out = self.gtsam.utilities.extractPose2(values)  # sorted by key: robot, then keyframe
-        ends = np.cumsum([0, *self.sizes])
-        return tuple(out[ends[i] : ends[i + 1]] for i in range(self.N))
 
     def rotated(self, values, dtheta):
         """``values`` with robot i's path rotated by ``dtheta[i]`` about its first position."""
