@@ -35,22 +35,22 @@ from collections.abc import Callable
 from pathlib import Path
 
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
-#: process on its own core: the test suite's parallel compile on a fresh clone of
-#: main, nearly idle 2-core machine, empty kernel and numba caches (``.ci/run``,
-#: 2026-12-23, commit c70d4f2).  Used for the filters' relative costs; a filter not
-#: in the table (a plug-in) is estimated as the slowest one.
+#: process, two at a time: ``coopnav warm`` on the 2-core machine at load 2.5-4 (a
+#: helper's study beside it), empty kernel and numba caches, the parts compiled as
+#: twins (:mod:`estimation.jit`), 2026-12-24.  Used for the filters' relative costs;
+#: a filter not in the table (a plug-in) is estimated as the slowest one.
 COLD_COMPILE_S = {
-    "ekf": {"monte-carlo": 164.0, "rollouts": 161.0},
-    "ukf": {"monte-carlo": 126.0, "rollouts": 101.0},
-    "inekf": {"monte-carlo": 214.0, "rollouts": 158.0},
-    "inekf-iter": {"monte-carlo": 298.0, "rollouts": 207.0},
+    "ekf": {"monte-carlo": 105.0, "rollouts": 45.0},
+    "ukf": {"monte-carlo": 127.0, "rollouts": 57.0},
+    "inekf": {"monte-carlo": 113.0, "rollouts": 60.0},
+    "inekf-iter": {"monte-carlo": 134.0, "rollouts": 129.0},
 }
 #: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels: a fresh clone
-#: and venv, empty caches, idle 2-core machine, ``coopnav plan`` took 98 s of wall
-#: time (178 s of CPU), of which about 8 s planning, Monte Carlo and figures
-#: (2026-12-24, commit 63abe9a).  The estimate's scale: the suite's compile ran
-#: slower than this, so the other filters are scaled from it by their relative cost.
-PLAN_COMPILE_EKF_S = 90.0
+#: and venv, empty caches, idle 2-core machine, ``coopnav plan`` took 82 s of wall
+#: time (141 s of CPU), of which about 8 s planning, Monte Carlo and figures
+#: (2026-12-24, the parts compiled as twins; 98 s and 178 s before).  The estimate's
+#: scale: the other filters are scaled from it by their relative cost.
+PLAN_COMPILE_EKF_S = 74.0
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
