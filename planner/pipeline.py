@@ -70,8 +70,14 @@ PASS_STARTS = 1
 #: (median of seeds 1, 3, 4: 10.12 m with two, 9.88 m without).
 PASS_BROKEN = 0
 #: Rounds of the pass starts' per-vehicle search, at most (the deadline ends it first;
-#: :func:`planner.refine.starts.pass_plans`).
+#: :func:`planner.refine.starts.pass_plans`), for a team of more than
+#: :data:`VEHICLE_SEARCH_MIN` vehicles.
 VEHICLE_ROUNDS = 40
+#: Teams of at most this many vehicles take no per-vehicle search: a pair has one
+#: pass, which the shape search already places.  Measured (seeds 1-10, load 1-2):
+#: on the thesis pair it cost 9.47 -> 9.53 m at 5 s and 9.51 -> 9.55 m at 2 s; on
+#: obstacles at 10 s it gave 9.12 -> 9.09 m, both inside the target.
+VEHICLE_SEARCH_MIN = 2
 #: Share of the time limit after which the pass starts' searches take no new round
 #: [fraction].  Measured at 10 s (seeds 1-3, load 3-4): 0.3 against 0.5, team_chain
 #: 6.34 -> 5.90 m, team_beacon 2.71 -> 2.59 m, obstacles 9.17 -> 9.12 m, thesis at 2 s
@@ -250,6 +256,6 @@ def _extra_starts(
         return out, []
     valid, broken = pass_plans(
         scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0),
-        vehicle_rounds=VEHICLE_ROUNDS,
+        vehicle_rounds=VEHICLE_ROUNDS if scenario.n_vehicles > VEHICLE_SEARCH_MIN else 0,
     )  # fmt: skip
     return out + valid, broken

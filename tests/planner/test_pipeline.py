@@ -21,3 +21,22 @@ def test_no_search_once_the_starts_took_its_time():
     t0 = time.perf_counter() - 2.0  # the call began 2 s ago; the cap was 1 s after it
     r = pipeline._search(registry.entry("rrt-cost"), sc, 1, 0.5, 1.0, t0, lambda f, m: None)
     assert not r.solved and r.trajectory is None and "no search" in r.info["reason"]
+
+
+def test_only_a_team_of_more_than_two_takes_the_per_vehicle_search(monkeypatch):
+    import time
+
+    from planner import load_scenario
+    from planner.refine import RefineParams
+
+    asked = {}
+
+    def fake_pass_plans(scenario, count, deadline, **kw):
+        asked[scenario.n_vehicles] = kw["vehicle_rounds"]
+        return [], []
+
+    monkeypatch.setattr(pipeline, "pass_plans", fake_pass_plans)
+    for name in ("thesis", "examples/scenarios/team_beacon.toml"):
+        sc = load_scenario(name)
+        pipeline._extra_starts("rrt-cost", sc, 1, 10.0, time.perf_counter() + 1.0, RefineParams())
+    assert asked == {2: 0, 3: pipeline.VEHICLE_ROUNDS}
