@@ -73,10 +73,11 @@ PASS_BROKEN = 0
 #: :func:`planner.refine.starts.pass_plans`), for a team of more than
 #: :data:`VEHICLE_SEARCH_MIN` vehicles.
 VEHICLE_ROUNDS = 40
-#: Teams of at most this many vehicles take no per-vehicle search: a pair has one
-#: pass, which the shape search already places.  Measured (seeds 1-10, load 1-2):
-#: on the thesis pair it cost 9.47 -> 9.53 m at 5 s and 9.51 -> 9.55 m at 2 s; on
-#: obstacles at 10 s it gave 9.12 -> 9.09 m, both inside the target.
+#: Teams of at most this many vehicles in open space take no per-vehicle search: a
+#: pair has one pass, which the shape search already places; obstacles make each
+#: vehicle's detour its own.  Measured (seeds 1-10, load 1-2, median predicted): on
+#: the thesis pair the search cost 9.47 -> 9.53 m at 5 s and 9.51 -> 9.55 m at 2 s;
+#: around obstacles at 10 s it gave 9.12-9.15 -> 9.09 m.
 VEHICLE_SEARCH_MIN = 2
 #: Share of the time limit after which the pass starts' searches take no new round
 #: [fraction].  Measured at 10 s (seeds 1-3, load 3-4): 0.3 against 0.5, team_chain
@@ -227,6 +228,11 @@ def _search(
     return result
 
 
+def _vehicle_search(scenario: Scenario) -> bool:
+    """Whether the pass starts move each vehicle's apex and pass (:data:`VEHICLE_SEARCH_MIN`)."""
+    return scenario.n_vehicles > VEHICLE_SEARCH_MIN or bool(scenario.obstacles)
+
+
 def _extra_starts(
     name: str,
     scenario: Scenario,
@@ -256,6 +262,6 @@ def _extra_starts(
         return out, []
     valid, broken = pass_plans(
         scenario, PASS_STARTS, deadline, broken=PASS_BROKEN, shaping=params.shaping.at_stage(0),
-        vehicle_rounds=VEHICLE_ROUNDS if scenario.n_vehicles > VEHICLE_SEARCH_MIN else 0,
+        vehicle_rounds=VEHICLE_ROUNDS if _vehicle_search(scenario) else 0,
     )  # fmt: skip
     return out + valid, broken

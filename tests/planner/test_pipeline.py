@@ -23,7 +23,7 @@ def test_no_search_once_the_starts_took_its_time():
     assert not r.solved and r.trajectory is None and "no search" in r.info["reason"]
 
 
-def test_only_a_team_of_more_than_two_takes_the_per_vehicle_search(monkeypatch):
+def test_a_pair_in_open_space_takes_no_per_vehicle_search(monkeypatch):
     import time
 
     from planner import load_scenario
@@ -32,11 +32,16 @@ def test_only_a_team_of_more_than_two_takes_the_per_vehicle_search(monkeypatch):
     asked = {}
 
     def fake_pass_plans(scenario, count, deadline, **kw):
-        asked[scenario.n_vehicles] = kw["vehicle_rounds"]
+        asked[scenario.name] = kw["vehicle_rounds"]
         return [], []
 
     monkeypatch.setattr(pipeline, "pass_plans", fake_pass_plans)
-    for name in ("thesis", "examples/scenarios/team_beacon.toml"):
+    for name in (
+        "thesis",
+        "examples/scenarios/team_beacon.toml",
+        "examples/scenarios/obstacles.toml",
+    ):
         sc = load_scenario(name)
         pipeline._extra_starts("rrt-cost", sc, 1, 10.0, time.perf_counter() + 1.0, RefineParams())
-    assert asked == {2: 0, 3: pipeline.VEHICLE_ROUNDS}
+    rounds = pipeline.VEHICLE_ROUNDS
+    assert asked == {"thesis": 0, "team-beacon": rounds, "obstacles": rounds}
