@@ -30,12 +30,13 @@ Usage::
     python examples/targets.py [--seeds 1 … 10 | --seed-offset K] [--runs 1000]
         [--team-reference FILE] [--chain-reference FILE]
         [--rows thesis-2 thesis-5 obstacles-10 limited_range-10 team_beacon-10 team_chain-10]
-        [--out out/targets] [--results docs/results/targets.md] [--quiet]
+        [--out out/targets] [--results PAGE] [--quiet]
 
 About 10 minutes with the defaults (every call uses its whole budget).  Writes
 ``targets.json`` and ``targets.md`` to ``--out`` as one set
 (:class:`planner.app.output.OutputSet`) and the table to ``--results`` (the docs
-page).  Bad input is one ``error:`` line and exit status 2.
+page: ``docs/results/targets.md``, or ``targets_heldout.md`` with ``--seed-offset``).
+Bad input is one ``error:`` line and exit status 2.
 """
 
 from __future__ import annotations
@@ -107,7 +108,9 @@ def build_parser() -> OneLineParser:
                        help=f"trajectory.json of {key}'s trajopt plan; without the "
                             "file the row has no reference")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/targets"))
-    p.add_argument("--results", type=Path, default=Path("docs/results/targets.md"))
+    p.add_argument("--results", type=Path, default=None,
+                   help="the docs page (default: docs/results/targets.md, "
+                        "targets_heldout.md with --seed-offset)")  # fmt: skip
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -246,6 +249,9 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run; bad input is one ``error:`` line and exit 2."""
     args = build_parser().parse_args(argv)
+    if args.results is None:
+        page = "targets.md" if args.seed_offset is None else "targets_heldout.md"
+        args.results = Path("docs/results") / page
     if args.seeds is None:
         first = 1 if args.seed_offset is None else args.seed_offset + 1
         args.seeds = list(range(first, first + 10))

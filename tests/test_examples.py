@@ -79,3 +79,14 @@ def test_convergence_refuses_two_references_or_a_bad_cost_in_one_line(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error:" in err[0] and says in err[0], err
+
+
+@pytest.mark.parametrize(
+    ("argv", "page"), [([], "targets.md"), (["--seed-offset", "100"], "targets_heldout.md")]
+)
+def test_the_targets_held_out_run_writes_its_own_page(argv, page, monkeypatch):
+    targets = _load(EXAMPLES / "targets.py")
+    seen = {}
+    monkeypatch.setattr(targets, "run", lambda args: seen.setdefault("args", args) and 0)
+    targets.main(argv)
+    assert seen["args"].results == Path("docs/results") / page
