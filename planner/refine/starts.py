@@ -79,6 +79,10 @@ PURSUIT_TIME = 1.0
 PATTERN_ROUNDS = 8
 #: First steps of the pattern search: (spread as a fraction of the leg, apex, pass_at, skew).
 PATTERN_STEP = (0.0125, 0.1, 0.05, 0.2)
+#: Along-track bounds of a plan's waypoints [fractions of the leg]: the apex at
+#: ``APEX_MIN`` or later, the pass ``PASS_AFTER_APEX`` after it at least and at
+#: ``PASS_MAX`` at the latest (:func:`_along_ok`).
+APEX_MIN, PASS_AFTER_APEX, PASS_MAX = 0.05, 0.1, 0.97
 #: First steps of the per-vehicle search: (apex along, apex lateral, pass along, pass
 #: lateral), the along-track ones as fractions of the leg, the lateral ones too [× leg].
 VEHICLE_STEP = (0.05, 0.025, 0.05, 0.025)
@@ -398,7 +402,7 @@ def pass_plans(
                 repairs.append(traj)
     if not np.isfinite(costs).any():
         return [], repairs
-    step = np.array(PATTERN_STEP) * [_leg(scenario), 1.0, 1.0, 1.0]
+    step = np.array(PATTERN_STEP) * [_axes(scenario).leg, 1.0, 1.0, 1.0]
     for _ in range(rounds):
         if time.perf_counter() >= deadline:
             break
@@ -443,7 +447,7 @@ def _vehicle_search(
     :data:`VEHICLE_TOLERANCE`.
     """
     q, found = shape_waypoints(scenario, (best,))[0], None
-    leg = _leg(scenario)
+    leg = _axes(scenario).leg
     step = np.array(VEHICLE_STEP) * [1.0, leg, 1.0, leg]
     for _ in range(rounds):
         if time.perf_counter() >= deadline or step[1] < VEHICLE_TOLERANCE:
@@ -479,12 +483,6 @@ def _broken(
     return idx[np.argsort(exact + penalty, kind="stable")]
 
 
-def _leg(scenario: Scenario) -> float:
-    """Length of the team's mean start→goal vector [m]."""
-    starts = np.array([v.start[:2] for v in scenario.vehicles], dtype=float)
-    return float(np.linalg.norm(np.mean(np.asarray(scenario.goals) - starts, axis=0)))
-
-
 def _rate(
     scenario: Scenario, shapes: tuple[PassShape, ...], objective: Objective
 ) -> tuple[Motion, np.ndarray]:
@@ -507,23 +505,27 @@ def _rate_waypoints(
 def _vehicle_round(q: np.ndarray, step: np.ndarray) -> np.ndarray:
     """The waypoints one step from ``q`` (N, 4) in one coordinate of one vehicle, (b, N, 4).
 
-    ``2 × 4N`` neighbours, kept to ``0.05 ≤ apex``, ``apex + 0.1 ≤ pass ≤ 0.97``
-    (along-track fractions of the leg).
+    ``2 × 4N`` neighbours, kept to the along-track bounds (:func:`_along_ok`).
     """
     out = []
     for i, c, sign in itertools.product(range(q.shape[0]), range(4), (-1.0, 1.0)):
         t = q.copy()
         t[i, c] += sign * step[c]
-        if t[i, 0] >= 0.05 and t[i, 0] + 0.1 <= t[i, 2] <= 0.97:
+        if _along_ok(t[i, 0], t[i, 2]):
             out.append(t)
     return np.array(out)
+
+
+def _along_ok(apex: float, pass_at: float) -> bool:
+    """``APEX_MIN ≤ apex`` and ``apex + PASS_AFTER_APEX ≤ pass_at ≤ PASS_MAX`` (leg fractions)."""
+    return apex >= APEX_MIN and apex + PASS_AFTER_APEX <= pass_at <= PASS_MAX
 
 
 def _pattern_round(best: PassShape, step: np.ndarray) -> tuple[PassShape, ...]:
     """The shapes one step from ``best`` in (spread, apex, pass_at, skew), every sign mix.
 
-    ``3⁴ − 1 = 80`` neighbours, kept to ``spread ≥ 0``, ``0.05 ≤ apex``,
-    ``apex + 0.1 ≤ pass_at ≤ 0.97`` and ``skew ≥ 0``; gap and side as ``best``.
+    ``3⁴ − 1 = 80`` neighbours, kept to ``spread ≥ 0``, the along-track bounds
+    (:func:`_along_ok`) and ``skew ≥ 0``; gap and side as ``best``.
     """
     q = np.array([best.spread, best.apex, best.pass_at, best.skew])
     out = []
@@ -531,7 +533,7 @@ def _pattern_round(best: PassShape, step: np.ndarray) -> tuple[PassShape, ...]:
         if not any(signs):
             continue
         s, a, p, k = q + step * np.array(signs)
-        if s < 0 or a < 0.05 or not a + 0.1 <= p <= 0.97 or k < 0:
+        if s < 0 or not _along_ok(a, p) or k < 0:
             continue
         out.append(PassShape(float(s), float(a), float(p), best.gap, best.swap, float(k)))
     return tuple(out)
