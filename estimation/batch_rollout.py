@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation import compiled
+from estimation import compiled, threads
 from estimation.rollout import FilterConfig
 
 _c = compiled.contiguous
@@ -133,7 +133,8 @@ def _run(X, U, mov, arr, P, config: FilterConfig, out, prev, hist) -> None:
     rows = compiled.pack_rows(config.sensors, config.dt, config.team, config.filter)
     measured = _c(config.sensors.in_range(X[:, 1:], config.team), np.bool_)
     sig = _c(np.sqrt(np.diag(config.control_cov)), np.float64)
-    compiled.kernels(config.filter).rollout_run(
+    threads.over_range(
+        compiled.kernels(config.filter).rollout_run, X.shape[0],
         X, U, mov, measured, arr, P, sig, rows, compiled.pack_team(config.team), out, prev,
         np.empty((0, n, n)), hist,
     )  # fmt: skip

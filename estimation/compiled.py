@@ -67,7 +67,7 @@ def _header(filter_name: str) -> tuple[str, list[str]]:
         "import numba",
         "",
         "from estimation import models",
-        "from estimation.jit import twin",
+        "from estimation.jit import Compiler, twin",
         "",
         "wrap_angle = twin(models.wrap_angle)",
     ]

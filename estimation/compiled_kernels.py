@@ -18,6 +18,11 @@ and the filter's per-step entries (:mod:`estimation.filters`), handing it the
 model and sensor dispatch as arguments.  Every helper takes plain arrays and indices, never
 tuples or slices (numba reference-counts those, which made the kernel two to
 three times slower).
+
+The loops (``mc_run``, ``rollout_run``, ``fly_run``) run the items ``lo:hi``
+of their first axis, release the GIL and are compiled by
+:class:`estimation.jit.Compiler`; :func:`estimation.threads.over_range` calls
+them on chunks of the whole range from threads.
 """
 
 # ruff: noqa: F821  (the dispatch names are defined by the generated header)
@@ -120,16 +125,15 @@ def _scratch(n, m, nu, C, fe, gp):
     )
 
 
-@numba.njit(cache=True, parallel=True)
-def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
-    """Fill ``out`` for every run of ``noise`` along ``truth``, runs in parallel.
+@numba.njit(cache=True, nogil=True, pipeline_class=Compiler)
+def mc_run(truth, noise, rows, team, out, lo, hi):  # pragma: no cover - numba
+    """Fill ``out`` for the runs ``lo:hi`` of ``noise`` along ``truth``.
 
     Per run: record (the filter's covariance in state coordinates), odometry,
     predict (filter, at the prior, stepping the mean), the dead reckoning
     (model), select the rows, measure, update (filter).
     """
-    # Unpacked before the parallel loop: numba loses writes to arrays reached
-    # through a tuple inside a prange body, and re-counts references on each access.
+    # Unpacked before the loop: numba re-counts references on each access through a tuple.
     X, U, moving, z_true, measured, arrival = truth
     sig_u, sig_z, odometry, measurement, x0, P0 = noise
     kinds, idx, par, cols, ncols, gate, wrap, R, dt, min_range, psd_rtol, fpar = rows
@@ -137,7 +141,7 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
     est_arr, cov_arr, dr_arr, est_fin, cov_fin, sq, dr_sq, gated, hx, hP = out
     K, n, m = U.shape[0], X.shape[1], kinds.shape[0]
     C = cols.shape[1]
-    for r in numba.prange(x0.shape[0]):
+    for r in range(lo, hi):
         x = x0[r].copy()
         dr = x0[r].copy()
         P = P0.copy()
@@ -188,9 +192,10 @@ def mc_run(truth, noise, rows, team, out):  # pragma: no cover - numba
         cov_fin[r, :, :] = filter_export(P, x, Pw, ppos, hidx)
 
 
-@numba.njit(cache=True, parallel=True)
-def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final, hist):
-    """Covariance-only rollout of b plans along their nominal states (no noise), in parallel.
+@numba.njit(cache=True, nogil=True, pipeline_class=Compiler)
+def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, before, final, hist,
+                lo, hi):  # fmt: skip
+    """Covariance-only rollout of the plans ``lo:hi`` along their nominal states (no noise).
 
     For k = 0..K−1: the filter's prediction at ``(X[k], U[k])`` (no odometry
     noise while holding), then its update with the rows in range at ``X[k+1]``
@@ -207,7 +212,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     n, m = X.shape[2], kinds.shape[0]
     K = U.shape[1]
     C = cols.shape[1]
-    for b in numba.prange(X.shape[0]):
+    for b in range(lo, hi):
         P = P0[0].copy()
         if P0.shape[0] > 1:
             P[:, :] = P0[b]
@@ -283,7 +288,7 @@ def _mahalanobis(P, t, sel, cols, ncols, hval, R, y, S, v):
     return d2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, pipeline_class=Compiler)
 def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, rows, team, out):
     """One recorded log through the filter: predict to every time ``T``, update with its rows.
 
@@ -366,9 +371,9 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
             filter_symmetrize(P)
 
 
-@numba.njit(cache=True, parallel=True)
-def fly_run(X, U, dt, team):  # pragma: no cover - numba
-    """Nominal flight of b plans: ``X[r, k+1] = f(X[r, k], U[r, k])``, plans in parallel.
+@numba.njit(cache=True, nogil=True, pipeline_class=Compiler)
+def fly_run(X, U, dt, team, lo, hi):  # pragma: no cover - numba
+    """Nominal flight of the plans ``lo:hi``: ``X[r, k+1] = f(X[r, k], U[r, k])``.
 
     ``X`` (b, K+1, n) holds each plan's start in ``X[r, 0]`` and receives its
     states; ``U`` (b, K, q) the commanded controls; every vehicle steps by its
@@ -376,7 +381,7 @@ def fly_run(X, U, dt, team):  # pragma: no cover - numba
     """
     vmod, soff, coff = team[0], team[1], team[2]
     K = U.shape[1]
-    for r in numba.prange(X.shape[0]):
+    for r in range(lo, hi):
         x = X[r, 0].copy()
         for k in range(K):
             _step(x, U[r, k], dt, vmod, soff, coff)

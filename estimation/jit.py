@@ -23,6 +23,17 @@ so the kernels compute the same numbers bit for bit.
 A plug-in part marked with ``register_jitable`` itself still compiles (its
 functions are not twinned and take numba's own path); marking it with
 :func:`inline` makes its share of the compile as fast as the built-in parts'.
+
+The kernels' loops are compiled by :class:`Compiler`: numba's nopython
+pipeline plus one pass, copy propagation and dead-code removal right after the
+inlining.  Every inlined call binds its arguments to fresh names, and each
+such copy of an array is a reference-count increment and decrement in the
+loop body; numba's ``parallel=True`` passes remove them (the same
+``numba.core.ir_utils.simplify``), its plain pipeline does not.  With the pass
+a plain loop is as fast as the ``prange`` one and compiles in half the time
+(docs/parts.md, "Why twins"), so the kernels are plain ``nogil`` loops over a
+range of runs and :func:`estimation.threads.over_range` runs chunks of that
+range on threads.
 """
 
 from __future__ import annotations
@@ -31,6 +42,10 @@ import types
 from collections.abc import Callable
 
 import numba
+from numba.core import ir_utils
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.typed_passes import InlineOverloads
 from numba.extending import register_jitable
 
 #: The attribute :func:`inline` sets on a function it marks.
@@ -96,3 +111,40 @@ def twin(fn: Callable) -> Callable:
         copy.__module__, copy.__doc__ = fn.__module__, fn.__doc__
         _TWINS[fn] = numba.njit(inline="always")(copy)
     return _TWINS[fn]
+
+
+@register_pass(mutates_CFG=True, analysis_only=False)
+class Simplify(FunctionPass):
+    """Copy propagation, then dead-code and empty-block removal, on the typed IR (twice).
+
+    ``numba.core.ir_utils.simplify``, as numba's parfor fusion pass runs it (twice,
+    its second round catching the copies the first one exposes).  It only
+    renames and deletes: the operations left, and their order, are the same.
+    """
+
+    _name = "coopnav_simplify"
+
+    def __init__(self) -> None:
+        FunctionPass.__init__(self)
+
+    def run_pass(self, state) -> bool:
+        """Simplify ``state.func_ir`` in place; it changed (numba re-checks the CFG)."""
+        metadata: dict = {}
+        for _ in range(2):
+            ir_utils.simplify(state.func_ir, state.typemap, state.calltypes, metadata)
+        return True
+
+
+class Compiler(CompilerBase):
+    """numba's nopython pipeline with :class:`Simplify` after the inlining of overloads.
+
+    Pass it as ``numba.njit(pipeline_class=Compiler)``; numba caches what it compiles
+    as it caches any function.
+    """
+
+    def define_pipelines(self) -> list:
+        """The one pipeline: nopython, with :class:`Simplify` after ``InlineOverloads``."""
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(Simplify, InlineOverloads)
+        pm.finalize()
+        return [pm]

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimation import compiled, filters, layout
+from estimation import compiled, filters, layout, threads
 from estimation.models import Team
 from estimation.sensors import SensorSuite
 
@@ -192,7 +192,8 @@ def covariance_rollout(
     final = np.empty((b, n, n))
     hist = np.empty((b, K + 1, n, n)) if history else np.empty((0, 1, n, n))
     scratch = np.zeros((b, N))
-    compiled.kernels(config.filter).rollout_run(
+    threads.over_range(
+        compiled.kernels(config.filter).rollout_run, b,
         Xb, Ub, Mb, measured, np.zeros((b, N), np.int64), Pb,
         c_(np.sqrt(np.diag(Q)), np.float64),
         compiled.pack_rows(config.sensors, config.dt, config.team, config.filter),

@@ -1,6 +1,7 @@
 """The Monte Carlo kernel's inputs and outputs: truth, odometry, measurements, R runs at once.
 
-One call runs every run in parallel (``prange``); each run is the textbook loop
+One call runs every run, chunks of them on threads (:mod:`estimation.threads`);
+each run is the textbook loop
 — record, odometry, predict the covariance, step the mean, select the rows,
 measure, update — written once in :mod:`estimation.compiled_kernels` and
 compiled with the dispatch :mod:`estimation.compiled` generates from the
@@ -26,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from estimation import compiled, layout
+from estimation import compiled, layout, threads
 from estimation.compiled import contiguous, pack_rows, pack_team
 
 __all__ = ["Noise", "Out", "Truth", "allocate", "contiguous", "pack_rows", "pack_team", "run"]
@@ -106,4 +107,7 @@ def run(
     ``rows`` from :func:`pack_rows` (for the same ``filter_name``), ``team`` from
     :func:`pack_team`; the kernels of the filter ``filter_name``.
     """
-    compiled.kernels(filter_name).mc_run(tuple(truth), tuple(noise), rows, team, tuple(out))
+    threads.over_range(
+        compiled.kernels(filter_name).mc_run, noise.x0.shape[0],
+        tuple(truth), tuple(noise), rows, team, tuple(out),
+    )  # fmt: skip

@@ -46,7 +46,7 @@ from functools import cached_property
 
 import numpy as np
 
-from estimation import compiled
+from estimation import compiled, threads
 from estimation.models import Team
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory, team_positions
@@ -347,7 +347,7 @@ def fly(
     b, K, _ = u.shape
     X = np.empty((b, K + 1, team.state_dim))
     X[:, 0] = start
-    compiled.kernels().fly_run(X, u, float(dt), compiled.pack_team(team))
+    threads.over_range(compiled.kernels().fly_run, b, X, u, float(dt), compiled.pack_team(team))
     # arrival: the first sample in the goal (the edge's crossing interpolated), then hold
     p = team_positions(X, team)
     g = np.asarray(goals, dtype=float)

@@ -63,3 +63,53 @@ def test_a_twin_computes_what_the_function_computes():
 def test_what_is_not_marked_is_its_own_twin(obj):
     assert not jit.is_inline(obj)
     assert jit.twin(obj) is obj
+
+
+@jit.inline
+def _axpy(a, x, y):
+    """``y += a x`` where ``x > 0``, else ``y -= a``: branches, as a filter's helpers have."""
+    for i in range(x.shape[0]):
+        if x[i] > 0.0:
+            y[i] += a * x[i]
+        else:
+            y[i] -= a
+
+
+@jit.inline
+def _two(a, x, y, t):
+    """Calls ``_axpy`` once or twice: each inlined call binds (copies) its array names."""
+    if t > 1:
+        _axpy(a, x, y)
+    _axpy(-a, y, x)
+
+
+_two_twin = jit.twin(_two)
+
+
+def _loop(x, y, steps):
+    """A kernel-shaped loop: a scratch copy, the twin inlined twice, a ``continue``."""
+    s = 0.0
+    for k in range(steps):
+        z = x.copy()
+        _two_twin(0.5, z, y, k % 3)
+        if k == 5:
+            continue
+        _two_twin(0.25, y, z, k)
+        s += z[0]
+    return s
+
+
+def _refcounts(dispatcher) -> int:
+    """Reference-count calls in the LLVM IR of ``dispatcher``'s one specialisation."""
+    ir = dispatcher.inspect_llvm(dispatcher.signatures[0])
+    return ir.count("@NRT_incref") + ir.count("@NRT_decref")
+
+
+def test_the_loop_compiler_drops_argument_copies_and_computes_the_same():
+    plain = numba.njit(_loop)
+    simplified = numba.njit(pipeline_class=jit.Compiler)(_loop)
+    x, y = np.linspace(-1.0, 1.0, 5), np.linspace(1.0, 2.0, 5)
+    expected = _loop(x.copy(), y.copy(), 9)
+    assert plain(x.copy(), y.copy(), 9) == expected  # bit for bit, both pipelines
+    assert simplified(x.copy(), y.copy(), 9) == expected
+    assert _refcounts(simplified) < _refcounts(plain)

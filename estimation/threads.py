@@ -1,0 +1,80 @@
+"""The compiled kernels' loops over runs (or plans), on threads.
+
+A kernel such as ``mc_run(..., lo, hi)`` loops over ``range(lo, hi)`` and
+releases the GIL (``nogil``; :class:`estimation.jit.Compiler`).  Every item of
+that range is independent of the others, so :func:`over_range` cuts
+``range(0, n)`` into contiguous chunks and calls the kernel on them from a
+pool of threads: the results are those of one call on the whole range, bit for
+bit, whatever the number of threads.  The number of threads is numba's
+``numba.config.NUMBA_NUM_THREADS`` (the environment variable
+``NUMBA_NUM_THREADS``, by default the cores), so ``NUMBA_NUM_THREADS=1`` runs
+every kernel on the calling thread, as it ran the ``prange`` loops these
+replace.  (numba's own thread pool is never started.)
+
+There are a few chunks per thread, so a thread that a busy machine slows down
+takes fewer of them (a static split would wait for it).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+
+#: Chunks per thread: the dynamic share that absorbs a core slowed by other work.
+CHUNKS_PER_THREAD = 4
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_THREADS = 0
+_LOCK = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """The shared pool, with ``threads`` workers (re-made if the number changed)."""
+    global _POOL, _POOL_THREADS
+    with _LOCK:
+        if _POOL is None or _POOL_THREADS != threads:
+            if _POOL is not None:
+                _POOL.shutdown(wait=False)
+            _POOL = ThreadPoolExecutor(threads, thread_name_prefix="coopnav-kernel")
+            _POOL_THREADS = threads
+        return _POOL
+
+
+def chunks(n: int, threads: int) -> list[tuple[int, int]]:
+    """``range(0, n)`` as contiguous ``(lo, hi)`` chunks, about ``CHUNKS_PER_THREAD`` per thread.
+
+    Every index is in exactly one chunk, in order; no chunk is empty.
+    """
+    if n < 0 or threads < 1:
+        raise ValueError(f"expected n >= 0 and threads >= 1, got n={n}, threads={threads}")
+    parts = min(n, threads * CHUNKS_PER_THREAD if threads > 1 else 1)
+    bounds = [n * i // parts for i in range(parts + 1)] if parts else [0]
+    return [(bounds[i], bounds[i + 1]) for i in range(parts)]
+
+
+def over_range(kernel: Callable, n: int, *args, workers: int | None = None) -> None:
+    """``kernel(*args, lo, hi)`` for chunks ``(lo, hi)`` covering ``range(0, n)``, on threads.
+
+    The chunks run on a shared pool of ``workers`` threads (default
+    ``numba.config.NUMBA_NUM_THREADS``; one chunk, or one thread: on the calling
+    thread).  Returns when every chunk is done; the first exception a chunk
+    raised is raised here, after the others finished.
+    """
+    threads = int(numba.config.NUMBA_NUM_THREADS if workers is None else workers)
+    parts = chunks(n, threads)
+    if len(parts) <= 1:
+        for lo, hi in parts:
+            kernel(*args, lo, hi)
+        return
+    futures = [_pool(threads).submit(kernel, *args, lo, hi) for lo, hi in parts]
+    error = None
+    for f in futures:
+        try:
+            f.result()
+        except BaseException as e:  # noqa: BLE001 - re-raised below, after every chunk ends
+            error = error or e
+    if error is not None:
+        raise error
