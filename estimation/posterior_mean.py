@@ -78,7 +78,13 @@ class PosteriorMean:
     largest weight among the points on the lattice's open edge (a neighbour
     not evaluated), relative to the largest weight (small: the grid holds the
     posterior; at most ``e^−drop`` unless ``max_points`` cut the exploration);
-    ``iterations``: Gauss–Newton's iterations over all points.
+    ``iterations``: Gauss–Newton's iterations over all points; ``center``
+    (N,): the first headings ``θ*`` the grid is centred on [rad], ``step`` its
+    lattice step (in ``z``); ``log_mass``:
+    the log of the posterior mass the lattice holds, up to a constant of the
+    problem (the same for every lattice on one graph, whatever its centre,
+    directions or step), so that lattices about different modes can be
+    weighted against each other (:func:`mixture`).
     """
 
     final: np.ndarray
@@ -91,6 +97,24 @@ class PosteriorMean:
     ess: float
     edge: float
     iterations: int
+    center: np.ndarray
+    step: float
+    log_mass: float = 0.0
+
+    def covers(self, paths, tol: float, final=None) -> bool:
+        """Whether ``paths`` (one per robot) lie in this lattice's basin.
+
+        Their first headings fall within half a step of a grid point (in the
+        grid's ``z``) whose conditional final poses are within ``tol``
+        posterior σ of theirs (in :attr:`cov`, per degree of freedom);
+        ``final[i]``: robot i's final keyframe (default its last).
+        """
+        th = np.array([p[0, 2] for p in paths])
+        z = self.directions.T @ models.wrap_angle(th - self.center) / self.scales
+        near = np.all(np.abs(self.z - z) <= 0.5 * self.step + 1e-12, axis=1)
+        last = [len(p) - 1 for p in paths] if final is None else final
+        fin = np.array([p[int(k)] for p, k in zip(paths, last, strict=True)])
+        return any(_close(self.finals[q], fin, self.cov, tol) for q in np.flatnonzero(near))
 
     @property
     def points(self) -> int:
@@ -171,15 +195,8 @@ class _Graph:
 
     def rotated(self, values, dtheta):
         """``values`` with robot i's path rotated by ``dtheta[i]`` about its first position."""
-        gtsam = self.gtsam
-        out = gtsam.Values(self.beacons)
-        for i in range(self.N):
-            p0 = values.atPose2(self.first[i])
-            t = gtsam.Pose2(p0.x(), p0.y(), 0.0)
-            base = t.compose(gtsam.Pose2(0.0, 0.0, float(dtheta[i]))).compose(t.inverse())
-            keys = [smoother._key(i, k) for k in range(self.sizes[i])]
-            out.insert(gtsam.utilities.localToWorld(values, base, keys))
-        return out
+        paths = smoother._poses(values, self.sizes)
+        return self.values(smoother.rotate_about_start(paths, dtheta))
 
     def eliminate(self, graph, values, ordering):
         """Linearise at ``values`` and eliminate in ``ordering`` (sparse Cholesky, QR if refused).
@@ -256,6 +273,25 @@ def _factor(gtsam, first, V, target, sigmas, theta_star):
         return e
 
     return gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(sigmas), list(first), error)
+
+
+def _moments(w, finals, covs):
+    """The mean and covariance of a mixture of final poses (state coordinates).
+
+    ``w`` (P,) weights summing to 1, ``finals`` (P, N, 3) the components' means
+    and ``covs`` (P, 3N, 3N) their covariances: ``x̄ = Σ w_p μ_p`` (headings by
+    their circular mean) and ``P̄ = Σ w_p (C_p + (μ_p − x̄)(μ_p − x̄)ᵀ)``, the
+    differences' headings wrapped.
+    """
+    mean = np.einsum("p,pij->ij", w, finals)
+    mean[:, 2] = np.arctan2(
+        np.einsum("p,pi->i", w, np.sin(finals[:, :, 2])),
+        np.einsum("p,pi->i", w, np.cos(finals[:, :, 2])),
+    )
+    d = finals - mean
+    d[:, :, 2] = models.wrap_angle(d[:, :, 2])
+    d = d.reshape(len(w), -1)
+    return mean, np.einsum("p,pij->ij", w, covs) + np.einsum("p,pi,pj->ij", w, d, d)
 
 
 def _state_cov(final, Lam, N):
@@ -342,21 +378,17 @@ def posterior_mean(
                         heapq.heappush(queue, (count, m, n))
     keys = list(done)
     ell = np.array([done[n][1] for n in keys])
-    ell -= ell.max()
+    top = ell.max()
+    # ∫ p(θ) dθ ≈ Σ_z p(θ(z)) stepᵏ |Λ_k|^½ (the trapezoidal rule in z), and
+    # exp(ell_z) = p(θ(z)) ∏ σ_t (1 + O(TIGHT²)) up to the problem's constant, with
+    # σ_t = TIGHT Λ_k^½: the mass is Σ exp(ell_z) (step / TIGHT)ᵏ, whatever Λ_k.
+    log_mass = float(top + np.log(np.sum(np.exp(ell - top))) + directions * np.log(step / TIGHT))
+    ell -= top
     w = np.exp(ell)
     w /= w.sum()
     finals = np.array([done[n][2] for n in keys])
-    mean = np.einsum("p,pij->ij", w, finals)
-    mean[:, 2] = np.arctan2(
-        np.einsum("p,pi->i", w, np.sin(finals[:, :, 2])),
-        np.einsum("p,pi->i", w, np.cos(finals[:, :, 2])),
-    )
-    cov = np.zeros((3 * N, 3 * N))
-    for p, n in enumerate(keys):
-        d = finals[p] - mean
-        d[:, 2] = models.wrap_angle(d[:, 2])
-        d = d.reshape(-1)
-        cov += w[p] * (_state_cov(finals[p], done[n][3], N) + np.outer(d, d))
+    covs = np.array([_state_cov(finals[p], done[n][3], N) for p, n in enumerate(keys)])
+    mean, cov = _moments(w, finals, covs)
     open_ = [
         p
         for p, n in enumerate(keys)
@@ -378,4 +410,85 @@ def posterior_mean(
         ess=float(1.0 / np.sum(w**2)),
         edge=edge,
         iterations=its_total,
+        center=theta_star,
+        step=float(step),
+        log_mass=log_mass,
     )
+
+
+@dataclass(frozen=True)
+class Mixture:
+    """The posterior mean of the final poses over several modes of the graph.
+
+    ``final`` (N, 3) and ``cov`` (3N, 3N) as :class:`PosteriorMean`'s, of the
+    whole mixture; ``components``: one :class:`PosteriorMean` per distinct
+    mode, ``weights`` (C,) their posterior masses normalised to sum to 1, and
+    ``centers`` (C,) the index in ``centers`` each was integrated about.
+    """
+
+    final: np.ndarray
+    cov: np.ndarray
+    components: tuple[PosteriorMean, ...]
+    weights: np.ndarray
+    centers: tuple[int, ...]
+
+    @property
+    def points(self) -> int:
+        """The number of grid points over all components."""
+        return sum(c.points for c in self.components)
+
+    @property
+    def edge(self) -> float:
+        """The largest weight any component's lattice left at its open edge (relative)."""
+        return max(c.edge for c in self.components)
+
+
+def _close(a, b, cov, tol: float) -> bool:
+    """Final poses ``a``, ``b`` (N, 3) within ``tol`` σ of ``cov`` (per degree of freedom)."""
+    d = a - b
+    d[:, 2] = models.wrap_angle(d[:, 2])
+    d = d.reshape(-1)
+    return bool(d @ np.linalg.solve(cov, d) < tol**2 * len(d))
+
+
+def mixture(problem, centers, tol: float = 0.1, **kwargs) -> Mixture:
+    """The posterior mean over the modes of ``problem`` that ``centers`` reach.
+
+    :func:`posterior_mean` integrates the basin of one centre; where the
+    posterior has several modes (two vehicles on range only: a common heading
+    error ``θ̄`` is seen through ``cos θ̄``, so ``±θ̄`` fit the ranges alike)
+    it misses the others.  Each of ``centers`` (a sequence of paths per robot,
+    e.g. the LM solutions from every start,
+    :attr:`estimation.smoother.Solution.candidates`) gets its lattice
+    (``kwargs`` as :func:`posterior_mean`'s); lattices whose means lie within
+    ``tol`` posterior σ of an earlier one's (in its covariance, per degree of
+    freedom) are the same mode and dropped; the rest are weighted by their
+    posterior mass (:attr:`PosteriorMean.log_mass`, comparable across
+    lattices), ``w_c ∝ exp(log_mass_c)``, and mixed
+    (``x̄ = Σ w_c x̄_c``, ``P̄ = Σ w_c (P̄_c + (x̄_c − x̄)(x̄_c − x̄)ᵀ)``).  A centre
+    an earlier lattice already covers (:meth:`PosteriorMean.covers`) is not
+    integrated again.
+    Lattices that overlap without sharing a mean are counted twice where
+    they overlap.  ``ValueError`` for no centre, a bad ``tol`` or what
+    :func:`posterior_mean` refuses.
+    """
+    centers = list(centers)
+    if not centers:
+        raise ValueError("posterior_mean: mixture: expected at least one center, got none")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"posterior_mean: mixture: tol: expected a finite value > 0, got {tol}")
+    kept: list[PosteriorMean] = []
+    at: list[int] = []
+    for c, center in enumerate(centers):
+        if any(k.covers(center, tol, kwargs.get("final")) for k in kept):
+            continue
+        pm = posterior_mean(problem, center, **kwargs)
+        if any(_close(k.final, pm.final, k.cov, tol) for k in kept):
+            continue
+        kept.append(pm)
+        at.append(c)
+    logm = np.array([k.log_mass for k in kept])
+    w = np.exp(logm - logm.max())
+    w /= w.sum()
+    mean, cov = _moments(w, np.array([k.final for k in kept]), np.array([k.cov for k in kept]))
+    return Mixture(mean, cov, tuple(kept), w, tuple(at))

@@ -162,8 +162,9 @@ class Solution:
 
     ``poses[i]`` (K_i+1, 3); ``final_cov`` (3N, 3N) in Pose2 tangent coordinates;
     LM's iterations and its cost before and after.  Started from several
-    guesses (:func:`solve_best`): ``start`` the index of the guess kept and
-    ``objectives`` every start's final cost, in the order given.
+    guesses (:func:`solve_best`): ``start`` the index of the guess kept,
+    ``objectives`` every start's final cost and ``candidates`` every start's
+    solution (its ``poses``), in the order given.
     """
 
     poses: tuple[np.ndarray, ...]
@@ -173,6 +174,7 @@ class Solution:
     final_error: float
     start: int = 0
     objectives: tuple[float, ...] = ()
+    candidates: tuple[tuple[np.ndarray, ...], ...] = ()
 
 
 def _key(i: int, k: int) -> int:
@@ -284,7 +286,7 @@ def solve_best(
     params.setRelativeErrorTol(1e-12)
     params.setAbsoluteErrorTol(1e-12)
     best = None
-    objectives = []
+    objectives, candidates = [], []
     for s, initial in enumerate(initials):
         if initial is None:
             initial = tuple(
@@ -299,18 +301,11 @@ def solve_best(
         e0 = graph.error(values)
         result = opt.optimize()
         objectives.append(graph.error(result))
+        candidates.append(_poses(result, [len(d) + 1 for d in problem.deltas]))
         if best is None or objectives[-1] < objectives[best[0]]:
             best = (s, result, opt.iterations(), e0)
     start, result, iterations, e0 = best
-    poses = tuple(
-        np.array(
-            [
-                [(p := result.atPose2(_key(i, k))).x(), p.y(), p.theta()]
-                for k in range(len(problem.deltas[i]) + 1)
-            ]
-        )
-        for i in range(N)
-    )
+    poses = candidates[start]
     cov = np.full((3 * N, 3 * N), np.nan)
     if marginals:
         try:
@@ -324,7 +319,16 @@ def solve_best(
             for a_ in range(N):
                 for b_ in range(N):
                     cov[3 * a_ : 3 * a_ + 3, 3 * b_ : 3 * b_ + 3] = joint.at(keys[a_], keys[b_])
-    return Solution(poses, cov, iterations, e0, objectives[start], start, tuple(objectives))
+    return Solution(poses, cov, iterations, e0, objectives[start], start, tuple(objectives),
+                    tuple(candidates))  # fmt: skip
+
+
+def _poses(values, sizes) -> tuple[np.ndarray, ...]:
+    """Every robot's poses (``sizes[i]``, 3) in GTSAM ``values``."""
+    return tuple(
+        np.array([[(p := values.atPose2(_key(i, k))).x(), p.y(), p.theta()] for k in range(n)])
+        for i, n in enumerate(sizes)
+    )
 
 
 def dead_reckoning(x0: np.ndarray, deltas: np.ndarray) -> np.ndarray:
@@ -356,6 +360,40 @@ def back_reckoning(xf: np.ndarray, deltas: np.ndarray) -> np.ndarray:
         out[k] = (out[k + 1, 0] - (c * dx - s * dy), out[k + 1, 1] - (s * dx + c * dy), th)
     out[:, 2] = models.wrap_angle(out[:, 2])
     return out
+
+
+def rotate_about_start(paths, angles) -> tuple[np.ndarray, ...]:
+    """Each robot's path ``paths[i]`` (K_i+1, 3) turned by ``angles[i]`` [rad] about its start.
+
+    ``p_k ← p_0 + R(φ) (p_k − p_0)``, ``θ_k ← θ_k + φ`` (headings wrapped): a rigid
+    rotation, so every between factor holds as before.
+    """
+    out = []
+    for p, a in zip(paths, np.asarray(angles, float), strict=True):
+        c, s = np.cos(a), np.sin(a)
+        q = np.array(p, float, copy=True)
+        d = q[:, :2] - q[0, :2]
+        q[:, 0] = q[0, 0] + c * d[:, 0] - s * d[:, 1]
+        q[:, 1] = q[0, 1] + s * d[:, 0] + c * d[:, 1]
+        q[:, 2] = models.wrap_angle(q[:, 2] + a)
+        out.append(q)
+    return tuple(out)
+
+
+def mirrored(paths, x0) -> tuple[np.ndarray, ...]:
+    """``paths`` with their common initial heading error reflected about the prior's mean.
+
+    ``δ̄ = mean_i wrap(θ_i,0 − θ̂_i,0)`` (``θ̂_i,0`` robot i's heading in the prior
+    mean ``x0`` (3N,)); every path turned by ``−2 δ̄`` about its first position
+    (:func:`rotate_about_start`).  Two vehicles on range only see a common
+    heading error ``θ̄`` through ``cos θ̄`` (the curvature of the range history),
+    so ``±θ̄`` fit the ranges alike: the posterior has a mirror mode that a
+    start from every filter may miss (every filter on the same side).
+    """
+    N = len(paths)
+    x0 = np.asarray(x0, float).reshape(N, 3)
+    d = float(np.mean(models.wrap_angle(np.array([p[0, 2] for p in paths]) - x0[:, 2])))
+    return rotate_about_start(paths, np.full(N, -2.0 * d))
 
 
 def tangent_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -493,6 +531,7 @@ def smooth_montecarlo(
     starts=None,
     max_iterations: int = 100,
     posterior_mean: bool = False,
+    modes: bool = False,
 ) -> dict:
     """Smooth the first ``runs`` runs of a Monte Carlo; final errors and NEES, and the filters'.
 
@@ -522,8 +561,16 @@ def smooth_montecarlo(
     (runs, N) [m], ``posterior_mean_nees`` (runs,) (3N dof, state coordinates
     ``x − x̄``, headings wrapped), ``posterior_mean_points`` and
     ``posterior_mean_edge`` (runs,) (its grid's size and the weight left at its
-    edge), ``posterior_mean_anees`` and ``posterior_mean_mean_final_error``.
-    ``ValueError`` for an unknown start.
+    edge), ``posterior_mean_modes`` (runs,) (the modes it mixes: 1 unless
+    ``modes``), ``posterior_mean_anees`` and ``posterior_mean_mean_final_error``.
+    With ``modes`` the posterior mean is the mixture over the distinct modes
+    LM reached from the starts and from the kept solution's mirror
+    (:func:`mirrored`) (:func:`estimation.posterior_mean.mixture` over
+    :attr:`Solution.candidates`, the lowest cost first, then the mirror's),
+    each weighted by its posterior mass; ``posterior_mean_basin_final_error``
+    (runs, N) [m] is the kept solution's basin alone (without ``modes``, the
+    posterior mean itself), ``posterior_mean_mirror`` (runs,) whether the
+    mirror's mode was a new one.  ``ValueError`` for an unknown start.
     """
     from estimation import filters
     from estimation.montecarlo import simulate
@@ -551,8 +598,9 @@ def smooth_montecarlo(
     arrival = np.asarray(arrival_step, int)
     err, nees, per = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N))
     won, objective = [], np.zeros((runs, len(starts)))
-    pm_err, pm_nees = np.zeros((runs, N)), np.zeros(runs)
-    pm_points, pm_edge = np.zeros(runs, int), np.zeros(runs)
+    pm_err, pm_nees, pm_basin = np.zeros((runs, N)), np.zeros(runs), np.zeros((runs, N))
+    pm_points, pm_edge, pm_modes = np.zeros(runs, int), np.zeros(runs), np.zeros(runs, int)
+    pm_mirror = np.zeros(runs, bool)
     for r in range(runs):
         problem, _, kmap = montecarlo_problem(states, controls, moving, config, sub, P0, r)
         inits = [
@@ -573,9 +621,23 @@ def smooth_montecarlo(
         err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
         nees[r], per[r] = final_nees(sol, truth, fin)
         if posterior_mean:
+            from estimation.posterior_mean import mixture
             from estimation.posterior_mean import posterior_mean as integrate
 
-            pm = integrate(problem, sol.poses, final=final)
+            if modes:
+                order = np.argsort(sol.objectives, kind="stable")
+                mirror = solve(problem, mirrored(sol.poses, problem.x0),
+                               max_iterations=max_iterations, marginals=False)  # fmt: skip
+                centers = [sol.candidates[j] for j in order] + [mirror.poses]
+                pm = mixture(problem, centers, final=final)
+                pm_modes[r] = len(pm.components)
+                pm_mirror[r] = len(centers) - 1 in pm.centers
+                first = pm.components[0].final  # the kept solution's basin alone
+                pm_basin[r] = np.hypot(*(first[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+            else:
+                pm = integrate(problem, sol.poses, final=final)
+                pm_modes[r] = 1
+                pm_basin[r] = np.hypot(*(pm.final[:, :2] - truth.reshape(N, 3)[:, :2]).T)
             pm_err[r] = np.hypot(*(pm.final[:, :2] - truth.reshape(N, 3)[:, :2]).T)
             e = truth - pm.final.reshape(-1)
             e[2::3] = models.wrap_angle(e[2::3])
@@ -588,6 +650,9 @@ def smooth_montecarlo(
             "posterior_mean_nees": pm_nees,
             "posterior_mean_points": pm_points,
             "posterior_mean_edge": pm_edge,
+            "posterior_mean_modes": pm_modes,
+            "posterior_mean_basin_final_error": pm_basin,
+            "posterior_mean_mirror": pm_mirror,
             "posterior_mean_mean_final_error": float(pm_err.mean()),
             "posterior_mean_anees": float(pm_nees.mean()),
             "posterior_mean_coordinates": "state (x − x̄, headings wrapped)",

@@ -64,63 +64,190 @@ def _smoother():
     return getattr(mod, "smooth_runs", None)
 
 
-def on_sampled_truths(traj, scenario, names, truths, seed: int) -> dict[str, float]:
-    """Each filter's RMS final error [m] in the experiment the sampled bound bounds.
+def _smoother_module():
+    """``estimation.smoother`` if gtsam is installed, else None."""
+    try:
+        importlib.import_module("gtsam")
+    except ImportError:
+        return None
+    return importlib.import_module("estimation.smoother")
 
-    One run per sampled truth ``truths = (states (M, K+1, n), controls (M, K, q))``
-    (:func:`estimation.bound.sample_truths`): the truth flies its controls from
-    its own start, the filter starts at the nominal ``X[0]`` with ``P0`` and is
-    given the nominal controls as odometry, the measurements are the truth's.
-    RMS over the truths, per vehicle, averaged over the vehicles.
+
+def truth_draws(traj, config, P0, truths, seed: int) -> list:
+    """One run's noise draws per sampled truth: the experiment the sampled bound bounds.
+
+    ``truths = (states (M, K+1, n), controls (M, K, q))``
+    (:func:`estimation.bound.sample_truths`).  Run r's draws make the engine's
+    (and the smoother's) arithmetic ``x̂0 = truth0 + P0^½ n``, ``ũ = u + σu n``
+    on truth r give the filter the nominal start ``X[0]`` and the nominal
+    controls as odometry: ``n0 = P0^½⁺ (X[0] − truth_r[0])`` and
+    ``ν = (U − flown_r) / σu`` (0 where a vehicle holds); the measurement
+    noise is drawn from ``seed`` (the truths, not the filter, carry the
+    odometry noise).  Returns a list of M one-run ``NoiseDraws``.
     """
     from estimation import montecarlo
     from estimation.montecarlo.engine import _square_root
-    from planner.problem.filtering import filter_config
 
     X, U, mov = traj.states, traj.controls, traj.moving()
-    P0 = scenario.initial_covariance()
-    configs = {n: filter_config(dataclasses.replace(scenario, filter_kind=n)) for n in names}
-    config = configs[names[0]]
     S = _square_root(P0, X.shape[1])  # the engine's x̂0 = truth0 + S n
     per = [m.control_dim() for m in config.team.models]
     scale = np.repeat(mov.astype(float), per, axis=-1) * np.sqrt(np.diag(config.control_cov))
     rng = np.random.default_rng(seed)
     states, flown = truths
-    sq = {n: [] for n in names}
+    out = []
     for r in range(len(states)):
         n0 = np.linalg.lstsq(S, X[0] - states[r, 0], rcond=None)[0]
         nu = np.divide(U - flown[r], scale, out=np.zeros_like(U), where=scale > 0)
         nz = rng.standard_normal((1, traj.steps, config.measurement_dim))
-        draws = montecarlo.NoiseDraws(nu[None], nz, n0[None])
+        out.append(montecarlo.NoiseDraws(nu[None], nz, n0[None]))
+    return out
+
+
+def _rms(errors) -> float:
+    """RMS over the runs of final errors (R, N), per vehicle, averaged over the vehicles [m]."""
+    return float(np.mean(np.sqrt(np.mean(np.square(errors), axis=0))))
+
+
+def on_sampled_truths(traj, scenario, names, truths, seed: int, smoother_runs: int = 0,
+                      starts=None, iterations: int = 100, modes: bool = False) -> dict:  # fmt: skip
+    """Each filter's RMS final error [m] in the experiment the sampled bound bounds.
+
+    One run per sampled truth (:func:`truth_draws`): the truth flies its
+    controls from its own start, the filter starts at the nominal ``X[0]`` with
+    ``P0`` and is given the nominal controls as odometry, the measurements are
+    the truth's.  RMS over the truths, per vehicle, averaged over the vehicles
+    (:func:`_rms`).  With ``smoother_runs`` > 0 (and gtsam), the first
+    ``smoother_runs`` truths are also smoothed on the same draws
+    (:func:`estimation.smoother.smooth_montecarlo`, one truth at a time, LM from
+    each of ``starts`` with at most ``iterations`` iterations, the posterior
+    mean beside it).  Returns ``{"filters": {name: RMS}, "smoother": {...} or None}``;
+    the smoother block holds the MAP's and the posterior mean's RMS, every
+    filter's RMS on the same truths, the posterior mean's ANEES (6 dof, state
+    coordinates) and the per-truth final errors.
+    """
+    from estimation import montecarlo
+    from planner.problem.filtering import filter_config
+
+    mov = traj.moving()
+    P0 = scenario.initial_covariance()
+    configs = {n: filter_config(dataclasses.replace(scenario, filter_kind=n)) for n in names}
+    config = configs[names[0]]
+    states, flown = truths
+    draws = truth_draws(traj, config, P0, truths, seed)
+    err = {n: [] for n in names}
+    for r, d in enumerate(draws):
         for n in names:
             res = montecarlo.simulate(states[r], flown[r], mov, traj.arrival_step, configs[n],
-                                      draws, P0=P0, keep=0)  # fmt: skip
-            sq[n].append(res.final_error()[0] ** 2)
-    return {n: float(np.mean(np.sqrt(np.mean(sq[n], axis=0)))) for n in names}
+                                      d, P0=P0, keep=0)  # fmt: skip
+            err[n].append(res.final_error()[0])
+    out = {"filters": {n: _rms(err[n]) for n in names}, "smoother": None}
+    smooth = _smoother_module() if smoother_runs > 0 else None
+    if smooth is None:
+        return out
+    M = min(int(smoother_runs), len(states))
+    keys = ("final_error", "posterior_mean_final_error", "posterior_mean_nees",
+            "posterior_mean_points", "posterior_mean_edge", "posterior_mean_modes",
+            "posterior_mean_basin_final_error", "posterior_mean_mirror")  # fmt: skip
+    got = {k: [] for k in keys}
+    kept: dict[str, int] = {}
+    t0 = time.perf_counter()
+    for r in range(M):
+        o = smooth.smooth_montecarlo(states[r], flown[r], mov, traj.arrival_step, config,
+                                     draws[r], P0, runs=1, starts=starts,
+                                     max_iterations=iterations, posterior_mean=True,
+                                     modes=modes)  # fmt: skip
+        for k in keys:
+            got[k].append(o[k][0])
+        kept[str(o["start"][0])] = kept.get(str(o["start"][0]), 0) + 1
+        if (r + 1) % 10 == 0 or r + 1 == M:
+            print(f"  sampled truths smoothed {r + 1}/{M} ({time.perf_counter() - t0:.0f} s): "
+                  f"MAP {_rms(got['final_error']):.1f} m, posterior mean "
+                  f"{_rms(got['posterior_mean_final_error']):.1f} m, " + ", ".join(
+                      f"{n} {_rms(err[n][: r + 1]):.1f} m" for n in names),
+                  file=sys.stderr)  # fmt: skip
+    out["smoother"] = {
+        "runs": M,
+        "map_rms": _rms(got["final_error"]),
+        "posterior_mean_rms": _rms(got["posterior_mean_final_error"]),
+        "posterior_mean_basin_rms": _rms(got["posterior_mean_basin_final_error"]),
+        "filters_rms": {n: _rms(err[n][:M]) for n in names},
+        "posterior_mean_anees": float(np.mean(got["posterior_mean_nees"])),
+        "points_mean": float(np.mean(got["posterior_mean_points"])),
+        "edge_max": float(np.max(got["posterior_mean_edge"])),
+        "modes_mean": float(np.mean(got["posterior_mean_modes"])),
+        "mirror_new": int(np.sum(got["posterior_mean_mirror"])),
+        "modes": modes,
+        "starts": list(dict.fromkeys(starts)) if starts else [config.filter],
+        "iterations": iterations,
+        "starts_kept": kept,
+        "seconds": time.perf_counter() - t0,
+        "final_errors": {
+            "map": np.array(got["final_error"]).tolist(),
+            "posterior_mean": np.array(got["posterior_mean_final_error"]).tolist(),
+            "posterior_mean_nees": np.array(got["posterior_mean_nees"]).tolist(),
+            "posterior_mean_basin": np.array(got["posterior_mean_basin_final_error"]).tolist(),
+        }
+        | {n: np.array(err[n][:M]).tolist() for n in names},
+    }
+    return out
 
 
-def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int,
-            starts=None, iterations: int = 100) -> list[dict]:  # fmt: skip
-    """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bounds, smoother."""
-    from estimation.bound import final_position_bound, sample_truths, sampled_posterior_crb
+def _case(s: float):
+    """The thesis preset, ``initial_cov = [1, 1, s², 1, 1, s²]``: (scenario, plan, config)."""
     from planner import load_scenario
-    from planner.evaluation.montecarlo import evaluate
     from planner.families import make_family
     from planner.problem.filtering import filter_config
 
-    base = load_scenario("thesis")
+    sc = dataclasses.replace(
+        load_scenario("thesis"), initial_cov=(1.0, 1.0, s * s, 1.0, 1.0, s * s)
+    )
+    traj, _ = make_family("straight", sc)
+    return sc, traj, filter_config(sc)
+
+
+def sampled(s: float, names, seed: int, samples: int, smoother_runs: int = 0, starts=None,
+            iterations: int = 100) -> dict:  # fmt: skip
+    """The sampled-truth experiment at σθ₀ = ``s``: the sampled bound, every filter, the smoother.
+
+    ``samples`` truths drawn with ``seed`` (:func:`estimation.bound.sample_truths`),
+    the sampled PCRB of the final position over them, and
+    :func:`on_sampled_truths` (the smoother on the first ``smoother_runs``,
+    the posterior mean over the modes the starts reach).
+    """
+    from estimation.bound import final_position_bound, sample_truths, sampled_posterior_crb
+
+    sc, traj, config = _case(s)
+    P0 = sc.initial_covariance()
+    truths = sample_truths(traj.states, traj.controls, P0, config, traj.moving(), samples,
+                           np.random.default_rng(seed))  # fmt: skip
+    B = sampled_posterior_crb(traj.states, traj.controls, P0, config, traj.moving(),
+                              truths=truths)  # fmt: skip
+    bound = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
+    out = on_sampled_truths(traj, sc, names, truths, seed, smoother_runs, starts, iterations,
+                            modes=True)  # fmt: skip
+    print(f"σθ0 {s:<5g} on {samples} sampled truths: "
+          + ", ".join(f"{n} {v:.1f} m" for n, v in out["filters"].items())
+          + f", PCRB {bound:.2f} m", file=sys.stderr)  # fmt: skip
+    return {"sigma_theta0": s, "bound_samples": samples, "sampled_bound_final_rmse": bound,
+            "filters_rms": out["filters"], "smoother": out["smoother"], "seed": seed}  # fmt: skip
+
+
+def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: int,
+            starts=None, iterations: int = 100,
+            sampled_smoother_runs: int = 0) -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """One row per (σθ₀, filter): ANEES with dof and bounds, final error, bounds, smoother.
+
+    And one row per σθ₀ of the sampled-truth experiment (:func:`sampled`,
+    the smoother on ``sampled_smoother_runs`` of its truths).
+    """
+    from planner.evaluation.montecarlo import evaluate
+
     smoother = _smoother() if smoother_runs > 0 else None
-    rows = []
+    rows, on = [], []
     for s in sigmas:
-        sc = dataclasses.replace(base, initial_cov=(1.0, 1.0, s * s, 1.0, 1.0, s * s))
-        traj, _ = make_family("straight", sc)
-        config = filter_config(sc)
-        truths = sample_truths(traj.states, traj.controls, sc.initial_covariance(), config,
-                               traj.moving(), samples, np.random.default_rng(seed))  # fmt: skip
-        B = sampled_posterior_crb(traj.states, traj.controls, sc.initial_covariance(), config,
-                                  traj.moving(), truths=truths)  # fmt: skip
-        sampled = float(np.mean(final_position_bound(B, traj.arrival_step, config.team)))
-        on_truths = on_sampled_truths(traj, sc, names, truths, seed)
+        sc, traj, _ = _case(s)
+        on.append(sampled(s, names, seed, samples, sampled_smoother_runs, starts, iterations))
+        on_truths, sampled_bound = on[-1]["filters_rms"], on[-1]["sampled_bound_final_rmse"]
         smooth = smooth_filter = mean = mean_anees = took = None
         same_runs: dict[str, float] = {}
         kept: dict[str, int] = {}
@@ -157,7 +284,7 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
                 "anees_bounds95": anees["bounds95"]["full"],
                 "final_error_mean": float(np.mean(block["final_error_mean"])),
                 "bound_final_rmse": float(np.mean(block["bound_final_rmse"])),
-                "sampled_bound_final_rmse": sampled,
+                "sampled_bound_final_rmse": sampled_bound,
                 "final_error_rmse_sampled_truths": on_truths[name],
                 "bound_samples": samples,
                 "final_error_rmse": float(np.mean(block["final_error_rmse"])),
@@ -175,7 +302,7 @@ def measure(runs: int, sigmas, names, seed: int, smoother_runs: int, samples: in
             })  # fmt: skip
             print(f"σθ0 {s:<5g} {name:<6} ANEES {anees['full']:.3g}  "
                   f"error {rows[-1]['final_error_mean']:.2f} m", file=sys.stderr)  # fmt: skip
-    return rows
+    return rows, on
 
 
 def defaults(runs: int, plans, names, seed: int) -> list[dict]:
@@ -303,7 +430,115 @@ positive one says. The two smoothers took {took:.0f} s in all.
 """
 
 
-def page(rows: list[dict], command: str, runs: int, thesis_rows=()) -> str:
+#: The heading of the sampled-truth section (``--sampled-only`` rewrites it alone).
+SAMPLED_HEADING = "## On sampled truths: every filter, the smoother and the posterior mean"
+
+
+def sampled_section(on: list[dict], command: str) -> str:
+    """The page's section of the sampled-truth experiment (:func:`sampled` rows, by σθ₀)."""
+    on = sorted(on, key=lambda r: r["sigma_theta0"])
+    names = list(on[0]["filters_rms"])
+    samples = on[0]["bound_samples"]
+    head = ["σθ₀ [rad]"] + [f"`{n}` RMS [m]" for n in names]
+    head += [f"PCRB, {samples} truths sampled [m]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in on:
+        cells = [f"{r['sigma_theta0']:g}"] + [f"{r['filters_rms'][n]:.1f}" for n in names]
+        cells.append(f"{r['sampled_bound_final_rmse']:.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    done = [r for r in on if r["smoother"] is not None]
+    smoother = ""
+    if done:
+        from estimation.montecarlo.result import anees_bounds
+
+        sm0 = done[0]["smoother"]
+        M = sm0["runs"]
+        lo, hi = anees_bounds(M, 6)
+        head = ["σθ₀ [rad]"] + [f"`{n}` [m]" for n in names]
+        head += ["MAP smoother [m]", "posterior mean, one basin [m]", "posterior mean [m]"]
+        head += ["MAP − best filter [m]", "one basin − best filter [m]"]
+        head += ["posterior mean − best filter [m]", "posterior mean ANEES", "modes mixed"]
+        slines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in done:
+            sm = r["smoother"]
+            same = sm["filters_rms"]
+            best = min(same.values())
+            pm = sm["posterior_mean_rms"]
+            a = sm["posterior_mean_anees"]
+            cells = [f"{r['sigma_theta0']:g}"] + [f"{same[n]:.1f}" for n in names]
+            cells += [f"{sm['map_rms']:.1f}", f"{sm['posterior_mean_basin_rms']:.1f}",
+                      f"**{pm:.1f}**" if pm <= best else f"{pm:.1f}"]  # fmt: skip
+            basin = sm["posterior_mean_basin_rms"]
+            cells += [f"{sm['map_rms'] - best:+.1f}", f"{basin - best:+.1f}", f"{pm - best:+.1f}",
+                      f"**{a:.2f}**" if lo <= a <= hi else f"{a:.2f}",
+                      f"{sm['modes_mean']:.2f} ({sm['mirror_new']} by the mirror)"]  # fmt: skip
+            slines.append("| " + " | ".join(cells) + " |")
+        starts = ", ".join(f"`{n}`" for n in sm0["starts"])
+        took = sum(r["smoother"]["seconds"] for r in done)
+        smoother = f"""
+
+The smoother on the first {M} of those truths, on the same draws, every
+filter's RMS on the same truths beside it (RMS over the truths per vehicle,
+averaged over the vehicles; **bold**: the posterior mean at or below every
+filter's, and its ANEES inside the 95 % bounds of {M} runs, {lo:.2f}–{hi:.2f},
+6 dof, state coordinates):
+
+- **MAP smoother**: LM (at most {sm0["iterations"]} iterations per start) from
+  each of {starts}, the lowest graph cost kept, as in the fixed-truth table.
+- **posterior mean, one basin**: `estimation.posterior_mean.posterior_mean`
+  about the kept solution alone (the fixed-truth table's estimator).
+- **posterior mean**: `estimation.posterior_mean.mixture`: a lattice about
+  every distinct mode LM reached, from every start and from the kept
+  solution's mirror (`estimation.smoother.mirrored`: its common initial
+  heading error reflected about the prior's mean), each weighted by its
+  posterior mass; "modes mixed" is their mean number per truth and in how
+  many truths the mirror's was a new one.
+
+The margins are against the best filter on those truths. The smoother took
+{took:.0f} s in all.
+
+{chr(10).join(slines)}"""
+    return f"""
+
+{SAMPLED_HEADING}
+
+Written by `{command}` on {_stamp()}.
+One run per sampled truth ({samples} truths drawn from the prior and the
+odometry noise, `estimation.bound.sample_truths`, seed {on[0]["seed"]}): the
+truth starts from its own draw and flies its own controls; the filter starts
+at the nominal start with `P0` and is given the nominal controls as
+odometry; the measurements are the truth's. This is the experiment the
+sampled bound is a bound for, and the one in which the posterior mean is the
+estimate of least mean-square error (see
+[Filters](../filters.md#the-smoother-and-the-posterior-mean)).
+
+{chr(10).join(lines)}{smoother}
+"""
+
+
+def _stamp() -> str:
+    """When and where a table was measured: the date, the machine and its load."""
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{stamp} ({platform.machine()}, {os.cpu_count()} cores, shared with other "
+            f"work, load average {load:.1f} at the end)")  # fmt: skip
+
+
+def splice(text: str, section: str) -> str:
+    """``text`` (a page) with its :data:`SAMPLED_HEADING` section replaced by ``section``.
+
+    The section runs from its heading to the next ``## `` heading (or the
+    end).  ``ValueError`` if the page has no such section.
+    """
+    at = text.find(SAMPLED_HEADING)
+    if at < 0:
+        raise ValueError(f"the page has no section {SAMPLED_HEADING!r}: run the full sweep first")
+    end = text.find("\n## ", at + len(SAMPLED_HEADING))
+    end = len(text) if end < 0 else end
+    return text[:at].rstrip("\n") + section.rstrip("\n") + "\n" + text[end:]
+
+
+def page(rows: list[dict], command: str, runs: int, thesis_rows=(), on=()) -> str:
     """The results page: the table, how it was measured, what it says."""
     names = list(dict.fromkeys(r["filter"] for r in rows))
     coords = {r["filter"]: r["coordinates"] for r in rows}
@@ -331,17 +566,7 @@ def page(rows: list[dict], command: str, runs: int, thesis_rows=()) -> str:
         first = at[names[0]]
         cells += [f"{first['bound_final_rmse']:.2f}", f"{first['sampled_bound_final_rmse']:.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
-    truth_head = ["σθ₀ [rad]"] + [f"`{n}` RMS [m]" for n in names]
-    truth_head += [f"PCRB, {samples} truths sampled [m]"]
-    truth_lines = ["| " + " | ".join(truth_head) + " |", "|" + "---|" * len(truth_head)]
-    for s in dict.fromkeys(r["sigma_theta0"] for r in rows):
-        at = {r["filter"]: r for r in rows if r["sigma_theta0"] == s}
-        cells = [f"{s:g}"] + [f"{at[n]['final_error_rmse_sampled_truths']:.1f}" for n in names]
-        cells.append(f"{at[names[0]]['sampled_bound_final_rmse']:.2f}")
-        truth_lines.append("| " + " | ".join(cells) + " |")
     bounds = f"{lo:.2f}–{hi:.2f}" if lo is not None else "–"
-    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     smoother_line = (
         "- **smoother**: in its own table below."
         if smooth
@@ -359,11 +584,11 @@ def page(rows: list[dict], command: str, runs: int, thesis_rows=()) -> str:
         "which these filters are not once the heading error bends the position error."
     )
     coord_lines = "\n".join(f"- `{n}`: {coords[n]}" for n in names)
-    extra = smoother_section(rows) + defaults_section(list(thesis_rows))
+    extra = (sampled_section(list(on), command) if on else "") + smoother_section(rows)
+    extra += defaults_section(list(thesis_rows))
     return f"""# Filters against the initial heading error
 
-Written by `{command}` on {stamp} ({platform.machine()}, {os.cpu_count()} cores,
-shared with other work, load average {load:.1f} at the end). The thesis preset (two
+Written by `{command}` on {_stamp()}. The thesis preset (two
 vehicles 300 m apart flying 4 km, range only, `straight` plan) with
 `initial_cov = [1, 1, σθ₀², 1, 1, σθ₀²]`; {runs} Monte Carlo runs per cell, the
 same noise draws for every filter.
@@ -389,12 +614,8 @@ same noise draws for every filter.
   [Filters](../filters.md#the-posterior-cramerrao-bound-estimationboundpy).
 {smoother_line}{caveat}
 
-Flown on the {samples} sampled truths themselves, one run each (the truth starts
-from its own draw and flies its own controls; the filter starts at the
-nominal start with `P0` and is given the nominal controls as odometry): the
-experiment the sampled bound is a bound for.
-
-{chr(10).join(truth_lines)}
+The same filters flown on the sampled truths themselves, with the
+smoother beside them: [below](#on-sampled-truths-every-filter-the-smoother-and-the-posterior-mean).
 
 Error coordinates:
 
@@ -415,6 +636,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--smoother-starts", nargs="+", default=None)
     p.add_argument("--smoother-iterations", type=positive_int, default=100)
     p.add_argument("--bound-samples", type=positive_int, default=50)
+    p.add_argument("--sampled-smoother-runs", type=int, default=50)
+    p.add_argument("--sampled-only", action="store_true")
     p.add_argument("--thesis-runs", type=int, default=0)
     p.add_argument("--thesis-plans", nargs="+", default=["straight", "sine-diff"])
     p.add_argument("--out", type=Path, default=Path("examples/output/filter_sweep"))
@@ -439,6 +662,15 @@ def main(argv: list[str] | None = None) -> int:
                 choices = ", ".join(filters.filter_names())
                 raise ValueError(f"--smoother-starts: unknown start {name!r}; expected one of "
                                  f"{choices} or {DEAD_RECKONING}")  # fmt: skip
+        if not 0 <= args.sampled_smoother_runs <= args.bound_samples:
+            raise ValueError("--sampled-smoother-runs: expected 0 (skip) to --bound-samples "
+                             f"({args.bound_samples}), got "
+                             f"{args.sampled_smoother_runs}")  # fmt: skip
+        if args.sampled_only:
+            if not args.docs.is_file():
+                raise ValueError(f"--sampled-only: {args.docs} does not exist: run the full "
+                                 "sweep first")  # fmt: skip
+            splice(args.docs.read_text(), "")  # the page must have the section
         if args.thesis_runs != 0 and args.thesis_runs < 2:
             raise ValueError(f"--thesis-runs: expected 0 (skip) or at least 2, got "
                              f"{args.thesis_runs}")  # fmt: skip
@@ -449,21 +681,34 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rows = measure(args.runs, args.sigmas, args.filters, args.seed, args.smoother_runs,
-                   args.bound_samples, starts, args.smoother_iterations)  # fmt: skip
-    thesis_rows = (defaults(args.thesis_runs, args.thesis_plans, args.filters, args.seed)
-                   if args.thesis_runs else [])  # fmt: skip
     command = "python examples/filter_sweep.py" + (
         ""
         if argv is None and len(sys.argv) == 1
         else " " + " ".join(sys.argv[1:] if argv is None else argv)
     )
+    if args.sampled_only:
+        args.out.mkdir(parents=True, exist_ok=True)
+        on = []
+        for s in args.sigmas:  # the JSON after every row: a long run keeps what it measured
+            on.append(sampled(s, args.filters, args.seed, args.bound_samples,
+                              args.sampled_smoother_runs, starts,
+                              args.smoother_iterations))  # fmt: skip
+            (args.out / "sampled_truths.json").write_text(json.dumps(on, indent=2, allow_nan=False))
+        args.docs.write_text(splice(args.docs.read_text(), sampled_section(on, command)))
+        print(f"wrote {args.out / 'sampled_truths.json'}, {args.docs} (its sampled-truth section)")
+        return 0
+    rows, on = measure(args.runs, args.sigmas, args.filters, args.seed, args.smoother_runs,
+                       args.bound_samples, starts, args.smoother_iterations,
+                       args.sampled_smoother_runs)  # fmt: skip
+    thesis_rows = (defaults(args.thesis_runs, args.thesis_plans, args.filters, args.seed)
+                   if args.thesis_runs else [])  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sampled_truths.json").write_text(json.dumps(on, indent=2, allow_nan=False))
     (args.out / "filter_sweep.json").write_text(json.dumps(rows, indent=2, allow_nan=False))
     if thesis_rows:
         (args.out / "thesis_defaults.json").write_text(json.dumps(thesis_rows, indent=2))
     args.docs.parent.mkdir(parents=True, exist_ok=True)
-    args.docs.write_text(page(rows, command, args.runs, thesis_rows))
+    args.docs.write_text(page(rows, command, args.runs, thesis_rows, on))
     print(f"wrote {args.out / 'filter_sweep.json'}, {args.docs}")
     return 0
 
