@@ -50,6 +50,14 @@ def test_example_imports_and_rejects_bad_usage_in_one_line(path, capsys, monkeyp
         (["--smoother-starts", "kalman"], "--smoother-starts: unknown start 'kalman'"),
         (["--thesis-plans", "zigzag"], "--thesis-plans: unknown plan 'zigzag'"),
         (["--thesis-runs", "1"], "--thesis-runs: expected 0 (skip) or at least 2"),
+        (
+            ["--sampled-smoother-runs", "51"],
+            "--sampled-smoother-runs: expected 0 (skip) to --bound-samples (50), got 51",
+        ),
+        (
+            ["--sampled-only", "--docs", "/no/such/filters.md"],
+            "--sampled-only: /no/such/filters.md does not exist",
+        ),
     ],
 )
 def test_filter_sweep_refuses_a_bad_option_in_one_line(argv, says, capsys, monkeypatch):
@@ -58,6 +66,24 @@ def test_filter_sweep_refuses_a_bad_option_in_one_line(argv, says, capsys, monke
     assert _load(path).main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
+
+
+def test_filter_sweep_sampled_only_rewrites_its_section_alone(tmp_path, capsys, monkeypatch):
+    path = EXAMPLES / "filter_sweep.py"
+    monkeypatch.setattr(sys, "argv", [str(path)])
+    sweep = _load(path)
+    head = sweep.SAMPLED_HEADING
+    page = f"# Filters\n\nabove\n\n{head}\n\nold table\n\n## The smoother\n\nbelow\n"
+    new = sweep.splice(page, f"\n\n{head}\n\nnew table\n")
+    assert new == f"# Filters\n\nabove\n\n{head}\n\nnew table\n\n## The smoother\n\nbelow\n"
+    assert sweep.splice(new, f"\n\n{head}\n\nold table\n") == page  # and back
+    # a page without the section is refused before anything is measured
+    docs = tmp_path / "filters.md"
+    docs.write_text("# Filters\n\n## The smoother\n")
+    assert sweep.main(["--sampled-only", "--docs", str(docs)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no section" in err[0] and "run the full sweep first" in err[0]
+    assert docs.read_text() == "# Filters\n\n## The smoother\n"
 
 
 @pytest.mark.parametrize(

@@ -155,3 +155,91 @@ def test_smooth_montecarlo_puts_the_posterior_mean_of_the_kept_solution_beside_t
     assert "posterior_mean_final_error" not in smoother.smooth_montecarlo(
         X, U, moving, (20, 20), cfg, draws, P0, runs=1
     )
+    # over the modes, the kept solution's basin is the one-basin posterior mean
+    modes = smoother.smooth_montecarlo(X, U, moving, (20, 20), cfg, draws, P0, runs=1,
+                                       starts=[smoother.DEAD_RECKONING], posterior_mean=True,
+                                       modes=True)  # fmt: skip
+    np.testing.assert_allclose(modes["posterior_mean_basin_final_error"],
+                               out["posterior_mean_final_error"], rtol=1e-9)  # fmt: skip
+    assert modes["posterior_mean_modes"][0] >= 1
+
+
+def _mirror_robot(K=6, seed=5, heading=0.1):
+    """One robot whose ranges to a beacon ahead of its start see its heading θ only through
+    ``cos θ``: the posterior has two modes, near ±0.4 rad, the prior's mean ``heading``
+    (σ 0.5 rad) weighting the one on its side more."""
+    rng = np.random.default_rng(seed)
+    U = np.tile([10.0, 0.0], (K, 1))
+    q = np.tile([0.05**2, 0.002**2], (K, 1))
+    deltas, covs = smoother.motions(np.ones(K), U, q, np.arange(K + 1))
+    truth = smoother.dead_reckoning(np.array([0.0, 0.0, 0.4]), deltas)
+    beacon = (40.0, 0.0)
+    rows = []
+    for k in range(2, K + 1):
+        z = np.hypot(*(np.array(beacon) - truth[k, :2])) + 0.1 * rng.standard_normal()
+        rows.append(smoother.Row("beacon range", 0, k, -1, 0, beacon, float(z), 0.1))
+    x0 = np.array([0.0, 0.0, heading])
+    P0 = np.diag([0.05**2, 0.05**2, 0.5**2])
+    return smoother.Problem((deltas,), (covs,), x0, P0, tuple(rows))
+
+
+def _mode(problem, heading):
+    """The LM solution from dead reckoning with the first heading set to ``heading``."""
+    x0 = problem.x0.copy()
+    x0[2] = heading
+    start = smoother.dead_reckoning(x0, problem.deltas[0])
+    return smoother.solve(problem, (start,), marginals=False).poses
+
+
+@pytest.mark.slow
+def test_the_mixture_over_two_modes_equals_brute_force_integration():
+    problem = _mirror_robot()
+    plus, minus = _mode(problem, 0.4), _mode(problem, -0.4)
+    assert plus[0][0, 2] > 0.2 and minus[0][0, 2] < -0.2  # two modes, apart
+    both = pm.mixture(problem, [plus, minus], step=0.5, drop=12.0)
+    # the trapezoidal rule on two windows of ±0.03 rad (about 10 σ) about the modes
+    window = np.arange(-0.03, 0.03001, 0.002)
+    th = np.concatenate([minus[0][0, 2] + window, plus[0][0, 2] + window])
+    ref, w, _ = _brute_force(problem, th)
+    assert max(w[0], w[len(window) - 1], w[len(window)], w[-1]) < 1e-6
+    assert len(both.components) == 2 and both.centers == (0, 1)
+    sd = np.sqrt(np.diag(both.cov)[:2]).max()
+    np.testing.assert_allclose(both.final[0, :2], ref, atol=1e-3 * sd)
+    # the mode on the prior's side weighs more, but the other is not negligible
+    assert 0.5 < both.weights[0] < 0.95
+    # one basin alone is far from the posterior mean
+    one = pm.posterior_mean(problem, plus, step=0.5, drop=12.0)
+    assert np.hypot(*(one.final[0, :2] - ref)) > 0.2 * sd
+
+
+def test_a_lattice_s_mass_does_not_depend_on_its_centre_or_step():
+    problem = _one_robot()
+    # the MAP (LM's default 100 iterations stop short of it on this flat banana)
+    center = smoother.solve(problem, marginals=False, max_iterations=2000).poses
+    # the same basin from a start 0.3 rad off the mode (LM short of it): the same mass
+    off = smoother.rotate_about_start(center, [0.3])
+    a = pm.posterior_mean(problem, center, step=0.5, drop=18.0)
+    b = pm.posterior_mean(problem, off, step=0.25, drop=18.0)
+    assert abs(a.scales[0] - b.scales[0]) > 1e-3 * a.scales[0]  # Λ differs between centres
+    assert a.log_mass == pytest.approx(b.log_mass, abs=1e-3)
+    # the mixture keeps one lattice of a basin: a centre covered by it is not integrated
+    # again, another lattice whose mean is the first's is dropped
+    assert a.covers(center, 0.1) and not a.covers(off, 0.1)
+    assert len(pm.mixture(problem, [center, center]).components) == 1
+    assert len(pm.mixture(problem, [center, off]).components) == 1
+
+
+@pytest.mark.parametrize(
+    "kwargs, says",
+    [
+        ({"centers": []}, "mixture: expected at least one center, got none"),
+        ({"tol": 0.0}, "mixture: tol: expected a finite value > 0, got 0.0"),
+        ({"tol": np.nan}, "mixture: tol: expected a finite value > 0, got nan"),
+        ({"step": -1.0}, "step: expected a finite value > 0, got -1.0"),
+    ],
+)
+def test_the_mixture_refuses_bad_arguments_in_one_line(kwargs, says):
+    problem = _one_robot()
+    args = {"centers": [smoother.dead_reckoning(problem.x0, problem.deltas[0])[None]]} | kwargs
+    with pytest.raises(ValueError, match="^posterior_mean: " + says):
+        pm.mixture(problem, **args)

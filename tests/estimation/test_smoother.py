@@ -152,6 +152,10 @@ def test_solve_best_keeps_the_start_of_the_lowest_cost():
     assert best.objectives == pytest.approx(costs, rel=1e-12)
     assert best.start == int(np.argmin(costs)) and best.final_error == min(costs)
     np.testing.assert_array_equal(best.poses[0], sols[best.start].poses[0])
+    # every start's solution is kept, in the order given
+    assert len(best.candidates) == 2
+    for got, sol in zip(best.candidates, sols, strict=True):
+        np.testing.assert_array_equal(got[1], sol.poses[1])
 
 
 def test_solve_best_and_the_starts_refuse_bad_input():
@@ -161,3 +165,25 @@ def test_solve_best_and_the_starts_refuse_bad_input():
         smoother.solve_best(problem, [])
     with pytest.raises(ValueError, match="smoother start: unknown filter 'kalman'"):
         smoother.smooth_montecarlo(X, U, moving, (5, 5), cfg, draws, P0, runs=1, starts=["kalman"])
+
+
+def test_a_path_turned_about_its_start_follows_the_same_odometry():
+    X, U, moving, cfg, draws, P0 = _case(K=12, runs=1)
+    problem, x0, _ = smoother.montecarlo_problem(X, U, moving, cfg, draws, P0, 0)
+    paths = tuple(
+        smoother.dead_reckoning(x0[3 * i : 3 * i + 3], d) for i, d in enumerate(problem.deltas)
+    )
+    turned = smoother.rotate_about_start(paths, [0.3, -1.2])
+    for i, (p, q) in enumerate(zip(paths, turned, strict=True)):
+        np.testing.assert_array_equal(q[0, :2], p[0, :2])
+        start = q[0].copy()
+        np.testing.assert_allclose(wrap_angle(start[2] - p[0, 2]), [0.3, -1.2][i], atol=1e-12)
+        again = smoother.dead_reckoning(start, problem.deltas[i])  # the same relative motions
+        np.testing.assert_allclose(q[:, :2], again[:, :2], atol=1e-9)
+        np.testing.assert_allclose(wrap_angle(q[:, 2] - again[:, 2]), 0.0, atol=1e-12)
+    # the mirror reflects the paths' mean initial heading error about the prior's mean
+    mirror = smoother.mirrored(turned, x0)
+    before = wrap_angle(np.array([p[0, 2] for p in turned]) - x0[2::3])
+    after = wrap_angle(np.array([p[0, 2] for p in mirror]) - x0[2::3])
+    np.testing.assert_allclose(after.mean(), -before.mean(), atol=1e-12)
+    np.testing.assert_allclose(after - after.mean(), before - before.mean(), atol=1e-12)
