@@ -12,21 +12,25 @@ pytest.importorskip("gtsam")
 from estimation import posterior_mean as pm  # noqa: E402
 
 
+def _beacon_robot(K, u, q, heading, beacon, steps, sigma, x0, P0, seed):
+    """One robot flying ``K`` unit steps of controls ``u`` (their increments' variance ``q``)
+    from the origin at ``heading``, ranged (σ ``sigma``) to ``beacon`` at ``steps``."""
+    rng = np.random.default_rng(seed)
+    deltas, covs = smoother.motions(np.ones(K), np.tile(u, (K, 1)), np.tile(q, (K, 1)),
+                                    np.arange(K + 1))  # fmt: skip
+    truth = smoother.dead_reckoning(np.array([0.0, 0.0, heading]), deltas)
+    rows = []
+    for k in steps:
+        z = np.hypot(*(np.array(beacon) - truth[k, :2])) + sigma * rng.standard_normal()
+        rows.append(smoother.Row("beacon range", 0, k, -1, 0, beacon, float(z), sigma))
+    return smoother.Problem((deltas,), (covs,), np.asarray(x0, float), P0, tuple(rows))
+
+
 def _one_robot(K=4, seed=4):
     """One robot, 10 m steps, an initial heading σ of 0.5 rad, two ranges to a beacon near
     the start, which tell the heading little: the final position is a banana."""
-    rng = np.random.default_rng(seed)
-    U = np.tile([10.0, 0.05], (K, 1))
-    q = np.tile([0.2**2, 0.01**2], (K, 1))
-    deltas, covs = smoother.motions(np.ones(K), U, q, np.arange(K + 1))
-    truth = smoother.dead_reckoning(np.array([0.0, 0.0, 0.4]), deltas)
-    beacon = (0.0, 30.0)
-    rows = []
-    for k in (K // 2, K):
-        z = np.hypot(*(np.array(beacon) - truth[k, :2])) + rng.standard_normal()
-        rows.append(smoother.Row("beacon range", 0, k, -1, 0, beacon, float(z), 1.0))
-    x0 = np.array([0.3, -0.4, 0.0])
-    return smoother.Problem((deltas,), (covs,), x0, np.diag([1.0, 1.0, 0.5**2]), tuple(rows))
+    return _beacon_robot(K, [10.0, 0.05], [0.2**2, 0.01**2], 0.4, (0.0, 30.0), (K // 2, K),
+                         1.0, [0.3, -0.4, 0.0], np.diag([1.0, 1.0, 0.5**2]), seed)  # fmt: skip
 
 
 def _brute_force(problem, thetas):
@@ -168,19 +172,9 @@ def _mirror_robot(K=6, seed=5, heading=0.1):
     """One robot whose ranges to a beacon ahead of its start see its heading θ only through
     ``cos θ``: the posterior has two modes, near ±0.4 rad, the prior's mean ``heading``
     (σ 0.5 rad) weighting the one on its side more."""
-    rng = np.random.default_rng(seed)
-    U = np.tile([10.0, 0.0], (K, 1))
-    q = np.tile([0.05**2, 0.002**2], (K, 1))
-    deltas, covs = smoother.motions(np.ones(K), U, q, np.arange(K + 1))
-    truth = smoother.dead_reckoning(np.array([0.0, 0.0, 0.4]), deltas)
-    beacon = (40.0, 0.0)
-    rows = []
-    for k in range(2, K + 1):
-        z = np.hypot(*(np.array(beacon) - truth[k, :2])) + 0.1 * rng.standard_normal()
-        rows.append(smoother.Row("beacon range", 0, k, -1, 0, beacon, float(z), 0.1))
-    x0 = np.array([0.0, 0.0, heading])
-    P0 = np.diag([0.05**2, 0.05**2, 0.5**2])
-    return smoother.Problem((deltas,), (covs,), x0, P0, tuple(rows))
+    return _beacon_robot(K, [10.0, 0.0], [0.05**2, 0.002**2], 0.4, (40.0, 0.0), range(2, K + 1),
+                         0.1, [0.0, 0.0, heading], np.diag([0.05**2, 0.05**2, 0.5**2]),
+                         seed)  # fmt: skip
 
 
 def _mode(problem, heading):
