@@ -44,6 +44,17 @@ posterior moments and marginal densities", JASA 81, 1986):
   ``Σ w_z (C_z + (μ_z − x̄)(μ_z − x̄)ᵀ)``, ``C_z`` the conditional covariance, in
   state coordinates ``(x, y, θ)`` (GTSAM's tangent ``ξ`` at ``μ_z`` mapped by
   ``blockdiag(R(θ_z), 1)``).
+* **Mass.** ``Σ_z exp(ell_z) (step / TIGHT)ᵏ`` is the lattice's posterior mass
+  up to a constant of the graph, whatever its centre (the holding factor's σ
+  is proportional to ``Λ_k^½``, which cancels the Jacobian ``|Λ_k|^½`` of
+  ``θ(z)``): lattices about different modes can be weighed against each other.
+* **Modes.** A lattice explores the basin of its centre.  :func:`mixture`
+  integrates about each of several centres (the LM solutions from several
+  starts), drops lattices of a basin already held, and mixes the rest by
+  their mass.  On two vehicles flying abeam on range only the posterior has
+  two modes where their headings differ: the ranges see the common heading
+  ``θ̄`` only through ``cos θ̄``, so ``±θ̄`` (about the heading that flies
+  square to the baseline) fit them alike.
 
 Needs the optional extra ``coopnav[smoother]`` (``gtsam``).
 """

@@ -21,6 +21,15 @@ it the posterior mean of the final poses on the same runs
 final error at the thesis preset as it stands (poses known at the start) on
 each plan of ``--thesis-plans``, R runs each.
 
+The sampled-truth experiment (:func:`sampled`: ``--bound-samples`` truths
+drawn from the prior and the odometry noise, one run each, the experiment the
+sampled bound bounds) lists every filter's RMS final error and, on the first
+``--sampled-smoother-runs`` truths (0 skips it), the MAP smoother's and the
+posterior mean's (one basin, and mixed over the modes LM reaches,
+:func:`estimation.posterior_mean.mixture`) with their margins over the best
+filter.  ``--sampled-only`` measures that experiment alone and rewrites only
+its section of ``--docs`` (the page must have it: a full run writes it).
+
 Usage::
 
     python examples/filter_sweep.py [--runs 500] [--sigmas 0 0.01 0.03 0.1 0.3]
@@ -28,11 +37,13 @@ Usage::
         [--smoother-starts ekf ukf inekf inekf-iter dead-reckoning]
         [--smoother-iterations 100] [--bound-samples 50]
         [--thesis-runs 0] [--thesis-plans straight sine-diff]
+        [--sampled-smoother-runs 50] [--sampled-only]
         [--out examples/output/filter_sweep]
         [--docs docs/results/filters.md]
 
-Writes ``OUT/filter_sweep.json`` and the results page ``--docs`` (the page is
-written by this command: re-running it re-measures the page).
+Writes ``OUT/filter_sweep.json``, ``OUT/sampled_truths.json`` and the results
+page ``--docs`` (the page is written by this command: re-running it
+re-measures the page; each section says which command wrote it).
 """
 
 from __future__ import annotations

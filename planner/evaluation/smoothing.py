@@ -61,13 +61,15 @@ def smooth_runs(
     starts=None,
     max_iterations: int = 100,
     posterior_mean: bool = False,
+    modes: bool = False,
 ) -> dict:
     """:func:`~estimation.smoother.smooth_montecarlo` on the first runs of the evaluation.
 
     ``runs`` and ``seed`` are the evaluation's (they fix its draws); ``starts``
     the smoother's initial guesses (default the scenario filter's estimates),
     ``max_iterations`` LM's cap per start; ``posterior_mean`` adds the posterior
-    mean of the final poses (:mod:`estimation.posterior_mean`).
+    mean of the final poses (:mod:`estimation.posterior_mean`), over every mode
+    the starts reach with ``modes`` (:func:`estimation.smoother.smooth_montecarlo`).
     """
     from estimation.smoother import smooth_montecarlo
 
@@ -81,7 +83,7 @@ def smooth_runs(
                              trajectory.arrival_step, config, draws,
                              scenario.initial_covariance(), runs=smoother_runs,
                              starts=starts, max_iterations=max_iterations,
-                             posterior_mean=posterior_mean)  # fmt: skip
+                             posterior_mean=posterior_mean, modes=modes)  # fmt: skip
 
 
 def smoother_entry(trajectory, scenario, runs: int, seed: int, smoother_runs: int = 50) -> dict:
