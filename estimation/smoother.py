@@ -386,7 +386,7 @@ def mirrored(paths, x0) -> tuple[np.ndarray, ...]:
     ``δ̄ = mean_i wrap(θ_i,0 − θ̂_i,0)`` (``θ̂_i,0`` robot i's heading in the prior
     mean ``x0`` (3N,)); every path turned by ``−2 δ̄`` about its first position
     (:func:`rotate_about_start`).  Two vehicles on range only see a common
-    heading error ``θ̄`` through ``cos θ̄`` (the curvature of the range history),
+    heading error ``θ̄`` through ``cos θ̄`` (:mod:`estimation.posterior_mean`),
     so ``±θ̄`` fit the ranges alike: the posterior has a mirror mode that a
     start from every filter may miss (every filter on the same side).
     """
