@@ -68,6 +68,38 @@ def test_filter_sweep_refuses_a_bad_option_in_one_line(argv, says, capsys, monke
     assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
 
 
+def test_filter_sweep_s_sampled_truths_give_the_filter_the_nominal_start_and_odometry(
+    monkeypatch,
+):
+    pytest.importorskip("gtsam")
+    import numpy as np
+
+    from estimation import smoother
+    from estimation.bound import sample_truths
+
+    path = EXAMPLES / "filter_sweep.py"
+    monkeypatch.setattr(sys, "argv", [str(path)])
+    sweep = _load(path)
+    sc, traj, config = sweep._case(0.1)
+    P0, mov = sc.initial_covariance(), traj.moving()
+    truths = sample_truths(traj.states, traj.controls, P0, config, mov, 2,
+                           np.random.default_rng(3))  # fmt: skip
+    draws = sweep.truth_draws(traj, config, P0, truths, seed=3)
+    steps = [int(mov[:, i].sum()) for i in range(2)]
+    nominal = [
+        smoother.motions(np.full(n, config.dt), traj.controls[mov[:, i], 2 * i : 2 * i + 2],
+                         np.zeros((n, 2)), np.arange(n + 1))[0]
+        for i, n in enumerate(steps)
+    ]  # fmt: skip
+    for r in range(2):
+        assert not np.allclose(truths[0][r, 0], traj.states[0])  # the truth starts elsewhere
+        problem, x0, _ = smoother.montecarlo_problem(truths[0][r], truths[1][r], mov, config,
+                                                     draws[r], P0, 0)  # fmt: skip
+        np.testing.assert_allclose(x0, traj.states[0], atol=1e-9)  # the nominal start
+        for i in range(2):  # and the nominal controls as odometry
+            np.testing.assert_allclose(problem.deltas[i], nominal[i], atol=1e-9)
+
+
 def test_filter_sweep_sampled_only_rewrites_its_section_alone(tmp_path, capsys, monkeypatch):
     path = EXAMPLES / "filter_sweep.py"
     monkeypatch.setattr(sys, "argv", [str(path)])
