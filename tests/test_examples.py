@@ -90,3 +90,22 @@ def test_the_targets_held_out_run_writes_its_own_page(argv, page, monkeypatch):
     monkeypatch.setattr(targets, "run", lambda args: seen.setdefault("args", args) and 0)
     targets.main(argv)
     assert seen["args"].results == Path("docs/results") / page
+
+
+def test_cold_start_reads_the_compile_estimate_plan_py_prints():
+    from planner.app import warm
+
+    cold_start = _load(EXAMPLES / "cold_start.py")
+    line = warm.compile_message("ekf")
+    assert cold_start.estimate_of(f"noise\n{line}\nmore") == round(warm.estimate_s("ekf"))
+    assert cold_start.estimate_of("planner rrt-cost+refine on thesis: planned in 4.9 s") is None
+
+
+def test_cold_start_refuses_plan_py_out_after_the_separator(capsys):
+    cold_start = _load(EXAMPLES / "cold_start.py")
+    with pytest.raises(SystemExit) as done:
+        cold_start.main(["--", "--out", "x"])
+    assert done.value.code == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: plan.py's --out is this script's own; pass --out before the --"
+    )

@@ -194,6 +194,14 @@ def estimate_s(filter_name: str = "ekf") -> float:
     return PLAN_COMPILE_EKF_S * cost / ekf
 
 
+def compile_message(filter_name: str = "ekf") -> str:
+    """The line a command prints before compiling ``filter_name``'s kernels for ``plan.py``."""
+    return (
+        f"compiling the {filter_name} estimation kernels once (first run after install or "
+        f"after an update), about {estimate_s(filter_name):.0f} s"
+    )
+
+
 def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
     """Compile or load every kernel ``plan.py`` uses with ``filter_name``; returns the seconds.
 
@@ -211,10 +219,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
         warm_monte_carlo(filter_name)
         return time.perf_counter() - t0
     if say is not None:
-        say(
-            f"compiling the {filter_name} estimation kernels once (first run after install or "
-            f"after an update), about {estimate_s(filter_name):.0f} s"
-        )
+        say(compile_message(filter_name))
     child = _child("monte-carlo", filter_name)  # on the other core
     with warnings.catch_warnings():
         # numba's own pedantic IR check fires while it inlines the UKF's and the
