@@ -11,10 +11,15 @@ does all of that before ``plan.py`` starts its clock, and says so:
   job, kernel module, numba version and machine) records a completed job; without
   the markers of :data:`PLAN_JOBS` the command prints one line, "compiling the
   estimation kernels once …, about N s";
-* the Monte Carlo kernel is compiled in a child process (numba writes its cache)
-  while this one compiles the rollout and the kinematics, so on two cores the
-  two compilations overlap; this process then loads the Monte Carlo kernel from
-  the cache (or compiles it itself if the child failed);
+* the Monte Carlo kernel and the rollouts with the kinematics are compiled in
+  two child processes (numba writes its cache), so on two cores the two
+  compilations overlap; this process then loads both from the cache (or
+  compiles a job itself if its child failed), as a warm run does.  It compiles
+  nothing itself because a process that has compiled plans worse afterwards:
+  with the rollouts compiled here, three cold ``plan.py`` runs all planned the
+  thesis preset to 9.513 m, where warm runs and this way give 9.489 m
+  (``python examples/cold_start.py``, 2026-12-24, load 3-4.5; the compiler's
+  objects left on this process's heap slow what follows);
 * the planning clock starts only after both are done, so the first run plans as
   a warm one does.
 
@@ -220,21 +225,23 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
         return time.perf_counter() - t0
     if say is not None:
         say(compile_message(filter_name))
-    child = _child("monte-carlo", filter_name)  # on the other core
+    children = [_child(job, filter_name) for job in PLAN_JOBS]  # one per core
+    try:
+        for child in children:
+            child.communicate()
+    except BaseException:  # e.g. Ctrl-C: do not leave the children compiling
+        for child in children:
+            child.kill()
+            child.wait()
+        raise
     with warnings.catch_warnings():
         # numba's own pedantic IR check fires while it inlines the UKF's and the
         # iterated InEKF's loops ("variable … is not in scope"); those kernels equal
         # their oracles at 1e-9 (tests/estimation/test_new_filters.py), so a user's
-        # first run is not shown the numba bug-report text (the child's is discarded)
+        # first run is not shown the numba bug-report text (the children's is discarded)
         warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
-        try:
-            prepare(filter_name)  # the rollouts and the kinematics, here
-            child.communicate()
-        except BaseException:  # e.g. Ctrl-C: do not leave the child compiling
-            child.kill()
-            child.wait()
-            raise
-        warm_monte_carlo(filter_name)  # from the child's cache, or compiled here if it failed
+        prepare(filter_name)  # from the children's caches, or compiled here if one failed
+        warm_monte_carlo(filter_name)
     for job in PLAN_JOBS:
         _mark_done(filter_name, job)
     return time.perf_counter() - t0
