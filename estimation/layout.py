@@ -80,6 +80,21 @@ def position_columns(n: int) -> np.ndarray:
     return position_idx(n).reshape(-1)
 
 
+def check_planar_poses(team, subject: str) -> None:
+    """``ValueError`` unless every vehicle of ``team`` has the planar pose ``(x, y, θ)`` as state.
+
+    The state of this module's layout: 3 entries, the position at 0 and 1, the
+    heading at 2 (a unicycle; an airplane's 4 states are not one).  The message
+    starts with ``subject``, what needs the poses (e.g. "the inekf runs on SE(2)
+    poses (x, y, θ)"), and names the first vehicle that breaks it.
+    """
+    for i, m in enumerate(team.models):
+        if m.state_dim() != STATE_PER_VEHICLE or tuple(m.position) != (X, Y) or m.heading != THETA:
+            raise ValueError(
+                f"{subject}; vehicle {i + 1} is a {m.name!r} with state {m.state_names}"
+            )
+
+
 def pose_slice(i: int) -> slice:
     """Slice of vehicle ``i``'s pose ``[x, y, θ]`` in the joint state."""
     return slice(STATE_PER_VEHICLE * i, STATE_PER_VEHICLE * (i + 1))

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from estimation import models
+from estimation import layout, models
 from estimation.models import unicycle
 
 #: Diagonal floor of a between factor's covariance (a single Euler step has no
@@ -438,12 +438,7 @@ def planar_team(team, suite) -> None:
     Every vehicle a unicycle (a Pose2), and every beacon at its observers'
     altitude, so that a 3-D range is the planar one.
     """
-    for i, m in enumerate(team.models):
-        if m.state_dim() != 3 or tuple(m.position) != (0, 1) or m.heading != 2:
-            raise ValueError(
-                f"the smoother is planar (Pose2): vehicle {i + 1} is a {m.name!r} "
-                f"with state {m.state_names}"
-            )
+    layout.check_planar_poses(team, "the smoother is planar (Pose2)")
     from estimation.sensors import sensor_kinds
 
     kinds = list(sensor_kinds())

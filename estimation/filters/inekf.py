@@ -225,9 +225,4 @@ def invariant_covariance(P: np.ndarray, est: np.ndarray, team: object = None) ->
 
 def check_team(team) -> None:
     """``ValueError`` unless every vehicle's state is an SE(2) pose ``(x, y, θ)``."""
-    for i, m in enumerate(team.models):
-        if m.state_dim() != 3 or tuple(m.position) != (0, 1) or m.heading != 2:
-            raise ValueError(
-                f"the inekf runs on SE(2) poses (x, y, θ); vehicle {i + 1} is a {m.name!r} "
-                f"with state {m.state_names}"
-            )
+    layout.check_planar_poses(team, "the inekf runs on SE(2) poses (x, y, θ)")

@@ -61,3 +61,15 @@ def test_position_var_and_rmse():
 def test_bad_dimensions_are_refused(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_check_planar_poses_names_the_first_vehicle_that_is_not_a_pose():
+    from estimation.models import Team, model_class
+
+    layout.check_planar_poses(Team.uniform(3), "the test needs poses")  # unicycles: quiet
+    uni, air = model_class("unicycle"), model_class("dubins-airplane")
+    team = Team((uni, air, air))
+    with pytest.raises(
+        ValueError, match=r"^the test needs poses; vehicle 2 is a 'dubins-airplane'"
+    ):
+        layout.check_planar_poses(team, "the test needs poses")
