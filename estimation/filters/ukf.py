@@ -95,28 +95,14 @@ def cholesky_semidefinite(P, c: float, L) -> None:
 
 
 @inline
-def sigma_points(P, x, sig, L, fpar) -> None:
-    """``sig[s, :n]``: the 2n+1 sigma points of ``(x, P)`` (``L`` scratch, n × n)."""
-    n = x.shape[0]
-    lam = weights(n, fpar)[0]
-    cholesky_semidefinite(P, n + lam, L)
-    for a in range(n):
-        sig[0, a] = x[a]
-    for j in range(n):
-        for a in range(n):
-            sig[1 + j, a] = x[a] + L[a, j]
-            sig[1 + n + j, a] = x[a] - L[a, j]
-
-
-@inline
 def angle_difference(d: float) -> float:
     """``d`` wrapped to [−π, π), left bit for bit as it is when already inside."""
     return wrap_angle(d) if (d < -np.pi or d >= np.pi) else d
 
 
 @inline
-def weighted_mean(sig, col: int, angle: bool, n: int, wm0: float, wi: float) -> float:
-    """``Σ W^m_s sig[s, col]``; for an angle the circular mean about ``sig[0, col]``.
+def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> float:
+    """``Σ W^m_s r[row, s]``; for an angle the circular mean about ``r[row, 0]``.
 
     ``wm0``, ``wi`` the mean weights (:func:`weights`).  The circular mean is
     taken in the tangent space at the central point,
@@ -125,15 +111,39 @@ def weighted_mean(sig, col: int, angle: bool, n: int, wm0: float, wi: float) -> 
     free of the trigonometric calls that would dominate the filter's cost.
     """
     if angle:
-        ref = sig[0, col]
+        ref = r[row, 0]
         acc = 0.0
         for s in range(1, 2 * n + 1):
-            acc += wi * angle_difference(sig[s, col] - ref)
+            acc += wi * angle_difference(r[row, s] - ref)
         return ref + acc
-    acc = wm0 * sig[0, col]
+    acc = wm0 * r[row, 0]
     for s in range(1, 2 * n + 1):
-        acc += wi * sig[s, col]
+        acc += wi * r[row, s]
     return acc
+
+
+@inline
+def points_by_row(sig):
+    """``sig``'s storage as ``r[entry, s]`` (one row per state or measurement entry, a view).
+
+    The sums over the sigma points then run along contiguous memory.
+    """
+    return sig.reshape((sig.shape[1], sig.shape[0]))
+
+
+@inline
+def spread(r, row_a: int, row_b: int, n: int, wc0: float, wi: float) -> float:
+    """``Σ W^c_s r[row_a, s] r[row_b, s]``: ``W^c_0`` on the centre, ``W_i`` times the rest.
+
+    The ``+L`` and ``−L`` points are summed in two independent chains (round-off
+    order only).
+    """
+    acc1 = 0.0
+    acc2 = 0.0
+    for j in range(n):
+        acc1 += r[row_a, 1 + j] * r[row_b, 1 + j]
+        acc2 += r[row_a, 1 + n + j] * r[row_b, 1 + n + j]
+    return wc0 * r[row_a, 0] * r[row_b, 0] + wi * (acc1 + acc2)
 
 
 @inline
@@ -145,47 +155,45 @@ def predict(
 
     ``Q = B(x) diag(q) B(x)ᵀ`` with each model's input matrix at the prior ``x``
     (its Jacobian entries ``gv``).  With ``mean`` the estimate becomes ``x⁻``;
-    without it ``x`` is left as given (the covariance rollout).
+    without it ``x`` is left as given (the covariance rollout).  ``Pw`` holds
+    ``L``, ``sig`` the stepped points by row (:func:`points_by_row`).
     """
     n = x.shape[0]
     nv = vmod.shape[0]
-    _, wm0, wc0, wi = weights(n, fpar)
+    lam, wm0, wc0, wi = weights(n, fpar)
     for i in range(nv):  # B at the prior, for the noise
         model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
         for e in range(gv1.shape[0]):
             gv[i, e] = gv1[e]
-    sigma_points(P, x, sig, Pw, fpar)
-    for s in range(2 * n + 1):  # χ' = f(χ, ũ), vehicle by vehicle
+    cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
+    r = points_by_row(sig)
+    for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
         j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
+        sign = 1.0 if s <= n else -1.0
         for a in range(n):
-            xv[a] = sig[s, a]
+            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
         for i in range(nv):
             end = soff[i + 1] if i + 1 < nv else n
             if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
                 for a in range(soff[i], end):
-                    xv[a] = sig[0, a]
+                    xv[a] = r[a, 0]
             else:
                 model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
         for a in range(n):
-            sig[s, a] = xv[a]
+            r[a, s] = xv[a]
+    for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
+        xa = weighted_mean(r, a, amask[a], n, wm0, wi)
+        xv[a] = xa
+        for s in range(2 * n + 1):
+            d = r[a, s] - xa
+            r[a, s] = angle_difference(d) if amask[a] else d
+    for a in range(n):  # P⁻ = Σ W^c r rᵀ, upper triangle, mirrored
+        for b in range(np.uint64(a), np.uint64(n)):
+            P[a, b] = spread(r, a, b, n, wc0, wi)
     for a in range(n):
-        xv[a] = weighted_mean(sig, a, amask[a], n, wm0, wi)
-    for a in range(n):
-        for b in range(a, n):
-            P[a, b] = 0.0
-    for s in range(2 * n + 1):  # r_s = χ'_s − x⁻ in place, P⁻ = Σ W^c r rᵀ (upper triangle)
-        w = wc0 if s == 0 else wi
-        for a in range(n):
-            d = sig[s, a] - xv[a]
-            sig[s, a] = angle_difference(d) if amask[a] else d
-        for a in range(n):  # point by point: 21 independent sums, not one chain per entry
-            ra = w * sig[s, a]
-            for b in range(a, n):
-                P[a, b] += ra * sig[s, b]
-    for a in range(n):  # mirrored
-        for b in range(a + 1, n):
+        for b in range(np.uint64(a + 1), np.uint64(n)):
             P[b, a] = P[a, b]
-    for i in range(vmod.shape[0]):  # + B diag(q) Bᵀ
+    for i in range(nv):  # + B diag(q) Bᵀ
         for p in range(ngp[i]):
             P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
     if mean:
@@ -201,47 +209,46 @@ def update(
     """The unscented update with the ``t`` rows taken (``z[sel[u]]`` their measurements).
 
     ``B`` holds ``Cᵀ`` (one row per row taken), ``scale`` the predicted
-    measurement ``ẑ``, ``sig[:, n:n+t]`` the measurement residuals ``d_s``.
-    Without ``mean`` only ``P`` (``x`` the nominal state).
+    measurement ``ẑ``, ``sig``'s rows ``n..n+t`` (:func:`points_by_row`) the
+    measurement residuals ``d_s``.  Without ``mean`` only ``P`` (``x`` the
+    nominal state).
     """
     n = x.shape[0]
     lam, wm0, wc0, wi = weights(n, fpar)
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
+    r = points_by_row(sig)
+    for u in range(t):  # the last state row u reads; L[:, j] is 0 above row j
+        last = 0
+        for c in range(ncols[sel[u]]):
+            last = max(last, cols[sel[u], c])
+        D[u, 0] = last
     for s in range(2 * n + 1):  # ζ_s = h(χ_s)
         j = s - 1 if s <= n else s - 1 - n
         sign = 1.0 if s <= n else -1.0
         for a in range(n):
             xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
         for u in range(t):
-            same = s > 0  # L[:, j] zero on every state the row reads: the centre's value
-            for c in range(ncols[sel[u]] if same else 0):
-                if Pw[cols[sel[u], c], j] != 0.0:
-                    same = False
-                    break
-            if same:
-                sig[s, n + u] = sig[0, n + u]
+            if s > 0 and j > D[u, 0]:  # L[:, j] is 0 on every state the row reads
+                r[n + u, s] = r[n + u, 0]
             else:
-                sig[s, n + u] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
+                r[n + u, s] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
-        zu = weighted_mean(sig, n + u, wrap[sel[u]], n, wm0, wi)
+        zu = weighted_mean(r, n + u, wrap[sel[u]], n, wm0, wi)
         scale[u] = zu
         for s in range(2 * n + 1):
-            d = sig[s, n + u] - zu
-            sig[s, n + u] = angle_difference(d) if wrap[sel[u]] else d
+            d = r[n + u, s] - zu
+            r[n + u, s] = angle_difference(d) if wrap[sel[u]] else d
     for u in range(t):  # S = Σ W^c d dᵀ + R
         for v in range(t):
-            acc = R[sel[u], sel[v]] + wc0 * sig[0, n + u] * sig[0, n + v]
-            for s in range(1, 2 * n + 1):
-                acc += wi * sig[s, n + u] * sig[s, n + v]
+            acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, wc0, wi)
             S[u, v] = acc
             SR[u, v] = acc
-    for u in range(
-        t
-    ):  # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
+    # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
+    for u in range(t):
         for a in range(n):
             acc = 0.0
             for j in range(a + 1):
-                acc += Pw[a, j] * (sig[1 + j, n + u] - sig[1 + n + j, n + u])
+                acc += Pw[a, j] * (r[n + u, 1 + j] - r[n + u, 1 + n + j])
             B[u, a] = wi * acc
     solve_gain(t, n, S, B, K)  # Kᵀ = S⁻¹ Cᵀ
     if mean:
@@ -258,7 +265,7 @@ def update(
                 acc += SR[u, v] * K[v, a]
             D[u, a] = acc
     for a in range(n):
-        for b in range(a, n):
+        for b in range(np.uint64(a), np.uint64(n)):
             acc = 0.0
             for u in range(t):
                 acc += K[u, a] * D[u, b]
