@@ -30,19 +30,35 @@ difference is 0).  It never wraps the estimate (headings stay continuous, as
 the EKF's), is exact for a symmetric spread, and needs no trigonometric call.
 The UKF's error coordinates are the state's, ``x̂ − x``.
 
-Cost, without changing a result (beyond round-off, 1e-16 relative).  ``L`` is
-lower triangular, so ``χ_{1+j}`` and ``χ_{1+n+j}`` leave every state before
-``j`` as it is: a vehicle whose whole block lies before ``j`` gets the
-centre's step ``f(χ_0)`` copied, not recomputed (a vehicle's step reads only
-its own block), which spares about a quarter of the steps of a pair and half
-of a large team's.  Likewise a row reads only the states its gradient fills
-(``cols``): where ``L[:, j]`` is zero on all of them, ``h(χ_{1±j})`` is the
-centre's value, copied (for a range between two vehicles: the last
-vehicle's heading column, 2 of a pair's 13 evaluations; each evaluation of a
-part through the dispatch costs about 25 ns, mostly numba's reference
-counting of the arrays it binds).  The update draws its points from ``L``
-without storing them and takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
-(``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the lower triangle only.
+Cost, without changing a result (beyond round-off: sums taken in another
+order, 1e-16 relative per step).  ``L`` is lower triangular, so ``χ_{1+j}``
+and ``χ_{1+n+j}`` leave every state before ``j`` as it is: a vehicle whose
+whole block lies before ``j`` gets the centre's step ``f(χ_0)`` copied, not
+recomputed (a vehicle's step reads only its own block), which spares about a
+quarter of the steps of a pair and half of a large team's.  Likewise a row
+reads only the states its gradient fills (``cols``): where ``j`` lies past
+all of them, ``h(χ_{1±j})`` is the centre's value, copied (for a range
+between two vehicles: the last vehicle's heading column, 2 of a pair's 13
+evaluations).  The points are drawn from ``L`` as they are stepped or
+measured, never stored as such, and kept by state row, ``r[a, s]``
+(:func:`points_by_row`), so every sum over the points runs along contiguous
+memory; ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two independent
+chains (:func:`spread`) instead of adding each point's outer product into
+``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
+(``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the lower triangle
+only.
+
+Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
+--filters ekf ukf inekf``, thesis preset, ``n = 6``, load 2.2–4.3, two runs
+each): the layout by row took the UKF's Monte Carlo from 4.48–4.61× the EKF's
+time to 3.41–3.45×.  A sampling profile of the kernel (``perf``, the JIT code
+mapped by address) puts 15 % of the UKF's time in ``sincos`` (24 per step
+against the EKF's 6: the model's step at 20 points, its Jacobian and the dead
+reckoning), about 10 % in the two Cholesky factorizations (``P`` and ``P⁻``,
+latency bound: a square root and a division per column), about 14 % in the
+update's 11 row evaluations, and under 1 % in numba's reference counting
+(views holding no reference bought 3 %).  Before, a fifth of it went to
+adding each point's outer product into ``P`` entry by entry.
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 """
