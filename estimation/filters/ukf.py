@@ -49,16 +49,21 @@ chains (:func:`spread`) instead of adding each point's outer product into
 only.
 
 Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf inekf``, thesis preset, ``n = 6``, load 2.2–4.3, two runs
-each): the layout by row took the UKF's Monte Carlo from 4.48–4.61× the EKF's
-time to 3.41–3.45×.  A sampling profile of the kernel (``perf``, the JIT code
-mapped by address) puts 15 % of the UKF's time in ``sincos`` (24 per step
-against the EKF's 6: the model's step at 20 points, its Jacobian and the dead
-reckoning), about 10 % in the two Cholesky factorizations (``P`` and ``P⁻``,
-latency bound: a square root and a division per column), about 14 % in the
-update's 11 row evaluations, and under 1 % in numba's reference counting
-(views holding no reference bought 3 %).  Before, a fifth of it went to
+--filters ekf ukf inekf``, thesis preset, ``n = 6``; before and after
+alternated in one session, two runs each): on the ``parallel=True`` kernels
+of 836ac81 the layout by row took the UKF's Monte Carlo from 4.15–4.61× the
+EKF's time to 3.41–3.46× (load 1.2–4.3); on the plain loops of de5744a
+(``estimation.jit.Compiler``) with ``NUMBA_NUM_THREADS=1`` and ``--runs
+300`` from 4.30–4.72× to 3.92–4.15× (the UKF's time 0.82–0.89 s to
+0.70–0.76 s, load 2.5).  A sampling profile of 836ac81's kernel (``perf``,
+the JIT code mapped by address) puts 15 % of the UKF's time in ``sincos``
+(24 per step against the EKF's 6: the model's step at 20 points, its
+Jacobian and the dead reckoning), about 10 % in the two Cholesky
+factorizations (``P`` and ``P⁻``, latency bound: a square root and a
+division per column), about 14 % in the update's loop over its points, and
+under 1 % in numba's reference counting.  Before, a fifth of it went to
 adding each point's outer product into ``P`` entry by entry.
+
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 """
