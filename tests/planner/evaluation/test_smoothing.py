@@ -23,7 +23,7 @@ def test_the_smoother_runs_are_within_the_first_block():
 def test_the_smoother_refuses_a_team_it_cannot_take_before_any_work():
     # before: --smoother-runs on an airplane team was a traceback after the Monte Carlo
     air = load_scenario(Path(__file__).parents[3] / "examples" / "scenarios" / "air_pair.toml")
-    says = r"^--smoother-runs: the smoother is planar \(Pose2\): vehicle 1 is a 'dubins-airplane'"
+    says = r"^--smoother-runs: the smoother is planar \(Pose2\); vehicle 1 is a 'dubins-airplane'"
     with pytest.raises(EvaluationError, match=says):
         check_smoother_runs(2, 20, "--smoother-runs", air)
     assert check_smoother_runs(2, 20, "--smoother-runs", load_scenario("thesis")) == 2
