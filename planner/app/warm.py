@@ -50,13 +50,13 @@ COLD_COMPILE_S = {
     "inekf": {"monte-carlo": 113.0, "rollouts": 60.0},
     "inekf-iter": {"monte-carlo": 134.0, "rollouts": 129.0},
 }
-#: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels: a fresh clone
-#: and venv, empty caches, nearly idle 2-core machine, ``coopnav plan`` took 64 s of
-#: wall time (114 s of CPU; 82 s and 141 s in an earlier run at load 1-1.5), of which
-#: about 8 s planning, Monte Carlo and figures (2026-12-24, the parts compiled as
-#: twins; 98 s and 178 s before).  The estimate's scale: the other filters are scaled
-#: from it by their relative cost.
-PLAN_COMPILE_EKF_S = 56.0
+#: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels:
+#: ``python examples/cold_start.py --clone --repeats 2`` on the idle 2-core machine
+#: (2026-12-24, the kernels plain loops compiled by :class:`estimation.jit.Compiler`):
+#: cold runs of 45.8 and 44.6 s against warm runs of 11.0 and 10.9 s (64 s cold with
+#: ``parallel=True`` kernels, 98 s before the twins).  The estimate's scale: the other
+#: filters are scaled from it by their relative cost.
+PLAN_COMPILE_EKF_S = 34.0
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
