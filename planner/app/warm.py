@@ -40,15 +40,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
-#: process, two at a time: ``coopnav warm`` on the 2-core machine at load 2.5-4 (a
-#: helper's study beside it), empty kernel and numba caches, the parts compiled as
-#: twins (:mod:`estimation.jit`), 2026-12-24.  Used for the filters' relative costs;
-#: a filter not in the table (a plug-in) is estimated as the slowest one.
+#: process, two at a time (``compile_kernels(..., jobs=PLAN_JOBS)``, as ``coopnav warm``
+#: runs them) on the idle 2-core machine (load 1.0-1.5), empty kernel and numba caches,
+#: the kernels plain loops compiled by :class:`estimation.jit.Compiler`, 2026-12-24.
+#: Used for the filters' relative costs; a filter not in the table (a plug-in) is
+#: estimated as the slowest one.
 COLD_COMPILE_S = {
-    "ekf": {"monte-carlo": 105.0, "rollouts": 45.0},
-    "ukf": {"monte-carlo": 127.0, "rollouts": 57.0},
-    "inekf": {"monte-carlo": 113.0, "rollouts": 60.0},
-    "inekf-iter": {"monte-carlo": 134.0, "rollouts": 129.0},
+    "ekf": {"monte-carlo": 40.0, "rollouts": 31.0},
+    "ukf": {"monte-carlo": 40.0, "rollouts": 36.0},
+    "inekf": {"monte-carlo": 51.0, "rollouts": 44.0},
+    "inekf-iter": {"monte-carlo": 76.0, "rollouts": 60.0},
 }
 #: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels:
 #: ``python examples/cold_start.py --clone --repeats 2`` on the idle 2-core machine
