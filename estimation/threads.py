@@ -11,8 +11,13 @@ bit, whatever the number of threads.  The number of threads is numba's
 every kernel on the calling thread, as it ran the ``prange`` loops these
 replace.  (numba's own thread pool is never started.)
 
-There are a few chunks per thread, so a thread that a busy machine slows down
-takes fewer of them (a static split would wait for it).
+One chunk per thread, the last on the calling thread: each chunk is a call of
+the compiled kernel, and numba unboxes its arguments (a dozen arrays and two
+tuples of a dozen more) anew for each call, tens of microseconds that a
+refinement's many small batches pay every time.  With four chunks per thread
+(a dynamic share for a core slowed by other work) the refiner's team plans came
+out worse: team_chain at 10 s, seeds 1–10, 1.027× the reference against 1.006×
+for the ``prange`` kernels in the same session.
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numba
 
-#: Chunks per thread: the dynamic share that absorbs a core slowed by other work.
-CHUNKS_PER_THREAD = 4
+#: Chunks per thread (module docstring: more chunks cost a kernel call each).
+CHUNKS_PER_THREAD = 1
 
 _POOL: ThreadPoolExecutor | None = None
 _POOL_THREADS = 0
@@ -44,7 +49,7 @@ def _pool(threads: int) -> ThreadPoolExecutor:
 
 
 def chunks(n: int, threads: int) -> list[tuple[int, int]]:
-    """``range(0, n)`` as contiguous ``(lo, hi)`` chunks, about ``CHUNKS_PER_THREAD`` per thread.
+    """``range(0, n)`` as contiguous ``(lo, hi)`` chunks, ``CHUNKS_PER_THREAD`` per thread.
 
     Every index is in exactly one chunk, in order; no chunk is empty.
     """
@@ -69,8 +74,12 @@ def over_range(kernel: Callable, n: int, *args, workers: int | None = None) -> N
         for lo, hi in parts:
             kernel(*args, lo, hi)
         return
-    futures = [_pool(threads).submit(kernel, *args, lo, hi) for lo, hi in parts]
+    futures = [_pool(threads - 1).submit(kernel, *args, lo, hi) for lo, hi in parts[:-1]]
     error = None
+    try:
+        kernel(*args, *parts[-1])  # the last chunk here, beside the pool's
+    except BaseException as e:  # noqa: BLE001 - re-raised below, after every chunk ends
+        error = e
     for f in futures:
         try:
             f.result()
