@@ -28,9 +28,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numba
 
-#: Chunks per thread (module docstring: more chunks cost a kernel call each).
-CHUNKS_PER_THREAD = 1
-
 _POOL: ThreadPoolExecutor | None = None
 _POOL_THREADS = 0
 _LOCK = threading.Lock()
@@ -49,13 +46,14 @@ def _pool(threads: int) -> ThreadPoolExecutor:
 
 
 def chunks(n: int, threads: int) -> list[tuple[int, int]]:
-    """``range(0, n)`` as contiguous ``(lo, hi)`` chunks, ``CHUNKS_PER_THREAD`` per thread.
+    """``range(0, n)`` as contiguous ``(lo, hi)`` chunks, one per thread (at most ``n``).
 
-    Every index is in exactly one chunk, in order; no chunk is empty.
+    Every index is in exactly one chunk, in order; no chunk is empty, and their
+    lengths differ by at most one.
     """
     if n < 0 or threads < 1:
         raise ValueError(f"expected n >= 0 and threads >= 1, got n={n}, threads={threads}")
-    parts = min(n, threads * CHUNKS_PER_THREAD if threads > 1 else 1)
+    parts = min(n, threads)
     bounds = [n * i // parts for i in range(parts + 1)] if parts else [0]
     return [(bounds[i], bounds[i + 1]) for i in range(parts)]
 

@@ -19,9 +19,9 @@ def test_chunks_cover_the_range_once_in_order(n, workers):
     covered = [i for lo, hi in parts for i in range(lo, hi)]
     assert covered == list(range(n))
     assert all(hi > lo for lo, hi in parts)
-    assert len(parts) <= max(1, workers * threads.CHUNKS_PER_THREAD)
-    if workers == 1:
-        assert len(parts) == min(n, 1)
+    assert len(parts) == min(n, workers)  # one chunk per thread
+    sizes = [hi - lo for lo, hi in parts]
+    assert not sizes or max(sizes) - min(sizes) <= 1
 
 
 def test_the_default_is_numbas_thread_count(monkeypatch):
