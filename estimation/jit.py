@@ -131,8 +131,60 @@ class Simplify(FunctionPass):
         """Simplify ``state.func_ir`` in place; it changed (numba re-checks the CFG)."""
         metadata: dict = {}
         for _ in range(2):
-            ir_utils.simplify(state.func_ir, state.typemap, state.calltypes, metadata)
+            simplify(state.func_ir, state.typemap, state.calltypes, metadata)
         return True
+
+
+def copy_propagate(blocks: dict, typemap: dict) -> tuple[dict, dict]:
+    """The copies ``a = b`` that hold on entry to and exit from each block of ``blocks``.
+
+    The forward data flow of ``numba.core.ir_utils.copy_propagate``, solved the
+    same way (the blocks in order, each pass reading what it has already
+    updated, until a pass changes nothing), so its fixed point is the same::
+
+        in_b  = ∩_{p ∈ pred(b)} out_p          (the entry block: ∅)
+        out_b = gen_b ∪ (in_b − kill_b)
+
+    numba deep-copies every block's set of copies after each pass to test for
+    the fixed point; the sets are never changed in place, only replaced, so
+    comparing each block's new set with its old one is the same test.  On the
+    EKF's Monte Carlo kernel those deep copies were nine tenths of the pass's
+    time (``cProfile`` of the compile).
+    """
+    cfg = ir_utils.compute_cfg_from_blocks(blocks)
+    entry = cfg.entry_point()
+    gen, _, kill, into, out = ir_utils.init_copy_propagate_data(blocks, entry, typemap)
+    preds = {b: [p for p, _ in cfg.predecessors(b)] for b in blocks if b != entry}
+    changed = True
+    while changed:
+        changed = False
+        for b, ps in preds.items():
+            held = set(out[ps[0]]) if ps else set()
+            for p in ps[1:]:
+                held &= out[p]
+            into[b] = held
+            new = gen[b] | (held - kill[b])
+            if new != out[b]:
+                out[b] = new
+                changed = True
+    return into, out
+
+
+def simplify(func_ir, typemap: dict, calltypes: dict, metadata: dict) -> None:
+    """``numba.core.ir_utils.simplify`` with :func:`copy_propagate`: copies, dead code, CFG.
+
+    The same steps in the same order, each numba's own except the data flow:
+    replace every copy that holds by its source, restore the user's variable
+    names where a copy was undone, remove dead code, then merge and drop empty
+    blocks.
+    """
+    held, _ = copy_propagate(func_ir.blocks, typemap)
+    names = ir_utils.get_name_var_table(func_ir.blocks)
+    saved = ir_utils.apply_copy_propagate(func_ir.blocks, held, names, typemap, calltypes)
+    renamed = ir_utils.restore_copy_var_names(func_ir.blocks, saved, typemap)
+    metadata.setdefault("var_rename_map", {}).update(renamed)
+    ir_utils.remove_dead(func_ir.blocks, func_ir.arg_names, func_ir, typemap)
+    func_ir.blocks = ir_utils.simplify_CFG(func_ir.blocks)
 
 
 class Compiler(CompilerBase):

@@ -5,6 +5,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
+from numba.core import ir_utils
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.typed_passes import InlineOverloads
 
 from estimation import jit, models
 
@@ -113,3 +117,59 @@ def test_the_loop_compiler_drops_argument_copies_and_computes_the_same():
     assert plain(x.copy(), y.copy(), 9) == expected  # bit for bit, both pipelines
     assert simplified(x.copy(), y.copy(), 9) == expected
     assert _refcounts(simplified) < _refcounts(plain)
+
+
+_FLOWS: list[tuple] = []
+
+
+@register_pass(mutates_CFG=False, analysis_only=True)
+class _RecordCopyFlow(FunctionPass):
+    """Where :class:`jit.Simplify` runs: numba's copy data flow and ours, on the same IR."""
+
+    _name = "test_record_copy_flow"
+
+    def __init__(self) -> None:
+        FunctionPass.__init__(self)
+
+    def run_pass(self, state) -> bool:
+        blocks, typemap = state.func_ir.blocks, state.typemap
+        theirs = ir_utils.copy_propagate(blocks, typemap)
+        _FLOWS.append((theirs, jit.copy_propagate(blocks, typemap)))
+        return False
+
+
+class _Recorder(CompilerBase):
+    def define_pipelines(self) -> list:
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(_RecordCopyFlow, InlineOverloads)
+        pm.finalize()
+        return [pm]
+
+
+def _nested(P, x, n):
+    """Nested loops, branches and a ``break`` over the twin: many blocks and copies."""
+    acc = 0.0
+    for k in range(n):
+        for j in range(P.shape[0]):
+            if P[j, 0] > k:
+                _two_twin(0.1, P[j], x, j)
+            elif j == 3:
+                break
+            else:
+                acc += x[j]
+    return acc
+
+
+@pytest.mark.parametrize(
+    "fn, args",
+    [
+        (_loop, (np.linspace(-1.0, 1.0, 5), np.linspace(1.0, 2.0, 5), 9)),
+        (_nested, (np.arange(20.0).reshape(5, 4), np.ones(4), 3)),
+    ],
+)
+def test_the_copy_data_flow_reaches_numbas_fixed_point(fn, args):
+    _FLOWS.clear()
+    numba.njit(pipeline_class=_Recorder)(fn)(*args)
+    (numba_in, numba_out), (ours_in, ours_out) = _FLOWS[-1]
+    assert any(numba_in.values())  # copies hold on entry to some block: not a vacuous match
+    assert ours_in == numba_in and ours_out == numba_out
