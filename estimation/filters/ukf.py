@@ -130,17 +130,32 @@ def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> fl
     ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
     intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
     free of the trigonometric calls that would dominate the filter's cost.
+    The ``+L`` and ``−L`` points are summed in two independent chains and
+    weighted once (round-off order only).
     """
+    acc1 = 0.0
+    acc2 = 0.0
     if angle:
         ref = r[row, 0]
-        acc = 0.0
-        for s in range(1, 2 * n + 1):
-            acc += wi * angle_difference(r[row, s] - ref)
-        return ref + acc
-    acc = wm0 * r[row, 0]
-    for s in range(1, 2 * n + 1):
-        acc += wi * r[row, s]
-    return acc
+        for j in range(n):
+            acc1 += angle_difference(r[row, 1 + j] - ref)
+            acc2 += angle_difference(r[row, 1 + n + j] - ref)
+        return ref + wi * (acc1 + acc2)
+    for j in range(n):
+        acc1 += r[row, 1 + j]
+        acc2 += r[row, 1 + n + j]
+    return wm0 * r[row, 0] + wi * (acc1 + acc2)
+
+
+@inline
+def center(r, row: int, angle: bool, n: int, mean: float) -> None:
+    """``r[row, s] −= mean`` over the points (an angle's difference wrapped)."""
+    if angle:
+        for s in range(2 * n + 1):
+            r[row, s] = angle_difference(r[row, s] - mean)
+    else:
+        for s in range(2 * n + 1):
+            r[row, s] -= mean
 
 
 @inline
@@ -182,41 +197,43 @@ def predict(
     n = x.shape[0]
     nv = vmod.shape[0]
     lam, wm0, wc0, wi = weights(n, fpar)
-    for i in range(nv):  # B at the prior, for the noise
-        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
-        for e in range(gv1.shape[0]):
-            gv[i, e] = gv1[e]
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     r = points_by_row(sig)
-    for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
-        j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
-        sign = 1.0 if s <= n else -1.0
-        for a in range(n):
-            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
+    for i in range(nv):  # χ'_0 = f(x, ũ), vehicle by vehicle, into r[:, 0]
+        model_step(vmod[i], x, soff[i], um, coff[i], dt, xv)
+    for a in range(n):
+        r[a, 0] = xv[a]
+    for j in range(n):  # χ'_{1+j} = f(x + L[:, j]), χ'_{1+n+j} = f(x − L[:, j]), into r[:, s]
         for i in range(nv):
+            lo = soff[i]
             end = soff[i + 1] if i + 1 < nv else n
-            if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
-                for a in range(soff[i], end):
-                    xv[a] = r[a, 0]
-            else:
-                model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
-        for a in range(n):
-            r[a, s] = xv[a]
+            if j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
+                for a in range(lo, end):
+                    r[a, 1 + j] = r[a, 0]
+                    r[a, 1 + n + j] = r[a, 0]
+                continue
+            for h in range(2):
+                s = 1 + j + h * n
+                sign = 1.0 - 2.0 * h
+                for a in range(lo, end):
+                    xv[a] = x[a] + sign * Pw[a, j]
+                model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
+                for a in range(lo, end):
+                    r[a, s] = xv[a]
     for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
         xa = weighted_mean(r, a, amask[a], n, wm0, wi)
         xv[a] = xa
-        for s in range(2 * n + 1):
-            d = r[a, s] - xa
-            r[a, s] = angle_difference(d) if amask[a] else d
+        center(r, a, amask[a], n, xa)
     for a in range(n):  # P⁻ = Σ W^c r rᵀ, upper triangle, mirrored
         for b in range(np.uint64(a), np.uint64(n)):
             P[a, b] = spread(r, a, b, n, wc0, wi)
     for a in range(n):
         for b in range(np.uint64(a + 1), np.uint64(n)):
             P[b, a] = P[a, b]
-    for i in range(nv):  # + B diag(q) Bᵀ
+    for i in range(nv):  # + B diag(q) Bᵀ, B at the prior (x is not yet stepped)
+        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
         for p in range(ngp[i]):
-            P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
+            P[gp[i, p, 0], gp[i, p, 1]] += gv1[gp[i, p, 2]] * gv1[gp[i, p, 3]] * q[gp[i, p, 4]]
     if mean:
         for a in range(n):
             x[a] = xv[a]
@@ -238,27 +255,32 @@ def update(
     lam, wm0, wc0, wi = weights(n, fpar)
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     r = points_by_row(sig)
-    for u in range(t):  # the last state row u reads; L[:, j] is 0 above row j
-        last = 0
-        for c in range(ncols[sel[u]]):
-            last = max(last, cols[sel[u], c])
-        D[u, 0] = last
-    for s in range(2 * n + 1):  # ζ_s = h(χ_s)
-        j = s - 1 if s <= n else s - 1 - n
-        sign = 1.0 if s <= n else -1.0
-        for a in range(n):
-            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
-        for u in range(t):
-            if s > 0 and j > D[u, 0]:  # L[:, j] is 0 on every state the row reads
-                r[n + u, s] = r[n + u, 0]
-            else:
-                r[n + u, s] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
+    for a in range(n):  # the states a row does not read stay at x⁻
+        xv[a] = x[a]
+    for u in range(t):  # ζ_s = h(χ_s), row by row, into r[n + u, :]
+        ju = sel[u]
+        nc = ncols[ju]
+        last = 0  # the last state the row reads; L[:, j] is 0 above row j
+        for c in range(nc):
+            last = max(last, cols[ju, c])
+        r[n + u, 0] = row_value(kinds[ju], x, idx, par, ju)
+        for j in range(n):
+            if j > last:  # L[:, j] is 0 on every state the row reads: the centre's value
+                r[n + u, 1 + j] = r[n + u, 0]
+                r[n + u, 1 + n + j] = r[n + u, 0]
+                continue
+            for h in range(2):
+                sign = 1.0 - 2.0 * h
+                for c in range(nc):
+                    a = cols[ju, c]
+                    xv[a] = x[a] + sign * Pw[a, j]
+                r[n + u, 1 + j + h * n] = row_value(kinds[ju], xv, idx, par, ju)
+        for c in range(nc):
+            xv[cols[ju, c]] = x[cols[ju, c]]
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
         zu = weighted_mean(r, n + u, wrap[sel[u]], n, wm0, wi)
         scale[u] = zu
-        for s in range(2 * n + 1):
-            d = r[n + u, s] - zu
-            r[n + u, s] = angle_difference(d) if wrap[sel[u]] else d
+        center(r, n + u, wrap[sel[u]], n, zu)
     for u in range(t):  # S = Σ W^c d dᵀ + R
         for v in range(t):
             acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, wc0, wi)
@@ -266,10 +288,12 @@ def update(
             SR[u, v] = acc
     # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
     for u in range(t):
+        for j in range(n):  # the differences in place of the +L points (S is done)
+            r[n + u, 1 + j] -= r[n + u, 1 + n + j]
         for a in range(n):
             acc = 0.0
             for j in range(a + 1):
-                acc += Pw[a, j] * (r[n + u, 1 + j] - r[n + u, 1 + n + j])
+                acc += Pw[a, j] * r[n + u, 1 + j]
             B[u, a] = wi * acc
     solve_gain(t, n, S, B, K)  # Kᵀ = S⁻¹ Cᵀ
     if mean:
