@@ -149,13 +149,21 @@ def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> fl
 
 @inline
 def center(r, row: int, angle: bool, n: int, mean: float) -> None:
-    """``r[row, s] −= mean`` over the points (an angle's difference wrapped)."""
-    if angle:
+    """``r[row, s] −= mean`` over the points (an angle's difference wrapped).
+
+    The differences are taken in one plain pass and wrapped in a second only if
+    one left [−π, π): with the wrap inside the first, LLVM vectorises that loop
+    and calls ``fmod`` on every point (``frem`` may be speculated), not only
+    where a difference needs it.
+    """
+    outside = False
+    for s in range(2 * n + 1):
+        d = r[row, s] - mean
+        r[row, s] = d
+        outside |= (d < -np.pi) | (d >= np.pi)
+    if angle and outside:
         for s in range(2 * n + 1):
-            r[row, s] = angle_difference(r[row, s] - mean)
-    else:
-        for s in range(2 * n + 1):
-            r[row, s] -= mean
+            r[row, s] = angle_difference(r[row, s])
 
 
 @inline
