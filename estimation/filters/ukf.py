@@ -172,7 +172,9 @@ def points_by_row(sig):
 
     The sums over the sigma points then run along contiguous memory.
     """
-    return sig.reshape((sig.shape[1], sig.shape[0]))
+    rows, points = sig.shape[1], sig.shape[0]
+    step = sig.itemsize
+    return np.lib.stride_tricks.as_strided(sig, (rows, points), (points * step, step))
 
 
 @inline
