@@ -217,18 +217,20 @@ def predict(
         for i in range(nv):
             lo = soff[i]
             end = soff[i + 1] if i + 1 < nv else n
+            # unsigned block indices: numba checks a signed index for wraparound
+            block = range(np.uint64(lo), np.uint64(end))
             if j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
-                for a in range(lo, end):
+                for a in block:
                     r[a, 1 + j] = r[a, 0]
                     r[a, 1 + n + j] = r[a, 0]
                 continue
             for h in range(2):
                 s = 1 + j + h * n
                 sign = 1.0 - 2.0 * h
-                for a in range(lo, end):
+                for a in block:
                     xv[a] = x[a] + sign * Pw[a, j]
                 model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
-                for a in range(lo, end):
+                for a in block:
                     r[a, s] = xv[a]
     for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
         xa = weighted_mean(r, a, amask[a], n, wm0, wi)
@@ -243,7 +245,9 @@ def predict(
     for i in range(nv):  # + B diag(q) Bᵀ, B at the prior (x is not yet stepped)
         model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
         for p in range(ngp[i]):
-            P[gp[i, p, 0], gp[i, p, 1]] += gv1[gp[i, p, 2]] * gv1[gp[i, p, 3]] * q[gp[i, p, 4]]
+            a, b = np.uint64(gp[i, p, 0]), np.uint64(gp[i, p, 1])
+            e, f, c = np.uint64(gp[i, p, 2]), np.uint64(gp[i, p, 3]), np.uint64(gp[i, p, 4])
+            P[a, b] += gv1[e] * gv1[f] * q[c]
     if mean:
         for a in range(n):
             x[a] = xv[a]
@@ -282,7 +286,7 @@ def update(
             for h in range(2):
                 sign = 1.0 - 2.0 * h
                 for c in range(nc):
-                    a = cols[ju, c]
+                    a = np.uint64(cols[ju, c])
                     xv[a] = x[a] + sign * Pw[a, j]
                 r[n + u, 1 + j + h * n] = row_value(kinds[ju], xv, idx, par, ju)
         for c in range(nc):
