@@ -36,33 +36,51 @@ and ``χ_{1+n+j}`` leave every state before ``j`` as it is: a vehicle whose
 whole block lies before ``j`` gets the centre's step ``f(χ_0)`` copied, not
 recomputed (a vehicle's step reads only its own block), which spares about a
 quarter of the steps of a pair and half of a large team's.  Likewise a row
-reads only the states its gradient fills (``cols``): where ``j`` lies past
-all of them, ``h(χ_{1±j})`` is the centre's value, copied (for a range
-between two vehicles: the last vehicle's heading column, 2 of a pair's 13
-evaluations).  The points are drawn from ``L`` as they are stepped or
-measured, never stored as such, and kept by state row, ``r[a, s]``
+reads only the states its gradient fills (``cols``): its points are drawn on
+those states alone, and where ``j`` lies past all of them, ``h(χ_{1±j})`` is
+the centre's value, copied (for a range between two vehicles: the last
+vehicle's heading column, 2 of a pair's 13 evaluations).  The points are
+drawn from ``L`` as they are stepped or measured, column by column (``+L[:, j]``
+then ``−L[:, j]``), never stored as such, and kept by state row, ``r[a, s]``
 (:func:`points_by_row`), so every sum over the points runs along contiguous
-memory; ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two independent
-chains (:func:`spread`) instead of adding each point's outer product into
-``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
-(``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the lower triangle
-only.
+memory; the means, ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two
+independent chains (:func:`spread`) instead of adding each point's outer
+product into ``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} −
+d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the
+lower triangle only, the differences formed once.  ``Q``'s input matrix is
+evaluated after ``P⁻`` (``x`` is still the prior) and added from the model's
+own entries.
+
+Three things numba and LLVM do that cost time here, and how this module
+avoids them: a residual's wrap inside its loop let LLVM vectorise the loop
+and speculate ``frem`` (a call to ``fmod``) on every point, where a heading
+needs one almost never, so :func:`center` wraps in a second pass taken only
+when a difference left [−π, π); ``sig.reshape`` called numba's
+``numba_attempt_nocopy_reshape`` helper twice a step, so the by-row view is
+made by ``as_strided``; and every signed index loaded from a table (a
+vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound check,
+so those loops run on unsigned indices.
 
 Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf inekf``, thesis preset, ``n = 6``; before and after
-alternated in one session, two runs each): on the ``parallel=True`` kernels
-of 836ac81 the layout by row took the UKF's Monte Carlo from 4.15–4.61× the
-EKF's time to 3.41–3.46× (load 1.2–4.3); on the plain loops of de5744a
-(``estimation.jit.Compiler``) with ``NUMBA_NUM_THREADS=1`` and ``--runs
-300`` from 4.30–4.72× to 3.92–4.15× (the UKF's time 0.82–0.89 s to
-0.70–0.76 s, load 2.5).  A sampling profile of 836ac81's kernel (``perf``,
-the JIT code mapped by address) puts 15 % of the UKF's time in ``sincos``
-(24 per step against the EKF's 6: the model's step at 20 points, its
-Jacobian and the dead reckoning), about 10 % in the two Cholesky
-factorizations (``P`` and ``P⁻``, latency bound: a square root and a
-division per column), about 14 % in the update's loop over its points, and
-under 1 % in numba's reference counting.  Before, a fifth of it went to
-adding each point's outer product into ``P`` entry by entry.
+--filters ekf ukf``, thesis preset, ``n = 6``, main's code and this one
+alternated in one session, two runs each, load 2.2–2.4): the UKF's Monte
+Carlo took 3.85× and 3.95× the EKF's time on main (2.13 s, 2.14 s) and 3.09×
+and 3.01× here (1.75 s, 1.80 s); main had measured 3.36× idle (docs/filters.md).  A
+sampling profile of this kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
+runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
+its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
+points, its Jacobian and the dead reckoning), 14.5 % in :func:`spread`, 10.4 %
+in the two Cholesky factorisations (latency bound: a square root and a
+division per column), 17 % in the rest of the update (its 11 row evaluations
+about 5 %), 16 % in the rest of the prediction (the points' block loops about
+8 %), 9 % in the means and residuals, and 14.5 % in the models', sensors' and
+Monte Carlo loop's own code.  Tried and not faster (interleaved, same
+session): a reciprocal per column in the Cholesky; the factorisation as
+``U D Uᵀ`` with the square roots off the column chain (5 % slower); four
+chains in :func:`spread` (10 % slower); skipping the points' terms that equal
+the centre's in ``P⁻`` (6 % slower; its loop's trip count then varies); ``P⁺
+= P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no change); ``np.ascontiguousarray`` on
+the by-row view (slower).
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
@@ -200,8 +218,9 @@ def predict(
     """The unscented prediction with the odometry ``um``: ``χ' = f(χ, ũ)``, mean, spread, ``+ Q``.
 
     ``Q = B(x) diag(q) B(x)ᵀ`` with each model's input matrix at the prior ``x``
-    (its Jacobian entries ``gv``).  With ``mean`` the estimate becomes ``x⁻``;
-    without it ``x`` is left as given (the covariance rollout).  ``Pw`` holds
+    (its Jacobian entries ``gv1``, one vehicle at a time; ``fv`` and ``gv`` are
+    not used).  With ``mean`` the estimate becomes ``x⁻``; without it ``x`` is
+    left as given (the covariance rollout).  ``Pw`` holds
     ``L``, ``sig`` the stepped points by row (:func:`points_by_row`).
     """
     n = x.shape[0]
@@ -262,8 +281,9 @@ def update(
 
     ``B`` holds ``Cᵀ`` (one row per row taken), ``scale`` the predicted
     measurement ``ẑ``, ``sig``'s rows ``n..n+t`` (:func:`points_by_row`) the
-    measurement residuals ``d_s``.  Without ``mean`` only ``P`` (``x`` the
-    nominal state).
+    measurement residuals ``d_s`` (once ``S`` is formed, ``d_{1+j}`` is replaced
+    by ``d_{1+j} − d_{1+n+j}``), ``xv`` a point on the states a row reads.
+    Without ``mean`` only ``P`` (``x`` the nominal state).
     """
     n = x.shape[0]
     lam, wm0, wc0, wi = weights(n, fpar)
