@@ -62,10 +62,11 @@ vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound check,
 so those loops run on unsigned indices.
 
 Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf``, thesis preset, ``n = 6``, main's code and this one
-alternated in one session, two runs each, load 2.2–2.4): the UKF's Monte
-Carlo took 3.85× and 3.95× the EKF's time on main (2.13 s, 2.14 s) and 3.09×
-and 3.01× here (1.75 s, 1.80 s); main had measured 3.36× idle (docs/filters.md).  A
+--filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
+this one alternated within the hour, best of three rounds each): under load
+1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
+UKF 2.13–2.72 s) and 3.01–3.22× here (1.71–1.88 s); in a quiet spell (the
+EKF 0.28 s) 4.17× against 3.17×.  The 3× target is not met.  A
 sampling profile of this kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
 runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
 its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
@@ -75,12 +76,16 @@ division per column), 17 % in the rest of the update (its 11 row evaluations
 about 5 %), 16 % in the rest of the prediction (the points' block loops about
 8 %), 9 % in the means and residuals, and 14.5 % in the models', sensors' and
 Monte Carlo loop's own code.  Tried and not faster (interleaved, same
-session): a reciprocal per column in the Cholesky; the factorisation as
-``U D Uᵀ`` with the square roots off the column chain (5 % slower); four
-chains in :func:`spread` (10 % slower); skipping the points' terms that equal
-the centre's in ``P⁻`` (6 % slower; its loop's trip count then varies); ``P⁺
-= P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no change); ``np.ascontiguousarray`` on
-the by-row view (slower).
+session, ``NUMBA_NUM_THREADS=1``, 200 runs): a reciprocal per column in the
+Cholesky (no change); the factorisation as ``U D Uᵀ`` with the square roots
+off the column chain (5 % slower); four chains in :func:`spread`, on this view
+or on ``reshape``'s (10 % slower); skipping the points' terms that equal the
+centre's in ``P⁻`` (6 % slower); ``P⁺ = P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no
+change); zeroing ``L``'s upper triangle row by row and mirroring ``P⁻`` in
+the same loop (no change); no range test in :func:`center` for a row that is
+not an angle (10 % slower); ``np.ascontiguousarray`` on the by-row view (15 %
+slower).  Such changes move the whole kernel's code generation (one function,
+everything inlined): remove work and it may run slower.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
