@@ -65,8 +65,9 @@ Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
 --filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
 this one alternated within the hour, best of three rounds each): under load
 1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
-UKF 2.13–2.72 s) and 3.01–3.22× here (1.71–1.88 s); in a quiet spell (the
-EKF 0.28 s) 4.17× against 3.17×.  The 3× target is not met.  A
+UKF 2.13–2.72 s) and 3.01–3.22× here (1.71–1.88 s); in quieter spells (the
+EKF 0.28–0.31 s, load 0.8–1.2) 3.87–4.17× against 2.94–3.31× (the UKF
+1.08–1.20 s against 0.88–0.93 s).  The 3× target is not met.  A
 sampling profile of this kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
 runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
 its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
@@ -84,7 +85,9 @@ centre's in ``P⁻`` (6 % slower); ``P⁺ = P⁻ − K Cᵀ`` without ``D = S K�
 change); zeroing ``L``'s upper triangle row by row and mirroring ``P⁻`` in
 the same loop (no change); no range test in :func:`center` for a row that is
 not an angle (10 % slower); ``np.ascontiguousarray`` on the by-row view (15 %
-slower).  Such changes move the whole kernel's code generation (one function,
+slower); two entries of ``P⁻`` a turn, sharing one row's loads (3 % slower);
+the ``+L`` point's step stored and the ``−L`` point drawn in one loop (no
+change).  Such changes move the whole kernel's code generation (one function,
 everything inlined): remove work and it may run slower.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
