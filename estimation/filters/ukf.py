@@ -40,8 +40,10 @@ reads only the states its gradient fills (``cols``): its points are drawn on
 those states alone, and where ``j`` lies past all of them, ``h(χ_{1±j})`` is
 the centre's value, copied (for a range between two vehicles: the last
 vehicle's heading column, 2 of a pair's 13 evaluations).  The points are
-drawn from ``L`` as they are stepped or measured, column by column (``+L[:, j]``
-then ``−L[:, j]``), never stored as such, and kept by state row, ``r[a, s]``
+drawn from ``L`` as they are stepped or measured, never stored as such (one
+call site each for the model and the rows: a second one, e.g. for the
+centre, costs seconds of compile and measured no faster), and kept by state
+row, ``r[a, s]``
 (:func:`points_by_row`), so every sum over the points runs along contiguous
 memory; the means, ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two
 independent chains (:func:`spread`) instead of adding each point's outer
@@ -236,29 +238,23 @@ def predict(
     lam, wm0, wc0, wi = weights(n, fpar)
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     r = points_by_row(sig)
-    for i in range(nv):  # χ'_0 = f(x, ũ), vehicle by vehicle, into r[:, 0]
-        model_step(vmod[i], x, soff[i], um, coff[i], dt, xv)
-    for a in range(n):
-        r[a, 0] = xv[a]
-    for j in range(n):  # χ'_{1+j} = f(x + L[:, j]), χ'_{1+n+j} = f(x − L[:, j]), into r[:, s]
+    for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
+        j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
+        sign = 1.0 if s <= n else -1.0
         for i in range(nv):
             lo = soff[i]
             end = soff[i + 1] if i + 1 < nv else n
             # unsigned block indices: numba checks a signed index for wraparound
             block = range(np.uint64(lo), np.uint64(end))
-            if j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
+            if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
                 for a in block:
-                    r[a, 1 + j] = r[a, 0]
-                    r[a, 1 + n + j] = r[a, 0]
+                    r[a, s] = r[a, 0]
                 continue
-            for h in range(2):
-                s = 1 + j + h * n
-                sign = 1.0 - 2.0 * h
-                for a in block:
-                    xv[a] = x[a] + sign * Pw[a, j]
-                model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
-                for a in block:
-                    r[a, s] = xv[a]
+            for a in block:
+                xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
+            model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
+            for a in block:
+                r[a, s] = xv[a]
     for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
         xa = weighted_mean(r, a, amask[a], n, wm0, wi)
         xv[a] = xa
@@ -305,18 +301,17 @@ def update(
         last = 0  # the last state the row reads; L[:, j] is 0 above row j
         for c in range(nc):
             last = max(last, cols[ju, c])
-        r[n + u, 0] = row_value(kinds[ju], x, idx, par, ju)
-        for j in range(n):
-            if j > last:  # L[:, j] is 0 on every state the row reads: the centre's value
-                r[n + u, 1 + j] = r[n + u, 0]
-                r[n + u, 1 + n + j] = r[n + u, 0]
+        for s in range(2 * n + 1):  # s = 0 the centre: xv is x⁻ there
+            j = s - 1 if s <= n else s - 1 - n
+            if s > 0 and j > last:  # L[:, j] is 0 on every state the row reads
+                r[n + u, s] = r[n + u, 0]
                 continue
-            for h in range(2):
-                sign = 1.0 - 2.0 * h
+            if s > 0:
+                sign = 1.0 if s <= n else -1.0
                 for c in range(nc):
                     a = np.uint64(cols[ju, c])
                     xv[a] = x[a] + sign * Pw[a, j]
-                r[n + u, 1 + j + h * n] = row_value(kinds[ju], xv, idx, par, ju)
+            r[n + u, s] = row_value(kinds[ju], xv, idx, par, ju)
         for c in range(nc):
             xv[cols[ju, c]] = x[cols[ju, c]]
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
