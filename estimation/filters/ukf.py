@@ -67,10 +67,12 @@ Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
 --filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
 this one alternated within the hour, best of three rounds each): under load
 1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
-UKF 2.13–2.72 s) and 3.01–3.22× here (1.71–1.88 s); in quieter spells (the
-EKF 0.28–0.31 s, load 0.8–1.2) 3.87–4.17× against 2.94–3.31× (the UKF
-1.08–1.20 s against 0.88–0.93 s).  The 3× target is not met.  A
-sampling profile of this kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
+UKF 2.13–2.72 s) and 2.94–3.22× with the first version of these changes
+(d89be3c: 1.71–1.88 s), 3.09–3.12× with this one (1.69 s, load 1.3–2.6); in
+quieter spells (the EKF 0.28–0.31 s, load 0.8–1.2) main 3.87–4.17×
+(1.08–1.20 s), d89be3c 2.94–3.31× (0.88–0.93 s), this one 2.93× and 3.69×
+(0.91 s, 1.02 s).  The 3× target is not met.  A sampling profile of
+d89be3c's kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
 runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
 its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
 points, its Jacobian and the dead reckoning), 14.5 % in :func:`spread`, 10.4 %
