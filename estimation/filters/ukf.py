@@ -36,33 +36,63 @@ and ``χ_{1+n+j}`` leave every state before ``j`` as it is: a vehicle whose
 whole block lies before ``j`` gets the centre's step ``f(χ_0)`` copied, not
 recomputed (a vehicle's step reads only its own block), which spares about a
 quarter of the steps of a pair and half of a large team's.  Likewise a row
-reads only the states its gradient fills (``cols``): where ``j`` lies past
-all of them, ``h(χ_{1±j})`` is the centre's value, copied (for a range
-between two vehicles: the last vehicle's heading column, 2 of a pair's 13
-evaluations).  The points are drawn from ``L`` as they are stepped or
-measured, never stored as such, and kept by state row, ``r[a, s]``
+reads only the states its gradient fills (``cols``): its points are drawn on
+those states alone, and where ``j`` lies past all of them, ``h(χ_{1±j})`` is
+the centre's value, copied (for a range between two vehicles: the last
+vehicle's heading column, 2 of a pair's 13 evaluations).  The points are
+drawn from ``L`` as they are stepped or measured, never stored as such (one
+call site each for the model and the rows: a second one, e.g. for the
+centre, costs seconds of compile and measured no faster), and kept by state
+row, ``r[a, s]``
 (:func:`points_by_row`), so every sum over the points runs along contiguous
-memory; ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two independent
-chains (:func:`spread`) instead of adding each point's outer product into
-``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
-(``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the lower triangle
-only.
+memory; the means, ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two
+independent chains (:func:`spread`) instead of adding each point's outer
+product into ``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} −
+d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the
+lower triangle only, the differences formed once.  ``Q``'s input matrix is
+evaluated after ``P⁻`` (``x`` is still the prior) and added from the model's
+own entries.
+
+Three things numba and LLVM do that cost time here, and how this module
+avoids them: a residual's wrap inside its loop let LLVM vectorise the loop
+and speculate ``frem`` (a call to ``fmod``) on every point, where a heading
+needs one almost never, so :func:`center` wraps in a second pass taken only
+when a difference left [−π, π); ``sig.reshape`` called numba's
+``numba_attempt_nocopy_reshape`` helper twice a step, so the by-row view is
+made by ``as_strided``; and every signed index loaded from a table (a
+vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound check,
+so those loops run on unsigned indices.
 
 Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf inekf``, thesis preset, ``n = 6``; before and after
-alternated in one session, two runs each): on the ``parallel=True`` kernels
-of 836ac81 the layout by row took the UKF's Monte Carlo from 4.15–4.61× the
-EKF's time to 3.41–3.46× (load 1.2–4.3); on the plain loops of de5744a
-(``estimation.jit.Compiler``) with ``NUMBA_NUM_THREADS=1`` and ``--runs
-300`` from 4.30–4.72× to 3.92–4.15× (the UKF's time 0.82–0.89 s to
-0.70–0.76 s, load 2.5).  A sampling profile of 836ac81's kernel (``perf``,
-the JIT code mapped by address) puts 15 % of the UKF's time in ``sincos``
-(24 per step against the EKF's 6: the model's step at 20 points, its
-Jacobian and the dead reckoning), about 10 % in the two Cholesky
-factorizations (``P`` and ``P⁻``, latency bound: a square root and a
-division per column), about 14 % in the update's loop over its points, and
-under 1 % in numba's reference counting.  Before, a fifth of it went to
-adding each point's outer product into ``P`` entry by entry.
+--filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
+this one alternated within the hour, best of three rounds each): under load
+1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
+UKF 2.13–2.72 s) and 2.94–3.22× with the first version of these changes
+(d89be3c: 1.71–1.88 s), 3.09–3.12× with this one (1.69 s, load 1.3–2.6); in
+quieter spells (the EKF 0.28–0.31 s, load 0.8–1.2) main 3.87–4.17×
+(1.08–1.20 s), d89be3c 2.94–3.31× (0.88–0.93 s), this one 2.93× and 3.69×
+(0.91 s, 1.02 s).  The 3× target is not met.  A sampling profile of
+d89be3c's kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
+runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
+its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
+points, its Jacobian and the dead reckoning), 14.5 % in :func:`spread`, 10.4 %
+in the two Cholesky factorisations (latency bound: a square root and a
+division per column), 17 % in the rest of the update (its 11 row evaluations
+about 5 %), 16 % in the rest of the prediction (the points' block loops about
+8 %), 9 % in the means and residuals, and 14.5 % in the models', sensors' and
+Monte Carlo loop's own code.  Tried and not faster (interleaved, same
+session, ``NUMBA_NUM_THREADS=1``, 200 runs): a reciprocal per column in the
+Cholesky (no change); the factorisation as ``U D Uᵀ`` with the square roots
+off the column chain (5 % slower); four chains in :func:`spread`, on this view
+or on ``reshape``'s (10 % slower); skipping the points' terms that equal the
+centre's in ``P⁻`` (6 % slower); ``P⁺ = P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no
+change); zeroing ``L``'s upper triangle row by row and mirroring ``P⁻`` in
+the same loop (no change); no range test in :func:`center` for a row that is
+not an angle (10 % slower); ``np.ascontiguousarray`` on the by-row view (15 %
+slower); two entries of ``P⁻`` a turn, sharing one row's loads (3 % slower);
+the ``+L`` point's step stored and the ``−L`` point drawn in one loop (no
+change).  Such changes move the whole kernel's code generation (one function,
+everything inlined): remove work and it may run slower.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
@@ -130,17 +160,40 @@ def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> fl
     ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
     intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
     free of the trigonometric calls that would dominate the filter's cost.
+    The ``+L`` and ``−L`` points are summed in two independent chains and
+    weighted once (round-off order only).
     """
+    acc1 = 0.0
+    acc2 = 0.0
     if angle:
         ref = r[row, 0]
-        acc = 0.0
-        for s in range(1, 2 * n + 1):
-            acc += wi * angle_difference(r[row, s] - ref)
-        return ref + acc
-    acc = wm0 * r[row, 0]
-    for s in range(1, 2 * n + 1):
-        acc += wi * r[row, s]
-    return acc
+        for j in range(n):
+            acc1 += angle_difference(r[row, 1 + j] - ref)
+            acc2 += angle_difference(r[row, 1 + n + j] - ref)
+        return ref + wi * (acc1 + acc2)
+    for j in range(n):
+        acc1 += r[row, 1 + j]
+        acc2 += r[row, 1 + n + j]
+    return wm0 * r[row, 0] + wi * (acc1 + acc2)
+
+
+@inline
+def center(r, row: int, angle: bool, n: int, mean: float) -> None:
+    """``r[row, s] −= mean`` over the points (an angle's difference wrapped).
+
+    The differences are taken in one plain pass and wrapped in a second only if
+    one left [−π, π): with the wrap inside the first, LLVM vectorises that loop
+    and calls ``fmod`` on every point (``frem`` may be speculated), not only
+    where a difference needs it.
+    """
+    outside = False
+    for s in range(2 * n + 1):
+        d = r[row, s] - mean
+        r[row, s] = d
+        outside |= (d < -np.pi) | (d >= np.pi)
+    if angle and outside:
+        for s in range(2 * n + 1):
+            r[row, s] = angle_difference(r[row, s])
 
 
 @inline
@@ -149,7 +202,9 @@ def points_by_row(sig):
 
     The sums over the sigma points then run along contiguous memory.
     """
-    return sig.reshape((sig.shape[1], sig.shape[0]))
+    rows, points = sig.shape[1], sig.shape[0]
+    step = sig.itemsize
+    return np.lib.stride_tricks.as_strided(sig, (rows, points), (points * step, step))
 
 
 @inline
@@ -175,48 +230,49 @@ def predict(
     """The unscented prediction with the odometry ``um``: ``χ' = f(χ, ũ)``, mean, spread, ``+ Q``.
 
     ``Q = B(x) diag(q) B(x)ᵀ`` with each model's input matrix at the prior ``x``
-    (its Jacobian entries ``gv``).  With ``mean`` the estimate becomes ``x⁻``;
-    without it ``x`` is left as given (the covariance rollout).  ``Pw`` holds
+    (its Jacobian entries ``gv1``, one vehicle at a time; ``fv`` and ``gv`` are
+    not used).  With ``mean`` the estimate becomes ``x⁻``; without it ``x`` is
+    left as given (the covariance rollout).  ``Pw`` holds
     ``L``, ``sig`` the stepped points by row (:func:`points_by_row`).
     """
     n = x.shape[0]
     nv = vmod.shape[0]
     lam, wm0, wc0, wi = weights(n, fpar)
-    for i in range(nv):  # B at the prior, for the noise
-        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
-        for e in range(gv1.shape[0]):
-            gv[i, e] = gv1[e]
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     r = points_by_row(sig)
     for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
         j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
         sign = 1.0 if s <= n else -1.0
-        for a in range(n):
-            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
         for i in range(nv):
+            lo = soff[i]
             end = soff[i + 1] if i + 1 < nv else n
+            # unsigned block indices: numba checks a signed index for wraparound
+            block = range(np.uint64(lo), np.uint64(end))
             if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
-                for a in range(soff[i], end):
-                    xv[a] = r[a, 0]
-            else:
-                model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
-        for a in range(n):
-            r[a, s] = xv[a]
+                for a in block:
+                    r[a, s] = r[a, 0]
+                continue
+            for a in block:
+                xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
+            model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
+            for a in block:
+                r[a, s] = xv[a]
     for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
         xa = weighted_mean(r, a, amask[a], n, wm0, wi)
         xv[a] = xa
-        for s in range(2 * n + 1):
-            d = r[a, s] - xa
-            r[a, s] = angle_difference(d) if amask[a] else d
+        center(r, a, amask[a], n, xa)
     for a in range(n):  # P⁻ = Σ W^c r rᵀ, upper triangle, mirrored
         for b in range(np.uint64(a), np.uint64(n)):
             P[a, b] = spread(r, a, b, n, wc0, wi)
     for a in range(n):
         for b in range(np.uint64(a + 1), np.uint64(n)):
             P[b, a] = P[a, b]
-    for i in range(nv):  # + B diag(q) Bᵀ
+    for i in range(nv):  # + B diag(q) Bᵀ, B at the prior (x is not yet stepped)
+        model_jacobian(vmod[i], x, soff[i], um, coff[i], dt, fv1, gv1)
         for p in range(ngp[i]):
-            P[gp[i, p, 0], gp[i, p, 1]] += gv[i, gp[i, p, 2]] * gv[i, gp[i, p, 3]] * q[gp[i, p, 4]]
+            a, b = np.uint64(gp[i, p, 0]), np.uint64(gp[i, p, 1])
+            e, f, c = np.uint64(gp[i, p, 2]), np.uint64(gp[i, p, 3]), np.uint64(gp[i, p, 4])
+            P[a, b] += gv1[e] * gv1[f] * q[c]
     if mean:
         for a in range(n):
             x[a] = xv[a]
@@ -231,34 +287,39 @@ def update(
 
     ``B`` holds ``Cᵀ`` (one row per row taken), ``scale`` the predicted
     measurement ``ẑ``, ``sig``'s rows ``n..n+t`` (:func:`points_by_row`) the
-    measurement residuals ``d_s``.  Without ``mean`` only ``P`` (``x`` the
-    nominal state).
+    measurement residuals ``d_s`` (once ``S`` is formed, ``d_{1+j}`` is replaced
+    by ``d_{1+j} − d_{1+n+j}``), ``xv`` a point on the states a row reads.
+    Without ``mean`` only ``P`` (``x`` the nominal state).
     """
     n = x.shape[0]
     lam, wm0, wc0, wi = weights(n, fpar)
     cholesky_semidefinite(P, n + lam, Pw)  # L, the sigma points χ = x, x ± L[:, j]
     r = points_by_row(sig)
-    for u in range(t):  # the last state row u reads; L[:, j] is 0 above row j
-        last = 0
-        for c in range(ncols[sel[u]]):
-            last = max(last, cols[sel[u], c])
-        D[u, 0] = last
-    for s in range(2 * n + 1):  # ζ_s = h(χ_s)
-        j = s - 1 if s <= n else s - 1 - n
-        sign = 1.0 if s <= n else -1.0
-        for a in range(n):
-            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
-        for u in range(t):
-            if s > 0 and j > D[u, 0]:  # L[:, j] is 0 on every state the row reads
+    for a in range(n):  # the states a row does not read stay at x⁻
+        xv[a] = x[a]
+    for u in range(t):  # ζ_s = h(χ_s), row by row, into r[n + u, :]
+        ju = sel[u]
+        nc = ncols[ju]
+        last = 0  # the last state the row reads; L[:, j] is 0 above row j
+        for c in range(nc):
+            last = max(last, cols[ju, c])
+        for s in range(2 * n + 1):  # s = 0 the centre: xv is x⁻ there
+            j = s - 1 if s <= n else s - 1 - n
+            if s > 0 and j > last:  # L[:, j] is 0 on every state the row reads
                 r[n + u, s] = r[n + u, 0]
-            else:
-                r[n + u, s] = row_value(kinds[sel[u]], xv, idx, par, sel[u])
+                continue
+            if s > 0:
+                sign = 1.0 if s <= n else -1.0
+                for c in range(nc):
+                    a = np.uint64(cols[ju, c])
+                    xv[a] = x[a] + sign * Pw[a, j]
+            r[n + u, s] = row_value(kinds[ju], xv, idx, par, ju)
+        for c in range(nc):
+            xv[cols[ju, c]] = x[cols[ju, c]]
     for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
         zu = weighted_mean(r, n + u, wrap[sel[u]], n, wm0, wi)
         scale[u] = zu
-        for s in range(2 * n + 1):
-            d = r[n + u, s] - zu
-            r[n + u, s] = angle_difference(d) if wrap[sel[u]] else d
+        center(r, n + u, wrap[sel[u]], n, zu)
     for u in range(t):  # S = Σ W^c d dᵀ + R
         for v in range(t):
             acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, wc0, wi)
@@ -266,10 +327,12 @@ def update(
             SR[u, v] = acc
     # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
     for u in range(t):
+        for j in range(n):  # the differences in place of the +L points (S is done)
+            r[n + u, 1 + j] -= r[n + u, 1 + n + j]
         for a in range(n):
             acc = 0.0
             for j in range(a + 1):
-                acc += Pw[a, j] * (r[n + u, 1 + j] - r[n + u, 1 + n + j])
+                acc += Pw[a, j] * r[n + u, 1 + j]
             B[u, a] = wi * acc
     solve_gain(t, n, S, B, K)  # Kᵀ = S⁻¹ Cᵀ
     if mean:
