@@ -41,23 +41,25 @@ from pathlib import Path
 
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
 #: process, two at a time (``compile_kernels(..., jobs=PLAN_JOBS)``, as ``coopnav warm``
-#: runs them) on the idle 2-core machine (load 1.0-1.5), empty kernel and numba caches,
-#: the kernels plain loops compiled by :class:`estimation.jit.Compiler`, 2026-12-24.
-#: Used for the filters' relative costs; a filter not in the table (a plug-in) is
-#: estimated as the slowest one.
+#: runs them) on the 2-core machine (load 1.3-1.7), empty kernel and numba caches,
+#: the kernels plain loops compiled by :class:`estimation.jit.Compiler` with its own
+#: copy propagation (:func:`estimation.jit.copy_propagate`), 2026-12-24: 118 s for
+#: the eight.  Used for the filters' relative costs; a filter not in the table (a
+#: plug-in) is estimated as the slowest one.
 COLD_COMPILE_S = {
-    "ekf": {"monte-carlo": 40.0, "rollouts": 31.0},
-    "ukf": {"monte-carlo": 40.0, "rollouts": 36.0},
-    "inekf": {"monte-carlo": 51.0, "rollouts": 44.0},
-    "inekf-iter": {"monte-carlo": 76.0, "rollouts": 60.0},
+    "ekf": {"monte-carlo": 23.0, "rollouts": 20.0},
+    "ukf": {"monte-carlo": 26.0, "rollouts": 21.0},
+    "inekf": {"monte-carlo": 28.0, "rollouts": 23.0},
+    "inekf-iter": {"monte-carlo": 36.0, "rollouts": 34.0},
 }
 #: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels:
-#: ``python examples/cold_start.py --clone --repeats 2`` on the idle 2-core machine
-#: (2026-12-24, the kernels plain loops compiled by :class:`estimation.jit.Compiler`):
-#: cold runs of 45.8 and 44.6 s against warm runs of 11.0 and 10.9 s (64 s cold with
-#: ``parallel=True`` kernels, 98 s before the twins).  The estimate's scale: the other
+#: ``python examples/cold_start.py --clone``, twice, alternated with the code before
+#: the copy propagation (8fe25e5), 2-core machine at load 1.2-1.6, 2026-12-24: cold
+#: runs of 31.2 and 30.8 s against warm runs of 8.9 and 9.4 s (8fe25e5: 34.0 and
+#: 37.3 s cold, 9.4 and 9.7 s warm; 64 s cold with ``parallel=True`` kernels, 98 s
+#: before the twins, each measured on another day).  The estimate's scale: the other
 #: filters are scaled from it by their relative cost.
-PLAN_COMPILE_EKF_S = 34.0
+PLAN_COMPILE_EKF_S = 22.0
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
