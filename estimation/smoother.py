@@ -396,6 +396,11 @@ def mirrored(paths, x0) -> tuple[np.ndarray, ...]:
     return rotate_about_start(paths, np.full(N, -2.0 * d))
 
 
+def _planar_errors(poses: np.ndarray, true_xy: np.ndarray) -> np.ndarray:
+    """Position errors ``‖(x̂, ŷ) − (x, y)‖`` [m]; ``poses`` (N, 3), ``true_xy`` (N, 2)."""
+    return np.hypot(*(poses[:, :2] - true_xy).T)
+
+
 def tangent_error(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """``ξ = Log(x̂⁻¹ x)`` of Pose2s (..., 3): the error in the smoother's coordinates."""
     gtsam = _gtsam()
@@ -613,7 +618,8 @@ def smooth_montecarlo(
         objective[r] = sol.objectives
         truth = np.concatenate([X[arrival[i], 3 * i : 3 * i + 3] for i in range(N)])
         fin = np.array([p[final[i]] for i, p in enumerate(sol.poses)])
-        err[r] = np.hypot(*(fin[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+        true_xy = truth.reshape(N, 3)[:, :2]
+        err[r] = _planar_errors(fin, true_xy)
         nees[r], per[r] = final_nees(sol, truth, fin)
         if posterior_mean:
             from estimation.posterior_mean import mixture
@@ -627,13 +633,13 @@ def smooth_montecarlo(
                 pm = mixture(problem, centers, final=final)
                 pm_modes[r] = len(pm.components)
                 pm_mirror[r] = len(centers) - 1 in pm.centers
-                first = pm.components[0].final  # the kept solution's basin alone
-                pm_basin[r] = np.hypot(*(first[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+                basin = pm.components[0].final  # the kept solution's basin alone
             else:
                 pm = integrate(problem, sol.poses, final=final)
                 pm_modes[r] = 1
-                pm_basin[r] = np.hypot(*(pm.final[:, :2] - truth.reshape(N, 3)[:, :2]).T)
-            pm_err[r] = np.hypot(*(pm.final[:, :2] - truth.reshape(N, 3)[:, :2]).T)
+                basin = pm.final
+            pm_err[r] = _planar_errors(pm.final, true_xy)
+            pm_basin[r] = _planar_errors(basin, true_xy)
             e = truth - pm.final.reshape(-1)
             e[2::3] = models.wrap_angle(e[2::3])
             pm_nees[r] = float(e @ np.linalg.solve(pm.cov, e))

@@ -103,7 +103,7 @@ def _mark_done(filter_name: str, job: str) -> None:
     done.touch()
 
 
-def _child(job: str, filter_name: str, stderr=subprocess.DEVNULL) -> subprocess.Popen:
+def _child(job: str, filter_name: str, stderr) -> subprocess.Popen:
     """A child process compiling (or loading) ``job`` of ``filter_name``."""
     import estimation
 
@@ -228,15 +228,10 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
         return time.perf_counter() - t0
     if say is not None:
         say(compile_message(filter_name))
-    children = [_child(job, filter_name) for job in PLAN_JOBS]  # one per core
-    try:
-        for child in children:
-            child.communicate()
-    except BaseException:  # e.g. Ctrl-C: do not leave the children compiling
-        for child in children:
-            child.kill()
-            child.wait()
-        raise
+    try:  # the jobs not yet done, in children, one per core (Ctrl-C kills them)
+        compile_kernels((filter_name,), PLAN_JOBS)
+    except RuntimeError:
+        pass  # a child failed: its job is compiled here, below, and fails here if it must
     with warnings.catch_warnings():
         # numba's own pedantic IR check fires while it inlines the UKF's and the
         # iterated InEKF's loops ("variable … is not in scope"); those kernels equal
@@ -245,7 +240,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
         warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
         prepare(filter_name)  # from the children's caches, or compiled here if one failed
         warm_monte_carlo(filter_name)
-    for job in PLAN_JOBS:
+    for job in PLAN_JOBS:  # compiled here if a child failed
         _mark_done(filter_name, job)
     return time.perf_counter() - t0
 
