@@ -25,11 +25,13 @@ functions are not twinned and take numba's own path); marking it with
 :func:`inline` makes its share of the compile as fast as the built-in parts'.
 
 The kernels' loops are compiled by :class:`Compiler`: numba's nopython
-pipeline plus one pass, copy propagation and dead-code removal right after the
-inlining.  Every inlined call binds its arguments to fresh names, and each
-such copy of an array is a reference-count increment and decrement in the
-loop body; numba's ``parallel=True`` passes remove them (the same
-``numba.core.ir_utils.simplify``), its plain pipeline does not.  With the pass
+pipeline with its inlining done by :class:`Inline` (numba's pass without the
+deep copies it makes of every callee) and one pass more, copy propagation and
+dead-code removal right after the inlining of overloads.  Every inlined
+call binds its arguments to fresh names, and each such copy of an array is
+a reference-count increment and decrement in the loop body; numba's
+``parallel=True`` passes remove them (the same ``numba.core.ir_utils.simplify``),
+its plain pipeline does not.  With the pass
 a plain loop is as fast as the ``prange`` one and compiles in half the time
 (docs/parts.md, "Why twins"), so the kernels are plain ``nogil`` loops over a
 range of runs and :func:`estimation.threads.over_range` runs chunks of that
@@ -42,10 +44,11 @@ import types
 from collections.abc import Callable
 
 import numba
-from numba.core import ir_utils
+from numba.core import inline_closurecall, ir_utils
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import FunctionPass, register_pass
 from numba.core.typed_passes import InlineOverloads
+from numba.core.untyped_passes import InlineInlinables
 from numba.extending import register_jitable
 
 #: The attribute :func:`inline` sets on a function it marks.
@@ -111,6 +114,39 @@ def twin(fn: Callable) -> Callable:
         copy.__module__, copy.__doc__ = fn.__module__, fn.__doc__
         _TWINS[fn] = numba.njit(inline="always")(copy)
     return _TWINS[fn]
+
+
+#: Stands in for the ``copy`` module inside numba's inliner while :class:`Inline` runs.
+_NO_COPIES = types.SimpleNamespace(deepcopy=lambda obj, memo=None: obj)
+
+
+@register_pass(mutates_CFG=True, analysis_only=False)
+class Inline(InlineInlinables):
+    """numba's ``InlineInlinables`` without the two deep copies it makes of every callee.
+
+    At each call site of an ``inline="always"`` function (a twin) numba builds the
+    callee's IR afresh from its bytecode (``InlineWorker.inline_function`` runs the
+    untyped pipeline on it), then ``inline_ir`` deep-copies that IR block by block,
+    twice: once "because it gets mutated", once as an "unmutated copy" it returns,
+    which this pass (numba's ``_do_work``) discards.  Each block's copy copies the
+    whole scope with every variable in it, so on the EKF's kernels these copies
+    were two thirds of the inlining (3.5 to 4 s of its 5.6 s, ``cProfile``).  The
+    fresh IR is nobody else's, so this pass lets ``inline_ir`` splice it in as it
+    is: ``copy.deepcopy``, which numba's inliner calls only there, returns its
+    argument while the pass runs (callees inlined into callees included).  The
+    kernels' LLVM IR is the same line for line (tests/estimation/test_jit.py).
+    """
+
+    _name = "coopnav_inline"
+
+    def run_pass(self, state) -> bool:
+        """``InlineInlinables.run_pass`` with numba's inliner copying nothing."""
+        real = inline_closurecall.copy
+        inline_closurecall.copy = _NO_COPIES
+        try:
+            return super().run_pass(state)
+        finally:
+            inline_closurecall.copy = real
 
 
 @register_pass(mutates_CFG=True, analysis_only=False)
@@ -188,15 +224,19 @@ def simplify(func_ir, typemap: dict, calltypes: dict, metadata: dict) -> None:
 
 
 class Compiler(CompilerBase):
-    """numba's nopython pipeline with :class:`Simplify` after the inlining of overloads.
+    """numba's nopython pipeline, :class:`Inline` for its inlining, :class:`Simplify` after.
 
-    Pass it as ``numba.njit(pipeline_class=Compiler)``; numba caches what it compiles
-    as it caches any function.
+    ``InlineInlinables`` is replaced by :class:`Inline` (the same inlining, without
+    its copies) and :class:`Simplify` runs after ``InlineOverloads``.  Pass it as
+    ``numba.njit(pipeline_class=Compiler)``; numba caches what it compiles as it
+    caches any function.
     """
 
     def define_pipelines(self) -> list:
-        """The one pipeline: nopython, with :class:`Simplify` after ``InlineOverloads``."""
+        """The one pipeline: nopython with :class:`Inline`, then :class:`Simplify`."""
         pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(Inline, InlineInlinables)
+        pm.passes = [entry for entry in pm.passes if entry[0] is not InlineInlinables]
         pm.add_pass_after(Simplify, InlineOverloads)
         pm.finalize()
         return [pm]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numba
 import numpy as np
 import pytest
@@ -173,3 +175,44 @@ def test_the_copy_data_flow_reaches_numbas_fixed_point(fn, args):
     (numba_in, numba_out), (ours_in, ours_out) = _FLOWS[-1]
     assert any(numba_in.values())  # copies hold on entry to some block: not a vacuous match
     assert ours_in == numba_in and ours_out == numba_out
+
+
+class _StockInline(CompilerBase):
+    """:class:`jit.Compiler` with numba's own ``InlineInlinables`` (its copies made)."""
+
+    def define_pipelines(self) -> list:
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(jit.Simplify, InlineOverloads)
+        pm.finalize()
+        return [pm]
+
+
+def _llvm(dispatcher) -> str:
+    """The LLVM IR of ``dispatcher``'s one specialisation, the names unique to a compile dropped."""
+    ir = dispatcher.inspect_llvm(dispatcher.signatures[0])
+    ir = re.sub(r"@\.bytes\.-?[0-9a-f]+", "@.bytes", ir)  # string constants, by their hash
+    ir = re.sub(r"B\d+v\d+B", "BvB", ir)  # the unique id in each specialisation's name
+    return re.sub(r"\[\d+ x i8\]", "[x i8]", ir)  # ... and the length of strings holding it
+
+
+@pytest.mark.parametrize(
+    "fn, args",
+    [
+        (_loop, (np.linspace(-1.0, 1.0, 5), np.linspace(1.0, 2.0, 5), 9)),
+        (_nested, (np.arange(20.0).reshape(5, 4), np.ones(4), 3)),
+    ],
+)
+def test_inlining_without_copies_compiles_what_numbas_inlining_compiles(fn, args, monkeypatch):
+    compiled = []
+    for pipeline in (jit.Compiler, _StockInline):
+        # numba numbers the inlined blocks from a process-wide counter: both from the same start
+        monkeypatch.setattr(ir_utils._the_max_label, "_value", 0)
+        f = numba.njit(pipeline_class=pipeline)(fn)
+        compiled.append((f(*(a.copy() if isinstance(a, np.ndarray) else a for a in args)), f))
+    (value, ours), (stock_value, stock) = compiled
+    assert value == stock_value
+    passes = ours.get_metadata(ours.signatures[0])["pipeline_times"]["nopython"]
+    assert any(name.endswith("coopnav_inline") for name in passes)  # the pass did the inlining
+    assert not any(name.endswith("_inline_inlinables") for name in passes)
+    assert "fmul" in _llvm(ours)  # the twin's arithmetic is there: not an empty module
+    assert _llvm(ours) == _llvm(stock)
