@@ -317,20 +317,19 @@ def _run(args: argparse.Namespace) -> int:
             print("error: --smoother-runs needs gtsam: pip install 'coopnav[smoother]'",
                   file=sys.stderr)  # fmt: skip
             return EXIT_BAD_INPUT
-    with OutputSet.open(args.out) as out:  # before any work: --out checked and locked
-        from planner.app.warm import prepare_kernels
+    from planner.app.warm import plan_kernels
 
-        # every kernel compiled or loaded before the planning clock (saying so if compiling)
-        prepare_kernels(
-            None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True),
-            scenario.filter_kind,
-        )
+    say = None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True)
+    # --out checked and locked before any work; the planners' kernels compiled or loaded
+    # before the planning clock, the evaluator's before the evaluation (saying so if compiling)
+    with OutputSet.open(args.out) as out, plan_kernels(say, scenario.filter_kind) as monte_carlo:
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
             message = no_plan_message(args.planner, result, args.time_limit)
             print(f"error: {message}", file=sys.stderr)
             return EXIT_NO_PLAN
         traj = result.trajectory
+        monte_carlo()
         evaluation = _monte_carlo(args, traj, scenario)
         if args.smoother_runs:
             from planner.evaluation.smoothing import smoother_entry

@@ -1,11 +1,11 @@
-"""Every compiled kernel a command uses, compiled or loaded before its planning clock.
+"""Every compiled kernel a command uses, compiled or loaded before the clock that needs it.
 
 The estimation kernels are numba functions generated once per set of registered
 parts (:mod:`estimation.compiled`) and cached on disk beside their source.  A
 fresh install compiles them on the first run: the batch covariance rollout the
 planners, costs and refiner use, the refiner's kinematics, and the Monte Carlo
-kernel of the evaluator, each tens of seconds of CPU.  :func:`prepare_kernels`
-does all of that before ``plan.py`` starts its clock, and says so:
+kernel of the evaluator, each tens of seconds of CPU.  :func:`plan_kernels`
+does that for ``plan.py``, and says so:
 
 * a marker file beside the generated kernels (:func:`marker`, one per kernel
   job, kernel module, numba version and machine) records a completed job; without
@@ -13,15 +13,19 @@ does all of that before ``plan.py`` starts its clock, and says so:
   estimation kernels once …, about N s";
 * the Monte Carlo kernel and the rollouts with the kinematics are compiled in
   two child processes (numba writes its cache), so on two cores the two
-  compilations overlap; this process then loads both from the cache (or
+  compilations overlap; this process then loads each from the cache (or
   compiles a job itself if its child failed), as a warm run does.  It compiles
   nothing itself because a process that has compiled plans worse afterwards:
   with the rollouts compiled here, three cold ``plan.py`` runs all planned the
   thesis preset to 9.513 m, where warm runs and this way give 9.489 m
   (``python examples/cold_start.py``, 2026-12-24, load 3-4.5; the compiler's
   objects left on this process's heap slow what follows);
-* the planning clock starts only after both are done, so the first run plans as
-  a warm one does.
+* the planning clock starts once the planners' kernels are loaded; the Monte
+  Carlo kernel, which only the evaluation after the plan needs, goes on
+  compiling in its child on the other core while the command plans (on one
+  core it is compiled first: a compile beside the planner would take half its
+  core).  :func:`prepare_kernels` waits for both, for commands whose clock
+  covers the evaluation too.
 
 :func:`compile_kernels` (``coopnav warm``, and the test suite before its first
 test) runs every job of every filter in child processes, one per core.
@@ -29,6 +33,7 @@ test) runs every job of every filter in child processes, one per core.
 
 from __future__ import annotations
 
+import importlib
 import os
 import platform
 import subprocess
@@ -36,7 +41,8 @@ import sys
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
@@ -124,6 +130,69 @@ def _last_line(log) -> str:
     return next((ln for ln in reversed(log.read().splitlines()) if ln.strip()), "")
 
 
+class _Children:
+    """Kernel jobs compiling (or loading) in child processes, ``workers`` at a time.
+
+    ``todo`` is a list of ``(filter, job)`` keys, started in its order as workers
+    free up.  :meth:`wait` returns when the keys asked for have ended, each ended
+    job's wall seconds in :attr:`seconds`, its failure (if it failed) in
+    :attr:`failed` and its marker left (if it did not); :meth:`kill` stops the
+    children still running.
+    """
+
+    def __init__(self, todo: list[tuple[str, str]], workers: int,
+                 say: Callable[[str], None] | None = None) -> None:  # fmt: skip
+        self.todo = list(todo)
+        self.workers = workers
+        self.say = say
+        self.total = len(todo)
+        self.running: dict[tuple[str, str], tuple[subprocess.Popen, float, object]] = {}
+        self.seconds: dict[tuple[str, str], float] = {}
+        self.failed: dict[tuple[str, str], str] = {}
+
+    def busy(self, keys: tuple[tuple[str, str], ...] | None = None) -> bool:
+        """Whether a job of ``keys`` (default: any) is still queued or running."""
+        pending = self.todo + list(self.running)
+        return any(k in pending for k in keys) if keys is not None else bool(pending)
+
+    def wait(self, keys: tuple[tuple[str, str], ...] | None = None) -> None:
+        """Run the queue until every job of ``keys`` (default: every job) has ended."""
+        try:
+            while self.busy(keys):
+                while self.todo and len(self.running) < self.workers:
+                    key = self.todo.pop(0)
+                    log = tempfile.TemporaryFile("w+")  # a file, not a pipe: cannot block
+                    self.running[key] = (_child(key[1], key[0], log), time.perf_counter(), log)
+                time.sleep(0.1)
+                for key, (proc, t0, log) in list(self.running.items()):
+                    if proc.poll() is None:
+                        continue
+                    del self.running[key]
+                    self.seconds[key] = time.perf_counter() - t0
+                    f, j = key
+                    last = _last_line(log)
+                    log.close()
+                    if proc.returncode != 0:
+                        self.failed[key] = f"{JOBS[j][2]} of {f} (exit {proc.returncode}): {last}"
+                        continue
+                    _mark_done(f, j)
+                    if self.say is not None:
+                        self.say(f"[{len(self.seconds)}/{self.total}] {JOBS[j][2]} of {f}: "
+                                 f"{self.seconds[key]:.0f} s")  # fmt: skip
+        except BaseException:  # e.g. Ctrl-C: do not leave children compiling
+            self.kill()
+            raise
+
+    def kill(self) -> None:
+        """Stop every child still running and forget the queue."""
+        for proc, _, log in self.running.values():
+            proc.kill()
+            proc.wait()
+            log.close()
+        self.running.clear()
+        self.todo.clear()
+
+
 def compile_kernels(
     filter_names: list[str] | tuple[str, ...],
     jobs: tuple[str, ...] = tuple(JOBS),
@@ -143,47 +212,22 @@ def compile_kernels(
         A child failed (the message names the job, the filter and its last line of
         error output); the other children are left to finish.
     """
+    children = _start(filter_names, jobs, workers, say)
+    children.wait()
+    if children.failed:
+        raise RuntimeError("could not compile " + "; ".join(children.failed.values()))
+    return children.seconds
+
+
+def _start(filter_names, jobs, workers, say) -> _Children:
+    """The queue of the jobs not yet done (unknown names refused before any work)."""
     from estimation import filters
 
     names = [filters.get(f).name for f in filter_names]
     for job in jobs:  # an unknown job: one line, before any work
         _check_job(job)
     todo = [(f, j) for j in jobs for f in names if not marker(f, j).exists()]
-    workers = max(1, workers or os.cpu_count() or 1)
-    running: dict[tuple[str, str], tuple[subprocess.Popen, float, object]] = {}
-    seconds: dict[tuple[str, str], float] = {}
-    failed: list[str] = []
-    total = len(todo)
-    try:
-        while todo or running:
-            while todo and len(running) < workers:
-                key = todo.pop(0)
-                log = tempfile.TemporaryFile("w+")  # a file, not a pipe: warnings cannot block it
-                running[key] = (_child(key[1], key[0], log), time.perf_counter(), log)
-            time.sleep(0.2)
-            for key, (proc, t0, log) in list(running.items()):
-                if proc.poll() is None:
-                    continue
-                del running[key]
-                seconds[key] = time.perf_counter() - t0
-                f, j = key
-                last = _last_line(log)
-                log.close()
-                if proc.returncode != 0:
-                    failed.append(f"{JOBS[j][2]} of {f} (exit {proc.returncode}): {last}")
-                    continue
-                _mark_done(f, j)
-                if say is not None:
-                    say(f"[{len(seconds)}/{total}] {JOBS[j][2]} of {f}: {seconds[key]:.0f} s")
-    except BaseException:  # e.g. Ctrl-C: do not leave children compiling
-        for proc, _, log in running.values():
-            proc.kill()
-            proc.wait()
-            log.close()
-        raise
-    if failed:
-        raise RuntimeError("could not compile " + "; ".join(failed))
-    return seconds
+    return _Children(todo, max(1, workers or os.cpu_count() or 1), say)
 
 
 def estimate_s(filter_name: str = "ekf") -> float:
@@ -210,38 +254,72 @@ def compile_message(filter_name: str = "ekf") -> str:
     )
 
 
-def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
-    """Compile or load every kernel ``plan.py`` uses with ``filter_name``; returns the seconds.
+@contextmanager
+def plan_kernels(
+    say: Callable[[str], None] | None = None, filter_name: str = "ekf"
+) -> Iterator[Callable[[], None]]:
+    """Every kernel ``plan.py`` uses with ``filter_name``: the planners' now, the evaluator's later.
 
+    On entry the covariance rollouts and the kinematics (the planners', the
+    costs' and the refiner's kernels) are compiled or loaded in this process.
+    The body gets ``monte_carlo()``, to call before the evaluation: it returns
+    when the Monte Carlo kernel is loaded here too.  On a cold start with two or
+    more cores that kernel goes on compiling in its child while the body plans
+    (the rollouts' child is done by then, so the planner has a core of its own
+    and the second core finishes the compile); on one core, or warm, it is
+    ready before the body starts.  A child that failed is compiled here instead.
     ``say(message)`` is told, before a cold compile, what is happening and about
-    how long it takes.
+    how long it takes.  Leaving the block early (an error, Ctrl-C) stops the
+    children.
+    """
+    mc, planners = (filter_name, "monte-carlo"), (filter_name, "rollouts")
+    children = _start((filter_name,), PLAN_JOBS, None, None)
+    if children.todo and say is not None:
+        say(compile_message(filter_name))
+    overlap = children.workers >= len(PLAN_JOBS)
+    try:
+        children.wait((planners,) if overlap else None)
+        _load("rollouts", filter_name)
+
+        def monte_carlo() -> None:
+            if children.busy((mc,)) and say is not None:
+                say("waiting for the Monte Carlo kernel to finish compiling")
+            children.wait((mc,))
+            _load("monte-carlo", filter_name)
+
+        yield monte_carlo
+    finally:
+        children.kill()
+
+
+def _load(job: str, filter_name: str) -> None:
+    """Load ``job`` of ``filter_name`` from the children's caches, as its child ran it.
+
+    If its child failed (no marker), it is compiled here, and fails here if it must.
     """
     from numba.core.errors import NumbaIRAssumptionWarning
 
-    from estimation.montecarlo.engine import warm_up as warm_monte_carlo
-    from planner.refine import prepare
-
-    t0 = time.perf_counter()
-    if all(marker(filter_name, j).exists() for j in PLAN_JOBS):
-        prepare(filter_name)
-        warm_monte_carlo(filter_name)
-        return time.perf_counter() - t0
-    if say is not None:
-        say(compile_message(filter_name))
-    try:  # the jobs not yet done, in children, one per core (Ctrl-C kills them)
-        compile_kernels((filter_name,), PLAN_JOBS)
-    except RuntimeError:
-        pass  # a child failed: its job is compiled here, below, and fails here if it must
+    module, function, _ = JOBS[job]
     with warnings.catch_warnings():
         # numba's own pedantic IR check fires while it inlines the UKF's and the
         # iterated InEKF's loops ("variable … is not in scope"); those kernels equal
         # their oracles at 1e-9 (tests/estimation/test_new_filters.py), so a user's
         # first run is not shown the numba bug-report text (the children's is discarded)
         warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
-        prepare(filter_name)  # from the children's caches, or compiled here if one failed
-        warm_monte_carlo(filter_name)
-    for job in PLAN_JOBS:  # compiled here if a child failed
+        getattr(importlib.import_module(module), function)(filter_name)
+    if not marker(filter_name, job).exists():  # compiled here: a child failed
         _mark_done(filter_name, job)
+
+
+def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str = "ekf") -> float:
+    """Compile or load every kernel ``plan.py`` uses with ``filter_name``; returns the seconds.
+
+    :func:`plan_kernels`, waiting for the Monte Carlo kernel at once: for a
+    command that starts a clock after it and evaluates inside it.
+    """
+    t0 = time.perf_counter()
+    with plan_kernels(say, filter_name) as monte_carlo:
+        monte_carlo()
     return time.perf_counter() - t0
 
 
