@@ -35,10 +35,10 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from estimation import compiled, filters, models
 from estimation.datasets.mrclam import MrclamLog
+from estimation.montecarlo.result import chi2_quantile
 from estimation.sensors import (
     BeaconBearing,
     BeaconRange,
@@ -446,7 +446,7 @@ def replay(
     truth = np.concatenate([r.pose_at(grid, truth_gap) for r in log.robots], axis=1)
     x0 = np.concatenate([r.pose_at(np.array([t0]))[0] for r in log.robots])
     P0 = initial_covariance(N, sigma_position0, sigma_heading0)
-    threshold = float(stats.chi2.ppf(gate, 2)) if gate < 1 else np.inf
+    threshold = chi2_quantile(gate, 2) if gate < 1 else np.inf
     out = run_filter(
         filter_name, suite, team, step, T, U, moving, obs.t, obs.rows, obs.z, rec,
         noise.density(N), x0, P0, threshold,

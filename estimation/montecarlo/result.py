@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from estimation.models import Team
 
@@ -385,6 +385,16 @@ def nees_on_support(e: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return eps, dof
 
 
+def chi2_quantile(p: float, dof: float) -> float:
+    """The ``p`` quantile of the chi-square law with ``dof`` degrees of freedom, ``p`` in (0, 1).
+
+    ``χ²⁻¹(p, k) = 2 P⁻¹(k/2, p)``, ``P⁻¹`` the inverse of the regularised lower
+    incomplete gamma function: what ``scipy.stats.chi2.ppf`` computes, bit for
+    bit, without importing ``scipy.stats`` (half a second of every command's start).
+    """
+    return float(2.0 * special.gammaincinv(dof / 2.0, p))
+
+
 def anees_bounds(runs: int, dof: float, level: float = 0.95) -> tuple[float, float]:
     """Two-sided chi-square bounds on the ANEES of ``runs`` runs of a ``dof``-state filter.
 
@@ -410,6 +420,6 @@ def anees_bounds(runs: int, dof: float, level: float = 0.95) -> tuple[float, flo
         raise ValueError(f"expected a level in (0, 1), got {level!r}")
     a = (1.0 - level) / 2.0
     return (
-        float(stats.chi2.ppf(a, runs * dof) / runs),
-        float(stats.chi2.ppf(1.0 - a, runs * dof) / runs),
+        chi2_quantile(a, runs * dof) / runs,
+        chi2_quantile(1.0 - a, runs * dof) / runs,
     )

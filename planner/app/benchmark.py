@@ -73,8 +73,9 @@ from ompl import tools
 
 from planner import make_planner, make_problem, registry, solution_trajectory
 from planner.costs.base import team_rmse
+from planner.evaluation.errors import MAX_RUNS
 from planner.evaluation.metrics import predicted_final_rmse
-from planner.evaluation.montecarlo import MAX_RUNS, evaluate
+from planner.evaluation.montecarlo import evaluate
 from planner.ompl_baselines import BASELINES, seed_ompl
 from planner.problem.scenario import Scenario
 from planner.problem.trajectory import Trajectory

@@ -51,7 +51,7 @@ from planner.app import logs
 from planner.app.output import OutputError, OutputSet
 from planner.app.studies import write_new
 from planner.costs import cost_names
-from planner.evaluation.errors import EvaluationError
+from planner.evaluation.errors import EvaluationError, check_runs
 from planner.problem.scenario import PRESETS, ScenarioError, load_scenario
 from planner.problem.trajectory import TrajectoryError
 from planner.registry import PlanningError, PlanResult
@@ -303,9 +303,6 @@ def _run(args: argparse.Namespace) -> int:
     logs.LOGGER.info("scenario %s (%s): %d vehicles", scenario.name, scenario.source,
                      scenario.n_vehicles)  # fmt: skip
 
-    from planner.evaluation.metrics import plan_metrics
-    from planner.evaluation.montecarlo import check_runs
-
     check_runs(args.runs, "--runs")
     if args.smoother_runs:
         from planner.evaluation.smoothing import check_smoother_runs
@@ -322,7 +319,12 @@ def _run(args: argparse.Namespace) -> int:
     say = None if args.quiet else lambda m: print(m, file=sys.stderr, flush=True)
     # --out checked and locked before any work; the planners' kernels compiled or loaded
     # before the planning clock, the evaluator's before the evaluation (saying so if compiling)
-    with OutputSet.open(args.out) as out, plan_kernels(say, scenario.filter_kind) as monte_carlo:
+    with (
+        OutputSet.open(args.out) as out,
+        plan_kernels(say, scenario.filter_kind, lambda: _preload(args)) as monte_carlo,
+    ):
+        from planner.evaluation.metrics import plan_metrics
+
         result = _plan(args, scenario)
         if not result.solved or result.trajectory is None:
             message = no_plan_message(args.planner, result, args.time_limit)
@@ -357,6 +359,21 @@ def _run(args: argparse.Namespace) -> int:
     print(_summary(metrics))
     print("\nwrote " + ", ".join(str(args.out / p.name) for p in written))
     return EXIT_OK
+
+
+def _preload(args: argparse.Namespace) -> None:
+    """Import what the run needs after its plan: the evaluator, the metrics, the figures.
+
+    :func:`~planner.app.warm.plan_kernels` calls it while the kernels compile or
+    load, so that on a cold start these imports (about a second) overlap the compile.
+    """
+    import planner.evaluation.metrics  # noqa: F401
+    import planner.evaluation.montecarlo  # noqa: F401
+
+    if not args.no_plots:
+        from planner.app.figures import pyplot
+
+        pyplot()
 
 
 def with_filter(scenario: Scenario, name: str) -> Scenario:

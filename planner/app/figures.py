@@ -35,7 +35,8 @@ def color(vehicle: int) -> str:
     return COLORS[vehicle % len(COLORS)]
 
 
-def _plt() -> Any:
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display), imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +48,7 @@ def _plt() -> Any:
 def _axes(ax: Any, projection: str | None = None) -> Any:
     if ax is not None:
         return ax
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(8, 5))
     return fig.add_subplot(111, projection=projection)
 
@@ -139,7 +140,7 @@ def plot_paths_time(
     true_xy, est_xy = positions_of(truth, team), positions_of(estimate, team)
     names = "xyz"[: true_xy.shape[-1]]
     if axes is None:
-        plt = _plt()
+        plt = pyplot()
         _, axes = plt.subplots(len(names), 1, sharex=True, figsize=(9, 3 * len(names)))
     artists = []
     for j, name in enumerate(names):
@@ -187,7 +188,7 @@ def plot_position_errors(
     else:
         position = team.position_idx(vehicle)
     if axes is None:
-        plt = _plt()
+        plt = pyplot()
         _, axes = plt.subplots(len(position), 1, sharex=True, figsize=(7, 2.5 * len(position)))
     artists = []
     for j, name in enumerate("xyz"[: len(position)]):
@@ -243,7 +244,7 @@ def plot_error_boxplot(
     if len(errors) != len(labels):
         raise ValueError(f"expected one label per error array, got {len(labels)} for {len(errors)}")
     if ax is None:
-        plt = _plt()
+        plt = pyplot()
         _, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(errors) + 2.0), 4.5))
     data = [np.ravel(e) for e in errors]
     artists = ax.boxplot(
@@ -264,7 +265,7 @@ def save_error_boxplot(
     path: Path, errors: list[np.ndarray], labels: list[str], title: str = ""
 ) -> Path:
     """:func:`plot_error_boxplot` written to ``path`` (a figure sized to the number of boxes)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(min(max(7.0, 0.8 * len(errors) + 2.0), 24.0), 5))
     plot_error_boxplot(errors, labels, ax, title)
     return _save(fig, path)
@@ -349,7 +350,7 @@ def figure_set(
     Every title starts with ``label`` (default: the trajectory's planner), the
     scenario and the run shown: ``rrt-cost+refine on thesis, run 1 of 1000``.
     """
-    plt = _plt()
+    plt = pyplot()
     label = label or trajectory.planner
     res = evaluation.result
     truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
@@ -453,7 +454,7 @@ def save_animation(
     from matplotlib.patches import Ellipse
     from PIL import Image
 
-    plt = _plt()
+    plt = pyplot()
     label = label or trajectory.planner
     res = evaluation.result
     truth, est, cov, t = res.truth, res.est_history[0], res.cov_history[0], trajectory.t
@@ -547,5 +548,5 @@ def save_animation(
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside the axes included
-    _plt().close(fig)
+    pyplot().close(fig)
     return path

@@ -155,14 +155,18 @@ class _Children:
         pending = self.todo + list(self.running)
         return any(k in pending for k in keys) if keys is not None else bool(pending)
 
+    def start(self) -> None:
+        """Start queued jobs while fewer than ``workers`` children run."""
+        while self.todo and len(self.running) < self.workers:
+            key = self.todo.pop(0)
+            log = tempfile.TemporaryFile("w+")  # a file, not a pipe: warnings cannot block it
+            self.running[key] = (_child(key[1], key[0], log), time.perf_counter(), log)
+
     def wait(self, keys: tuple[tuple[str, str], ...] | None = None) -> None:
         """Run the queue until every job of ``keys`` (default: every job) has ended."""
         try:
             while self.busy(keys):
-                while self.todo and len(self.running) < self.workers:
-                    key = self.todo.pop(0)
-                    log = tempfile.TemporaryFile("w+")  # a file, not a pipe: cannot block
-                    self.running[key] = (_child(key[1], key[0], log), time.perf_counter(), log)
+                self.start()
                 time.sleep(0.1)
                 for key, (proc, t0, log) in list(self.running.items()):
                     if proc.poll() is None:
@@ -230,33 +234,51 @@ def _start(filter_names, jobs, workers, say) -> _Children:
     return _Children(todo, max(1, workers or os.cpu_count() or 1), say)
 
 
+def _overlaps() -> bool:
+    """Whether there is a core per plan job (the Monte Carlo one then compiles while planning)."""
+    return (os.cpu_count() or 1) >= len(PLAN_JOBS)
+
+
+def _before_planning(jobs: dict[str, float], overlaps: bool = True) -> float:
+    """Seconds of compile before the planning starts, from one filter's job times."""
+    return jobs["rollouts"] if overlaps else sum(jobs[job] for job in PLAN_JOBS)
+
+
 def estimate_s(filter_name: str = "ekf") -> float:
-    """Expected wall time [s] of ``plan.py``'s cold compile for ``filter_name`` here.
+    """Expected wall time [s] of ``plan.py``'s cold compile of ``filter_name``, before it plans.
 
     :data:`PLAN_COMPILE_EKF_S` scaled by the filter's cost relative to the EKF's
-    (:data:`COLD_COMPILE_S`): its jobs run side by side, one per core, so on two or
-    more cores the slowest job sets the time; on one core they add up.
+    (:data:`COLD_COMPILE_S`): its jobs run side by side, one per core, and the
+    planning starts when the rollouts job is done, so on two or more cores that
+    job sets the time (the Monte Carlo job finishes while the command plans); on
+    one core they run in turn before the plan.  A filter not in the table (a
+    plug-in) is estimated as the slowest one.
     """
-    table = COLD_COMPILE_S.get(
-        filter_name, max(COLD_COMPILE_S.values(), key=lambda jobs: max(jobs.values()))
+    here = _overlaps()
+    table = COLD_COMPILE_S.get(filter_name) or max(
+        COLD_COMPILE_S.values(), key=lambda jobs: _before_planning(jobs, here)
     )
-    seconds = [table[job] for job in PLAN_JOBS]
-    cost = max(seconds) if (os.cpu_count() or 1) >= len(seconds) else sum(seconds)
-    ekf = max(COLD_COMPILE_S["ekf"][job] for job in PLAN_JOBS)
-    return PLAN_COMPILE_EKF_S * cost / ekf
+    # PLAN_COMPILE_EKF_S was measured on two cores: the scale is the EKF's rollouts job
+    return (
+        PLAN_COMPILE_EKF_S * _before_planning(table, here) / _before_planning(COLD_COMPILE_S["ekf"])
+    )
 
 
 def compile_message(filter_name: str = "ekf") -> str:
     """The line a command prints before compiling ``filter_name``'s kernels for ``plan.py``."""
+    later = "; the Monte Carlo kernel finishes while it plans" if _overlaps() else ""
     return (
         f"compiling the {filter_name} estimation kernels once (first run after install or "
-        f"after an update), about {estimate_s(filter_name):.0f} s"
+        f"after an update), about {estimate_s(filter_name):.0f} s before planning{later}"
     )
 
 
 @contextmanager
 def plan_kernels(
-    say: Callable[[str], None] | None = None, filter_name: str = "ekf"
+    say: Callable[[str], None] | None = None,
+    filter_name: str = "ekf",
+    preload: Callable[[], None] | None = None,
+    overlap: bool = True,
 ) -> Iterator[Callable[[], None]]:
     """Every kernel ``plan.py`` uses with ``filter_name``: the planners' now, the evaluator's later.
 
@@ -267,17 +289,22 @@ def plan_kernels(
     more cores that kernel goes on compiling in its child while the body plans
     (the rollouts' child is done by then, so the planner has a core of its own
     and the second core finishes the compile); on one core, or warm, it is
-    ready before the body starts.  A child that failed is compiled here instead.
+    ready before the body starts, as it is with ``overlap=False``.  A child that
+    failed is compiled here instead.
     ``say(message)`` is told, before a cold compile, what is happening and about
-    how long it takes.  Leaving the block early (an error, Ctrl-C) stops the
-    children.
+    how long it takes.  ``preload()``, if given, runs once the children are
+    started (imports the command needs later: on a cold start they overlap the
+    compile).  Leaving the block early (an error, Ctrl-C) stops the children.
     """
     mc, planners = (filter_name, "monte-carlo"), (filter_name, "rollouts")
     children = _start((filter_name,), PLAN_JOBS, None, None)
     if children.todo and say is not None:
         say(compile_message(filter_name))
-    overlap = children.workers >= len(PLAN_JOBS)
+    overlap = overlap and _overlaps()
     try:
+        children.start()
+        if preload is not None:
+            preload()
         children.wait((planners,) if overlap else None)
         _load("rollouts", filter_name)
 
@@ -318,7 +345,7 @@ def prepare_kernels(say: Callable[[str], None] | None = None, filter_name: str =
     command that starts a clock after it and evaluates inside it.
     """
     t0 = time.perf_counter()
-    with plan_kernels(say, filter_name) as monte_carlo:
+    with plan_kernels(say, filter_name, overlap=False) as monte_carlo:
         monte_carlo()
     return time.perf_counter() - t0
 

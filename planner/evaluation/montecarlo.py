@@ -8,7 +8,8 @@ and progress can be reported between blocks.  Each block is reduced to its
 and its per-step arrays and noise draws are dropped: the memory is that of one
 block plus ``(3N + 1) · 8 + N + 1`` bytes a run (the final errors, which the
 percentiles need, and the NEES with their degrees of freedom: 59 bytes for two
-vehicles), so ``runs`` is bounded by :data:`MAX_RUNS` (0.6 GB for two vehicles).
+vehicles), so ``runs`` is bounded by
+:data:`planner.evaluation.errors.MAX_RUNS` (0.6 GB for two vehicles).
 
 **Per-run arrays** (:meth:`Evaluation.run_arrays`, ``plan.py``'s ``runs.npz``):
 every run's final errors and NEES, from which ``metrics.json``'s ``final_error``,
@@ -57,7 +58,7 @@ import numpy as np
 from estimation import montecarlo
 from estimation.montecarlo.result import MonteCarloSummary
 from estimation.rollout import FilterConfig
-from planner.evaluation.errors import EvaluationError
+from planner.evaluation.errors import EvaluationError, check_runs
 from planner.evaluation.metrics import evaluation_metrics
 from planner.problem.derived import derive
 from planner.problem.filtering import predicted_covariance
@@ -66,8 +67,6 @@ from planner.problem.trajectory import Trajectory
 
 #: Runs per block; fixed so that a seed always yields the same draws.
 BLOCK = 250
-#: Most runs one evaluation takes: it keeps (3N + 1) · 8 + N + 1 bytes a run (module docstring).
-MAX_RUNS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -148,23 +147,6 @@ class Evaluation:
         }
 
 
-def check_runs(runs: object, name: str = "runs") -> int:
-    """``runs`` if it is an integer in [2, :data:`MAX_RUNS`].
-
-    Raises
-    ------
-    EvaluationError
-        Otherwise (a ``ValueError``), the message starting with ``name``.
-    """
-    if (
-        isinstance(runs, bool)
-        or not isinstance(runs, int | np.integer)
-        or not (2 <= runs <= MAX_RUNS)
-    ):
-        raise EvaluationError(f"{name}: expected an integer in [2, {MAX_RUNS}], got {runs!r}")
-    return int(runs)
-
-
 def evaluate(
     trajectory: Trajectory,
     scenario: Scenario,
@@ -183,7 +165,7 @@ def evaluate(
     scenario : Scenario
         Noise, sensors, horizon.
     runs : int
-        Number of Monte Carlo runs, 2 to :data:`MAX_RUNS`.
+        Number of Monte Carlo runs, 2 to :data:`~planner.evaluation.errors.MAX_RUNS`.
     seed : int
         Seed of the noise draws (≥ 0).
     keep : int

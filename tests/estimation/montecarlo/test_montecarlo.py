@@ -7,8 +7,12 @@ a plain integration of the same odometry.
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy import stats
 
 from estimation import compiled, ekf, layout, models, montecarlo
+from estimation.montecarlo.result import chi2_quantile
 from estimation.rollout import FilterConfig
 from estimation.sensors import Bearing, Range, SensorSuite
 from estimation.testing import check_engine, numpy_ekf, scaled_inputs, three_vehicles
@@ -241,6 +245,14 @@ def test_nees_and_anees_bounds():
     assert per.shape == (5, 2) and (per > 0).all()
     lo, hi = montecarlo.anees_bounds(1000, 6)
     assert lo < 6.0 < hi
+
+
+@given(
+    p=st.floats(1e-9, 1.0 - 1e-9),
+    dof=st.one_of(st.integers(1, 10_000_000), st.floats(0.1, 1e7)),
+)
+def test_the_chi2_quantile_is_scipy_stats_bit_for_bit(p, dof):
+    assert chi2_quantile(p, dof) == float(stats.chi2.ppf(p, dof))
 
 
 def test_rejects_mismatched_draws():

@@ -18,6 +18,7 @@ from estimation.montecarlo.result import MonteCarloSummary
 from estimation.rollout import FilterConfig, covariance_rollout
 from planner import registry
 from planner.app.cli import main
+from planner.evaluation import errors
 from planner.evaluation import montecarlo as evaluation
 from planner.evaluation.metrics import EvaluationError, evaluation_metrics, non_finite
 from planner.problem.filtering import filter_config
@@ -137,7 +138,7 @@ def test_summary_merge_checks_its_parts(thesis):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"runs": evaluation.MAX_RUNS + 1}, r"runs: expected an integer in \[2, 10000000\]"),
+        ({"runs": errors.MAX_RUNS + 1}, r"runs: expected an integer in \[2, 10000000\]"),
         ({"runs": 1}, r"runs: expected an integer in \[2, "),
         ({"runs": 2.0}, r"runs: expected an integer"),
         ({"keep": evaluation.BLOCK + 1}, r"keep: expected an integer in \[0, 250\]"),

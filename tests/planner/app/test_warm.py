@@ -1,5 +1,8 @@
 """plan.py's warm-up (:mod:`planner.app.warm`): kernels ready before the clock, said once."""
 
+import os
+import time
+
 import pytest
 
 from planner.app import warm
@@ -87,3 +90,88 @@ def test_an_unknown_job_or_filter_is_refused_before_any_work(monkeypatch, tmp_pa
         warm.main(["--filters", "nope"])
     assert exc.value.code == 2 and "invalid choice: 'nope'" in capsys.readouterr().err
     assert list(tmp_path.glob("*.warm")) == []
+
+
+_FAKE_JOBS = """
+import pathlib, sys, time
+
+LOADED = []
+
+
+def fast(filter_name):
+    LOADED.append(("rollouts", filter_name))
+
+
+def slow(filter_name):
+    here = pathlib.Path(__file__).parent
+    (here / "slow.pid").write_text(str(__import__("os").getpid()))
+    go = here / "go"
+    t0 = time.monotonic()
+    while not go.exists() and time.monotonic() - t0 < 120:  # a backstop, not a timing
+        time.sleep(0.02)
+    LOADED.append(("monte-carlo", filter_name))
+"""
+
+
+@pytest.fixture
+def plan_jobs(monkeypatch, tmp_path):
+    """plan.py's two jobs as a fake module: the rollouts at once, the Monte Carlo on a signal."""
+    (tmp_path / "fake_plan_jobs.py").write_text(_FAKE_JOBS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # the children import it too
+    jobs = {"monte-carlo": ("fake_plan_jobs", "slow", "the slow job"),
+            "rollouts": ("fake_plan_jobs", "fast", "the fast job")}  # fmt: skip
+    monkeypatch.setattr(warm, "JOBS", jobs)
+    monkeypatch.setattr(warm, "marker", lambda f, job: tmp_path / f"{f}.{job}.warm")
+    import fake_plan_jobs
+
+    fake_plan_jobs.LOADED.clear()
+    return tmp_path, fake_plan_jobs
+
+
+def test_plan_kernels_plans_once_the_rollouts_are_loaded_and_waits_for_the_monte_carlo(
+    plan_jobs, monkeypatch
+):
+    tmp_path, fake = plan_jobs
+    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    said, preloaded = [], []
+    with warm.plan_kernels(said.append, "ekf", lambda: preloaded.append(True)) as monte_carlo:
+        # the planners' job is done and loaded here; the Monte Carlo one still compiles
+        assert (tmp_path / "ekf.rollouts.warm").exists() and fake.LOADED == [("rollouts", "ekf")]
+        assert not (tmp_path / "ekf.monte-carlo.warm").exists() and preloaded == [True]
+        (tmp_path / "go").touch()
+        monte_carlo()
+        assert (tmp_path / "ekf.monte-carlo.warm").exists()
+        assert fake.LOADED == [("rollouts", "ekf"), ("monte-carlo", "ekf")]
+    assert said[0].startswith("compiling the ekf estimation kernels once")
+    assert said[1:] == ["waiting for the Monte Carlo kernel to finish compiling"]
+    with warm.plan_kernels(said.append, "ekf") as monte_carlo:  # warm: loads, says nothing
+        monte_carlo()
+    assert len(said) == 2 and len(fake.LOADED) == 4
+
+
+def test_plan_kernels_on_one_core_compiles_both_before_the_plan(plan_jobs, monkeypatch):
+    tmp_path, fake = plan_jobs
+    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
+    (tmp_path / "go").touch()
+    with warm.plan_kernels(None, "ekf") as monte_carlo:
+        assert (tmp_path / "ekf.monte-carlo.warm").exists()
+        assert (tmp_path / "ekf.rollouts.warm").exists()
+        monte_carlo()
+    assert sorted(fake.LOADED) == [("monte-carlo", "ekf"), ("rollouts", "ekf")]
+
+
+def test_leaving_plan_kernels_early_stops_the_compile(plan_jobs, monkeypatch):
+    tmp_path, fake = plan_jobs
+    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    pid = tmp_path / "slow.pid"
+    with pytest.raises(KeyboardInterrupt), warm.plan_kernels(None, "ekf"):
+        for _ in range(6000):  # until the Monte Carlo child runs (a backstop of minutes)
+            if pid.exists() and pid.read_text():
+                break
+            time.sleep(0.02)
+        raise KeyboardInterrupt  # e.g. Ctrl-C while planning
+    with pytest.raises(ProcessLookupError):  # killed and reaped
+        os.kill(int(pid.read_text()), 0)
+    assert not (tmp_path / "ekf.monte-carlo.warm").exists()
+    assert fake.LOADED == [("rollouts", "ekf")]
