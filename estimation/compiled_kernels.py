@@ -32,6 +32,42 @@ import numpy as np
 
 
 @numba.njit(cache=True, inline="always")
+def _put(out, r, v):
+    """``out[r, :] = v``, entry by entry.
+
+    A slice assignment compiles numba's broadcasting copy with its shape-mismatch
+    error, whose message is built from strings at run time: each such line cost
+    about a second of a kernel's cold compile (the EKF's Monte Carlo kernel 18–19 s
+    → 13.5–15 s of CPU with these four helpers; the copies are the same bits).
+    """
+    for a in range(v.shape[0]):
+        out[r, a] = v[a]
+
+
+@numba.njit(cache=True, inline="always")
+def _put2(out, r, i, v):
+    """``out[r, i, :] = v``, entry by entry (:func:`_put`)."""
+    for a in range(v.shape[0]):
+        out[r, i, a] = v[a]
+
+
+@numba.njit(cache=True, inline="always")
+def _put_matrix(out, r, M):
+    """``out[r, :, :] = M``, entry by entry (:func:`_put`)."""
+    for a in range(M.shape[0]):
+        for b in range(M.shape[1]):
+            out[r, a, b] = M[a, b]
+
+
+@numba.njit(cache=True, inline="always")
+def _put2_matrix(out, r, i, M):
+    """``out[r, i, :, :] = M``, entry by entry (:func:`_put`)."""
+    for a in range(M.shape[0]):
+        for b in range(M.shape[1]):
+            out[r, i, a, b] = M[a, b]
+
+
+@numba.njit(cache=True, inline="always")
 def _squared_errors(sq, r, k, x, X, ppos, npos):
     """``sq[r, k, i] = ‖p̂i − pi‖²`` for every vehicle at step k [m²]."""
     for i in range(sq.shape[2]):
@@ -160,12 +196,12 @@ def mc_run(truth, noise, rows, team, out, lo, hi):  # pragma: no cover - numba
                 Pe = filter_export(P, x, Pw, ppos, hidx)
                 for i in range(arrival.shape[0]):
                     if k == arrival[i]:
-                        est_arr[r, i, :] = x
-                        cov_arr[r, i, :, :] = Pe
-                        dr_arr[r, i, :] = dr
+                        _put2(est_arr, r, i, x)
+                        _put2_matrix(cov_arr, r, i, Pe)
+                        _put2(dr_arr, r, i, dr)
                 if r < hx.shape[0]:
-                    hx[r, k, :] = x
-                    hP[r, k, :, :] = Pe
+                    _put2(hx, r, k, x)
+                    _put2_matrix(hP, r, k, Pe)
             if k == K:
                 break
             # ---- odometry, then predict (at the prior): covariance and state
@@ -188,8 +224,8 @@ def mc_run(truth, noise, rows, team, out, lo, hi):  # pragma: no cover - numba
             filter_update(row_value, row_gradient, P, x, True, t, sel, zt, kinds, idx, par, cols,
                           ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
                           hidx, psd_rtol, fpar)  # fmt: skip
-        est_fin[r, :] = x
-        cov_fin[r, :, :] = filter_export(P, x, Pw, ppos, hidx)
+        _put(est_fin, r, x)
+        _put_matrix(cov_fin, r, filter_export(P, x, Pw, ppos, hidx))
 
 
 @numba.njit(cache=True, nogil=True, pipeline_class=Compiler)
@@ -215,7 +251,9 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
     for b in range(lo, hi):
         P = P0[0].copy()
         if P0.shape[0] > 1:
-            P[:, :] = P0[b]
+            for a in range(n):
+                for c in range(n):
+                    P[a, c] = P0[b, a, c]
         x = np.empty(n)
         for a in range(n):
             x[a] = X[b, 0, a]
@@ -234,7 +272,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
             if keep:
                 Pe = filter_export(P, x, Pw, ppos, hidx)
                 if hist.shape[0] > 0:
-                    hist[b, k, :, :] = Pe
+                    _put2_matrix(hist, b, k, Pe)
                 for i in range(arrival.shape[1]):
                     if k == arrival[b, i] or k == max(arrival[b, i] - 1, 0):
                         v = 0.0
@@ -262,7 +300,7 @@ def rollout_run(X, U, moving, measured, arrival, P0, sig_u, rows, team, out, bef
                           ncols, wrap, R, hval, y, B, S, SR, Kg, D, scale, sig, xv, Pw, ppos,
                           hidx, psd_rtol, fpar)  # fmt: skip
         if final.shape[0] > 0:
-            final[b, :, :] = filter_export(P, x, Pw, ppos, hidx)
+            _put_matrix(final, b, filter_export(P, x, Pw, ppos, hidx))
 
 
 @numba.njit(cache=True, inline="always")
@@ -325,9 +363,9 @@ def replay_run(T, U, moving, obs_ptr, obs_rows, obs_z, rec, qc, x0, P0, chi2, ro
     r = 0
     for k in range(T.shape[0]):
         if rec[k]:
-            hx[r, :] = x
-            hP[r, :, :] = filter_export(P, x, Pw, ppos, hidx)
-            hdr[r, :] = dr
+            _put(hx, r, x)
+            _put_matrix(hP, r, filter_export(P, x, Pw, ppos, hidx))
+            _put(hdr, r, dr)
             r += 1
         if k == T.shape[0] - 1:
             break
@@ -385,4 +423,4 @@ def fly_run(X, U, dt, team, lo, hi):  # pragma: no cover - numba
         x = X[r, 0].copy()
         for k in range(K):
             _step(x, U[r, k], dt, vmod, soff, coff)
-            X[r, k + 1, :] = x
+            _put2(X, r, k + 1, x)
