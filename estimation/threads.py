@@ -22,6 +22,7 @@ for the ``prange`` kernels in the same session.
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -43,6 +44,13 @@ def _pool(threads: int) -> ThreadPoolExecutor:
             _POOL = ThreadPoolExecutor(threads, thread_name_prefix="coopnav-kernel")
             _POOL_THREADS = threads
         return _POOL
+
+
+def cores() -> int:
+    """The cores this process may run on: its CPU affinity (a container's share, not the host's)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def chunks(n: int, threads: int) -> list[tuple[int, int]]:

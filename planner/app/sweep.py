@@ -676,13 +676,14 @@ def scheduler_address(text: str) -> str:
 
 def worker_count(text: str) -> int:
     """An argparse type: a number of worker processes, 1 to this machine's CPUs."""
+    from estimation.threads import cores
     from planner.app.cli import positive_int
 
     value = positive_int(text)
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    if value > (cpus or 1):
+    cpus = cores()
+    if value > cpus:
         raise argparse.ArgumentTypeError(
-            f"expected at most {cpus or 1} workers (the CPUs this process may use), got {value}"
+            f"expected at most {cpus} workers (the CPUs this process may use), got {value}"
         )
     return value
 

@@ -207,7 +207,7 @@ def compile_kernels(
 
     numba caches what each child compiles on disk, so a later process (a test,
     ``plan.py``) loads it in a second.  Jobs whose marker exists are skipped.
-    ``workers`` defaults to the number of cores.  ``say(line)`` hears one line
+    ``workers`` defaults to the number of cores (:func:`cores`).  ``say(line)`` hears one line
     per job as it ends.  Returns the wall seconds of each job run.
 
     Raises
@@ -231,12 +231,19 @@ def _start(filter_names, jobs, workers, say) -> _Children:
     for job in jobs:  # an unknown job: one line, before any work
         _check_job(job)
     todo = [(f, j) for j in jobs for f in names if not marker(f, j).exists()]
-    return _Children(todo, max(1, workers or os.cpu_count() or 1), say)
+    return _Children(todo, max(1, workers or cores()), say)
+
+
+def cores() -> int:
+    """The cores this process may run on (:func:`estimation.threads.cores`)."""
+    from estimation.threads import cores as affinity
+
+    return affinity()
 
 
 def _overlaps() -> bool:
     """Whether there is a core per plan job (the Monte Carlo one then compiles while planning)."""
-    return (os.cpu_count() or 1) >= len(PLAN_JOBS)
+    return cores() >= len(PLAN_JOBS)
 
 
 def _before_planning(jobs: dict[str, float], overlaps: bool = True) -> float:

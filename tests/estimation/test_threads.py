@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 
 import numba
@@ -69,3 +72,15 @@ def test_over_range_raises_a_chunks_error_after_every_chunk_ended():
 
 def test_over_range_of_nothing_calls_nothing():
     threads.over_range(lambda lo, hi: pytest.fail("called"), 0)
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity here")
+def test_cores_are_the_ones_this_process_may_run_on():
+    # a child pinned to one CPU sees one core, whatever the machine has
+    one = min(os.sched_getaffinity(0))
+    code = (
+        f"import os; os.sched_setaffinity(0, {{{one}}}); "
+        "from estimation import threads; print(threads.cores())"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "1"

@@ -25,7 +25,7 @@ def test_the_estimate_is_each_filters_own_and_adds_up_on_one_core(monkeypatch):
     from estimation import filters
 
     assert set(warm.COLD_COMPILE_S) == set(filters.filter_names())  # a built-in is measured
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(warm, "cores", lambda: 2)
     two = {name: warm.estimate_s(name) for name in warm.COLD_COMPILE_S}
     assert two["ekf"] == warm.PLAN_COMPILE_EKF_S  # the measured first run
     # side by side, the filter whose slowest job is slower compiles longer
@@ -34,7 +34,7 @@ def test_the_estimate_is_each_filters_own_and_adds_up_on_one_core(monkeypatch):
     assert len(set(two.values())) > 1
     plug_in = warm.estimate_s("a-plug-in")
     assert plug_in == max(two.values())  # a filter not measured: as the slowest one
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(warm, "cores", lambda: 1)
     for name in warm.COLD_COMPILE_S:  # on one core the jobs run in turn: longer
         assert warm.estimate_s(name) > two[name]
 
@@ -133,7 +133,7 @@ def test_plan_kernels_plans_once_the_rollouts_are_loaded_and_waits_for_the_monte
     plan_jobs, monkeypatch
 ):
     tmp_path, fake = plan_jobs
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(warm, "cores", lambda: 2)
     said, preloaded = [], []
     with warm.plan_kernels(said.append, "ekf", lambda: preloaded.append(True)) as monte_carlo:
         # the planners' job is done and loaded here; the Monte Carlo one still compiles
@@ -152,7 +152,7 @@ def test_plan_kernels_plans_once_the_rollouts_are_loaded_and_waits_for_the_monte
 
 def test_plan_kernels_on_one_core_compiles_both_before_the_plan(plan_jobs, monkeypatch):
     tmp_path, fake = plan_jobs
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(warm, "cores", lambda: 1)
     (tmp_path / "go").touch()
     with warm.plan_kernels(None, "ekf") as monte_carlo:
         assert (tmp_path / "ekf.monte-carlo.warm").exists()
@@ -163,7 +163,7 @@ def test_plan_kernels_on_one_core_compiles_both_before_the_plan(plan_jobs, monke
 
 def test_leaving_plan_kernels_early_stops_the_compile(plan_jobs, monkeypatch):
     tmp_path, fake = plan_jobs
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(warm, "cores", lambda: 2)
     pid = tmp_path / "slow.pid"
     with pytest.raises(KeyboardInterrupt), warm.plan_kernels(None, "ekf"):
         for _ in range(6000):  # until the Monte Carlo child runs (a backstop of minutes)
