@@ -28,15 +28,17 @@ def test_the_estimate_is_each_filters_own_and_adds_up_on_one_core(monkeypatch):
     monkeypatch.setattr(warm, "cores", lambda: 2)
     two = {name: warm.estimate_s(name) for name in warm.COLD_COMPILE_S}
     assert two["ekf"] == warm.PLAN_COMPILE_EKF_S  # the measured first run
-    # side by side, the filter whose slowest job is slower compiles longer
-    slowest = {n: max(jobs[j] for j in warm.PLAN_JOBS) for n, jobs in warm.COLD_COMPILE_S.items()}
-    assert sorted(two, key=two.get) == sorted(slowest, key=slowest.get)
+    # side by side, the planning waits for the rollouts job only: the slower it is, the longer
+    rollouts = {n: jobs["rollouts"] for n, jobs in warm.COLD_COMPILE_S.items()}
+    assert sorted(two, key=two.get) == sorted(rollouts, key=rollouts.get)
     assert len(set(two.values())) > 1
+    assert "the Monte Carlo kernel finishes while it plans" in warm.compile_message()
     plug_in = warm.estimate_s("a-plug-in")
     assert plug_in == max(two.values())  # a filter not measured: as the slowest one
     monkeypatch.setattr(warm, "cores", lambda: 1)
     for name in warm.COLD_COMPILE_S:  # on one core the jobs run in turn: longer
         assert warm.estimate_s(name) > two[name]
+    assert "while it plans" not in warm.compile_message()
 
 
 def test_the_marker_names_the_kernel_module_and_lives_in_the_cache(monkeypatch, tmp_path):
