@@ -152,48 +152,39 @@ def angle_difference(d: float) -> float:
 
 
 @inline
-def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> float:
-    """``Σ W^m_s r[row, s]``; for an angle the circular mean about ``r[row, 0]``.
+def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
+    """``μ = Σ_{s≥1} W_s d_s`` of the offsets ``d_s = r[row, s]`` from the centre's value.
 
-    ``wm0``, ``wi`` the mean weights (:func:`weights`).  The circular mean is
-    taken in the tangent space at the central point,
-    ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
-    intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
-    free of the trigonometric calls that would dominate the filter's cost.
-    The ``+L`` and ``−L`` points are summed in two independent chains and
-    weighted once (round-off order only).
+    The caller stores ``d_s = ζ_s − ζ_0`` (the centre's offset ``d_0 = 0`` is not
+    summed), so the mean is ``ζ_0 + μ`` (``W^m_0 = 1 − Σ_{s≥1} W_s``).  For an
+    angle the offsets are wrapped to [−π, π) first, in place: the circular mean
+    in the tangent space at the central point, ``a_0 + Σ W_s wrap(a_s − a_0)``
+    (the first Gauss–Newton step of the intrinsic mean on the circle, exact for
+    a symmetric spread, free of trigonometric calls).  The offsets are summed in
+    a plain pass (the ``+L`` and ``−L`` points in two chains); only when an
+    angle's offset left [−π, π) are they wrapped and summed again (a wrap in the
+    first pass would let LLVM speculate ``fmod`` on every point).
     """
     acc1 = 0.0
     acc2 = 0.0
-    if angle:
-        ref = r[row, 0]
-        for j in range(n):
-            acc1 += angle_difference(r[row, 1 + j] - ref)
-            acc2 += angle_difference(r[row, 1 + n + j] - ref)
-        return ref + wi * (acc1 + acc2)
-    for j in range(n):
-        acc1 += r[row, 1 + j]
-        acc2 += r[row, 1 + n + j]
-    return wm0 * r[row, 0] + wi * (acc1 + acc2)
-
-
-@inline
-def center(r, row: int, angle: bool, n: int, mean: float) -> None:
-    """``r[row, s] −= mean`` over the points (an angle's difference wrapped).
-
-    The differences are taken in one plain pass and wrapped in a second only if
-    one left [−π, π): with the wrap inside the first, LLVM vectorises that loop
-    and calls ``fmod`` on every point (``frem`` may be speculated), not only
-    where a difference needs it.
-    """
     outside = False
-    for s in range(2 * n + 1):
-        d = r[row, s] - mean
-        r[row, s] = d
-        outside |= (d < -np.pi) | (d >= np.pi)
+    for j in range(n):
+        d1 = r[row, 1 + j]
+        d2 = r[row, 1 + n + j]
+        acc1 += d1
+        acc2 += d2
+        outside |= (d1 < -np.pi) | (d1 >= np.pi) | (d2 < -np.pi) | (d2 >= np.pi)
     if angle and outside:
-        for s in range(2 * n + 1):
-            r[row, s] = angle_difference(r[row, s])
+        acc1 = 0.0
+        acc2 = 0.0
+        for j in range(n):
+            d1 = angle_difference(r[row, 1 + j])
+            d2 = angle_difference(r[row, 1 + n + j])
+            r[row, 1 + j] = d1
+            r[row, 1 + n + j] = d2
+            acc1 += d1
+            acc2 += d2
+    return wi * (acc1 + acc2)
 
 
 @inline
@@ -209,10 +200,13 @@ def points_by_row(sig):
 
 @inline
 def spread(r, row_a: int, row_b: int, n: int, wc0: float, wi: float) -> float:
-    """``Σ W^c_s r[row_a, s] r[row_b, s]``: ``W^c_0`` on the centre, ``W_i`` times the rest.
+    """``w0 r[row_a, 0] r[row_b, 0] + W_i Σ_{s≥1} r[row_a, s] r[row_b, s]``.
 
-    The ``+L`` and ``−L`` points are summed in two independent chains (round-off
-    order only).
+    With the offsets ``d_s`` in ``r[:, s≥1]`` and their mean ``μ`` in ``r[:, 0]``
+    (:func:`mean_offset`), ``w0 = β − α²`` gives the weighted covariance
+    ``Σ_s W^c_s (d_s − μ)(d_s − μ)ᵀ = W_i Σ_{s≥1} d_s d_sᵀ + (β − α²) μ μᵀ``
+    (``d_0 = 0``, ``Σ_{s≥1} W_s d_s = μ``, ``Σ_s W^c_s = 1 + 1 − α² + β``).
+    The ``+L`` and ``−L`` points are summed in two independent chains.
     """
     acc1 = 0.0
     acc2 = 0.0
@@ -250,20 +244,25 @@ def predict(
             block = range(np.uint64(lo), np.uint64(end))
             if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
                 for a in block:
-                    r[a, s] = r[a, 0]
+                    r[a, s] = 0.0
                 continue
             for a in block:
                 xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
             model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
-            for a in block:
-                r[a, s] = xv[a]
-    for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
-        xa = weighted_mean(r, a, amask[a], n, wm0, wi)
-        xv[a] = xa
-        center(r, a, amask[a], n, xa)
-    for a in range(n):  # P⁻ = Σ W^c r rᵀ, upper triangle, mirrored
+            if s == 0:
+                for a in block:
+                    r[a, 0] = xv[a]
+            else:
+                for a in block:  # the offset from the centre's step
+                    r[a, s] = xv[a] - r[a, 0]
+    for a in range(n):  # x⁻ = χ'_0 + μ, μ into r[a, 0] (angles: circular mean)
+        mu = mean_offset(r, a, amask[a], n, wi)
+        xv[a] = r[a, 0] + mu
+        r[a, 0] = mu
+    w0 = wc0 - wm0 - 1.0  # β − α²: P⁻ = Σ W^c (d − μ)(d − μ)ᵀ from the offsets d
+    for a in range(n):  # P⁻, upper triangle, mirrored
         for b in range(np.uint64(a), np.uint64(n)):
-            P[a, b] = spread(r, a, b, n, wc0, wi)
+            P[a, b] = spread(r, a, b, n, w0, wi)
     for a in range(n):
         for b in range(np.uint64(a + 1), np.uint64(n)):
             P[b, a] = P[a, b]
@@ -306,23 +305,25 @@ def update(
         for s in range(2 * n + 1):  # s = 0 the centre: xv is x⁻ there
             j = s - 1 if s <= n else s - 1 - n
             if s > 0 and j > last:  # L[:, j] is 0 on every state the row reads
-                r[n + u, s] = r[n + u, 0]
+                r[n + u, s] = 0.0
                 continue
             if s > 0:
                 sign = 1.0 if s <= n else -1.0
                 for c in range(nc):
                     a = np.uint64(cols[ju, c])
                     xv[a] = x[a] + sign * Pw[a, j]
-            r[n + u, s] = row_value(kinds[ju], xv, idx, par, ju)
+            h = row_value(kinds[ju], xv, idx, par, ju)
+            r[n + u, s] = h if s == 0 else h - r[n + u, 0]  # offsets from the centre's
         for c in range(nc):
             xv[cols[ju, c]] = x[cols[ju, c]]
-    for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
-        zu = weighted_mean(r, n + u, wrap[sel[u]], n, wm0, wi)
-        scale[u] = zu
-        center(r, n + u, wrap[sel[u]], n, zu)
-    for u in range(t):  # S = Σ W^c d dᵀ + R
+    for u in range(t):  # ẑ = ζ_0 + μ, μ into r[n + u, 0] (angle rows: circular mean)
+        mu = mean_offset(r, n + u, wrap[sel[u]], n, wi)
+        scale[u] = r[n + u, 0] + mu
+        r[n + u, 0] = mu
+    w0 = wc0 - wm0 - 1.0  # β − α²
+    for u in range(t):  # S = Σ W^c (d − μ)(d − μ)ᵀ + R
         for v in range(t):
-            acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, wc0, wi)
+            acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, w0, wi)
             S[u, v] = acc
             SR[u, v] = acc
     # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
