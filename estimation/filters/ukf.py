@@ -101,6 +101,9 @@ points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 from __future__ import annotations
 
 import numpy as np
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 from estimation.filters.ekf import begin, export, solve_gain, symmetrize  # noqa: F401
 from estimation.jit import inline
@@ -167,6 +170,11 @@ def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
     """
     acc1 = 0.0
     acc2 = 0.0
+    if not angle:
+        for j in range(n):
+            acc1 += r[row, 1 + j]
+            acc2 += r[row, 1 + n + j]
+        return wi * (acc1 + acc2)
     outside = False
     for j in range(n):
         d1 = r[row, 1 + j]
@@ -174,7 +182,7 @@ def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
         acc1 += d1
         acc2 += d2
         outside |= (d1 < -np.pi) | (d1 >= np.pi) | (d2 < -np.pi) | (d2 >= np.pi)
-    if angle and outside:
+    if outside:
         acc1 = 0.0
         acc2 = 0.0
         for j in range(n):
@@ -187,15 +195,43 @@ def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
     return wi * (acc1 + acc2)
 
 
+@intrinsic
+def _transposed_view(typingctx, sig):
+    """``sig`` (``(p, q)``, C-contiguous) read as a ``(q, p)`` C-contiguous array, no reference.
+
+    The same memory, not a transpose; the view holds no reference to ``sig``'s
+    memory (a null meminfo), so it costs no atomic reference count.  Valid while
+    ``sig`` lives (here: within one filter step, ``sig`` held by the kernel).
+    """
+    retty = types.Array(types.float64, 2, "A")
+
+    def codegen(context, builder, signature, args):
+        src = make_array(signature.args[0])(context, builder, args[0])
+        points, rows = cgutils.unpack_tuple(builder, src.shape, 2)
+        step = src.itemsize
+        out = make_array(retty)(context, builder)
+        populate_array(
+            out,
+            data=src.data,
+            shape=cgutils.pack_array(builder, [rows, points]),
+            strides=cgutils.pack_array(builder, [builder.mul(points, step), step]),
+            itemsize=step,
+            meminfo=None,
+        )
+        return out._getvalue()
+
+    return retty(sig), codegen
+
+
 @inline
 def points_by_row(sig):
     """``sig``'s storage as ``r[entry, s]`` (one row per state or measurement entry, a view).
 
-    The sums over the sigma points then run along contiguous memory.
+    The sums over the sigma points then run along contiguous memory.  The view
+    holds no reference (:func:`_transposed_view`): ``as_strided`` took and
+    dropped one, two atomic operations a call.
     """
-    rows, points = sig.shape[1], sig.shape[0]
-    step = sig.itemsize
-    return np.lib.stride_tricks.as_strided(sig, (rows, points), (points * step, step))
+    return _transposed_view(sig)
 
 
 @inline
@@ -237,24 +273,27 @@ def predict(
     for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
         j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
         sign = 1.0 if s <= n else -1.0
-        for i in range(nv):
-            lo = soff[i]
-            end = soff[i + 1] if i + 1 < nv else n
-            # unsigned block indices: numba checks a signed index for wraparound
-            block = range(np.uint64(lo), np.uint64(end))
-            if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
-                for a in block:
-                    r[a, s] = 0.0
-                continue
-            for a in block:
-                xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
-            model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
-            if s == 0:
-                for a in block:
-                    r[a, 0] = xv[a]
-            else:
-                for a in block:  # the offset from the centre's step
-                    r[a, s] = xv[a] - r[a, 0]
+        # L[:, j] is 0 above row j: the vehicles whose whole block lies before j
+        # (the first i0; the blocks are in order) keep the centre's state and step,
+        # an offset of 0.  The others are drawn, stepped and stored from state e on.
+        # (Unsigned indices: numba checks a signed index for wraparound.)
+        i0 = 0
+        if s > 0:
+            while i0 < nv and (soff[i0 + 1] if i0 + 1 < nv else n) <= j:
+                i0 += 1
+        e = np.uint64(soff[i0] if i0 < nv else n)
+        for a in range(np.uint64(0), e):
+            r[a, s] = 0.0
+        for a in range(e, np.uint64(n)):
+            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
+        for i in range(i0, nv):
+            model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
+        if s == 0:
+            for a in range(n):
+                r[a, 0] = xv[a]
+        else:
+            for a in range(e, np.uint64(n)):  # the offset from the centre's step
+                r[a, s] = xv[a] - r[a, 0]
     for a in range(n):  # x⁻ = χ'_0 + μ, μ into r[a, 0] (angles: circular mean)
         mu = mean_offset(r, a, amask[a], n, wi)
         xv[a] = r[a, 0] + mu
