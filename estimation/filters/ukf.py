@@ -341,18 +341,20 @@ def update(
         last = 0  # the last state the row reads; L[:, j] is 0 above row j
         for c in range(nc):
             last = max(last, cols[ju, c])
-        for s in range(2 * n + 1):  # s = 0 the centre: xv is x⁻ there
-            j = s - 1 if s <= n else s - 1 - n
-            if s > 0 and j > last:  # L[:, j] is 0 on every state the row reads
-                r[n + u, s] = 0.0
-                continue
-            if s > 0:
-                sign = 1.0 if s <= n else -1.0
+        nj = min(last + 1, n)  # the pairs j < nj move the row's states
+        for j in range(nj, n):  # the others leave them at x⁻: offset 0
+            r[n + u, 1 + j] = 0.0
+            r[n + u, 1 + n + j] = 0.0
+        for q in range(1 + 2 * nj):  # the centre (xv is x⁻ there), then the pairs' points
+            j = q - 1 if q <= nj else q - 1 - nj
+            s = 0 if q == 0 else (1 + j if q <= nj else 1 + n + j)
+            if q > 0:
+                sign = 1.0 if q <= nj else -1.0
                 for c in range(nc):
                     a = np.uint64(cols[ju, c])
                     xv[a] = x[a] + sign * Pw[a, j]
             h = row_value(kinds[ju], xv, idx, par, ju)
-            r[n + u, s] = h if s == 0 else h - r[n + u, 0]  # offsets from the centre's
+            r[n + u, s] = h if q == 0 else h - r[n + u, 0]  # offsets from the centre's
         for c in range(nc):
             xv[cols[ju, c]] = x[cols[ju, c]]
     for u in range(t):  # ẑ = ζ_0 + μ, μ into r[n + u, 0] (angle rows: circular mean)
