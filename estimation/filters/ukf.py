@@ -30,69 +30,53 @@ difference is 0).  It never wraps the estimate (headings stay continuous, as
 the EKF's), is exact for a symmetric spread, and needs no trigonometric call.
 The UKF's error coordinates are the state's, ``x̂ − x``.
 
-Cost, without changing a result (beyond round-off: sums taken in another
-order, 1e-16 relative per step).  ``L`` is lower triangular, so ``χ_{1+j}``
-and ``χ_{1+n+j}`` leave every state before ``j`` as it is: a vehicle whose
-whole block lies before ``j`` gets the centre's step ``f(χ_0)`` copied, not
-recomputed (a vehicle's step reads only its own block), which spares about a
-quarter of the steps of a pair and half of a large team's.  Likewise a row
-reads only the states its gradient fills (``cols``): its points are drawn on
-those states alone, and where ``j`` lies past all of them, ``h(χ_{1±j})`` is
-the centre's value, copied (for a range between two vehicles: the last
-vehicle's heading column, 2 of a pair's 13 evaluations).  The points are
-drawn from ``L`` as they are stepped or measured, never stored as such (one
-call site each for the model and the rows: a second one, e.g. for the
-centre, costs seconds of compile and measured no faster), and kept by state
-row, ``r[a, s]``
-(:func:`points_by_row`), so every sum over the points runs along contiguous
-memory; the means, ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two
-independent chains (:func:`spread`) instead of adding each point's outer
-product into ``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} −
-d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the
-lower triangle only, the differences formed once.  ``Q``'s input matrix is
-evaluated after ``P⁻`` (``x`` is still the prior) and added from the model's
-own entries.
+Cost, without changing a result beyond round-off (sums taken in another
+order, 1e-16 relative per step; filterpy's oracle still agrees at 1e-9).
+``L`` is lower triangular, so ``χ_{1+j}`` and ``χ_{1+n+j}`` leave every state
+before ``j`` as it is: the vehicles whose whole block lies before ``j`` keep
+the centre's step ``f(χ_0)`` (a vehicle's step reads only its own block), not
+recomputed, which spares about a quarter of the steps of a pair and half of a
+large team's.  Likewise a row reads only the states its gradient fills
+(``cols``): it is evaluated at the centre and at the pairs ``j`` up to its
+last state, the others give the centre's value (for a range between two
+vehicles: 11 of 13 evaluations).  The points are drawn from ``L`` as they are
+stepped or measured, never stored as such (one call site each for the model
+and the rows: a second one costs seconds of compile), and kept by state row,
+``r[a, s]`` (:func:`points_by_row`), so every sum over the points runs along
+contiguous memory.
 
-Three things numba and LLVM do that cost time here, and how this module
-avoids them: a residual's wrap inside its loop let LLVM vectorise the loop
-and speculate ``frem`` (a call to ``fmod``) on every point, where a heading
-needs one almost never, so :func:`center` wraps in a second pass taken only
-when a difference left [−π, π); ``sig.reshape`` called numba's
-``numba_attempt_nocopy_reshape`` helper twice a step, so the by-row view is
-made by ``as_strided``; and every signed index loaded from a table (a
-vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound check,
-so those loops run on unsigned indices.
+They are kept as **offsets from the centre's**, ``d_s = χ'_s − χ'_0`` (a row:
+``ζ_s − ζ_0``; 0 where the centre's value is kept), so that no pass centres
+them on the mean::
 
-Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
-this one alternated within the hour, best of three rounds each): under load
-1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
-UKF 2.13–2.72 s) and 2.94–3.22× with the first version of these changes
-(d89be3c: 1.71–1.88 s), 3.09–3.12× with this one (1.69 s, load 1.3–2.6); in
-quieter spells (the EKF 0.28–0.31 s, load 0.8–1.2) main 3.87–4.17×
-(1.08–1.20 s), d89be3c 2.94–3.31× (0.88–0.93 s), this one 2.93× and 3.69×
-(0.91 s, 1.02 s).  The 3× target is not met.  A sampling profile of
-d89be3c's kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
-runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
-its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
-points, its Jacobian and the dead reckoning), 14.5 % in :func:`spread`, 10.4 %
-in the two Cholesky factorisations (latency bound: a square root and a
-division per column), 17 % in the rest of the update (its 11 row evaluations
-about 5 %), 16 % in the rest of the prediction (the points' block loops about
-8 %), 9 % in the means and residuals, and 14.5 % in the models', sensors' and
-Monte Carlo loop's own code.  Tried and not faster (interleaved, same
-session, ``NUMBA_NUM_THREADS=1``, 200 runs): a reciprocal per column in the
-Cholesky (no change); the factorisation as ``U D Uᵀ`` with the square roots
-off the column chain (5 % slower); four chains in :func:`spread`, on this view
-or on ``reshape``'s (10 % slower); skipping the points' terms that equal the
-centre's in ``P⁻`` (6 % slower); ``P⁺ = P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no
-change); zeroing ``L``'s upper triangle row by row and mirroring ``P⁻`` in
-the same loop (no change); no range test in :func:`center` for a row that is
-not an angle (10 % slower); ``np.ascontiguousarray`` on the by-row view (15 %
-slower); two entries of ``P⁻`` a turn, sharing one row's loads (3 % slower);
-the ``+L`` point's step stored and the ``−L`` point drawn in one loop (no
-change).  Such changes move the whole kernel's code generation (one function,
-everything inlined): remove work and it may run slower.
+    x⁻ = χ'_0 + μ,   μ = Σ_{s≥1} W_s d_s        (an angle: d_s wrapped, the circular mean above)
+    P⁻ = Σ_s W^c_s (d_s − μ)(d_s − μ)ᵀ + Q = W Σ_{s≥1} d_s d_sᵀ + (β − α²) μ μᵀ + Q
+
+(``d_0 = 0``, ``Σ_{s≥1} W_s d_s = μ``, ``Σ_s W^c_s = 2 − α² + β``); ``ẑ``
+and ``S`` likewise, and ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
+(``χ_s − x⁻ = ±L[:, j]``, the centre's term 0, ``μ`` cancels), over the lower
+triangle only.  An angle's residual is ``d_s − μ``, filterpy's
+``wrap(ζ_s − ẑ)``: the same unless it leaves [−π, π), a point half a turn
+from the mean.  :func:`spread` sums the ``+L`` and ``−L`` points in two
+independent chains instead of adding each point's outer product into ``P`` in
+turn.  ``Q``'s input matrix is evaluated after ``P⁻`` (``x`` is still the
+prior) and added from the model's own entries.
+
+Four things numba and LLVM do that cost time here, and how this module
+avoids them: a wrap inside a loop over the points lets LLVM vectorise the
+loop and speculate ``frem`` (a call to ``fmod``) on every point, where a
+heading needs one almost never, so :func:`mean_offset` sums in a plain pass
+and wraps in a second one taken only when an offset left [−π, π);
+``sig.reshape`` calls numba's ``numba_attempt_nocopy_reshape`` helper and
+``as_strided`` takes and drops a reference (two atomic operations a call), so
+the by-row view is made by :func:`_transposed_view`, which holds none; and
+every signed index loaded from a table (a vehicle's block, ``Q``'s entries, a
+row's columns) gets a wraparound check, so those loops run on unsigned
+indices.  Every change was measured alone against the code before it, in
+one process, alternated (docs/filters.md, "Speed", has the numbers and the
+changes tried and dropped): the kernel is one function with everything
+inlined, and a change that removes work can still move its code generation
+the wrong way.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
@@ -262,8 +246,9 @@ def predict(
     ``Q = B(x) diag(q) B(x)ᵀ`` with each model's input matrix at the prior ``x``
     (its Jacobian entries ``gv1``, one vehicle at a time; ``fv`` and ``gv`` are
     not used).  With ``mean`` the estimate becomes ``x⁻``; without it ``x`` is
-    left as given (the covariance rollout).  ``Pw`` holds
-    ``L``, ``sig`` the stepped points by row (:func:`points_by_row`).
+    left as given (the covariance rollout).  ``Pw`` holds ``L``, ``sig`` by row
+    (:func:`points_by_row`) the stepped points' offsets from the centre's and,
+    in column 0, their mean ``μ``.
     """
     n = x.shape[0]
     nv = vmod.shape[0]
@@ -325,8 +310,9 @@ def update(
 
     ``B`` holds ``Cᵀ`` (one row per row taken), ``scale`` the predicted
     measurement ``ẑ``, ``sig``'s rows ``n..n+t`` (:func:`points_by_row`) the
-    measurement residuals ``d_s`` (once ``S`` is formed, ``d_{1+j}`` is replaced
-    by ``d_{1+j} − d_{1+n+j}``), ``xv`` a point on the states a row reads.
+    measurements' offsets ``d_s = ζ_s − ζ_0`` and their mean ``μ`` in column 0
+    (once ``S`` is formed, ``d_{1+j}`` is replaced by ``d_{1+j} − d_{1+n+j}``),
+    ``xv`` a point on the states a row reads.
     Without ``mean`` only ``P`` (``x`` the nominal state).
     """
     n = x.shape[0]
