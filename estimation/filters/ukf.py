@@ -62,21 +62,19 @@ independent chains instead of adding each point's outer product into ``P`` in
 turn.  ``Q``'s input matrix is evaluated after ``P⁻`` (``x`` is still the
 prior) and added from the model's own entries.
 
-Four things numba and LLVM do that cost time here, and how this module
+Three things numba and LLVM do that cost time here, and how this module
 avoids them: a wrap inside a loop over the points lets LLVM vectorise the
 loop and speculate ``frem`` (a call to ``fmod``) on every point, where a
 heading needs one almost never, so :func:`mean_offset` sums in a plain pass
 and wraps in a second one taken only when an offset left [−π, π);
-``sig.reshape`` calls numba's ``numba_attempt_nocopy_reshape`` helper and
-``as_strided`` takes and drops a reference (two atomic operations a call), so
-the by-row view is made by :func:`_transposed_view`, which holds none; and
-every signed index loaded from a table (a vehicle's block, ``Q``'s entries, a
-row's columns) gets a wraparound check, so those loops run on unsigned
-indices.  Every change was measured alone against the code before it, in
-one process, alternated (docs/filters.md, "Speed", has the numbers and the
-changes tried and dropped): the kernel is one function with everything
-inlined, and a change that removes work can still move its code generation
-the wrong way.
+``sig.reshape`` calls numba's ``numba_attempt_nocopy_reshape`` helper, so the
+by-row view is made by ``as_strided``; and every signed index loaded from a
+table (a vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound
+check, so those loops run on unsigned indices.  Every change was measured
+alone against the code before it, in one process, alternated
+(docs/filters.md, "Speed", has the numbers and the changes tried and
+dropped): the kernel is one function with everything inlined, and a change
+that removes work can still move its code generation the wrong way.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
@@ -85,9 +83,6 @@ points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
 from __future__ import annotations
 
 import numpy as np
-from numba.core import cgutils, types
-from numba.extending import intrinsic
-from numba.np.arrayobj import make_array, populate_array
 
 from estimation.filters.ekf import begin, export, solve_gain, symmetrize  # noqa: F401
 from estimation.jit import inline
@@ -179,43 +174,15 @@ def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
     return wi * (acc1 + acc2)
 
 
-@intrinsic
-def _transposed_view(typingctx, sig):
-    """``sig`` (``(p, q)``, C-contiguous) read as a ``(q, p)`` C-contiguous array, no reference.
-
-    The same memory, not a transpose; the view holds no reference to ``sig``'s
-    memory (a null meminfo), so it costs no atomic reference count.  Valid while
-    ``sig`` lives (here: within one filter step, ``sig`` held by the kernel).
-    """
-    retty = types.Array(types.float64, 2, "A")
-
-    def codegen(context, builder, signature, args):
-        src = make_array(signature.args[0])(context, builder, args[0])
-        points, rows = cgutils.unpack_tuple(builder, src.shape, 2)
-        step = src.itemsize
-        out = make_array(retty)(context, builder)
-        populate_array(
-            out,
-            data=src.data,
-            shape=cgutils.pack_array(builder, [rows, points]),
-            strides=cgutils.pack_array(builder, [builder.mul(points, step), step]),
-            itemsize=step,
-            meminfo=None,
-        )
-        return out._getvalue()
-
-    return retty(sig), codegen
-
-
 @inline
 def points_by_row(sig):
     """``sig``'s storage as ``r[entry, s]`` (one row per state or measurement entry, a view).
 
-    The sums over the sigma points then run along contiguous memory.  The view
-    holds no reference (:func:`_transposed_view`): ``as_strided`` took and
-    dropped one, two atomic operations a call.
+    The sums over the sigma points then run along contiguous memory.
     """
-    return _transposed_view(sig)
+    rows, points = sig.shape[1], sig.shape[0]
+    step = sig.itemsize
+    return np.lib.stride_tricks.as_strided(sig, (rows, points), (points * step, step))
 
 
 @inline
