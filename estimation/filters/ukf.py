@@ -186,7 +186,7 @@ def points_by_row(sig):
 
 
 @inline
-def spread(r, row_a: int, row_b: int, n: int, wc0: float, wi: float) -> float:
+def spread(r, row_a: int, row_b: int, n: int, w0: float, wi: float) -> float:
     """``w0 r[row_a, 0] r[row_b, 0] + W_i Σ_{s≥1} r[row_a, s] r[row_b, s]``.
 
     With the offsets ``d_s`` in ``r[:, s≥1]`` and their mean ``μ`` in ``r[:, 0]``
@@ -200,7 +200,7 @@ def spread(r, row_a: int, row_b: int, n: int, wc0: float, wi: float) -> float:
     for j in range(n):
         acc1 += r[row_a, 1 + j] * r[row_b, 1 + j]
         acc2 += r[row_a, 1 + n + j] * r[row_b, 1 + n + j]
-    return wc0 * r[row_a, 0] * r[row_b, 0] + wi * (acc1 + acc2)
+    return w0 * r[row_a, 0] * r[row_b, 0] + wi * (acc1 + acc2)
 
 
 @inline
