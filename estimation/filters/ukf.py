@@ -30,69 +30,51 @@ difference is 0).  It never wraps the estimate (headings stay continuous, as
 the EKF's), is exact for a symmetric spread, and needs no trigonometric call.
 The UKF's error coordinates are the state's, ``x̂ − x``.
 
-Cost, without changing a result (beyond round-off: sums taken in another
-order, 1e-16 relative per step).  ``L`` is lower triangular, so ``χ_{1+j}``
-and ``χ_{1+n+j}`` leave every state before ``j`` as it is: a vehicle whose
-whole block lies before ``j`` gets the centre's step ``f(χ_0)`` copied, not
-recomputed (a vehicle's step reads only its own block), which spares about a
-quarter of the steps of a pair and half of a large team's.  Likewise a row
-reads only the states its gradient fills (``cols``): its points are drawn on
-those states alone, and where ``j`` lies past all of them, ``h(χ_{1±j})`` is
-the centre's value, copied (for a range between two vehicles: the last
-vehicle's heading column, 2 of a pair's 13 evaluations).  The points are
-drawn from ``L`` as they are stepped or measured, never stored as such (one
-call site each for the model and the rows: a second one, e.g. for the
-centre, costs seconds of compile and measured no faster), and kept by state
-row, ``r[a, s]``
-(:func:`points_by_row`), so every sum over the points runs along contiguous
-memory; the means, ``P⁻`` and ``S`` sum the ``+L`` and ``−L`` points in two
-independent chains (:func:`spread`) instead of adding each point's outer
-product into ``P`` in turn.  The update takes ``C = W Σ_j L[:, j] (d_{1+j} −
-d_{1+n+j})ᵀ`` (``χ_s − x⁻ = ±L[:, j]``, the centre's term is 0), over the
-lower triangle only, the differences formed once.  ``Q``'s input matrix is
-evaluated after ``P⁻`` (``x`` is still the prior) and added from the model's
-own entries.
+Cost, without changing a result beyond round-off (sums taken in another
+order, 1e-16 relative per step; filterpy's oracle still agrees at 1e-9).
+``L`` is lower triangular, so ``χ_{1+j}`` and ``χ_{1+n+j}`` leave every state
+before ``j`` as it is: the vehicles whose whole block lies before ``j`` keep
+the centre's step ``f(χ_0)`` (a vehicle's step reads only its own block), not
+recomputed, which spares about a quarter of the steps of a pair and half of a
+large team's.  Likewise a row reads only the states its gradient fills
+(``cols``): it is evaluated at the centre and at the pairs ``j`` up to its
+last state, the others give the centre's value (for a range between two
+vehicles: 11 of 13 evaluations).  The points are drawn from ``L`` as they are
+stepped or measured, never stored as such (one call site each for the model
+and the rows: a second one costs seconds of compile), and kept by state row,
+``r[a, s]`` (:func:`points_by_row`), so every sum over the points runs along
+contiguous memory.
+
+They are kept as **offsets from the centre's**, ``d_s = χ'_s − χ'_0`` (a row:
+``ζ_s − ζ_0``; 0 where the centre's value is kept), so that no pass centres
+them on the mean::
+
+    x⁻ = χ'_0 + μ,   μ = Σ_{s≥1} W_s d_s        (an angle: d_s wrapped, the circular mean above)
+    P⁻ = Σ_s W^c_s (d_s − μ)(d_s − μ)ᵀ + Q = W Σ_{s≥1} d_s d_sᵀ + (β − α²) μ μᵀ + Q
+
+(``d_0 = 0``, ``Σ_{s≥1} W_s d_s = μ``, ``Σ_s W^c_s = 2 − α² + β``); ``ẑ``
+and ``S`` likewise, and ``C = W Σ_j L[:, j] (d_{1+j} − d_{1+n+j})ᵀ``
+(``χ_s − x⁻ = ±L[:, j]``, the centre's term 0, ``μ`` cancels), over the lower
+triangle only.  An angle's residual is ``d_s − μ``, filterpy's
+``wrap(ζ_s − ẑ)``: the same unless it leaves [−π, π), a point half a turn
+from the mean.  :func:`spread` sums the ``+L`` and ``−L`` points in two
+independent chains instead of adding each point's outer product into ``P`` in
+turn.  ``Q``'s input matrix is evaluated after ``P⁻`` (``x`` is still the
+prior) and added from the model's own entries.
 
 Three things numba and LLVM do that cost time here, and how this module
-avoids them: a residual's wrap inside its loop let LLVM vectorise the loop
-and speculate ``frem`` (a call to ``fmod``) on every point, where a heading
-needs one almost never, so :func:`center` wraps in a second pass taken only
-when a difference left [−π, π); ``sig.reshape`` called numba's
-``numba_attempt_nocopy_reshape`` helper twice a step, so the by-row view is
-made by ``as_strided``; and every signed index loaded from a table (a
-vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound check,
-so those loops run on unsigned indices.
-
-Measured (``python examples/benchmark_filters.py --runs 1000 --repeats 3
---filters ekf ukf``, thesis preset, ``n = 6``; main's code at 8fe25e5 and
-this one alternated within the hour, best of three rounds each): under load
-1.6–3.0 the UKF's Monte Carlo took 3.51–4.25× the EKF's time on main (the
-UKF 2.13–2.72 s) and 2.94–3.22× with the first version of these changes
-(d89be3c: 1.71–1.88 s), 3.09–3.12× with this one (1.69 s, load 1.3–2.6); in
-quieter spells (the EKF 0.28–0.31 s, load 0.8–1.2) main 3.87–4.17×
-(1.08–1.20 s), d89be3c 2.94–3.31× (0.88–0.93 s), this one 2.93× and 3.69×
-(0.91 s, 1.02 s).  The 3× target is not met.  A sampling profile of
-d89be3c's kernel (``perf`` at ``NUMBA_NUM_THREADS=1``, 300
-runs, the JIT code of a debug-info copy mapped to its lines) puts 16.5 % of
-its time in ``sincos`` (24 a step against the EKF's 6: the model's step at 20
-points, its Jacobian and the dead reckoning), 14.5 % in :func:`spread`, 10.4 %
-in the two Cholesky factorisations (latency bound: a square root and a
-division per column), 17 % in the rest of the update (its 11 row evaluations
-about 5 %), 16 % in the rest of the prediction (the points' block loops about
-8 %), 9 % in the means and residuals, and 14.5 % in the models', sensors' and
-Monte Carlo loop's own code.  Tried and not faster (interleaved, same
-session, ``NUMBA_NUM_THREADS=1``, 200 runs): a reciprocal per column in the
-Cholesky (no change); the factorisation as ``U D Uᵀ`` with the square roots
-off the column chain (5 % slower); four chains in :func:`spread`, on this view
-or on ``reshape``'s (10 % slower); skipping the points' terms that equal the
-centre's in ``P⁻`` (6 % slower); ``P⁺ = P⁻ − K Cᵀ`` without ``D = S Kᵀ`` (no
-change); zeroing ``L``'s upper triangle row by row and mirroring ``P⁻`` in
-the same loop (no change); no range test in :func:`center` for a row that is
-not an angle (10 % slower); ``np.ascontiguousarray`` on the by-row view (15 %
-slower); two entries of ``P⁻`` a turn, sharing one row's loads (3 % slower);
-the ``+L`` point's step stored and the ``−L`` point drawn in one loop (no
-change).  Such changes move the whole kernel's code generation (one function,
-everything inlined): remove work and it may run slower.
+avoids them: a wrap inside a loop over the points lets LLVM vectorise the
+loop and speculate ``frem`` (a call to ``fmod``) on every point, where a
+heading needs one almost never, so :func:`mean_offset` sums in a plain pass
+and wraps in a second one taken only when an offset left [−π, π);
+``sig.reshape`` calls numba's ``numba_attempt_nocopy_reshape`` helper, so the
+by-row view is made by ``as_strided``; and every signed index loaded from a
+table (a vehicle's block, ``Q``'s entries, a row's columns) gets a wraparound
+check, so those loops run on unsigned indices.  Every change was measured
+alone against the code before it, in one process, alternated
+(docs/filters.md, "Speed", has the numbers and the changes tried and
+dropped): the kernel is one function with everything inlined, and a change
+that removes work can still move its code generation the wrong way.
 
 The test oracle is filterpy's ``UnscentedKalmanFilter`` with the same sigma
 points, means and residuals (:func:`estimation.testing.filterpy_ukf_run`).
@@ -152,48 +134,44 @@ def angle_difference(d: float) -> float:
 
 
 @inline
-def weighted_mean(r, row: int, angle: bool, n: int, wm0: float, wi: float) -> float:
-    """``Σ W^m_s r[row, s]``; for an angle the circular mean about ``r[row, 0]``.
+def mean_offset(r, row: int, angle: bool, n: int, wi: float) -> float:
+    """``μ = Σ_{s≥1} W_s d_s`` of the offsets ``d_s = r[row, s]`` from the centre's value.
 
-    ``wm0``, ``wi`` the mean weights (:func:`weights`).  The circular mean is
-    taken in the tangent space at the central point,
-    ``a_0 + Σ W^m_s wrap(a_s − a_0)``: the first Gauss–Newton step of the
-    intrinsic (Karcher) mean on the circle, exact for a symmetric spread, and
-    free of the trigonometric calls that would dominate the filter's cost.
-    The ``+L`` and ``−L`` points are summed in two independent chains and
-    weighted once (round-off order only).
+    The caller stores ``d_s = ζ_s − ζ_0`` (the centre's offset ``d_0 = 0`` is not
+    summed), so the mean is ``ζ_0 + μ`` (``W^m_0 = 1 − Σ_{s≥1} W_s``).  For an
+    angle the offsets are wrapped to [−π, π) first, in place: the circular mean
+    in the tangent space at the central point, ``a_0 + Σ W_s wrap(a_s − a_0)``
+    (the first Gauss–Newton step of the intrinsic mean on the circle, exact for
+    a symmetric spread, free of trigonometric calls).  The offsets are summed in
+    a plain pass (the ``+L`` and ``−L`` points in two chains); only when an
+    angle's offset left [−π, π) are they wrapped and summed again (a wrap in the
+    first pass would let LLVM speculate ``fmod`` on every point).
     """
     acc1 = 0.0
     acc2 = 0.0
-    if angle:
-        ref = r[row, 0]
+    if not angle:
         for j in range(n):
-            acc1 += angle_difference(r[row, 1 + j] - ref)
-            acc2 += angle_difference(r[row, 1 + n + j] - ref)
-        return ref + wi * (acc1 + acc2)
-    for j in range(n):
-        acc1 += r[row, 1 + j]
-        acc2 += r[row, 1 + n + j]
-    return wm0 * r[row, 0] + wi * (acc1 + acc2)
-
-
-@inline
-def center(r, row: int, angle: bool, n: int, mean: float) -> None:
-    """``r[row, s] −= mean`` over the points (an angle's difference wrapped).
-
-    The differences are taken in one plain pass and wrapped in a second only if
-    one left [−π, π): with the wrap inside the first, LLVM vectorises that loop
-    and calls ``fmod`` on every point (``frem`` may be speculated), not only
-    where a difference needs it.
-    """
+            acc1 += r[row, 1 + j]
+            acc2 += r[row, 1 + n + j]
+        return wi * (acc1 + acc2)
     outside = False
-    for s in range(2 * n + 1):
-        d = r[row, s] - mean
-        r[row, s] = d
-        outside |= (d < -np.pi) | (d >= np.pi)
-    if angle and outside:
-        for s in range(2 * n + 1):
-            r[row, s] = angle_difference(r[row, s])
+    for j in range(n):
+        d1 = r[row, 1 + j]
+        d2 = r[row, 1 + n + j]
+        acc1 += d1
+        acc2 += d2
+        outside |= (d1 < -np.pi) | (d1 >= np.pi) | (d2 < -np.pi) | (d2 >= np.pi)
+    if outside:
+        acc1 = 0.0
+        acc2 = 0.0
+        for j in range(n):
+            d1 = angle_difference(r[row, 1 + j])
+            d2 = angle_difference(r[row, 1 + n + j])
+            r[row, 1 + j] = d1
+            r[row, 1 + n + j] = d2
+            acc1 += d1
+            acc2 += d2
+    return wi * (acc1 + acc2)
 
 
 @inline
@@ -208,18 +186,21 @@ def points_by_row(sig):
 
 
 @inline
-def spread(r, row_a: int, row_b: int, n: int, wc0: float, wi: float) -> float:
-    """``Σ W^c_s r[row_a, s] r[row_b, s]``: ``W^c_0`` on the centre, ``W_i`` times the rest.
+def spread(r, row_a: int, row_b: int, n: int, w0: float, wi: float) -> float:
+    """``w0 r[row_a, 0] r[row_b, 0] + W_i Σ_{s≥1} r[row_a, s] r[row_b, s]``.
 
-    The ``+L`` and ``−L`` points are summed in two independent chains (round-off
-    order only).
+    With the offsets ``d_s`` in ``r[:, s≥1]`` and their mean ``μ`` in ``r[:, 0]``
+    (:func:`mean_offset`), ``w0 = β − α²`` gives the weighted covariance
+    ``Σ_s W^c_s (d_s − μ)(d_s − μ)ᵀ = W_i Σ_{s≥1} d_s d_sᵀ + (β − α²) μ μᵀ``
+    (``d_0 = 0``, ``Σ_{s≥1} W_s d_s = μ``, ``Σ_s W^c_s = 1 + 1 − α² + β``).
+    The ``+L`` and ``−L`` points are summed in two independent chains.
     """
     acc1 = 0.0
     acc2 = 0.0
     for j in range(n):
         acc1 += r[row_a, 1 + j] * r[row_b, 1 + j]
         acc2 += r[row_a, 1 + n + j] * r[row_b, 1 + n + j]
-    return wc0 * r[row_a, 0] * r[row_b, 0] + wi * (acc1 + acc2)
+    return w0 * r[row_a, 0] * r[row_b, 0] + wi * (acc1 + acc2)
 
 
 @inline
@@ -232,8 +213,9 @@ def predict(
     ``Q = B(x) diag(q) B(x)ᵀ`` with each model's input matrix at the prior ``x``
     (its Jacobian entries ``gv1``, one vehicle at a time; ``fv`` and ``gv`` are
     not used).  With ``mean`` the estimate becomes ``x⁻``; without it ``x`` is
-    left as given (the covariance rollout).  ``Pw`` holds
-    ``L``, ``sig`` the stepped points by row (:func:`points_by_row`).
+    left as given (the covariance rollout).  ``Pw`` holds ``L``, ``sig`` by row
+    (:func:`points_by_row`) the stepped points' offsets from the centre's and,
+    in column 0, their mean ``μ``.
     """
     n = x.shape[0]
     nv = vmod.shape[0]
@@ -243,27 +225,35 @@ def predict(
     for s in range(2 * n + 1):  # χ'_s = f(χ_s, ũ), vehicle by vehicle, into r[:, s]
         j = s - 1 if s <= n else s - 1 - n  # the column of L that χ_s adds
         sign = 1.0 if s <= n else -1.0
-        for i in range(nv):
-            lo = soff[i]
-            end = soff[i + 1] if i + 1 < nv else n
-            # unsigned block indices: numba checks a signed index for wraparound
-            block = range(np.uint64(lo), np.uint64(end))
-            if s > 0 and j >= end:  # L[:, j] is 0 on vehicle i's block: the centre's step
-                for a in block:
-                    r[a, s] = r[a, 0]
-                continue
-            for a in block:
-                xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
-            model_step(vmod[i], xv, lo, um, coff[i], dt, xv)
-            for a in block:
-                r[a, s] = xv[a]
-    for a in range(n):  # x⁻, then r_s = χ'_s − x⁻ in place (angles wrapped)
-        xa = weighted_mean(r, a, amask[a], n, wm0, wi)
-        xv[a] = xa
-        center(r, a, amask[a], n, xa)
-    for a in range(n):  # P⁻ = Σ W^c r rᵀ, upper triangle, mirrored
+        # L[:, j] is 0 above row j: the vehicles whose whole block lies before j
+        # (the first i0; the blocks are in order) keep the centre's state and step,
+        # an offset of 0.  The others are drawn, stepped and stored from state e on.
+        # (Unsigned indices: numba checks a signed index for wraparound.)
+        i0 = 0
+        if s > 0:
+            while i0 < nv and (soff[i0 + 1] if i0 + 1 < nv else n) <= j:
+                i0 += 1
+        e = np.uint64(soff[i0] if i0 < nv else n)
+        for a in range(np.uint64(0), e):
+            r[a, s] = 0.0
+        for a in range(e, np.uint64(n)):
+            xv[a] = x[a] if s == 0 else x[a] + sign * Pw[a, j]
+        for i in range(i0, nv):
+            model_step(vmod[i], xv, soff[i], um, coff[i], dt, xv)
+        if s == 0:
+            for a in range(n):
+                r[a, 0] = xv[a]
+        else:
+            for a in range(e, np.uint64(n)):  # the offset from the centre's step
+                r[a, s] = xv[a] - r[a, 0]
+    for a in range(n):  # x⁻ = χ'_0 + μ, μ into r[a, 0] (angles: circular mean)
+        mu = mean_offset(r, a, amask[a], n, wi)
+        xv[a] = r[a, 0] + mu
+        r[a, 0] = mu
+    w0 = wc0 - wm0 - 1.0  # β − α²: P⁻ = Σ W^c (d − μ)(d − μ)ᵀ from the offsets d
+    for a in range(n):  # P⁻, upper triangle, mirrored
         for b in range(np.uint64(a), np.uint64(n)):
-            P[a, b] = spread(r, a, b, n, wc0, wi)
+            P[a, b] = spread(r, a, b, n, w0, wi)
     for a in range(n):
         for b in range(np.uint64(a + 1), np.uint64(n)):
             P[b, a] = P[a, b]
@@ -287,8 +277,9 @@ def update(
 
     ``B`` holds ``Cᵀ`` (one row per row taken), ``scale`` the predicted
     measurement ``ẑ``, ``sig``'s rows ``n..n+t`` (:func:`points_by_row`) the
-    measurement residuals ``d_s`` (once ``S`` is formed, ``d_{1+j}`` is replaced
-    by ``d_{1+j} − d_{1+n+j}``), ``xv`` a point on the states a row reads.
+    measurements' offsets ``d_s = ζ_s − ζ_0`` and their mean ``μ`` in column 0
+    (once ``S`` is formed, ``d_{1+j}`` is replaced by ``d_{1+j} − d_{1+n+j}``),
+    ``xv`` a point on the states a row reads.
     Without ``mean`` only ``P`` (``x`` the nominal state).
     """
     n = x.shape[0]
@@ -303,26 +294,30 @@ def update(
         last = 0  # the last state the row reads; L[:, j] is 0 above row j
         for c in range(nc):
             last = max(last, cols[ju, c])
-        for s in range(2 * n + 1):  # s = 0 the centre: xv is x⁻ there
-            j = s - 1 if s <= n else s - 1 - n
-            if s > 0 and j > last:  # L[:, j] is 0 on every state the row reads
-                r[n + u, s] = r[n + u, 0]
-                continue
-            if s > 0:
-                sign = 1.0 if s <= n else -1.0
+        nj = min(last + 1, n)  # the pairs j < nj move the row's states
+        for j in range(nj, n):  # the others leave them at x⁻: offset 0
+            r[n + u, 1 + j] = 0.0
+            r[n + u, 1 + n + j] = 0.0
+        for q in range(1 + 2 * nj):  # the centre (xv is x⁻ there), then the pairs' points
+            j = q - 1 if q <= nj else q - 1 - nj
+            s = 0 if q == 0 else (1 + j if q <= nj else 1 + n + j)
+            if q > 0:
+                sign = 1.0 if q <= nj else -1.0
                 for c in range(nc):
                     a = np.uint64(cols[ju, c])
                     xv[a] = x[a] + sign * Pw[a, j]
-            r[n + u, s] = row_value(kinds[ju], xv, idx, par, ju)
+            h = row_value(kinds[ju], xv, idx, par, ju)
+            r[n + u, s] = h if q == 0 else h - r[n + u, 0]  # offsets from the centre's
         for c in range(nc):
             xv[cols[ju, c]] = x[cols[ju, c]]
-    for u in range(t):  # ẑ, then d_s = ζ_s − ẑ in place
-        zu = weighted_mean(r, n + u, wrap[sel[u]], n, wm0, wi)
-        scale[u] = zu
-        center(r, n + u, wrap[sel[u]], n, zu)
-    for u in range(t):  # S = Σ W^c d dᵀ + R
+    for u in range(t):  # ẑ = ζ_0 + μ, μ into r[n + u, 0] (angle rows: circular mean)
+        mu = mean_offset(r, n + u, wrap[sel[u]], n, wi)
+        scale[u] = r[n + u, 0] + mu
+        r[n + u, 0] = mu
+    w0 = wc0 - wm0 - 1.0  # β − α²
+    for u in range(t):  # S = Σ W^c (d − μ)(d − μ)ᵀ + R
         for v in range(t):
-            acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, wc0, wi)
+            acc = R[sel[u], sel[v]] + spread(r, n + u, n + v, n, w0, wi)
             S[u, v] = acc
             SR[u, v] = acc
     # Cᵀ[u, a] = Σ W^c d_su (χ_s − x)_a = W Σ_{j≤a} L[a, j] (d_{1+j} − d_{1+n+j})
