@@ -47,25 +47,25 @@ from pathlib import Path
 
 #: Seconds of a cold compile of each filter's :data:`PLAN_JOBS`, each job in its own
 #: process, two at a time (``compile_kernels(..., jobs=PLAN_JOBS)``, as ``coopnav warm``
-#: runs them) on the 2-core machine (load 1.3-1.7), empty kernel and numba caches,
-#: the kernels plain loops compiled by :class:`estimation.jit.Compiler` with its own
-#: copy propagation (:func:`estimation.jit.copy_propagate`), 2026-12-24: 118 s for
-#: the eight.  Used for the filters' relative costs; a filter not in the table (a
-#: plug-in) is estimated as the slowest one.
+#: runs them) on the 2-core machine (load 1.2-1.6), empty kernel and numba caches,
+#: the kernels plain loops compiled by :class:`estimation.jit.Compiler` (its own
+#: inlining and copy propagation, the results stored entry by entry), 2026-12-24:
+#: 96 s for the eight.  Used for the filters' relative costs; a filter not in the
+#: table (a plug-in) is estimated as the slowest one.
 COLD_COMPILE_S = {
-    "ekf": {"monte-carlo": 23.0, "rollouts": 20.0},
-    "ukf": {"monte-carlo": 26.0, "rollouts": 21.0},
-    "inekf": {"monte-carlo": 28.0, "rollouts": 23.0},
-    "inekf-iter": {"monte-carlo": 36.0, "rollouts": 34.0},
+    "ekf": {"monte-carlo": 20.0, "rollouts": 15.0},
+    "ukf": {"monte-carlo": 22.0, "rollouts": 20.0},
+    "inekf": {"monte-carlo": 24.0, "rollouts": 20.0},
+    "inekf-iter": {"monte-carlo": 28.0, "rollouts": 26.0},
 }
-#: Wall seconds of ``plan.py``'s own cold compile of the EKF's kernels:
+#: Wall seconds ``plan.py`` waits for the EKF's kernels before it plans, on two cores:
 #: ``python examples/cold_start.py --clone``, twice, alternated with the code before
-#: the copy propagation (8fe25e5), 2-core machine at load 1.2-1.6, 2026-12-24: cold
-#: runs of 31.2 and 30.8 s against warm runs of 8.9 and 9.4 s (8fe25e5: 34.0 and
-#: 37.3 s cold, 9.4 and 9.7 s warm; 64 s cold with ``parallel=True`` kernels, 98 s
-#: before the twins, each measured on another day).  The estimate's scale: the other
-#: filters are scaled from it by their relative cost.
-PLAN_COMPILE_EKF_S = 22.0
+#: this session's compile cuts (9b7b93b), 2-core machine at load 0.8-1.6, 2026-12-24:
+#: cold runs of 24.2 and 23.7 s against warm runs of 9.5 and 10.1 s, so about 14 s
+#: (9b7b93b: 37.5 and 37.2 s cold, 10.6 and 10.5 s warm, all of its compile before
+#: the plan).  The estimate's scale: the other filters are scaled from it by their
+#: relative cost.
+PLAN_COMPILE_EKF_S = 14.0
 #: The kernels of one filter, each compiled (or loaded) in its own process by
 #: ``module.function(filter_name)``: ``{job: (module, function, what it is)}``.
 #: ``monte-carlo`` and ``rollouts`` are what ``plan.py`` needs; ``replay`` is the
@@ -149,6 +149,18 @@ class _Children:
         self.running: dict[tuple[str, str], tuple[subprocess.Popen, float, object]] = {}
         self.seconds: dict[tuple[str, str], float] = {}
         self.failed: dict[tuple[str, str], str] = {}
+
+    def yield_to_others(self, key: tuple[str, str], niceness: int = 10) -> None:
+        """Lower running job ``key``'s CPU priority (Unix ``nice``), if it runs and can be.
+
+        A child compiling beside a planner then takes only the cycles the planner
+        leaves: on two cores, the second core while the planner works on one.
+        """
+        if key in self.running and hasattr(os, "setpriority"):
+            try:
+                os.setpriority(os.PRIO_PROCESS, self.running[key][0].pid, niceness)
+            except OSError:  # it has just ended, or this system refuses
+                pass
 
     def busy(self, keys: tuple[tuple[str, str], ...] | None = None) -> bool:
         """Whether a job of ``keys`` (default: any) is still queued or running."""
@@ -294,8 +306,8 @@ def plan_kernels(
     The body gets ``monte_carlo()``, to call before the evaluation: it returns
     when the Monte Carlo kernel is loaded here too.  On a cold start with two or
     more cores that kernel goes on compiling in its child while the body plans
-    (the rollouts' child is done by then, so the planner has a core of its own
-    and the second core finishes the compile); on one core, or warm, it is
+    (the rollouts' child is done by then; the Monte Carlo child runs at a lower
+    priority, so it takes only the cycles the planner leaves); on one core, or warm, it is
     ready before the body starts, as it is with ``overlap=False``.  A child that
     failed is compiled here instead.
     ``say(message)`` is told, before a cold compile, what is happening and about
@@ -310,6 +322,8 @@ def plan_kernels(
     overlap = overlap and _overlaps()
     try:
         children.start()
+        if overlap:  # the planner comes first: the Monte Carlo compile takes what it leaves
+            children.yield_to_others(mc)
         if preload is not None:
             preload()
         children.wait((planners,) if overlap else None)
