@@ -68,7 +68,6 @@ import io
 import itertools
 import json
 import math
-import os
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -618,9 +617,11 @@ def _completed(
 
     from dask.distributed import Client, LocalCluster, as_completed
 
+    from estimation.threads import cores
+
     cluster = None
     if scheduler is None:
-        kwargs = {"n_workers": workers or os.cpu_count() or 1, "threads_per_worker": 1,
+        kwargs = {"n_workers": workers or cores(), "threads_per_worker": 1,
                   "processes": True, "dashboard_address": ":0",
                   "silence_logs": logging.ERROR} | (cluster_kwargs or {})  # fmt: skip
         if kwargs["processes"]:  # the workers are the parallelism: one numba thread each

@@ -95,7 +95,7 @@ def test_an_unknown_job_or_filter_is_refused_before_any_work(monkeypatch, tmp_pa
 
 
 _FAKE_JOBS = """
-import pathlib, sys, time
+import os, pathlib, time
 
 LOADED = []
 
@@ -106,7 +106,7 @@ def fast(filter_name):
 
 def slow(filter_name):
     here = pathlib.Path(__file__).parent
-    (here / "slow.pid").write_text(str(__import__("os").getpid()))
+    (here / "slow.pid").write_text(str(os.getpid()))
     go = here / "go"
     t0 = time.monotonic()
     while not go.exists() and time.monotonic() - t0 < 120:  # a backstop, not a timing
